@@ -1,0 +1,1 @@
+"""Non-rigid shape matching (thesis ch. 4): embeddings, correspondences, refinement."""
