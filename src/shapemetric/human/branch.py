@@ -1,0 +1,195 @@
+"""One prior branch (shape or pose): its networks, data normalisation and one training cycle.
+
+A branch is either ``latent`` (thesis §6.2: auto-encoder, then a GAN in its latent space)
+or ``geometry`` (the baseline of Fig. 6.4: the GAN works on the data vectors themselves,
+with a max-pooled point discriminator for bodies and an MLP discriminator for poses).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import torch
+import torch.nn.functional as F
+from torch import nn
+
+from .networks import AutoEncoder, Basis, Discriminator, Generator, PointDiscriminator
+
+KINDS = ("shape", "pose")
+METHODS = ("latent", "geometry")
+
+
+@dataclasses.dataclass
+class BranchConfig:
+    """Sizes and training settings of one branch; stored in a model's ``config.json``."""
+
+    kind: str  # "shape" (bodies, D = 3 V) or "pose" (rotation features of the moving joints)
+    method: str  # "latent" (ours) or "geometry" (baseline)
+    dim: int  # D, the length of one data vector
+    rank: int = 64  # K, width of the PCA-initialised outer linear map
+    hidden: tuple[int, ...] = (256, 256)
+    latent: int = 16  # auto-encoder latent size (latent method)
+    noise: int = 16  # generator input size
+    generator_hidden: tuple[int, ...] = (256, 256)
+    discriminator_hidden: tuple[int, ...] = (256, 256)
+    point_hidden: tuple[int, ...] = (32, 64, 128)  # geometry-space body discriminator
+    points_per_step: int = 2048  # body points the point discriminator sees per step
+    batch: int = 64
+    learning_rate: float = 1e-4
+
+    def __post_init__(self):
+        if self.kind not in KINDS:
+            raise ValueError(f"branch kind must be one of {KINDS}, not {self.kind!r}")
+        if self.method not in METHODS:
+            raise ValueError(f"branch method must be one of {METHODS}, not {self.method!r}")
+        for name in ("hidden", "generator_hidden", "discriminator_hidden", "point_hidden"):
+            setattr(self, name, tuple(int(w) for w in getattr(self, name)))
+        self.rank = min(self.rank, self.dim)
+
+
+class Branch(nn.Module):
+    """Networks of one branch plus the normalisation ``(x - offset) / scale`` of its data."""
+
+    def __init__(self, config: BranchConfig):
+        super().__init__()
+        self.config = config
+        c = config
+        self.register_buffer("offset", torch.zeros(c.dim))
+        self.register_buffer("scale", torch.ones(c.dim))
+        if c.method == "latent":
+            self.autoencoder = AutoEncoder(c.dim, c.rank, list(c.hidden), c.latent)
+            self.generator = Generator(c.noise, list(c.generator_hidden), c.latent)
+            self.discriminator = Discriminator(c.latent, list(c.discriminator_hidden))
+        else:
+            self.autoencoder = None
+            self.generator = Generator(
+                c.noise, list(c.generator_hidden), c.rank, basis=Basis(c.dim, c.rank)
+            )
+            if c.kind == "shape":
+                self.discriminator = PointDiscriminator(
+                    list(c.point_hidden), list(c.discriminator_hidden)
+                )
+            else:
+                self.discriminator = Discriminator(c.dim, list(c.discriminator_hidden))
+
+    # -- data space ------------------------------------------------------------------------
+    @torch.no_grad()
+    def fit_normalisation(self, data: torch.Tensor) -> float:
+        """Set the normalisation and PCA-initialise the outer maps; returns variance kept.
+
+        Bodies are centred on their mean centroid and divided by one scalar (so they stay
+        bodies, as the point discriminator needs); pose features are standardised per value.
+        """
+        if self.config.kind == "shape":
+            points = data.reshape(len(data), -1, 3)
+            centroid = points.mean(dim=(0, 1))
+            self.offset.copy_(centroid.repeat(points.shape[1]))
+            self.scale.fill_(float((points - centroid).square().sum(-1).mean().sqrt()))
+        else:
+            self.offset.copy_(data.mean(0))
+            self.scale.copy_(data.std(0).clamp(min=1e-3))
+        normalised = self.normalise(data)
+        basis = self.autoencoder.basis if self.autoencoder is not None else self.generator.basis
+        return basis.initialise(normalised)
+
+    def normalise(self, data: torch.Tensor) -> torch.Tensor:
+        return (data - self.offset) / self.scale
+
+    def denormalise(self, data: torch.Tensor) -> torch.Tensor:
+        return data * self.scale + self.offset
+
+    # -- sampling --------------------------------------------------------------------------
+    def sample_normalised(self, noise: torch.Tensor) -> torch.Tensor:
+        """(B, noise) standard normal draws -> (B, D) normalised data vectors."""
+        out = self.generator(noise)
+        return self.autoencoder.decode(out) if self.autoencoder is not None else out
+
+    def sample(self, noise: torch.Tensor) -> torch.Tensor:
+        """(B, noise) standard normal draws -> (B, D) data vectors in data units."""
+        return self.denormalise(self.sample_normalised(noise))
+
+    def reconstruct(self, data: torch.Tensor) -> torch.Tensor:
+        """(B, D) -> (B, D) auto-encoder round trip in data units (latent method only)."""
+        return self.denormalise(self.autoencoder(self.normalise(data)))
+
+    # -- the discriminator's view ----------------------------------------------------------
+    def _critic_input(self, normalised: torch.Tensor, points: torch.Tensor | None):
+        if self.config.method == "latent":
+            return normalised  # already latent codes
+        if self.config.kind == "shape":
+            cloud = normalised.reshape(len(normalised), -1, 3)
+            return cloud if points is None else cloud[:, points]
+        return normalised
+
+
+class BranchTrainer:
+    """Adam optimisers and the training cycle of §6.2.3 for one branch.
+
+    One cycle: an auto-encoder step on a real batch (latent method), then a discriminator
+    step on the updated embeddings of real data against generated samples, then a generator
+    step against the updated discriminator (non-saturating loss, eq. 6.3-6.4).
+    """
+
+    def __init__(self, branch: Branch, data: torch.Tensor):
+        self.branch = branch
+        self.data = branch.normalise(data)
+        lr = branch.config.learning_rate
+        betas = (0.5, 0.999)  # the usual GAN choice; the auto-encoder uses Adam's defaults
+        self.optimisers = {
+            "generator": torch.optim.Adam(branch.generator.parameters(), lr=lr, betas=betas),
+            "discriminator": torch.optim.Adam(
+                branch.discriminator.parameters(), lr=lr, betas=betas
+            ),
+        }
+        if branch.autoencoder is not None:
+            self.optimisers["autoencoder"] = torch.optim.Adam(
+                branch.autoencoder.parameters(), lr=1e-3
+            )
+
+    def state_dict(self) -> dict:
+        return {name: opt.state_dict() for name, opt in self.optimisers.items()}
+
+    def load_state_dict(self, state: dict) -> None:
+        for name, opt in self.optimisers.items():
+            opt.load_state_dict(state[name])
+
+    def step(self, generator: torch.Generator) -> dict[str, float]:
+        """One training cycle; returns its losses (``reconstruction`` in normalised units²)."""
+        b, c = self.branch, self.branch.config
+        device = self.data.device
+        index = torch.randint(len(self.data), (min(c.batch, len(self.data)),), generator=generator)
+        real = self.data[index.to(device)]
+        losses: dict[str, float] = {}
+        if b.autoencoder is not None:
+            reconstruction = (b.autoencoder(real) - real).square().sum(-1).mean()
+            self._update("autoencoder", reconstruction)
+            losses["reconstruction"] = float(reconstruction.detach()) / c.dim
+            with torch.no_grad():
+                real = b.autoencoder.encode(real)
+        points = None
+        if c.method == "geometry" and c.kind == "shape":
+            vertices = c.dim // 3
+            points = torch.randperm(vertices, generator=generator)[: c.points_per_step]
+            points = points.to(device)
+        noise = torch.randn(len(real), c.noise, generator=generator).to(device)
+        with torch.no_grad():
+            fake = b.generator(noise)
+        real_logits = b.discriminator(b._critic_input(real, points))
+        fake_logits = b.discriminator(b._critic_input(fake, points))
+        d_loss = F.binary_cross_entropy_with_logits(
+            real_logits, torch.ones_like(real_logits)
+        ) + F.binary_cross_entropy_with_logits(fake_logits, torch.zeros_like(fake_logits))
+        self._update("discriminator", d_loss)
+        noise = torch.randn(len(real), c.noise, generator=generator).to(device)
+        fake_logits = b.discriminator(b._critic_input(b.generator(noise), points))
+        g_loss = F.binary_cross_entropy_with_logits(fake_logits, torch.ones_like(fake_logits))
+        self._update("generator", g_loss)
+        losses["discriminator"] = float(d_loss.detach())
+        losses["generator"] = float(g_loss.detach())
+        return losses
+
+    def _update(self, name: str, loss: torch.Tensor) -> None:
+        optimiser = self.optimisers[name]
+        optimiser.zero_grad(set_to_none=True)
+        loss.backward()
+        optimiser.step()
