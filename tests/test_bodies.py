@@ -202,3 +202,11 @@ def test_anny_sampling_is_realistic_and_deterministic(tmp_path):
     assert np.all(left > 0.2) and np.all(eye < a.bone_heads[:, 0, 1])
     B.save_bodies(tmp_path / "a.npz", a)
     assert np.array_equal(B.load_bodies(tmp_path / "a.npz", faces=a.faces).vertices, a.vertices)
+
+
+def test_missing_anny_names_the_extra(monkeypatch):
+    import sys
+
+    monkeypatch.setitem(sys.modules, "anny", None)  # import anny now raises ImportError
+    with pytest.raises(ImportError, match=r"pip install 'shapemetric\[human\]'"):
+        B.sample_bodies(2)
