@@ -203,7 +203,7 @@ def load_bodies(
     except (OSError, ValueError, TypeError, EOFError, zipfile.BadZipFile) as exc:
         reason = str(exc).splitlines()[0][:100] if str(exc) else type(exc).__name__
         raise InvalidInputError(f"{path}: not a body (.npz) file ({reason})") from None
-    if not isinstance(arrays, dict) or "kind" not in arrays:
+    if "kind" not in arrays:
         raise InvalidInputError(f"{path}: not a shapemetric body file (no 'kind' entry)")
     if str(arrays["kind"]) != FORMAT_KIND:
         raise InvalidInputError(f"{path}: holds {str(arrays['kind'])!r}, not {FORMAT_KIND!r}")
