@@ -29,10 +29,24 @@ def test_basis_initialisation_is_pca_and_round_trips_in_its_span():
     assert kept == pytest.approx(1.0, abs=1e-5)  # the data span 5 dimensions
     with torch.no_grad():
         coordinates = basis.down(data)
-        assert torch.allclose(basis.up(coordinates), data, atol=1e-3)
+        assert torch.allclose(basis.lift(coordinates), data, atol=1e-3)
         # whitened: unit variance, uncorrelated coordinates
         cov = torch.cov(coordinates.T)
         assert torch.allclose(cov, torch.eye(5), atol=1e-3)
+        # the weighted coordinate distance is the data-space squared distance
+        direct = (data[:10] - data[10:20]).square().sum(-1)
+        charted = basis.squared_distance(coordinates[:10], coordinates[10:20])
+        assert torch.allclose(charted, direct, rtol=1e-3)
+        # lifting chosen columns equals lifting everything, then selecting
+        columns = torch.tensor([0, 3, 7])
+        assert torch.allclose(basis.lift(coordinates, columns), basis.lift(coordinates)[:, columns])
+
+
+def test_basis_ignores_directions_without_variance():
+    data = torch.cat([_curved_data(dim=12)[:, :4], torch.zeros(512, 2)], 1)
+    basis = Basis(6, 6)
+    assert basis.initialise(data) == pytest.approx(1.0, abs=1e-5)
+    assert (basis.weights[4:] == 0).all() and torch.isfinite(basis.down(data)).all()
 
 
 def test_autoencoder_reconstruction_error_falls():
@@ -59,11 +73,11 @@ def test_every_discriminator_layer_has_spectral_norm_at_most_one(kind, method):
     branch = Branch(BranchConfig(kind=kind, method=method, dim=dim, rank=8, hidden=(32,),
                                  latent=4, noise=4, generator_hidden=(32,),
                                  discriminator_hidden=(32, 32), point_hidden=(16, 32),
-                                 points_per_step=20, batch=32, learning_rate=1e-2))
+                                 points_per_step=20, batch=32, learning_rate=1e-4))
     branch.fit_normalisation(data)
     trainer = BranchTrainer(branch, data)
     generator = torch.Generator().manual_seed(0)
-    for _ in range(30):
+    for _ in range(60):
         trainer.step(generator)
     norms = spectral_norms(branch.discriminator)
     expected_layers = 3 if (kind, method) != ("shape", "geometry") else 5

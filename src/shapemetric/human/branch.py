@@ -56,15 +56,14 @@ class Branch(nn.Module):
         c = config
         self.register_buffer("offset", torch.zeros(c.dim))
         self.register_buffer("scale", torch.ones(c.dim))
+        self.basis = Basis(c.dim, c.rank)
         if c.method == "latent":
-            self.autoencoder = AutoEncoder(c.dim, c.rank, list(c.hidden), c.latent)
+            self.autoencoder = AutoEncoder(c.rank, list(c.hidden), c.latent)
             self.generator = Generator(c.noise, list(c.generator_hidden), c.latent)
             self.discriminator = Discriminator(c.latent, list(c.discriminator_hidden))
         else:
             self.autoencoder = None
-            self.generator = Generator(
-                c.noise, list(c.generator_hidden), c.rank, basis=Basis(c.dim, c.rank)
-            )
+            self.generator = Generator(c.noise, list(c.generator_hidden), c.rank)
             if c.kind == "shape":
                 self.discriminator = PointDiscriminator(
                     list(c.point_hidden), list(c.discriminator_hidden)
@@ -75,7 +74,7 @@ class Branch(nn.Module):
     # -- data space ------------------------------------------------------------------------
     @torch.no_grad()
     def fit_normalisation(self, data: torch.Tensor) -> float:
-        """Set the normalisation and PCA-initialise the outer maps; returns variance kept.
+        """Set the normalisation and fit the PCA chart; returns the variance fraction kept.
 
         Bodies are centred on their mean centroid and divided by one scalar (so they stay
         bodies, as the point discriminator needs); pose features are standardised per value.
@@ -88,9 +87,7 @@ class Branch(nn.Module):
         else:
             self.offset.copy_(data.mean(0))
             self.scale.copy_(data.std(0).clamp(min=1e-3))
-        normalised = self.normalise(data)
-        basis = self.autoencoder.basis if self.autoencoder is not None else self.generator.basis
-        return basis.initialise(normalised)
+        return self.basis.initialise(self.normalise(data))
 
     def normalise(self, data: torch.Tensor) -> torch.Tensor:
         return (data - self.offset) / self.scale
@@ -99,27 +96,35 @@ class Branch(nn.Module):
         return data * self.scale + self.offset
 
     # -- sampling --------------------------------------------------------------------------
-    def sample_normalised(self, noise: torch.Tensor) -> torch.Tensor:
-        """(B, noise) standard normal draws -> (B, D) normalised data vectors."""
+    def coordinates(self, data: torch.Tensor) -> torch.Tensor:
+        """(B, D) data vectors -> (B, K) chart coordinates."""
+        return self.basis.down(self.normalise(data))
+
+    def sample_coordinates(self, noise: torch.Tensor) -> torch.Tensor:
+        """(B, noise) standard normal draws -> (B, K) chart coordinates of samples."""
         out = self.generator(noise)
         return self.autoencoder.decode(out) if self.autoencoder is not None else out
 
     def sample(self, noise: torch.Tensor) -> torch.Tensor:
         """(B, noise) standard normal draws -> (B, D) data vectors in data units."""
-        return self.denormalise(self.sample_normalised(noise))
+        return self.denormalise(self.basis.lift(self.sample_coordinates(noise)))
 
     def reconstruct(self, data: torch.Tensor) -> torch.Tensor:
         """(B, D) -> (B, D) auto-encoder round trip in data units (latent method only)."""
-        return self.denormalise(self.autoencoder(self.normalise(data)))
+        return self.denormalise(self.basis.lift(self.autoencoder(self.coordinates(data))))
 
     # -- the discriminator's view ----------------------------------------------------------
-    def _critic_input(self, normalised: torch.Tensor, points: torch.Tensor | None):
+    def _critic_input(self, x: torch.Tensor, points: torch.Tensor | None):
+        """Latent method: latent codes as they are. Geometry method: the data vectors
+        (lifted from chart coordinates), as point clouds of the ``points`` vertices for
+        bodies."""
         if self.config.method == "latent":
-            return normalised  # already latent codes
+            return x
         if self.config.kind == "shape":
-            cloud = normalised.reshape(len(normalised), -1, 3)
-            return cloud if points is None else cloud[:, points]
-        return normalised
+            columns = None if points is None else (3 * points[:, None] + torch.arange(3, device=points.device)).ravel()
+            lifted = self.basis.lift(x, columns)
+            return lifted.reshape(len(x), -1, 3)
+        return self.basis.lift(x)
 
 
 class BranchTrainer:
@@ -131,8 +136,12 @@ class BranchTrainer:
     """
 
     def __init__(self, branch: Branch, data: torch.Tensor):
+        # Adam's second moments of tiny gradients reach subnormal floats, which made CPU steps
+        # 20-80 times slower (measured); flushing them to zero changes no result that matters.
+        torch.set_flush_denormal(True)
         self.branch = branch
-        self.data = branch.normalise(data)
+        with torch.no_grad():
+            self.data = branch.coordinates(data)  # (n, K): training never touches D again
         lr = branch.config.learning_rate
         betas = (0.5, 0.999)  # the usual GAN choice; the auto-encoder uses Adam's defaults
         self.optimisers = {
@@ -154,14 +163,18 @@ class BranchTrainer:
             opt.load_state_dict(state[name])
 
     def step(self, generator: torch.Generator) -> dict[str, float]:
-        """One training cycle; returns its losses (``reconstruction`` in normalised units²)."""
+        """One training cycle; returns its losses.
+
+        ``reconstruction`` is the mean squared error per data value in normalised units
+        (eq. 6.1-6.2 divided by D).
+        """
         b, c = self.branch, self.branch.config
         device = self.data.device
         index = torch.randint(len(self.data), (min(c.batch, len(self.data)),), generator=generator)
         real = self.data[index.to(device)]
         losses: dict[str, float] = {}
         if b.autoencoder is not None:
-            reconstruction = (b.autoencoder(real) - real).square().sum(-1).mean()
+            reconstruction = b.basis.squared_distance(b.autoencoder(real), real).mean()
             self._update("autoencoder", reconstruction)
             losses["reconstruction"] = float(reconstruction.detach()) / c.dim
             with torch.no_grad():

@@ -5,11 +5,12 @@ poses: the chosen rotation features of the moving joints). Encoders, decoders an
 use PReLU; discriminators use ReLU and spectral normalisation on every linear map (Miyato et
 al. 2018), so each layer is 1-Lipschitz.
 
-The outer layer of the auto-encoder (and of the geometry-space generator) is a rank-K linear
-map between the data space and K "basis" coordinates, initialised from the principal
-components of the training data. Every MLP decoder ends in a linear map; giving it a
-narrow, well-initialised one makes training converge in minutes on a CPU and decoding
-cost O(K D) per sample.
+Bodies (D = 41,154) are handled in a fixed linear chart of K principal coordinates of the
+training data (`Basis`): anny's bodies span fewer than 64 dimensions exactly, so this is a
+lossless change of variables for the data, it makes a training step cost O(K) instead of
+O(D), and decoding a sample costs one (K, D) product. Both our decoder and the baseline
+generator output chart coordinates, so the two methods differ only where the discriminator
+looks, as in Fig. 6.4.
 """
 
 from __future__ import annotations
@@ -31,69 +32,96 @@ def _mlp(widths: list[int], *, activation: str, normalise: bool = False) -> nn.S
 
 
 class Basis(nn.Module):
-    """The rank-K linear layers between data (D,) and basis coordinates (K,).
+    """A fixed rank-K linear chart of the data: x (D,) = mean + c @ up, c (K,) whitened.
 
-    ``encode(x) = (x - mean) @ P`` and ``decode(c) = mean + c @ P.T`` with P (D, K) initialised
-    to orthonormal principal directions scaled so the coordinates have unit variance.
+    ``up`` (K, D) holds the principal directions of the training data scaled by their standard
+    deviations, so the coordinates c have unit variance. The chart is frozen (buffers, not
+    parameters): it is only a change of variables, and with ``weights`` = the variances,
+    sum_k weights_k (c_k - c'_k)^2 equals the squared Frobenius distance of the two data
+    vectors when both lie in the chart's span (the training data do, to ``kept``).
     """
 
     def __init__(self, dim: int, rank: int):
         super().__init__()
-        self.down = nn.Linear(dim, rank)
-        self.up = nn.Linear(rank, dim)
+        self.register_buffer("mean", torch.zeros(dim))
+        self.register_buffer("up", torch.zeros(rank, dim))
+        self.register_buffer("weights", torch.ones(rank))
+
+    @property
+    def rank(self) -> int:
+        return self.up.shape[0]
 
     @torch.no_grad()
     def initialise(self, data: torch.Tensor) -> float:
-        """Set both maps from a PCA of ``data`` (n, D); returns the variance fraction kept."""
-        rank = self.down.out_features
+        """Fit the chart to ``data`` (n, D) by PCA; returns the fraction of variance kept.
+
+        Directions of (numerically) zero variance are left as zero rows.
+        """
+        rank = self.rank
         mean = data.mean(0)
         centred = data - mean
         q = min(rank + 8, *centred.shape)
         _, s, v = torch.svd_lowrank(centred, q=q, niter=4)
-        k = min(rank, v.shape[1])
-        scale = s[:k] / max(len(data) - 1, 1) ** 0.5
-        scale = torch.clamp(scale, min=1e-6)
-        self.down.weight.zero_()
-        self.down.weight[:k] = v[:, :k].T / scale[:, None]
-        self.down.bias.copy_(-(mean @ self.down.weight.T))
-        self.up.weight.zero_()
-        self.up.weight[:, :k] = v[:, :k] * scale[None, :]
-        self.up.bias.copy_(mean)
+        s, v = s[:rank], v[:, :rank]
+        keep = s > 1e-6 * s[0]
+        std = s / max(len(data) - 1, 1) ** 0.5
+        self.mean.copy_(mean)
+        self.up.zero_()
+        self.weights.fill_(0.0)
+        k = int(keep.sum())
+        self.up[:k] = (v[:, :k] * std[:k]).T
+        self.weights[:k] = std[:k] ** 2
         total = float((centred**2).sum())
         return float((s[:k] ** 2).sum()) / total if total > 0 else 1.0
 
+    def down(self, x: torch.Tensor) -> torch.Tensor:
+        """(B, D) -> (B, K) whitened coordinates of the projection onto the chart."""
+        scale = torch.where(self.weights > 0, self.weights, torch.ones_like(self.weights))
+        return ((x - self.mean) @ self.up.T) / scale
+
+    def lift(self, c: torch.Tensor, columns: torch.Tensor | None = None) -> torch.Tensor:
+        """(B, K) -> (B, D) data vectors, or only the given ``columns`` of them."""
+        if columns is None:
+            return self.mean + c @ self.up
+        return self.mean[columns] + c @ self.up[:, columns]
+
+    def squared_distance(self, c: torch.Tensor, d: torch.Tensor) -> torch.Tensor:
+        """(B,) squared data-space distances of coordinate rows, without lifting."""
+        return ((c - d).square() * self.weights).sum(-1)
+
 
 class AutoEncoder(nn.Module):
-    """x (B, D) -> z (B, latent) -> x (B, D); eq. 6.1-6.2 is the squared error of the round trip."""
+    """Chart coordinates (B, K) -> latent (B, latent) -> (B, K), PReLU MLPs both ways.
 
-    def __init__(self, dim: int, rank: int, hidden: list[int], latent: int):
+    The reconstruction loss of eq. 6.1-6.2 is ``Basis.squared_distance`` of the round trip:
+    the squared Frobenius norm in data space, computed in K numbers instead of D.
+    """
+
+    def __init__(self, rank: int, hidden: list[int], latent: int):
         super().__init__()
-        self.basis = Basis(dim, rank)
         self.encoder_mlp = _mlp([rank, *hidden, latent], activation="prelu")
         self.decoder_mlp = _mlp([latent, *reversed(hidden), rank], activation="prelu")
 
-    def encode(self, x: torch.Tensor) -> torch.Tensor:
-        return self.encoder_mlp(self.basis.down(x))
+    def encode(self, c: torch.Tensor) -> torch.Tensor:
+        return self.encoder_mlp(c)
 
     def decode(self, z: torch.Tensor) -> torch.Tensor:
-        return self.basis.up(self.decoder_mlp(z))
+        return self.decoder_mlp(z)
 
-    def forward(self, x: torch.Tensor) -> torch.Tensor:
-        return self.decode(self.encode(x))
+    def forward(self, c: torch.Tensor) -> torch.Tensor:
+        return self.decode(self.encode(c))
 
 
 class Generator(nn.Module):
-    """N(0, I) noise (B, noise) -> (B, out) through a PReLU MLP; an optional basis lifts to D."""
+    """N(0, I) noise (B, noise) -> (B, out) through a PReLU MLP."""
 
-    def __init__(self, noise: int, hidden: list[int], out: int, basis: Basis | None = None):
+    def __init__(self, noise: int, hidden: list[int], out: int):
         super().__init__()
         self.noise_dim = noise
         self.mlp = _mlp([noise, *hidden, out], activation="prelu")
-        self.basis = basis
 
     def forward(self, noise: torch.Tensor) -> torch.Tensor:
-        out = self.mlp(noise)
-        return self.basis.up(out) if self.basis is not None else out
+        return self.mlp(noise)
 
 
 class Discriminator(nn.Module):
