@@ -1,0 +1,222 @@
+"""A trained human prior on disk: a model directory, and the sampling API on top of it.
+
+A model directory holds
+
+- ``config.json``: format name and version, each branch's :class:`BranchConfig`, the pose
+  representation, training settings, the steps done and the data provenance;
+- ``checkpoint.pt``: network weights, optimiser states and random-generator state (written
+  atomically; ``--resume`` continues from it);
+- ``losses.csv``: one row per logged step;
+- ``topology.npz``: the body faces (bodies are written on this topology);
+- ``skeleton.bvh``: the pose skeleton in its rest pose (poses are written on it).
+"""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import json
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from ..errors import InvalidInputError
+from ..files import atomic_path
+from .branch import Branch, BranchConfig
+from .bvh import Skeleton, read_bvh, write_bvh
+from .poses import decode
+
+FORMAT = "shapemetric-human-prior"
+VERSION = 1
+
+
+@dataclasses.dataclass
+class HumanPrior:
+    """Shape and/or pose branch plus what is needed to write their samples as files."""
+
+    shape: Branch | None
+    pose: Branch | None
+    representation: str | None  # pose features: "euler", "expmap" or "rot6d"
+    faces: np.ndarray | None  # (F, 3) body topology
+    skeleton: Skeleton | None  # pose skeleton
+    joint_mask: np.ndarray | None  # (J,) bool: joints the pose branch models
+    info: dict = dataclasses.field(default_factory=dict)  # steps, provenance, settings
+
+    @property
+    def method(self) -> str:
+        branch = self.shape or self.pose
+        return branch.config.method
+
+    # -- sampling --------------------------------------------------------------------------
+    @torch.no_grad()
+    def sample_bodies(self, n: int, seed: int = 0, batch: int = 4096) -> np.ndarray:
+        """(n, V, 3) float32 body vertices (metres), the same for the same seed."""
+        branch = _require(self.shape, "body")
+        flat = _sample(branch, n, seed, batch)
+        return flat.reshape(n, -1, 3)
+
+    @torch.no_grad()
+    def sample_pose_features(self, n: int, seed: int = 0, batch: int = 4096) -> np.ndarray:
+        """(n, D) pose feature vectors in the branch's representation."""
+        return _sample(_require(self.pose, "pose"), n, seed, batch)
+
+    def sample_poses(self, n: int, seed: int = 0) -> np.ndarray:
+        """(n, J, 3, 3) local joint rotations on the skeleton (root and fixed joints: I)."""
+        return self.rotations_from_features(self.sample_pose_features(n, seed))
+
+    def rotations_from_features(self, features: np.ndarray) -> np.ndarray:
+        """(n, D) pose features -> (n, J, 3, 3) rotations on the whole skeleton."""
+        moving = decode(features, self.representation, self.skeleton, self.joint_mask)
+        full = np.tile(np.eye(3), (len(features), len(self.joint_mask), 1, 1))
+        full[:, self.joint_mask] = moving
+        return full
+
+
+def _require(branch: Branch | None, what: str) -> Branch:
+    if branch is None:
+        raise InvalidInputError(f"this model has no {what} prior (it was trained without one)")
+    return branch
+
+
+def _sample(branch: Branch, n: int, seed: int, batch: int) -> np.ndarray:
+    if n <= 0:
+        raise InvalidInputError(f"the sample count must be positive, not {n}")
+    generator = torch.Generator().manual_seed(seed)
+    device = branch.offset.device
+    branch.eval()
+    out = np.empty((n, branch.config.dim), dtype=np.float32)
+    for start in range(0, n, batch):
+        count = min(batch, n - start)
+        noise = torch.randn(count, branch.config.noise, generator=generator).to(device)
+        out[start : start + count] = branch.sample(noise).cpu().numpy()
+    return out
+
+
+# -- the model directory ---------------------------------------------------------------------
+def save_prior(
+    directory: Path,
+    prior: HumanPrior,
+    *,
+    optimisers: dict | None = None,
+    rng_state: torch.Tensor | None = None,
+    losses: list[dict] | None = None,
+) -> None:
+    """Write (or overwrite) every file of a model directory, each one atomically."""
+    directory = Path(directory)
+    directory.mkdir(parents=True, exist_ok=True)
+    config = {
+        "format": FORMAT,
+        "version": VERSION,
+        "representation": prior.representation,
+        "branches": {
+            name: dataclasses.asdict(branch.config)
+            for name, branch in (("shape", prior.shape), ("pose", prior.pose))
+            if branch is not None
+        },
+        "info": prior.info,
+    }
+    state = {
+        "shape": prior.shape.state_dict() if prior.shape is not None else None,
+        "pose": prior.pose.state_dict() if prior.pose is not None else None,
+        "optimisers": optimisers or {},
+        "rng_state": rng_state,
+    }
+    with atomic_path(directory / "checkpoint.pt") as tmp:
+        torch.save(state, tmp)
+    if prior.faces is not None:
+        with atomic_path(directory / "topology.npz") as tmp:
+            np.savez(tmp, faces=prior.faces.astype(np.int32))
+    if prior.skeleton is not None:
+        with atomic_path(directory / "skeleton.npz") as tmp:
+            np.savez(tmp, joint_mask=prior.joint_mask)
+        write_bvh(directory / "skeleton.bvh", _rest_motion(prior.skeleton))
+    if losses is not None:
+        with atomic_path(directory / "losses.csv") as tmp:
+            _write_losses(tmp, losses)
+    with atomic_path(directory / "config.json") as tmp:  # last: a complete directory
+        tmp.write_text(json.dumps(config, indent=2) + "\n")
+
+
+def load_prior(directory: Path, device: str = "cpu") -> tuple[HumanPrior, dict]:
+    """Read a model directory; returns the prior and the raw checkpoint (for resuming)."""
+    directory = Path(directory)
+    config_path = directory / "config.json"
+    if not config_path.is_file():
+        raise InvalidInputError(f"{directory}: not a model directory (no config.json)")
+    try:
+        config = json.loads(config_path.read_text())
+    except (OSError, ValueError) as error:
+        raise InvalidInputError(f"{config_path}: unreadable ({error})") from None
+    if not isinstance(config, dict) or config.get("format") != FORMAT:
+        raise InvalidInputError(f"{directory}: not a shapemetric human prior")
+    if config.get("version") != VERSION:
+        raise InvalidInputError(
+            f"{directory}: model format version {config.get('version')!r}, this shapemetric "
+            f"reads version {VERSION}: retrain it with `shapemetric human train`"
+        )
+    try:
+        state = torch.load(directory / "checkpoint.pt", map_location=device, weights_only=True)
+        branches = {}
+        for name, fields in config["branches"].items():
+            branch = Branch(BranchConfig(**fields))
+            branch.load_state_dict(state[name])
+            branches[name] = branch.to(device)
+    except (OSError, KeyError, TypeError, RuntimeError, ValueError) as error:
+        message = str(error).splitlines()[0] if str(error) else type(error).__name__
+        raise InvalidInputError(f"{directory}: damaged model checkpoint ({message})") from None
+    faces = skeleton = joint_mask = None
+    if "shape" in branches:
+        faces = _load_array(directory / "topology.npz", "faces")
+    if "pose" in branches:
+        skeleton = read_bvh(directory / "skeleton.bvh").skeleton
+        joint_mask = _load_array(directory / "skeleton.npz", "joint_mask").astype(bool)
+    prior = HumanPrior(
+        shape=branches.get("shape"),
+        pose=branches.get("pose"),
+        representation=config.get("representation"),
+        faces=faces,
+        skeleton=skeleton,
+        joint_mask=joint_mask,
+        info=config.get("info", {}),
+    )
+    return prior, state
+
+
+def read_losses(directory: Path) -> list[dict]:
+    """The rows of a model directory's ``losses.csv`` (empty if it has none)."""
+    path = Path(directory) / "losses.csv"
+    if not path.is_file():
+        return []
+    with path.open(newline="") as handle:
+        rows = [
+            {k: (float(v) if v not in ("", None) else None) for k, v in row.items()}
+            for row in csv.DictReader(handle)
+        ]
+    for row in rows:
+        row["step"] = int(row["step"])
+    return rows
+
+
+def _write_losses(path: Path, losses: list[dict]) -> None:
+    fields = ["step"] + sorted({k for row in losses for k in row} - {"step"})
+    with path.open("w", newline="") as handle:
+        writer = csv.DictWriter(handle, fieldnames=fields)
+        writer.writeheader()
+        writer.writerows(losses)
+
+
+def _load_array(path: Path, key: str) -> np.ndarray:
+    try:
+        with np.load(path) as data:
+            return data[key]
+    except (OSError, KeyError, ValueError) as error:
+        raise InvalidInputError(f"{path}: missing or unreadable ({error})") from None
+
+
+def _rest_motion(skeleton: Skeleton):
+    """One frame of the skeleton at rest (no rotation, root at the origin)."""
+    from .bvh import motion_from_rotations
+
+    rotations = np.tile(np.eye(3), (1, len(skeleton.names), 1, 1))
+    return motion_from_rotations(skeleton, rotations, np.zeros((1, 3)), frame_time=0.25)
