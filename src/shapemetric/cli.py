@@ -622,6 +622,9 @@ def build_parser() -> argparse.ArgumentParser:
     _add_face(commands)
     _add_beautify(commands)
     _add_serve(commands)
+    from shapemetric.cli_human import add_human
+
+    add_human(commands, _Parser)
     return parser
 
 

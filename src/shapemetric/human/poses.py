@@ -570,3 +570,29 @@ def angles_within(ranges: AngleRanges, rotations, margin: float = 0.0, per_pose:
 def _euler(rotations, orders) -> np.ndarray:
     n, m = rotations.shape[:2]
     return encode(rotations, "euler", orders=orders).reshape(n, m, 3)
+
+
+SPLITS = ("train", "test", "all")
+
+
+def split_poses(poses: PoseSet, split: str) -> PoseSet:
+    """The poses of the clips of one split, read from the clip names' ``/train/`` or
+    ``/test/`` folder (as in the CMU exp-map set); ``"all"`` keeps every pose.
+
+    A source without such names has no split: asking for one is an error.
+    """
+    if split not in SPLITS:
+        raise InvalidInputError(f"unknown pose split {split!r}; choose from {', '.join(SPLITS)}")
+    if split == "all":
+        return poses
+    names = [str(clip.get("name", "")) for clip in poses.source.get("clips", [])]
+    marked = np.array([f"/{split}/" in f"/{name}" for name in names], dtype=bool)
+    if not any(f"/{s}/" in f"/{name}" for name in names for s in ("train", "test")):
+        raise InvalidInputError(
+            f"{poses.source.get('path', 'the pose source')}: its clips are not split into "
+            "train/ and test/; use split 'all' and give held-out poses separately"
+        )
+    keep = marked[poses.clip]
+    if not keep.any():
+        raise InvalidInputError(f"{poses.source.get('path')}: no clip in the {split} split")
+    return poses.subset(np.flatnonzero(keep))

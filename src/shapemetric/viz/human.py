@@ -20,8 +20,13 @@ def _grid(count: int, cols: int | None) -> tuple[int, int]:
 
 
 def _to_y_up(points: np.ndarray, up: int) -> np.ndarray:
-    """Reorder axes so ``up`` becomes y (a right-handed cyclic permutation)."""
-    return np.roll(points, 1 - up, axis=-1) if up != 1 else points
+    """Rotate z-up points (facing -y, as anny's) to y-up facing +z; y-up points stay."""
+    if up == 1:
+        return points
+    if up != 2:
+        raise ValueError(f"up must be 1 (y) or 2 (z), not {up}")
+    x, y, z = np.moveaxis(points, -1, 0)
+    return np.stack([x, z, -y], axis=-1)
 
 
 def render_bodies(
@@ -78,7 +83,7 @@ def render_skeletons(
     joints = _to_y_up(np.asarray(joints, dtype=np.float64), up)
     rows, cols = _grid(len(joints), cols)
     figure = plt.figure(figsize=(cols * panel_inches, rows * panel_inches * 1.3))
-    half = 0.55 * np.ptp(joints.reshape(-1, 3), axis=0).max()
+    half = 0.55 * max(np.ptp(pose, axis=0).max() for pose in joints)
     for i, pose in enumerate(joints):
         axes = figure.add_subplot(rows, cols, i + 1, projection="3d")
         centre = pose.mean(0)
