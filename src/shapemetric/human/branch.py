@@ -32,8 +32,10 @@ class BranchConfig:
     noise: int = 16  # generator input size
     generator_hidden: tuple[int, ...] = (256, 256)
     discriminator_hidden: tuple[int, ...] = (256, 256)
-    point_hidden: tuple[int, ...] = (32, 64, 128)  # geometry-space body discriminator
-    points_per_step: int = 2048  # body points the point discriminator sees per step
+    # the geometry-space body discriminator: per-point widths and the random vertices it sees
+    # each step (sized so a baseline step costs about 0.07 s on a 2-core CPU)
+    point_hidden: tuple[int, ...] = (16, 32, 64)
+    points_per_step: int = 512
     batch: int = 64
     learning_rate: float = 1e-4
 
@@ -105,9 +107,15 @@ class Branch(nn.Module):
         out = self.generator(noise)
         return self.autoencoder.decode(out) if self.autoencoder is not None else out
 
-    def sample(self, noise: torch.Tensor) -> torch.Tensor:
-        """(B, noise) standard normal draws -> (B, D) data vectors in data units."""
-        return self.denormalise(self.basis.lift(self.sample_coordinates(noise)))
+    def sample(self, noise: torch.Tensor, out: torch.Tensor | None = None) -> torch.Tensor:
+        """(B, noise) standard normal draws -> (B, D) data vectors in data units.
+
+        Lifting and de-normalising are folded into one matrix product written straight
+        into ``out`` (B, D) when given: decoding costs one (B, K) x (K, D) product.
+        """
+        weight = self.basis.up * self.scale
+        bias = self.offset + self.scale * self.basis.mean
+        return torch.addmm(bias, self.sample_coordinates(noise), weight, out=out)
 
     def reconstruct(self, data: torch.Tensor) -> torch.Tensor:
         """(B, D) -> (B, D) auto-encoder round trip in data units (latent method only)."""
@@ -121,7 +129,10 @@ class Branch(nn.Module):
         if self.config.method == "latent":
             return x
         if self.config.kind == "shape":
-            columns = None if points is None else (3 * points[:, None] + torch.arange(3, device=points.device)).ravel()
+            columns = None
+            if points is not None:
+                xyz = torch.arange(3, device=points.device)
+                columns = (3 * points[:, None] + xyz).ravel()
             lifted = self.basis.lift(x, columns)
             return lifted.reshape(len(x), -1, 3)
         return self.basis.lift(x)

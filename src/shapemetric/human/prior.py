@@ -89,7 +89,10 @@ def _sample(branch: Branch, n: int, seed: int, batch: int) -> np.ndarray:
     for start in range(0, n, batch):
         count = min(batch, n - start)
         noise = torch.randn(count, branch.config.noise, generator=generator).to(device)
-        out[start : start + count] = branch.sample(noise).cpu().numpy()
+        if device.type == "cpu":
+            branch.sample(noise, out=torch.from_numpy(out[start : start + count]))
+        else:
+            out[start : start + count] = branch.sample(noise).cpu().numpy()
     return out
 
 
