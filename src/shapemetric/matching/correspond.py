@@ -1,0 +1,302 @@
+"""Dense correspondences between two embedded shapes: sign hypotheses + ZoomOut.
+
+``match(source, target)`` returns, for every target vertex, a source vertex. Eigenvectors are
+defined only up to sign (and up to a rotation inside repeated eigenvalues), and two shapes may
+order close eigenvalues differently, so no vertex is matched by comparing raw eigenvector
+values. Instead, with a functional map ``C`` (k x k, source coefficients to target
+coefficients; Ovsjanikov et al. 2012):
+
+1. **Hypotheses.** Each of the ``2^k0`` sign patterns of the first ``k0`` eigenvectors
+   (``C = diag(+-1)``; default ``k0 = 4``: 16 hypotheses), plus, where given, a map from paired
+   descriptors (``functional_map``) or an initial point map.
+2. **ZoomOut** (Melzi et al. 2019) from each hypothesis: point map from ``C`` (each target
+   vertex to the source vertex whose embedding, mapped by ``C^T``, is nearest;
+   ``scipy.spatial.cKDTree``), then ``C = Phi_t^T B_t Phi_s[map]`` one size larger, up to
+   ``k_select`` (12), on a fixed subsample of target vertices (1,000) for speed.
+3. **Selection.** The hypothesis whose final point map fits its functional map best: the
+   smallest area-weighted mean squared nearest-neighbour distance in the ``k_select``-dim
+   embedding. A wrong sign pattern folds the shape onto itself and leaves large distances.
+4. **ZoomOut** of the winner on all vertices up to the full embedding dimension ``m``.
+
+Measured on FAUST pairs outside the test list: the two best hypotheses were always the true
+map and its left-right mirror image, which no intrinsic quantity can tell apart; so on
+bilaterally symmetric shapes about half the maps come out mirrored, and the evaluation reports
+errors with and without that symmetry. Plain WKS descriptor maps (``functional_map`` of
+``wave_kernel_signature``) were much worse there at m = 30 and are an option, not the default.
+
+The matcher sees only arrays (``Embedding``: eigenvectors, eigenvalues, inner product), so the
+spectral baseline and a learned metric's embeddings go through the same code.
+"""
+
+from __future__ import annotations
+
+import itertools
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from shapemetric.errors import InvalidInputError
+from shapemetric.matching.embedding import Embedding
+
+#: eigenvectors whose signs are searched (2^k hypotheses)
+DEFAULT_SIGN_SEARCH = 4
+#: embedding size at which the hypotheses are compared
+DEFAULT_SELECT_SIZE = 12
+#: ZoomOut's size increment
+DEFAULT_STEP = 2
+#: target vertices used while comparing hypotheses
+SELECT_SAMPLE = 1000
+#: functional map size of a descriptor-based hypothesis
+DEFAULT_DESCRIPTOR_SIZE = 10
+#: weight of the Laplacian commutativity term (dimensionless, see ``functional_map``)
+DEFAULT_COMMUTATIVITY = 1e-1
+#: energies of the wave kernel signature
+DEFAULT_ENERGIES = 100
+#: WKS bandwidth in units of the energy step (Aubry et al. 2011 use 7)
+WKS_VARIANCE = 7.0
+
+
+def _embedding(value, name: str) -> Embedding:
+    if isinstance(value, Embedding):
+        basis = value.basis
+    else:
+        basis = np.asarray(value, dtype=np.float64)
+    if basis.ndim != 2 or basis.shape[1] < 1 or basis.shape[0] < 2:
+        raise InvalidInputError(f"the {name} embedding should have shape (n, m), is {basis.shape}")
+    if not np.all(np.isfinite(basis)):
+        raise InvalidInputError(f"the {name} embedding has NaN or inf values")
+    if isinstance(value, Embedding):
+        return value
+    n = basis.shape[0]  # Euclidean-orthonormal columns, no eigenvalues
+    return Embedding(basis * np.sqrt(n), np.full(basis.shape[1], np.nan), np.ones(n) / n)
+
+
+def wave_kernel_signature(embedding: Embedding, n_energies: int = DEFAULT_ENERGIES) -> np.ndarray:
+    """WKS (Aubry et al. 2011) from an embedding's eigenpairs; (n, n_energies) float.
+
+    Energies are log-eigenvalues spread over the shape's own range, so the descriptor does not
+    change with the shape's scale. Each column is scaled to unit norm in the embedding's inner
+    product. Sign-free: it uses squared eigenvectors only.
+    """
+    values = np.asarray(embedding.eigenvalues, dtype=np.float64)
+    if not np.all(np.isfinite(values)) or np.any(values <= 0):
+        raise InvalidInputError("the wave kernel signature needs positive eigenvalues")
+    log_values = np.log(values)
+    low, high = log_values.min(), log_values.max()
+    if embedding.m < 2 or high - low < 1e-12:
+        raise InvalidInputError("the wave kernel signature needs two or more distinct eigenvalues")
+    sigma = WKS_VARIANCE * (high - low) / n_energies
+    energies = np.linspace(low + 2 * sigma, high - 2 * sigma, n_energies)
+    if energies[0] > energies[-1]:  # few, close eigenvalues: use their whole range
+        energies = np.linspace(low, high, n_energies)
+    weights = np.exp(-((energies[:, None] - log_values[None, :]) ** 2) / (2 * sigma**2))
+    signature = (embedding.basis**2) @ weights.T / weights.sum(axis=1)
+    norms = np.sqrt(embedding.mass @ signature**2)
+    return signature / np.where(norms > 0, norms, 1.0)
+
+
+def functional_map(
+    source: Embedding,
+    target: Embedding,
+    source_descriptors: np.ndarray,
+    target_descriptors: np.ndarray,
+    k: int,
+    commutativity: float = DEFAULT_COMMUTATIVITY,
+) -> np.ndarray:
+    """(k, k) map of source coefficients to target coefficients from paired descriptors.
+
+    Minimises ``||C A - B||^2 + w sum_ij C_ij^2 (lt_i - ls_j)^2``, ``A``, ``B`` the
+    descriptors' coefficients, ``lt``, ``ls`` the eigenvalues over each shape's k-th, and
+    ``w = commutativity * trace(A A^T) / k`` (so ``commutativity`` is dimensionless); solved
+    exactly row by row. Without eigenvalues (plain arrays) the second term is left out.
+    """
+    a = source.truncated(k).project(source_descriptors)  # (k, p)
+    b = target.truncated(k).project(target_descriptors)
+    ls = source.eigenvalues[:k] / np.abs(source.eigenvalues[:k]).max(initial=1e-300)
+    lt = target.eigenvalues[:k] / np.abs(target.eigenvalues[:k]).max(initial=1e-300)
+    penalty = (lt[:, None] - ls[None, :]) ** 2
+    if not np.all(np.isfinite(penalty)):
+        penalty = np.zeros((k, k))
+    gram = a @ a.T
+    weight = commutativity * np.trace(gram) / k
+    rhs = b @ a.T  # row i: A b_i
+    C = np.empty((k, k))
+    for i in range(k):
+        C[i] = np.linalg.lstsq(gram + weight * np.diag(penalty[i]), rhs[i], rcond=None)[0]
+    return C
+
+
+def _nearest(source: Embedding, C: np.ndarray, target_rows: np.ndarray):
+    """(distances, source ids) of ``target_rows`` (p, k_t) among the rows of ``Phi_s C^T``."""
+    tree = cKDTree(source.basis[:, : C.shape[1]] @ C.T)
+    distances, ids = tree.query(target_rows, workers=-1)
+    return distances, ids.astype(np.int64)
+
+
+def map_from_functional(source: Embedding, target: Embedding, C: np.ndarray) -> np.ndarray:
+    """(n_target,) source vertex per target vertex: nearest neighbour of ``Phi_s C^T`` rows."""
+    return _nearest(source, C, target.basis[:, : C.shape[0]])[1]
+
+
+def functional_from_map(source: Embedding, target: Embedding, p2p: np.ndarray, k: int):
+    """(k, k) functional map ``Phi_t^T B_t Phi_s[p2p]`` of a target-to-source vertex map."""
+    return target.truncated(k).project(source.basis[p2p, :k])
+
+
+def _sizes(k_start: int, k_end: int, step: int) -> list[int]:
+    """k_start, k_start + step, ..., always ending with k_end (empty if k_start > k_end)."""
+    return [*range(k_start, k_end, step), k_end] if k_start <= k_end else []
+
+
+def _zoomout(source, target, p2p, k_start, k_end, step=1, rows=None):
+    """ZoomOut on target vertices ``rows`` (all when None); returns (map, residual)."""
+    rows = np.arange(target.n) if rows is None else rows
+    weights = target.mass[rows] * (target.mass.sum() / target.mass[rows].sum())
+    residual = np.inf
+    for k in _sizes(k_start, k_end, step):
+        phi = target.basis[rows, :k]
+        C = phi.T @ (weights[:, None] * source.basis[p2p, :k])
+        distances, p2p = _nearest(source, C, phi)
+        residual = float(weights @ distances**2 / weights.sum())
+    return p2p, residual
+
+
+def zoomout(
+    source: Embedding,
+    target: Embedding,
+    p2p: np.ndarray,
+    k_start: int,
+    k_end: int | None = None,
+    step: int = 1,
+) -> np.ndarray:
+    """ZoomOut (Melzi et al. 2019): map -> C (size k) -> map, k = k_start, +step, ..., k_end."""
+    k_end = min(source.m, target.m) if k_end is None else k_end
+    return _zoomout(source, target, np.asarray(p2p, dtype=np.int64), k_start, k_end, step)[0]
+
+
+def _check_map(p2p, n_target: int, n_source: int) -> np.ndarray:
+    p2p = np.asarray(p2p)
+    if p2p.shape != (n_target,):
+        raise InvalidInputError(f"the initial map should have shape ({n_target},), is {p2p.shape}")
+    if not np.issubdtype(p2p.dtype, np.integer):
+        raise InvalidInputError(f"the initial map should hold integer vertex ids, is {p2p.dtype}")
+    if p2p.size and (p2p.min() < 0 or p2p.max() >= n_source):
+        raise InvalidInputError(f"the initial map's source ids should lie in [0, {n_source})")
+    return p2p.astype(np.int64)
+
+
+def _check_descriptors(values, n: int, name: str) -> np.ndarray:
+    values = np.asarray(values, dtype=np.float64)
+    if values.ndim == 1:
+        values = values[:, None]
+    if values.ndim != 2 or values.shape[0] != n:
+        raise InvalidInputError(f"the {name} descriptors should have shape ({n}, p)")
+    if not np.all(np.isfinite(values)):
+        raise InvalidInputError(f"the {name} descriptors have NaN or inf values")
+    return values
+
+
+def _check_size(value, low: int, high: int, name: str) -> int:
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
+        raise InvalidInputError(f"{name} should be an integer, got {value!r}")
+    if not low <= value <= high:
+        raise InvalidInputError(f"{name} should lie in [{low}, {high}], got {value}")
+    return int(value)
+
+
+def match(
+    source,
+    target,
+    *,
+    initial_map=None,
+    source_descriptors=None,
+    target_descriptors=None,
+    sign_search: int = DEFAULT_SIGN_SEARCH,
+    k_select: int = DEFAULT_SELECT_SIZE,
+    k_final: int | None = None,
+    step: int = DEFAULT_STEP,
+    commutativity: float = DEFAULT_COMMUTATIVITY,
+) -> np.ndarray:
+    """For each target vertex, the source vertex it corresponds to.
+
+    Parameters
+    ----------
+    source, target : Embedding or (n, m) array
+        The shapes' embeddings (``spectral_embedding``, ``metric_embedding``); a plain array
+        is taken as Euclidean-orthonormal columns.
+    initial_map : (n_target,) int, optional
+        A first guess (source vertex per target vertex): one more hypothesis.
+    source_descriptors, target_descriptors : (n, p) float, optional
+        Paired point descriptors (both or neither, e.g. ``wave_kernel_signature``): one more
+        hypothesis, a ``functional_map`` of size 10.
+    sign_search : int in [0, 8]
+        ``k0``: the signs of the first ``k0`` eigenvectors are searched (``2^k0``
+        hypotheses); 0 for none (then give an initial map or descriptors). At most
+        ``k_select``.
+    k_select : int
+        Embedding size at which hypotheses are compared; at most ``k_final``.
+    k_final : int, optional
+        Final ZoomOut size, default the smaller embedding dimension.
+    step : int
+        ZoomOut's size increment (both stages).
+    commutativity : float
+        Weight of the Laplacian term of the descriptor hypothesis (``functional_map``).
+
+    Returns
+    -------
+    (n_target,) int64
+        Source vertex ids.
+    """
+    source = _embedding(source, "source")
+    target = _embedding(target, "target")
+    m = min(source.m, target.m)
+    k_final = m if k_final is None else _check_size(k_final, 1, m, "k_final")
+    k_select = min(_check_size(k_select, 1, 10**6, "k_select"), k_final)
+    sign_search = min(_check_size(sign_search, 0, 8, "sign_search"), k_select)
+    step = _check_size(step, 1, 10**6, "step")
+    if (source_descriptors is None) != (target_descriptors is None):
+        raise InvalidInputError("give descriptors for both shapes or for neither")
+
+    # hypotheses: (starting size, functional map or None, point map or None)
+    hypotheses = [
+        (sign_search, np.diag(signs), None)
+        for signs in itertools.product((1.0, -1.0), repeat=sign_search)
+    ]
+    if initial_map is not None:
+        hypotheses.append((1, None, _check_map(initial_map, target.n, source.n)))
+    if source_descriptors is not None:
+        fs = _check_descriptors(source_descriptors, source.n, "source")
+        ft = _check_descriptors(target_descriptors, target.n, "target")
+        if fs.shape[1] != ft.shape[1]:
+            raise InvalidInputError(
+                f"the shapes have {fs.shape[1]} and {ft.shape[1]} descriptors; they should pair"
+            )
+        k = min(DEFAULT_DESCRIPTOR_SIZE, k_select)
+        hypotheses.append((k, functional_map(source, target, fs, ft, k, commutativity), None))
+    if not hypotheses:
+        raise InvalidInputError("sign_search = 0 needs an initial map or descriptors")
+
+    def point_map(C, p2p, rows):
+        if p2p is not None:
+            return p2p[rows]
+        return _nearest(source, C, target.basis[rows, : C.shape[0]])[1]
+
+    choice = 0
+    if len(hypotheses) > 1:
+        rows = np.unique(np.linspace(0, target.n - 1, min(SELECT_SAMPLE, target.n)).astype(int))
+        residuals = [
+            _zoomout(
+                source,
+                target,
+                point_map(C, p2p, rows),
+                min(k + step, k_select),
+                k_select,
+                step,
+                rows,
+            )[1]
+            for k, C, p2p in hypotheses
+        ]
+        choice = int(np.argmin(residuals))
+    k_start, C, p2p = hypotheses[choice]
+    best = point_map(C, p2p, np.arange(target.n))
+    return _zoomout(source, target, best, min(k_start + step, k_final), k_final, step)[0]
