@@ -15,7 +15,13 @@ import numpy as np
 from ..errors import InvalidInputError
 from .bodies import BodySet
 from .measures import generative_report
-from .plausibility import body_landmarks, body_measures, compare_measures
+from .plausibility import (
+    body_height,
+    body_landmarks,
+    body_measures,
+    compare_measures,
+    edge_length_distortion,
+)
 from .poses import PoseSet, angles_within, encode, joint_angle_ranges
 from .prior import HumanPrior
 
@@ -36,15 +42,26 @@ def evaluate_bodies(prior: HumanPrior, train: BodySet, heldout: BodySet, samples
     sampling = time.perf_counter() - started
     flat = lambda v: v.reshape(len(v), -1)  # noqa: E731
     report = generative_report(flat(generated), flat(train.vertices), flat(heldout.vertices))
-    template = train.mean_shape()
-    landmarks = body_landmarks(template)
-    checked = generated[: min(len(generated), 2000)]
-    report["plausibility"] = compare_measures(
-        body_measures(checked, train.faces, template, landmarks),
-        body_measures(heldout.vertices, train.faces, template, landmarks),
-    )
+    report["plausibility"] = body_plausibility(generated[:2000], train, heldout)
     report["sampling_seconds"] = sampling
     return report
+
+
+def body_plausibility(generated: np.ndarray, train: BodySet, heldout: BodySet) -> dict:
+    """Height, limb proportions and edge distortion of generated bodies against the ranges of
+    held-out real ones (template: the mean training body). Limb proportions need body
+    landmarks; on a topology where none are found only height and distortion are reported."""
+    template = train.mean_shape()
+    try:
+        landmarks = body_landmarks(template)
+    except InvalidInputError:
+        def measures(v):
+            return {"height": body_height(v),
+                    "edge_distortion": edge_length_distortion(v, train.faces, template)}
+    else:
+        def measures(v):
+            return body_measures(v, train.faces, template, landmarks)
+    return compare_measures(measures(generated), measures(heldout.vertices))
 
 
 def evaluate_poses(prior: HumanPrior, train: PoseSet, heldout: PoseSet, samples: int,

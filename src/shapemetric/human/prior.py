@@ -83,16 +83,16 @@ def _sample(branch: Branch, n: int, seed: int, batch: int) -> np.ndarray:
     if n <= 0:
         raise InvalidInputError(f"the sample count must be positive, not {n}")
     generator = torch.Generator().manual_seed(seed)
-    device = branch.offset.device
+    noise = torch.randn(n, branch.config.noise, generator=generator)  # all at once: the
+    device = branch.offset.device  # draws do not depend on the batch size
     branch.eval()
     out = np.empty((n, branch.config.dim), dtype=np.float32)
     for start in range(0, n, batch):
-        count = min(batch, n - start)
-        noise = torch.randn(count, branch.config.noise, generator=generator).to(device)
+        chunk = noise[start : start + batch].to(device)
         if device.type == "cpu":
-            branch.sample(noise, out=torch.from_numpy(out[start : start + count]))
+            branch.sample(chunk, out=torch.from_numpy(out[start : start + len(chunk)]))
         else:
-            out[start : start + count] = branch.sample(noise).cpu().numpy()
+            out[start : start + len(chunk)] = branch.sample(chunk).cpu().numpy()
     return out
 
 
