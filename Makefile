@@ -5,11 +5,11 @@ PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
 DEMO   ?= demo-output
 
-.PHONY: demo test bench report browser clean
+.PHONY: demo test bench report human-report browser fixtures clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
-	$(PY) -m pip install --quiet --disable-pip-version-check -e '.[render,face,web,dev]'
+	$(PY) -m pip install --quiet --disable-pip-version-check -e '.[render,face,web,dev,human]'
 	touch $(STAMP)
 
 demo: $(STAMP)
@@ -26,7 +26,14 @@ browser:
 		DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium >/dev/null; } || \
 		echo "chromium is not installed: the browser tests will skip"
 
-test: $(STAMP) browser
+# BVH fixtures for the pose reader's tests: Debian's assimp-testmodels (CMU clips), installed
+# when running as root (CI); elsewhere those tests skip and say why
+fixtures:
+	@[ -d /usr/share/assimp/models/BVH ] || { [ "$$(id -u)" = 0 ] && apt-get update -qq && \
+		DEBIAN_FRONTEND=noninteractive apt-get install -y -qq assimp-testmodels >/dev/null; } || \
+		echo "assimp-testmodels is not installed: the BVH fixture tests will skip"
+
+test: $(STAMP) browser fixtures
 	$(PY) -m ruff check src tests benchmarks
 	$(PY) -m pytest
 
@@ -36,6 +43,10 @@ bench: $(STAMP)
 
 report: $(STAMP)
 	$(PY) benchmarks/saliency_vr_gaze.py
+
+# trains both human priors (ours and the geometry-space baseline) and writes their report
+human-report: $(STAMP)
+	$(PY) benchmarks/human_priors.py
 
 clean:
 	rm -rf $(VENV) $(DEMO) .pytest_cache
