@@ -44,8 +44,9 @@ def add_human(commands, parser_class) -> None:
     t.add_argument("--method", choices=("latent", "geometry"), default="latent",
                    help="latent: GANs in auto-encoder latent spaces (ours); geometry: the "
                    "baseline GANs in the data spaces")
-    t.add_argument("--representation", choices=("rot6d", "expmap", "euler"), default="rot6d",
-                   help="pose rotation features (default rot6d; see docs/decisions.md)")
+    t.add_argument("--representation", choices=("expmap", "rot6d", "euler"), default="expmap",
+                   help="pose rotation features (default expmap, measured best; see "
+                   "docs/decisions.md)")
     t.add_argument("--checkpoint-every", type=_positive, default=2000)
     t.add_argument("--resume", action="store_true", help="continue the model in --out")
     t.add_argument("--device", default="cpu", help="torch device, e.g. cuda (default cpu)")

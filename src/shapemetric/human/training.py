@@ -25,7 +25,7 @@ class TrainSettings:
     steps: int = 20000  # training cycles per branch
     seed: int = 0
     method: str = "latent"  # "latent" (ours, §6.2) or "geometry" (the Fig. 6.4 baseline)
-    representation: str = "rot6d"  # pose features; see docs/decisions.md for the choice
+    representation: str = "expmap"  # pose features; measured best, see docs/decisions.md
     checkpoint_every: int = 2000
     log_every: int = 50
     device: str = "cpu"
