@@ -11,8 +11,11 @@ mirror image) and keep the better of the two: the ``symmetric`` entries here, wh
 have mirror ground truth, choose per pair the truth with the lower mean error.
 
 Geodesic distances come from potpourri3d: the heat method (Crane et al. 2013) by default, one
-distance field per true vertex, cached for all pairs of one source; or exact polyhedral
-geodesics (edge flips, Sharp & Crane 2020) pair by pair, for small sets and tests.
+distance field per vertex of one side of the pairs (the predicted or the true vertices,
+whichever needs fewer new fields), cached for all pairs of one source; or exact polyhedral
+geodesics (edge flips, Sharp & Crane 2020) pair by pair, for small sets and tests. On a FAUST
+shape the heat method is within 1.3 % of the exact distance (median; 100 random pairs) and
+symmetric to 0.7 % (median; 3.4 % at the 95th percentile).
 """
 
 from __future__ import annotations
@@ -45,9 +48,10 @@ def surface_area(vertices: np.ndarray, faces: np.ndarray) -> float:
 class GeodesicDistances:
     """Geodesic distances between vertex pairs of one triangle mesh (potpourri3d).
 
-    ``method="heat"``: heat-method distance fields, one per distinct second vertex, cached
-    (float32, n values each). ``method="exact"``: shortest polyhedral paths by edge flips,
-    one per distinct pair, cached.
+    ``method="heat"``: heat-method distance fields (float32, n values each), cached by source
+    vertex; ``between(a, b)`` takes the fields of whichever side needs fewer new ones (the
+    heat method is symmetric only approximately, see the module notes). ``method="exact"``:
+    shortest polyhedral paths by edge flips, one per distinct pair, cached.
     """
 
     def __init__(self, vertices, faces, method: str = "heat"):
@@ -102,12 +106,16 @@ class GeodesicDistances:
             for i in differ:
                 distances[i] = self._path_length(a[i], b[i])
             return distances
+        if self._new_fields(a[differ]) < self._new_fields(b[differ]):
+            a, b = b, a  # fields from the side that needs fewer new ones
         order = differ[np.argsort(b[differ], kind="stable")]
-        starts = np.flatnonzero(np.r_[True, b[order][1:] != b[order][:-1]]) if order.size else []
-        for start, stop in zip(starts, [*starts[1:], len(order)], strict=True):
-            chunk = order[start:stop]
-            distances[chunk] = self._field(b[chunk[0]])[a[chunk]]
+        for chunk in np.split(order, np.flatnonzero(np.diff(b[order])) + 1):
+            if chunk.size:
+                distances[chunk] = self._field(b[chunk[0]])[a[chunk]]
         return distances
+
+    def _new_fields(self, vertices: np.ndarray) -> int:
+        return sum(int(v) not in self._cache for v in np.unique(vertices))
 
 
 @dataclass(frozen=True)

@@ -7,22 +7,28 @@ values. Instead, with a functional map ``C`` (k x k, source coefficients to targ
 coefficients; Ovsjanikov et al. 2012):
 
 1. **Hypotheses.** Each of the ``2^k0`` sign patterns of the first ``k0`` eigenvectors
-   (``C = diag(+-1)``; default ``k0 = 4``: 16 hypotheses), plus, where given, a map from paired
-   descriptors (``functional_map``) or an initial point map.
+   (``C = diag(+-1)``; default ``k0 = 4``: 16 hypotheses); a map from paired descriptors
+   (``functional_map``; by default each shape's wave kernel signature, Aubry et al. 2011);
+   and an initial point map where one is given. Sign patterns cannot express eigenvectors
+   that mix inside a repeated eigenvalue; the descriptor map can.
 2. **ZoomOut** (Melzi et al. 2019) from each hypothesis: point map from ``C`` (each target
    vertex to the source vertex whose embedding, mapped by ``C^T``, is nearest;
    ``scipy.spatial.cKDTree``), then ``C = Phi_t^T B_t Phi_s[map]`` one size larger, up to
    ``k_select`` (12), on a fixed subsample of target vertices (1,000) for speed.
-3. **Selection.** The hypothesis whose final point map fits its functional map best: the
-   smallest area-weighted mean squared nearest-neighbour distance in the ``k_select``-dim
-   embedding. A wrong sign pattern folds the shape onto itself and leaves large distances.
-4. **ZoomOut** of the winner on all vertices up to the full embedding dimension ``m``.
+3. **Selection.** The hypothesis whose refined map is closest to an isometry: align the
+   embeddings by the nearest orthogonal matrix to the map's functional map (the thesis'
+   view: a non-rigid deformation becomes a rigid motion in embedding space) and take the
+   smallest area-weighted mean squared nearest-neighbour distance. A wrong sign pattern
+   folds the shape onto itself; without the orthogonal projection a folded map's shrunken
+   functional map can score better than a right map that has not yet converged.
+4. **ZoomOut** of the winner up to the full embedding dimension ``m``, on the subsample, then
+   one step on all vertices.
 
-Measured on FAUST pairs outside the test list: the two best hypotheses were always the true
-map and its left-right mirror image, which no intrinsic quantity can tell apart; so on
+Measured on 8 FAUST pairs outside the test list: the two best sign patterns were always the
+true map and its left-right mirror image, which no intrinsic quantity can tell apart; so on
 bilaterally symmetric shapes about half the maps come out mirrored, and the evaluation reports
-errors with and without that symmetry. Plain WKS descriptor maps (``functional_map`` of
-``wave_kernel_signature``) were much worse there at m = 30 and are an option, not the default.
+errors with and without that symmetry. The WKS map alone did much worse there (m = 30) and
+was never selected.
 
 The matcher sees only arrays (``Embedding``: eigenvectors, eigenvalues, inner product), so the
 spectral baseline and a learned metric's embeddings go through the same code.
@@ -44,8 +50,10 @@ DEFAULT_SIGN_SEARCH = 4
 DEFAULT_SELECT_SIZE = 12
 #: ZoomOut's size increment
 DEFAULT_STEP = 2
-#: target vertices used while comparing hypotheses
-SELECT_SAMPLE = 1000
+#: source vertices ZoomOut matches onto before its last step (half as many target vertices)
+SAMPLE = 1000
+#: nearest-neighbour queries above which cKDTree uses all cores
+PARALLEL_QUERIES = 2000
 #: functional map size of a descriptor-based hypothesis
 DEFAULT_DESCRIPTOR_SIZE = 10
 #: weight of the Laplacian commutativity term (dimensionless, see ``functional_map``)
@@ -66,6 +74,10 @@ def _embedding(value, name: str) -> Embedding:
     if not np.all(np.isfinite(basis)):
         raise InvalidInputError(f"the {name} embedding has NaN or inf values")
     if isinstance(value, Embedding):
+        if np.shape(value.mass) != (value.n,) or np.shape(value.eigenvalues) != (value.m,):
+            raise InvalidInputError(
+                f"the {name} embedding's mass or eigenvalues do not fit its {basis.shape} basis"
+            )
         return value
     n = basis.shape[0]  # Euclidean-orthonormal columns, no eigenvalues
     return Embedding(basis * np.sqrt(n), np.full(basis.shape[1], np.nan), np.ones(n) / n)
@@ -93,6 +105,13 @@ def wave_kernel_signature(embedding: Embedding, n_energies: int = DEFAULT_ENERGI
     signature = (embedding.basis**2) @ weights.T / weights.sum(axis=1)
     norms = np.sqrt(embedding.mass @ signature**2)
     return signature / np.where(norms > 0, norms, 1.0)
+
+
+def _has_spectrum(embedding: Embedding) -> bool:
+    values = embedding.eigenvalues
+    return bool(
+        embedding.m >= 2 and np.all(np.isfinite(values)) and np.all(values > 0) and np.ptp(values)
+    )
 
 
 def functional_map(
@@ -126,11 +145,16 @@ def functional_map(
     return C
 
 
-def _nearest(source: Embedding, C: np.ndarray, target_rows: np.ndarray):
-    """(distances, source ids) of ``target_rows`` (p, k_t) among the rows of ``Phi_s C^T``."""
-    tree = cKDTree(source.basis[:, : C.shape[1]] @ C.T)
-    distances, ids = tree.query(target_rows, workers=-1)
-    return distances, ids.astype(np.int64)
+def _nearest(source: Embedding, C: np.ndarray, target_rows: np.ndarray, columns=None):
+    """(distances, source ids) of ``target_rows`` (p, k_t) among the rows of ``Phi_s C^T``
+    (only source vertices ``columns`` when given)."""
+    basis = (
+        source.basis[:, : C.shape[1]] if columns is None else source.basis[columns, : C.shape[1]]
+    )
+    workers = -1 if len(target_rows) > PARALLEL_QUERIES else 1  # threads cost ~1 ms to start
+    distances, ids = cKDTree(basis @ C.T).query(target_rows, workers=workers)
+    ids = ids.astype(np.int64)
+    return distances, (ids if columns is None else columns[ids])
 
 
 def map_from_functional(source: Embedding, target: Embedding, C: np.ndarray) -> np.ndarray:
@@ -148,17 +172,45 @@ def _sizes(k_start: int, k_end: int, step: int) -> list[int]:
     return [*range(k_start, k_end, step), k_end] if k_start <= k_end else []
 
 
-def _zoomout(source, target, p2p, k_start, k_end, step=1, rows=None):
-    """ZoomOut on target vertices ``rows`` (all when None); returns (map, residual)."""
+def _sample(n: int, size: int) -> np.ndarray:
+    """About ``size`` evenly spaced vertex ids of ``n`` (all when ``n <= size``)."""
+    return np.unique(np.linspace(0, n - 1, min(size, n)).astype(np.int64))
+
+
+def _weights(target: Embedding, rows: np.ndarray) -> np.ndarray:
+    """Inner-product weights of a subsample of target vertices, rescaled to the full area."""
+    return target.mass[rows] * (target.mass.sum() / target.mass[rows].sum())
+
+
+def _fit(source, target, p2p, rows, k) -> np.ndarray:
+    """(k, k) ``C`` with ``Phi_t[rows] C ~ Phi_s[p2p]``: the projection on all vertices,
+    weighted least squares on a subsample (exact for an exact map on any subsample)."""
+    if len(rows) == target.n:
+        return target.basis[:, :k].T @ (target.mass[:, None] * source.basis[p2p, :k])
+    phi = target.basis[rows, :k]
+    weighted = _weights(target, rows)[:, None] * phi
+    # normal equations: the weighted sample Gram matrix is close to I, well conditioned
+    return np.linalg.solve(weighted.T @ phi, weighted.T @ source.basis[p2p, :k])
+
+
+def _zoomout(source, target, p2p, k_start, k_end, step=1, rows=None, columns=None):
+    """ZoomOut on target vertices ``rows`` (all when None) onto source vertices ``columns``
+    (all when None); the final (rows,) map."""
     rows = np.arange(target.n) if rows is None else rows
-    weights = target.mass[rows] * (target.mass.sum() / target.mass[rows].sum())
-    residual = np.inf
     for k in _sizes(k_start, k_end, step):
-        phi = target.basis[rows, :k]
-        C = phi.T @ (weights[:, None] * source.basis[p2p, :k])
-        distances, p2p = _nearest(source, C, phi)
-        residual = float(weights @ distances**2 / weights.sum())
-    return p2p, residual
+        p2p = _nearest(source, _fit(source, target, p2p, rows, k), target.basis[rows, :k], columns)[
+            1
+        ]
+    return p2p
+
+
+def _rigid_residual(source, target, p2p, rows, k, columns=None) -> float:
+    """Mean squared distance from target rows to the source, aligned by the map's nearest
+    orthogonal functional map (k x k): small only for a map close to an isometry."""
+    u, _, vt = np.linalg.svd(_fit(source, target, p2p, rows, k))
+    distances = _nearest(source, u @ vt, target.basis[rows, :k], columns)[0]
+    weights = _weights(target, rows)
+    return float(weights @ distances**2 / weights.sum())
 
 
 def zoomout(
@@ -171,7 +223,7 @@ def zoomout(
 ) -> np.ndarray:
     """ZoomOut (Melzi et al. 2019): map -> C (size k) -> map, k = k_start, +step, ..., k_end."""
     k_end = min(source.m, target.m) if k_end is None else k_end
-    return _zoomout(source, target, np.asarray(p2p, dtype=np.int64), k_start, k_end, step)[0]
+    return _zoomout(source, target, np.asarray(p2p, dtype=np.int64), k_start, k_end, step)
 
 
 def _check_map(p2p, n_target: int, n_source: int) -> np.ndarray:
@@ -215,6 +267,7 @@ def match(
     k_select: int = DEFAULT_SELECT_SIZE,
     k_final: int | None = None,
     step: int = DEFAULT_STEP,
+    wks: bool = True,
     commutativity: float = DEFAULT_COMMUTATIVITY,
 ) -> np.ndarray:
     """For each target vertex, the source vertex it corresponds to.
@@ -227,8 +280,8 @@ def match(
     initial_map : (n_target,) int, optional
         A first guess (source vertex per target vertex): one more hypothesis.
     source_descriptors, target_descriptors : (n, p) float, optional
-        Paired point descriptors (both or neither, e.g. ``wave_kernel_signature``): one more
-        hypothesis, a ``functional_map`` of size 10.
+        Paired point descriptors (both or neither): one more hypothesis, a
+        ``functional_map`` of size 10. Default: see ``wks``.
     sign_search : int in [0, 8]
         ``k0``: the signs of the first ``k0`` eigenvectors are searched (``2^k0``
         hypotheses); 0 for none (then give an initial map or descriptors). At most
@@ -239,6 +292,9 @@ def match(
         Final ZoomOut size, default the smaller embedding dimension.
     step : int
         ZoomOut's size increment (both stages).
+    wks : bool
+        Without descriptors, use each shape's ``wave_kernel_signature`` for the descriptor
+        hypothesis (when both embeddings have positive, distinct eigenvalues).
     commutativity : float
         Weight of the Laplacian term of the descriptor hypothesis (``functional_map``).
 
@@ -261,9 +317,13 @@ def match(
     hypotheses = [
         (sign_search, np.diag(signs), None)
         for signs in itertools.product((1.0, -1.0), repeat=sign_search)
+        if sign_search > 0
     ]
     if initial_map is not None:
         hypotheses.append((1, None, _check_map(initial_map, target.n, source.n)))
+    if source_descriptors is None and wks and _has_spectrum(source) and _has_spectrum(target):
+        source_descriptors = wave_kernel_signature(source)
+        target_descriptors = wave_kernel_signature(target)
     if source_descriptors is not None:
         fs = _check_descriptors(source_descriptors, source.n, "source")
         ft = _check_descriptors(target_descriptors, target.n, "target")
@@ -276,27 +336,31 @@ def match(
     if not hypotheses:
         raise InvalidInputError("sign_search = 0 needs an initial map or descriptors")
 
-    def point_map(C, p2p, rows):
+    # sampled stage: target vertices ``rows`` onto source vertices ``columns``; rows are
+    # every other column id, so that a shape matched to itself stays exactly itself
+    columns = _sample(source.n, SAMPLE)
+    rows = _sample(target.n, SAMPLE)[::2]
+    if len(rows) < 4 * k_final:  # too few samples to fit C: use every vertex
+        columns, rows = np.arange(source.n), np.arange(target.n)
+
+    def point_map(C, p2p):
         if p2p is not None:
             return p2p[rows]
-        return _nearest(source, C, target.basis[rows, : C.shape[0]])[1]
+        return _nearest(source, C, target.basis[rows, : C.shape[0]], columns)[1]
 
+    refined = []  # each hypothesis's map of the sampled target vertices, at size k_select
+    for k, C, p2p in hypotheses:
+        start = min(k + step, k_select)
+        refined.append(
+            _zoomout(source, target, point_map(C, p2p), start, k_select, step, rows, columns)
+        )
     choice = 0
     if len(hypotheses) > 1:
-        rows = np.unique(np.linspace(0, target.n - 1, min(SELECT_SAMPLE, target.n)).astype(int))
-        residuals = [
-            _zoomout(
-                source,
-                target,
-                point_map(C, p2p, rows),
-                min(k + step, k_select),
-                k_select,
-                step,
-                rows,
-            )[1]
-            for k, C, p2p in hypotheses
-        ]
+        residuals = [_rigid_residual(source, target, r, rows, k_select, columns) for r in refined]
         choice = int(np.argmin(residuals))
-    k_start, C, p2p = hypotheses[choice]
-    best = point_map(C, p2p, np.arange(target.n))
-    return _zoomout(source, target, best, min(k_start + step, k_final), k_final, step)[0]
+    sampled = _zoomout(
+        source, target, refined[choice], k_select + step, k_final, step, rows, columns
+    )
+    C = _fit(source, target, sampled, rows, k_final)
+    p2p = map_from_functional(source, target, C)  # all vertices from here on
+    return _zoomout(source, target, p2p, k_final, k_final)

@@ -107,9 +107,11 @@ def _check_square(matrix, name: str):
 def _check_mass(mass, n: int) -> np.ndarray:
     if mass is None:
         return np.ones(n)
+    if sp.issparse(mass) or np.ndim(mass) == 2:  # a diagonal matrix
+        if mass.shape != (n, n):
+            raise InvalidInputError(f"mass should have shape ({n},), shape is {mass.shape}")
+        mass = mass.diagonal()
     mass = np.asarray(mass, dtype=np.float64)
-    if mass.ndim == 2 and mass.shape == (n, n):
-        mass = np.diag(mass) if not sp.issparse(mass) else mass.diagonal()
     if mass.shape != (n,):
         raise InvalidInputError(f"mass should have shape ({n},), shape is {mass.shape}")
     if not np.all(np.isfinite(mass)) or np.any(mass <= 0):
@@ -172,7 +174,7 @@ def spectral_embedding(laplacian, mass=None, m: int = DEFAULT_DIMENSION) -> Embe
     ----------
     laplacian : (n, n) sparse or dense
         Symmetric positive semi-definite, rows summing to 0 (e.g. ``surface_laplacian``).
-    mass : (n,) float > 0 or None
+    mass : (n,) float > 0, a diagonal (n, n) matrix, or None
         Lumped vertex areas (squared length units); None for the identity.
     m : int
         Number of eigenvectors kept, after dropping the constant.

@@ -1,0 +1,246 @@
+"""The spectral matching baseline on FAUST (BCICP's 5k re-meshing), by the Princeton protocol.
+
+Run from the repository root::
+
+    python benchmarks/matching_faust.py [--data ../shared/data/correspondence/bcicp/Dataset/FAUST]
+                                        [--pairs FILE] [--limit N] [--workers 2]
+
+For each pair of ``test_pairs.txt`` (first name the source, second the target) it embeds both
+shapes (``mesh_embedding``: the m = 30 cotangent-Laplacian eigenvectors, the theta = 0 case of
+thesis eq. 4.2), matches them (``matching.match``: sign hypotheses, WKS hypothesis, ZoomOut to
+m) and scores the target-to-source map on the source with heat-method geodesics
+(``evaluate.matching``), with and without the left-right symmetry. Writes
+``benchmarks/results/matching_faust.json``, ``.md`` and ``.png``; prints the mean errors and
+the times. Nothing is tuned on these pairs: the matcher's settings were chosen on 8 random
+pairs that are not in ``test_pairs.txt``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime
+import os
+import platform
+import sys
+import time
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+
+import numpy as np
+
+from shapemetric.evaluate.matching import (
+    THRESHOLDS,
+    GeodesicDistances,
+    MatchingCase,
+    evaluate_case,
+    markdown_table,
+    summarise,
+    surface_area,
+    write_curve_plot,
+    write_json,
+)
+from shapemetric.evaluate.readers.faust import ground_truth_points, read_faust_shape, read_pairs
+from shapemetric.files import atomic_path
+from shapemetric.matching.correspond import match
+from shapemetric.matching.embedding import DEFAULT_DIMENSION, mesh_embedding
+from shapemetric.progress import progress_bar
+
+REPO = Path(__file__).resolve().parent.parent
+DATA = REPO / ".." / "shared" / "data" / "correspondence" / "bcicp" / "Dataset" / "FAUST"
+OUT = REPO / "benchmarks" / "results"
+
+
+def _embedded(data: Path, name: str, m: int):
+    shape = read_faust_shape(data, name)
+    start = time.perf_counter()
+    embedding = mesh_embedding(shape.vertices, shape.faces, m=m)
+    return shape, embedding, time.perf_counter() - start
+
+
+def _run_source(job) -> list[tuple[int, dict, float]]:
+    """Match and score every pair of one source: [(pair index, result, embed seconds)]."""
+    from threadpoolctl import threadpool_limits
+
+    data, m, source_name, items = job
+    with threadpool_limits(1):
+        source, source_embedding, source_seconds = _embedded(data, source_name, m)
+        distances = GeodesicDistances(source.vertices, source.faces, "heat")
+        area = surface_area(source.vertices, source.faces)
+        out = []
+        for index, target_name in items:
+            target, target_embedding, target_seconds = _embedded(data, target_name, m)
+            start = time.perf_counter()
+            predicted = match(source_embedding, target_embedding)
+            seconds = time.perf_counter() - start
+            target_points, source_points = ground_truth_points(source, target)
+            mirror = ground_truth_points(source, target, symmetric=True)[1]
+            case = MatchingCase(
+                source_name, target_name, predicted, target_points, source_points, mirror, seconds
+            )
+            start = time.perf_counter()
+            result = evaluate_case(case, distances, area)
+            result["evaluation_seconds"] = time.perf_counter() - start
+            result["embedding_seconds"] = target_seconds
+            out.append((index, result, source_seconds))
+            source_seconds = 0.0  # count the source's embedding once
+    return out
+
+
+def _subject(name: str) -> str:
+    """FAUST's person of a shape: tr_reg_XYZ shows person XY (10 people, 10 poses each)."""
+    digits = name.rsplit("_", 1)[-1]
+    return digits[:-1] if digits.isdigit() else name
+
+
+def _machine() -> str:
+    cpu = platform.processor() or "unknown CPU"
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                cpu = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    load = ", ".join(f"{x:.2f}" for x in os.getloadavg())
+    return (
+        f"{cpu}, {os.cpu_count()} CPUs; {platform.platform()}; Python {platform.python_version()}, "
+        f"numpy {np.__version__}; load average at start {load}"
+    )
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--data", type=Path, default=DATA, help="the FAUST folder")
+    parser.add_argument("--pairs", type=Path, default=None, help="default: DATA/test_pairs.txt")
+    parser.add_argument(
+        "--every", type=int, default=3, help="every N-th pair, from the first (default 3)"
+    )
+    parser.add_argument("--limit", type=int, default=None, help="at most N pairs")
+    parser.add_argument("--workers", type=int, default=2, help="processes (default 2)")
+    parser.add_argument("--m", type=int, default=DEFAULT_DIMENSION, help="embedding size")
+    parser.add_argument("--out", type=Path, default=OUT, help="results folder")
+    args = parser.parse_args(argv)
+
+    data = args.data.resolve()
+    pairs_file = args.pairs or data / "test_pairs.txt"
+    pairs = read_pairs(pairs_file)
+    total_listed = len(pairs)
+    pairs = pairs[:: max(args.every, 1)][: args.limit]
+    machine = _machine()
+    groups: dict[str, list[tuple[int, str]]] = {}
+    for index, (source, target) in enumerate(pairs):
+        groups.setdefault(source, []).append((index, target))
+    jobs = sorted(
+        ((data, args.m, s, items) for s, items in groups.items()), key=lambda j: -len(j[3])
+    )
+    print(f"{len(pairs)} of {total_listed} pairs, {len(groups)} sources, {args.workers} workers")
+    start = time.perf_counter()
+    results: list[dict | None] = [None] * len(pairs)
+    embed_seconds = []
+    with (
+        ProcessPoolExecutor(max_workers=args.workers) as pool,
+        progress_bar(len(pairs), "pairs", True) as bar,
+    ):
+        for chunk in pool.map(_run_source, jobs):
+            for index, result, source_seconds in chunk:
+                results[index] = result
+                embed_seconds.append(result["embedding_seconds"])
+                if source_seconds:
+                    embed_seconds.append(source_seconds)
+            bar.update(len(chunk))
+    wall = time.perf_counter() - start
+
+    summary = summarise(results)
+    same = [r for r in results if _subject(r["source"]) == _subject(r["target"])]
+    other = [r for r in results if _subject(r["source"]) != _subject(r["target"])]
+    groups_summary = {"all pairs": summary}
+    if same and other:
+        groups_summary["same person, other pose"] = summarise(same)
+        groups_summary["other person"] = summarise(other)
+    per_pair = {
+        "match_seconds": float(np.mean([r["seconds"] for r in results])),
+        "evaluation_seconds": float(np.mean([r["evaluation_seconds"] for r in results])),
+        "embedding_seconds_per_shape": float(np.mean(embed_seconds)),
+    }
+    command = "python benchmarks/matching_faust.py" + "".join(
+        f" {a}" for a in (argv if argv is not None else sys.argv[1:])
+    )
+    report = {
+        "dataset": "FAUST, BCICP 5k re-meshing (Ren et al. 2018)",
+        "pairs_file": str(pairs_file),
+        "pairs_listed": total_listed,
+        "pairs_run": len(pairs),
+        "method": f"spectral embedding (m = {args.m}, theta = 0) + sign hypotheses + ZoomOut",
+        "command": command,
+        "machine": machine,
+        "date": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
+        "workers": args.workers,
+        "wall_seconds": wall,
+        "times": per_pair,
+        "thresholds": [round(float(t), 6) for t in THRESHOLDS],
+        "summary": summary,
+        "groups": {k: v for k, v in groups_summary.items() if k != "all pairs"},
+        "pairs": results,
+    }
+    args.out.mkdir(parents=True, exist_ok=True)
+    write_json(report, args.out / "matching_faust.json")
+    label = f"spectral, m = {args.m}"
+    curves = {f"{label}": summary, f"{label}, symmetric": summary["symmetric"]}
+    write_curve_plot(
+        curves,
+        args.out / "matching_faust.png",
+        title=f"FAUST, {len(pairs)} pairs: spectral baseline",
+    )
+    sym = summary["symmetric"]
+    text = "\n".join(
+        [
+            "# Matching: the spectral baseline on FAUST",
+            "",
+            f"{report['date']}; {machine}.",
+            "",
+            f"Command: `{command}`. Pairs: {len(pairs)} of the {total_listed} in "
+            f"`{pairs_file.name}` (first name the source, second the target): lines 1, "
+            f"{1 + args.every}, {1 + 2 * args.every} and so on"
+            + (f", at most {args.limit}" if args.limit else "")
+            + ". The file lists 100 pairs of one person in two poses, then 200 pairs of two "
+            "people; a stride keeps that mix, the full list would take about "
+            f"{wall * total_listed / max(len(pairs), 1) / 60:.0f} min here.",
+            "",
+            "Method: the m = 30 eigenvectors of each shape's cotangent Laplacian (thesis eq. 4.2 "
+            "with theta = 0), matched by `shapemetric.matching.match` (16 sign hypotheses and a "
+            "WKS hypothesis, each refined by ZoomOut to size 12 and judged by its rigid fit; the "
+            "winner refined by ZoomOut to 30). Errors by the Princeton protocol (Kim et al. "
+            "2011): heat-method geodesic distance on the source between the predicted and the "
+            "true vertex of each of the 5,000 ground-truth points, over sqrt(source area). "
+            "*Symmetric*: each map also scored against the mirror-image truth (`.sym.vts`), the "
+            "better of the two kept, as Kim et al. do.",
+            "",
+            markdown_table({f"{label}: {k}": v for k, v in groups_summary.items()}).rstrip(),
+            "",
+            f"Mean geodesic error **{summary['mean_error']:.4f}**, allowing the left-right "
+            f"symmetry **{sym['mean_error']:.4f}** ({sym['flipped_pairs']} of {len(pairs)} maps "
+            "came out mirrored; an intrinsic method cannot tell them apart). Fraction of points "
+            f"within 0.05: {summary['curve'][20]:.3f} ({sym['curve'][20]:.3f} symmetric).",
+            "",
+            f"Times: matching {per_pair['match_seconds']:.2f} s per pair, embedding "
+            f"{per_pair['embedding_seconds_per_shape']:.2f} s per shape, evaluation "
+            f"{per_pair['evaluation_seconds']:.2f} s per pair (heat-method fields), each in one "
+            f"of {args.workers} worker processes with one BLAS thread; wall {wall:.0f} s.",
+            "",
+            "![cumulative curves](matching_faust.png)",
+            "",
+        ]
+    )
+    with atomic_path(args.out / "matching_faust.md") as temporary:
+        temporary.write_text(text)
+    print(
+        f"mean geodesic error {summary['mean_error']:.4f} (symmetric {sym['mean_error']:.4f}, "
+        f"{sym['flipped_pairs']} mirrored); matching {per_pair['match_seconds']:.2f} s/pair, "
+        f"embedding {per_pair['embedding_seconds_per_shape']:.2f} s/shape, evaluation "
+        f"{per_pair['evaluation_seconds']:.2f} s/pair; wall {wall:.0f} s"
+    )
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
