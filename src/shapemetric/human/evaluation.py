@@ -115,6 +115,8 @@ def _ms(s: dict) -> str:
 def _plausible(kind: str, r: dict) -> str:
     p = r["plausibility"]
     if kind == "poses":
-        return f"{p['poses_all_angles_within']:.3f} of poses"
+        return (f"{p['angles_within_mocap_ranges']:.3f} of joint angles, "
+                f"{p['poses_all_angles_within']:.3f} of poses (held-out real: "
+                f"{p['heldout_angles_within']:.3f}, {p['heldout_poses_all_angles_within']:.3f})")
     worst = min(p, key=lambda name: p[name]["within"])
-    return f"{min(m['within'] for m in p.values()):.3f} (worst: {worst})"
+    return f"{p[worst]['within']:.3f} on {worst}, the worst measure"
