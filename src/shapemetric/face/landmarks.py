@@ -12,6 +12,7 @@ imported only when a `DlibDetector` first detects.
 from __future__ import annotations
 
 import threading
+import warnings
 from dataclasses import dataclass
 from typing import Protocol, runtime_checkable
 
@@ -106,7 +107,10 @@ class DlibDetector:
             if cls._models is None:
                 try:
                     import dlib
-                    import face_recognition_models
+
+                    with warnings.catch_warnings():  # it imports the deprecated pkg_resources
+                        warnings.simplefilter("ignore", UserWarning)
+                        import face_recognition_models
                 except ImportError:
                     raise ImportError(
                         f"face detection needs dlib and face_recognition_models: {PIP_LINE}"
