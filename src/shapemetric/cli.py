@@ -625,6 +625,9 @@ def build_parser() -> argparse.ArgumentParser:
     from shapemetric.cli_human import add_human
 
     add_human(commands, _Parser)
+    from shapemetric.cli_matching import add_match
+
+    add_match(commands)
     return parser
 
 

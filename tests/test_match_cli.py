@@ -1,0 +1,34 @@
+"""``shapemetric match``: files in, one source vertex id per target vertex out."""
+
+import numpy as np
+import trimesh
+
+from shapemetric.cli import main
+
+from .shapes import make_bumpy_sphere, random_rotation
+
+
+def test_match_recovers_a_rotated_reordered_copy(tmp_path, capsys):
+    vertices, faces, _ = make_bumpy_sphere(subdivisions=3)
+    rng = np.random.default_rng(3)
+    perm = rng.permutation(len(vertices))  # new vertex j is old vertex perm[j]
+    moved = (vertices @ random_rotation(1).T)[perm]
+    trimesh.Trimesh(vertices, faces, process=False).export(tmp_path / "a.ply")
+    trimesh.Trimesh(moved, np.argsort(perm)[faces], process=False).export(tmp_path / "b.ply")
+    assert main(["match", str(tmp_path / "a.ply"), str(tmp_path / "b.ply"),
+                 "-o", str(tmp_path / "map.txt")]) == 0
+    correspondence = np.loadtxt(tmp_path / "map.txt", dtype=int)
+    assert correspondence.shape == (len(vertices),)
+    assert (correspondence == perm).mean() > 0.99
+
+
+def test_match_bad_input_is_one_line_exit_2_and_writes_nothing(tmp_path, capsys):
+    vertices, faces, _ = make_bumpy_sphere(subdivisions=2)
+    trimesh.Trimesh(vertices, faces, process=False).export(tmp_path / "a.ply")
+    np.save(tmp_path / "cloud.npy", vertices)
+    for args in (["match", str(tmp_path / "a.ply"), str(tmp_path / "cloud.npy")],
+                 ["match", str(tmp_path / "a.ply"), str(tmp_path / "missing.ply")]):
+        code = main([*args, "-o", str(tmp_path / "map.txt")])
+        err = capsys.readouterr().err
+        assert code == 2 and err.count("\n") == 1, err
+        assert not (tmp_path / "map.txt").exists()
