@@ -76,7 +76,8 @@ def train(
     threads = torch.get_num_threads()
     torch.set_num_threads(settings.threads)
     try:
-        return _train(Path(directory), bodies, poses, settings, resume, progress)
+        with torch.random.fork_rng(devices=[]):  # seeded here; the caller's RNG is untouched
+            return _train(Path(directory), bodies, poses, settings, resume, progress)
     finally:
         torch.set_num_threads(threads)
 
