@@ -32,3 +32,30 @@ def test_match_bad_input_is_one_line_exit_2_and_writes_nothing(tmp_path, capsys)
         err = capsys.readouterr().err
         assert code == 2 and err.count("\n") == 1, err
         assert not (tmp_path / "map.txt").exists()
+
+
+def test_evaluate_matching_on_a_small_faust_layout(tmp_path, capsys):
+    """Two copies of one mesh, vertices reordered: the protocol's errors are all zero."""
+    import json
+
+    vertices, faces, _ = make_bumpy_sphere(subdivisions=2)
+    folder = tmp_path / "FAUST" / "vtx_5k"
+    (folder / "corres").mkdir(parents=True)
+    perm = np.random.default_rng(0).permutation(len(vertices))
+    trimesh.Trimesh(vertices, faces, process=False).export(folder / "tr_reg_000.off")
+    trimesh.Trimesh(vertices[perm], np.argsort(perm)[faces],
+                    process=False).export(folder / "tr_reg_001.off")
+    points = np.arange(len(vertices))
+    np.savetxt(folder / "corres" / "tr_reg_000.vts", points + 1, fmt="%d")
+    np.savetxt(folder / "corres" / "tr_reg_001.vts", np.argsort(perm) + 1, fmt="%d")
+    (tmp_path / "FAUST" / "test_pairs.txt").write_text("tr_reg_000 tr_reg_001\n")
+    code = main(["evaluate", "matching", "--dataset", "faust", str(tmp_path / "FAUST"),
+                 "--out", str(tmp_path / "out"), "--quiet"])
+    assert code == 0, capsys.readouterr().err
+    results = json.loads((tmp_path / "out" / "matching.json").read_text())
+    assert results["summary"]["mean_error"] == 0.0
+    assert (tmp_path / "out" / "matching.md").exists() and (tmp_path / "out" /
+                                                            "matching.png").exists()
+    assert main(["evaluate", "matching", "--dataset", "scape", str(tmp_path / "FAUST"),
+                 "--out", str(tmp_path / "o2")]) == 2
+    assert not (tmp_path / "o2").exists()

@@ -279,6 +279,10 @@ def _add_evaluate(commands) -> None:
     r.add_argument("--quiet", action="store_true", help="no progress bar")
     r.set_defaults(run=_run_evaluate_robustness)
 
+    from shapemetric.cli_matching import add_evaluate_matching
+
+    add_evaluate_matching(tasks)
+
 
 def _out_folder(path: str) -> Path:
     out = Path(path)

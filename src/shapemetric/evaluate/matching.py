@@ -362,3 +362,45 @@ def write_curve_plot(
     finally:
         plt.close(fig)
     return path
+
+
+def evaluate_faust(
+    directory: str | os.PathLike,
+    pairs: list[tuple[str, str]],
+    m: int = 30,
+    method: str = "heat",
+    progress: bool = False,
+) -> dict:
+    """Match every (source, target) pair of a FAUST folder with the spectral embeddings and
+    score it by the Princeton protocol, also against the mirror truth where the data have it;
+    `evaluate_pairs`'s dict.
+
+    Each shape is read and embedded once; one pair costs about 1 s on a 2-core CPU.
+    """
+    import time
+
+    from shapemetric.evaluate.readers.faust import ground_truth_points, read_faust_shape
+    from shapemetric.matching.correspond import match
+    from shapemetric.matching.embedding import mesh_embedding
+    from shapemetric.progress import progress_bar
+
+    shapes, embeddings, cases = {}, {}, []
+    with progress_bar(len(pairs), "pairs", progress) as bar:
+        for source, target in pairs:
+            for name in (source, target):
+                if name not in shapes:
+                    shapes[name] = read_faust_shape(directory, name)
+                    embeddings[name] = mesh_embedding(shapes[name].vertices,
+                                                      shapes[name].faces, m=m)
+            started = time.perf_counter()
+            predicted = match(embeddings[source], embeddings[target])
+            seconds = time.perf_counter() - started
+            target_points, source_points = ground_truth_points(shapes[source], shapes[target])
+            mirror = None  # the mirror truth, where the data set has it (FAUST: .sym.vts)
+            if shapes[source].symmetric_points is not None:
+                mirror = ground_truth_points(shapes[source], shapes[target], symmetric=True)[1]
+            cases.append(MatchingCase(source, target, predicted, target_points, source_points,
+                                      mirror, seconds))
+            bar.update(1)
+    return evaluate_pairs(cases, lambda name: (shapes[name].vertices, shapes[name].faces),
+                          method=method)
