@@ -24,6 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
+from machine import cpu_model
 from shapemetric.face.image_io import read_image
 from shapemetric.face.prior import build_prior
 from shapemetric.face.pts import read_pts
@@ -33,17 +34,6 @@ from shapemetric.files import atomic_path
 REPO = Path(__file__).resolve().parent.parent
 FACES = REPO / ".." / "shared" / "data" / "faces"
 STEPS = ("detect", "metric", "optimise", "reshape", "warp", "total")
-
-
-def _cpu_model() -> str:
-    """The CPU's model name from /proc/cpuinfo (Linux), else the platform's processor."""
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or "unknown CPU"
 
 
 def _nme(session: FaceSession, truth_path: Path) -> float | None:
@@ -99,7 +89,7 @@ def main() -> None:
     errors = [r["nme"] for r in rows if r["nme"] is not None]
     result = {
         "date": datetime.datetime.now().isoformat(timespec="seconds"),
-        "machine": f"{_cpu_model()}, {platform.machine()}",
+        "machine": f"{cpu_model()}, {platform.machine()}",
         "prior_build_seconds": prior_seconds,
         "photos": len(rows),
         "missed": missed,

@@ -22,7 +22,6 @@ from __future__ import annotations
 import argparse
 import datetime
 import json
-import platform
 import shutil
 import statistics
 import time
@@ -31,6 +30,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from machine import cpu_model
 from shapemetric.files import atomic_path
 from shapemetric.human.bodies import load_bodies, sample_bodies, save_bodies
 from shapemetric.human.evaluation import evaluate_bodies, evaluate_poses, markdown_table
@@ -45,16 +45,6 @@ REPO = Path(__file__).resolve().parent.parent
 POSES = REPO / ".." / "shared" / "data" / "human" / "cmu_expmap" / "cmu_expmap_38clips.npz"
 RESULTS = REPO / "benchmarks" / "results"
 IMAGES = REPO / "docs" / "images"
-
-
-def _cpu_model() -> str:
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or "unknown"
 
 
 def body_sets(cache: Path) -> tuple:
@@ -129,7 +119,7 @@ def main() -> None:
     poses = load_poses(POSES)
     train_poses, heldout_poses = split_poses(poses, "train"), split_poses(poses, "test")
     report: dict = {
-        "machine": f"{_cpu_model()}, {torch.get_num_threads()} torch threads, no GPU",
+        "machine": f"{cpu_model()}, {torch.get_num_threads()} torch threads, no GPU",
         "date": datetime.date.today().isoformat(),
         "data": {"train_bodies": len(bodies), "heldout_bodies": len(heldout_bodies),
                  "train_poses": len(train_poses), "heldout_poses": len(heldout_poses)},

@@ -28,6 +28,7 @@ from pathlib import Path
 
 import numpy as np
 
+from machine import cpu_model
 from shapemetric.evaluate.matching import (
     THRESHOLDS,
     GeodesicDistances,
@@ -93,14 +94,7 @@ def _subject(name: str) -> str:
 
 
 def _machine() -> str:
-    cpu = platform.processor() or "unknown CPU"
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                cpu = line.split(":", 1)[1].strip()
-                break
-    except OSError:
-        pass
+    cpu = cpu_model()
     load = ", ".join(f"{x:.2f}" for x in os.getloadavg())
     return (
         f"{cpu}, {os.cpu_count()} CPUs; {platform.platform()}; Python {platform.python_version()}, "
