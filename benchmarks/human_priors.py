@@ -38,7 +38,7 @@ from shapemetric.human.export import render_samples
 from shapemetric.human.kinematics import forward_kinematics
 from shapemetric.human.poses import REPRESENTATIONS, load_poses, split_poses
 from shapemetric.human.prior import load_prior
-from shapemetric.human.training import TrainSettings, pose_features, train
+from shapemetric.human.training import TrainSettings, train
 from shapemetric.viz.human import render_bodies, render_skeletons
 
 REPO = Path(__file__).resolve().parent.parent
@@ -78,7 +78,7 @@ def representation_study(train_poses, heldout_poses, steps: int, work: Path) -> 
         seconds = time.perf_counter() - started
         branch = prior.pose
         with torch.no_grad():
-            features = torch.from_numpy(pose_features(heldout_poses, kind).astype(np.float32))
+            features = torch.from_numpy(heldout_poses.features(kind).astype(np.float32))
             rebuilt = branch.reconstruct(features).numpy()
         mask = heldout_poses.joint_mask
         rotations = prior.rotations_from_features(rebuilt)[:, mask]

@@ -18,7 +18,6 @@ requires.
 from __future__ import annotations
 
 import os
-import zipfile
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -30,7 +29,7 @@ from scipy.spatial import cKDTree
 from shapemetric.errors import InvalidInputError
 from shapemetric.face.metric import projection_metric, validate_landmarks
 from shapemetric.face.parts import N_LANDMARKS
-from shapemetric.files import atomic_path
+from shapemetric.files import atomic_path, read_npz
 
 GAMMAS: tuple[float, ...] = (0.005, 0.01, 0.02, 0.04, 0.08)
 """Neighbourhood fractions of the thesis' multi-scale mean-shift (§5.2.3)."""
@@ -291,14 +290,7 @@ class FacePrior:
             version, or missing or inconsistent arrays.
         """
         path = Path(path)
-        try:
-            with np.load(path, allow_pickle=False) as data:
-                arrays = {key: data[key] for key in data.files}
-        except FileNotFoundError:
-            raise InvalidInputError(f"face prior file not found: {path}") from None
-        except (OSError, ValueError, TypeError, AttributeError, zipfile.BadZipFile) as exc:
-            reason = str(exc).splitlines()[0][:100] if str(exc) else type(exc).__name__
-            raise InvalidInputError(f"{path} is not a face prior (.npz) file ({reason})") from None
+        arrays = read_npz(path, "face prior")
         if "kind" not in arrays:
             raise InvalidInputError(f"{path} is not a face prior file (no 'kind' entry)")
         if str(arrays["kind"]) != FORMAT_KIND:

@@ -18,14 +18,13 @@ from __future__ import annotations
 
 import json
 import os
-import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
 from shapemetric.errors import InvalidInputError
-from shapemetric.files import atomic_path
+from shapemetric.files import atomic_path, read_npz
 from shapemetric.progress import progress_bar
 
 FORMAT_KIND = "shapemetric.bodies"
@@ -195,14 +194,7 @@ def load_bodies(
         format version, missing entries, wrong dtypes or shapes, NaN/inf, another topology.
     """
     path = Path(path)
-    try:
-        with np.load(path, allow_pickle=False) as data:
-            arrays = {key: data[key] for key in data.files}
-    except FileNotFoundError:
-        raise InvalidInputError(f"{path}: body file not found") from None
-    except (OSError, ValueError, TypeError, EOFError, zipfile.BadZipFile) as exc:
-        reason = str(exc).splitlines()[0][:100] if str(exc) else type(exc).__name__
-        raise InvalidInputError(f"{path}: not a body (.npz) file ({reason})") from None
+    arrays = read_npz(path, "body")
     if "kind" not in arrays:
         raise InvalidInputError(f"{path}: not a shapemetric body file (no 'kind' entry)")
     if str(arrays["kind"]) != FORMAT_KIND:

@@ -3,14 +3,12 @@
 from __future__ import annotations
 
 import json
-import os
-import shutil
-import tempfile
 from pathlib import Path
 
 import numpy as np
 
 from ..errors import InvalidInputError
+from ..files import atomic_folder
 from .bodies import UP_AXIS
 from .bvh import motion_from_rotations, write_bvh
 from .kinematics import forward_kinematics
@@ -29,29 +27,16 @@ def write_samples(
     ``poses.bvh`` (one sample a frame, on the training skeleton, root at the origin), arrays
     to ``samples.npz``. The folder appears complete or not at all. Returns a summary dict.
     """
-    out = Path(out)
     if mesh_format not in MESH_FORMATS:
         raise InvalidInputError(f"unknown mesh format {mesh_format!r}: ply or obj")
-    if out.exists() and (not out.is_dir() or any(out.iterdir())):
-        raise InvalidInputError(f"{out}: exists and is not an empty folder")
-    if not (out.parent if str(out.parent) else Path(".")).is_dir():
-        raise InvalidInputError(f"{out}: the folder {out.parent} does not exist")
     if n <= 0:
         raise InvalidInputError(f"the sample count must be positive, not {n}")
-    staging = Path(tempfile.mkdtemp(prefix=f".{out.name}.", dir=out.parent or "."))
-    try:
+    with atomic_folder(out) as staging:
         summary = _write(staging, prior, n, seed, mesh_format)
         if render is not None:
             render_samples(render, prior, min(n, render_count), seed)
         with open(staging / "summary.json", "w") as handle:
             json.dump(summary, handle, indent=2)
-        if out.exists():
-            out.rmdir()
-        os.replace(staging, out)
-        os.chmod(out, 0o777 & ~_umask())
-    finally:
-        if staging.exists():
-            shutil.rmtree(staging)
     return summary
 
 
@@ -101,9 +86,3 @@ def render_samples(path: Path, prior: HumanPrior, n: int, seed: int = 0) -> list
 def skeleton_positions(prior: HumanPrior, rotations: np.ndarray) -> np.ndarray:
     """(n, J, 3) joint positions of poses on the model's skeleton, root at the origin."""
     return forward_kinematics(prior.skeleton.offsets, prior.skeleton.parents, rotations)
-
-
-def _umask() -> int:
-    mask = os.umask(0)
-    os.umask(mask)
-    return mask

@@ -24,7 +24,7 @@ import torch
 from ..errors import InvalidInputError
 from ..files import atomic_path
 from .branch import Branch, BranchConfig
-from .bvh import Skeleton, read_bvh, write_bvh
+from .bvh import Skeleton, motion_from_rotations, read_bvh, write_bvh
 from .poses import decode
 
 FORMAT = "shapemetric-human-prior"
@@ -219,7 +219,5 @@ def _load_array(path: Path, key: str) -> np.ndarray:
 
 def _rest_motion(skeleton: Skeleton):
     """One frame of the skeleton at rest (no rotation, root at the origin)."""
-    from .bvh import motion_from_rotations
-
     rotations = np.tile(np.eye(3), (1, len(skeleton.names), 1, 1))
     return motion_from_rotations(skeleton, rotations, np.zeros((1, 3)), frame_time=0.25)

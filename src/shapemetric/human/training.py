@@ -14,7 +14,7 @@ from ..errors import InvalidInputError
 from ..progress import progress_bar
 from .bodies import BodySet
 from .branch import Branch, BranchConfig, BranchTrainer
-from .poses import REPRESENTATIONS, PoseSet, encode
+from .poses import REPRESENTATIONS, PoseSet
 from .prior import HumanPrior, load_prior, read_losses, save_prior
 
 
@@ -44,12 +44,6 @@ class TrainSettings:
             )
         if self.method not in ("latent", "geometry"):
             raise InvalidInputError(f"unknown method {self.method!r}: latent or geometry")
-
-
-def pose_features(poses: PoseSet, representation: str) -> np.ndarray:
-    """(n, D) training vectors: the moving joints' rotations in the chosen representation."""
-    return encode(poses.rotations[:, poses.joint_mask], representation, poses.skeleton,
-                  poses.joint_mask)
 
 
 def fingerprint(array: np.ndarray) -> str:
@@ -92,7 +86,7 @@ def _train(directory, bodies, poses, settings, resume, progress) -> HumanPrior:
         provenance["bodies"] = {**bodies.provenance, "count": len(flat),
                                 "fingerprint": fingerprint(flat)}
     if poses is not None:
-        features = pose_features(poses, settings.representation).astype(np.float32)
+        features = poses.features(settings.representation).astype(np.float32)
         data["pose"] = torch.from_numpy(features)
         provenance["poses"] = {**poses.source, "count": len(features),
                                "fingerprint": fingerprint(features)}
