@@ -1,0 +1,212 @@
+"""The learned metric (thesis §4.3): multi-scale embedding, pooled metric, soft threshold,
+saliency by eigenvector reparameterisation, and the loss of eq. 4.6. Needs torch.
+
+Shapes: N points of one shape, T scale steps, d input width per step, h hidden width.
+
+* ``standardise``: the operator Upsilon of eq. 4.4, per feature over a shape's N points.
+* ``ScaleRNN``: layers of the scale-interpolation cell (eq. 4.4); ``MLPEmbedding``: the
+  three baselines of Fig. 4.7.
+* ``MetricNet``: (T, N, d) inputs -> (N, N) metric M = max(M_dot - theta_t, 0) (eq. 4.5), M_dot
+  the element-wise max over steps of squared feature distances, divided by its largest
+  entry so that M lies in [0, 1] and S = 1 - M is an affinity (§4.2.3, docs/decisions.md).
+* ``principal_vector`` (no gradient) and ``reparameterised_saliency`` (eq. 4.7).
+* ``loss_terms``: the three terms of eq. 4.6, the metric-consistency term made scale-free.
+"""
+
+from __future__ import annotations
+
+import torch
+from torch import nn
+
+#: variance floor of the standardisation (constant, e.g. zero-padded, features stay 0)
+EPS = 1e-5
+
+#: the embeddings of Fig. 4.7 and ours
+EMBEDDINGS = ("rnn", "mlp-single", "mlp-shared", "mlp-multiple")
+
+
+def standardise(x: torch.Tensor) -> torch.Tensor:
+    """Zero mean, unit variance per feature over the points (dim -2): (..., N, h)."""
+    mean = x.mean(dim=-2, keepdim=True)
+    var = x.var(dim=-2, unbiased=False, keepdim=True)
+    return (x - mean) / torch.sqrt(var + EPS)
+
+
+class ScaleCell(nn.Module):
+    """One layer of eq. 4.4: F^tau = U[(1 - P) F^(tau-1) + P U(O)], O and P from
+    U(F^(tau-1) W + F_below^tau M) through tanh and sigmoid."""
+
+    def __init__(self, d_in: int, hidden: int):
+        super().__init__()
+        self.hidden = hidden
+        self.recurrent = nn.Linear(hidden, 2 * hidden, bias=False)  # W (candidate | weight)
+        self.below = nn.Linear(d_in, 2 * hidden, bias=False)  # M (candidate | weight)
+        nn.init.orthogonal_(self.recurrent.weight)
+        nn.init.orthogonal_(self.below.weight)
+
+    def forward(self, steps: torch.Tensor) -> torch.Tensor:
+        """(T, N, d_in) -> (T, N, hidden)."""
+        state = steps.new_zeros(steps.shape[1], self.hidden)
+        outputs = []
+        for x in steps:
+            z = standardise(self.recurrent(state) + self.below(x))
+            candidate = torch.tanh(z[:, : self.hidden])
+            weight = torch.sigmoid(z[:, self.hidden :])
+            state = standardise((1.0 - weight) * state + weight * standardise(candidate))
+            outputs.append(state)
+        return torch.stack(outputs)
+
+
+class ScaleRNN(nn.Module):
+    """Stacked scale-interpolation cells; returns the top layer's features at every step."""
+
+    def __init__(self, d_in: int, hidden: int = 256, layers: int = 3):
+        super().__init__()
+        widths = [d_in] + [hidden] * layers
+        self.cells = nn.ModuleList(ScaleCell(a, hidden) for a in widths[:-1])
+
+    def forward(self, steps: torch.Tensor) -> torch.Tensor:
+        for cell in self.cells:
+            steps = cell(steps)
+        return steps
+
+
+def _mlp(d_in: int, hidden: int, layers: int) -> nn.Sequential:
+    parts = []
+    for width in [d_in] + [hidden] * (layers - 1):
+        linear = nn.Linear(width, hidden, bias=False)
+        nn.init.orthogonal_(linear.weight)
+        parts += [linear, _Standardise(), nn.Tanh()]
+    return nn.Sequential(*parts)
+
+
+class _Standardise(nn.Module):
+    def forward(self, x):
+        return standardise(x)
+
+
+class MLPEmbedding(nn.Module):
+    """Fig. 4.7 baselines, tanh MLPs with standardisation.
+
+    ``single``: one MLP on the last step (all scales' features together), one metric;
+    ``shared``: one MLP applied to every step; ``multiple``: one MLP per step.
+    """
+
+    def __init__(self, kind: str, d_in: int, steps: int, hidden: int = 256, layers: int = 3):
+        super().__init__()
+        self.kind = kind
+        count = steps if kind == "multiple" else 1
+        self.mlps = nn.ModuleList(_mlp(d_in, hidden, layers) for _ in range(count))
+
+    def forward(self, steps: torch.Tensor) -> torch.Tensor:
+        if self.kind == "single":
+            return self.mlps[0](steps[-1])[None]
+        if self.kind == "shared":
+            return self.mlps[0](steps)
+        return torch.stack([mlp(x) for mlp, x in zip(self.mlps, steps, strict=True)])
+
+
+def squared_distances(features: torch.Tensor) -> torch.Tensor:
+    """(..., N, h) -> (..., N, N) squared Euclidean distances, clamped at 0, zero diagonal."""
+    sq = (features * features).sum(dim=-1)
+    gram = features @ features.transpose(-1, -2)
+    d = (sq[..., :, None] + sq[..., None, :] - 2.0 * gram).clamp_min(0.0)
+    eye = torch.eye(d.shape[-1], dtype=torch.bool, device=d.device)
+    return d.masked_fill(eye, 0.0)
+
+
+def soft_threshold(metric: torch.Tensor, threshold: torch.Tensor) -> torch.Tensor:
+    """Eq. 4.5: max(M - theta_t, 0); entries at or below the threshold are exact zeros."""
+    return torch.relu(metric - threshold)
+
+
+class MetricNet(nn.Module):
+    """Raw scale-step inputs of one shape -> its learned metric.
+
+    Parameters
+    ----------
+    d_in : int, width of one step's input.
+    steps : int, scale steps T.
+    hidden, layers : int, the embedding's width and depth (thesis: 256 and 3).
+    embedding : one of ``EMBEDDINGS``.
+    threshold : bool, learn the soft threshold of eq. 4.5 (else theta_t stays 0).
+    """
+
+    def __init__(
+        self,
+        d_in: int,
+        steps: int,
+        hidden: int = 256,
+        layers: int = 3,
+        embedding: str = "rnn",
+        threshold: bool = True,
+    ):
+        super().__init__()
+        if embedding not in EMBEDDINGS:
+            raise ValueError(f"embedding should be one of {EMBEDDINGS}, is {embedding!r}")
+        if embedding == "rnn":
+            self.embed = ScaleRNN(d_in, hidden, layers)
+        else:
+            self.embed = MLPEmbedding(embedding.split("-")[1], d_in, steps, hidden, layers)
+        self.threshold = nn.Parameter(torch.zeros(()), requires_grad=threshold)
+
+    def pooled_metric(self, steps: torch.Tensor) -> torch.Tensor:
+        """M_dot: (T, N, d) -> (N, N), max over steps of squared distances, scaled to [0, 1]."""
+        features = self.embed(steps)
+        pooled = None
+        for f in features:  # one step at a time keeps a single (N, N) buffer alive
+            d = squared_distances(f)
+            pooled = d if pooled is None else torch.maximum(pooled, d)
+        return pooled / pooled.max().clamp_min(1e-12)
+
+    def forward(self, steps: torch.Tensor) -> torch.Tensor:
+        """(T, N, d) raw inputs -> (N, N) metric M in [0, 1], symmetric, zero diagonal."""
+        return soft_threshold(self.pooled_metric(steps), self.threshold)
+
+
+@torch.no_grad()
+def principal_vector(metric: torch.Tensor, iterations: int = 200, tol: float = 1e-7):
+    """Principal eigenvector of a symmetric non-negative (N, N) matrix by the power method,
+    started from the constant vector (Perron: non-negative, unit norm). No gradient."""
+    n = metric.shape[-1]
+    v = metric.new_full((n,), 1.0 / n**0.5)
+    for _ in range(iterations):
+        w = metric @ v
+        norm = w.norm()
+        if norm == 0:
+            return v
+        w = w / norm
+        done = (w - v).abs().max() < tol
+        v = w
+        if done:
+            break
+    return v
+
+
+def reparameterised_saliency(metric: torch.Tensor, v: torch.Tensor | None = None):
+    """Eq. 4.7: phi = M v / (v' M v) with v the power method's vector, normalised to unit
+    length; equals v in value, with gradients through M only."""
+    if v is None:
+        v = principal_vector(metric)
+    phi = (metric @ v) / (v @ metric @ v).clamp_min(1e-30)
+    return phi / phi.norm().clamp_min(1e-30)
+
+
+def _unit(x: torch.Tensor) -> torch.Tensor:
+    return x / x.norm().clamp_min(1e-30)
+
+
+def saliency_fitting(phi: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
+    """Eq. 4.6b: 1 - phi' phi_bar, the target scaled to unit length."""
+    return 1.0 - phi @ _unit(target)
+
+
+def saliency_consistency(phi: torch.Tensor, phi_other: torch.Tensor) -> torch.Tensor:
+    """Eq. 4.6c: 1 - phi(P)' phi(P') for corresponding points."""
+    return 1.0 - _unit(phi) @ _unit(phi_other)
+
+
+def metric_consistency(metric: torch.Tensor, metric_other: torch.Tensor) -> torch.Tensor:
+    """Eq. 4.6d made scale-free: 1 - tr[M M'] / (|M|_F |M'|_F), 0 when M' is a multiple of M."""
+    inner = (metric * metric_other).sum()
+    return 1.0 - inner / (metric.norm() * metric_other.norm()).clamp_min(1e-30)

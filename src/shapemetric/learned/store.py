@@ -1,0 +1,182 @@
+"""A trained metric on disk and its use on any shape: saliency and the salient affinity.
+
+A model directory holds ``config.json`` (format, version, feature and network settings, the
+training settings and data provenance), ``model.pt`` (the network's weights), and, from
+training, ``checkpoint.pt`` (weights, optimiser, step, RNG states) and ``losses.csv``.
+
+At inference the metric is built on ``points`` vertices of the shape (2,000 by default, a
+seeded random choice; all vertices when fewer) and the saliency at the other vertices is
+carried from them by Gaussian interpolation in the normalising frame, as in chapter 3.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from shapemetric.errors import InvalidInputError
+from shapemetric.learned.features import FeatureSettings, raw_features, scale_steps
+from shapemetric.mesh.interpolate import gaussian_interpolate
+from shapemetric.mesh.normalise import normalising_frame
+from shapemetric.mesh.validate import Shape
+
+FORMAT = "shapemetric-learned-metric"
+VERSION = 1
+CONFIG = "config.json"
+WEIGHTS = "model.pt"
+
+#: points the metric is built on at inference
+INFERENCE_POINTS = 2000
+#: width of the Gaussian that carries point saliency to vertices, normalised units
+SIGMA = 0.03
+
+
+@dataclass(frozen=True)
+class NetworkSettings:
+    """hidden, layers: embedding width and depth; embedding: ``model.EMBEDDINGS``;
+    threshold: whether eq. 4.5's threshold is learned."""
+
+    hidden: int = 256
+    layers: int = 3
+    embedding: str = "rnn"
+    threshold: bool = True
+
+    def to_json(self) -> dict:
+        return dict(self.__dict__)
+
+
+def build_network(features: FeatureSettings, network: NetworkSettings):
+    from shapemetric.learned.model import MetricNet
+
+    return MetricNet(
+        features.step_width,
+        features.shells,
+        hidden=network.hidden,
+        layers=network.layers,
+        embedding=network.embedding,
+        threshold=network.threshold,
+    )
+
+
+class LearnedMetric:
+    """A metric network with the settings of its inputs."""
+
+    def __init__(self, features: FeatureSettings, network: NetworkSettings, net, config=None):
+        self.features = features
+        self.network = network
+        self.net = net
+        self.config = config or {}
+
+    def metric_at(self, shape: Shape, ids: np.ndarray) -> np.ndarray:
+        """(n, n) float64 learned metric M among vertices ``ids`` of ``shape``."""
+        import torch
+
+        raw = raw_features(shape, ids, self.features)
+        with torch.no_grad():
+            steps = scale_steps(torch.from_numpy(raw), self.features)
+            return self.net(steps).double().numpy()
+
+    def inference_points(self, shape: Shape, points: int, seed: int) -> np.ndarray:
+        candidates = np.flatnonzero(~shape.unreferenced) if shape.faces is not None else None
+        if candidates is None:
+            candidates = np.arange(len(shape.vertices))
+        if points >= len(candidates):
+            return candidates
+        rng = np.random.default_rng(seed)
+        return np.sort(rng.choice(candidates, points, replace=False))
+
+    def saliency(self, shape: Shape, points: int = INFERENCE_POINTS, seed: int = 0):
+        """Per-vertex saliency in [0, 1] (max 1) and the per-point details.
+
+        Returns
+        -------
+        values : (V,) float64
+        ids : (n,) int, the vertices the metric was built on.
+        point_values : (n,) float64, the principal eigenvector there (unit length).
+        metric : (n, n) float64
+        """
+        import torch
+
+        from shapemetric.learned.model import principal_vector
+
+        if points < 4:
+            raise InvalidInputError(f"points should be >= 4, is {points}")
+        ids = self.inference_points(shape, points, seed)
+        metric = self.metric_at(shape, ids)
+        v = principal_vector(torch.from_numpy(metric), iterations=1000, tol=1e-10).numpy()
+        v = np.abs(v)
+        normalised = normalising_frame(shape).apply(shape.vertices)
+        values = gaussian_interpolate(normalised[ids], v, normalised, SIGMA)
+        peak = values.max()
+        return (values / peak if peak > 0 else values), ids, v, metric
+
+    def save(self, folder: str | os.PathLike, extra_config: dict | None = None) -> Path:
+        import torch
+
+        folder = Path(folder)
+        folder.mkdir(parents=True, exist_ok=True)
+        config = {
+            "format": FORMAT,
+            "version": VERSION,
+            "features": self.features.to_json(),
+            "network": self.network.to_json(),
+            **(extra_config or self.config),
+        }
+        config["format"], config["version"] = FORMAT, VERSION
+        tmp = folder / (WEIGHTS + ".tmp")
+        torch.save(self.net.state_dict(), tmp)
+        os.replace(tmp, folder / WEIGHTS)
+        tmp = folder / (CONFIG + ".tmp")
+        tmp.write_text(json.dumps(config, indent=2) + "\n")
+        os.replace(tmp, folder / CONFIG)
+        self.config = config
+        return folder
+
+
+def read_config(folder: str | os.PathLike) -> dict:
+    folder = Path(folder)
+    path = folder / CONFIG
+    if not path.is_file():
+        raise InvalidInputError(f"{folder}: not a learned-metric model (no {CONFIG})")
+    try:
+        config = json.loads(path.read_text())
+    except (OSError, ValueError) as error:
+        raise InvalidInputError(f"{path}: unreadable ({error})") from None
+    if config.get("format") != FORMAT:
+        raise InvalidInputError(
+            f"{path}: not a learned-metric model (format {config.get('format')!r})"
+        )
+    if config.get("version") != VERSION:
+        raise InvalidInputError(
+            f"{path}: model format version {config.get('version')!r}; this shapemetric reads "
+            f"version {VERSION}"
+        )
+    return config
+
+
+def load_model(folder: str | os.PathLike) -> LearnedMetric:
+    """Read a model directory written by ``learn train`` (or ``LearnedMetric.save``)."""
+    import torch
+
+    folder = Path(folder)
+    config = read_config(folder)
+    try:
+        features = FeatureSettings(**config["features"])
+        network = NetworkSettings(**config["network"])
+    except (KeyError, TypeError) as error:
+        raise InvalidInputError(f"{folder / CONFIG}: incomplete settings ({error})") from None
+    net = build_network(features, network)
+    path = folder / WEIGHTS
+    if not path.is_file():
+        raise InvalidInputError(f"{folder}: no {WEIGHTS}")
+    try:
+        state = torch.load(path, map_location="cpu", weights_only=True)
+        net.load_state_dict(state)
+    except Exception as error:  # a truncated or foreign file
+        raise InvalidInputError(f"{path}: unreadable weights ({type(error).__name__})") from None
+    net.eval()
+    return LearnedMetric(features, network, net, config)

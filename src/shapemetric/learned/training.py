@@ -1,0 +1,295 @@
+"""Training of the learned metric (thesis §4.3.3, §4.4.1): SGD on eq. 4.6.
+
+Each step draws one training gaze shape and ``points`` of its pool (saliency fitting, alpha)
+and, when beta or gamma is non-zero, a pair of training FAUST shapes with the same ``points``
+pool rows on both (saliency and metric consistency). SGD with momentum 0.9, learning rates
+0.1 (weights) and 1e-4 (threshold), divided by 10 at every quarter of the steps (the thesis:
+every 5,000 of 20,000). Every ``validate_every`` steps the saliency-fitting loss and the Gini
+index of the maps are measured on fixed point sets of the validation shapes.
+"""
+
+from __future__ import annotations
+
+import csv
+import hashlib
+import json
+import os
+import time
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import numpy as np
+
+from shapemetric.errors import InvalidInputError
+from shapemetric.learned.data import PointPool
+from shapemetric.learned.features import FeatureSettings, scale_steps
+from shapemetric.learned.store import LearnedMetric, NetworkSettings, build_network
+from shapemetric.progress import progress_bar
+
+CHECKPOINT = "checkpoint.pt"
+LOSSES = "losses.csv"
+LOSS_COLUMNS = (
+    "step",
+    "loss",
+    "fitting",
+    "consistency",
+    "metric_consistency",
+    "threshold",
+    "validation_fitting",
+    "validation_gini",
+    "seconds",
+)
+
+
+@dataclass(frozen=True)
+class TrainSettings:
+    """Loss weights (eq. 4.6), schedule and sizes; see the module notes."""
+
+    alpha: float = 1.0
+    beta: float = 0.02
+    gamma: float = 0.02
+    steps: int = 2000
+    points: int = 500
+    seed: int = 0
+    learning_rate: float = 0.1
+    threshold_learning_rate: float = 1e-4
+    momentum: float = 0.9
+    decays: int = 3
+    validate_every: int = 100
+    checkpoint_every: int = 100
+    threads: int = 2
+
+    def __post_init__(self):
+        checks = [
+            (self.alpha >= 0 and self.beta >= 0 and self.gamma >= 0, "alpha, beta, gamma >= 0"),
+            (self.alpha + self.beta + self.gamma > 0, "one of alpha, beta, gamma > 0"),
+            (self.steps >= 1, "steps >= 1"),
+            (self.points >= 8, "points >= 8"),
+            (self.seed >= 0, "seed >= 0"),
+            (self.validate_every >= 1 and self.checkpoint_every >= 1, "intervals >= 1"),
+        ]
+        for ok, what in checks:
+            if not ok:
+                raise InvalidInputError(f"training settings: need {what}")
+
+    @property
+    def uses_matching(self) -> bool:
+        return self.beta > 0 or self.gamma > 0
+
+
+def _gini(values: np.ndarray) -> float:
+    from shapemetric.evaluate.gini import gini_index
+
+    values = np.abs(values)
+    return gini_index(values) if values.max() > 0 else 0.0
+
+
+class Trainer:
+    """Optimises a metric network on saliency pools and matching pools."""
+
+    def __init__(
+        self,
+        features: FeatureSettings,
+        network: NetworkSettings,
+        settings: TrainSettings,
+        saliency: list[PointPool],
+        validation: list[PointPool],
+        matching: list[PointPool],
+    ):
+        import torch
+
+        if settings.alpha > 0 and not saliency:
+            raise InvalidInputError("alpha > 0 needs saliency training shapes")
+        if settings.uses_matching and len(matching) < 2:
+            raise InvalidInputError("beta or gamma > 0 needs at least 2 matching shapes")
+        self.torch = torch
+        self.features, self.network, self.settings = features, network, settings
+        self.saliency, self.validation, self.matching = saliency, validation, matching
+        with torch.random.fork_rng():
+            torch.manual_seed(settings.seed)
+            self.net = build_network(features, network)
+        weights = [p for name, p in self.net.named_parameters() if name != "threshold"]
+        groups = [{"params": weights, "lr": settings.learning_rate}]
+        if network.threshold:
+            groups.append({"params": [self.net.threshold], "lr": settings.threshold_learning_rate})
+        self.optimiser = torch.optim.SGD(groups, momentum=settings.momentum)
+        self.step = 0
+        self.rng = np.random.default_rng(settings.seed)
+        self.rows = []
+
+    # -- one step -------------------------------------------------------------------
+    def _steps(self, pool: PointPool, rows: np.ndarray):
+        return scale_steps(self.torch.from_numpy(pool.raw[rows]), self.features)
+
+    def _rows(self, size: int) -> np.ndarray:
+        return np.sort(self.rng.choice(size, min(self.settings.points, size), replace=False))
+
+    def _learning_rates(self) -> None:
+        period = max(1, self.settings.steps // (self.settings.decays + 1))
+        factor = 0.1 ** min(self.step // period, self.settings.decays)
+        base = [self.settings.learning_rate, self.settings.threshold_learning_rate]
+        for group, rate in zip(self.optimiser.param_groups, base, strict=False):
+            group["lr"] = rate * factor
+
+    def train_step(self) -> dict:
+        from shapemetric.learned import model as m
+
+        s = self.settings
+        self._learning_rates()
+        self.optimiser.zero_grad()
+        terms = {"fitting": 0.0, "consistency": 0.0, "metric_consistency": 0.0}
+        loss = 0.0
+        if s.alpha > 0:
+            pool = self.saliency[self.rng.integers(len(self.saliency))]
+            rows = self._rows(len(pool.vertices))
+            metric = self.net(self._steps(pool, rows))
+            phi = m.reparameterised_saliency(metric)
+            fitting = m.saliency_fitting(phi, self.torch.from_numpy(pool.target[rows]).float())
+            loss = loss + s.alpha * fitting
+            terms["fitting"] = fitting.item()
+        if s.uses_matching:
+            a, b = self.rng.choice(len(self.matching), 2, replace=False)
+            rows = self._rows(len(self.matching[a].vertices))
+            metric_a = self.net(self._steps(self.matching[a], rows))
+            metric_b = self.net(self._steps(self.matching[b], rows))
+            consistency = m.saliency_consistency(
+                m.reparameterised_saliency(metric_a), m.reparameterised_saliency(metric_b)
+            )
+            metric_consistency = m.metric_consistency(metric_a, metric_b)
+            loss = loss + s.beta * consistency + s.gamma * metric_consistency
+            terms["consistency"] = consistency.item()
+            terms["metric_consistency"] = metric_consistency.item()
+        loss.backward()
+        self.optimiser.step()
+        self.step += 1
+        return {"loss": loss.item(), **terms}
+
+    # -- validation -----------------------------------------------------------------
+    def validate(self) -> tuple[float, float]:
+        """Mean saliency-fitting loss and mean Gini index on the validation pools."""
+        from shapemetric.learned import model as m
+
+        if not self.validation:
+            return float("nan"), float("nan")
+        losses, ginis = [], []
+        with self.torch.no_grad():
+            for k, pool in enumerate(self.validation):
+                rng = np.random.default_rng([self.settings.seed, k])
+                size = len(pool.vertices)
+                rows = np.sort(rng.choice(size, min(self.settings.points, size), replace=False))
+                phi = m.principal_vector(self.net(self._steps(pool, rows)))
+                target = self.torch.from_numpy(pool.target[rows]).float()
+                losses.append(float(m.saliency_fitting(phi, target)))
+                ginis.append(_gini(phi.numpy()))
+        return float(np.mean(losses)), float(np.mean(ginis))
+
+    # -- state ----------------------------------------------------------------------
+    def state(self) -> dict:
+        return {
+            "net": self.net.state_dict(),
+            "optimiser": self.optimiser.state_dict(),
+            "step": self.step,
+            "rng": self.rng.bit_generator.state,
+            "rows": self.rows,
+        }
+
+    def load_state(self, state: dict) -> None:
+        self.net.load_state_dict(state["net"])
+        self.optimiser.load_state_dict(state["optimiser"])
+        self.step = int(state["step"])
+        self.rng.bit_generator.state = state["rng"]
+        self.rows = list(state["rows"])
+
+    def learned(self) -> LearnedMetric:
+        self.net.eval()
+        return LearnedMetric(self.features, self.network, self.net)
+
+
+def data_fingerprint(pools: list[PointPool]) -> str:
+    digest = hashlib.sha256()
+    for pool in pools:
+        digest.update(pool.name.encode())
+        digest.update(np.ascontiguousarray(pool.vertices).tobytes())
+        digest.update(np.ascontiguousarray(pool.raw).tobytes())
+    return digest.hexdigest()[:16]
+
+
+def _write_losses(folder: Path, rows: list[dict]) -> None:
+    tmp = folder / (LOSSES + ".tmp")
+    with open(tmp, "w", newline="") as handle:
+        writer = csv.DictWriter(handle, fieldnames=LOSS_COLUMNS)
+        writer.writeheader()
+        writer.writerows(rows)
+    os.replace(tmp, folder / LOSSES)
+
+
+def train(
+    trainer: Trainer,
+    out: str | os.PathLike,
+    provenance: dict,
+    resume: bool = False,
+    progress: bool = False,
+) -> LearnedMetric:
+    """Run (or resume) ``trainer`` to its settings' step count, writing the model directory.
+
+    ``provenance`` (data folders, shape names, split, fingerprint) goes into config.json; a
+    resumed run must find the same settings and data fingerprint there.
+    """
+    torch = trainer.torch
+    folder = Path(out)
+    config = {
+        "training": asdict(trainer.settings),
+        "data": provenance,
+    }
+    checkpoint = folder / CHECKPOINT
+    if resume:
+        if not checkpoint.is_file():
+            raise InvalidInputError(f"{folder}: nothing to resume (no {CHECKPOINT})")
+        previous = json.loads((folder / "config.json").read_text())
+        for key in ("features", "network"):
+            mine = getattr(trainer, key).to_json()
+            if previous.get(key) != mine:
+                raise InvalidInputError(f"{folder}: --resume with different {key} settings")
+        before = {k: v for k, v in previous["training"].items() if k != "steps"}
+        now = {k: v for k, v in config["training"].items() if k != "steps"}
+        if before != now or previous["data"].get("fingerprint") != provenance.get("fingerprint"):
+            raise InvalidInputError(f"{folder}: --resume with different training settings or data")
+        trainer.load_state(torch.load(checkpoint, map_location="cpu", weights_only=False))
+    elif folder.exists() and any(folder.iterdir()):
+        raise InvalidInputError(f"{folder}: exists and is not empty (use --resume or a new folder)")
+    folder.mkdir(parents=True, exist_ok=True)
+    learned = trainer.learned()
+    settings = trainer.settings
+    started = time.perf_counter()
+    threads = torch.get_num_threads()
+    torch.set_num_threads(settings.threads)
+    try:
+        with (
+            torch.random.fork_rng(),
+            progress_bar(settings.steps - trainer.step, "steps", progress) as bar,
+        ):
+            trainer.net.train()
+            while trainer.step < settings.steps:
+                terms = trainer.train_step()
+                row = {
+                    "step": trainer.step,
+                    **terms,
+                    "threshold": trainer.net.threshold.item(),
+                    "validation_fitting": "",
+                    "validation_gini": "",
+                    "seconds": round(time.perf_counter() - started, 3),
+                }
+                if trainer.step % settings.validate_every == 0 or trainer.step == settings.steps:
+                    row["validation_fitting"], row["validation_gini"] = trainer.validate()
+                trainer.rows.append(row)
+                if trainer.step % settings.checkpoint_every == 0 or trainer.step == settings.steps:
+                    learned.save(folder, {**config})
+                    tmp = folder / (CHECKPOINT + ".tmp")
+                    torch.save(trainer.state(), tmp)
+                    os.replace(tmp, checkpoint)
+                    _write_losses(folder, trainer.rows)
+                bar.update(1)
+    finally:
+        torch.set_num_threads(threads)
+    trainer.net.eval()
+    return learned

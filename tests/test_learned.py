@@ -1,0 +1,271 @@
+"""The learned metric of chapter 4: model mathematics, training, storage and inference."""
+
+import json
+
+import numpy as np
+import pytest
+
+from shapemetric.errors import InvalidInputError
+from shapemetric.learned.data import PointPool, faust_split, gaze_split
+from shapemetric.learned.features import FeatureSettings, raw_features, scale_steps
+from shapemetric.mesh.validate import validate_shape
+from tests.shapes import make_bumpy_sphere, random_rotation
+
+torch = pytest.importorskip("torch")
+
+from shapemetric.learned import model as m  # noqa: E402
+from shapemetric.learned.store import (  # noqa: E402
+    LearnedMetric,
+    NetworkSettings,
+    build_network,
+    load_model,
+)
+from shapemetric.learned.training import Trainer, TrainSettings, train  # noqa: E402
+
+TINY_FEATURES = FeatureSettings(shells=4, bands=4, outer_radius=0.5, grid=40)
+TINY_NETWORK = NetworkSettings(hidden=12, layers=2)
+
+
+def _symmetric_nonnegative(n, seed):
+    g = torch.Generator().manual_seed(seed)
+    a = torch.rand(n, n, generator=g, dtype=torch.float64)
+    return a + a.T
+
+
+def _tiny_net(seed=0, **kw):
+    torch.manual_seed(seed)
+    network = NetworkSettings(**{**TINY_NETWORK.to_json(), **kw})
+    return build_network(TINY_FEATURES, network).double()
+
+
+def _steps(n=30, seed=0):
+    g = torch.Generator().manual_seed(seed)
+    raw = torch.rand(n, TINY_FEATURES.step_width, generator=g, dtype=torch.float64)
+    return scale_steps(raw, TINY_FEATURES)
+
+
+# -- eigenvector reparameterisation (eq. 4.7) ---------------------------------------------
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_reparameterised_saliency_equals_the_principal_eigenvector(seed):
+    M = _symmetric_nonnegative(40, seed)
+    phi = m.reparameterised_saliency(M)
+    _, vectors = torch.linalg.eigh(M)
+    top = vectors[:, -1]
+    top = top * torch.sign(top @ phi)
+    assert torch.allclose(phi, top, atol=1e-6)
+    assert (phi >= 0).all()  # Perron-Frobenius
+
+
+def test_eq_4_7_passes_gradcheck_with_the_power_vector_as_an_input():
+    M = _symmetric_nonnegative(6, 3).requires_grad_()
+    v = m.principal_vector(M.detach()).requires_grad_()
+    assert torch.autograd.gradcheck(m.reparameterised_saliency, (M, v))
+
+
+def test_eq_4_7_gradient_is_the_projected_one_at_the_eigenvector():
+    # d phi = (I - v v') dM v / lambda: the approximation eq. 4.7 makes (module notes)
+    M = _symmetric_nonnegative(8, 4)
+    v = m.principal_vector(M)
+    lam = v @ M @ v
+    direction = _symmetric_nonnegative(8, 5)
+    Mg = M.clone().requires_grad_()
+    jvp = torch.autograd.functional.jvp(lambda X: m.reparameterised_saliency(X, v), Mg, direction)[
+        1
+    ]
+    expected = (torch.eye(8, dtype=M.dtype) - torch.outer(v, v)) @ direction @ v / lam
+    assert torch.allclose(jvp, expected, atol=1e-10)
+
+
+# -- the metric ----------------------------------------------------------------------------
+
+
+def test_soft_threshold_gives_exact_zeros():
+    M = torch.tensor([[0.0, 0.2, 0.7], [0.2, 0.0, 0.4], [0.7, 0.4, 0.0]])
+    out = m.soft_threshold(M, torch.tensor(0.3))
+    assert out[0, 1].item() == 0.0 and out[1, 0].item() == 0.0
+    assert torch.allclose(out[0, 2], torch.tensor(0.4))
+    assert (out == 0).sum() == 5  # the diagonal and the two small entries
+
+
+def test_squared_distances_equal_the_obvious_computation():
+    f = torch.randn(25, 7, dtype=torch.float64)
+    slow = ((f[:, None, :] - f[None, :, :]) ** 2).sum(-1)
+    assert torch.allclose(m.squared_distances(f), slow, atol=1e-10)
+
+
+def test_standardise_is_per_feature_over_points():
+    x = torch.randn(50, 4, dtype=torch.float64) * 3 + 5
+    x[:, 3] = 2.0  # a constant (e.g. zero-padded) feature stays 0
+    y = m.standardise(x)
+    assert torch.allclose(y.mean(0), torch.zeros(4, dtype=y.dtype), atol=1e-10)
+    assert torch.allclose(y[:, :3].std(0, unbiased=False), torch.ones(3, dtype=y.dtype), atol=1e-5)
+    assert torch.equal(y[:, 3], torch.zeros(50, dtype=y.dtype))
+
+
+@pytest.mark.parametrize("embedding", m.EMBEDDINGS)
+def test_metric_is_a_metric_matrix_and_permutation_equivariant(embedding):
+    net = _tiny_net(embedding=embedding)
+    steps = _steps()
+    M = net(steps).detach()
+    assert torch.allclose(M, M.T) and (M >= 0).all() and M.max() <= 1.0 + 1e-12
+    assert torch.equal(torch.diagonal(M), torch.zeros(len(M), dtype=M.dtype))
+    perm = torch.randperm(30, generator=torch.Generator().manual_seed(1))
+    Mp = net(steps[:, perm]).detach()
+    assert torch.allclose(Mp, M[perm][:, perm], atol=1e-10)
+
+
+def test_scale_steps_keep_inner_shells_only():
+    raw = np.arange(2 * TINY_FEATURES.step_width, dtype=np.float32).reshape(2, -1) + 1
+    steps = scale_steps(raw, TINY_FEATURES)
+    assert steps.shape == (4, 2, 16)
+    assert np.all(steps[0, :, 4:] == 0) and np.all(steps[0, :, :4] == raw[:, :4])
+    assert np.array_equal(steps[-1], raw)
+
+
+# -- the losses ----------------------------------------------------------------------------
+
+
+def test_each_loss_term_is_zero_for_identical_inputs():
+    M = m.soft_threshold(_symmetric_nonnegative(20, 0) / 2.0, torch.tensor(0.1))
+    phi = m.reparameterised_saliency(M)
+    assert abs(m.saliency_fitting(phi, 3.0 * phi).item()) < 1e-12
+    assert abs(m.saliency_consistency(phi, phi).item()) < 1e-12
+    assert abs(m.metric_consistency(M, M).item()) < 1e-12
+    assert abs(m.metric_consistency(M, 5.0 * M).item()) < 1e-12  # scale-free
+    other = _symmetric_nonnegative(20, 1)
+    assert m.metric_consistency(M, other).item() > 1e-3
+    assert m.saliency_fitting(phi, torch.rand(20, dtype=torch.float64)).item() > 1e-3
+
+
+def test_fitting_gradient_lowers_the_loss():
+    net = _tiny_net()
+    steps = _steps(40)
+    target = torch.zeros(40, dtype=torch.float64)
+    target[:5] = 1.0
+    optimiser = torch.optim.SGD(net.parameters(), lr=0.05, momentum=0.9)
+    losses = []
+    for _ in range(30):
+        optimiser.zero_grad()
+        loss = m.saliency_fitting(m.reparameterised_saliency(net(steps)), target)
+        loss.backward()
+        optimiser.step()
+        losses.append(loss.item())
+    assert losses[-1] < 0.5 * losses[0]
+
+
+# -- features on shapes, invariance --------------------------------------------------------
+
+
+def _sphere():
+    vertices, faces, _ = make_bumpy_sphere(3)
+    return validate_shape(vertices, faces)
+
+
+def test_learned_saliency_is_rotation_invariant_without_orientation_channels():
+    shape = _sphere()
+    learned = LearnedMetric(TINY_FEATURES, TINY_NETWORK, _tiny_net().float())
+    rotation = random_rotation(3)
+    rotated = validate_shape(shape.vertices @ rotation.T, shape.faces)
+    a = learned.saliency(shape, points=150, seed=0)[0]
+    b = learned.saliency(rotated, points=150, seed=0)[0]
+    assert np.corrcoef(a, b)[0, 1] > 0.95
+    assert np.abs(a - b).max() < 0.15
+
+
+def test_height_channel_follows_the_up_axis():
+    shape = _sphere()
+    ids = np.arange(0, len(shape.vertices), 7)
+    settings = FeatureSettings(shells=2, bands=2, grid=32, extra=("height", "normal"))
+    raw = raw_features(shape, ids, settings)
+    height = raw[:, 4]
+    y = shape.vertices[ids, 1]
+    assert np.allclose(
+        height, (y - shape.vertices[:, 1].min()) / np.ptp(shape.vertices[:, 1]), atol=1e-6
+    )
+    normals = raw[:, 5:8]
+    assert np.allclose(np.linalg.norm(normals, axis=1), 1.0, atol=1e-5)
+    radial = shape.vertices[ids] / np.linalg.norm(shape.vertices[ids], axis=1, keepdims=True)
+    assert np.mean(np.sum(normals * radial, axis=1)) > 0.8  # outward on a bumpy sphere
+
+
+def test_unknown_channel_is_refused():
+    with pytest.raises(InvalidInputError, match="unknown input channel"):
+        FeatureSettings(extra=("colour",))
+
+
+# -- splits, training, storage -------------------------------------------------------------
+
+
+def test_splits_are_fixed_by_name_and_disjoint():
+    names = [f"s{i:02d}" for i in range(42)]
+    train_names, validation = gaze_split(list(reversed(names)))
+    assert validation == names[2::5] and not set(train_names) & set(validation)
+    faust = [f"tr_reg_{i:03d}" for i in range(100)]
+    a, b = faust_split(faust)
+    assert a == faust[:70] and b == faust[70:]
+
+
+def _pools(shape, n_pools, seed, target=True):
+    pools = []
+    for k in range(n_pools):
+        rng = np.random.default_rng([seed, k])
+        ids = np.sort(rng.choice(len(shape.vertices), 80, replace=False))
+        raw = raw_features(shape, ids, TINY_FEATURES)
+        raw = raw * rng.uniform(0.9, 1.1, size=raw.shape).astype(np.float32)
+        values = shape.vertices[ids, 1] - shape.vertices[:, 1].min() if target else None
+        pools.append(PointPool(f"p{k}", ids, raw, values))
+    return pools
+
+
+def _trainer(pools, steps=6, **kw):
+    settings = TrainSettings(
+        steps=steps, points=40, validate_every=3, checkpoint_every=3, threads=1, **kw
+    )
+    return Trainer(TINY_FEATURES, TINY_NETWORK, settings, pools[:2], pools[2:], pools)
+
+
+def test_training_writes_a_model_that_loads_to_identical_outputs(tmp_path):
+    shape = _sphere()
+    pools = _pools(shape, 3, 0)
+    learned = train(_trainer(pools), tmp_path / "model", {"fingerprint": "f"})
+    config = json.loads((tmp_path / "model" / "config.json").read_text())
+    assert config["version"] == 1 and config["training"]["steps"] == 6
+    loaded = load_model(tmp_path / "model")
+    a = learned.saliency(shape, points=120)[0]
+    b = loaded.saliency(shape, points=120)[0]
+    assert np.array_equal(a, b)
+    rows = (tmp_path / "model" / "losses.csv").read_text().splitlines()
+    assert len(rows) == 7
+
+
+def test_resumed_training_equals_one_long_run(tmp_path):
+    shape = _sphere()
+    pools = _pools(shape, 3, 1)
+    long = train(_trainer(pools, steps=6), tmp_path / "long", {"fingerprint": "f"})
+    train(_trainer(pools, steps=3), tmp_path / "short", {"fingerprint": "f"})
+    resumed = train(_trainer(pools, steps=6), tmp_path / "short", {"fingerprint": "f"}, resume=True)
+    for (name, a), (_, b) in zip(
+        long.net.state_dict().items(), resumed.net.state_dict().items(), strict=True
+    ):
+        assert torch.equal(a, b), name
+
+
+def test_same_seed_same_model_and_refusals(tmp_path):
+    shape = _sphere()
+    pools = _pools(shape, 3, 2)
+    a = train(_trainer(pools), tmp_path / "a", {"fingerprint": "f"})
+    b = train(_trainer(pools), tmp_path / "b", {"fingerprint": "f"})
+    assert all(torch.equal(x, y) for x, y in zip(a.net.parameters(), b.net.parameters()))
+    with pytest.raises(InvalidInputError, match="not empty"):
+        train(_trainer(pools), tmp_path / "a", {"fingerprint": "f"})
+    with pytest.raises(InvalidInputError, match="different training settings or data"):
+        train(_trainer(pools, beta=0.5), tmp_path / "a", {"fingerprint": "f"}, resume=True)
+    config = json.loads((tmp_path / "a" / "config.json").read_text())
+    config["version"] = 99
+    (tmp_path / "a" / "config.json").write_text(json.dumps(config))
+    with pytest.raises(InvalidInputError, match="version 99"):
+        load_model(tmp_path / "a")
+    with pytest.raises(InvalidInputError, match="not a learned-metric model"):
+        load_model(tmp_path)
