@@ -257,7 +257,8 @@ def test_same_seed_same_model_and_refusals(tmp_path):
     pools = _pools(shape, 3, 2)
     a = train(_trainer(pools), tmp_path / "a", {"fingerprint": "f"})
     b = train(_trainer(pools), tmp_path / "b", {"fingerprint": "f"})
-    assert all(torch.equal(x, y) for x, y in zip(a.net.parameters(), b.net.parameters()))
+    pairs = zip(a.net.parameters(), b.net.parameters(), strict=True)
+    assert all(torch.equal(x, y) for x, y in pairs)
     with pytest.raises(InvalidInputError, match="not empty"):
         train(_trainer(pools), tmp_path / "a", {"fingerprint": "f"})
     with pytest.raises(InvalidInputError, match="different training settings or data"):
