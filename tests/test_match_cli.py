@@ -53,7 +53,7 @@ def test_evaluate_matching_on_a_small_faust_layout(tmp_path, capsys):
                  "--out", str(tmp_path / "out"), "--quiet"])
     assert code == 0, capsys.readouterr().err
     results = json.loads((tmp_path / "out" / "matching.json").read_text())
-    assert results["summary"]["mean_error"] == 0.0
+    assert results["methods"]["spectral, m = 30"]["summary"]["mean_error"] == 0.0
     assert (tmp_path / "out" / "matching.md").exists() and (tmp_path / "out" /
                                                             "matching.png").exists()
     assert main(["evaluate", "matching", "--dataset", "scape", str(tmp_path / "FAUST"),

@@ -74,7 +74,15 @@ def _add_method_options(p) -> None:
         default="ours",
         help="saliency method: " + "; ".join(f"{k}: {v}" for k, v in METHODS.items()),
     )
-    p.add_argument("--samples", type=int, default=5000, help="surface samples N (default 5000)")
+    p.add_argument(
+        "--model", help="trained model folder of method 'learned' (shapemetric learn train)"
+    )
+    p.add_argument(
+        "--samples",
+        type=int,
+        default=5000,
+        help="surface samples N (default 5000; for 'learned', the points its metric is built on)",
+    )
     p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
     p.add_argument(
         "--sparsity", type=float, default=0.2, help="mu, fraction of salient samples (default 0.2)"
@@ -113,6 +121,26 @@ def _parameters(args):
     )
 
 
+def _learned_model(methods, folder):
+    """The model that method 'learned' needs (None when no method asks for one)."""
+    names = [methods] if isinstance(methods, str) else list(methods)
+    if "learned" not in names:
+        if folder is not None:
+            raise InvalidInputError("--model is used by method 'learned' only")
+        return None
+    if folder is None:
+        raise InvalidInputError(
+            "method 'learned' needs --model MODEL_DIR (from shapemetric learn train)"
+        )
+    try:
+        from shapemetric.learned.store import load_model
+    except ImportError:
+        raise InvalidInputError(
+            "method 'learned' needs torch: pip install 'shapemetric[human]'"
+        ) from None
+    return load_model(folder)
+
+
 def _add_saliency(commands) -> None:
     p = commands.add_parser(
         "saliency",
@@ -143,8 +171,11 @@ def _run_saliency(args) -> int:
         raise InvalidInputError("nothing to write: give -o, --values, --render or --json")
     _check_renderer(picture)
     parameters = _parameters(args)
+    model = _learned_model(args.method, args.model)
     shape = load_shape(source)
-    result = saliency_map(shape, args.method, parameters, progress=not (args.json or args.quiet))
+    result = saliency_map(
+        shape, args.method, parameters, progress=not (args.json or args.quiet), model=model
+    )
     values = result.values
 
     if ply is not None:
@@ -209,7 +240,8 @@ def _run_features(args) -> int:
         values = _load_values(Path(args.values), len(shape.vertices))
         method = "values file"
     else:
-        values = saliency_map(shape, args.method, _parameters(args), not args.quiet).values
+        model = _learned_model(args.method, args.model)
+        values = saliency_map(shape, args.method, _parameters(args), not args.quiet, model).values
         method = args.method
     points = feature_points(shape, values, args.separation)
     document = {
@@ -262,6 +294,16 @@ def _add_evaluate(commands) -> None:
     s.add_argument("--out", required=True, help="output folder (created if missing)")
     s.add_argument("--limit", type=int, default=None, help="only the first N shapes (by name)")
     s.add_argument("--seed", type=int, default=0, help="random seed of 'ours' (default 0)")
+    s.add_argument("--model", help="trained model folder, for method 'learned'")
+    s.add_argument(
+        "--samples", type=int, default=None, help="samples of 'ours' and 'learned' (default 5000)"
+    )
+    s.add_argument(
+        "--split",
+        choices=("all", "train", "validation"),
+        default="all",
+        help="for vr-gaze, only the learned metric's training or validation shapes",
+    )
     s.add_argument("--quiet", action="store_true", help="no progress bar")
     s.set_defaults(run=_run_evaluate_saliency)
 
@@ -276,6 +318,7 @@ def _add_evaluate(commands) -> None:
     r.add_argument("--methods", type=_name_list, default=("ours", "mc", "ms", "si"))
     r.add_argument("--out", required=True, help="output folder (created if missing)")
     r.add_argument("--seed", type=int, default=0, help="seed of the corruptions (default 0)")
+    r.add_argument("--model", help="trained model folder, for method 'learned'")
     r.add_argument("--quiet", action="store_true", help="no progress bar")
     r.set_defaults(run=_run_evaluate_robustness)
 
@@ -310,12 +353,25 @@ def _run_evaluate_saliency(args) -> int:
             f"unknown dataset {args.dataset!r}; choose from {', '.join(DATASETS)}"
         )
     out = _out_folder(args.out)
+    model = _learned_model(methods, args.model)
     shapes = DATASETS[args.dataset](Path(args.directory))
+    if args.split != "all":
+        from shapemetric.learned.data import gaze_split
+
+        keep = set(gaze_split([s.name for s in shapes])[args.split == "validation"])
+        shapes = [s for s in shapes if s.name in keep]
     if args.limit is not None:
         shapes = shapes[: max(args.limit, 0)]
     results = evaluate_dataset(
-        shapes, methods, args.dataset, seed=args.seed, progress=not args.quiet
+        shapes,
+        methods,
+        args.dataset,
+        seed=args.seed,
+        progress=not args.quiet,
+        model=model,
+        samples=args.samples,
     )
+    results["split"] = args.split
     out.mkdir(exist_ok=True)
     write_report(results, out)
     if not args.quiet:
@@ -331,13 +387,16 @@ def _run_evaluate_robustness(args) -> int:
     if args.seed < 0:
         raise InvalidInputError(f"--seed should be >= 0, is {args.seed}")
     out = _out_folder(args.out)
+    model = _learned_model(methods, args.model)
     stems = [Path(m).stem for m in args.meshes]
     if len(set(stems)) < len(stems):
         raise InvalidInputError("two meshes share a file name; rename one (results are by name)")
     shapes = {Path(m).stem: load_shape(m) for m in args.meshes}
     if any(shape.is_point_cloud for shape in shapes.values()):
         raise InvalidInputError("robustness needs triangle meshes, not point clouds")
-    results = evaluate_robustness(shapes, methods, seed=args.seed, progress=not args.quiet)
+    results = evaluate_robustness(
+        shapes, methods, seed=args.seed, progress=not args.quiet, model=model
+    )
     out.mkdir(exist_ok=True)
     write_robustness(results, out)
     if not args.quiet:

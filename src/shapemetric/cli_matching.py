@@ -1,7 +1,8 @@
-"""``shapemetric match``: a dense correspondence between two shapes (thesis ch. 4, §4.2.3).
+"""``shapemetric match`` and ``evaluate matching``: dense correspondences (thesis ch. 4).
 
-Today the embeddings are the spectral baseline (theta = 0: Laplacian eigenvectors); the learned
-metric of chapter 4 (``--model``) is not built yet.
+Embeddings are the spectral baseline (theta = 0: Laplacian eigenvectors) or, with ``--model``,
+the saliency-induced embeddings of a learned metric (eq. 4.2, theta = 0.1); both go through the
+same matcher (sign search, WKS hypothesis, ZoomOut refinement).
 """
 
 from __future__ import annotations
@@ -11,16 +12,42 @@ from pathlib import Path
 
 def add_match(commands) -> None:
     p = commands.add_parser(
-        "match", help="vertex correspondence between two shapes (spectral embeddings)",
+        "match", help="vertex correspondence between two shapes (spectral or learned)",
         description="For each TARGET vertex, the SOURCE vertex it corresponds to: spectral "
-        "embeddings (m Laplacian eigenvectors), sign-searched and refined by ZoomOut.",
+        "embeddings (m Laplacian eigenvectors) or, with --model, the learned metric's "
+        "saliency-induced embeddings; sign-searched and refined by ZoomOut.",
     )
     p.add_argument("source", help="source mesh")
     p.add_argument("target", help="target mesh")
     p.add_argument("-o", "--output", required=True,
                    help="text file: one 0-based source vertex id per target vertex, in order")
     p.add_argument("--m", type=int, default=30, help="embedding size (30, as §4.4.5)")
+    _add_model_options(p)
+    p.add_argument("--render", help="PNG: the map as colour transfer, source beside target")
     p.set_defaults(run=_run_match)
+
+
+def _add_model_options(p) -> None:
+    p.add_argument("--model", help="learned-metric model folder (shapemetric learn train)")
+    p.add_argument("--theta", type=float, default=0.1,
+                   help="weight of the learned affinity in A = (1-theta) C + theta S (0.1)")
+
+
+def _embedder(args):
+    """shape -> Embedding: spectral without --model, else the learned one."""
+    from shapemetric.errors import InvalidInputError
+
+    if not 0.0 <= args.theta <= 1.0:
+        raise InvalidInputError(f"--theta should lie in [0, 1], is {args.theta}")
+    if args.model is None:
+        from shapemetric.matching.embedding import mesh_embedding
+
+        return lambda shape: mesh_embedding(shape.vertices, shape.faces, m=args.m)
+    from shapemetric.cli import _learned_model
+    from shapemetric.learned.embedding import learned_embedding
+
+    model = _learned_model("learned", args.model)
+    return lambda shape: learned_embedding(shape, model, theta=args.theta, m=args.m)
 
 
 def _run_match(args) -> int:
@@ -30,19 +57,33 @@ def _run_match(args) -> int:
     from shapemetric.errors import InvalidInputError
     from shapemetric.files import atomic_path
     from shapemetric.matching.correspond import match
-    from shapemetric.matching.embedding import mesh_embedding
     from shapemetric.mesh import load_shape
 
     inputs = [Path(args.source), Path(args.target)]
     out = _output(args.output, ".txt", "-o", inputs)
+    picture = _output(args.render, ".png", "--render", inputs)
+    if picture is not None:
+        from shapemetric.cli import _check_renderer
+
+        _check_renderer(picture)
+    embed = _embedder(args)
     shapes = [load_shape(path) for path in inputs]
     for path, shape in zip(inputs, shapes, strict=True):
         if shape.faces is None:
             raise InvalidInputError(f"{path}: matching needs a triangle mesh, not a point cloud")
-    source, target = (mesh_embedding(s.vertices, s.faces, m=args.m) for s in shapes)
+    source, target = (embed(s) for s in shapes)
     correspondence = match(source, target)
     with atomic_path(out) as tmp:
         np.savetxt(tmp, correspondence, fmt="%d")
+    if picture is not None:
+        from shapemetric.viz.render import render_correspondence
+
+        render_correspondence(
+            picture,
+            (shapes[0].vertices, shapes[0].faces),
+            (shapes[1].vertices, shapes[1].faces),
+            correspondence,
+        )
     print(f"wrote {len(correspondence)} correspondences to {out}")
     return 0
 
@@ -60,6 +101,7 @@ def add_evaluate_matching(tasks) -> None:
     e.add_argument("--every", type=int, default=1, help="take every N-th pair (default 1)")
     e.add_argument("--limit", type=int, help="at most N pairs")
     e.add_argument("--m", type=int, default=30, help="embedding size (30)")
+    _add_model_options(e)
     e.add_argument("--out", required=True, help="folder for matching.json, .md and .png")
     e.add_argument("--quiet", action="store_true", help="no progress bar")
     e.set_defaults(run=_run_evaluate_matching)
@@ -83,19 +125,28 @@ def _run_evaluate_matching(args) -> int:
         raise InvalidInputError("--every and --limit must be positive")
     out = _out_folder(args.out)
     pairs = read_pairs(args.pairs or directory)[:: args.every][: args.limit]
-    results = evaluate_faust(directory, pairs, m=args.m, progress=not args.quiet)
+    runs = {f"spectral, m = {args.m}": None}
+    if args.model is not None:
+        runs[f"learned, theta = {args.theta}, m = {args.m}"] = _embedder(args)
+    results = {}
+    for label, embed in runs.items():
+        results[label] = evaluate_faust(directory, pairs, m=args.m, progress=not args.quiet,
+                                        embed=embed)
     out.mkdir(exist_ok=True)
-    label = f"spectral, m = {args.m}"
-    write_json(results, out / "matching.json")
-    write_markdown({label: results["summary"]}, out / "matching.md",
-                   title=f"FAUST, {len(pairs)} pairs")
-    summary = results["summary"]
-    curves = {label: summary}
-    mirror = ""
-    if summary.get("symmetric"):
-        curves[f"{label}, symmetric"] = summary["symmetric"]
-        mirror = f" (mirror allowed {summary['symmetric']['mean_error']:.4f})"
+    write_json({"methods": results}, out / "matching.json")
+    summaries = {label: r["summary"] for label, r in results.items()}
+    write_markdown(summaries, out / "matching.md", title=f"FAUST, {len(pairs)} pairs")
+    curves = {}
+    for label, summary in summaries.items():
+        curves[label] = summary
+        if summary.get("symmetric"):
+            curves[f"{label}, symmetric"] = summary["symmetric"]
     write_curve_plot(curves, out / "matching.png")
-    print(f"{len(pairs)} pairs: mean geodesic error {summary['mean_error']:.4f}{mirror}; "
-          f"results in {out}")
+    for label, summary in summaries.items():
+        mirror = ""
+        if summary.get("symmetric"):
+            mirror = f" (mirror allowed {summary['symmetric']['mean_error']:.4f})"
+        print(f"{label}: {len(pairs)} pairs, mean geodesic error "
+              f"{summary['mean_error']:.4f}{mirror}")
+    print(f"results in {out}")
     return 0

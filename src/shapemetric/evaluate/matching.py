@@ -370,19 +370,27 @@ def evaluate_faust(
     m: int = 30,
     method: str = "heat",
     progress: bool = False,
+    embed=None,
 ) -> dict:
-    """Match every (source, target) pair of a FAUST folder with the spectral embeddings and
-    score it by the Princeton protocol, also against the mirror truth where the data have it;
-    `evaluate_pairs`'s dict.
+    """Match every (source, target) pair of a FAUST folder and score it by the Princeton
+    protocol, also against the mirror truth where the data have it; `evaluate_pairs`'s dict.
 
-    Each shape is read and embedded once; one pair costs about 1 s on a 2-core CPU.
+    ``embed(shape) -> Embedding`` (a validated ``mesh.Shape``) gives each shape's embedding;
+    None for the spectral one (``mesh_embedding`` with ``m`` eigenvectors). Each shape is read
+    and embedded once; with the spectral embedding a pair costs about 1 s on a 2-core CPU.
     """
     import time
 
     from shapemetric.evaluate.readers.faust import ground_truth_points, read_faust_shape
     from shapemetric.matching.correspond import match
     from shapemetric.matching.embedding import mesh_embedding
+    from shapemetric.mesh.validate import validate_shape
     from shapemetric.progress import progress_bar
+
+    if embed is None:
+
+        def embed(shape):
+            return mesh_embedding(shape.vertices, shape.faces, m=m)
 
     shapes, embeddings, cases = {}, {}, []
     with progress_bar(len(pairs), "pairs", progress) as bar:
@@ -390,8 +398,8 @@ def evaluate_faust(
             for name in (source, target):
                 if name not in shapes:
                     shapes[name] = read_faust_shape(directory, name)
-                    embeddings[name] = mesh_embedding(shapes[name].vertices,
-                                                      shapes[name].faces, m=m)
+                    shape = validate_shape(shapes[name].vertices, shapes[name].faces)
+                    embeddings[name] = embed(shape)
             started = time.perf_counter()
             predicted = match(embeddings[source], embeddings[target])
             seconds = time.perf_counter() - started
@@ -399,8 +407,12 @@ def evaluate_faust(
             mirror = None  # the mirror truth, where the data set has it (FAUST: .sym.vts)
             if shapes[source].symmetric_points is not None:
                 mirror = ground_truth_points(shapes[source], shapes[target], symmetric=True)[1]
-            cases.append(MatchingCase(source, target, predicted, target_points, source_points,
-                                      mirror, seconds))
+            cases.append(
+                MatchingCase(
+                    source, target, predicted, target_points, source_points, mirror, seconds
+                )
+            )
             bar.update(1)
-    return evaluate_pairs(cases, lambda name: (shapes[name].vertices, shapes[name].faces),
-                          method=method)
+    return evaluate_pairs(
+        cases, lambda name: (shapes[name].vertices, shapes[name].faces), method=method
+    )

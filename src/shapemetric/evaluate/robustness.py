@@ -163,9 +163,14 @@ def carried_lcc(
 
 
 def evaluate_robustness(
-    shapes: dict[str, Shape], methods: list[str], seed: int = 0, progress: bool = False
+    shapes: dict[str, Shape],
+    methods: list[str],
+    seed: int = 0,
+    progress: bool = False,
+    model=None,
 ) -> dict:
-    """LCC of each method's map under each corruption, per mesh and averaged.
+    """LCC of each method's map under each corruption, per mesh and averaged (``model``: the
+    trained model that method ``learned`` needs).
 
     Returns a JSON-ready dict: ``{"corruptions": {name: description}, "meshes": {mesh:
     {method: {corruption: lcc}}}, "mean": {method: {corruption: lcc}}}``.
@@ -184,10 +189,10 @@ def evaluate_robustness(
                     corrupted[corruption] = (validate_shape(vertices, faces), moved, same)
             per_mesh[name] = {}
             for method in methods:
-                reference = saliency_map(shape, method).values
+                reference = saliency_map(shape, method, model=model).values
                 row = dict.fromkeys(table)
                 for corruption, (other, moved, same) in corrupted.items():
-                    other_map = saliency_map(other, method).values
+                    other_map = saliency_map(other, method, model=model).values
                     row[corruption] = carried_lcc(shape, reference, other, moved, same, other_map)
                 per_mesh[name][method] = row
             bar.update(len(table))

@@ -103,19 +103,26 @@ def _scores(values, curve, points, fixation_time, salient, mode) -> ShapeScores:
 
 
 def evaluate_dataset(
-    shapes, methods: list[str], dataset: str, seed: int = 0, progress: bool = False
+    shapes,
+    methods: list[str],
+    dataset: str,
+    seed: int = 0,
+    progress: bool = False,
+    model=None,
+    samples: int | None = None,
 ) -> dict:
     """Scores of each method (and of the references) on each shape.
 
     Returns the JSON-ready ``{"dataset", "scales", "methods": {NAME: {"mean": {"auc",
     "lcc", "nss"}, "per_shape": {SHAPE: {...}}, "auc_curve": [...], "lorenz": [...]}}}``,
-    with ``auc`` the peak of the blur curve.
+    with ``auc`` the peak of the blur curve. ``model`` is the trained model that method
+    ``learned`` needs; ``samples`` overrides the methods' default sample count.
     """
     names = list(methods) + list(REFERENCES)
     per_shape = {name: {} for name in names}
     human = {}
     lorenz = {name: [] for name in names + ["human"]}
-    parameters = SaliencyParameters(seed=seed)
+    parameters = SaliencyParameters(seed=seed, **({"n_samples": samples} if samples else {}))
     with progress_bar(len(shapes), "shapes", progress) as bar:
         for shape_data in shapes:
             shape = validate_shape(shape_data.points, shape_data.faces)
@@ -129,7 +136,7 @@ def evaluate_dataset(
             human[shape_data.name] = {"top_height": height, "top_extremity": extremity}
             maps = np.stack(
                 [
-                    saliency_map(shape, name, parameters).values
+                    saliency_map(shape, name, parameters, model=model).values
                     if name in METHODS
                     else _reference_map(name, shape.vertices, seed)
                     for name in names

@@ -54,6 +54,7 @@ class TrainSettings:
     learning_rate: float = 0.1
     threshold_learning_rate: float = 1e-4
     momentum: float = 0.9
+    optimiser: str = "sgd"
     decays: int = 3
     validate_every: int = 100
     checkpoint_every: int = 100
@@ -67,6 +68,7 @@ class TrainSettings:
             (self.points >= 8, "points >= 8"),
             (self.seed >= 0, "seed >= 0"),
             (self.validate_every >= 1 and self.checkpoint_every >= 1, "intervals >= 1"),
+            (self.optimiser in ("sgd", "adam"), "optimiser sgd or adam"),
         ]
         for ok, what in checks:
             if not ok:
@@ -112,7 +114,10 @@ class Trainer:
         groups = [{"params": weights, "lr": settings.learning_rate}]
         if network.threshold:
             groups.append({"params": [self.net.threshold], "lr": settings.threshold_learning_rate})
-        self.optimiser = torch.optim.SGD(groups, momentum=settings.momentum)
+        if settings.optimiser == "sgd":
+            self.optimiser = torch.optim.SGD(groups, momentum=settings.momentum)
+        else:
+            self.optimiser = torch.optim.Adam(groups, betas=(settings.momentum, 0.999))
         self.step = 0
         self.rng = np.random.default_rng(settings.seed)
         self.rows = []

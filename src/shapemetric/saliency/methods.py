@@ -18,6 +18,7 @@ METHODS = {
     "mc": "Gaussian-smoothed mean curvature (Meyer et al. 2002)",
     "ms": "multi-scale centre-surround mesh saliency (Lee et al. 2005)",
     "si": "spectral irregularity (Song et al. 2014)",
+    "learned": "learned unified metric (Hu 2020, ch. 4); needs a trained model (--model)",
 }
 
 
@@ -53,6 +54,7 @@ def saliency_map(
     method: str = "ours",
     parameters: SaliencyParameters | None = None,
     progress: bool = False,
+    model=None,
 ) -> SaliencyMap:
     """Compute the saliency of a validated shape with the named method.
 
@@ -63,9 +65,13 @@ def saliency_map(
     parameters : SaliencyParameters, used by ``ours`` only (the baselines take their
         papers' settings).
     progress : bool, a progress bar on a terminal (``ours`` only).
+    model : ``learned.store.LearnedMetric``, needed by ``learned`` (``load_model(dir)``); its
+        metric is built on ``parameters.n_samples`` vertices (seeded by ``parameters.seed``).
     """
     check_method(method)
     start = time.perf_counter()
+    if method == "learned":
+        return _learned(shape, parameters or SaliencyParameters(), model, start)
     if method == "ours":
         result = compute_saliency(
             shape, parameters=parameters or SaliencyParameters(), progress=progress
@@ -95,3 +101,21 @@ def saliency_map(
         "timings": {"total": seconds},
     }
     return SaliencyMap(values, method, seconds, details)
+
+
+def _learned(shape: Shape, parameters: SaliencyParameters, model, start: float) -> SaliencyMap:
+    if model is None:
+        raise InvalidInputError("method 'learned' needs a trained model (--model MODEL_DIR)")
+    values, ids, point_values, _ = model.saliency(shape, parameters.n_samples, parameters.seed)
+    seconds = time.perf_counter() - start
+    details = {
+        "n_vertices": int(values.size),
+        "n_samples": int(ids.size),
+        "gini": gini_index(values) if values.max() > 0 else 0.0,
+        "point_gini": gini_index(point_values) if point_values.max() > 0 else 0.0,
+        "iterations": None,
+        "dropped_faces": shape.dropped_faces,
+        "unreferenced_vertices": int(shape.unreferenced.sum()),
+        "timings": {"total": seconds},
+    }
+    return SaliencyMap(values, "learned", seconds, details)

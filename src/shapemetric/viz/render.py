@@ -104,3 +104,57 @@ def render_saliency(
         image = plotter.screenshot(str(temporary), return_img=True)
     plotter.close()
     return image
+
+
+def correspondence_colours(vertices: np.ndarray) -> np.ndarray:
+    """(V, 3) float RGB in [0, 1]: each coordinate rescaled over the shape's box."""
+    vertices = np.asarray(vertices, dtype=np.float64)
+    low, span = vertices.min(axis=0), np.ptp(vertices, axis=0)
+    return (vertices - low) / np.where(span > 0, span, 1.0)
+
+
+def render_correspondence(
+    path: str | os.PathLike,
+    source: tuple[np.ndarray, np.ndarray],
+    target: tuple[np.ndarray, np.ndarray],
+    correspondence: np.ndarray,
+    panel_size: int = 480,
+) -> np.ndarray:
+    """A map as colour transfer (thesis Fig. 4.2): the source coloured by position, each
+    target vertex with the colour of its source vertex; front views side by side, one PNG.
+
+    Parameters
+    ----------
+    source, target : (vertices (V, 3), faces (F, 3)) of each mesh.
+    correspondence : (V_target,) int, the source vertex of each target vertex.
+
+    Returns
+    -------
+    (H, W, 3) uint8, the picture written.
+    """
+    pv = _import_pyvista()
+    colours = correspondence_colours(source[0])
+    plotter = pv.Plotter(
+        off_screen=True, shape=(1, 2), window_size=(2 * panel_size, panel_size), border=False
+    )
+    for panel, ((vertices, faces), rgb) in enumerate(
+        [(source, colours), (target, colours[np.asarray(correspondence)])]
+    ):
+        vertices = np.asarray(vertices, dtype=np.float64)
+        cells = np.hstack([np.full((len(faces), 1), 3), np.asarray(faces)]).astype(np.int64)
+        data = pv.PolyData(vertices, cells.ravel())
+        data.point_data["rgb"] = (255 * rgb).astype(np.uint8)
+        plotter.subplot(0, panel)
+        plotter.set_background("white")
+        plotter.add_mesh(data, scalars="rgb", rgb=True, smooth_shading=True)
+        center = vertices.mean(axis=0)
+        radius = np.linalg.norm(vertices - center, axis=1).max()
+        plotter.camera.focal_point = center
+        plotter.camera.position = center + 3.2 * radius * np.array([0.0, 0.1, 1.0])
+        plotter.camera.up = (0.0, 1.0, 0.0)
+        plotter.reset_camera()
+        plotter.camera.zoom(1.2)
+    with atomic_path(path) as temporary:
+        image = plotter.screenshot(str(temporary), return_img=True)
+    plotter.close()
+    return image
