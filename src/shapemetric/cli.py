@@ -688,6 +688,9 @@ def build_parser() -> argparse.ArgumentParser:
     from shapemetric.cli_human import add_human
 
     add_human(commands, _Parser)
+    from shapemetric.cli_learn import add_learn
+
+    add_learn(commands, _Parser)
     from shapemetric.cli_matching import add_match
 
     add_match(commands)

@@ -1,7 +1,10 @@
 """Training data of the learned metric (thesis §4.4.1, issue 6 item 3).
 
 * Saliency: the VR gaze set, one ``PointPool`` per shape: raw inputs at a fixed random pool of
-  its gaze points and their fixation times (the targets). Shapes without a mesh are point sets.
+  its gaze points, and the targets: the fixation map, i.e. the per-point fixation times (hits
+  on 10-45 % of the points, the rest exactly 0) smoothed over the shape by a Gaussian of
+  ``TARGET_SIGMA`` (normalised units). Unsmoothed, a 500-point sample of a shape can hold no
+  fixation at all, and its loss no gradient. Shapes without a mesh are point sets.
 * Matching: FAUST. A pool of template points is chosen once; each shape's pool holds its
   vertex of each of those points (the ``.vts`` ground truth), so pool row i of any two shapes
   is the same body point and a training pair samples the same rows on both.
@@ -21,6 +24,7 @@ import numpy as np
 
 from shapemetric.errors import InvalidInputError
 from shapemetric.learned.features import FeatureSettings, raw_features
+from shapemetric.mesh.normalise import normalising_frame
 from shapemetric.mesh.validate import validate_shape
 from shapemetric.progress import progress_bar
 
@@ -29,6 +33,8 @@ VALIDATION_EVERY = 5
 VALIDATION_OFFSET = 2
 #: FAUST shapes below this index (people 0-6) are for training
 FAUST_TRAIN_SHAPES = 70
+#: width of the Gaussian that turns fixation times into a fixation map, normalised units
+TARGET_SIGMA = 0.03
 
 
 @dataclass(frozen=True)
@@ -47,6 +53,22 @@ class PointPool:
     vertices: np.ndarray
     raw: np.ndarray
     target: np.ndarray | None = None
+
+
+def fixation_map(shape, fixation_time: np.ndarray, ids: np.ndarray) -> np.ndarray:
+    """(len(ids),) the fixation times smoothed by ``TARGET_SIGMA`` over the shape, at ids.
+
+    Each point's value is the Gaussian-weighted sum (not mean) of the fixation times near it,
+    so that regions looked at long and often stand out."""
+    from scipy.spatial import cKDTree
+
+    points = normalising_frame(shape).apply(shape.vertices)
+    hit = np.flatnonzero(fixation_time > 0)
+    pairs = cKDTree(points[ids]).sparse_distance_matrix(
+        cKDTree(points[hit]), 3.0 * TARGET_SIGMA, output_type="coo_matrix"
+    )
+    weights = np.exp(-(pairs.data**2) / (2 * TARGET_SIGMA**2)) * fixation_time[hit][pairs.col]
+    return np.bincount(pairs.row, weights=weights, minlength=len(ids))
 
 
 def gaze_split(names: list[str]) -> tuple[list[str], list[str]]:
@@ -81,7 +103,7 @@ def gaze_pools(
             rng = np.random.default_rng([seed, k])
             ids = np.sort(rng.choice(len(s.points), min(pool, len(s.points)), replace=False))
             raw = raw_features(shape, ids, settings)
-            pools.append(PointPool(s.name, ids, raw, s.fixation_time[ids]))
+            pools.append(PointPool(s.name, ids, raw, fixation_map(shape, s.fixation_time, ids)))
             bar.update(1)
     return pools
 
@@ -113,3 +135,52 @@ def check_folder(path, what: str) -> Path:
     if not folder.is_dir():
         raise InvalidInputError(f"{folder}: no such folder ({what})")
     return folder
+
+
+def _cache_key(kind, directory, settings: FeatureSettings, pool, seed, names) -> str:
+    import hashlib
+    import json
+
+    text = json.dumps(
+        [
+            kind,
+            str(Path(directory).resolve()),
+            settings.to_json(),
+            pool,
+            seed,
+            sorted(names) if names is not None else None,
+        ]
+    )
+    return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
+def cached_pools(kind, directory, settings, pool, seed, names=None, cache=None, progress=False):
+    """``gaze_pools`` or ``faust_pools`` (kind ``vr-gaze`` / ``faust``), kept as an npz under
+    ``cache`` (a folder) when given, so that later runs with the same settings skip the SH
+    projections."""
+    build = {"vr-gaze": gaze_pools, "faust": faust_pools}[kind]
+    if cache is None:
+        return build(directory, settings, pool, seed, names, progress)
+    path = (
+        Path(cache) / f"pools_{kind}_{_cache_key(kind, directory, settings, pool, seed, names)}.npz"
+    )
+    if path.is_file():
+        data = np.load(path, allow_pickle=False)
+        pools = []
+        for k, name in enumerate(data["names"]):
+            target = data[f"target_{k}"] if f"target_{k}" in data else None
+            pools.append(PointPool(str(name), data[f"vertices_{k}"], data[f"raw_{k}"], target))
+        return pools
+    pools = build(directory, settings, pool, seed, names, progress)
+    arrays = {"names": np.array([p.name for p in pools])}
+    for k, p in enumerate(pools):
+        arrays[f"vertices_{k}"], arrays[f"raw_{k}"] = p.vertices, p.raw
+        if p.target is not None:
+            arrays[f"target_{k}"] = p.target
+    from shapemetric.files import atomic_path
+
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with atomic_path(path) as tmp:
+        with open(tmp, "wb") as handle:
+            np.savez(handle, **arrays)
+    return pools

@@ -1,0 +1,275 @@
+"""``shapemetric learn train`` and the commands that use its model, as a user runs them."""
+
+import json
+
+import numpy as np
+import pytest
+import trimesh
+
+from shapemetric.cli import main
+
+from .shapes import make_bumpy_sphere, random_rotation
+
+pytest.importorskip("torch")
+
+SMOKE = ["--steps", "4", "--points", "40", "--pool", "120", "--hidden", "8", "--quiet"]
+
+
+@pytest.fixture(scope="module")
+def data(tmp_path_factory):
+    """Five gaze shapes (bumpy spheres, gaze on the bumps) and a three-shape FAUST layout."""
+    root = tmp_path_factory.mktemp("learn")
+    gaze = root / "gaze"
+    gaze.mkdir()
+    vertices, faces, height = make_bumpy_sphere(3)
+    for k in range(5):
+        moved = vertices @ random_rotation(k).T * (1.0 + 0.1 * k)
+        np.savez(
+            gaze / f"gaze_train_s{k}.npz",
+            xyz=moved.astype(np.float32),
+            normal=moved.astype(np.float32),
+            fixation_time=height.astype(np.float32),
+            salient_binary=(height > 0.1).astype(np.uint8),
+        )
+        if k % 2 == 0:
+            np.savez(
+                gaze / f"mesh_s{k}.npz",
+                vertices=moved.astype(np.float32),
+                faces=faces.astype(np.int32),
+            )
+    faust = root / "FAUST"
+    (faust / "vtx_5k" / "corres").mkdir(parents=True)
+    rng = np.random.default_rng(0)
+    for k in range(3):
+        noisy = vertices + 0.01 * rng.normal(size=vertices.shape)
+        trimesh.Trimesh(noisy, faces, process=False).export(faust / "vtx_5k" / f"tr_reg_00{k}.off")
+        np.savetxt(
+            faust / "vtx_5k" / "corres" / f"tr_reg_00{k}.vts",
+            np.arange(len(vertices)) + 1,
+            fmt="%d",
+        )
+    (faust / "test_pairs.txt").write_text("tr_reg_000 tr_reg_001\n")
+    mesh = root / "bumps.ply"
+    trimesh.Trimesh(vertices, faces, process=False).export(mesh)
+    model = root / "model"
+    code = main(
+        [
+            "learn",
+            "train",
+            "--saliency",
+            "vr-gaze",
+            str(gaze),
+            "--matching",
+            "faust",
+            str(faust),
+            "--out",
+            str(model),
+            "--cache",
+            str(root / "cache"),
+            *SMOKE,
+        ]
+    )
+    assert code == 0
+    return {
+        "root": root,
+        "gaze": gaze,
+        "faust": faust,
+        "mesh": mesh,
+        "model": model,
+        "vertices": vertices,
+        "faces": faces,
+    }
+
+
+def test_train_writes_a_versioned_model_with_provenance(data):
+    config = json.loads((data["model"] / "config.json").read_text())
+    assert config["format"] == "shapemetric-learned-metric" and config["version"] == 1
+    assert config["data"]["saliency"]["validation"] == ["s2"]
+    assert "s2" not in config["data"]["saliency"]["train"]
+    assert config["data"]["matching"]["train"] == ["tr_reg_000", "tr_reg_001", "tr_reg_002"]
+    rows = (data["model"] / "losses.csv").read_text().splitlines()
+    assert len(rows) == 5 and rows[0].startswith("step,loss,fitting")
+    assert list((data["root"] / "cache").glob("pools_*.npz"))
+
+
+def test_resume_continues_and_a_second_run_from_the_cache_is_identical(data, tmp_path):
+    args = [
+        "learn",
+        "train",
+        "--saliency",
+        "vr-gaze",
+        str(data["gaze"]),
+        "--matching",
+        "faust",
+        str(data["faust"]),
+        "--cache",
+        str(data["root"] / "cache"),
+    ]
+    assert main([*args, "--out", str(tmp_path / "m"), *SMOKE]) == 0
+    a = (tmp_path / "m" / "model.pt").read_bytes()
+    b = (data["model"] / "model.pt").read_bytes()
+    assert a == b  # same seed, same data (from the cache): same weights
+    longer = [*SMOKE]
+    longer[1] = "6"
+    assert main([*args, "--out", str(tmp_path / "m"), "--resume", *longer]) == 0
+    assert len((tmp_path / "m" / "losses.csv").read_text().splitlines()) == 7
+
+
+def test_saliency_with_the_learned_model(data, tmp_path, capsys):
+    out = tmp_path / "s.ply"
+    code = main(
+        [
+            "saliency",
+            str(data["mesh"]),
+            "--method",
+            "learned",
+            "--model",
+            str(data["model"]),
+            "--samples",
+            "300",
+            "-o",
+            str(out),
+            "--json",
+        ]
+    )
+    assert code == 0
+    summary = json.loads(capsys.readouterr().out)
+    assert summary["method"] == "learned" and summary["n_samples"] == 300
+    assert out.exists()
+
+
+def test_evaluate_saliency_learned_on_the_validation_split(data, tmp_path):
+    out = tmp_path / "eval"
+    code = main(
+        [
+            "evaluate",
+            "saliency",
+            "--dataset",
+            "vr-gaze",
+            str(data["gaze"]),
+            "--methods",
+            "learned",
+            "--model",
+            str(data["model"]),
+            "--split",
+            "validation",
+            "--samples",
+            "200",
+            "--out",
+            str(out),
+            "--quiet",
+        ]
+    )
+    assert code == 0
+    results = json.loads((out / "results.json").read_text())
+    assert results["split"] == "validation"
+    assert list(results["methods"]["learned"]["per_shape"]) == ["s2"]
+
+
+def test_match_with_the_learned_model_maps_a_shape_to_itself(data, tmp_path):
+    vertices, faces = data["vertices"], data["faces"]
+    perm = np.random.default_rng(5).permutation(len(vertices))
+    trimesh.Trimesh(vertices[perm], np.argsort(perm)[faces], process=False).export(
+        tmp_path / "b.ply"
+    )
+    code = main(
+        [
+            "match",
+            str(data["mesh"]),
+            str(tmp_path / "b.ply"),
+            "--model",
+            str(data["model"]),
+            "-o",
+            str(tmp_path / "map.txt"),
+            "--render",
+            str(tmp_path / "map.png"),
+        ]
+    )
+    assert code == 0
+    correspondence = np.loadtxt(tmp_path / "map.txt", dtype=int)
+    assert (correspondence == perm).mean() > 0.99
+    assert (tmp_path / "map.png").stat().st_size > 1000
+
+
+def test_evaluate_matching_learned_against_spectral(data, tmp_path):
+    out = tmp_path / "m"
+    code = main(
+        [
+            "evaluate",
+            "matching",
+            "--dataset",
+            "faust",
+            str(data["faust"]),
+            "--model",
+            str(data["model"]),
+            "--out",
+            str(out),
+            "--quiet",
+        ]
+    )
+    assert code == 0
+    results = json.loads((out / "matching.json").read_text())["methods"]
+    assert len(results) == 2
+    for run in results.values():
+        assert run["summary"]["mean_error"] < 0.05  # noisy copies with one connectivity
+
+
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (["saliency", "{mesh}", "--method", "learned", "--json"], "needs --model"),
+        (["saliency", "{mesh}", "--model", "{model}", "--json"], "used by method 'learned'"),
+        (
+            ["saliency", "{mesh}", "--method", "learned", "--model", "{root}", "--json"],
+            "not a learned-metric model",
+        ),
+        (
+            ["learn", "train", "--saliency", "vr-gaze", "{root}/nope", "--out", "{root}/x"],
+            "no such folder",
+        ),
+        (["learn", "train", "--saliency", "vr-gaze", "{gaze}", "--out", "{model}"], "not empty"),
+        (
+            ["learn", "train", "--saliency", "vr-gaze", "{gaze}", "--out", "{root}/y"],
+            "needs --matching",
+        ),
+        (
+            [
+                "match",
+                "{mesh}",
+                "{mesh}",
+                "--model",
+                "{model}",
+                "--theta",
+                "2",
+                "-o",
+                "{root}/m.txt",
+            ],
+            "--theta",
+        ),
+    ],
+)
+def test_bad_input_is_one_line_and_exit_2(data, capsys, args, message):
+    filled = [
+        a.format(**{k: str(v) for k, v in data.items() if k in ("mesh", "model", "root", "gaze")})
+        for a in args
+    ]
+    code = main(filled)
+    err = capsys.readouterr().err
+    assert code == 2 and err.count("\n") == 1 and message in err, err
+    assert not (data["root"] / "x").exists() and not (data["root"] / "y").exists()
+    assert not (data["root"] / "m.txt").exists()
+
+
+def test_a_model_of_another_version_is_refused(data, tmp_path, capsys):
+    import shutil
+
+    copy = tmp_path / "old"
+    shutil.copytree(data["model"], copy)
+    config = json.loads((copy / "config.json").read_text())
+    config["version"] = 0
+    (copy / "config.json").write_text(json.dumps(config))
+    code = main(
+        ["saliency", str(data["mesh"]), "--method", "learned", "--model", str(copy), "--json"]
+    )
+    err = capsys.readouterr().err
+    assert code == 2 and "version 0" in err
