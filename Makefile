@@ -5,7 +5,7 @@ PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
 DEMO   ?= demo-output
 
-.PHONY: demo test bench report human-report browser fixtures clean
+.PHONY: demo test bench report human-report learned-report browser fixtures clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -47,6 +47,10 @@ report: $(STAMP)
 # trains both human priors (ours and the geometry-space baseline) and writes their report
 human-report: $(STAMP)
 	$(PY) benchmarks/human_priors.py
+
+# trains the chapter-4 learned metric, then writes its validation, matching and ablation report
+learned-report: $(STAMP)
+	$(PY) benchmarks/learned_metric.py
 
 clean:
 	rm -rf $(VENV) $(DEMO) .pytest_cache

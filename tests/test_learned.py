@@ -270,3 +270,34 @@ def test_same_seed_same_model_and_refusals(tmp_path):
         load_model(tmp_path / "a")
     with pytest.raises(InvalidInputError, match="not a learned-metric model"):
         load_model(tmp_path)
+
+
+# -- saliency-induced embeddings (eq. 4.2) ---------------------------------------------------
+
+
+def test_learned_embedding_is_orthonormal_and_orthogonal_to_constants():
+    from shapemetric.learned.embedding import learned_embedding
+    from shapemetric.matching.embedding import mesh_embedding
+
+    shape = _sphere()
+    learned = LearnedMetric(TINY_FEATURES, TINY_NETWORK, _tiny_net().float())
+    e = learned_embedding(shape, learned, theta=0.1, m=12)
+    B = e.mass[:, None] * e.basis
+    assert np.allclose(e.basis.T @ B, np.eye(12), atol=1e-8)
+    assert np.allclose(B.sum(axis=0), 0.0, atol=1e-8)
+    spectral = mesh_embedding(shape.vertices, shape.faces, m=12)
+    assert not np.allclose(np.abs(e.basis), np.abs(spectral.basis), atol=1e-3)
+    zero = learned_embedding(shape, learned, theta=0.0, m=12)
+    assert np.allclose(zero.eigenvalues, spectral.eigenvalues)
+
+
+def test_balanced_salient_affinity_matches_the_cotangent_total():
+    import scipy.sparse as sp
+
+    from shapemetric.learned.embedding import balanced_salient_affinity
+
+    M = np.array([[0.0, 0.5, 1.0], [0.5, 0.0, 0.2], [1.0, 0.2, 0.0]])
+    C = sp.csr_matrix(np.array([[0.0, 2.0, 0.0], [2.0, 0.0, 1.0], [0.0, 1.0, 0.0]]))
+    S = balanced_salient_affinity(M, C)
+    assert np.isclose(S.sum(), C.sum()) and np.all(np.diag(S) == 0)
+    assert np.isclose(S[0, 1] / S[1, 2], 0.5 / 0.8)  # proportional to 1 - M

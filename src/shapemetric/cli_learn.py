@@ -67,6 +67,12 @@ def add_learn(commands, parser_class) -> None:
         default=None,
         help="weights' rate (default 0.1 for sgd as the thesis, 1e-3 for adam)",
     )
+    t.add_argument(
+        "--decays",
+        type=int,
+        default=1,
+        help="times the rates are divided by 10, evenly spaced (default 1)",
+    )
     t.add_argument("--cache", help="folder to keep the computed inputs in, for later runs")
     t.add_argument("--resume", action="store_true", help="continue the model in --out")
     t.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -120,6 +126,7 @@ def _run_train(args) -> int:
         optimiser=args.optimiser,
         learning_rate=rate,
         threshold_learning_rate=1e-4 if args.optimiser == "sgd" else rate,
+        decays=args.decays,
     )
     out = Path(args.out)
     if out.exists() and not out.is_dir():

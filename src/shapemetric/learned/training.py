@@ -2,10 +2,12 @@
 
 Each step draws one training gaze shape and ``points`` of its pool (saliency fitting, alpha)
 and, when beta or gamma is non-zero, a pair of training FAUST shapes with the same ``points``
-pool rows on both (saliency and metric consistency). SGD with momentum 0.9, learning rates
-0.1 (weights) and 1e-4 (threshold), divided by 10 at every quarter of the steps (the thesis:
-every 5,000 of 20,000). Every ``validate_every`` steps the saliency-fitting loss and the Gini
-index of the maps are measured on fixed point sets of the validation shapes.
+pool rows on both (saliency and metric consistency). The thesis' optimiser is SGD with momentum 0.9,
+learning rates 0.1 (weights) and 1e-4 (threshold), divided by 10 every 5,000 of 20,000 steps
+(``optimiser="sgd", decays=3``); in the few thousand steps a 2-core CPU affords, Adam (1e-3,
+once divided by 10 halfway: ``decays=1``) reduced the validation loss where SGD stalled.
+Every ``validate_every`` steps the saliency-fitting loss and the Gini index of the maps are
+measured on fixed point sets of the validation shapes.
 """
 
 from __future__ import annotations
@@ -55,7 +57,7 @@ class TrainSettings:
     threshold_learning_rate: float = 1e-4
     momentum: float = 0.9
     optimiser: str = "sgd"
-    decays: int = 3
+    decays: int = 1
     validate_every: int = 100
     checkpoint_every: int = 100
     threads: int = 2

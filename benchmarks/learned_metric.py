@@ -1,0 +1,387 @@
+"""The learned metric of chapter 4: train, validate saliency, match FAUST, ablate (Fig. 4.9-4.11).
+
+Run from the repository root (``make learned-report``)::
+
+    python benchmarks/learned_metric.py [--steps 1500] [--ablation-steps 300] [--no-ablations]
+
+1. ``shapemetric learn train`` on the VR gaze training split and FAUST people 0-6 (the model
+   goes to ``--model``, default ``~/.cache/shapemetric/learned/model``).
+2. ``shapemetric evaluate saliency --split validation`` with ``learned`` beside the chapter-3
+   method and the references: AUC, LCC, NSS on the 8 validation shapes.
+3. ``shapemetric evaluate matching --model``: learned against spectral embeddings on the
+   ``test_pairs.txt`` pairs whose two shapes are both of held-out people 7-9.
+4. Ablations on the validation split with a smaller network (``--ablation-hidden``, default
+   64) and fewer steps, all else equal: the RNN against the three MLPs of Fig. 4.7, each with
+   and without the soft threshold (saliency fitting only); the loss weights (alpha, beta,
+   gamma) of Fig. 4.11, scored also by consistency on held-out FAUST pairs. Each row is the
+   mean of the last three validation measurements.
+
+Writes ``benchmarks/results/learned_metric.json`` and ``.md`` (and the command outputs under
+``benchmarks/results/learned_metric/``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import datetime
+import json
+import os
+import platform
+import shutil
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from machine import cpu_model
+from shapemetric.cli import main
+from shapemetric.files import atomic_path
+
+REPO = Path(__file__).resolve().parent.parent
+SHARED = REPO / ".." / "shared" / "data"
+GAZE = SHARED / "saliency" / "vr_gaze"
+FAUST = SHARED / "correspondence" / "bcicp" / "Dataset" / "FAUST"
+OUT = REPO / "benchmarks" / "results"
+CACHE = Path(os.environ.get("SHAPEMETRIC_CACHE", Path.home() / ".cache" / "shapemetric"))
+
+EMBEDDINGS = ("rnn", "mlp-single", "mlp-shared", "mlp-multiple")
+LOSS_WEIGHTS = ((1.0, 0.0, 0.0), (1.0, 0.02, 0.0), (1.0, 0.0, 0.02), (1.0, 0.02, 0.02))
+CONSISTENCY_PAIRS = 20
+
+
+def _run(args: list[str]) -> None:
+    print("shapemetric", " ".join(args), file=sys.stderr)
+    code = main(args)
+    if code != 0:
+        raise SystemExit(f"shapemetric {' '.join(args)} failed with status {code}")
+
+
+def _train(out: Path, cache: Path, extra: list[str]) -> float:
+    if out.exists():
+        shutil.rmtree(out)
+    started = time.perf_counter()
+    _run(
+        [
+            "learn",
+            "train",
+            "--saliency",
+            "vr-gaze",
+            str(GAZE),
+            "--matching",
+            "faust",
+            str(FAUST),
+            "--out",
+            str(out),
+            "--cache",
+            str(cache),
+            *extra,
+        ]
+    )
+    return time.perf_counter() - started
+
+
+def _last_validation(model: Path) -> dict:
+    with open(model / "losses.csv") as handle:
+        rows = [r for r in csv.DictReader(handle) if r["validation_fitting"]]
+    last = rows[-3:]
+    return {
+        "validation_fitting": float(np.mean([float(r["validation_fitting"]) for r in last])),
+        "validation_gini": float(np.mean([float(r["validation_gini"]) for r in last])),
+        "threshold": float(last[-1]["threshold"]),
+        "seconds": float(rows[-1]["seconds"]),
+    }
+
+
+def _model_and_pools(kind: str, model: Path, cache: Path, names=None):
+    """The model and the pools of a data set with the model's input settings (cached)."""
+    from shapemetric.learned.data import cached_pools
+    from shapemetric.learned.store import load_model
+
+    learned = load_model(model)
+    config = learned.config
+    folder = GAZE if kind == "vr-gaze" else FAUST
+    seed = config["training"]["seed"]
+    pools = cached_pools(
+        kind, folder, learned.features, config["data"]["pool"], seed, names=names, cache=cache
+    )
+    return learned, pools
+
+
+def _target_gini(cache: Path, model: Path) -> float:
+    """Mean Gini index of the validation targets at the points the trainer validates on."""
+    from shapemetric.evaluate.gini import gini_index
+
+    learned, pools = _model_and_pools("vr-gaze", model, cache)
+    config = learned.config
+    names = config["data"]["saliency"]["validation"]
+    ginis = []
+    for k, pool in enumerate(p for p in pools if p.name in names):
+        rng = np.random.default_rng([config["training"]["seed"], k])
+        size = len(pool.vertices)
+        rows = np.sort(rng.choice(size, min(config["training"]["points"], size), replace=False))
+        ginis.append(gini_index(pool.target[rows]))
+    return float(np.mean(ginis))
+
+
+def _consistency(cache: Path, model: Path) -> dict:
+    """Saliency, metric and 'other' consistency errors on held-out FAUST pairs (Fig. 4.11)."""
+    import torch
+
+    from shapemetric.evaluate.readers.faust import faust_shapes
+    from shapemetric.learned import model as m
+    from shapemetric.learned.data import faust_split
+    from shapemetric.learned.features import scale_steps
+
+    held_out = faust_split(faust_shapes(FAUST))[1]
+    learned, pools = _model_and_pools("faust", model, cache, held_out)
+    rng = np.random.default_rng(0)
+    errors = {"saliency": [], "metric": [], "other": []}
+    with torch.no_grad():
+        for _ in range(CONSISTENCY_PAIRS):
+            a, b = rng.choice(len(pools), 2, replace=False)
+            rows = np.sort(rng.choice(len(pools[a].vertices), 500, replace=False))
+            metrics, vectors = [], []
+            for pool in (pools[a], pools[b]):
+                M = learned.net(scale_steps(torch.from_numpy(pool.raw[rows]), learned.features))
+                v = m.principal_vector(M)
+                metrics.append(M)
+                vectors.append(v)
+            errors["saliency"].append(float(m.saliency_consistency(*vectors)))
+            errors["metric"].append(float(m.metric_consistency(*metrics)))
+            others = [
+                M - (v @ M @ v) * torch.outer(v, v) for M, v in zip(metrics, vectors, strict=True)
+            ]
+            errors["other"].append(float(m.metric_consistency(*others)))
+    return {f"{k}_consistency_error": float(np.mean(v)) for k, v in errors.items()}
+
+
+def _saliency_report(model: Path, out: Path) -> dict:
+    folder = out / "saliency_validation"
+    _run(
+        [
+            "evaluate",
+            "saliency",
+            "--dataset",
+            "vr-gaze",
+            str(GAZE),
+            "--methods",
+            "learned,ours",
+            "--model",
+            str(model),
+            "--split",
+            "validation",
+            "--out",
+            str(folder),
+            "--quiet",
+        ]
+    )
+    results = json.loads((folder / "results.json").read_text())
+    return {name: method["mean"] for name, method in results["methods"].items()}
+
+
+def _held_out_pairs(out: Path) -> Path:
+    from shapemetric.evaluate.readers.faust import read_pairs
+    from shapemetric.learned.data import FAUST_TRAIN_SHAPES
+
+    def person_held_out(name: str) -> bool:
+        return int(name.rsplit("_", 1)[-1]) >= FAUST_TRAIN_SHAPES
+
+    pairs = [p for p in read_pairs(FAUST) if person_held_out(p[0]) and person_held_out(p[1])]
+    path = out / "held_out_pairs.txt"
+    path.write_text("".join(f"{a}\t{b}\n" for a, b in pairs))
+    return path
+
+
+def _matching_report(model: Path, out: Path, limit: int | None) -> dict:
+    pairs = _held_out_pairs(out)
+    folder = out / "matching_held_out"
+    args = [
+        "evaluate",
+        "matching",
+        "--dataset",
+        "faust",
+        str(FAUST),
+        "--pairs",
+        str(pairs),
+        "--model",
+        str(model),
+        "--out",
+        str(folder),
+        "--quiet",
+    ]
+    if limit:
+        args += ["--limit", str(limit)]
+    started = time.perf_counter()
+    _run(args)
+    seconds = time.perf_counter() - started
+    results = json.loads((folder / "matching.json").read_text())["methods"]
+    summary = {}
+    for label, run in results.items():
+        s = run["summary"]
+        summary[label] = {
+            "pairs": s["pairs"],
+            "mean_error": s["mean_error"],
+            "curve_area": s["curve_area"],
+            "mirror_allowed_mean_error": s.get("symmetric", {}).get("mean_error"),
+            "flipped_pairs": s.get("symmetric", {}).get("flipped_pairs"),
+        }
+    summary["seconds"] = seconds
+    return summary
+
+
+def _ablations(cache: Path, out: Path, steps: int, hidden: int) -> dict:
+    base = ["--steps", str(steps), "--hidden", str(hidden), "--quiet"]
+    rows = []
+    for embedding in EMBEDDINGS:
+        for threshold in (True, False):
+            model = out / "ablation" / f"{embedding}{'' if threshold else '-no-threshold'}"
+            extra = [*base, "--beta", "0", "--gamma", "0", "--embedding", embedding]
+            if not threshold:
+                extra.append("--no-threshold")
+            _train(model, cache, extra)
+            rows.append(
+                {
+                    "study": "embedding",
+                    "embedding": embedding,
+                    "threshold": threshold,
+                    **_last_validation(model),
+                }
+            )
+            print(rows[-1], file=sys.stderr)
+    target_gini = _target_gini(cache, out / "ablation" / "rnn")
+    for alpha, beta, gamma in LOSS_WEIGHTS:
+        name = f"weights-{alpha:g}-{beta:g}-{gamma:g}"
+        model = out / "ablation" / name
+        if (beta, gamma) == (0.0, 0.0):
+            model = out / "ablation" / "rnn"  # the same run as the embedding study's
+        else:
+            _train(
+                model,
+                cache,
+                [*base, "--alpha", str(alpha), "--beta", str(beta), "--gamma", str(gamma)],
+            )
+        rows.append(
+            {
+                "study": "loss weights",
+                "weights": [alpha, beta, gamma],
+                **_last_validation(model),
+                **_consistency(cache, model),
+            }
+        )
+        print(rows[-1], file=sys.stderr)
+    return {"target_gini": target_gini, "steps": steps, "hidden": hidden, "rows": rows}
+
+
+def _markdown(report: dict) -> str:
+    lines = [
+        "# The learned metric (thesis ch. 4)",
+        "",
+        f"Machine: {report['machine']['cpu']}, {report['machine']['cores']} cores, no GPU. "
+        f"Date {report['date']}. Command: `{report['command']}`.",
+        "",
+        f"Model: {report['training']['steps']} steps, trained in "
+        f"{report['training']['seconds']:.0f} s; settings in `config.json` of the model.",
+        "",
+        "## Saliency on the VR gaze validation shapes (8 shapes, never trained on)",
+        "",
+        "| method | AUC | LCC | NSS |",
+        "|---|---:|---:|---:|",
+    ]
+    for name, mean in report["saliency"].items():
+        lines.append(f"| {name} | {mean['auc']:.3f} | {mean['lcc']:.3f} | {mean['nss']:.3f} |")
+    matching = report.get("matching")
+    if matching:
+        lines += [
+            "",
+            "## FAUST matching, held-out people 7-9 (Princeton protocol)",
+            "",
+            "| embedding | pairs | mean geodesic error | mirror allowed | flipped |",
+            "|---|---:|---:|---:|---:|",
+        ]
+        for label, s in matching.items():
+            if label == "seconds":
+                continue
+            lines.append(
+                f"| {label} | {s['pairs']} | {s['mean_error']:.4f} | "
+                f"{s['mirror_allowed_mean_error']:.4f} | {s['flipped_pairs']} |"
+            )
+    ablations = report.get("ablations")
+    if ablations:
+        lines += [
+            "",
+            f"## Ablations ({ablations['steps']} steps, hidden {ablations['hidden']})",
+            "",
+            f"Target Gini index on the validation points: {ablations['target_gini']:.3f}.",
+            "",
+            "| study | variant | validation fitting loss | map Gini | threshold | "
+            "saliency / metric / other consistency error |",
+            "|---|---|---:|---:|---:|---|",
+        ]
+        for r in ablations["rows"]:
+            if r["study"] == "embedding":
+                variant = f"{r['embedding']}, {'with' if r['threshold'] else 'no'} threshold"
+                consistency = ""
+            else:
+                variant = "alpha, beta, gamma = " + ", ".join(f"{w:g}" for w in r["weights"])
+                consistency = (
+                    f"{r['saliency_consistency_error']:.4f} / "
+                    f"{r['metric_consistency_error']:.4f} / "
+                    f"{r['other_consistency_error']:.4f}"
+                )
+            lines.append(
+                f"| {r['study']} | {variant} | {r['validation_fitting']:.4f} | "
+                f"{r['validation_gini']:.3f} | {r['threshold']:.4f} | {consistency} |"
+            )
+    return "\n".join(lines) + "\n"
+
+
+def main_(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--steps", type=int, default=1500)
+    parser.add_argument("--model", default=str(CACHE / "learned" / "model"))
+    parser.add_argument("--train-args", default="", help="more learn-train options, quoted")
+    parser.add_argument("--skip-training", action="store_true", help="reuse --model")
+    parser.add_argument("--ablation-steps", type=int, default=300)
+    parser.add_argument("--ablation-hidden", type=int, default=64)
+    parser.add_argument("--no-ablations", action="store_true")
+    parser.add_argument("--matching-limit", type=int, default=None)
+    args = parser.parse_args(argv)
+    for folder in (GAZE, FAUST):
+        if not folder.is_dir():
+            raise SystemExit(f"{folder}: the shared data are needed")
+    cache = CACHE / "learned"
+    cache.mkdir(parents=True, exist_ok=True)
+    out = OUT / "learned_metric"
+    out.mkdir(parents=True, exist_ok=True)
+    model = Path(args.model)
+    report = {
+        "date": datetime.date.today().isoformat(),
+        "command": "python benchmarks/learned_metric.py " + " ".join(argv or sys.argv[1:]),
+        "machine": {
+            "cpu": cpu_model(),
+            "cores": os.cpu_count(),
+            "python": platform.python_version(),
+        },
+    }
+    if not args.skip_training:
+        _train(model, cache, ["--steps", str(args.steps), "--quiet", *args.train_args.split()])
+    report["training"] = {
+        "steps": json.loads((model / "config.json").read_text())["training"]["steps"],
+        **_last_validation(model),
+    }
+    report["saliency"] = _saliency_report(model, out)
+    report["matching"] = _matching_report(model, out, args.matching_limit)
+    if not args.no_ablations:
+        report["ablations"] = _ablations(cache, out, args.ablation_steps, args.ablation_hidden)
+    with atomic_path(OUT / "learned_metric.json") as tmp:
+        tmp.write_text(json.dumps(report, indent=2) + "\n")
+    with atomic_path(OUT / "learned_metric.md") as tmp:
+        tmp.write_text(_markdown(report))
+    print(_markdown(report))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main_())
