@@ -244,8 +244,20 @@ def test_resumed_training_equals_one_long_run(tmp_path):
     shape = _sphere()
     pools = _pools(shape, 3, 1)
     long = train(_trainer(pools, steps=6), tmp_path / "long", {"fingerprint": "f"})
-    train(_trainer(pools, steps=3), tmp_path / "short", {"fingerprint": "f"})
-    resumed = train(_trainer(pools, steps=6), tmp_path / "short", {"fingerprint": "f"}, resume=True)
+    interrupted = _trainer(pools, steps=6)
+    step = interrupted.train_step
+
+    def crash_after_three():
+        if interrupted.step == 3:
+            raise KeyboardInterrupt
+        return step()
+
+    interrupted.train_step = crash_after_three
+    with pytest.raises(KeyboardInterrupt):
+        train(interrupted, tmp_path / "short", {"fingerprint": "f"})
+    resumed = train(
+        _trainer(pools, steps=6), tmp_path / "short", {"fingerprint": "f"}, resume=True
+    )
     for (name, a), (_, b) in zip(
         long.net.state_dict().items(), resumed.net.state_dict().items(), strict=True
     ):

@@ -27,9 +27,8 @@ EMBEDDINGS = ("rnn", "mlp-single", "mlp-shared", "mlp-multiple")
 
 def standardise(x: torch.Tensor) -> torch.Tensor:
     """Zero mean, unit variance per feature over the points (dim -2): (..., N, h)."""
-    mean = x.mean(dim=-2, keepdim=True)
-    var = x.var(dim=-2, unbiased=False, keepdim=True)
-    return (x - mean) / torch.sqrt(var + EPS)
+    var, mean = torch.var_mean(x, dim=-2, unbiased=False, keepdim=True)
+    return (x - mean) * torch.rsqrt(var + EPS)
 
 
 class ScaleCell(nn.Module):
@@ -48,8 +47,9 @@ class ScaleCell(nn.Module):
         """(T, N, d_in) -> (T, N, hidden)."""
         state = steps.new_zeros(steps.shape[1], self.hidden)
         outputs = []
-        for x in steps:
-            z = standardise(self.recurrent(state) + self.below(x))
+        below = self.below(steps)  # all steps in one product: it does not depend on the state
+        for tau, x in enumerate(below):
+            z = standardise((self.recurrent(state) if tau else 0.0) + x)
             candidate = torch.tanh(z[:, : self.hidden])
             weight = torch.sigmoid(z[:, self.hidden :])
             state = standardise((1.0 - weight) * state + weight * standardise(candidate))
@@ -106,11 +106,14 @@ class MLPEmbedding(nn.Module):
         return torch.stack([mlp(x) for mlp, x in zip(self.mlps, steps, strict=True)])
 
 
-def squared_distances(features: torch.Tensor) -> torch.Tensor:
-    """(..., N, h) -> (..., N, N) squared Euclidean distances, clamped at 0, zero diagonal."""
+def squared_distances(features: torch.Tensor, zero_diagonal: bool = True) -> torch.Tensor:
+    """(..., N, h) -> (..., N, N) squared Euclidean distances, clamped at 0; the diagonal
+    (rounding error only) set to exact zeros unless ``zero_diagonal`` is False."""
     sq = (features * features).sum(dim=-1)
     gram = features @ features.transpose(-1, -2)
     d = (sq[..., :, None] + sq[..., None, :] - 2.0 * gram).clamp_min(0.0)
+    if not zero_diagonal:
+        return d
     eye = torch.eye(d.shape[-1], dtype=torch.bool, device=d.device)
     return d.masked_fill(eye, 0.0)
 
@@ -155,8 +158,10 @@ class MetricNet(nn.Module):
         features = self.embed(steps)
         pooled = None
         for f in features:  # one step at a time keeps a single (N, N) buffer alive
-            d = squared_distances(f)
+            d = squared_distances(f, zero_diagonal=False)
             pooled = d if pooled is None else torch.maximum(pooled, d)
+        eye = torch.eye(pooled.shape[-1], dtype=torch.bool, device=pooled.device)
+        pooled = pooled.masked_fill(eye, 0.0)
         return pooled / pooled.max().clamp_min(1e-12)
 
     def forward(self, steps: torch.Tensor) -> torch.Tensor:
