@@ -46,6 +46,11 @@ FAUST = SHARED / "correspondence" / "bcicp" / "Dataset" / "FAUST"
 OUT = REPO / "benchmarks" / "results"
 CACHE = Path(os.environ.get("SHAPEMETRIC_CACHE", Path.home() / ".cache" / "shapemetric"))
 
+BUNNY = REPO / "src" / "shapemetric" / "data" / "bunny.ply"
+#: the extra input channels of the reported model (docs/decisions.md)
+EXTRA = "height,normal"
+TRAIN_ARGS = f"--extra {EXTRA} --hidden 128"
+
 EMBEDDINGS = ("rnn", "mlp-single", "mlp-shared", "mlp-multiple")
 LOSS_WEIGHTS = ((1.0, 0.0, 0.0), (1.0, 0.02, 0.0), (1.0, 0.0, 0.02), (1.0, 0.02, 0.02))
 CONSISTENCY_PAIRS = 20
@@ -157,8 +162,8 @@ def _consistency(cache: Path, model: Path) -> dict:
     return {f"{k}_consistency_error": float(np.mean(v)) for k, v in errors.items()}
 
 
-def _saliency_report(model: Path, out: Path) -> dict:
-    folder = out / "saliency_validation"
+def _saliency_report(model: Path, out: Path, name: str = "saliency_validation") -> dict:
+    folder = out / name
     _run(
         [
             "evaluate",
@@ -231,16 +236,54 @@ def _matching_report(model: Path, out: Path, limit: int | None) -> dict:
     return summary
 
 
+def _rotation_lcc(model: Path, out: Path) -> float:
+    """LCC between the learned map of the bundled bunny and of a rotated copy, carried back."""
+    folder = out / f"rotation_{model.name}"
+    _run(
+        [
+            "evaluate",
+            "robustness",
+            str(BUNNY),
+            "--methods",
+            "learned",
+            "--model",
+            str(model),
+            "--out",
+            str(folder),
+            "--quiet",
+        ]
+    )
+    results = json.loads((folder / "robustness.json").read_text())
+    return float(results["mean"]["learned"]["rotation"])
+
+
 def _ablations(cache: Path, out: Path, steps: int, hidden: int) -> dict:
-    base = ["--steps", str(steps), "--hidden", str(hidden), "--quiet"]
+    plain = ["--steps", str(steps), "--hidden", str(hidden), "--quiet"]
+    base = [*plain, "--extra", EXTRA]
     rows = []
+    for extra in (True, False):
+        name = "rnn" if extra else "rnn-no-extra"
+        model = out / "ablation" / name
+        _train(model, cache, [*(base if extra else plain), "--beta", "0", "--gamma", "0"])
+        saliency = _saliency_report(model, out, f"saliency_{name}")["learned"]
+        rows.append(
+            {
+                "study": "inputs",
+                "extra": EXTRA if extra else "",
+                **saliency,
+                "rotation_lcc": _rotation_lcc(model, out),
+                **_last_validation(model),
+            }
+        )
+        print(rows[-1], file=sys.stderr)
     for embedding in EMBEDDINGS:
         for threshold in (True, False):
             model = out / "ablation" / f"{embedding}{'' if threshold else '-no-threshold'}"
             extra = [*base, "--beta", "0", "--gamma", "0", "--embedding", embedding]
             if not threshold:
                 extra.append("--no-threshold")
-            _train(model, cache, extra)
+            if extra != [*base, "--beta", "0", "--gamma", "0", "--embedding", "rnn"]:
+                _train(model, cache, extra)  # (the RNN with threshold is the inputs' run)
             rows.append(
                 {
                     "study": "embedding",
@@ -291,6 +334,11 @@ def _markdown(report: dict) -> str:
     ]
     for name, mean in report["saliency"].items():
         lines.append(f"| {name} | {mean['auc']:.3f} | {mean['lcc']:.3f} | {mean['nss']:.3f} |")
+    lines += [
+        "",
+        f"Inputs: {report['inputs']}. LCC between the learned map of the bundled bunny and of a "
+        f"randomly rotated copy (carried back): {report['rotation_lcc']:.3f}.",
+    ]
     matching = report.get("matching")
     if matching:
         lines += [
@@ -316,11 +364,17 @@ def _markdown(report: dict) -> str:
             f"Target Gini index on the validation points: {ablations['target_gini']:.3f}.",
             "",
             "| study | variant | validation fitting loss | map Gini | threshold | "
-            "saliency / metric / other consistency error |",
+            "saliency / metric / other consistency error (inputs: validation scores) |",
             "|---|---|---:|---:|---:|---|",
         ]
         for r in ablations["rows"]:
-            if r["study"] == "embedding":
+            if r["study"] == "inputs":
+                variant = f"inputs: SH{' + ' + r['extra'] if r['extra'] else ' only'}"
+                consistency = (
+                    f"AUC {r['auc']:.3f}, LCC {r['lcc']:.3f}; rotated-bunny LCC "
+                    f"{r['rotation_lcc']:.3f}"
+                )
+            elif r["study"] == "embedding":
                 variant = f"{r['embedding']}, {'with' if r['threshold'] else 'no'} threshold"
                 consistency = ""
             else:
@@ -341,7 +395,11 @@ def main_(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--steps", type=int, default=1500)
     parser.add_argument("--model", default=str(CACHE / "learned" / "model"))
-    parser.add_argument("--train-args", default="", help="more learn-train options, quoted")
+    parser.add_argument(
+        "--train-args",
+        default=TRAIN_ARGS,
+        help=f"more learn-train options, quoted (default {TRAIN_ARGS!r})",
+    )
     parser.add_argument("--skip-training", action="store_true", help="reuse --model")
     parser.add_argument("--ablation-steps", type=int, default=300)
     parser.add_argument("--ablation-hidden", type=int, default=64)
@@ -367,20 +425,30 @@ def main_(argv=None) -> int:
     }
     if not args.skip_training:
         _train(model, cache, ["--steps", str(args.steps), "--quiet", *args.train_args.split()])
-    report["training"] = {
-        "steps": json.loads((model / "config.json").read_text())["training"]["steps"],
-        **_last_validation(model),
-    }
+    config = json.loads((model / "config.json").read_text())
+    report["training"] = {"steps": config["training"]["steps"], **_last_validation(model)}
+    report["inputs"] = (
+        "SH amplitudes"
+        + (" + " + ", ".join(config["features"]["extra"]) if config["features"]["extra"] else "")
+        + f", hidden {config['network']['hidden']}, {config['network']['embedding']}"
+    )
     report["saliency"] = _saliency_report(model, out)
+    report["rotation_lcc"] = _rotation_lcc(model, out)
+    _save(report)  # after every stage, so that a later failure keeps what was measured
     report["matching"] = _matching_report(model, out, args.matching_limit)
+    _save(report)
     if not args.no_ablations:
         report["ablations"] = _ablations(cache, out, args.ablation_steps, args.ablation_hidden)
+        _save(report)
+    print(_markdown(report))
+    return 0
+
+
+def _save(report: dict) -> None:
     with atomic_path(OUT / "learned_metric.json") as tmp:
         tmp.write_text(json.dumps(report, indent=2) + "\n")
     with atomic_path(OUT / "learned_metric.md") as tmp:
         tmp.write_text(_markdown(report))
-    print(_markdown(report))
-    return 0
 
 
 if __name__ == "__main__":

@@ -78,7 +78,8 @@ class LearnedMetric:
         raw = raw_features(shape, ids, self.features)
         with torch.no_grad():
             steps = scale_steps(torch.from_numpy(raw), self.features)
-            return self.net(steps).double().numpy()
+            # float32 rounding can leave the largest entry a hair above 1
+            return np.clip(self.net(steps).double().numpy(), 0.0, 1.0)
 
     def inference_points(self, shape: Shape, points: int, seed: int) -> np.ndarray:
         candidates = np.flatnonzero(~shape.unreferenced) if shape.faces is not None else None
