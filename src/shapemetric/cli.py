@@ -136,7 +136,7 @@ def _learned_model(methods, folder):
         from shapemetric.learned.store import load_model
     except ImportError:
         raise InvalidInputError(
-            "method 'learned' needs torch: pip install 'shapemetric[human]'"
+            "method 'learned' needs torch: pip install 'shapemetric[torch]'"
         ) from None
     return load_model(folder)
 

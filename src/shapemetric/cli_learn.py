@@ -91,7 +91,7 @@ def _run_train(args) -> int:
         import torch  # noqa: F401
     except ImportError:
         raise InvalidInputError(
-            "learn train needs torch: pip install 'shapemetric[human]'"
+            "learn train needs torch: pip install 'shapemetric[torch]'"
         ) from None
     from shapemetric.evaluate.readers.faust import faust_shapes
     from shapemetric.evaluate.readers.vr_gaze import read_vr_gaze
