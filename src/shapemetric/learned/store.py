@@ -82,8 +82,11 @@ class LearnedMetric:
             return np.clip(self.net(steps).double().numpy(), 0.0, 1.0)
 
     def inference_points(self, shape: Shape, points: int, seed: int) -> np.ndarray:
-        candidates = np.flatnonzero(~shape.unreferenced) if shape.faces is not None else None
-        if candidates is None:
+        """(n,) sorted vertex ids the metric is built on: a seeded choice of ``points``
+        vertices used by a face (any point of a cloud), or all of them when fewer."""
+        if shape.faces is not None:
+            candidates = np.flatnonzero(~shape.unreferenced)
+        else:
             candidates = np.arange(len(shape.vertices))
         if points >= len(candidates):
             return candidates
