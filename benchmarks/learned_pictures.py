@@ -77,27 +77,23 @@ def main_(argv=None) -> int:
     with tempfile.TemporaryDirectory() as folder:
         target = Path(folder) / "bent.ply"
         trimesh.Trimesh(bent, np.argsort(order)[faces], process=False).export(target)
-        result = Path(folder) / "map.txt"
-        code = main(
-            [
-                "match",
-                str(BUNNY),
-                str(target),
-                "--model",
-                args.model,
-                "-o",
-                str(result),
-                "--render",
-                str(IMAGES / "bunny_learned_matching.png"),
-            ]
-        )
-        if code:
-            return code
-        correspondence = np.loadtxt(result, dtype=int)
-    exact = float(np.mean(correspondence == order))
+        errors = {}
+        picture = str(IMAGES / "bunny_learned_matching.png")
+        for label, extra in (
+            ("learned", ["--model", args.model, "--render", picture]),
+            ("spectral", []),
+        ):
+            result = Path(folder) / f"map_{label}.txt"
+            code = main(["match", str(BUNNY), str(target), "-o", str(result), *extra])
+            if code:
+                return code
+            correspondence = np.loadtxt(result, dtype=int)
+            # Euclidean error on the unbent bunny, over its bounding-box diagonal
+            miss = np.linalg.norm(vertices[correspondence] - vertices[order], axis=1)
+            errors[label] = float(miss.mean() / np.linalg.norm(np.ptp(vertices, axis=0)))
     print(
-        f"wrote {saliency} and the matching picture; {100 * exact:.1f} % of the bent "
-        "copy's vertices matched to exactly their own vertex"
+        f"wrote {saliency} and the matching picture; mean error over the box diagonal: "
+        + ", ".join(f"{k} {v:.3f}" for k, v in errors.items())
     )
     return 0
 
