@@ -1,4 +1,4 @@
-"""A trained metric on disk and its use on any shape: saliency and the salient affinity.
+"""A trained metric on disk, and its use on any shape: the metric among chosen vertices, saliency.
 
 A model directory holds ``config.json`` (format, version, feature and network settings, the
 training settings and data provenance), ``model.pt`` (the network's weights), and, from
