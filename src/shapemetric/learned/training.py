@@ -45,7 +45,9 @@ LOSS_COLUMNS = (
 
 @dataclass(frozen=True)
 class TrainSettings:
-    """Loss weights (eq. 4.6), schedule and sizes; see the module notes."""
+    """Loss weights (eq. 4.6), schedule and sizes; see the module notes. The defaults are the
+    command line's; the thesis' are ``optimiser="sgd", learning_rate=0.1,
+    threshold_learning_rate=1e-4, decays=3`` over 20,000 steps."""
 
     alpha: float = 1.0
     beta: float = 0.02
@@ -53,10 +55,10 @@ class TrainSettings:
     steps: int = 2000
     points: int = 500
     seed: int = 0
-    learning_rate: float = 0.1
-    threshold_learning_rate: float = 1e-4
+    learning_rate: float = 1e-3
+    threshold_learning_rate: float = 1e-3
     momentum: float = 0.9
-    optimiser: str = "sgd"
+    optimiser: str = "adam"
     decays: int = 1
     validate_every: int = 100
     checkpoint_every: int = 100
