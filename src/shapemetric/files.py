@@ -81,3 +81,54 @@ def read_npz(path: str | os.PathLike, what: str) -> dict[str, np.ndarray]:
     except (OSError, ValueError, TypeError, AttributeError, EOFError, zipfile.BadZipFile) as exc:
         reason = str(exc).splitlines()[0][:100] if str(exc) else type(exc).__name__
         raise InvalidInputError(f"{path}: not a {what} (.npz) file ({reason})") from None
+
+
+def read_model_config(directory, fmt: str, version: int, what: str, retrain: str) -> dict:
+    """The ``config.json`` of a model folder, checked for its format and version.
+
+    Parameters
+    ----------
+    directory : the model folder.
+    fmt, version : the expected ``"format"`` and ``"version"`` entries.
+    what : a name for the model kind in messages, e.g. ``"shapemetric human prior"``.
+    retrain : the command that makes a model of this version, for the version message.
+
+    Raises
+    ------
+    InvalidInputError
+        No config.json, an unreadable one, another format or another version (one line).
+    """
+    import json
+
+    directory = Path(directory)
+    path = directory / "config.json"
+    if not path.is_file():
+        raise InvalidInputError(f"{directory}: not a {what} (no config.json)")
+    try:
+        config = json.loads(path.read_text())
+    except (OSError, ValueError) as error:
+        raise InvalidInputError(f"{path}: unreadable ({error})") from None
+    if not isinstance(config, dict) or config.get("format") != fmt:
+        raise InvalidInputError(f"{directory}: not a {what}")
+    if config.get("version") != version:
+        raise InvalidInputError(
+            f"{directory}: model format version {config.get('version')!r}, this shapemetric "
+            f"reads version {version}: retrain it with `{retrain}`"
+        )
+    return config
+
+
+def save_torch(obj, path: str | os.PathLike) -> Path:
+    """``torch.save`` onto ``path`` atomically, and byte-for-byte the same for the same
+    object: saving to the temporary file directly would record its random name in the
+    archive."""
+    import io
+
+    import torch
+
+    buffer = io.BytesIO()
+    torch.save(obj, buffer)
+    path = Path(path)
+    with atomic_path(path) as tmp:
+        tmp.write_bytes(buffer.getvalue())
+    return path

@@ -22,7 +22,7 @@ import numpy as np
 import torch
 
 from ..errors import InvalidInputError
-from ..files import atomic_path
+from ..files import atomic_path, read_model_config, save_torch
 from .branch import Branch, BranchConfig
 from .bvh import Skeleton, motion_from_rotations, read_bvh, write_bvh
 from .poses import decode
@@ -125,8 +125,7 @@ def save_prior(
         "optimisers": optimisers or {},
         "rng_state": rng_state,
     }
-    with atomic_path(directory / "checkpoint.pt") as tmp:
-        torch.save(state, tmp)
+    save_torch(state, directory / "checkpoint.pt")
     if prior.faces is not None:
         with atomic_path(directory / "topology.npz") as tmp:
             np.savez(tmp, faces=prior.faces.astype(np.int32))
@@ -144,20 +143,9 @@ def save_prior(
 def load_prior(directory: Path, device: str = "cpu") -> tuple[HumanPrior, dict]:
     """Read a model directory; returns the prior and the raw checkpoint (for resuming)."""
     directory = Path(directory)
-    config_path = directory / "config.json"
-    if not config_path.is_file():
-        raise InvalidInputError(f"{directory}: not a model directory (no config.json)")
-    try:
-        config = json.loads(config_path.read_text())
-    except (OSError, ValueError) as error:
-        raise InvalidInputError(f"{config_path}: unreadable ({error})") from None
-    if not isinstance(config, dict) or config.get("format") != FORMAT:
-        raise InvalidInputError(f"{directory}: not a shapemetric human prior")
-    if config.get("version") != VERSION:
-        raise InvalidInputError(
-            f"{directory}: model format version {config.get('version')!r}, this shapemetric "
-            f"reads version {VERSION}: retrain it with `shapemetric human train`"
-        )
+    config = read_model_config(
+        directory, FORMAT, VERSION, "shapemetric human prior", "shapemetric human train"
+    )
     try:
         state = torch.load(directory / "checkpoint.pt", map_location=device, weights_only=True)
         branches = {}

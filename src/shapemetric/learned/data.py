@@ -22,7 +22,6 @@ from pathlib import Path
 
 import numpy as np
 
-from shapemetric.errors import InvalidInputError
 from shapemetric.learned.features import FeatureSettings, raw_features
 from shapemetric.mesh.normalise import normalising_frame
 from shapemetric.mesh.validate import validate_shape
@@ -128,13 +127,6 @@ def faust_pools(
             pools.append(PointPool(name, ids, raw))
             bar.update(1)
     return pools
-
-
-def check_folder(path, what: str) -> Path:
-    folder = Path(path)
-    if not folder.is_dir():
-        raise InvalidInputError(f"{folder}: no such folder ({what})")
-    return folder
 
 
 def _cache_key(kind, directory, settings: FeatureSettings, pool, seed, names) -> str:

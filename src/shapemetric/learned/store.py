@@ -19,6 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from shapemetric.errors import InvalidInputError
+from shapemetric.files import atomic_path, read_model_config, save_torch
 from shapemetric.learned.features import FeatureSettings, raw_features, scale_steps
 from shapemetric.mesh.interpolate import gaussian_interpolate
 from shapemetric.mesh.normalise import normalising_frame
@@ -103,23 +104,20 @@ class LearnedMetric:
         point_values : (n,) float64, the principal eigenvector there (unit length).
         metric : (n, n) float64
         """
-        import torch
-
-        from shapemetric.learned.model import principal_vector
+        from shapemetric.metric.truncated_power import principal_eigenpair
 
         if points < 4:
             raise InvalidInputError(f"points should be >= 4, is {points}")
         ids = self.inference_points(shape, points, seed)
         metric = self.metric_at(shape, ids)
-        v = principal_vector(torch.from_numpy(metric), iterations=1000, tol=1e-10).numpy()
-        v = np.abs(v)
+        # the Perron vector: non-negative up to rounding, sign fixed by principal_eigenpair
+        v = np.clip(principal_eigenpair(metric).vector, 0.0, None)
         normalised = normalising_frame(shape).apply(shape.vertices)
         values = gaussian_interpolate(normalised[ids], v, normalised, SIGMA)
         peak = values.max()
         return (values / peak if peak > 0 else values), ids, v, metric
 
     def save(self, folder: str | os.PathLike, extra_config: dict | None = None) -> Path:
-        import torch
 
         folder = Path(folder)
         folder.mkdir(parents=True, exist_ok=True)
@@ -131,35 +129,11 @@ class LearnedMetric:
             **(extra_config or self.config),
         }
         config["format"], config["version"] = FORMAT, VERSION
-        tmp = folder / (WEIGHTS + ".tmp")
-        torch.save(self.net.state_dict(), tmp)
-        os.replace(tmp, folder / WEIGHTS)
-        tmp = folder / (CONFIG + ".tmp")
-        tmp.write_text(json.dumps(config, indent=2) + "\n")
-        os.replace(tmp, folder / CONFIG)
+        save_torch(self.net.state_dict(), folder / WEIGHTS)
+        with atomic_path(folder / CONFIG) as tmp:  # last: a complete folder
+            tmp.write_text(json.dumps(config, indent=2) + "\n")
         self.config = config
         return folder
-
-
-def read_config(folder: str | os.PathLike) -> dict:
-    folder = Path(folder)
-    path = folder / CONFIG
-    if not path.is_file():
-        raise InvalidInputError(f"{folder}: not a learned-metric model (no {CONFIG})")
-    try:
-        config = json.loads(path.read_text())
-    except (OSError, ValueError) as error:
-        raise InvalidInputError(f"{path}: unreadable ({error})") from None
-    if config.get("format") != FORMAT:
-        raise InvalidInputError(
-            f"{path}: not a learned-metric model (format {config.get('format')!r})"
-        )
-    if config.get("version") != VERSION:
-        raise InvalidInputError(
-            f"{path}: model format version {config.get('version')!r}; this shapemetric reads "
-            f"version {VERSION}"
-        )
-    return config
 
 
 def load_model(folder: str | os.PathLike) -> LearnedMetric:
@@ -167,7 +141,9 @@ def load_model(folder: str | os.PathLike) -> LearnedMetric:
     import torch
 
     folder = Path(folder)
-    config = read_config(folder)
+    config = read_model_config(
+        folder, FORMAT, VERSION, "learned-metric model", "shapemetric learn train"
+    )
     try:
         features = FeatureSettings(**config["features"])
         network = NetworkSettings(**config["network"])

@@ -23,6 +23,7 @@ from pathlib import Path
 import numpy as np
 
 from shapemetric.errors import InvalidInputError
+from shapemetric.files import atomic_path, save_torch
 from shapemetric.learned.data import PointPool
 from shapemetric.learned.features import FeatureSettings, scale_steps
 from shapemetric.learned.store import LearnedMetric, NetworkSettings, build_network
@@ -224,12 +225,10 @@ def data_fingerprint(pools: list[PointPool]) -> str:
 
 
 def _write_losses(folder: Path, rows: list[dict]) -> None:
-    tmp = folder / (LOSSES + ".tmp")
-    with open(tmp, "w", newline="") as handle:
+    with atomic_path(folder / LOSSES) as tmp, open(tmp, "w", newline="") as handle:
         writer = csv.DictWriter(handle, fieldnames=LOSS_COLUMNS)
         writer.writeheader()
         writer.writerows(rows)
-    os.replace(tmp, folder / LOSSES)
 
 
 def train(
@@ -293,9 +292,7 @@ def train(
                 trainer.rows.append(row)
                 if trainer.step % settings.checkpoint_every == 0 or trainer.step == settings.steps:
                     learned.save(folder, {**config})
-                    tmp = folder / (CHECKPOINT + ".tmp")
-                    torch.save(trainer.state(), tmp)
-                    os.replace(tmp, checkpoint)
+                    save_torch(trainer.state(), checkpoint)
                     _write_losses(folder, trainer.rows)
                 bar.update(1)
     finally:

@@ -7,7 +7,7 @@ import os
 import numpy as np
 
 from shapemetric.files import atomic_path
-from shapemetric.viz.render import _import_pyvista
+from shapemetric.viz.render import _import_pyvista, vtk_cells, write_screenshot
 
 BODY_COLOUR = (0.78, 0.72, 0.66)
 BONE_COLOUR = "#3b4cc0"
@@ -47,7 +47,7 @@ def render_bodies(
     rows, cols = _grid(len(vertices), cols)
     extent = np.ptp(vertices.reshape(-1, 3), axis=0)
     step_x, step_y = 1.1 * max(extent[0], extent[2]), 1.1 * extent[1]
-    cells = np.hstack([np.full((len(faces), 1), 3), np.asarray(faces)]).astype(np.int64).ravel()
+    cells = vtk_cells(faces)
     plotter = pv.Plotter(off_screen=True, window_size=(cols * panel_size, int(rows * panel_size
                                                                               * 1.6)))
     plotter.set_background("white")
@@ -59,10 +59,7 @@ def render_bodies(
     plotter.camera_position = "xy"
     plotter.reset_camera()
     plotter.camera.zoom(1.2)
-    with atomic_path(path) as temporary:
-        image = plotter.screenshot(str(temporary), return_img=True)
-    plotter.close()
-    return image
+    return write_screenshot(plotter, path)
 
 
 def render_skeletons(

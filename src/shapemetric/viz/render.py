@@ -30,6 +30,20 @@ def _import_pyvista():
     return pyvista
 
 
+def vtk_cells(faces: np.ndarray) -> np.ndarray:
+    """(F, 3) triangles -> VTK's flat cell array (3, i, j, k, 3, ...), int64."""
+    faces = np.asarray(faces)
+    return np.hstack([np.full((len(faces), 1), 3), faces]).astype(np.int64).ravel()
+
+
+def write_screenshot(plotter, path: str | os.PathLike) -> np.ndarray:
+    """Render ``plotter`` into a PNG at ``path`` atomically, close it; (H, W, 3) uint8."""
+    with atomic_path(path) as temporary:
+        image = plotter.screenshot(str(temporary), return_img=True)
+    plotter.close()
+    return image
+
+
 def render_saliency(
     path: str | os.PathLike,
     vertices: np.ndarray,
@@ -59,8 +73,7 @@ def render_saliency(
     if faces is None:
         data = pv.PolyData(vertices)
     else:
-        cells = np.hstack([np.full((len(faces), 1), 3), np.asarray(faces)]).astype(np.int64)
-        data = pv.PolyData(vertices, cells.ravel())
+        data = pv.PolyData(vertices, vtk_cells(faces))
     data.point_data["saliency"] = np.asarray(values, dtype=np.float64)
     rows, cols = 2, 2
     plotter = pv.Plotter(
@@ -100,10 +113,7 @@ def render_saliency(
         plotter.camera.up = (0.0, 1.0, 0.0)
         plotter.reset_camera()
         plotter.camera.zoom(1.15)
-    with atomic_path(path) as temporary:
-        image = plotter.screenshot(str(temporary), return_img=True)
-    plotter.close()
-    return image
+    return write_screenshot(plotter, path)
 
 
 def correspondence_colours(vertices: np.ndarray) -> np.ndarray:
@@ -141,8 +151,7 @@ def render_correspondence(
         [(source, colours), (target, colours[np.asarray(correspondence)])]
     ):
         vertices = np.asarray(vertices, dtype=np.float64)
-        cells = np.hstack([np.full((len(faces), 1), 3), np.asarray(faces)]).astype(np.int64)
-        data = pv.PolyData(vertices, cells.ravel())
+        data = pv.PolyData(vertices, vtk_cells(faces))
         data.point_data["rgb"] = (255 * rgb).astype(np.uint8)
         plotter.subplot(0, panel)
         plotter.set_background("white")
@@ -154,7 +163,4 @@ def render_correspondence(
         plotter.camera.up = (0.0, 1.0, 0.0)
         plotter.reset_camera()
         plotter.camera.zoom(1.2)
-    with atomic_path(path) as temporary:
-        image = plotter.screenshot(str(temporary), return_img=True)
-    plotter.close()
-    return image
+    return write_screenshot(plotter, path)
