@@ -12,7 +12,9 @@ Run from the repository root (``make learned-report``)::
    ``test_pairs.txt`` pairs whose two shapes are both of held-out people 7-9.
 4. Ablations on the validation split with a smaller network (``--ablation-hidden``, default
    64) and fewer steps, all else equal: the RNN against the three MLPs of Fig. 4.7, each with
-   and without the soft threshold (saliency fitting only); the loss weights (alpha, beta,
+   and without the soft threshold (saliency fitting only); the training target (fixation
+   times, salient labels, smoothed fixation maps; scored by AUC and LCC, as each fitting loss
+   is against its own target); the loss weights (alpha, beta,
    gamma) of Fig. 4.11, scored also by consistency on held-out FAUST pairs. Each row is the
    mean of the last three validation measurements.
 
@@ -38,6 +40,7 @@ import numpy as np
 from machine import cpu_model
 from shapemetric.cli import main
 from shapemetric.files import atomic_path
+from shapemetric.learned.data import TARGETS
 
 REPO = Path(__file__).resolve().parent.parent
 SHARED = REPO / ".." / "shared" / "data"
@@ -108,8 +111,17 @@ def _model_and_pools(kind: str, model: Path, cache: Path, names=None):
     config = learned.config
     folder = GAZE if kind == "vr-gaze" else FAUST
     seed = config["training"]["seed"]
+    # models from before the --target option were trained on the smoothed maps
+    target = config["data"]["saliency"].get("target", "smoothed") if kind == "vr-gaze" else None
     pools = cached_pools(
-        kind, folder, learned.features, config["data"]["pool"], seed, names=names, cache=cache
+        kind,
+        folder,
+        learned.features,
+        config["data"]["pool"],
+        seed,
+        names=names,
+        cache=cache,
+        target=target,
     )
     return learned, pools
 
@@ -162,7 +174,9 @@ def _consistency(cache: Path, model: Path) -> dict:
     return {f"{k}_consistency_error": float(np.mean(v)) for k, v in errors.items()}
 
 
-def _saliency_report(model: Path, out: Path, name: str = "saliency_validation") -> dict:
+def _saliency_report(
+    model: Path, out: Path, name: str = "saliency_validation", methods: str = "learned,ours"
+) -> dict:
     folder = out / name
     _run(
         [
@@ -172,7 +186,7 @@ def _saliency_report(model: Path, out: Path, name: str = "saliency_validation") 
             "vr-gaze",
             str(GAZE),
             "--methods",
-            "learned,ours",
+            methods,
             "--model",
             str(model),
             "--split",
@@ -265,7 +279,7 @@ def _ablations(cache: Path, out: Path, steps: int, hidden: int) -> dict:
         name = "rnn" if extra else "rnn-no-extra"
         model = out / "ablation" / name
         _train(model, cache, [*(base if extra else plain), "--beta", "0", "--gamma", "0"])
-        saliency = _saliency_report(model, out, f"saliency_{name}")["learned"]
+        saliency = _saliency_report(model, out, f"saliency_{name}", "learned")["learned"]
         rows.append(
             {
                 "study": "inputs",
@@ -275,6 +289,13 @@ def _ablations(cache: Path, out: Path, steps: int, hidden: int) -> dict:
                 **_last_validation(model),
             }
         )
+        print(rows[-1], file=sys.stderr)
+    for target in TARGETS:
+        model = out / "ablation" / ("rnn" if target == TARGETS[0] else f"target-{target}")
+        if target != TARGETS[0]:  # (the default target is the inputs' run)
+            _train(model, cache, [*base, "--beta", "0", "--gamma", "0", "--target", target])
+        saliency = _saliency_report(model, out, f"saliency_target_{target}", "learned")["learned"]
+        rows.append({"study": "target", "target": target, **saliency, **_last_validation(model)})
         print(rows[-1], file=sys.stderr)
     for embedding in EMBEDDINGS:
         for threshold in (True, False):
@@ -361,14 +382,19 @@ def _markdown(report: dict) -> str:
             "",
             f"## Ablations ({ablations['steps']} steps, hidden {ablations['hidden']})",
             "",
-            f"Target Gini index on the validation points: {ablations['target_gini']:.3f}.",
+            f"Target Gini index on the validation points: {ablations['target_gini']:.3f}. "
+            "The target rows' fitting losses are each against their own target: compare their "
+            "AUC and LCC.",
             "",
             "| study | variant | validation fitting loss | map Gini | threshold | "
             "saliency / metric / other consistency error (inputs: validation scores) |",
             "|---|---|---:|---:|---:|---|",
         ]
         for r in ablations["rows"]:
-            if r["study"] == "inputs":
+            if r["study"] == "target":
+                variant = f"target: {r['target']}"
+                consistency = f"AUC {r['auc']:.3f}, LCC {r['lcc']:.3f}"
+            elif r["study"] == "inputs":
                 variant = f"inputs: SH{' + ' + r['extra'] if r['extra'] else ' only'}"
                 consistency = (
                     f"AUC {r['auc']:.3f}, LCC {r['lcc']:.3f}; rotated-bunny LCC "

@@ -273,3 +273,40 @@ def test_a_model_of_another_version_is_refused(data, tmp_path, capsys):
     )
     err = capsys.readouterr().err
     assert code == 2 and "version 0" in err
+
+
+def test_targets_are_the_stored_data_and_share_one_cache(data, tmp_path):
+    from shapemetric import cli_learn
+    from shapemetric.evaluate.readers.vr_gaze import read_vr_gaze
+    from shapemetric.learned.data import TARGETS, cached_pools, fixation_map, gaze_target
+    from shapemetric.learned.features import FeatureSettings
+    from shapemetric.mesh.validate import validate_shape
+
+    assert cli_learn.TARGETS == TARGETS
+    record = read_vr_gaze(data["gaze"])[0]
+    ids = np.array([0, 5, 17, 40])
+    assert np.array_equal(gaze_target(record, ids, "fixation"), record.fixation_time[ids])
+    assert np.array_equal(gaze_target(record, ids, "salient"), record.salient[ids].astype(float))
+    shape = validate_shape(record.points, record.faces)
+    smoothed = fixation_map(shape, record.fixation_time.astype(float), ids)
+    assert np.allclose(gaze_target(record, ids, "smoothed"), smoothed)
+    with pytest.raises(Exception, match="unknown target"):
+        gaze_target(record, ids, "loudness")
+
+    settings = FeatureSettings(grid=32)
+    cache = tmp_path / "cache"
+    by_target = {
+        t: cached_pools("vr-gaze", data["gaze"], settings, 50, 0, cache=cache, target=t)
+        for t in TARGETS
+    }
+    assert len(list(cache.glob("pools_*.npz"))) == 1  # inputs cached once for every target
+    records = {r.name: r for r in read_vr_gaze(data["gaze"])}
+    for t, pools in by_target.items():
+        for p, same in zip(pools, by_target["fixation"], strict=True):
+            assert np.array_equal(p.raw, same.raw) and np.array_equal(p.vertices, same.vertices)
+            assert np.allclose(p.target, gaze_target(records[p.name], p.vertices, t))
+    uncached = cached_pools("vr-gaze", data["gaze"], settings, 50, 0, target="salient")
+    assert all(
+        np.array_equal(a.target, b.target) and np.array_equal(a.raw, b.raw)
+        for a, b in zip(uncached, by_target["salient"], strict=True)
+    )

@@ -9,6 +9,8 @@ from pathlib import Path
 from shapemetric.errors import InvalidInputError
 
 SALIENCY_SETS = ("vr-gaze",)
+#: ``learned.data.TARGETS``, repeated so that the parser need not import numba (tested equal)
+TARGETS = ("fixation", "salient", "smoothed")
 MATCHING_SETS = ("faust",)
 
 
@@ -43,6 +45,13 @@ def add_learn(commands, parser_class) -> None:
         help="points per shape whose inputs are computed once (3000)",
     )
     t.add_argument("--seed", type=int, default=0)
+    t.add_argument(
+        "--target",
+        choices=TARGETS,
+        default=TARGETS[0],
+        help="saliency target per point: stored fixation times, salient labels, or the times "
+        f"smoothed over the shape (default {TARGETS[0]})",
+    )
     t.add_argument(
         "--embedding",
         default="rnn",
@@ -146,7 +155,14 @@ def _run_train(args) -> int:
     names = [s.name for s in read_vr_gaze(saliency_dir)]
     train_names, validation_names = gaze_split(names)
     pools = cached_pools(
-        "vr-gaze", saliency_dir, features, args.pool, args.seed, cache=args.cache, progress=progress
+        "vr-gaze",
+        saliency_dir,
+        features,
+        args.pool,
+        args.seed,
+        cache=args.cache,
+        progress=progress,
+        target=args.target,
     )
     saliency = [p for p in pools if p.name in train_names]
     validation = [p for p in pools if p.name in validation_names]
@@ -169,6 +185,7 @@ def _run_train(args) -> int:
             "folder": str(saliency_dir.resolve()),
             "train": train_names,
             "validation": validation_names,
+            "target": args.target,
         },
         "matching": None
         if matching_dir is None

@@ -1,10 +1,12 @@
 """Training data of the learned metric (thesis §4.4.1, issue 6 item 3).
 
 * Saliency: the VR gaze set, one ``PointPool`` per shape: raw inputs at a fixed random pool of
-  its gaze points, and the targets: the fixation map, i.e. the per-point fixation times (hits
-  on 10-45 % of the points, the rest exactly 0) smoothed over the shape by a Gaussian of
-  ``TARGET_SIGMA`` (normalised units). Unsmoothed, a 500-point sample of a shape can hold no
-  fixation at all, and its loss no gradient. Shapes without a mesh are point sets.
+  its gaze points, and a target per point, one of ``TARGETS``: ``fixation`` (the stored
+  fixation times, seconds; hits on 10-45 % of the points, the rest exactly 0), ``salient``
+  (the stored binary salient labels, about 5 % of the points) or ``smoothed`` (the times
+  summed under a Gaussian of ``TARGET_SIGMA``, normalised units). Shapes without a mesh are
+  point sets. The target is computed after the inputs, so a cache of inputs serves every
+  target.
 * Matching: FAUST. A pool of template points is chosen once; each shape's pool holds its
   vertex of each of those points (the ``.vts`` ground truth), so pool row i of any two shapes
   is the same body point and a training pair samples the same rows on both.
@@ -22,6 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
+from shapemetric.errors import InvalidInputError
 from shapemetric.learned.features import FeatureSettings, raw_features
 from shapemetric.mesh.normalise import normalising_frame
 from shapemetric.mesh.validate import validate_shape
@@ -32,8 +35,11 @@ VALIDATION_EVERY = 5
 VALIDATION_OFFSET = 2
 #: FAUST shapes below this index (people 0-6) are for training
 FAUST_TRAIN_SHAPES = 70
-#: width of the Gaussian that turns fixation times into a fixation map, normalised units
+#: width of the Gaussian of the ``smoothed`` target, normalised units
 TARGET_SIGMA = 0.03
+
+#: per-point training targets of the gaze pools (see the module notes); the first is the default
+TARGETS = ("fixation", "salient", "smoothed")
 
 
 @dataclass(frozen=True)
@@ -45,7 +51,7 @@ class PointPool:
     name : str
     vertices : (P,) int64, the pool's vertex ids in the shape.
     raw : (P, d) float32, ``features.raw_features`` at those vertices.
-    target : (P,) float64 or None, the fixation times (saliency pools only).
+    target : (P,) float64 or None, the training target (saliency pools only).
     """
 
     name: str
@@ -70,6 +76,30 @@ def fixation_map(shape, fixation_time: np.ndarray, ids: np.ndarray) -> np.ndarra
     return np.bincount(pairs.row, weights=weights, minlength=len(ids))
 
 
+def gaze_target(shape_data, ids: np.ndarray, kind: str = TARGETS[0]) -> np.ndarray:
+    """(len(ids),) float64 target of kind ``kind`` (one of ``TARGETS``) at vertices ids of
+    a gaze shape (``evaluate.readers.vr_gaze`` record)."""
+    if kind not in TARGETS:
+        raise InvalidInputError(f"unknown target {kind!r}; choose from {', '.join(TARGETS)}")
+    if kind == "fixation":
+        return np.asarray(shape_data.fixation_time, dtype=np.float64)[ids]
+    if kind == "salient":
+        return np.asarray(shape_data.salient, dtype=np.float64)[ids]
+    shape = validate_shape(shape_data.points, shape_data.faces)
+    return fixation_map(shape, np.asarray(shape_data.fixation_time, dtype=np.float64), ids)
+
+
+def with_targets(pools: list[PointPool], directory, kind: str = TARGETS[0]) -> list[PointPool]:
+    """The gaze pools with their targets set to kind ``kind``."""
+    from shapemetric.evaluate.readers.vr_gaze import read_vr_gaze
+
+    shapes = {s.name: s for s in read_vr_gaze(directory)}
+    return [
+        PointPool(p.name, p.vertices, p.raw, gaze_target(shapes[p.name], p.vertices, kind))
+        for p in pools
+    ]
+
+
 def gaze_split(names: list[str]) -> tuple[list[str], list[str]]:
     """(training, validation) names of the gaze shapes, fixed by sorted position."""
     ordered = sorted(names)
@@ -87,9 +117,16 @@ def faust_split(names: list[str]) -> tuple[list[str], list[str]]:
 
 
 def gaze_pools(
-    directory, settings: FeatureSettings, pool: int, seed: int, names=None, progress=False
+    directory,
+    settings: FeatureSettings,
+    pool: int,
+    seed: int,
+    names=None,
+    progress=False,
+    target: str = TARGETS[0],
 ) -> list[PointPool]:
-    """Pools of ``pool`` random gaze points per shape (all points when fewer)."""
+    """Pools of ``pool`` random gaze points per shape (all points when fewer), with targets
+    of kind ``target``."""
     from shapemetric.evaluate.readers.vr_gaze import read_vr_gaze
 
     shapes = read_vr_gaze(directory)
@@ -102,7 +139,7 @@ def gaze_pools(
             rng = np.random.default_rng([seed, k])
             ids = np.sort(rng.choice(len(s.points), min(pool, len(s.points)), replace=False))
             raw = raw_features(shape, ids, settings)
-            pools.append(PointPool(s.name, ids, raw, fixation_map(shape, s.fixation_time, ids)))
+            pools.append(PointPool(s.name, ids, raw, gaze_target(s, ids, target)))
             bar.update(1)
     return pools
 
@@ -146,13 +183,32 @@ def _cache_key(kind, directory, settings: FeatureSettings, pool, seed, names) ->
     return hashlib.sha256(text.encode()).hexdigest()[:16]
 
 
-def cached_pools(kind, directory, settings, pool, seed, names=None, cache=None, progress=False):
-    """``gaze_pools`` or ``faust_pools`` (kind ``vr-gaze`` / ``faust``), kept as an npz under
+def cached_pools(
+    kind, directory, settings, pool, seed, names=None, cache=None, progress=False, target=None
+):
+    """``gaze_pools`` (with targets of kind ``target``, default ``TARGETS[0]``) or
+    ``faust_pools`` (kind ``vr-gaze`` / ``faust``), their inputs kept as an npz under
     ``cache`` (a folder) when given, so that later runs with the same settings skip the SH
     projections."""
-    build = {"vr-gaze": gaze_pools, "faust": faust_pools}[kind]
+    if kind == "vr-gaze":
+        target = target or TARGETS[0]
+        if target not in TARGETS:
+            raise InvalidInputError(f"unknown target {target!r}; choose from {', '.join(TARGETS)}")
+        if cache is None:
+            return gaze_pools(directory, settings, pool, seed, names, progress, target)
+        return with_targets(
+            _cached(kind, directory, settings, pool, seed, names, cache, progress),
+            directory,
+            target,
+        )
     if cache is None:
-        return build(directory, settings, pool, seed, names, progress)
+        return faust_pools(directory, settings, pool, seed, names, progress)
+    return _cached(kind, directory, settings, pool, seed, names, cache, progress)
+
+
+def _cached(kind, directory, settings, pool, seed, names, cache, progress):
+    """The pools of kind ``kind`` from (or built into) the cache; targets as stored."""
+    build = {"vr-gaze": gaze_pools, "faust": faust_pools}[kind]
     path = (
         Path(cache) / f"pools_{kind}_{_cache_key(kind, directory, settings, pool, seed, names)}.npz"
     )

@@ -221,6 +221,8 @@ def data_fingerprint(pools: list[PointPool]) -> str:
         digest.update(pool.name.encode())
         digest.update(np.ascontiguousarray(pool.vertices).tobytes())
         digest.update(np.ascontiguousarray(pool.raw).tobytes())
+        if pool.target is not None:
+            digest.update(np.ascontiguousarray(pool.target).tobytes())
     return digest.hexdigest()[:16]
 
 
