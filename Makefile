@@ -48,9 +48,12 @@ report: $(STAMP)
 human-report: $(STAMP)
 	$(PY) benchmarks/human_priors.py
 
-# trains the chapter-4 learned metric, then writes its validation, matching and ablation report
+# trains the chapter-4 learned metric, then writes its validation, matching and ablation report,
+# and the per-point gradient-boosting baseline on the same inputs (scikit-learn: the bench extra)
 learned-report: $(STAMP)
+	$(PY) -m pip install --quiet --disable-pip-version-check -e '.[bench]'
 	$(PY) benchmarks/learned_metric.py
+	$(PY) benchmarks/per_point_baseline.py
 
 clean:
 	rm -rf $(VENV) $(DEMO) .pytest_cache

@@ -1,0 +1,153 @@
+"""A per-point learner on the learned metric's own inputs: how far do the inputs alone go?
+
+Run from the repository root (part of ``make learned-report``; needs the ``bench`` extra)::
+
+    python benchmarks/per_point_baseline.py
+
+Issue 6 quotes a gradient-boosted per-point predictor as the bar the learned metric should
+beat. This script measures one on exactly the inputs, pools, split and scoring of the learned
+metric, so that the two can be compared: scikit-learn's ``HistGradientBoostingRegressor``
+(300 trees, learning rate 0.05, seed 0), fitted on every pool point of the 34 training gaze
+shapes, for each training target of ``learned.data.TARGETS``, with the SH amplitudes
+standardised per shape (as the network's first layer does) and with or without the height
+and normal channels. Its predictions at the 3,000 pool points of each validation shape are
+interpolated to every point as the learned metric's saliency is (``learned.store.SIGMA``),
+then scored as ``evaluate saliency`` scores every method: peak AUC over blur, LCC, NSS.
+
+Writes ``benchmarks/results/per_point_baseline.json`` and ``.md``.
+"""
+
+from __future__ import annotations
+
+import datetime
+import json
+import os
+import platform
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from machine import cpu_model
+from shapemetric.evaluate.measures import auc_blur_curves, lcc, nss
+from shapemetric.evaluate.readers.vr_gaze import read_vr_gaze
+from shapemetric.evaluate.saliency_benchmark import BLUR_SCALES
+from shapemetric.files import atomic_path
+from shapemetric.learned.data import TARGETS, cached_pools, gaze_split
+from shapemetric.learned.features import FeatureSettings
+from shapemetric.learned.store import SIGMA
+from shapemetric.mesh.interpolate import gaussian_interpolate
+from shapemetric.mesh.normalise import normalising_frame
+from shapemetric.mesh.validate import validate_shape
+
+REPO = Path(__file__).resolve().parent.parent
+GAZE = REPO / ".." / "shared" / "data" / "saliency" / "vr_gaze"
+OUT = REPO / "benchmarks" / "results"
+CACHE = Path(os.environ.get("SHAPEMETRIC_CACHE", Path.home() / ".cache" / "shapemetric"))
+#: the learned metric's command-line input settings and pool (learn train defaults)
+FEATURES = FeatureSettings(grid=192, extra=("height", "normal"))
+POOL, SEED = 3000, 0
+
+
+def _inputs(raw: np.ndarray, extra: bool) -> np.ndarray:
+    width = FEATURES.shells * FEATURES.bands
+    sh = raw[:, :width]
+    columns = [(sh - sh.mean(axis=0)) / (sh.std(axis=0) + 1e-5)]
+    if extra:
+        columns.append(raw[:, width:])
+    return np.concatenate(columns, axis=1)
+
+
+def _scores(model, pools, extra: bool, records) -> dict:
+    per_shape = {}
+    for pool in pools:
+        record = records[pool.name]
+        shape = validate_shape(record.points, record.faces)
+        points = normalising_frame(shape).apply(shape.vertices)
+        predicted = model.predict(_inputs(pool.raw, extra))
+        values = gaussian_interpolate(
+            points[pool.vertices], predicted - predicted.min(), points, SIGMA
+        )
+        salient = np.asarray(record.salient, dtype=bool)
+        curve = auc_blur_curves(points, values[:, None], salient, np.asarray(BLUR_SCALES))[0]
+        per_shape[pool.name] = {
+            "auc": float(curve.peak_auc),
+            "lcc": lcc(values, record.fixation_time),
+            "nss": nss(values, salient),
+        }
+    mean = {k: float(np.mean([s[k] for s in per_shape.values()])) for k in ("auc", "lcc", "nss")}
+    return {"mean": mean, "per_shape": per_shape}
+
+
+def main() -> int:
+    from sklearn.ensemble import HistGradientBoostingRegressor
+
+    if not GAZE.is_dir():
+        raise SystemExit(f"{GAZE}: the shared data are needed")
+    records = {r.name: r for r in read_vr_gaze(GAZE)}
+    train_names, validation_names = gaze_split(list(records))
+    rows = []
+    for target in TARGETS:
+        pools = cached_pools(
+            "vr-gaze", GAZE, FEATURES, POOL, SEED, cache=CACHE / "learned", target=target
+        )
+        train = [p for p in pools if p.name in train_names]
+        validation = [p for p in pools if p.name in validation_names]
+        for extra in (True, False):
+            x = np.concatenate([_inputs(p.raw, extra) for p in train])
+            y = np.concatenate([p.target / max(p.target.max(), 1e-12) for p in train])
+            started = time.perf_counter()
+            model = HistGradientBoostingRegressor(
+                max_iter=300, learning_rate=0.05, random_state=0
+            ).fit(x, y)
+            seconds = time.perf_counter() - started
+            row = {
+                "target": target,
+                "inputs": "SH + height, normal" if extra else "SH only",
+                "fit_seconds": seconds,
+                **_scores(model, validation, extra, records),
+            }
+            rows.append(row)
+            print(row["target"], row["inputs"], row["mean"], file=sys.stderr)
+    report = {
+        "date": datetime.date.today().isoformat(),
+        "machine": {
+            "cpu": cpu_model(),
+            "cores": os.cpu_count(),
+            "python": platform.python_version(),
+        },
+        "command": "python benchmarks/per_point_baseline.py",
+        "training_points": sum(len(p.vertices) for p in train),
+        "validation_shapes": validation_names,
+        "rows": rows,
+    }
+    OUT.mkdir(parents=True, exist_ok=True)
+    with atomic_path(OUT / "per_point_baseline.json") as tmp:
+        tmp.write_text(json.dumps(report, indent=2) + "\n")
+    lines = [
+        "# A per-point gradient-boosting baseline on the learned metric's inputs",
+        "",
+        f"Machine: {report['machine']['cpu']}, {report['machine']['cores']} cores. "
+        f"Date {report['date']}. Command: `{report['command']}`.",
+        "",
+        f"Trained on {report['training_points']} pool points of the 34 training gaze shapes; "
+        "scored on the 8 validation shapes as `evaluate saliency` scores every method.",
+        "",
+        "| target | inputs | AUC | LCC | NSS | fit s |",
+        "|---|---|---:|---:|---:|---:|",
+    ]
+    for r in rows:
+        m = r["mean"]
+        lines.append(
+            f"| {r['target']} | {r['inputs']} | {m['auc']:.3f} | {m['lcc']:.3f} | "
+            f"{m['nss']:.3f} | {r['fit_seconds']:.0f} |"
+        )
+    with atomic_path(OUT / "per_point_baseline.md") as tmp:
+        tmp.write_text("\n".join(lines) + "\n")
+    print(f"wrote {OUT / 'per_point_baseline.md'}", file=sys.stderr)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
