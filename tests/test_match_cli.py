@@ -5,7 +5,7 @@ import trimesh
 
 from shapemetric.cli import main
 
-from .shapes import make_bumpy_sphere, random_rotation
+from .shapes import make_bumpy_sphere, make_mirror_symmetric_sphere, random_rotation
 
 
 def test_match_recovers_a_rotated_reordered_copy(tmp_path, capsys):
@@ -20,6 +20,20 @@ def test_match_recovers_a_rotated_reordered_copy(tmp_path, capsys):
     correspondence = np.loadtxt(tmp_path / "map.txt", dtype=int)
     assert correspondence.shape == (len(vertices),)
     assert (correspondence == perm).mean() > 0.99
+
+
+def test_match_keeps_orientation_unless_told_intrinsic(tmp_path, capsys):
+    """A symmetric shape and its mirror image: by default, vertex i of the image maps to the
+    source vertex at the same place (mirror[i]); --intrinsic still writes a full map."""
+    vertices, faces, mirror = make_mirror_symmetric_sphere()
+    trimesh.Trimesh(vertices, faces, process=False).export(tmp_path / "a.ply")
+    image = trimesh.Trimesh(vertices * [-1.0, 1.0, 1.0], faces[:, ::-1], process=False)
+    image.export(tmp_path / "b.ply")
+    args = ["match", str(tmp_path / "a.ply"), str(tmp_path / "b.ply"), "-o"]
+    assert main([*args, str(tmp_path / "map.txt")]) == 0
+    assert (np.loadtxt(tmp_path / "map.txt", dtype=int) == mirror).mean() > 0.99
+    assert main([*args, str(tmp_path / "intrinsic.txt"), "--intrinsic"]) == 0
+    assert np.loadtxt(tmp_path / "intrinsic.txt", dtype=int).shape == (len(vertices),)
 
 
 def test_match_bad_input_is_one_line_exit_2_and_writes_nothing(tmp_path, capsys):

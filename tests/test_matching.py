@@ -40,9 +40,10 @@ from shapemetric.matching.embedding import (
     salient_affinity,
     spectral_embedding,
 )
+from shapemetric.matching.orientation import orientation_agreement, oriented_surface
 from shapemetric.mesh.curvature import surface_laplacian
 
-from .shapes import make_bumpy_sphere, random_rotation
+from .shapes import make_bumpy_sphere, make_mirror_symmetric_sphere, random_rotation
 
 
 @pytest.fixture(scope="module")
@@ -214,6 +215,53 @@ def test_wave_kernel_signature_is_sign_free_and_unit_norm(sphere):
     np.testing.assert_allclose(wave_kernel_signature(flipped), w)
 
 
+@pytest.fixture(scope="module")
+def symmetric():
+    """A shape symmetric about x = 0 (``mirror``), its mirror image and their embeddings."""
+    vertices, faces, mirror = make_mirror_symmetric_sphere()
+    reflected = vertices * [-1.0, 1.0, 1.0]  # vertex i of the image is vertex i reflected
+    image_faces = faces[:, ::-1]  # wound so that the image's normals point outward too
+    return {
+        "mirror": mirror,
+        "shape": (vertices, faces),
+        "image": (reflected, image_faces),
+        "embedding": mesh_embedding(vertices, faces),
+        "image_embedding": mesh_embedding(reflected, image_faces),
+    }
+
+
+def test_orientation_agreement_is_one_for_a_rotation_and_minus_one_for_a_reflection(symmetric):
+    shape = oriented_surface(*symmetric["shape"])
+    image = oriented_surface(*symmetric["image"])
+    mirror, identity = symmetric["mirror"], np.arange(shape.n)
+    rows = identity[::3]
+    assert orientation_agreement(identity[rows], rows, shape, shape) > 0.95
+    assert orientation_agreement(mirror[rows], rows, shape, shape) < -0.95
+    assert orientation_agreement(identity[rows], rows, shape, image) < -0.95
+    assert orientation_agreement(mirror[rows], rows, shape, image) > 0.95
+    # outward by the signed volume: the faces' winding may be reversed as a whole
+    inverted = oriented_surface(symmetric["image"][0], symmetric["shape"][1])
+    np.testing.assert_allclose(inverted.normals, image.normals, atol=1e-9)
+    rotated = oriented_surface(symmetric["shape"][0] @ random_rotation(4).T, symmetric["shape"][1])
+    assert orientation_agreement(identity[rows], rows, shape, rotated) > 0.95
+
+
+def test_orientation_tells_a_symmetric_shape_from_its_mirror_image(symmetric):
+    e, image = symmetric["embedding"], symmetric["image_embedding"]
+    mirror, identity = symmetric["mirror"], np.arange(e.n)
+    # the image's Laplacian is the shape's, vertex for vertex: ``e`` embeds the image too, and
+    # the intrinsic matcher maps it by the identity, which reflects it
+    assert np.allclose(image.eigenvalues, e.eigenvalues)
+    np.testing.assert_array_equal(match(e, e), identity)
+    # with the surfaces, the orientation-keeping map: image vertex i sits where source vertex
+    # mirror[i] is; the same embeddings with the shape's own surface give the identity
+    to_image = {"source_surface": symmetric["shape"], "target_surface": symmetric["image"]}
+    to_shape = {"source_surface": symmetric["shape"], "target_surface": symmetric["shape"]}
+    assert (match(e, e, **to_image) == mirror).mean() > 0.99
+    assert (match(e, image, **to_image) == mirror).mean() > 0.99
+    assert (match(e, e, **to_shape) == identity).mean() > 0.99
+
+
 def test_match_bad_input_one_line(sphere):
     _, _, e = sphere
     cases = [
@@ -232,6 +280,14 @@ def test_match_bad_input_one_line(sphere):
         (lambda: match(e, e, initial_map=np.full(e.n, e.n)), "initial map"),
         (lambda: match(e, e, sign_search=0, wks=False), "needs an initial map"),
         (lambda: e.truncated(31), "cannot keep"),
+        (lambda: match(e, e, source_surface=(np.zeros((e.n, 3)), [[0, 1, 2]])), "both shapes"),
+        (
+            lambda: match(
+                e, e, source_surface=(np.zeros((4, 3)), [[0, 1, 2]]), target_surface=(1, 2)
+            ),
+            "one per embedding row",
+        ),
+        (lambda: match(e, e, source_surface=3, target_surface=3), "(vertices, faces)"),
         (lambda: match(Embedding(e.basis, e.eigenvalues[:3], e.mass), e), "do not fit"),
     ]
     for call, words in cases:

@@ -1,8 +1,8 @@
 """``shapemetric match`` and ``evaluate matching``: dense correspondences (thesis ch. 4).
 
 Embeddings are the spectral baseline (theta = 0: Laplacian eigenvectors) or, with ``--model``,
-the saliency-induced embeddings of a learned metric (eq. 4.2, theta = 0.1); both go through the
-same matcher (sign search, WKS hypothesis, ZoomOut refinement).
+the saliency-induced embeddings of a learned metric (eq. 4.2); both go through the same matcher
+(sign search, WKS hypothesis, orientation test against mirror images, ZoomOut refinement).
 """
 
 from __future__ import annotations
@@ -15,7 +15,8 @@ def add_match(commands) -> None:
         "match", help="vertex correspondence between two shapes (spectral or learned)",
         description="For each TARGET vertex, the SOURCE vertex it corresponds to: spectral "
         "embeddings (m Laplacian eigenvectors) or, with --model, the learned metric's "
-        "saliency-induced embeddings; sign-searched and refined by ZoomOut.",
+        "saliency-induced embeddings; sign-searched, told from mirror images by the "
+        "surfaces' orientation, and refined by ZoomOut.",
     )
     p.add_argument("source", help="source mesh")
     p.add_argument("target", help="target mesh")
@@ -31,6 +32,9 @@ def _add_model_options(p) -> None:
     p.add_argument("--model", help="learned-metric model folder (shapemetric learn train)")
     p.add_argument("--theta", type=float, default=0.1,
                    help="weight of the learned affinity in A = (1-theta) C + theta S (0.1)")
+    p.add_argument("--intrinsic", action="store_true",
+                   help="ignore the surfaces' orientation: a bilaterally symmetric shape may "
+                   "then be matched to its mirror image")
 
 
 def _embedder(args):
@@ -72,7 +76,15 @@ def _run_match(args) -> int:
         if shape.faces is None:
             raise InvalidInputError(f"{path}: matching needs a triangle mesh, not a point cloud")
     source, target = (embed(s) for s in shapes)
-    correspondence = match(source, target)
+    surfaces = {}
+    if not args.intrinsic:
+        from shapemetric.matching.orientation import oriented_surface
+
+        surfaces = {
+            "source_surface": oriented_surface(shapes[0].vertices, shapes[0].faces),
+            "target_surface": oriented_surface(shapes[1].vertices, shapes[1].faces),
+        }
+    correspondence = match(source, target, **surfaces)
     with atomic_path(out) as tmp:
         np.savetxt(tmp, correspondence, fmt="%d")
     if picture is not None:
@@ -131,7 +143,7 @@ def _run_evaluate_matching(args) -> int:
     results = {}
     for label, embed in runs.items():
         results[label] = evaluate_faust(directory, pairs, m=args.m, progress=not args.quiet,
-                                        embed=embed)
+                                        embed=embed, orientation=not args.intrinsic)
     out.mkdir(exist_ok=True)
     write_json({"methods": results}, out / "matching.json")
     summaries = {label: r["summary"] for label, r in results.items()}

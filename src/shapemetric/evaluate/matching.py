@@ -371,19 +371,23 @@ def evaluate_faust(
     method: str = "heat",
     progress: bool = False,
     embed=None,
+    orientation: bool = True,
 ) -> dict:
     """Match every (source, target) pair of a FAUST folder and score it by the Princeton
     protocol, also against the mirror truth where the data have it; `evaluate_pairs`'s dict.
 
     ``embed(shape) -> Embedding`` (a validated ``mesh.Shape``) gives each shape's embedding;
-    None for the spectral one (``mesh_embedding`` with ``m`` eigenvectors). Each shape is read
-    and embedded once; with the spectral embedding a pair costs about 1 s on a 2-core CPU.
+    None for the spectral one (``mesh_embedding`` with ``m`` eigenvectors). ``orientation``:
+    the matcher also gets the surfaces, to tell maps from their mirror images (``match``);
+    False for intrinsic matching only. Each shape is read and embedded once; with the spectral
+    embedding a pair costs about 1 s on a 2-core CPU.
     """
     import time
 
     from shapemetric.evaluate.readers.faust import ground_truth_points, read_faust_shape
     from shapemetric.matching.correspond import match
     from shapemetric.matching.embedding import mesh_embedding
+    from shapemetric.matching.orientation import oriented_surface
     from shapemetric.mesh.validate import validate_shape
     from shapemetric.progress import progress_bar
 
@@ -392,7 +396,7 @@ def evaluate_faust(
         def embed(shape):
             return mesh_embedding(shape.vertices, shape.faces, m=m)
 
-    shapes, embeddings, cases = {}, {}, []
+    shapes, embeddings, surfaces, cases = {}, {}, {}, []
     with progress_bar(len(pairs), "pairs", progress) as bar:
         for source, target in pairs:
             for name in (source, target):
@@ -400,8 +404,12 @@ def evaluate_faust(
                     shapes[name] = read_faust_shape(directory, name)
                     shape = validate_shape(shapes[name].vertices, shapes[name].faces)
                     embeddings[name] = embed(shape)
+                    surfaces[name] = oriented_surface(shape.vertices, shape.faces)
             started = time.perf_counter()
-            predicted = match(embeddings[source], embeddings[target])
+            oriented = {}
+            if orientation:
+                oriented = {"source_surface": surfaces[source], "target_surface": surfaces[target]}
+            predicted = match(embeddings[source], embeddings[target], **oriented)
             seconds = time.perf_counter() - started
             target_points, source_points = ground_truth_points(shapes[source], shapes[target])
             mirror = None  # the mirror truth, where the data set has it (FAUST: .sym.vts)

@@ -20,18 +20,21 @@ coefficients; Ovsjanikov et al. 2012):
    view: a non-rigid deformation becomes a rigid motion in embedding space) and take the
    smallest area-weighted mean squared nearest-neighbour distance. A wrong sign pattern
    folds the shape onto itself; without the orthogonal projection a folded map's shrunken
-   functional map can score better than a right map that has not yet converged.
+   functional map can score better than a right map that has not yet converged. Given the
+   two surfaces (positions and outward normals), only hypotheses whose maps keep the
+   surfaces' orientation compete (``orientation.orientation_agreement`` > 0; all of them if
+   none does): this tells a map from its left-right mirror image.
 4. **ZoomOut** of the winner up to the full embedding dimension ``m``, on the subsample, then
    one step on all vertices.
 
 Measured on 8 FAUST pairs outside the test list: the two best sign patterns were always the
 true map and its left-right mirror image, which no intrinsic quantity can tell apart; so on
-bilaterally symmetric shapes about half the maps come out mirrored, and the evaluation reports
-errors with and without that symmetry. The WKS map alone did much worse there (m = 30) and
-was never selected.
+bilaterally symmetric shapes about half the maps came out mirrored until the orientation test
+of step 3 was added. The WKS map alone did much worse there (m = 30) and was never selected.
 
-The matcher sees only arrays (``Embedding``: eigenvectors, eigenvalues, inner product), so the
-spectral baseline and a learned metric's embeddings go through the same code.
+The matcher sees only arrays (``Embedding``: eigenvectors, eigenvalues, inner product; and
+optionally the surfaces' positions and normals), so the spectral baseline and a learned
+metric's embeddings go through the same code.
 """
 
 from __future__ import annotations
@@ -43,6 +46,11 @@ from scipy.spatial import cKDTree
 
 from shapemetric.errors import InvalidInputError
 from shapemetric.matching.embedding import Embedding
+from shapemetric.matching.orientation import (
+    OrientedSurface,
+    orientation_agreement,
+    oriented_surface,
+)
 
 #: eigenvectors whose signs are searched (2^k hypotheses)
 DEFAULT_SIGN_SEARCH = 4
@@ -248,6 +256,22 @@ def _check_descriptors(values, n: int, name: str) -> np.ndarray:
     return values
 
 
+def _surface(value, n: int, name: str) -> OrientedSurface:
+    if not isinstance(value, OrientedSurface):
+        try:
+            vertices, faces = value
+        except (TypeError, ValueError):
+            raise InvalidInputError(
+                f"the {name} surface should be an OrientedSurface or (vertices, faces)"
+            ) from None
+        value = oriented_surface(vertices, faces)
+    if value.points.shape != (n, 3) or value.normals.shape != (n, 3):
+        raise InvalidInputError(
+            f"the {name} surface should have {n} points with normals, one per embedding row"
+        )
+    return value
+
+
 def _check_size(value, low: int, high: int, name: str) -> int:
     if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
         raise InvalidInputError(f"{name} should be an integer, got {value!r}")
@@ -269,6 +293,8 @@ def match(
     step: int = DEFAULT_STEP,
     wks: bool = True,
     commutativity: float = DEFAULT_COMMUTATIVITY,
+    source_surface=None,
+    target_surface=None,
 ) -> np.ndarray:
     """For each target vertex, the source vertex it corresponds to.
 
@@ -297,6 +323,11 @@ def match(
         hypothesis (when both embeddings have positive, distinct eigenvalues).
     commutativity : float
         Weight of the Laplacian term of the descriptor hypothesis (``functional_map``).
+    source_surface, target_surface : OrientedSurface or (vertices, faces), optional
+        Both or neither: the shapes' surfaces, whose orientation (outward normals) decides
+        between a map and its mirror image (module notes, step 3). Vertex i of a surface is
+        row i of its embedding. Without them the choice is intrinsic only, and a bilaterally
+        symmetric shape may come out mirrored.
 
     Returns
     -------
@@ -312,6 +343,11 @@ def match(
     step = _check_size(step, 1, 10**6, "step")
     if (source_descriptors is None) != (target_descriptors is None):
         raise InvalidInputError("give descriptors for both shapes or for neither")
+    if (source_surface is None) != (target_surface is None):
+        raise InvalidInputError("give surfaces for both shapes or for neither")
+    if source_surface is not None:
+        source_surface = _surface(source_surface, source.n, "source")
+        target_surface = _surface(target_surface, target.n, "target")
 
     # hypotheses: (starting size, functional map or None, point map or None)
     hypotheses = [
@@ -357,7 +393,15 @@ def match(
     choice = 0
     if len(hypotheses) > 1:
         residuals = [_rigid_residual(source, target, r, rows, k_select, columns) for r in refined]
-        choice = int(np.argmin(residuals))
+        candidates = range(len(refined))
+        if source_surface is not None:
+            kept = [
+                i
+                for i in candidates
+                if orientation_agreement(refined[i], rows, source_surface, target_surface) > 0
+            ]
+            candidates = kept or candidates
+        choice = min(candidates, key=residuals.__getitem__)
     sampled = _zoomout(
         source, target, refined[choice], k_select + step, k_final, step, rows, columns
     )
