@@ -8,8 +8,10 @@ Run from the repository root (``make learned-report``)::
    goes to ``--model``, default ``~/.cache/shapemetric/learned/model``).
 2. ``shapemetric evaluate saliency --split validation`` with ``learned`` beside the chapter-3
    method and the references: AUC, LCC, NSS on the 8 validation shapes.
-3. ``shapemetric evaluate matching --model``: learned against spectral embeddings on the
-   ``test_pairs.txt`` pairs whose two shapes are both of held-out people 7-9.
+3. theta of A = (1 - theta) C + theta S chosen on FAUST pairs of training people 0-6 only
+   (``THETAS``); then ``shapemetric evaluate matching --model --theta``: learned against
+   spectral embeddings on the ``test_pairs.txt`` pairs whose two shapes are both of held-out
+   people 7-9. The matcher tells maps from their mirror images by the surfaces' orientation.
 4. Ablations on the validation split with a smaller network (``--ablation-hidden``, default
    64) and fewer steps, all else equal: the RNN against the three MLPs of Fig. 4.7, each with
    and without the soft threshold (saliency fitting only); the training target (fixation
@@ -57,6 +59,10 @@ TRAIN_ARGS = f"--extra {EXTRA} --hidden 128"
 EMBEDDINGS = ("rnn", "mlp-single", "mlp-shared", "mlp-multiple")
 LOSS_WEIGHTS = ((1.0, 0.0, 0.0), (1.0, 0.02, 0.0), (1.0, 0.0, 0.02), (1.0, 0.02, 0.02))
 CONSISTENCY_PAIRS = 20
+#: theta of A = (1 - theta) C + theta S tried on training people's pairs (the thesis: 0.1)
+THETAS = (0.0003, 0.001, 0.003, 0.01, 0.1)
+#: every N-th training-people pair of test_pairs.txt is used to choose theta
+THETA_PAIRS_EVERY = 16
 
 
 def _run(args: list[str]) -> None:
@@ -213,7 +219,62 @@ def _held_out_pairs(out: Path) -> Path:
     return path
 
 
-def _matching_report(model: Path, out: Path, limit: int | None) -> dict:
+def _theta_selection(model: Path) -> dict:
+    """Mean geodesic error per theta on FAUST pairs of training people 0-6 only; the best.
+
+    Every ``THETA_PAIRS_EVERY``-th ``test_pairs.txt`` pair whose two shapes are both of
+    training people, spectral (theta = 0) beside each of ``THETAS``; the metric of a shape is
+    computed once for all theta. Held-out people are never looked at here.
+    """
+    import hashlib
+
+    from shapemetric.cli import _learned_model
+    from shapemetric.evaluate.matching import evaluate_faust
+    from shapemetric.evaluate.readers.faust import read_pairs
+    from shapemetric.learned.data import FAUST_TRAIN_SHAPES
+    from shapemetric.learned.embedding import learned_embedding
+
+    def training(name: str) -> bool:
+        return int(name.rsplit("_", 1)[-1]) < FAUST_TRAIN_SHAPES
+
+    pairs = [p for p in read_pairs(FAUST) if training(p[0]) and training(p[1])]
+    pairs = pairs[::THETA_PAIRS_EVERY]
+    learned = _learned_model("learned", str(model))
+    metrics: dict[str, np.ndarray] = {}
+
+    def metric_of(shape) -> np.ndarray:
+        key = hashlib.sha1(shape.vertices.tobytes()).hexdigest()
+        if key not in metrics:
+            metrics[key] = learned.metric_at(shape, np.arange(len(shape.vertices)))
+        return metrics[key]
+
+    rows = []
+    started = time.perf_counter()
+    for theta in (0.0, *THETAS):
+
+        def embed(shape, theta=theta):
+            return learned_embedding(shape, learned, theta=theta, metric=metric_of(shape))
+
+        s = evaluate_faust(FAUST, pairs, embed=embed if theta else None)["summary"]
+        rows.append(
+            {
+                "theta": theta,
+                "mean_error": s["mean_error"],
+                "mirror_allowed_mean_error": s["symmetric"]["mean_error"],
+                "flipped_pairs": s["symmetric"]["flipped_pairs"],
+            }
+        )
+        print(f"theta {theta:g}: {s['mean_error']:.4f} on {len(pairs)} training-people pairs")
+    best = min((r for r in rows if r["theta"] > 0), key=lambda r: r["mean_error"])
+    return {
+        "pairs": [list(p) for p in pairs],
+        "rows": rows,
+        "chosen": best["theta"],
+        "seconds": time.perf_counter() - started,
+    }
+
+
+def _matching_report(model: Path, out: Path, limit: int | None, theta: float) -> dict:
     pairs = _held_out_pairs(out)
     folder = out / "matching_held_out"
     args = [
@@ -226,6 +287,8 @@ def _matching_report(model: Path, out: Path, limit: int | None) -> dict:
         str(pairs),
         "--model",
         str(model),
+        "--theta",
+        repr(theta),
         "--out",
         str(folder),
         "--quiet",
@@ -360,11 +423,31 @@ def _markdown(report: dict) -> str:
         f"Inputs: {report['inputs']}. LCC between the learned map of the bundled bunny and of a "
         f"randomly rotated copy (carried back): {report['rotation_lcc']:.3f}.",
     ]
+    selection = report.get("theta_selection")
+    if selection:
+        lines += [
+            "",
+            f"## theta, chosen on {len(selection['pairs'])} FAUST pairs of training people 0-6",
+            "",
+            "Mean geodesic error (Princeton protocol, orientation test on); theta = 0 is the "
+            f"spectral embedding. Chosen: theta = {selection['chosen']:g}.",
+            "",
+            "| theta | mean geodesic error | mirror allowed | flipped |",
+            "|---:|---:|---:|---:|",
+        ]
+        for r in selection["rows"]:
+            lines.append(
+                f"| {r['theta']:g} | {r['mean_error']:.4f} | "
+                f"{r['mirror_allowed_mean_error']:.4f} | {r['flipped_pairs']} |"
+            )
     matching = report.get("matching")
     if matching:
         lines += [
             "",
             "## FAUST matching, held-out people 7-9 (Princeton protocol)",
+            "",
+            "Both embeddings through the same matcher, with the orientation test against mirror "
+            "images; the learned one at the theta chosen above.",
             "",
             "| embedding | pairs | mean geodesic error | mirror allowed | flipped |",
             "|---|---:|---:|---:|---:|",
@@ -382,6 +465,11 @@ def _markdown(report: dict) -> str:
             "",
             f"## Ablations ({ablations['steps']} steps, hidden {ablations['hidden']})",
             "",
+            *(  # only ablations carried over from an earlier run have a date
+                [f"From the run of {ablations['date']} (this run skipped them).", ""]
+                if "date" in ablations
+                else []
+            ),
             f"Target Gini index on the validation points: {ablations['target_gini']:.3f}. "
             "The target rows' fitting losses are each against their own target: compare their "
             "AUC and LCC.",
@@ -429,7 +517,11 @@ def main_(argv=None) -> int:
     parser.add_argument("--skip-training", action="store_true", help="reuse --model")
     parser.add_argument("--ablation-steps", type=int, default=300)
     parser.add_argument("--ablation-hidden", type=int, default=64)
-    parser.add_argument("--no-ablations", action="store_true")
+    parser.add_argument(
+        "--no-ablations",
+        action="store_true",
+        help="skip the ablations; the report keeps the last run's, marked with their date",
+    )
     parser.add_argument("--matching-limit", type=int, default=None)
     args = parser.parse_args(argv)
     for folder in (GAZE, FAUST):
@@ -440,6 +532,8 @@ def main_(argv=None) -> int:
     out = OUT / "learned_metric"
     out.mkdir(parents=True, exist_ok=True)
     model = Path(args.model)
+    previous_path = OUT / "learned_metric.json"
+    previous = json.loads(previous_path.read_text()) if previous_path.exists() else {}
     report = {
         "date": datetime.date.today().isoformat(),
         "command": "python benchmarks/learned_metric.py " + " ".join(argv or sys.argv[1:]),
@@ -461,10 +555,16 @@ def main_(argv=None) -> int:
     report["saliency"] = _saliency_report(model, out)
     report["rotation_lcc"] = _rotation_lcc(model, out)
     _save(report)  # after every stage, so that a later failure keeps what was measured
-    report["matching"] = _matching_report(model, out, args.matching_limit)
+    report["theta_selection"] = _theta_selection(model)
+    _save(report)
+    theta = report["theta_selection"]["chosen"]
+    report["matching"] = _matching_report(model, out, args.matching_limit, theta)
     _save(report)
     if not args.no_ablations:
         report["ablations"] = _ablations(cache, out, args.ablation_steps, args.ablation_hidden)
+        _save(report)
+    elif previous.get("ablations"):  # kept, and marked as from their own run
+        report["ablations"] = {"date": previous["date"], **previous["ablations"]}
         _save(report)
     print(_markdown(report))
     return 0

@@ -301,6 +301,12 @@ def test_learned_embedding_is_orthonormal_and_orthogonal_to_constants():
     assert not np.allclose(np.abs(e.basis), np.abs(spectral.basis), atol=1e-3)
     zero = learned_embedding(shape, learned, theta=0.0, m=12)
     assert np.allclose(zero.eigenvalues, spectral.eigenvalues)
+    # a metric computed once serves several theta and gives the same embedding
+    metric = learned.metric_at(shape, np.arange(len(shape.vertices)))
+    again = learned_embedding(shape, learned, theta=0.1, m=12, metric=metric)
+    np.testing.assert_array_equal(again.basis, e.basis)
+    with pytest.raises(InvalidInputError, match="metric should be"):
+        learned_embedding(shape, learned, theta=0.1, m=12, metric=metric[:5, :5])
 
 
 def test_balanced_salient_affinity_matches_the_cotangent_total():

@@ -38,9 +38,17 @@ def balanced_salient_affinity(metric: np.ndarray, cotangent) -> np.ndarray:
 
 
 def learned_embedding(
-    shape: Shape, model, theta: float = DEFAULT_THETA, m: int = DEFAULT_DIMENSION
+    shape: Shape,
+    model,
+    theta: float = DEFAULT_THETA,
+    m: int = DEFAULT_DIMENSION,
+    metric: np.ndarray | None = None,
 ) -> Embedding:
-    """The m-dimensional embedding of a triangle mesh from ``model``'s metric (eq. 4.2)."""
+    """The m-dimensional embedding of a triangle mesh from ``model``'s metric (eq. 4.2).
+
+    ``metric``: the (n, n) ``model.metric_at(shape, every vertex)`` when already computed
+    (several theta on one shape); None to compute it.
+    """
     if shape.faces is None:
         raise InvalidInputError("matching needs a triangle mesh, not a point cloud")
     if shape.unreferenced.any():
@@ -57,6 +65,9 @@ def learned_embedding(
     C = cotangent_affinity(laplacian)
     if theta == 0:
         return metric_embedding(C, None, 0.0, m, mass=mass)
-    metric = model.metric_at(shape, np.arange(n))
+    if metric is None:
+        metric = model.metric_at(shape, np.arange(n))
+    elif np.shape(metric) != (n, n):
+        raise InvalidInputError(f"the metric should be ({n}, {n}), is {np.shape(metric)}")
     S = balanced_salient_affinity(metric, C)
     return metric_embedding(C, S, theta, m, mass=mass)
