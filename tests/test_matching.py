@@ -40,7 +40,7 @@ from shapemetric.matching.embedding import (
     salient_affinity,
     spectral_embedding,
 )
-from shapemetric.matching.orientation import orientation_agreement, oriented_surface
+from shapemetric.matching.orientation import orientation_agreement, surface
 from shapemetric.mesh.curvature import surface_laplacian
 
 from .shapes import make_bumpy_sphere, make_mirror_symmetric_sphere, random_rotation
@@ -231,19 +231,27 @@ def symmetric():
 
 
 def test_orientation_agreement_is_one_for_a_rotation_and_minus_one_for_a_reflection(symmetric):
-    shape = oriented_surface(*symmetric["shape"])
-    image = oriented_surface(*symmetric["image"])
+    shape = surface(*symmetric["shape"])
+    image = surface(*symmetric["image"])
     mirror, identity = symmetric["mirror"], np.arange(shape.n)
-    rows = identity[::3]
-    assert orientation_agreement(identity[rows], rows, shape, shape) > 0.95
-    assert orientation_agreement(mirror[rows], rows, shape, shape) < -0.95
-    assert orientation_agreement(identity[rows], rows, shape, image) < -0.95
-    assert orientation_agreement(mirror[rows], rows, shape, image) > 0.95
-    # outward by the signed volume: the faces' winding may be reversed as a whole
-    inverted = oriented_surface(symmetric["image"][0], symmetric["shape"][1])
-    np.testing.assert_allclose(inverted.normals, image.normals, atol=1e-9)
-    rotated = oriented_surface(symmetric["shape"][0] @ random_rotation(4).T, symmetric["shape"][1])
-    assert orientation_agreement(identity[rows], rows, shape, rotated) > 0.95
+    # exact for bijections between closed meshes: the degree of the map
+    assert orientation_agreement(identity, shape, shape) == pytest.approx(1.0)
+    assert orientation_agreement(mirror, shape, shape) == pytest.approx(-1.0)
+    assert orientation_agreement(identity, shape, image) == pytest.approx(-1.0)
+    assert orientation_agreement(mirror, shape, image) == pytest.approx(1.0)
+    rotated = surface(symmetric["shape"][0] @ random_rotation(4).T, symmetric["shape"][1])
+    assert orientation_agreement(identity, shape, rotated) == pytest.approx(1.0)
+    # the faces' winding may be reversed as a whole, on either side
+    inverted = surface(symmetric["image"][0], symmetric["shape"][1])
+    assert inverted.volume == pytest.approx(-image.volume)
+    assert orientation_agreement(mirror, shape, inverted) == pytest.approx(1.0)
+    # noise mostly cancels; a scrambled map encloses little
+    rng = np.random.default_rng(0)
+    noisy = identity.copy()
+    swap = rng.choice(shape.n, size=shape.n // 10, replace=False)
+    noisy[swap] = rng.integers(0, shape.n, size=swap.size)
+    assert orientation_agreement(noisy, shape, shape) > 0.5
+    assert abs(orientation_agreement(rng.permutation(shape.n), shape, shape)) < 0.2
 
 
 def test_orientation_tells_a_symmetric_shape_from_its_mirror_image(symmetric):
@@ -264,6 +272,7 @@ def test_orientation_tells_a_symmetric_shape_from_its_mirror_image(symmetric):
 
 def test_match_bad_input_one_line(sphere):
     _, _, e = sphere
+    tetrahedron = (np.r_[np.eye(3), np.zeros((1, 3))], [[0, 1, 2], [0, 3, 1], [1, 3, 2], [0, 2, 3]])
     cases = [
         (lambda: match(e, np.ones(5)), "(n, m)"),
         (lambda: match(e, np.full((4, 3), np.nan)), "NaN"),
@@ -280,14 +289,15 @@ def test_match_bad_input_one_line(sphere):
         (lambda: match(e, e, initial_map=np.full(e.n, e.n)), "initial map"),
         (lambda: match(e, e, sign_search=0, wks=False), "needs an initial map"),
         (lambda: e.truncated(31), "cannot keep"),
-        (lambda: match(e, e, source_surface=(np.zeros((e.n, 3)), [[0, 1, 2]])), "both shapes"),
-        (
-            lambda: match(
-                e, e, source_surface=(np.zeros((4, 3)), [[0, 1, 2]]), target_surface=(1, 2)
-            ),
-            "one per embedding row",
-        ),
+        (lambda: match(e, e, source_surface=sphere[:2]), "both shapes"),
+        (lambda: match(e, e, source_surface=tetrahedron, target_surface=1), "one per row"),
         (lambda: match(e, e, source_surface=3, target_surface=3), "(vertices, faces)"),
+        (lambda: surface(np.eye(3), [[0, 1, 2]]), "no volume"),
+        (lambda: surface(np.eye(3), [[0, 1, 3]]), "[0, 3)"),
+        (
+            lambda: orientation_agreement(np.zeros(2, dtype=int), *[surface(*tetrahedron)] * 2),
+            "one source vertex id per target vertex",
+        ),
         (lambda: match(Embedding(e.basis, e.eigenvalues[:3], e.mass), e), "do not fit"),
     ]
     for call, words in cases:

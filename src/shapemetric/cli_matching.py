@@ -12,7 +12,8 @@ from pathlib import Path
 
 def add_match(commands) -> None:
     p = commands.add_parser(
-        "match", help="vertex correspondence between two shapes (spectral or learned)",
+        "match",
+        help="vertex correspondence between two shapes (spectral or learned)",
         description="For each TARGET vertex, the SOURCE vertex it corresponds to: spectral "
         "embeddings (m Laplacian eigenvectors) or, with --model, the learned metric's "
         "saliency-induced embeddings; sign-searched, told from mirror images by the "
@@ -20,8 +21,12 @@ def add_match(commands) -> None:
     )
     p.add_argument("source", help="source mesh")
     p.add_argument("target", help="target mesh")
-    p.add_argument("-o", "--output", required=True,
-                   help="text file: one 0-based source vertex id per target vertex, in order")
+    p.add_argument(
+        "-o",
+        "--output",
+        required=True,
+        help="text file: one 0-based source vertex id per target vertex, in order",
+    )
     p.add_argument("--m", type=int, default=30, help="embedding size (30, as §4.4.5)")
     _add_model_options(p)
     p.add_argument("--render", help="PNG: the map as colour transfer, source beside target")
@@ -30,11 +35,18 @@ def add_match(commands) -> None:
 
 def _add_model_options(p) -> None:
     p.add_argument("--model", help="learned-metric model folder (shapemetric learn train)")
-    p.add_argument("--theta", type=float, default=0.1,
-                   help="weight of the learned affinity in A = (1-theta) C + theta S (0.1)")
-    p.add_argument("--intrinsic", action="store_true",
-                   help="ignore the surfaces' orientation: a bilaterally symmetric shape may "
-                   "then be matched to its mirror image")
+    p.add_argument(
+        "--theta",
+        type=float,
+        default=0.1,
+        help="weight of the learned affinity in A = (1-theta) C + theta S (0.1)",
+    )
+    p.add_argument(
+        "--intrinsic",
+        action="store_true",
+        help="ignore the surfaces' orientation: a bilaterally symmetric shape may "
+        "then be matched to its mirror image",
+    )
 
 
 def _embedder(args):
@@ -78,12 +90,15 @@ def _run_match(args) -> int:
     source, target = (embed(s) for s in shapes)
     surfaces = {}
     if not args.intrinsic:
-        from shapemetric.matching.orientation import oriented_surface
+        from shapemetric.matching.orientation import surface
 
-        surfaces = {
-            "source_surface": oriented_surface(shapes[0].vertices, shapes[0].faces),
-            "target_surface": oriented_surface(shapes[1].vertices, shapes[1].faces),
-        }
+        for key, path, shape in zip(
+            ("source_surface", "target_surface"), inputs, shapes, strict=True
+        ):
+            try:
+                surfaces[key] = surface(shape.vertices, shape.faces)
+            except InvalidInputError as error:
+                raise InvalidInputError(f"{path}: {error} (match with --intrinsic)") from None
     correspondence = match(source, target, **surfaces)
     with atomic_path(out) as tmp:
         np.savetxt(tmp, correspondence, fmt="%d")
@@ -102,14 +117,21 @@ def _run_match(args) -> int:
 
 def add_evaluate_matching(tasks) -> None:
     e = tasks.add_parser(
-        "matching", help="the Princeton protocol on FAUST (spectral baseline)",
+        "matching",
+        help="the Princeton protocol on FAUST (spectral baseline)",
         description="Match the pairs of a FAUST folder (BCICP layout) with the spectral "
         "embeddings and write the geodesic errors (Kim et al. 2011): JSON, markdown, curves.",
     )
-    e.add_argument("--dataset", nargs=2, metavar=("NAME", "DIR"), required=True,
-                   help="faust and the folder holding vtx_5k/")
-    e.add_argument("--pairs", help="pairs file, 'source target' a line (default: "
-                   "DIR/test_pairs.txt)")
+    e.add_argument(
+        "--dataset",
+        nargs=2,
+        metavar=("NAME", "DIR"),
+        required=True,
+        help="faust and the folder holding vtx_5k/",
+    )
+    e.add_argument(
+        "--pairs", help="pairs file, 'source target' a line (default: DIR/test_pairs.txt)"
+    )
     e.add_argument("--every", type=int, default=1, help="take every N-th pair (default 1)")
     e.add_argument("--limit", type=int, help="at most N pairs")
     e.add_argument("--m", type=int, default=30, help="embedding size (30)")
@@ -142,8 +164,14 @@ def _run_evaluate_matching(args) -> int:
         runs[f"learned, theta = {args.theta}, m = {args.m}"] = _embedder(args)
     results = {}
     for label, embed in runs.items():
-        results[label] = evaluate_faust(directory, pairs, m=args.m, progress=not args.quiet,
-                                        embed=embed, orientation=not args.intrinsic)
+        results[label] = evaluate_faust(
+            directory,
+            pairs,
+            m=args.m,
+            progress=not args.quiet,
+            embed=embed,
+            orientation=not args.intrinsic,
+        )
     out.mkdir(exist_ok=True)
     write_json({"methods": results}, out / "matching.json")
     summaries = {label: r["summary"] for label, r in results.items()}
@@ -158,7 +186,8 @@ def _run_evaluate_matching(args) -> int:
         mirror = ""
         if summary.get("symmetric"):
             mirror = f" (mirror allowed {summary['symmetric']['mean_error']:.4f})"
-        print(f"{label}: {len(pairs)} pairs, mean geodesic error "
-              f"{summary['mean_error']:.4f}{mirror}")
+        print(
+            f"{label}: {len(pairs)} pairs, mean geodesic error {summary['mean_error']:.4f}{mirror}"
+        )
     print(f"results in {out}")
     return 0

@@ -387,7 +387,7 @@ def evaluate_faust(
     from shapemetric.evaluate.readers.faust import ground_truth_points, read_faust_shape
     from shapemetric.matching.correspond import match
     from shapemetric.matching.embedding import mesh_embedding
-    from shapemetric.matching.orientation import oriented_surface
+    from shapemetric.matching.orientation import surface
     from shapemetric.mesh.validate import validate_shape
     from shapemetric.progress import progress_bar
 
@@ -404,7 +404,8 @@ def evaluate_faust(
                     shapes[name] = read_faust_shape(directory, name)
                     shape = validate_shape(shapes[name].vertices, shapes[name].faces)
                     embeddings[name] = embed(shape)
-                    surfaces[name] = oriented_surface(shape.vertices, shape.faces)
+                    if orientation:
+                        surfaces[name] = surface(shape.vertices, shape.faces)
             started = time.perf_counter()
             oriented = {}
             if orientation:

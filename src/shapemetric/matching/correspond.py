@@ -20,20 +20,28 @@ coefficients; Ovsjanikov et al. 2012):
    view: a non-rigid deformation becomes a rigid motion in embedding space) and take the
    smallest area-weighted mean squared nearest-neighbour distance. A wrong sign pattern
    folds the shape onto itself; without the orthogonal projection a folded map's shrunken
-   functional map can score better than a right map that has not yet converged. Given the
-   two surfaces (positions and outward normals), only hypotheses whose maps keep the
-   surfaces' orientation compete (``orientation.orientation_agreement`` > 0; all of them if
-   none does): this tells a map from its left-right mirror image.
+   functional map can score better than a right map that has not yet converged.
 4. **ZoomOut** of the winner up to the full embedding dimension ``m``, on the subsample, then
    one step on all vertices.
+5. **Orientation** (when both surfaces are given). An intrinsic map may be the mirror image
+   of the truth, or, on FAUST, reflected front to back in parts: both reverse the surfaces'
+   orientation (``orientation.orientation_agreement`` < 0) and can fit the embeddings as
+   well as the truth. So more maps are finished: the ``ORIENTATION_TRIES`` best hypotheses,
+   the best one with each of its first ``k_select`` source eigenvectors negated in turn, and
+   every clear mirror image composed with the source's own reflection (a self-map found the
+   same way). Of those that keep the orientation (agreement > ``KEEPS_ORIENTATION``), the
+   one that distorts the vertex areas least is returned; the intrinsic choice if none does.
+   The residual of step 3 does not separate the truth from a front-to-back reflection of its
+   mirror image; the area distortion did, on every FAUST pair of training people tried.
 
 Measured on 8 FAUST pairs outside the test list: the two best sign patterns were always the
 true map and its left-right mirror image, which no intrinsic quantity can tell apart; so on
-bilaterally symmetric shapes about half the maps came out mirrored until the orientation test
-of step 3 was added. The WKS map alone did much worse there (m = 30) and was never selected.
+bilaterally symmetric shapes about half the maps come out mirrored without step 5. The WKS
+map alone did much worse there (m = 30) and was never selected. Step 5 costs about 8 s a
+FAUST pair (5,000 vertices) on 2 cores, against 3 s without.
 
 The matcher sees only arrays (``Embedding``: eigenvectors, eigenvalues, inner product; and
-optionally the surfaces' positions and normals), so the spectral baseline and a learned
+optionally the two triangle meshes, for step 5), so the spectral baseline and a learned
 metric's embeddings go through the same code.
 """
 
@@ -46,11 +54,7 @@ from scipy.spatial import cKDTree
 
 from shapemetric.errors import InvalidInputError
 from shapemetric.matching.embedding import Embedding
-from shapemetric.matching.orientation import (
-    OrientedSurface,
-    orientation_agreement,
-    oriented_surface,
-)
+from shapemetric.matching.orientation import Surface, orientation_agreement, surface
 
 #: eigenvectors whose signs are searched (2^k hypotheses)
 DEFAULT_SIGN_SEARCH = 4
@@ -70,6 +74,11 @@ DEFAULT_COMMUTATIVITY = 1e-1
 DEFAULT_ENERGIES = 100
 #: WKS bandwidth in units of the energy step (Aubry et al. 2011 use 7)
 WKS_VARIANCE = 7.0
+#: best hypotheses refined to the end when the surfaces' orientation is tested
+ORIENTATION_TRIES = 4
+#: orientation agreement above which a map counts as keeping the orientation (good maps
+#: score about 0.8 to 0.9 on FAUST, their mirror images as much below 0)
+KEEPS_ORIENTATION = 0.5
 
 
 def _embedding(value, name: str) -> Embedding:
@@ -256,18 +265,19 @@ def _check_descriptors(values, n: int, name: str) -> np.ndarray:
     return values
 
 
-def _surface(value, n: int, name: str) -> OrientedSurface:
-    if not isinstance(value, OrientedSurface):
+def _surface(value, n: int, name: str) -> Surface:
+    if not isinstance(value, Surface):
         try:
             vertices, faces = value
         except (TypeError, ValueError):
             raise InvalidInputError(
-                f"the {name} surface should be an OrientedSurface or (vertices, faces)"
+                f"the {name} surface should be (vertices, faces) or a Surface"
             ) from None
-        value = oriented_surface(vertices, faces)
-    if value.points.shape != (n, 3) or value.normals.shape != (n, 3):
+        value = surface(vertices, faces)
+    if value.n != n:
         raise InvalidInputError(
-            f"the {name} surface should have {n} points with normals, one per embedding row"
+            f"the {name} surface has {value.n} vertices for {n} embedding rows; they should be "
+            "one per row"
         )
     return value
 
@@ -323,11 +333,11 @@ def match(
         hypothesis (when both embeddings have positive, distinct eigenvalues).
     commutativity : float
         Weight of the Laplacian term of the descriptor hypothesis (``functional_map``).
-    source_surface, target_surface : OrientedSurface or (vertices, faces), optional
-        Both or neither: the shapes' surfaces, whose orientation (outward normals) decides
-        between a map and its mirror image (module notes, step 3). Vertex i of a surface is
-        row i of its embedding. Without them the choice is intrinsic only, and a bilaterally
-        symmetric shape may come out mirrored.
+    source_surface, target_surface : (vertices, faces) or orientation.Surface, optional
+        Both or neither: the shapes' triangle meshes, whose orientation decides between a map
+        and its mirror image (module notes, step 5). Vertex i of a mesh is row i of its
+        embedding. Without them the choice is intrinsic only, and a bilaterally symmetric
+        shape may come out mirrored.
 
     Returns
     -------
@@ -384,27 +394,107 @@ def match(
             return p2p[rows]
         return _nearest(source, C, target.basis[rows, : C.shape[0]], columns)[1]
 
-    refined = []  # each hypothesis's map of the sampled target vertices, at size k_select
-    for k, C, p2p in hypotheses:
-        start = min(k + step, k_select)
-        refined.append(
-            _zoomout(source, target, point_map(C, p2p), start, k_select, step, rows, columns)
+    starts = [(min(k + step, k_select), point_map(C, p2p)) for k, C, p2p in hypotheses]
+    stages = _Stages(source, target, rows, columns, k_select, k_final, step)
+    refined, order = stages.refine(starts)
+    best = stages.finish(refined[order[0]])
+    if source_surface is None:
+        return best
+
+    def agreement(p2p: np.ndarray) -> float:
+        return orientation_agreement(p2p, source_surface, target_surface)
+
+    finals = [best, *(stages.finish(refined[i]) for i in order[1:ORIENTATION_TRIES])]
+    C = _fit(source, target, best[rows], rows, k_select)
+    for j in range(k_select):  # the best map with one source eigenvector's sign flipped
+        flipped = C.copy()
+        flipped[:, j] *= -1
+        start = _nearest(source, flipped, target.basis[rows, :k_select], columns)[1]
+        finals.append(stages.finish(start))
+    scores = [agreement(p2p) for p2p in finals]
+    mirrored = [p2p for p2p, a in zip(finals, scores, strict=True) if a < -KEEPS_ORIENTATION]
+    if mirrored:  # undo mirror images by the source's own reflection
+        reflection = _self_reflection(source, source_surface, sign_search, k_select, k_final, step)
+        if reflection is not None:
+            for p2p in mirrored:
+                finals.append(_zoomout(source, target, reflection[p2p], k_final, k_final))
+                scores.append(agreement(finals[-1]))
+    kept = [p2p for p2p, a in zip(finals, scores, strict=True) if a > KEEPS_ORIENTATION]
+    return min(kept, key=stages.area_distortion) if kept else best  # else: the intrinsic choice
+
+
+class _Stages:
+    """The matcher's stages for one pair: hypotheses refined at ``k_select`` on the sampled
+    target ``rows`` (onto source ``columns``), then refined maps finished on every vertex."""
+
+    def __init__(self, source, target, rows, columns, k_select, k_final, step):
+        self.source, self.target = source, target
+        self.rows, self.columns = rows, columns
+        self.k_select, self.k_final, self.step = k_select, k_final, step
+
+    def refine(self, starts) -> tuple[list[np.ndarray], list[int]]:
+        """ZoomOut of each ``(size, sampled map)`` to ``k_select``; the maps, and their order
+        by ``_rigid_residual`` (best first)."""
+        refined = [
+            _zoomout(
+                self.source, self.target, p2p, k, self.k_select, self.step, self.rows, self.columns
+            )
+            for k, p2p in starts
+        ]
+        if len(refined) == 1:
+            return refined, [0]
+        residuals = [
+            _rigid_residual(self.source, self.target, r, self.rows, self.k_select, self.columns)
+            for r in refined
+        ]
+        return refined, [int(i) for i in np.argsort(residuals, kind="stable")]
+
+    def finish(self, sampled: np.ndarray) -> np.ndarray:
+        """(n_target,) map: ZoomOut of a sampled map to ``k_final``, then on all vertices."""
+        source, target = self.source, self.target
+        sampled = _zoomout(
+            source,
+            target,
+            sampled,
+            self.k_select + self.step,
+            self.k_final,
+            self.step,
+            self.rows,
+            self.columns,
         )
-    choice = 0
-    if len(hypotheses) > 1:
-        residuals = [_rigid_residual(source, target, r, rows, k_select, columns) for r in refined]
-        candidates = range(len(refined))
-        if source_surface is not None:
-            kept = [
-                i
-                for i in candidates
-                if orientation_agreement(refined[i], rows, source_surface, target_surface) > 0
-            ]
-            candidates = kept or candidates
-        choice = min(candidates, key=residuals.__getitem__)
-    sampled = _zoomout(
-        source, target, refined[choice], k_select + step, k_final, step, rows, columns
-    )
-    C = _fit(source, target, sampled, rows, k_final)
-    p2p = map_from_functional(source, target, C)  # all vertices from here on
-    return _zoomout(source, target, p2p, k_final, k_final)
+        p2p = map_from_functional(
+            source, target, _fit(source, target, sampled, self.rows, self.k_final)
+        )
+        return _zoomout(source, target, p2p, self.k_final, self.k_final)
+
+    def area_distortion(self, p2p: np.ndarray) -> float:
+        """In [0, 2]: L1 distance between the source's vertex areas and the target's carried
+        over by a full map (both as fractions of their totals); 0 if it preserves area."""
+        source, target = self.source, self.target
+        carried = np.bincount(p2p, weights=target.mass, minlength=source.n) / target.mass.sum()
+        return float(np.abs(carried - source.mass / source.mass.sum()).sum())
+
+
+def _self_reflection(source, surface, sign_search, k_select, k_final, step):
+    """(n,) the source's own mirror map (a self-map that reverses its orientation, closest to
+    an isometry), or None when none of the best sign patterns gives one."""
+    sign_search = max(sign_search, 1)
+    columns = _sample(source.n, SAMPLE)
+    rows = columns[::2]
+    if len(rows) < 4 * k_final:
+        columns = rows = np.arange(source.n)
+    stages = _Stages(source, source, rows, columns, k_select, k_final, step)
+    starts = [
+        (
+            min(sign_search + step, k_select),
+            _nearest(source, np.diag(signs), source.basis[rows, :sign_search], columns)[1],
+        )
+        for signs in itertools.product((1.0, -1.0), repeat=sign_search)
+        if min(signs) < 0  # all + is the identity
+    ]
+    refined, order = stages.refine(starts)
+    finals = [stages.finish(refined[i]) for i in order[:ORIENTATION_TRIES]]
+    reflections = [
+        p2p for p2p in finals if orientation_agreement(p2p, surface, surface) < -KEEPS_ORIENTATION
+    ]
+    return min(reflections, key=stages.area_distortion) if reflections else None

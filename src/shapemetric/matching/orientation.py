@@ -2,124 +2,105 @@
 
 No intrinsic quantity (Laplacian eigenvectors, a learned metric of rotation-invariant inputs)
 separates a bilaterally symmetric shape from its mirror image, so an intrinsic matcher returns
-the true map or its left-right mirror about equally often. The surfaces' orientation does
-separate them: a map that keeps orientation sends a small triangle of target points that turns
-anticlockwise about the outward normal to source points that also turn anticlockwise about
-theirs; a reflection reverses every such triangle.
+the true map or its left-right mirror image about equally often. The surfaces' orientation
+does separate them, and one number measures it: place the target's triangles at the source
+positions of their mapped corners and take the signed volume they enclose. For a map of one
+closed surface onto another, that is the map's degree times the source's volume (the pulled
+back integral of ``x dy dz``): +1 times for a map that keeps the orientation, -1 times for a
+reflection. Noise in the map mostly cancels in the sum, and a map that folds or scrambles
+the surface encloses little.
 
-``orientation_agreement`` scores a point map by that test over many small triangles of sampled
-target points: about +1 for an orientation-preserving map, about -1 for a mirrored one, near 0
-for a map that scrambles the surface.
+On FAUST (5,000 vertices, closed), refined maps close to the truth score about +0.8 to +0.9
+and those close to its mirror image as much below 0; the coarse maps of the matcher's
+hypothesis stage are too rough for a reliable sign, so ``match`` tests finished maps.
 """
 
 from __future__ import annotations
 
-import itertools
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.spatial import cKDTree
 
 from shapemetric.errors import InvalidInputError
 
-#: nearest sampled neighbours of a point that form its test triangles (all pairs: 28 for 8)
-NEIGHBOURS = 8
-
 
 @dataclass(frozen=True)
-class OrientedSurface:
-    """Vertex positions with outward unit normals.
+class Surface:
+    """A triangle mesh whose orientation a map is tested against.
 
     Attributes
     ----------
-    points : (n, 3) float64
-    normals : (n, 3) float64, unit length, pointing out of the enclosed volume.
+    vertices : (n, 3) float64
+    faces : (F, 3) int64, wound consistently (either way round: the sign of the enclosed
+        volume tells which).
+    volume : float
+        Signed volume enclosed (cubed length units), > 0 for outward-wound faces.
     """
 
-    points: np.ndarray
-    normals: np.ndarray
+    vertices: np.ndarray
+    faces: np.ndarray
+    volume: float
 
     @property
     def n(self) -> int:
-        return len(self.points)
+        return len(self.vertices)
 
 
-def oriented_surface(vertices, faces) -> OrientedSurface:
-    """Area-weighted vertex normals of a triangle mesh, turned outward.
+def signed_volume(vertices: np.ndarray, faces: np.ndarray) -> float:
+    """Signed volume enclosed by triangles (divergence theorem), measured from the vertices'
+    centroid so that it does not lose digits far from the origin; exact for a closed mesh."""
+    corners = vertices[faces] - vertices.mean(axis=0)
+    triple = np.einsum("fi,fi->f", corners[:, 0], np.cross(corners[:, 1], corners[:, 2]))
+    return float(triple.sum() / 6.0)
 
-    The faces' winding fixes the normals up to one global sign, chosen so that the signed
-    volume is positive (outward normals on a closed surface). A mesh whose faces are not wound
-    consistently has no orientation to test; its normals are then meaningless.
+
+def surface(vertices, faces) -> Surface:
+    """Check a triangle mesh and measure its signed volume.
 
     Parameters
     ----------
     vertices : (n, 3) float
     faces : (F, 3) int
     """
-    import trimesh
-
-    vertices = np.asarray(vertices, dtype=np.float64)
+    vertices = np.ascontiguousarray(vertices, dtype=np.float64)
     faces = np.asarray(faces)
     if vertices.ndim != 2 or vertices.shape[1] != 3 or not np.all(np.isfinite(vertices)):
         raise InvalidInputError("an oriented surface needs finite (n, 3) vertices")
     if faces.ndim != 2 or faces.shape[1] != 3 or len(faces) == 0:
         raise InvalidInputError("an oriented surface needs (F, 3) triangle faces")
+    if not np.issubdtype(faces.dtype, np.integer):
+        raise InvalidInputError(f"face vertex ids should be integers, are {faces.dtype}")
     if faces.min() < 0 or faces.max() >= len(vertices):
         raise InvalidInputError(f"face vertex ids should lie in [0, {len(vertices)})")
-    mesh = trimesh.Trimesh(vertices, faces, process=False)
-    normals = np.array(mesh.vertex_normals, dtype=np.float64)
-    corners = vertices[faces] - vertices.mean(axis=0)
-    volume = np.einsum("fi,fi->f", corners[:, 0], np.cross(corners[:, 1], corners[:, 2])).sum()
-    if volume < 0:
-        normals = -normals
-    return OrientedSurface(vertices, normals)
+    faces = faces.astype(np.int64)
+    volume = signed_volume(vertices, faces)
+    size = float(np.ptp(vertices, axis=0).max())
+    if not abs(volume) > 1e-9 * size**3:  # flat or open-and-thin: no inside to point away from
+        raise InvalidInputError("the surface encloses no volume: its orientation is undefined")
+    return Surface(vertices, faces, volume)
 
 
-def _triangles(points: np.ndarray) -> np.ndarray:
-    """(T, 3) ids of small triangles: each point with every pair of its nearest neighbours."""
-    k = min(NEIGHBOURS, len(points) - 1)
-    if k < 2:
-        return np.empty((0, 3), dtype=np.int64)
-    _, near = cKDTree(points).query(points, k=k + 1)
-    pairs = np.array(list(itertools.combinations(range(1, k + 1), 2)))
-    centre = np.repeat(near[:, 0], len(pairs))
-    return np.c_[centre, near[:, pairs[:, 0]].ravel(), near[:, pairs[:, 1]].ravel()]
-
-
-def _turns(surface: OrientedSurface, triangles: np.ndarray) -> np.ndarray:
-    """(T,) sign of each triangle's turn about the outward normal at its first corner."""
-    p = surface.points[triangles]
-    cross = np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0])
-    return np.sign(np.einsum("ti,ti->t", cross, surface.normals[triangles[:, 0]]))
-
-
-def orientation_agreement(
-    p2p: np.ndarray, rows: np.ndarray, source: OrientedSurface, target: OrientedSurface
-) -> float:
-    """In [-1, 1]: how consistently a map keeps the surfaces' orientation.
+def orientation_agreement(p2p: np.ndarray, source: Surface, target: Surface) -> float:
+    """The map's signed mapped volume over the source's: +1 keeps orientation, -1 reflects.
 
     Parameters
     ----------
-    p2p : (len(rows),) int
-        Source vertex of each target vertex in ``rows``.
-    rows : (p,) int
-        Target vertices the map is known on (p >= 3).
-    source, target : OrientedSurface
+    p2p : (n_target,) int
+        Source vertex of every target vertex.
+    source, target : Surface
 
     Returns
     -------
     float
-        Mean of ``turn(target triangle) * turn(mapped source triangle)`` over the small
-        triangles of the ``rows`` points (``_triangles``): +1 when every triangle keeps its
-        orientation, -1 for a mirror image; a triangle whose corners map onto a line counts 0.
+        ``V(source vertices[p2p] on target faces) / V(source)``, times the sign of the
+        target's own volume (so the faces' winding of either mesh does not matter). Exactly
+        +-1 for a bijection between the vertices of two closed meshes of the same
+        connectivity; close to +-1 for a good map; near 0 for a map that scrambles.
     """
-    rows = np.asarray(rows, dtype=np.int64)
-    p2p = np.asarray(p2p, dtype=np.int64)
-    if p2p.shape != rows.shape:
-        raise InvalidInputError(f"the map has {p2p.size} entries for {rows.size} target points")
-    triangles = _triangles(target.points[rows])
-    if len(triangles) == 0:
-        return 0.0
-    kept = _turns(OrientedSurface(target.points[rows], target.normals[rows]), triangles)
-    mapped = _turns(source, p2p[triangles])
-    return float(np.mean(kept * mapped))
+    p2p = np.asarray(p2p)
+    if p2p.shape != (target.n,) or not np.issubdtype(p2p.dtype, np.integer):
+        raise InvalidInputError("the map should hold one source vertex id per target vertex")
+    if p2p.size and (p2p.min() < 0 or p2p.max() >= source.n):
+        raise InvalidInputError(f"the map's source ids should lie in [0, {source.n})")
+    mapped = signed_volume(source.vertices[p2p], target.faces)
+    return float(mapped / source.volume * np.sign(target.volume))
