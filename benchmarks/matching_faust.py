@@ -7,12 +7,14 @@ Run from the repository root::
 
 For each pair of ``test_pairs.txt`` (first name the source, second the target) it embeds both
 shapes (``mesh_embedding``: the m = 30 cotangent-Laplacian eigenvectors, the theta = 0 case of
-thesis eq. 4.2), matches them (``matching.match``: sign hypotheses, WKS hypothesis, ZoomOut to
-m) and scores the target-to-source map on the source with heat-method geodesics
-(``evaluate.matching``), with and without the left-right symmetry. Writes
+thesis eq. 4.2), matches them twice (``matching.match``: sign hypotheses, WKS hypothesis,
+ZoomOut to m; *intrinsic*, and *oriented*: also given the two meshes, so that it tells maps
+from their mirror images) and scores each target-to-source map on the source with heat-method
+geodesics (``evaluate.matching``), with and without the left-right symmetry. Writes
 ``benchmarks/results/matching_faust.json``, ``.md`` and ``.png``; prints the mean errors and
 the times. Nothing is tuned on these pairs: the matcher's settings were chosen on 8 random
-pairs that are not in ``test_pairs.txt``.
+pairs that are not in ``test_pairs.txt``, and its orientation step on pairs of FAUST people
+0-6 listed there (``benchmarks/learned_metric.py`` uses only people 7-9 for its report).
 """
 
 from __future__ import annotations
@@ -44,11 +46,14 @@ from shapemetric.evaluate.readers.faust import ground_truth_points, read_faust_s
 from shapemetric.files import atomic_path
 from shapemetric.matching.correspond import match
 from shapemetric.matching.embedding import DEFAULT_DIMENSION, mesh_embedding
+from shapemetric.matching.orientation import surface
 from shapemetric.progress import progress_bar
 
 REPO = Path(__file__).resolve().parent.parent
 DATA = REPO / ".." / "shared" / "data" / "correspondence" / "bcicp" / "Dataset" / "FAUST"
 OUT = REPO / "benchmarks" / "results"
+#: the two matchers compared: without and with the meshes' orientation
+VARIANTS = ("intrinsic", "oriented")
 
 
 def _embedded(data: Path, name: str, m: int):
@@ -59,7 +64,8 @@ def _embedded(data: Path, name: str, m: int):
 
 
 def _run_source(job) -> list[tuple[int, dict, float]]:
-    """Match and score every pair of one source: [(pair index, result, embed seconds)]."""
+    """Match and score every pair of one source: [(pair index, {variant: result}, embed
+    seconds)]."""
     from threadpoolctl import threadpool_limits
 
     data, m, source_name, items = job
@@ -70,19 +76,33 @@ def _run_source(job) -> list[tuple[int, dict, float]]:
         out = []
         for index, target_name in items:
             target, target_embedding, target_seconds = _embedded(data, target_name, m)
-            start = time.perf_counter()
-            predicted = match(source_embedding, target_embedding)
-            seconds = time.perf_counter() - start
             target_points, source_points = ground_truth_points(source, target)
             mirror = ground_truth_points(source, target, symmetric=True)[1]
-            case = MatchingCase(
-                source_name, target_name, predicted, target_points, source_points, mirror, seconds
-            )
-            start = time.perf_counter()
-            result = evaluate_case(case, distances, area)
-            result["evaluation_seconds"] = time.perf_counter() - start
-            result["embedding_seconds"] = target_seconds
-            out.append((index, result, source_seconds))
+            surfaces = {
+                "source_surface": surface(source.vertices, source.faces),
+                "target_surface": surface(target.vertices, target.faces),
+            }
+            results = {}
+            for variant in VARIANTS:
+                start = time.perf_counter()
+                options = surfaces if variant == "oriented" else {}
+                predicted = match(source_embedding, target_embedding, **options)
+                seconds = time.perf_counter() - start
+                case = MatchingCase(
+                    source_name,
+                    target_name,
+                    predicted,
+                    target_points,
+                    source_points,
+                    mirror,
+                    seconds,
+                )
+                start = time.perf_counter()
+                result = evaluate_case(case, distances, area)
+                result["evaluation_seconds"] = time.perf_counter() - start
+                result["embedding_seconds"] = target_seconds
+                results[variant] = result
+            out.append((index, results, source_seconds))
             source_seconds = 0.0  # count the source's embedding once
     return out
 
@@ -138,24 +158,28 @@ def main(argv=None) -> int:
         for chunk in pool.map(_run_source, jobs):
             for index, result, source_seconds in chunk:
                 results[index] = result
-                embed_seconds.append(result["embedding_seconds"])
+                embed_seconds.append(result[VARIANTS[0]]["embedding_seconds"])
                 if source_seconds:
                     embed_seconds.append(source_seconds)
             bar.update(len(chunk))
     wall = time.perf_counter() - start
 
-    summary = summarise(results)
-    same = [r for r in results if _subject(r["source"]) == _subject(r["target"])]
-    other = [r for r in results if _subject(r["source"]) != _subject(r["target"])]
-    groups_summary = {"all pairs": summary}
-    if same and other:
-        groups_summary["same person, other pose"] = summarise(same)
-        groups_summary["other person"] = summarise(other)
-    per_pair = {
-        "match_seconds": float(np.mean([r["seconds"] for r in results])),
-        "evaluation_seconds": float(np.mean([r["evaluation_seconds"] for r in results])),
-        "embedding_seconds_per_shape": float(np.mean(embed_seconds)),
-    }
+    label = f"spectral, m = {args.m}"
+    summaries, table, per_pair = {}, {}, {}
+    for variant in VARIANTS:
+        runs = [r[variant] for r in results]
+        summaries[variant] = summarise(runs)
+        same = [r for r in runs if _subject(r["source"]) == _subject(r["target"])]
+        other = [r for r in runs if _subject(r["source"]) != _subject(r["target"])]
+        table[f"{label}, {variant}: all pairs"] = summaries[variant]
+        if same and other:
+            table[f"{label}, {variant}: same person, other pose"] = summarise(same)
+            table[f"{label}, {variant}: other person"] = summarise(other)
+        per_pair[variant] = {
+            "match_seconds": float(np.mean([r["seconds"] for r in runs])),
+            "evaluation_seconds": float(np.mean([r["evaluation_seconds"] for r in runs])),
+        }
+    embedding_seconds = float(np.mean(embed_seconds))
     command = "python benchmarks/matching_faust.py" + "".join(
         f" {a}" for a in (argv if argv is not None else sys.argv[1:])
     )
@@ -164,28 +188,33 @@ def main(argv=None) -> int:
         "pairs_file": str(pairs_file),
         "pairs_listed": total_listed,
         "pairs_run": len(pairs),
-        "method": f"spectral embedding (m = {args.m}, theta = 0) + sign hypotheses + ZoomOut",
+        "method": f"spectral embedding (m = {args.m}, theta = 0) + sign hypotheses + ZoomOut; "
+        "intrinsic, and oriented (the meshes' orientation tells mirror images)",
         "command": command,
         "machine": machine,
         "date": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
         "workers": args.workers,
         "wall_seconds": wall,
-        "times": per_pair,
+        "times": {"embedding_seconds_per_shape": embedding_seconds, **per_pair},
         "thresholds": [round(float(t), 6) for t in THRESHOLDS],
-        "summary": summary,
-        "groups": {k: v for k, v in groups_summary.items() if k != "all pairs"},
+        "summary": summaries,
+        "groups": {k: v for k, v in table.items() if not k.endswith("all pairs")},
         "pairs": results,
     }
     args.out.mkdir(parents=True, exist_ok=True)
     write_json(report, args.out / "matching_faust.json")
-    label = f"spectral, m = {args.m}"
-    curves = {f"{label}": summary, f"{label}, symmetric": summary["symmetric"]}
+    curves = {f"{label}, {v}": summaries[v] for v in VARIANTS}
+    curves[f"{label}, intrinsic, symmetric"] = summaries["intrinsic"]["symmetric"]
     write_curve_plot(
         curves,
         args.out / "matching_faust.png",
         title=f"FAUST, {len(pairs)} pairs: spectral baseline",
     )
-    sym = summary["symmetric"]
+    intrinsic, oriented = summaries["intrinsic"], summaries["oriented"]
+    sym = intrinsic["symmetric"]
+    times = ", ".join(
+        f"{v} matching {per_pair[v]['match_seconds']:.2f} s per pair" for v in VARIANTS
+    )
     text = "\n".join(
         [
             "# Matching: the spectral baseline on FAUST",
@@ -203,23 +232,29 @@ def main(argv=None) -> int:
             "Method: the m = 30 eigenvectors of each shape's cotangent Laplacian (thesis eq. 4.2 "
             "with theta = 0), matched by `shapemetric.matching.match` (16 sign hypotheses and a "
             "WKS hypothesis, each refined by ZoomOut to size 12 and judged by its rigid fit; the "
-            "winner refined by ZoomOut to 30). Errors by the Princeton protocol (Kim et al. "
+            "winner refined by ZoomOut to 30). *Intrinsic*: that alone. *Oriented*: the matcher "
+            "also gets the two meshes; it finishes more candidate maps and keeps the one that "
+            "preserves the surfaces' orientation with the least area distortion (module notes "
+            "of `matching.correspond`, step 5). Errors by the Princeton protocol (Kim et al. "
             "2011): heat-method geodesic distance on the source between the predicted and the "
             "true vertex of each of the 5,000 ground-truth points, over sqrt(source area). "
             "*Symmetric*: each map also scored against the mirror-image truth (`.sym.vts`), the "
             "better of the two kept, as Kim et al. do.",
             "",
-            markdown_table({f"{label}: {k}": v for k, v in groups_summary.items()}).rstrip(),
+            markdown_table(table).rstrip(),
             "",
-            f"Mean geodesic error **{summary['mean_error']:.4f}**, allowing the left-right "
-            f"symmetry **{sym['mean_error']:.4f}** ({sym['flipped_pairs']} of {len(pairs)} maps "
-            "came out mirrored; an intrinsic method cannot tell them apart). Fraction of points "
-            f"within 0.05: {summary['curve'][20]:.3f} ({sym['curve'][20]:.3f} symmetric).",
+            f"Intrinsic: mean geodesic error **{intrinsic['mean_error']:.4f}**, allowing the "
+            f"left-right symmetry **{sym['mean_error']:.4f}** ({sym['flipped_pairs']} of "
+            f"{len(pairs)} maps came out mirrored; no intrinsic quantity tells them apart). "
+            f"Oriented: **{oriented['mean_error']:.4f}** "
+            f"({oriented['symmetric']['flipped_pairs']} mirrored). Fraction of points within "
+            f"0.05: {intrinsic['curve'][20]:.3f} intrinsic ({sym['curve'][20]:.3f} symmetric), "
+            f"{oriented['curve'][20]:.3f} oriented.",
             "",
-            f"Times: matching {per_pair['match_seconds']:.2f} s per pair, embedding "
-            f"{per_pair['embedding_seconds_per_shape']:.2f} s per shape, evaluation "
-            f"{per_pair['evaluation_seconds']:.2f} s per pair (heat-method fields), each in one "
-            f"of {args.workers} worker processes with one BLAS thread; wall {wall:.0f} s.",
+            f"Times: {times}; embedding {embedding_seconds:.2f} s per shape, evaluation "
+            f"{per_pair['intrinsic']['evaluation_seconds']:.2f} s per map (heat-method fields), "
+            f"each in one of {args.workers} worker processes with one BLAS thread; wall "
+            f"{wall:.0f} s.",
             "",
             "![cumulative curves](matching_faust.png)",
             "",
@@ -228,10 +263,9 @@ def main(argv=None) -> int:
     with atomic_path(args.out / "matching_faust.md") as temporary:
         temporary.write_text(text)
     print(
-        f"mean geodesic error {summary['mean_error']:.4f} (symmetric {sym['mean_error']:.4f}, "
-        f"{sym['flipped_pairs']} mirrored); matching {per_pair['match_seconds']:.2f} s/pair, "
-        f"embedding {per_pair['embedding_seconds_per_shape']:.2f} s/shape, evaluation "
-        f"{per_pair['evaluation_seconds']:.2f} s/pair; wall {wall:.0f} s"
+        f"intrinsic {intrinsic['mean_error']:.4f} (symmetric {sym['mean_error']:.4f}, "
+        f"{sym['flipped_pairs']} mirrored); oriented {oriented['mean_error']:.4f} "
+        f"({oriented['symmetric']['flipped_pairs']} mirrored); {times}; wall {wall:.0f} s"
     )
     return 0
 
