@@ -38,8 +38,9 @@ def _add_model_options(p) -> None:
     p.add_argument(
         "--theta",
         type=float,
-        default=0.1,
-        help="weight of the learned affinity in A = (1-theta) C + theta S (0.1)",
+        default=None,
+        help="weight of the learned affinity in A = (1-theta) C + theta S (default 0.001, "
+        "chosen on FAUST training people; the thesis uses 0.1)",
     )
     p.add_argument(
         "--intrinsic",
@@ -53,6 +54,10 @@ def _embedder(args):
     """shape -> Embedding: spectral without --model, else the learned one."""
     from shapemetric.errors import InvalidInputError
 
+    if args.theta is None:
+        from shapemetric.learned.embedding import LEARNED_THETA
+
+        args.theta = LEARNED_THETA
     if not 0.0 <= args.theta <= 1.0:
         raise InvalidInputError(f"--theta should lie in [0, 1], is {args.theta}")
     if args.model is None:
@@ -161,7 +166,8 @@ def _run_evaluate_matching(args) -> int:
     pairs = read_pairs(args.pairs or directory)[:: args.every][: args.limit]
     runs = {f"spectral, m = {args.m}": None}
     if args.model is not None:
-        runs[f"learned, theta = {args.theta}, m = {args.m}"] = _embedder(args)
+        embed = _embedder(args)  # sets the default theta
+        runs[f"learned, theta = {args.theta}, m = {args.m}"] = embed
     results = {}
     for label, embed in runs.items():
         results[label] = evaluate_faust(

@@ -15,7 +15,6 @@ import numpy as np
 from shapemetric.errors import InvalidInputError
 from shapemetric.matching.embedding import (
     DEFAULT_DIMENSION,
-    DEFAULT_THETA,
     Embedding,
     cotangent_affinity,
     metric_embedding,
@@ -26,6 +25,9 @@ from shapemetric.mesh.validate import Shape
 
 #: the metric is dense, n x n: more vertices than this are refused (about 0.6 GB at 9,000)
 MAX_VERTICES = 9000
+#: theta of A = (1 - theta) C + theta S for a learned metric: the best of 0.0003-0.1 on FAUST
+#: pairs of training people (benchmarks/learned_metric.py); the thesis' 0.1 was the worst
+LEARNED_THETA = 0.001
 
 
 def balanced_salient_affinity(metric: np.ndarray, cotangent) -> np.ndarray:
@@ -40,7 +42,7 @@ def balanced_salient_affinity(metric: np.ndarray, cotangent) -> np.ndarray:
 def learned_embedding(
     shape: Shape,
     model,
-    theta: float = DEFAULT_THETA,
+    theta: float = LEARNED_THETA,
     m: int = DEFAULT_DIMENSION,
     metric: np.ndarray | None = None,
 ) -> Embedding:
