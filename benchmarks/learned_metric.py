@@ -372,7 +372,7 @@ def _ablations(cache: Path, out: Path, steps: int, hidden: int) -> dict:
                 {
                     "study": "embedding",
                     "embedding": embedding,
-                    "threshold": threshold,
+                    "with_threshold": threshold,  # "threshold" is the learned value
                     **_last_validation(model),
                 }
             )
@@ -489,7 +489,9 @@ def _markdown(report: dict) -> str:
                     f"{r['rotation_lcc']:.3f}"
                 )
             elif r["study"] == "embedding":
-                variant = f"{r['embedding']}, {'with' if r['threshold'] else 'no'} threshold"
+                # rows of earlier reports lack "with_threshold"; their threshold is 0 without
+                with_threshold = r.get("with_threshold", r["threshold"] > 0)
+                variant = f"{r['embedding']}, {'with' if with_threshold else 'no'} threshold"
                 consistency = ""
             else:
                 variant = "alpha, beta, gamma = " + ", ".join(f"{w:g}" for w in r["weights"])
