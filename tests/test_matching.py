@@ -272,6 +272,7 @@ def test_orientation_tells_a_symmetric_shape_from_its_mirror_image(symmetric):
 
 def test_match_bad_input_one_line(sphere):
     _, _, e = sphere
+    square = [[0.0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0]]
     tetrahedron = (np.r_[np.eye(3), np.zeros((1, 3))], [[0, 1, 2], [0, 3, 1], [1, 3, 2], [0, 2, 3]])
     cases = [
         (lambda: match(e, np.ones(5)), "(n, m)"),
@@ -292,8 +293,8 @@ def test_match_bad_input_one_line(sphere):
         (lambda: match(e, e, source_surface=sphere[:2]), "both shapes"),
         (lambda: match(e, e, source_surface=tetrahedron, target_surface=1), "one per row"),
         (lambda: match(e, e, source_surface=3, target_surface=3), "(vertices, faces)"),
-        (lambda: surface(np.eye(3), [[0, 1, 2]]), "no volume"),
-        (lambda: surface(np.eye(3), [[0, 1, 3]]), "[0, 3)"),
+        (lambda: surface(square, [[0, 1, 2], [0, 2, 3]]), "no volume"),
+        (lambda: surface(square, [[0, 1, 4]]), "[0, 3]"),
         (
             lambda: orientation_agreement(np.zeros(2, dtype=int), *[surface(*tetrahedron)] * 2),
             "one source vertex id per target vertex",

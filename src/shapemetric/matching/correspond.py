@@ -412,6 +412,7 @@ def match(
         flipped[:, j] *= -1
         start = _nearest(source, flipped, target.basis[rows, :k_select], columns)[1]
         finals.append(stages.finish(start))
+    finals = list({p2p.tobytes(): p2p for p2p in finals}.values())  # many candidates agree
     scores = [agreement(p2p) for p2p in finals]
     mirrored = [p2p for p2p, a in zip(finals, scores, strict=True) if a < -KEEPS_ORIENTATION]
     if mirrored:  # undo mirror images by the source's own reflection

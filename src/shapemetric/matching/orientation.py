@@ -22,6 +22,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from shapemetric.errors import InvalidInputError
+from shapemetric.mesh.validate import validate_shape
 
 
 @dataclass(frozen=True)
@@ -55,24 +56,18 @@ def signed_volume(vertices: np.ndarray, faces: np.ndarray) -> float:
 
 
 def surface(vertices, faces) -> Surface:
-    """Check a triangle mesh and measure its signed volume.
+    """Check a triangle mesh (``validate_shape``: degenerate faces dropped, which enclose
+    nothing) and measure its signed volume.
 
     Parameters
     ----------
     vertices : (n, 3) float
     faces : (F, 3) int
     """
-    vertices = np.ascontiguousarray(vertices, dtype=np.float64)
-    faces = np.asarray(faces)
-    if vertices.ndim != 2 or vertices.shape[1] != 3 or not np.all(np.isfinite(vertices)):
-        raise InvalidInputError("an oriented surface needs finite (n, 3) vertices")
-    if faces.ndim != 2 or faces.shape[1] != 3 or len(faces) == 0:
+    shape = validate_shape(vertices, faces)
+    if shape.faces is None:
         raise InvalidInputError("an oriented surface needs (F, 3) triangle faces")
-    if not np.issubdtype(faces.dtype, np.integer):
-        raise InvalidInputError(f"face vertex ids should be integers, are {faces.dtype}")
-    if faces.min() < 0 or faces.max() >= len(vertices):
-        raise InvalidInputError(f"face vertex ids should lie in [0, {len(vertices)})")
-    faces = faces.astype(np.int64)
+    vertices, faces = shape.vertices, shape.faces
     volume = signed_volume(vertices, faces)
     size = float(np.ptp(vertices, axis=0).max())
     if not abs(volume) > 1e-9 * size**3:  # flat or open-and-thin: no inside to point away from
