@@ -206,16 +206,21 @@ def _saliency_report(
     return {name: method["mean"] for name, method in results["methods"].items()}
 
 
-def _held_out_pairs(out: Path) -> Path:
+def _pairs_of(people: str) -> list[tuple[str, str]]:
+    """The ``test_pairs.txt`` pairs whose two shapes are both of ``people`` ("training" 0-6 or
+    "held-out" 7-9, ``learned.data.faust_split``), in file order."""
     from shapemetric.evaluate.readers.faust import read_pairs
-    from shapemetric.learned.data import FAUST_TRAIN_SHAPES
+    from shapemetric.learned.data import faust_split
 
-    def person_held_out(name: str) -> bool:
-        return int(name.rsplit("_", 1)[-1]) >= FAUST_TRAIN_SHAPES
+    pairs = read_pairs(FAUST)
+    training, held_out = faust_split(sorted({name for pair in pairs for name in pair}))
+    group = set(training if people == "training" else held_out)
+    return [p for p in pairs if p[0] in group and p[1] in group]
 
-    pairs = [p for p in read_pairs(FAUST) if person_held_out(p[0]) and person_held_out(p[1])]
+
+def _held_out_pairs(out: Path) -> Path:
     path = out / "held_out_pairs.txt"
-    path.write_text("".join(f"{a}\t{b}\n" for a, b in pairs))
+    path.write_text("".join(f"{a}\t{b}\n" for a, b in _pairs_of("held-out")))
     return path
 
 
@@ -230,15 +235,9 @@ def _theta_selection(model: Path) -> dict:
 
     from shapemetric.cli import _learned_model
     from shapemetric.evaluate.matching import evaluate_faust
-    from shapemetric.evaluate.readers.faust import read_pairs
-    from shapemetric.learned.data import FAUST_TRAIN_SHAPES
     from shapemetric.learned.embedding import learned_embedding
 
-    def training(name: str) -> bool:
-        return int(name.rsplit("_", 1)[-1]) < FAUST_TRAIN_SHAPES
-
-    pairs = [p for p in read_pairs(FAUST) if training(p[0]) and training(p[1])]
-    pairs = pairs[::THETA_PAIRS_EVERY]
+    pairs = _pairs_of("training")[::THETA_PAIRS_EVERY]
     learned = _learned_model("learned", str(model))
     metrics: dict[str, np.ndarray] = {}
 
