@@ -37,7 +37,7 @@ coefficients; Ovsjanikov et al. 2012):
 Measured on 8 FAUST pairs outside the test list: the two best sign patterns were always the
 true map and its left-right mirror image, which no intrinsic quantity can tell apart; so on
 bilaterally symmetric shapes about half the maps come out mirrored without step 5. The WKS
-map alone did much worse there (m = 30) and was never selected. Step 5 costs 5.4 s a FAUST
+map alone did much worse there (m = 30) and was never selected. Step 5 costs 5.3 s a FAUST
 pair (5,000 vertices) with one BLAS thread, against 0.4 s without
 (``benchmarks/matching_faust.py``).
 
