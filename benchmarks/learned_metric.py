@@ -8,10 +8,12 @@ Run from the repository root (``make learned-report``)::
    goes to ``--model``, default ``~/.cache/shapemetric/learned/model``).
 2. ``shapemetric evaluate saliency --split validation`` with ``learned`` beside the chapter-3
    method and the references: AUC, LCC, NSS on the 8 validation shapes.
-3. theta of A = (1 - theta) C + theta S chosen on FAUST pairs of training people 0-6 only
-   (``THETAS``); then ``shapemetric evaluate matching --model --theta``: learned against
-   spectral embeddings on the ``test_pairs.txt`` pairs whose two shapes are both of held-out
-   people 7-9. The matcher tells maps from their mirror images by the surfaces' orientation.
+3. theta of A = (1 - theta) C + theta S (``THETAS``) and the weight of the learned
+   embeddings beside the spectral ones (``WEIGHTS``, ``matching.joint``) chosen on FAUST
+   pairs of training people 0-6 only; then ``shapemetric evaluate matching --model --theta
+   --weight``: spectral, learned alone, and spectral + learned on the ``test_pairs.txt``
+   pairs whose two shapes are both of held-out people 7-9. The matcher tells maps from their
+   mirror images by the surfaces' orientation.
 4. Ablations on the validation split with a smaller network (``--ablation-hidden``, default
    64) and fewer steps, all else equal: the RNN against the three MLPs of Fig. 4.7, each with
    and without the soft threshold (saliency fitting only); the training target (fixation
@@ -60,7 +62,9 @@ EMBEDDINGS = ("rnn", "mlp-single", "mlp-shared", "mlp-multiple")
 LOSS_WEIGHTS = ((1.0, 0.0, 0.0), (1.0, 0.02, 0.0), (1.0, 0.0, 0.02), (1.0, 0.02, 0.02))
 CONSISTENCY_PAIRS = 20
 #: theta of A = (1 - theta) C + theta S tried on training people's pairs (the thesis: 0.1)
-THETAS = (0.0003, 0.001, 0.003, 0.01, 0.1)
+THETAS = (0.001, 0.003, 0.01, 0.03, 0.1)
+#: weights of the learned embeddings beside the spectral ones tried there
+WEIGHTS = (0.5, 1.0, 2.0)
 #: every N-th training-people pair of test_pairs.txt is used to choose theta
 THETA_PAIRS_EVERY = 16
 
@@ -224,58 +228,96 @@ def _held_out_pairs(out: Path) -> Path:
     return path
 
 
-def _theta_selection(model: Path) -> dict:
-    """Mean geodesic error per theta on FAUST pairs of training people 0-6 only; the best.
+def _selection(model: Path) -> dict:
+    """theta and the learned embeddings' weight, chosen on FAUST pairs of training people 0-6.
 
     Every ``THETA_PAIRS_EVERY``-th ``test_pairs.txt`` pair whose two shapes are both of
-    training people, spectral (theta = 0) beside each of ``THETAS``; the metric of a shape is
-    computed once for all theta. Held-out people are never looked at here.
+    training people. Per pair: the spectral map (orientation test on); the same map after
+    the joint rounds with weight 0 (the control: more ZoomOut, nothing learned); then, for
+    each of ``THETAS``, the learned embeddings alone through the matcher, and the spectral
+    map refined beside them with each of ``WEIGHTS`` (``matching.joint``). A shape's metric
+    is computed once for all theta. Held-out people are never looked at here.
     """
-    import hashlib
-
     from shapemetric.cli import _learned_model
-    from shapemetric.evaluate.matching import evaluate_faust
+    from shapemetric.evaluate.matching import MatchingCase, evaluate_pairs, summarise
+    from shapemetric.evaluate.readers.faust import ground_truth_points, read_faust_shape
     from shapemetric.learned.embedding import learned_embedding
+    from shapemetric.matching.correspond import match
+    from shapemetric.matching.embedding import mesh_embedding
+    from shapemetric.matching.joint import joint_refine
+    from shapemetric.matching.orientation import surface
+    from shapemetric.mesh.validate import validate_shape
 
+    started = time.perf_counter()
     pairs = _pairs_of("training")[::THETA_PAIRS_EVERY]
     learned = _learned_model("learned", str(model))
-    metrics: dict[str, np.ndarray] = {}
-
-    def metric_of(shape) -> np.ndarray:
-        key = hashlib.sha1(shape.vertices.tobytes()).hexdigest()
-        if key not in metrics:
-            metrics[key] = learned.metric_at(shape, np.arange(len(shape.vertices)))
-        return metrics[key]
-
+    shapes, spectral, surfaces, embeddings = {}, {}, {}, {}
+    for name in dict.fromkeys(n for pair in pairs for n in pair):
+        shapes[name] = read_faust_shape(FAUST, name)
+        shape = validate_shape(shapes[name].vertices, shapes[name].faces)
+        spectral[name] = mesh_embedding(shape.vertices, shape.faces, m=30)
+        surfaces[name] = surface(shape.vertices, shape.faces)
+        metric = learned.metric_at(shape, np.arange(len(shape.vertices)))
+        for theta in THETAS:
+            embeddings[name, theta] = learned_embedding(shape, learned, theta, metric=metric)
+        print(f"embedded {name}", file=sys.stderr)
+    # (theta, weight): theta 0 is spectral; weight None the learned embeddings alone
+    maps: dict[tuple, list] = {}
+    for a, b in pairs:
+        oriented = {"source_surface": surfaces[a], "target_surface": surfaces[b]}
+        base = match(spectral[a], spectral[b], **oriented)
+        maps.setdefault((0.0, None), []).append(base)
+        control = joint_refine(spectral[a], spectral[b], base, spectral[a], spectral[b], 0.0)
+        maps.setdefault((0.0, 0.0), []).append(control)
+        for theta in THETAS:
+            source, target = embeddings[a, theta], embeddings[b, theta]
+            maps.setdefault((theta, None), []).append(match(source, target, **oriented))
+            for weight in WEIGHTS:
+                refined = joint_refine(spectral[a], spectral[b], base, source, target, weight)
+                maps.setdefault((theta, weight), []).append(refined)
+        print(f"matched {a} {b}", file=sys.stderr)
+    cases = []
+    for predicted in maps.values():
+        for (a, b), p2p in zip(pairs, predicted, strict=True):
+            target_points, source_points = ground_truth_points(shapes[a], shapes[b])
+            mirror = ground_truth_points(shapes[a], shapes[b], symmetric=True)[1]
+            cases.append(MatchingCase(a, b, p2p, target_points, source_points, mirror))
+    scored = evaluate_pairs(cases, lambda n: (shapes[n].vertices, shapes[n].faces))["pairs"]
     rows = []
-    started = time.perf_counter()
-    for theta in (0.0, *THETAS):
-
-        def embed(shape, theta=theta):
-            return learned_embedding(shape, learned, theta=theta, metric=metric_of(shape))
-
-        s = evaluate_faust(FAUST, pairs, embed=embed if theta else None)["summary"]
+    for i, (theta, weight) in enumerate(maps):
+        s = summarise(scored[i * len(pairs) : (i + 1) * len(pairs)])
         rows.append(
             {
                 "theta": theta,
+                "weight": weight,
                 "mean_error": s["mean_error"],
                 "mirror_allowed_mean_error": s["symmetric"]["mean_error"],
                 "flipped_pairs": s["symmetric"]["flipped_pairs"],
             }
         )
-        print(f"theta {theta:g}: {s['mean_error']:.4f} on {len(pairs)} training-people pairs")
-    best = min((r for r in rows if r["theta"] > 0), key=lambda r: r["mean_error"])
+        print(f"theta {theta:g}, weight {weight}: {s['mean_error']:.4f}", file=sys.stderr)
+    joint = min((r for r in rows if r["theta"] > 0 and r["weight"]), key=_error)
+    alone = min((r for r in rows if r["theta"] > 0 and r["weight"] is None), key=_error)
     return {
         "pairs": [list(p) for p in pairs],
         "rows": rows,
-        "chosen": best["theta"],
+        "chosen": {"theta": joint["theta"], "weight": joint["weight"]},
+        "chosen_alone": {"theta": alone["theta"]},
         "seconds": time.perf_counter() - started,
     }
 
 
-def _matching_report(model: Path, out: Path, limit: int | None, theta: float) -> dict:
+def _error(row: dict) -> float:
+    return row["mean_error"]
+
+
+def _matching_report(
+    model: Path, out: Path, limit: int | None, theta: float, weight: float, name: str
+) -> dict:
+    """``evaluate matching --model`` on the held-out pairs: spectral, the learned embeddings
+    alone and the spectral map refined beside them, at ``theta`` and ``weight``."""
     pairs = _held_out_pairs(out)
-    folder = out / "matching_held_out"
+    folder = out / name
     args = [
         "evaluate",
         "matching",
@@ -288,6 +330,8 @@ def _matching_report(model: Path, out: Path, limit: int | None, theta: float) ->
         str(model),
         "--theta",
         repr(theta),
+        "--weight",
+        repr(weight),
         "--out",
         str(folder),
         "--quiet",
@@ -422,21 +466,30 @@ def _markdown(report: dict) -> str:
         f"Inputs: {report['inputs']}. LCC between the learned map of the bundled bunny and of a "
         f"randomly rotated copy (carried back): {report['rotation_lcc']:.3f}.",
     ]
-    selection = report.get("theta_selection")
+    selection = report.get("selection")
     if selection:
+        chosen = selection["chosen"]
         lines += [
             "",
-            f"## theta, chosen on {len(selection['pairs'])} FAUST pairs of training people 0-6",
+            f"## theta and weight, chosen on {len(selection['pairs'])} FAUST pairs of training "
+            "people 0-6",
             "",
-            "Mean geodesic error (Princeton protocol, orientation test on); theta = 0 is the "
-            f"spectral embedding. Chosen: theta = {selection['chosen']:g}.",
+            "Mean geodesic error (Princeton protocol, orientation test on). theta = 0 is the "
+            "spectral map, and with weight 0 the same map after the joint rounds (the control); "
+            "'alone' is the learned embeddings alone through the matcher, a weight the spectral "
+            f"map refined beside them. Chosen: theta = {chosen['theta']:g}, weight = "
+            f"{chosen['weight']:g}; alone, theta = {selection['chosen_alone']['theta']:g}.",
             "",
-            "| theta | mean geodesic error | mirror allowed | flipped |",
-            "|---:|---:|---:|---:|",
+            "| theta | learned embeddings | mean geodesic error | mirror allowed | flipped |",
+            "|---:|---|---:|---:|---:|",
         ]
         for r in selection["rows"]:
+            if r["theta"] == 0:
+                how = "none" if r["weight"] is None else "none, joint rounds (control)"
+            else:
+                how = "alone" if r["weight"] is None else f"beside spectral, weight {r['weight']:g}"
             lines.append(
-                f"| {r['theta']:g} | {r['mean_error']:.4f} | "
+                f"| {r['theta']:g} | {how} | {r['mean_error']:.4f} | "
                 f"{r['mirror_allowed_mean_error']:.4f} | {r['flipped_pairs']} |"
             )
     matching = report.get("matching")
@@ -445,8 +498,8 @@ def _markdown(report: dict) -> str:
             "",
             "## FAUST matching, held-out people 7-9 (Princeton protocol)",
             "",
-            "Both embeddings through the same matcher, with the orientation test against mirror "
-            "images; the learned one at the theta chosen above.",
+            "One matcher, with the orientation test against mirror images; theta and weight as "
+            "chosen above.",
             "",
             "| embedding | pairs | mean geodesic error | mirror allowed | flipped |",
             "|---|---:|---:|---:|---:|",
@@ -556,11 +609,20 @@ def main_(argv=None) -> int:
     report["saliency"] = _saliency_report(model, out)
     report["rotation_lcc"] = _rotation_lcc(model, out)
     _save(report)  # after every stage, so that a later failure keeps what was measured
-    report["theta_selection"] = _theta_selection(model)
+    report["selection"] = _selection(model)
     _save(report)
-    theta = report["theta_selection"]["chosen"]
-    report["matching"] = _matching_report(model, out, args.matching_limit, theta)
+    chosen = report["selection"]["chosen"]
+    report["matching"] = _matching_report(
+        model, out, args.matching_limit, chosen["theta"], chosen["weight"], "matching_held_out"
+    )
     _save(report)
+    alone = report["selection"]["chosen_alone"]["theta"]
+    if alone != chosen["theta"]:  # the learned embeddings alone at their own best theta
+        extra = _matching_report(
+            model, out, args.matching_limit, alone, chosen["weight"], "matching_held_out_alone"
+        )
+        report["matching"].update({k: v for k, v in extra.items() if "alone" in k})
+        _save(report)
     if not args.no_ablations:
         report["ablations"] = _ablations(cache, out, args.ablation_steps, args.ablation_hidden)
         _save(report)

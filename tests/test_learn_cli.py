@@ -166,7 +166,8 @@ def test_evaluate_saliency_learned_on_the_validation_split(data, tmp_path):
     assert list(results["methods"]["learned"]["per_shape"]) == ["s2"]
 
 
-def test_match_with_the_learned_model_maps_a_shape_to_itself(data, tmp_path):
+@pytest.mark.parametrize("alone", [False, True])
+def test_match_with_the_learned_model_maps_a_shape_to_itself(data, tmp_path, alone):
     vertices, faces = data["vertices"], data["faces"]
     perm = np.random.default_rng(5).permutation(len(vertices))
     trimesh.Trimesh(vertices[perm], np.argsort(perm)[faces], process=False).export(
@@ -183,6 +184,7 @@ def test_match_with_the_learned_model_maps_a_shape_to_itself(data, tmp_path):
             str(tmp_path / "map.txt"),
             "--render",
             str(tmp_path / "map.png"),
+            *(["--learned-only"] if alone else []),
         ]
     )
     assert code == 0
@@ -209,7 +211,11 @@ def test_evaluate_matching_learned_against_spectral(data, tmp_path):
     )
     assert code == 0
     results = json.loads((out / "matching.json").read_text())["methods"]
-    assert len(results) == 2
+    assert [label.split(",")[0] for label in results] == [
+        "spectral",
+        "learned alone",
+        "spectral + learned",
+    ]
     for run in results.values():
         assert run["summary"]["mean_error"] < 0.05  # noisy copies with one connectivity
 
@@ -246,6 +252,21 @@ def test_evaluate_matching_learned_against_spectral(data, tmp_path):
             ],
             "--theta",
         ),
+        (
+            [
+                "match",
+                "{mesh}",
+                "{mesh}",
+                "--model",
+                "{model}",
+                "--weight",
+                "-1",
+                "-o",
+                "{root}/m.txt",
+            ],
+            "--weight",
+        ),
+        (["match", "{mesh}", "{mesh}", "--learned-only", "-o", "{root}/m.txt"], "needs --model"),
     ],
 )
 def test_bad_input_is_one_line_and_exit_2(data, capsys, args, message):

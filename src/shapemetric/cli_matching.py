@@ -1,13 +1,18 @@
 """``shapemetric match`` and ``evaluate matching``: dense correspondences (thesis ch. 4).
 
-Embeddings are the spectral baseline (theta = 0: Laplacian eigenvectors) or, with ``--model``,
-the saliency-induced embeddings of a learned metric (eq. 4.2); both go through the same matcher
-(sign search, WKS hypothesis, orientation test against mirror images, ZoomOut refinement).
+Embeddings are the spectral baseline (theta = 0: Laplacian eigenvectors) and, with
+``--model``, the saliency-induced embeddings of a learned metric (eq. 4.2). As in the thesis'
+§4.4.5 the learned embeddings are used beside the spectral ones: the spectral map (sign
+search, WKS hypothesis, orientation test against mirror images, ZoomOut) is refined in both
+(``matching.joint``); ``--learned-only`` puts the learned embeddings alone through the matcher.
 """
 
 from __future__ import annotations
 
 from pathlib import Path
+
+from shapemetric.learned.embedding import LEARNED_THETA
+from shapemetric.matching.joint import DEFAULT_WEIGHT
 
 
 def add_match(commands) -> None:
@@ -15,9 +20,9 @@ def add_match(commands) -> None:
         "match",
         help="vertex correspondence between two shapes (spectral or learned)",
         description="For each TARGET vertex, the SOURCE vertex it corresponds to: spectral "
-        "embeddings (m Laplacian eigenvectors) or, with --model, the learned metric's "
-        "saliency-induced embeddings; sign-searched, told from mirror images by the "
-        "surfaces' orientation, and refined by ZoomOut.",
+        "embeddings (m Laplacian eigenvectors), sign-searched, told from mirror images by the "
+        "surfaces' orientation and refined by ZoomOut; with --model, then refined in the "
+        "spectral and the learned metric's saliency-induced embeddings together.",
     )
     p.add_argument("source", help="source mesh")
     p.add_argument("target", help="target mesh")
@@ -38,9 +43,21 @@ def _add_model_options(p) -> None:
     p.add_argument(
         "--theta",
         type=float,
-        default=None,
-        help="weight of the learned affinity in A = (1-theta) C + theta S (default 0.001, "
-        "chosen on FAUST training people; the thesis uses 0.1)",
+        default=LEARNED_THETA,
+        help="weight of the learned affinity in A = (1-theta) C + theta S (default "
+        f"{LEARNED_THETA:g}, chosen on FAUST training people; the thesis uses 0.1)",
+    )
+    p.add_argument(
+        "--weight",
+        type=float,
+        default=DEFAULT_WEIGHT,
+        help="weight of the learned embeddings beside the spectral ones (default "
+        f"{DEFAULT_WEIGHT:g}, chosen on FAUST training people)",
+    )
+    p.add_argument(
+        "--learned-only",
+        action="store_true",
+        help="match with the learned embeddings alone, without the spectral ones",
     )
     p.add_argument(
         "--intrinsic",
@@ -50,25 +67,38 @@ def _add_model_options(p) -> None:
     )
 
 
-def _embedder(args):
-    """shape -> Embedding: spectral without --model, else the learned one."""
+def _spectral(args):
+    from shapemetric.matching.embedding import mesh_embedding
+
+    return lambda shape: mesh_embedding(shape.vertices, shape.faces, m=args.m)
+
+
+def _learned(args):
+    """shape -> the learned metric's Embedding (computed once per shape), after checking the
+    options; None without --model."""
     from shapemetric.errors import InvalidInputError
 
-    if args.theta is None:
-        from shapemetric.learned.embedding import LEARNED_THETA
-
-        args.theta = LEARNED_THETA
     if not 0.0 <= args.theta <= 1.0:
         raise InvalidInputError(f"--theta should lie in [0, 1], is {args.theta}")
+    if not 0.0 <= args.weight < float("inf"):
+        raise InvalidInputError(f"--weight should be a number >= 0, is {args.weight}")
     if args.model is None:
-        from shapemetric.matching.embedding import mesh_embedding
-
-        return lambda shape: mesh_embedding(shape.vertices, shape.faces, m=args.m)
+        if args.learned_only:
+            raise InvalidInputError("--learned-only needs --model")
+        return None
     from shapemetric.cli import _learned_model
     from shapemetric.learned.embedding import learned_embedding
 
     model = _learned_model("learned", args.model)
-    return lambda shape: learned_embedding(shape, model, theta=args.theta, m=args.m)
+    computed = {}
+
+    def embed(shape):
+        key = (shape.vertices.tobytes(), shape.faces.tobytes())
+        if key not in computed:
+            computed[key] = learned_embedding(shape, model, theta=args.theta, m=args.m)
+        return computed[key]
+
+    return embed
 
 
 def _run_match(args) -> int:
@@ -87,13 +117,20 @@ def _run_match(args) -> int:
         from shapemetric.cli import _check_renderer
 
         _check_renderer(picture)
-    embed = _embedder(args)
+    learned = _learned(args)
     shapes = [load_shape(path) for path in inputs]
     for path, shape in zip(inputs, shapes, strict=True):
         if shape.faces is None:
             raise InvalidInputError(f"{path}: matching needs a triangle mesh, not a point cloud")
+    embed = learned if args.learned_only else _spectral(args)
     source, target = (embed(s) for s in shapes)
-    surfaces = {}
+    options = {}
+    if learned is not None and not args.learned_only:
+        options.update(
+            source_extra=learned(shapes[0]),
+            target_extra=learned(shapes[1]),
+            extra_weight=args.weight,
+        )
     if not args.intrinsic:
         from shapemetric.matching.orientation import surface
 
@@ -101,10 +138,10 @@ def _run_match(args) -> int:
             ("source_surface", "target_surface"), inputs, shapes, strict=True
         ):
             try:
-                surfaces[key] = surface(shape.vertices, shape.faces)
+                options[key] = surface(shape.vertices, shape.faces)
             except InvalidInputError as error:
                 raise InvalidInputError(f"{path}: {error} (match with --intrinsic)") from None
-    correspondence = match(source, target, **surfaces)
+    correspondence = match(source, target, **options)
     with atomic_path(out) as tmp:
         np.savetxt(tmp, correspondence, fmt="%d")
     if picture is not None:
@@ -164,12 +201,16 @@ def _run_evaluate_matching(args) -> int:
         raise InvalidInputError("--every and --limit must be positive")
     out = _out_folder(args.out)
     pairs = read_pairs(args.pairs or directory)[:: args.every][: args.limit]
-    runs = {f"spectral, m = {args.m}": None}
-    if args.model is not None:
-        embed = _embedder(args)  # sets the default theta
-        runs[f"learned, theta = {args.theta}, m = {args.m}"] = embed
+    learned = _learned(args)
+    # label: (embedding, second embedding refined beside it)
+    runs = {f"spectral, m = {args.m}": (None, None)}
+    if learned is not None:
+        runs[f"learned alone, theta = {args.theta:g}"] = (learned, None)
+        if not args.learned_only:
+            label = f"spectral + learned, theta = {args.theta:g}, weight = {args.weight:g}"
+            runs[label] = (None, learned)
     results = {}
-    for label, embed in runs.items():
+    for label, (embed, extra) in runs.items():
         results[label] = evaluate_faust(
             directory,
             pairs,
@@ -177,6 +218,8 @@ def _run_evaluate_matching(args) -> int:
             progress=not args.quiet,
             embed=embed,
             orientation=not args.intrinsic,
+            extra=extra,
+            extra_weight=args.weight,
         )
     out.mkdir(exist_ok=True)
     write_json({"methods": results}, out / "matching.json")

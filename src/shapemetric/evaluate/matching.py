@@ -372,6 +372,8 @@ def evaluate_faust(
     progress: bool = False,
     embed=None,
     orientation: bool = True,
+    extra=None,
+    extra_weight: float | None = None,
 ) -> dict:
     """Match every (source, target) pair of a FAUST folder and score it by the Princeton
     protocol, also against the mirror truth where the data have it; `evaluate_pairs`'s dict.
@@ -379,8 +381,11 @@ def evaluate_faust(
     ``embed(shape) -> Embedding`` (a validated ``mesh.Shape``) gives each shape's embedding;
     None for the spectral one (``mesh_embedding`` with ``m`` eigenvectors). ``orientation``:
     the matcher also gets the surfaces, to tell maps from their mirror images (``match``);
-    False for intrinsic matching only. Each shape is read and embedded once; with the spectral
-    embedding a pair costs about 1 s on a 2-core CPU.
+    False for intrinsic matching only. ``extra(shape) -> Embedding``: a second embedding
+    (a learned metric's), in which each map is refined beside the first with weight
+    ``extra_weight`` (``match``'s step 6; None for ``joint.DEFAULT_WEIGHT``). Each shape is
+    read and embedded once; with the spectral embedding a pair costs about 1 s on a 2-core
+    CPU, 5 s with the orientation test.
     """
     import time
 
@@ -396,7 +401,9 @@ def evaluate_faust(
         def embed(shape):
             return mesh_embedding(shape.vertices, shape.faces, m=m)
 
-    shapes, embeddings, surfaces, cases = {}, {}, {}, []
+    from shapemetric.matching.joint import DEFAULT_WEIGHT
+
+    shapes, embeddings, surfaces, extras, cases = {}, {}, {}, {}, []
     with progress_bar(len(pairs), "pairs", progress) as bar:
         for source, target in pairs:
             for name in (source, target):
@@ -404,13 +411,21 @@ def evaluate_faust(
                     shapes[name] = read_faust_shape(directory, name)
                     shape = validate_shape(shapes[name].vertices, shapes[name].faces)
                     embeddings[name] = embed(shape)
+                    if extra is not None:
+                        extras[name] = extra(shape)
                     if orientation:
                         surfaces[name] = surface(shape.vertices, shape.faces)
             started = time.perf_counter()
-            oriented = {}
+            options = {}
             if orientation:
-                oriented = {"source_surface": surfaces[source], "target_surface": surfaces[target]}
-            predicted = match(embeddings[source], embeddings[target], **oriented)
+                options = {"source_surface": surfaces[source], "target_surface": surfaces[target]}
+            if extra is not None:
+                options.update(
+                    source_extra=extras[source],
+                    target_extra=extras[target],
+                    extra_weight=DEFAULT_WEIGHT if extra_weight is None else extra_weight,
+                )
+            predicted = match(embeddings[source], embeddings[target], **options)
             seconds = time.perf_counter() - started
             target_points, source_points = ground_truth_points(shapes[source], shapes[target])
             mirror = None  # the mirror truth, where the data set has it (FAUST: .sym.vts)

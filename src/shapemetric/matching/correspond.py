@@ -41,6 +41,10 @@ map alone did much worse there (m = 30) and was never selected. Step 5 costs 5.3
 pair (5,000 vertices) with one BLAS thread, against 0.4 s without
 (``benchmarks/matching_faust.py``).
 
+6. **Second embeddings** (when given): the final map is refined in the stacked space of both
+   pairs of embeddings (``joint.joint_refine``), as the thesis adds its saliency-induced
+   embeddings to the spectral ones (§4.4.5).
+
 The matcher sees only arrays (``Embedding``: eigenvectors, eigenvalues, inner product; and
 optionally the two triangle meshes, for step 5), so the spectral baseline and a learned
 metric's embeddings go through the same code.
@@ -55,6 +59,7 @@ from scipy.spatial import cKDTree
 
 from shapemetric.errors import InvalidInputError
 from shapemetric.matching.embedding import Embedding
+from shapemetric.matching.joint import DEFAULT_WEIGHT, joint_refine
 from shapemetric.matching.orientation import Surface, orientation_agreement, surface
 
 #: eigenvectors whose signs are searched (2^k hypotheses)
@@ -306,6 +311,9 @@ def match(
     commutativity: float = DEFAULT_COMMUTATIVITY,
     source_surface=None,
     target_surface=None,
+    source_extra=None,
+    target_extra=None,
+    extra_weight: float = DEFAULT_WEIGHT,
 ) -> np.ndarray:
     """For each target vertex, the source vertex it corresponds to.
 
@@ -339,6 +347,10 @@ def match(
         and its mirror image (module notes, step 5). Vertex i of a mesh is row i of its
         embedding. Without them the choice is intrinsic only, and a bilaterally symmetric
         shape may come out mirrored.
+    source_extra, target_extra : Embedding or (n, q) array, optional
+        Both or neither: a second pair of embeddings of the same vertices (a learned
+        metric's, beside the spectral ones), in which the final map is refined jointly with
+        the first, with weight ``extra_weight`` (module notes, step 6; ``joint.joint_refine``).
 
     Returns
     -------
@@ -359,6 +371,27 @@ def match(
     if source_surface is not None:
         source_surface = _surface(source_surface, source.n, "source")
         target_surface = _surface(target_surface, target.n, "target")
+    if (source_extra is None) != (target_extra is None):
+        raise InvalidInputError("give second embeddings for both shapes or for neither")
+    if source_extra is not None:
+        source_extra = _embedding(source_extra, "second source")
+        target_extra = _embedding(target_extra, "second target")
+        best = match(
+            source,
+            target,
+            initial_map=initial_map,
+            source_descriptors=source_descriptors,
+            target_descriptors=target_descriptors,
+            sign_search=sign_search,
+            k_select=k_select,
+            k_final=k_final,
+            step=step,
+            wks=wks,
+            commutativity=commutativity,
+            source_surface=source_surface,
+            target_surface=target_surface,
+        )
+        return joint_refine(source, target, best, source_extra, target_extra, extra_weight)
 
     # hypotheses: (starting size, functional map or None, point map or None)
     hypotheses = [

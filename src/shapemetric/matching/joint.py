@@ -1,0 +1,85 @@
+"""Refining a map with a second pair of embeddings, beside the first (thesis §4.4.5).
+
+The thesis adds its saliency-induced embeddings to the spectral ones rather than replacing
+them ("in addition to the originally used Laplacian spectral embeddings", SDP-SAL). Here a
+map found with one pair of embeddings (the spectral ones: sign search, orientation test) is
+refined in the stacked space of both: for a target-to-source vertex map, fit each pair's
+functional map (``C = Phi_t^T B_t Phi_s[map]``, ``D`` likewise for ``Psi``), then map each
+target vertex to the source vertex nearest in ``[Phi_s C^T, w Psi_s D^T]`` to its
+``[Phi_t, w Psi_t]``; repeat until the map stops changing. With ``w = 0`` this is ZoomOut at a
+fixed size on the first pair alone, the control for what the second pair adds.
+
+Both pairs must share the vertices (row i of every basis is vertex i) and be orthonormal in
+their own inner products, so that their rows are on one scale (true of ``mesh_embedding`` and
+``learned_embedding``, which keep the same lumped mass).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from shapemetric.errors import InvalidInputError
+from shapemetric.matching.embedding import Embedding
+
+#: weight ``w`` of the second pair of embeddings (chosen on FAUST pairs of training people,
+#: ``benchmarks/learned_metric.py``)
+DEFAULT_WEIGHT = 1.0
+#: most rounds of fit-and-remap
+DEFAULT_ROUNDS = 5
+
+
+def _functional(source: Embedding, target: Embedding, p2p: np.ndarray) -> np.ndarray:
+    """(k, k) ``Phi_t^T B_t Phi_s[p2p]`` for the common size k."""
+    k = min(source.m, target.m)
+    return target.truncated(k).project(source.basis[p2p, :k])
+
+
+def joint_refine(
+    source: Embedding,
+    target: Embedding,
+    p2p,
+    source_extra: Embedding,
+    target_extra: Embedding,
+    weight: float = DEFAULT_WEIGHT,
+    rounds: int = DEFAULT_ROUNDS,
+) -> np.ndarray:
+    """(n_target,) source vertex per target vertex, refined in both pairs of embeddings.
+
+    Parameters
+    ----------
+    source, target : Embedding
+        The pair the map was found with.
+    p2p : (n_target,) int
+        The map to refine: source vertex per target vertex.
+    source_extra, target_extra : Embedding
+        The second pair, on the same vertices (n_source and n_target rows).
+    weight : float >= 0
+        ``w``, the second pair's weight; 0 ignores it.
+    rounds : int >= 1
+        Most fit-and-remap rounds; fewer when the map stops changing.
+    """
+    if source_extra.n != source.n or target_extra.n != target.n:
+        raise InvalidInputError(
+            "the second embeddings should have the vertices of the first "
+            f"({source.n} and {target.n}), have {source_extra.n} and {target_extra.n}"
+        )
+    if not weight >= 0 or not np.isfinite(weight):
+        raise InvalidInputError(f"the weight should be a finite number >= 0, is {weight}")
+    if rounds < 1:
+        raise InvalidInputError(f"rounds should be >= 1, is {rounds}")
+    p2p = np.asarray(p2p, dtype=np.int64)
+    if p2p.shape != (target.n,) or p2p.min() < 0 or p2p.max() >= source.n:
+        raise InvalidInputError(f"the map should hold {target.n} source vertex ids")
+    k = min(source.m, target.m)
+    q = min(source_extra.m, target_extra.m)
+    query = np.hstack([target.basis[:, :k], weight * target_extra.basis[:, :q]])
+    for _ in range(rounds):
+        C = _functional(source, target, p2p)
+        D = _functional(source_extra, target_extra, p2p)
+        points = np.hstack([source.basis[:, :k] @ C.T, weight * source_extra.basis[:, :q] @ D.T])
+        mapped = cKDTree(points).query(query, workers=-1)[1].astype(np.int64)
+        if np.array_equal(mapped, p2p):
+            break
+        p2p = mapped
+    return p2p
