@@ -6,7 +6,8 @@ Run from the repository root after ``make learned-report``::
 
 Writes ``docs/images/bunny_learned_saliency.png`` (the learned map, four views) and
 ``docs/images/bunny_learned_matching.png``: the bunny matched to a bent, re-ordered copy of
-itself with the learned embeddings, shown as colour transfer (thesis Fig. 4.2). The copy is
+itself with ``match --model`` (the spectral map refined beside the learned embeddings),
+shown as colour transfer (thesis Fig. 4.2). The copy is
 bent about the vertical axis by up to 0.8 rad along its length: a deformation that keeps the
 surface's intrinsic geometry, as the poses of a body do.
 """
@@ -80,7 +81,8 @@ def main_(argv=None) -> int:
         errors = {}
         picture = str(IMAGES / "bunny_learned_matching.png")
         for label, extra in (
-            ("learned", ["--model", args.model, "--render", picture]),
+            ("spectral + learned", ["--model", args.model, "--render", picture]),
+            ("learned alone", ["--model", args.model, "--learned-only"]),
             ("spectral", []),
         ):
             result = Path(folder) / f"map_{label}.txt"

@@ -211,10 +211,12 @@ def test_evaluate_matching_learned_against_spectral(data, tmp_path):
     )
     assert code == 0
     results = json.loads((out / "matching.json").read_text())["methods"]
-    assert [label.split(",")[0] for label in results] == [
-        "spectral",
-        "learned alone",
-        "spectral + learned",
+    from shapemetric.learned.embedding import ALONE_THETA, LEARNED_THETA
+
+    assert list(results) == [  # each use of the learned embeddings at its own default theta
+        "spectral, m = 30",
+        f"learned alone, theta = {ALONE_THETA:g}",
+        f"spectral + learned, theta = {LEARNED_THETA:g}, weight = 1",
     ]
     for run in results.values():
         assert run["summary"]["mean_error"] < 0.05  # noisy copies with one connectivity

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from shapemetric.learned.embedding import LEARNED_THETA
+from shapemetric.learned.embedding import ALONE_THETA, LEARNED_THETA
 from shapemetric.matching.joint import DEFAULT_WEIGHT
 
 
@@ -43,9 +43,10 @@ def _add_model_options(p) -> None:
     p.add_argument(
         "--theta",
         type=float,
-        default=LEARNED_THETA,
+        default=None,
         help="weight of the learned affinity in A = (1-theta) C + theta S (default "
-        f"{LEARNED_THETA:g}, chosen on FAUST training people; the thesis uses 0.1)",
+        f"{LEARNED_THETA:g} beside the spectral embeddings, {ALONE_THETA:g} alone: each the "
+        "best on FAUST training people; the thesis uses 0.1)",
     )
     p.add_argument(
         "--weight",
@@ -74,11 +75,12 @@ def _spectral(args):
 
 
 def _learned(args):
-    """shape -> the learned metric's Embedding (computed once per shape), after checking the
-    options; None without --model."""
+    """(shape, alone) -> the learned metric's Embedding at --theta or, by default, the theta
+    for embeddings used alone or beside the spectral ones (computed once per shape and
+    theta), after checking the options; None without --model."""
     from shapemetric.errors import InvalidInputError
 
-    if not 0.0 <= args.theta <= 1.0:
+    if args.theta is not None and not 0.0 <= args.theta <= 1.0:
         raise InvalidInputError(f"--theta should lie in [0, 1], is {args.theta}")
     if not 0.0 <= args.weight < float("inf"):
         raise InvalidInputError(f"--weight should be a number >= 0, is {args.weight}")
@@ -92,13 +94,20 @@ def _learned(args):
     model = _learned_model("learned", args.model)
     computed = {}
 
-    def embed(shape):
-        key = (shape.vertices.tobytes(), shape.faces.tobytes())
+    def embed(shape, alone: bool):
+        theta = _theta(args, alone)
+        key = (shape.vertices.tobytes(), shape.faces.tobytes(), theta)
         if key not in computed:
-            computed[key] = learned_embedding(shape, model, theta=args.theta, m=args.m)
+            computed[key] = learned_embedding(shape, model, theta=theta, m=args.m)
         return computed[key]
 
     return embed
+
+
+def _theta(args, alone: bool) -> float:
+    if args.theta is not None:
+        return args.theta
+    return ALONE_THETA if alone else LEARNED_THETA
 
 
 def _run_match(args) -> int:
@@ -122,13 +131,15 @@ def _run_match(args) -> int:
     for path, shape in zip(inputs, shapes, strict=True):
         if shape.faces is None:
             raise InvalidInputError(f"{path}: matching needs a triangle mesh, not a point cloud")
-    embed = learned if args.learned_only else _spectral(args)
-    source, target = (embed(s) for s in shapes)
+    if args.learned_only:
+        source, target = (learned(s, alone=True) for s in shapes)
+    else:
+        source, target = (_spectral(args)(s) for s in shapes)
     options = {}
     if learned is not None and not args.learned_only:
         options.update(
-            source_extra=learned(shapes[0]),
-            target_extra=learned(shapes[1]),
+            source_extra=learned(shapes[0], alone=False),
+            target_extra=learned(shapes[1], alone=False),
             extra_weight=args.weight,
         )
     if not args.intrinsic:
@@ -205,10 +216,13 @@ def _run_evaluate_matching(args) -> int:
     # label: (embedding, second embedding refined beside it)
     runs = {f"spectral, m = {args.m}": (None, None)}
     if learned is not None:
-        runs[f"learned alone, theta = {args.theta:g}"] = (learned, None)
+        runs[f"learned alone, theta = {_theta(args, True):g}"] = (
+            lambda shape: learned(shape, alone=True),
+            None,
+        )
         if not args.learned_only:
-            label = f"spectral + learned, theta = {args.theta:g}, weight = {args.weight:g}"
-            runs[label] = (None, learned)
+            label = f"spectral + learned, theta = {_theta(args, False):g}, weight = {args.weight:g}"
+            runs[label] = (None, lambda shape: learned(shape, alone=False))
     results = {}
     for label, (embed, extra) in runs.items():
         results[label] = evaluate_faust(

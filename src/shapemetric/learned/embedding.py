@@ -25,9 +25,12 @@ from shapemetric.mesh.validate import Shape
 
 #: the metric is dense, n x n: more vertices than this are refused (about 0.6 GB at 9,000)
 MAX_VERTICES = 9000
-#: theta of A = (1 - theta) C + theta S for a learned metric: the best of 0.0003-0.1 on FAUST
-#: pairs of training people (benchmarks/learned_metric.py); the thesis' 0.1 was the worst
-LEARNED_THETA = 0.001
+#: theta of A = (1 - theta) C + theta S for embeddings used beside the spectral ones (``match``
+#: with second embeddings): the best of 0.001-0.1 on FAUST pairs of training people
+#: (benchmarks/learned_metric.py)
+LEARNED_THETA = 0.01
+#: theta for embeddings matched alone: the best there too; the thesis' 0.1 was the worst
+ALONE_THETA = 0.001
 
 
 def balanced_salient_affinity(metric: np.ndarray, cotangent) -> np.ndarray:

@@ -33,6 +33,9 @@ coefficients; Ovsjanikov et al. 2012):
    one that distorts the vertex areas least is returned; the intrinsic choice if none does.
    The residual of step 3 does not separate the truth from a front-to-back reflection of its
    mirror image; the area distortion did, on every FAUST pair of training people tried.
+6. **Second embeddings** (when given): the final map is refined in the stacked space of both
+   pairs of embeddings (``joint.joint_refine``), as the thesis adds its saliency-induced
+   embeddings to the spectral ones (§4.4.5).
 
 Measured on 8 FAUST pairs outside the test list: the two best sign patterns were always the
 true map and its left-right mirror image, which no intrinsic quantity can tell apart; so on
@@ -40,10 +43,6 @@ bilaterally symmetric shapes about half the maps come out mirrored without step 
 map alone did much worse there (m = 30) and was never selected. Step 5 costs 5.3 s a FAUST
 pair (5,000 vertices) with one BLAS thread, against 0.4 s without
 (``benchmarks/matching_faust.py``).
-
-6. **Second embeddings** (when given): the final map is refined in the stacked space of both
-   pairs of embeddings (``joint.joint_refine``), as the thesis adds its saliency-induced
-   embeddings to the spectral ones (§4.4.5).
 
 The matcher sees only arrays (``Embedding``: eigenvectors, eigenvalues, inner product; and
 optionally the two triangle meshes, for step 5), so the spectral baseline and a learned
