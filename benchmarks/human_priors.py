@@ -73,8 +73,13 @@ def representation_study(train_poses, heldout_poses, steps: int, work: Path) -> 
         folder = work / f"pose_ae_{kind}"
         shutil.rmtree(folder, ignore_errors=True)
         started = time.perf_counter()
-        prior = train(folder, None, train_poses, TrainSettings(
-            steps=steps, representation=kind, checkpoint_every=steps), progress=False)
+        prior = train(
+            folder,
+            None,
+            train_poses,
+            TrainSettings(steps=steps, representation=kind, checkpoint_every=steps),
+            progress=False,
+        )
         seconds = time.perf_counter() - started
         branch = prior.pose
         with torch.no_grad():
@@ -84,7 +89,8 @@ def representation_study(train_poses, heldout_poses, steps: int, work: Path) -> 
         rotations = prior.rotations_from_features(rebuilt)[:, mask]
         study[kind] = {
             "heldout_mean_angle_error_deg": rotation_angle_degrees(
-                heldout_poses.rotations[:, mask], rotations),
+                heldout_poses.rotations[:, mask], rotations
+            ),
             "train_seconds": seconds,
             "steps": steps,
         }
@@ -121,13 +127,18 @@ def main() -> None:
     report: dict = {
         "machine": f"{cpu_model()}, {torch.get_num_threads()} torch threads, no GPU",
         "date": datetime.date.today().isoformat(),
-        "data": {"train_bodies": len(bodies), "heldout_bodies": len(heldout_bodies),
-                 "train_poses": len(train_poses), "heldout_poses": len(heldout_poses)},
+        "data": {
+            "train_bodies": len(bodies),
+            "heldout_bodies": len(heldout_bodies),
+            "train_poses": len(train_poses),
+            "heldout_poses": len(heldout_poses),
+        },
         "steps": args.steps,
     }
     print("pose representation study", flush=True)
-    report["representations"] = representation_study(train_poses, heldout_poses,
-                                                      args.study_steps, work)
+    report["representations"] = representation_study(
+        train_poses, heldout_poses, args.study_steps, work
+    )
     models = {}
     for method, name in (("latent", "ours"), ("geometry", "baseline")):
         folder = work / name
@@ -150,9 +161,12 @@ def main() -> None:
     render_bodies(IMAGES / "human_real.png", real, bodies.faces, up=2)
     skeleton = heldout_poses.skeleton
     chosen = heldout_poses.rotations[np.linspace(0, len(heldout_poses) - 1, 12).astype(int)]
-    render_skeletons(IMAGES / "human_real_poses.png",
-                     forward_kinematics(skeleton.offsets, skeleton.parents, chosen),
-                     skeleton.parents, up=1)
+    render_skeletons(
+        IMAGES / "human_real_poses.png",
+        forward_kinematics(skeleton.offsets, skeleton.parents, chosen),
+        skeleton.parents,
+        up=1,
+    )
     report["results"] = results
     with atomic_path(RESULTS / "human_priors.json") as tmp:
         tmp.write_text(json.dumps(report, indent=2) + "\n")
@@ -162,21 +176,34 @@ def main() -> None:
 
 
 def markdown(report: dict) -> str:
-    lines = [f"# Human priors ({report['date']}; {report['machine']})", "",
-             f"Data: {json.dumps(report['data'])}; {report['steps']} training steps a model.", "",
-             "## Table 6.1 and coverage (bodies: metres, Frobenius over all vertices; poses: "
-             "radians, Frobenius over Euler angles)", "",
-             markdown_table(report["results"]), "## Training and sampling", "",
-             "| model | training s (both priors) | bodies decoded / s (batch 10,000) |",
-             "|---|---|---|"]
+    lines = [
+        f"# Human priors ({report['date']}; {report['machine']})",
+        "",
+        f"Data: {json.dumps(report['data'])}; {report['steps']} training steps a model.",
+        "",
+        "## Table 6.1 and coverage (bodies: metres, Frobenius over all vertices; poses: "
+        "radians, Frobenius over Euler angles)",
+        "",
+        markdown_table(report["results"]),
+        "## Training and sampling",
+        "",
+        "| model | training s (both priors) | bodies decoded / s (batch 10,000) |",
+        "|---|---|---|",
+    ]
     for name, seconds in report["train_seconds"].items():
         speed = report["sampling"][name]["bodies_per_second"]
         lines.append(f"| {name} | {seconds:.0f} | {speed:,.0f} |")
-    lines += ["", "## Pose representation (pose auto-encoder, held-out poses)", "",
-              "| representation | mean joint angle error (deg) | training s |", "|---|---|---|"]
+    lines += [
+        "",
+        "## Pose representation (pose auto-encoder, held-out poses)",
+        "",
+        "| representation | mean joint angle error (deg) | training s |",
+        "|---|---|---|",
+    ]
     for kind, r in report["representations"].items():
-        lines.append(f"| {kind} | {r['heldout_mean_angle_error_deg']:.2f} | "
-                     f"{r['train_seconds']:.0f} |")
+        lines.append(
+            f"| {kind} | {r['heldout_mean_angle_error_deg']:.2f} | {r['train_seconds']:.0f} |"
+        )
     return "\n".join(lines) + "\n"
 
 

@@ -94,7 +94,8 @@ def test_other_topology_is_rejected(tmp_path):
     _, faces = box_mesh()
     one_line_error(
         lambda: B.load_bodies(path, faces=faces[:10]),
-        str(path), "body file has 8 vertices/12 faces, the model expects 8 vertices/10 faces",
+        str(path),
+        "body file has 8 vertices/12 faces, the model expects 8 vertices/10 faces",
     )
     one_line_error(lambda: B.load_bodies(path, n_vertices=13718), "the model expects 13718")
     shuffled = faces[:, [1, 0, 2]]
@@ -166,8 +167,16 @@ def test_constructor_checks_shapes():
     with pytest.raises(InvalidInputError, match="phenotypes must be"):
         B.BodySet(v[None], f, np.zeros((1, 3)), ("a", "b"), np.zeros(1))
     with pytest.raises(InvalidInputError, match="bone_heads must be"):
-        B.BodySet(v[None], f, np.zeros((1, 1)), ("a",), np.zeros(1),
-                  bone_heads=np.zeros((1, 3, 3)), bone_labels=("r",), bone_parents=[-1])
+        B.BodySet(
+            v[None],
+            f,
+            np.zeros((1, 1)),
+            ("a",),
+            np.zeros(1),
+            bone_heads=np.zeros((1, 3, 3)),
+            bone_labels=("r",),
+            bone_parents=[-1],
+        )
 
 
 @pytest.mark.parametrize("n", [0, -3, 2.5, True])

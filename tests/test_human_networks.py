@@ -16,8 +16,9 @@ def _curved_data(n=512, dim=30, seed=0):
     """Points on a 2-D curved sheet embedded in ``dim`` dimensions."""
     g = torch.Generator().manual_seed(seed)
     u = torch.rand(n, 2, generator=g) * 2 - 1
-    features = torch.stack([u[:, 0], u[:, 1], u[:, 0] ** 2, u[:, 0] * u[:, 1],
-                            torch.sin(3 * u[:, 1])], 1)
+    features = torch.stack(
+        [u[:, 0], u[:, 1], u[:, 0] ** 2, u[:, 0] * u[:, 1], torch.sin(3 * u[:, 1])], 1
+    )
     lift = torch.randn(5, dim, generator=g)
     return features @ lift
 
@@ -52,8 +53,11 @@ def test_basis_ignores_directions_without_variance():
 def test_autoencoder_reconstruction_error_falls():
     torch.manual_seed(0)
     data = _curved_data()
-    branch = Branch(BranchConfig(kind="pose", method="latent", dim=30, rank=8, hidden=(64,),
-                                 latent=2, noise=2, batch=64))
+    branch = Branch(
+        BranchConfig(
+            kind="pose", method="latent", dim=30, rank=8, hidden=(64,), latent=2, noise=2, batch=64
+        )
+    )
     branch.fit_normalisation(data)
     trainer = BranchTrainer(branch, data)
     generator = torch.Generator().manual_seed(0)
@@ -70,10 +74,23 @@ def test_every_discriminator_layer_has_spectral_norm_at_most_one(kind, method):
     torch.manual_seed(1)
     dim = 3 * 40 if kind == "shape" else 30
     data = torch.randn(128, dim) * 3 + 1
-    branch = Branch(BranchConfig(kind=kind, method=method, dim=dim, rank=8, hidden=(32,),
-                                 latent=4, noise=4, generator_hidden=(32,),
-                                 discriminator_hidden=(32, 32), point_hidden=(16, 32),
-                                 points_per_step=20, batch=32, learning_rate=1e-4))
+    branch = Branch(
+        BranchConfig(
+            kind=kind,
+            method=method,
+            dim=dim,
+            rank=8,
+            hidden=(32,),
+            latent=4,
+            noise=4,
+            generator_hidden=(32,),
+            discriminator_hidden=(32, 32),
+            point_hidden=(16, 32),
+            points_per_step=20,
+            batch=32,
+            learning_rate=1e-4,
+        )
+    )
     branch.fit_normalisation(data)
     trainer = BranchTrainer(branch, data)
     generator = torch.Generator().manual_seed(0)
@@ -92,11 +109,20 @@ def test_latent_gan_recovers_all_modes_of_eight_gaussians():
     g = torch.Generator().manual_seed(0)
     angles = torch.arange(8) * 2 * math.pi / 8
     centres = torch.stack([angles.cos(), angles.sin()], 1) * 2
-    data = centres[torch.randint(8, (4000,), generator=g)] + 0.05 * torch.randn(4000, 2,
-                                                                                 generator=g)
-    config = BranchConfig(kind="pose", method="geometry", dim=2, rank=2, noise=8,
-                          generator_hidden=(128, 128), discriminator_hidden=(128, 128),
-                          batch=256, learning_rate=5e-4)
+    data = centres[torch.randint(8, (4000,), generator=g)] + 0.05 * torch.randn(
+        4000, 2, generator=g
+    )
+    config = BranchConfig(
+        kind="pose",
+        method="geometry",
+        dim=2,
+        rank=2,
+        noise=8,
+        generator_hidden=(128, 128),
+        discriminator_hidden=(128, 128),
+        batch=256,
+        learning_rate=5e-4,
+    )
     branch = Branch(config)
     branch.fit_normalisation(data)
     trainer = BranchTrainer(branch, data)

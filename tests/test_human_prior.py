@@ -33,8 +33,7 @@ def data(tmp_path):
 
 def test_training_writes_a_model_that_loads_and_samples_identically(tmp_path, data):
     bodies, poses = data
-    prior = train(tmp_path / "m", bodies, poses, TrainSettings(steps=20, **SMALL),
-                  progress=False)
+    prior = train(tmp_path / "m", bodies, poses, TrainSettings(steps=20, **SMALL), progress=False)
     loaded, _ = load_prior(tmp_path / "m")
     assert np.array_equal(prior.sample_bodies(7, seed=5), loaded.sample_bodies(7, seed=5))
     assert np.array_equal(prior.sample_poses(7, seed=5), loaded.sample_poses(7, seed=5))
@@ -42,13 +41,15 @@ def test_training_writes_a_model_that_loads_and_samples_identically(tmp_path, da
     assert np.array_equal(loaded.sample_bodies(3, seed=1), loaded.sample_bodies(3, seed=1))
     assert not np.array_equal(loaded.sample_bodies(3, seed=1), loaded.sample_bodies(3, seed=2))
     # batch size does not change the draws
-    assert np.allclose(loaded.sample_bodies(9, seed=4, batch=2),
-                       loaded.sample_bodies(9, seed=4), atol=1e-6)
+    assert np.allclose(
+        loaded.sample_bodies(9, seed=4, batch=2), loaded.sample_bodies(9, seed=4), atol=1e-6
+    )
     bodies_out = loaded.sample_bodies(4)
     assert bodies_out.shape == (4, 8, 3) and np.isfinite(bodies_out).all()
     rotations = loaded.sample_poses(4)
-    assert np.allclose(np.einsum("...ji,...jk->...ik", rotations, rotations), np.eye(3),
-                       atol=1e-5)  # proper rotations
+    assert np.allclose(
+        np.einsum("...ji,...jk->...ik", rotations, rotations), np.eye(3), atol=1e-5
+    )  # proper rotations
     assert np.allclose(np.linalg.det(rotations), 1.0, atol=1e-5)
     assert np.allclose(rotations[:, ~poses.joint_mask], np.eye(3))  # root and fixed joints
     config = json.loads((tmp_path / "m" / "config.json").read_text())
@@ -62,22 +63,35 @@ def test_resuming_gives_the_same_model_as_one_run(tmp_path, data):
     bodies, poses = data
     train(tmp_path / "once", bodies, poses, TrainSettings(steps=20, **SMALL), progress=False)
     train(tmp_path / "twice", bodies, poses, TrainSettings(steps=10, **SMALL), progress=False)
-    train(tmp_path / "twice", bodies, poses, TrainSettings(steps=20, **SMALL), progress=False,
-          resume=True)
+    train(
+        tmp_path / "twice",
+        bodies,
+        poses,
+        TrainSettings(steps=20, **SMALL),
+        progress=False,
+        resume=True,
+    )
     once, _ = load_prior(tmp_path / "once")
     twice, _ = load_prior(tmp_path / "twice")
     assert np.allclose(once.sample_bodies(5), twice.sample_bodies(5), atol=1e-6)
     assert np.allclose(once.sample_poses(5), twice.sample_poses(5), atol=1e-6)
-    assert (tmp_path / "once" / "losses.csv").read_text() == \
-        (tmp_path / "twice" / "losses.csv").read_text()
+    assert (tmp_path / "once" / "losses.csv").read_text() == (
+        tmp_path / "twice" / "losses.csv"
+    ).read_text()
 
 
 def test_resume_refuses_other_data_and_fresh_runs_refuse_an_existing_model(tmp_path, data):
     bodies, poses = data
     train(tmp_path / "m", bodies, None, TrainSettings(steps=10, **SMALL), progress=False)
     with pytest.raises(InvalidInputError, match="differ"):
-        train(tmp_path / "m", small_set(n=40, seed=9), None,
-              TrainSettings(steps=20, **SMALL), progress=False, resume=True)
+        train(
+            tmp_path / "m",
+            small_set(n=40, seed=9),
+            None,
+            TrainSettings(steps=20, **SMALL),
+            progress=False,
+            resume=True,
+        )
     with pytest.raises(InvalidInputError, match="already holds a model"):
         train(tmp_path / "m", bodies, None, TrainSettings(steps=20, **SMALL), progress=False)
 
@@ -104,15 +118,42 @@ def _cli(capsys, *args):
 
 def test_cli_train_sample_evaluate(tmp_path, data, capsys):
     clip = tmp_path / "clip.bvh"
-    code, out, err = _cli(capsys, "human", "train", "--bodies", tmp_path / "bodies.npz",
-                          "--poses", clip, "--pose-split", "all", "--out", tmp_path / "m",
-                          "--steps", 10, "--quiet")
+    code, out, err = _cli(
+        capsys,
+        "human",
+        "train",
+        "--bodies",
+        tmp_path / "bodies.npz",
+        "--poses",
+        clip,
+        "--pose-split",
+        "all",
+        "--out",
+        tmp_path / "m",
+        "--steps",
+        10,
+        "--quiet",
+    )
     assert code == 0, err
-    code, out, err = _cli(capsys, "human", "sample", "--model", tmp_path / "m", "--n", 3,
-                          "-o", tmp_path / "s", "--format", "obj")
+    code, out, err = _cli(
+        capsys,
+        "human",
+        "sample",
+        "--model",
+        tmp_path / "m",
+        "--n",
+        3,
+        "-o",
+        tmp_path / "s",
+        "--format",
+        "obj",
+    )
     assert code == 0, err
     assert sorted(p.name for p in (tmp_path / "s" / "bodies").iterdir()) == [
-        "body_00000.obj", "body_00001.obj", "body_00002.obj"]
+        "body_00000.obj",
+        "body_00001.obj",
+        "body_00002.obj",
+    ]
     written = read_bvh(tmp_path / "s" / "poses.bvh")
     assert written.n_frames == 3
     prior, _ = load_prior(tmp_path / "m")
@@ -121,10 +162,25 @@ def test_cli_train_sample_evaluate(tmp_path, data, capsys):
     assert written.skeleton.same_hierarchy(load_poses(clip).skeleton)
     samples = np.load(tmp_path / "s" / "samples.npz")
     assert np.allclose(samples["body_vertices"], prior.sample_bodies(3, seed=0))
-    code, out, err = _cli(capsys, "human", "evaluate", "--model", tmp_path / "m",
-                          "--bodies", tmp_path / "bodies.npz", "--heldout-bodies",
-                          tmp_path / "bodies.npz", "--poses", clip, "--heldout-poses", clip,
-                          "--samples", 30, "--out", tmp_path / "e")
+    code, out, err = _cli(
+        capsys,
+        "human",
+        "evaluate",
+        "--model",
+        tmp_path / "m",
+        "--bodies",
+        tmp_path / "bodies.npz",
+        "--heldout-bodies",
+        tmp_path / "bodies.npz",
+        "--poses",
+        clip,
+        "--heldout-poses",
+        clip,
+        "--samples",
+        30,
+        "--out",
+        tmp_path / "e",
+    )
     assert code == 0, err
     result = json.loads((tmp_path / "e" / "human_priors.json").read_text())["m"]
     assert result["bodies"]["samples"] == 30 and "precision" in result["poses"]
@@ -151,13 +207,33 @@ def test_cli_bad_input_is_one_line_and_exit_2(tmp_path, data, capsys, case):
         other = small_set(n=5)
         other.faces = other.faces[:, ::-1].copy()
         save_bodies(tmp_path / "other.npz", other)
-        args = ["human", "evaluate", "--model", tmp_path / "m", "--bodies", tmp_path /
-                "other.npz", "--heldout-bodies", tmp_path / "other.npz", "--out", tmp_path / "e"]
+        args = [
+            "human",
+            "evaluate",
+            "--model",
+            tmp_path / "m",
+            "--bodies",
+            tmp_path / "other.npz",
+            "--heldout-bodies",
+            tmp_path / "other.npz",
+            "--out",
+            tmp_path / "e",
+        ]
     else:
         text = (tmp_path / "clip.bvh").read_text()
         (tmp_path / "cut.bvh").write_text(text[: len(text) // 2])
-        args = ["human", "train", "--poses", tmp_path / "cut.bvh", "--pose-split", "all",
-                "--out", tmp_path / "m2", "--steps", 5]
+        args = [
+            "human",
+            "train",
+            "--poses",
+            tmp_path / "cut.bvh",
+            "--pose-split",
+            "all",
+            "--out",
+            tmp_path / "m2",
+            "--steps",
+            5,
+        ]
     code, out, err = _cli(capsys, *args)
     assert code == 2
     assert err.count("\n") == 1 and "Traceback" not in err, err

@@ -255,9 +255,7 @@ def test_resumed_training_equals_one_long_run(tmp_path):
     interrupted.train_step = crash_after_three
     with pytest.raises(KeyboardInterrupt):
         train(interrupted, tmp_path / "short", {"fingerprint": "f"})
-    resumed = train(
-        _trainer(pools, steps=6), tmp_path / "short", {"fingerprint": "f"}, resume=True
-    )
+    resumed = train(_trainer(pools, steps=6), tmp_path / "short", {"fingerprint": "f"}, resume=True)
     for (name, a), (_, b) in zip(
         long.net.state_dict().items(), resumed.net.state_dict().items(), strict=True
     ):

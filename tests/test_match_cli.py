@@ -15,8 +15,18 @@ def test_match_recovers_a_rotated_reordered_copy(tmp_path, capsys):
     moved = (vertices @ random_rotation(1).T)[perm]
     trimesh.Trimesh(vertices, faces, process=False).export(tmp_path / "a.ply")
     trimesh.Trimesh(moved, np.argsort(perm)[faces], process=False).export(tmp_path / "b.ply")
-    assert main(["match", str(tmp_path / "a.ply"), str(tmp_path / "b.ply"),
-                 "-o", str(tmp_path / "map.txt")]) == 0
+    assert (
+        main(
+            [
+                "match",
+                str(tmp_path / "a.ply"),
+                str(tmp_path / "b.ply"),
+                "-o",
+                str(tmp_path / "map.txt"),
+            ]
+        )
+        == 0
+    )
     correspondence = np.loadtxt(tmp_path / "map.txt", dtype=int)
     assert correspondence.shape == (len(vertices),)
     assert (correspondence == perm).mean() > 0.99
@@ -40,8 +50,10 @@ def test_match_bad_input_is_one_line_exit_2_and_writes_nothing(tmp_path, capsys)
     vertices, faces, _ = make_bumpy_sphere(subdivisions=2)
     trimesh.Trimesh(vertices, faces, process=False).export(tmp_path / "a.ply")
     np.save(tmp_path / "cloud.npy", vertices)
-    for args in (["match", str(tmp_path / "a.ply"), str(tmp_path / "cloud.npy")],
-                 ["match", str(tmp_path / "a.ply"), str(tmp_path / "missing.ply")]):
+    for args in (
+        ["match", str(tmp_path / "a.ply"), str(tmp_path / "cloud.npy")],
+        ["match", str(tmp_path / "a.ply"), str(tmp_path / "missing.ply")],
+    ):
         code = main([*args, "-o", str(tmp_path / "map.txt")])
         err = capsys.readouterr().err
         assert code == 2 and err.count("\n") == 1, err
@@ -57,19 +69,43 @@ def test_evaluate_matching_on_a_small_faust_layout(tmp_path, capsys):
     (folder / "corres").mkdir(parents=True)
     perm = np.random.default_rng(0).permutation(len(vertices))
     trimesh.Trimesh(vertices, faces, process=False).export(folder / "tr_reg_000.off")
-    trimesh.Trimesh(vertices[perm], np.argsort(perm)[faces],
-                    process=False).export(folder / "tr_reg_001.off")
+    trimesh.Trimesh(vertices[perm], np.argsort(perm)[faces], process=False).export(
+        folder / "tr_reg_001.off"
+    )
     points = np.arange(len(vertices))
     np.savetxt(folder / "corres" / "tr_reg_000.vts", points + 1, fmt="%d")
     np.savetxt(folder / "corres" / "tr_reg_001.vts", np.argsort(perm) + 1, fmt="%d")
     (tmp_path / "FAUST" / "test_pairs.txt").write_text("tr_reg_000 tr_reg_001\n")
-    code = main(["evaluate", "matching", "--dataset", "faust", str(tmp_path / "FAUST"),
-                 "--out", str(tmp_path / "out"), "--quiet"])
+    code = main(
+        [
+            "evaluate",
+            "matching",
+            "--dataset",
+            "faust",
+            str(tmp_path / "FAUST"),
+            "--out",
+            str(tmp_path / "out"),
+            "--quiet",
+        ]
+    )
     assert code == 0, capsys.readouterr().err
     results = json.loads((tmp_path / "out" / "matching.json").read_text())
     assert results["methods"]["spectral, m = 30"]["summary"]["mean_error"] == 0.0
-    assert (tmp_path / "out" / "matching.md").exists() and (tmp_path / "out" /
-                                                            "matching.png").exists()
-    assert main(["evaluate", "matching", "--dataset", "scape", str(tmp_path / "FAUST"),
-                 "--out", str(tmp_path / "o2")]) == 2
+    assert (tmp_path / "out" / "matching.md").exists() and (
+        tmp_path / "out" / "matching.png"
+    ).exists()
+    assert (
+        main(
+            [
+                "evaluate",
+                "matching",
+                "--dataset",
+                "scape",
+                str(tmp_path / "FAUST"),
+                "--out",
+                str(tmp_path / "o2"),
+            ]
+        )
+        == 2
+    )
     assert not (tmp_path / "o2").exists()

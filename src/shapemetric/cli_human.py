@@ -34,19 +34,30 @@ def add_human(commands, parser_class) -> None:
     t = tasks.add_parser("train", help="train shape and/or pose priors into a model folder")
     t.add_argument("--bodies", help="body set .npz from `human bodies`")
     t.add_argument("--poses", help="a .bvh file, a folder of .bvh files, or the CMU exp-map .npz")
-    t.add_argument("--pose-split", default="train", choices=("train", "test", "all"),
-                   help="clips to train on when the source has train/ and test/ clips "
-                   "(default train; a source without them needs 'all')")
+    t.add_argument(
+        "--pose-split",
+        default="train",
+        choices=("train", "test", "all"),
+        help="clips to train on when the source has train/ and test/ clips "
+        "(default train; a source without them needs 'all')",
+    )
     t.add_argument("--fps", type=float, default=4.0, help="poses a second taken from each clip")
     t.add_argument("--out", required=True, help="model folder")
     t.add_argument("--steps", type=_positive, default=20000, help="training cycles")
     t.add_argument("--seed", type=int, default=0)
-    t.add_argument("--method", choices=("latent", "geometry"), default="latent",
-                   help="latent: GANs in auto-encoder latent spaces (ours); geometry: the "
-                   "baseline GANs in the data spaces")
-    t.add_argument("--representation", choices=("expmap", "rot6d", "euler"), default="expmap",
-                   help="pose rotation features (default expmap, measured best; see "
-                   "docs/decisions.md)")
+    t.add_argument(
+        "--method",
+        choices=("latent", "geometry"),
+        default="latent",
+        help="latent: GANs in auto-encoder latent spaces (ours); geometry: the "
+        "baseline GANs in the data spaces",
+    )
+    t.add_argument(
+        "--representation",
+        choices=("expmap", "rot6d", "euler"),
+        default="expmap",
+        help="pose rotation features (default expmap, measured best; see docs/decisions.md)",
+    )
     t.add_argument("--checkpoint-every", type=_positive, default=2000)
     t.add_argument("--resume", action="store_true", help="continue the model in --out")
     t.add_argument("--device", default="cpu", help="torch device, e.g. cuda (default cpu)")
@@ -63,12 +74,18 @@ def add_human(commands, parser_class) -> None:
     s.set_defaults(run=_run_sample)
 
     e = tasks.add_parser("evaluate", help="Table 6.1 distances, coverage and plausibility")
-    e.add_argument("--model", action="append", required=True,
-                   help="model folder (repeat to compare, e.g. ours and the baseline)")
+    e.add_argument(
+        "--model",
+        action="append",
+        required=True,
+        help="model folder (repeat to compare, e.g. ours and the baseline)",
+    )
     e.add_argument("--bodies", help="the training body set .npz")
     e.add_argument("--heldout-bodies", help="held-out body set .npz (another seed)")
-    e.add_argument("--poses", help="pose source; its test/ clips are the held-out poses "
-                   "unless --heldout-poses is given")
+    e.add_argument(
+        "--poses",
+        help="pose source; its test/ clips are the held-out poses unless --heldout-poses is given",
+    )
     e.add_argument("--heldout-poses", help="held-out pose source")
     e.add_argument("--fps", type=float, default=4.0)
     e.add_argument("--samples", type=_positive, default=10000)
@@ -104,8 +121,11 @@ def _run_train(args) -> int:
     if out.exists() and not out.is_dir():
         raise InvalidInputError(f"--out {out}: exists and is not a folder")
     settings = TrainSettings(
-        steps=args.steps, seed=args.seed, method=args.method,
-        representation=args.representation, checkpoint_every=args.checkpoint_every,
+        steps=args.steps,
+        seed=args.seed,
+        method=args.method,
+        representation=args.representation,
+        checkpoint_every=args.checkpoint_every,
         device=_device(args.device),
     )
     bodies = load_bodies(args.bodies) if args.bodies else None
@@ -135,10 +155,13 @@ def _run_sample(args) -> int:
     prior, _ = load_prior(Path(args.model))
     render = _output(args.render, ".png", "--render", [])
     _check_renderer(render)
-    summary = write_samples(Path(args.output), prior, args.n, seed=args.seed,
-                            mesh_format=args.format, render=render)
-    print(f"wrote {args.n} samples to {args.output}: "
-          + ", ".join(summary[k] for k in ("bodies", "poses") if k in summary))
+    summary = write_samples(
+        Path(args.output), prior, args.n, seed=args.seed, mesh_format=args.format, render=render
+    )
+    print(
+        f"wrote {args.n} samples to {args.output}: "
+        + ", ".join(summary[k] for k in ("bodies", "poses") if k in summary)
+    )
     return 0
 
 
@@ -170,11 +193,13 @@ def _run_evaluate(args) -> int:
     for name, prior in models.items():
         result = {}
         if bodies is not None and prior.shape is not None:
-            result["bodies"] = evaluate_bodies(prior, bodies, heldout_bodies, args.samples,
-                                               seed=args.seed)
+            result["bodies"] = evaluate_bodies(
+                prior, bodies, heldout_bodies, args.samples, seed=args.seed
+            )
         if poses is not None and prior.pose is not None:
-            result["poses"] = evaluate_poses(prior, poses, heldout_poses, args.samples,
-                                             seed=args.seed)
+            result["poses"] = evaluate_poses(
+                prior, poses, heldout_poses, args.samples, seed=args.seed
+            )
         results[name] = result
     out.mkdir(exist_ok=True)
     table = markdown_table(results)

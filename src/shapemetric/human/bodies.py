@@ -41,8 +41,16 @@ ANNY_RIG = "anny"
 ANNY_TOPOLOGY = "anny"
 """anny's default rig and topology (MakeHuman-derived; triangulated, with eyes and tongue)."""
 
-_REQUIRED = ("kind", "format_version", "vertices", "faces", "phenotypes", "phenotype_labels",
-             "morphological_age", "provenance")
+_REQUIRED = (
+    "kind",
+    "format_version",
+    "vertices",
+    "faces",
+    "phenotypes",
+    "phenotype_labels",
+    "morphological_age",
+    "provenance",
+)
 _BONES = ("bone_heads", "bone_labels", "bone_parents")
 
 
@@ -129,15 +137,19 @@ def _check(b: BodySet, where: str) -> None:
         fail(f"face indices must lie in [0, {nv}), got {b.faces.min()}..{b.faces.max()}")
     p = b.phenotypes
     if p.ndim != 2 or p.shape[0] != n or p.shape[1] != len(b.phenotype_labels):
-        fail(f"phenotypes must be ({n}, {len(b.phenotype_labels)}) (one column per label), "
-             f"got {p.shape}")
+        fail(
+            f"phenotypes must be ({n}, {len(b.phenotype_labels)}) (one column per label), "
+            f"got {p.shape}"
+        )
     if b.morphological_age.shape != (n,):
         fail(f"morphological_age must be ({n},), got {b.morphological_age.shape}")
     if b.bone_heads is not None:
         nb = len(b.bone_labels)
         if b.bone_heads.shape != (n, nb, 3):
-            fail(f"bone_heads must be ({n}, {nb}, 3) (one row per bone label), "
-                 f"got {b.bone_heads.shape}")
+            fail(
+                f"bone_heads must be ({n}, {nb}, 3) (one row per bone label), "
+                f"got {b.bone_heads.shape}"
+            )
         if b.bone_parents is None or b.bone_parents.shape != (nb,):
             fail(f"bone_parents must be ({nb},)")
         if np.any(b.bone_parents < -1) or np.any(b.bone_parents >= np.arange(nb)):
@@ -214,9 +226,17 @@ def load_bodies(
         missing += [k for k in _BONES if k not in arrays]
     if missing:
         raise InvalidInputError(f"{path}: body file lacks {', '.join(missing)}")
-    kinds = dict(vertices="f", phenotypes="f", morphological_age="f", bone_heads="f",
-                 faces="iu", bone_parents="iu", phenotype_labels="U", bone_labels="U",
-                 provenance="U")
+    kinds = dict(
+        vertices="f",
+        phenotypes="f",
+        morphological_age="f",
+        bone_heads="f",
+        faces="iu",
+        bone_parents="iu",
+        phenotype_labels="U",
+        bone_labels="U",
+        provenance="U",
+    )
     for key, allowed in kinds.items():
         if key in arrays and arrays[key].dtype.kind not in allowed:
             raise InvalidInputError(f"{path}: {key} has dtype {arrays[key].dtype}")

@@ -32,8 +32,9 @@ def pose_vectors(rotations: np.ndarray, poses: PoseSet) -> np.ndarray:
     return encode(rotations[:, poses.joint_mask], "euler", poses.skeleton, poses.joint_mask)
 
 
-def evaluate_bodies(prior: HumanPrior, train: BodySet, heldout: BodySet, samples: int,
-                    seed: int = 0) -> dict:
+def evaluate_bodies(
+    prior: HumanPrior, train: BodySet, heldout: BodySet, samples: int, seed: int = 0
+) -> dict:
     """Distances (metres, Frobenius over all vertices) and plausibility of sampled bodies."""
     if prior.faces is None or not np.array_equal(prior.faces, train.faces):
         raise InvalidInputError("the bodies are on another topology than the model's")
@@ -55,34 +56,48 @@ def body_plausibility(generated: np.ndarray, train: BodySet, heldout: BodySet) -
     try:
         landmarks = body_landmarks(template)
     except InvalidInputError:
+
         def measures(v):
-            return {"height": body_height(v),
-                    "edge_distortion": edge_length_distortion(v, train.faces, template)}
+            return {
+                "height": body_height(v),
+                "edge_distortion": edge_length_distortion(v, train.faces, template),
+            }
     else:
+
         def measures(v):
             return body_measures(v, train.faces, template, landmarks)
+
     return compare_measures(measures(generated), measures(heldout.vertices))
 
 
-def evaluate_poses(prior: HumanPrior, train: PoseSet, heldout: PoseSet, samples: int,
-                   seed: int = 0) -> dict:
+def evaluate_poses(
+    prior: HumanPrior, train: PoseSet, heldout: PoseSet, samples: int, seed: int = 0
+) -> dict:
     """Distances (radians, Frobenius over Euler angles) and joint-angle plausibility of poses."""
-    if prior.skeleton is None or not prior.skeleton.same_hierarchy(train.skeleton) or \
-            not np.array_equal(prior.joint_mask, train.joint_mask):
+    if (
+        prior.skeleton is None
+        or not prior.skeleton.same_hierarchy(train.skeleton)
+        or not np.array_equal(prior.joint_mask, train.joint_mask)
+    ):
         raise InvalidInputError("the poses are on another skeleton than the model's")
     started = time.perf_counter()
     generated = prior.sample_poses(samples, seed=seed)
     sampling = time.perf_counter() - started
-    report = generative_report(pose_vectors(generated, train), pose_vectors(train.rotations,
-                               train), pose_vectors(heldout.rotations, train))
+    report = generative_report(
+        pose_vectors(generated, train),
+        pose_vectors(train.rotations, train),
+        pose_vectors(heldout.rotations, train),
+    )
     ranges = joint_angle_ranges(train)
     report["plausibility"] = {
         "angles_within_mocap_ranges": angles_within(ranges, generated),
         "heldout_angles_within": angles_within(ranges, heldout.rotations),
-        "poses_all_angles_within": float((angles_within(ranges, generated, per_pose=True)
-                                          == 1.0).mean()),
-        "heldout_poses_all_angles_within": float((angles_within(ranges, heldout.rotations,
-                                                                per_pose=True) == 1.0).mean()),
+        "poses_all_angles_within": float(
+            (angles_within(ranges, generated, per_pose=True) == 1.0).mean()
+        ),
+        "heldout_poses_all_angles_within": float(
+            (angles_within(ranges, heldout.rotations, per_pose=True) == 1.0).mean()
+        ),
     }
     report["sampling_seconds"] = sampling
     return report
@@ -115,8 +130,10 @@ def _ms(s: dict) -> str:
 def _plausible(kind: str, r: dict) -> str:
     p = r["plausibility"]
     if kind == "poses":
-        return (f"{p['angles_within_mocap_ranges']:.3f} of joint angles, "
-                f"{p['poses_all_angles_within']:.3f} of poses (held-out real: "
-                f"{p['heldout_angles_within']:.3f}, {p['heldout_poses_all_angles_within']:.3f})")
+        return (
+            f"{p['angles_within_mocap_ranges']:.3f} of joint angles, "
+            f"{p['poses_all_angles_within']:.3f} of poses (held-out real: "
+            f"{p['heldout_angles_within']:.3f}, {p['heldout_poses_all_angles_within']:.3f})"
+        )
     worst = min(p, key=lambda name: p[name]["within"])
     return f"{p[worst]['within']:.3f} on {worst}, the worst measure"

@@ -18,8 +18,13 @@ MESH_FORMATS = ("ply", "obj")
 
 
 def write_samples(
-    out: Path, prior: HumanPrior, n: int, seed: int = 0, mesh_format: str = "ply",
-    render: Path | None = None, render_count: int = 12,
+    out: Path,
+    prior: HumanPrior,
+    n: int,
+    seed: int = 0,
+    mesh_format: str = "ply",
+    render: Path | None = None,
+    render_count: int = 12,
 ) -> dict:
     """Sample ``n`` bodies and/or poses from ``prior`` into a new folder ``out``.
 
@@ -56,8 +61,9 @@ def _write(folder: Path, prior: HumanPrior, n: int, seed: int, mesh_format: str)
         summary["bodies"] = f"bodies/body_*.{mesh_format}"
     if prior.pose is not None:
         rotations = prior.sample_poses(n, seed=seed)
-        motion = motion_from_rotations(prior.skeleton, rotations, None, frame_time=1.0,
-                                       project=True)
+        motion = motion_from_rotations(
+            prior.skeleton, rotations, None, frame_time=1.0, project=True
+        )
         write_bvh(folder / "poses.bvh", motion)
         arrays["pose_rotations"] = rotations
         summary["poses"] = "poses.bvh (one sample a frame)"

@@ -53,8 +53,11 @@ def nearest_distances(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 def summary(values: np.ndarray) -> dict[str, float]:
     """Mean, standard deviation and median of a set of distances."""
     values = np.asarray(values, dtype=np.float64)
-    return {"mean": float(values.mean()), "std": float(values.std()),
-            "median": float(np.median(values))}
+    return {
+        "mean": float(values.mean()),
+        "std": float(values.std()),
+        "median": float(np.median(values)),
+    }
 
 
 def precision_recall(real: np.ndarray, generated: np.ndarray, k: int = 3) -> dict[str, float]:
@@ -79,7 +82,10 @@ def _knn_radius(self_distances: np.ndarray, k: int) -> np.ndarray:
 
 
 def generative_report(
-    generated: np.ndarray, train: np.ndarray, heldout: np.ndarray, k: int = 3,
+    generated: np.ndarray,
+    train: np.ndarray,
+    heldout: np.ndarray,
+    k: int = 3,
     max_pr: int = 2000,
 ) -> dict:
     """All distance measures of one generator on one kind of data, as a JSON-able dict.

@@ -114,8 +114,16 @@ def limb_proportions(
     """
     v = _bodies(vertices)
     nv = v.shape[1]
-    names = ("head_top", "crotch", "fingertip_L", "fingertip_R", "sole_L", "sole_R",
-             "shoulder_L", "shoulder_R")
+    names = (
+        "head_top",
+        "crotch",
+        "fingertip_L",
+        "fingertip_R",
+        "sole_L",
+        "sole_R",
+        "shoulder_L",
+        "shoulder_R",
+    )
     missing = [k for k in names if k not in landmarks]
     if missing:
         raise InvalidInputError(f"landmarks lack {', '.join(missing)}")

@@ -83,13 +83,19 @@ def _train(directory, bodies, poses, settings, resume, progress) -> HumanPrior:
     if bodies is not None:
         flat = bodies.vertices.reshape(len(bodies.vertices), -1).astype(np.float32)
         data["shape"] = torch.from_numpy(flat)
-        provenance["bodies"] = {**bodies.provenance, "count": len(flat),
-                                "fingerprint": fingerprint(flat)}
+        provenance["bodies"] = {
+            **bodies.provenance,
+            "count": len(flat),
+            "fingerprint": fingerprint(flat),
+        }
     if poses is not None:
         features = poses.features(settings.representation).astype(np.float32)
         data["pose"] = torch.from_numpy(features)
-        provenance["poses"] = {**poses.source, "count": len(features),
-                               "fingerprint": fingerprint(features)}
+        provenance["poses"] = {
+            **poses.source,
+            "count": len(features),
+            "fingerprint": fingerprint(features),
+        }
 
     if resume:
         prior, state = load_prior(directory, device=settings.device)
@@ -99,22 +105,26 @@ def _train(directory, bodies, poses, settings, resume, progress) -> HumanPrior:
         losses = [row for row in losses if row["step"] <= done]
     else:
         if (directory / "config.json").exists():
-            raise InvalidInputError(f"{directory}: already holds a model; use --resume or "
-                                    "another --out")
+            raise InvalidInputError(
+                f"{directory}: already holds a model; use --resume or another --out"
+            )
         prior = _new_prior(bodies, poses, data, settings)
         state, done, losses = None, 0, []
     branches = {name: getattr(prior, name) for name in data}
     for branch in branches.values():
         branch.to(settings.device)
-    trainers = {name: BranchTrainer(branches[name], data[name].to(settings.device))
-                for name in branches}
+    trainers = {
+        name: BranchTrainer(branches[name], data[name].to(settings.device)) for name in branches
+    }
     generator = torch.Generator().manual_seed(settings.seed)
     if state is not None:
         for name, trainer in trainers.items():
             trainer.load_state_dict(state["optimisers"][name])
         generator.set_state(state["rng_state"])
     prior.info.update(
-        settings=dataclasses.asdict(settings), provenance=provenance, steps=done,
+        settings=dataclasses.asdict(settings),
+        provenance=provenance,
+        steps=done,
     )
     for branch in branches.values():
         branch.train()
@@ -122,8 +132,13 @@ def _train(directory, bodies, poses, settings, resume, progress) -> HumanPrior:
     def checkpoint(step: int, elapsed: float) -> None:
         prior.info["steps"] = step
         prior.info["train_seconds"] = prior.info.get("train_seconds", 0.0) + elapsed
-        save_prior(directory, prior, losses=losses, rng_state=generator.get_state(),
-                   optimisers={name: t.state_dict() for name, t in trainers.items()})
+        save_prior(
+            directory,
+            prior,
+            losses=losses,
+            rng_state=generator.get_state(),
+            optimisers={name: t.state_dict() for name, t in trainers.items()},
+        )
 
     bar = progress_bar(settings.steps - done, f"training {settings.method} priors", progress)
     bar.unit = "step"
@@ -153,9 +168,12 @@ def _new_prior(bodies, poses, data, settings: TrainSettings) -> HumanPrior:
     for name, tensor in data.items():
         latent = settings.shape_latent if name == "shape" else settings.pose_latent
         config = BranchConfig(
-            kind=name, method=settings.method, dim=tensor.shape[1],
+            kind=name,
+            method=settings.method,
+            dim=tensor.shape[1],
             rank=64 if name == "shape" else tensor.shape[1],
-            latent=latent, noise=latent,
+            latent=latent,
+            noise=latent,
         )
         branches[name] = Branch(config)
         variance[name] = branches[name].fit_normalisation(tensor)
@@ -174,15 +192,20 @@ def _check_resumable(prior: HumanPrior, provenance: dict, settings: TrainSetting
     previous = prior.info.get("provenance", {})
     for key, now in provenance.items():
         if previous.get(key, {}).get("fingerprint") != now["fingerprint"]:
-            raise InvalidInputError(f"--resume: the {key} differ from those the model was "
-                                    "trained on")
+            raise InvalidInputError(
+                f"--resume: the {key} differ from those the model was trained on"
+            )
     if set(previous) != set(provenance):
-        raise InvalidInputError("--resume: give the same kinds of data as the first run "
-                                f"({', '.join(sorted(previous))})")
+        raise InvalidInputError(
+            "--resume: give the same kinds of data as the first run "
+            f"({', '.join(sorted(previous))})"
+        )
     old = prior.info.get("settings", {})
     for key in ("method", "representation", "seed"):
         if key in old and old[key] != getattr(settings, key):
             raise InvalidInputError(f"--resume: --{key} was {old[key]!r} in the first run")
     if int(prior.info.get("steps", 0)) >= settings.steps:
-        raise InvalidInputError(f"--resume: the model already has {prior.info.get('steps')} "
-                                f"steps; ask for more than that with --steps")
+        raise InvalidInputError(
+            f"--resume: the model already has {prior.info.get('steps')} "
+            f"steps; ask for more than that with --steps"
+        )

@@ -48,14 +48,16 @@ def render_bodies(
     extent = np.ptp(vertices.reshape(-1, 3), axis=0)
     step_x, step_y = 1.1 * max(extent[0], extent[2]), 1.1 * extent[1]
     cells = vtk_cells(faces)
-    plotter = pv.Plotter(off_screen=True, window_size=(cols * panel_size, int(rows * panel_size
-                                                                              * 1.6)))
+    plotter = pv.Plotter(
+        off_screen=True, window_size=(cols * panel_size, int(rows * panel_size * 1.6))
+    )
     plotter.set_background("white")
     for i, body in enumerate(vertices):
         centre = body.mean(0)
         shift = np.array([(i % cols) * step_x, -(i // cols) * step_y, 0.0]) - centre
-        plotter.add_mesh(pv.PolyData(body + shift, cells), color=BODY_COLOUR,
-                         smooth_shading=True, specular=0.2)
+        plotter.add_mesh(
+            pv.PolyData(body + shift, cells), color=BODY_COLOUR, smooth_shading=True, specular=0.2
+        )
     plotter.camera_position = "xy"
     plotter.reset_camera()
     plotter.camera.zoom(1.2)
