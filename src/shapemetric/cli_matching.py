@@ -171,9 +171,10 @@ def _run_match(args) -> int:
 def add_evaluate_matching(tasks) -> None:
     e = tasks.add_parser(
         "matching",
-        help="the Princeton protocol on FAUST (spectral baseline)",
+        help="the Princeton protocol on FAUST (spectral, and learned with --model)",
         description="Match the pairs of a FAUST folder (BCICP layout) with the spectral "
-        "embeddings and write the geodesic errors (Kim et al. 2011): JSON, markdown, curves.",
+        "embeddings and, with --model, with the learned ones alone and beside the spectral "
+        "ones; write the geodesic errors (Kim et al. 2011): JSON, markdown, curves.",
     )
     e.add_argument(
         "--dataset",
