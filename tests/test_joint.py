@@ -93,6 +93,13 @@ def test_joint_refine_bad_input_one_line(pair):
         (dict(weight=-1.0), "weight"),
         (dict(weight=float("nan")), "weight"),
         (dict(rounds=0), "rounds"),
+        (dict(rounds=1.5), "rounds"),
+        (dict(weight=None), "weight"),
+        (dict(weight="1"), "weight"),
+        (
+            dict(target_extra=Embedding(carried.basis, carried.eigenvalues, 2 * carried.mass)),
+            "inner product",
+        ),
         (dict(p2p=perm[:5]), "source vertex ids"),
         (dict(p2p=perm + source.n), "source vertex ids"),
     ]
@@ -106,3 +113,15 @@ def test_joint_refine_bad_input_one_line(pair):
         assert "\n" not in str(caught.value)
     with pytest.raises(InvalidInputError, match="both shapes or for neither"):
         match(source, target, source_extra=second)
+    with pytest.raises(InvalidInputError, match="weight"):  # before any matching is done
+        match(source, target, source_extra=second, target_extra=carried, extra_weight=None)
+
+
+def test_match_refines_jointly_at_its_final_size(pair):
+    source, target, second, carried, perm = pair
+    spectral = match(source, target, k_final=10)
+    expected = joint_refine(
+        source.truncated(10), target.truncated(10), spectral, second, carried, weight=1.0
+    )
+    got = match(source, target, k_final=10, source_extra=second, target_extra=carried)
+    assert np.array_equal(got, expected)

@@ -58,7 +58,8 @@ def _add_model_options(p) -> None:
     p.add_argument(
         "--learned-only",
         action="store_true",
-        help="match with the learned embeddings alone, without the spectral ones",
+        help="match with the learned embeddings alone, without the spectral ones "
+        "(evaluate matching: no spectral + learned row)",
     )
     p.add_argument(
         "--intrinsic",

@@ -58,7 +58,7 @@ from scipy.spatial import cKDTree
 
 from shapemetric.errors import InvalidInputError
 from shapemetric.matching.embedding import Embedding
-from shapemetric.matching.joint import DEFAULT_WEIGHT, joint_refine
+from shapemetric.matching.joint import DEFAULT_WEIGHT, check_second, joint_refine
 from shapemetric.matching.orientation import Surface, orientation_agreement, surface
 
 #: eigenvectors whose signs are searched (2^k hypotheses)
@@ -347,9 +347,11 @@ def match(
         embedding. Without them the choice is intrinsic only, and a bilaterally symmetric
         shape may come out mirrored.
     source_extra, target_extra : Embedding or (n, q) array, optional
-        Both or neither: a second pair of embeddings of the same vertices (a learned
-        metric's, beside the spectral ones), in which the final map is refined jointly with
-        the first, with weight ``extra_weight`` (module notes, step 6; ``joint.joint_refine``).
+        Both or neither: a second pair of embeddings of the same vertices, orthonormal in the
+        same inner product as the first (a learned metric's, beside the spectral ones; plain
+        arrays only beside plain arrays), in which the final map is refined jointly with the
+        first ``k_final`` eigenvectors, with weight ``extra_weight`` (module notes, step 6;
+        ``joint.joint_refine``).
 
     Returns
     -------
@@ -375,6 +377,7 @@ def match(
     if source_extra is not None:
         source_extra = _embedding(source_extra, "second source")
         target_extra = _embedding(target_extra, "second target")
+        check_second(source, target, source_extra, target_extra, extra_weight)
         best = match(
             source,
             target,
@@ -390,6 +393,7 @@ def match(
             source_surface=source_surface,
             target_surface=target_surface,
         )
+        source, target = source.truncated(k_final), target.truncated(k_final)
         return joint_refine(source, target, best, source_extra, target_extra, extra_weight)
 
     # hypotheses: (starting size, functional map or None, point map or None)

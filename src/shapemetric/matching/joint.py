@@ -35,6 +35,26 @@ def _functional(source: Embedding, target: Embedding, p2p: np.ndarray) -> np.nda
     return target.truncated(k).project(source.basis[p2p, :k])
 
 
+def check_second(source, target, source_extra, target_extra, weight) -> None:
+    """One-line errors unless the second pair fits the first (same vertices, same inner
+    product) and ``weight`` is a finite number >= 0."""
+    if source_extra.n != source.n or target_extra.n != target.n:
+        raise InvalidInputError(
+            "the second embeddings should have the vertices of the first "
+            f"({source.n} and {target.n}), have {source_extra.n} and {target_extra.n}"
+        )
+    for first, second in ((source, source_extra), (target, target_extra)):
+        if not np.allclose(first.mass, second.mass, rtol=1e-6, atol=0.0):
+            raise InvalidInputError(
+                "the second embeddings should be orthonormal in the first's inner product "
+                "(the same vertex masses)"
+            )
+    if isinstance(weight, bool) or not isinstance(weight, (int, float, np.number)):
+        raise InvalidInputError(f"the weight should be a number >= 0, is {weight!r}")
+    if not 0.0 <= weight < np.inf:
+        raise InvalidInputError(f"the weight should be a finite number >= 0, is {weight}")
+
+
 def joint_refine(
     source: Embedding,
     target: Embedding,
@@ -59,15 +79,9 @@ def joint_refine(
     rounds : int >= 1
         Most fit-and-remap rounds; fewer when the map stops changing.
     """
-    if source_extra.n != source.n or target_extra.n != target.n:
-        raise InvalidInputError(
-            "the second embeddings should have the vertices of the first "
-            f"({source.n} and {target.n}), have {source_extra.n} and {target_extra.n}"
-        )
-    if not weight >= 0 or not np.isfinite(weight):
-        raise InvalidInputError(f"the weight should be a finite number >= 0, is {weight}")
-    if rounds < 1:
-        raise InvalidInputError(f"rounds should be >= 1, is {rounds}")
+    check_second(source, target, source_extra, target_extra, weight)
+    if not isinstance(rounds, (int, np.integer)) or rounds < 1:
+        raise InvalidInputError(f"rounds should be an integer >= 1, is {rounds!r}")
     p2p = np.asarray(p2p, dtype=np.int64)
     if p2p.shape != (target.n,) or p2p.min() < 0 or p2p.max() >= source.n:
         raise InvalidInputError(f"the map should hold {target.n} source vertex ids")
