@@ -392,6 +392,7 @@ def evaluate_faust(
     from shapemetric.evaluate.readers.faust import ground_truth_points, read_faust_shape
     from shapemetric.matching.correspond import match
     from shapemetric.matching.embedding import mesh_embedding
+    from shapemetric.matching.joint import DEFAULT_WEIGHT
     from shapemetric.matching.orientation import surface
     from shapemetric.mesh.validate import validate_shape
     from shapemetric.progress import progress_bar
@@ -400,8 +401,6 @@ def evaluate_faust(
 
         def embed(shape):
             return mesh_embedding(shape.vertices, shape.faces, m=m)
-
-    from shapemetric.matching.joint import DEFAULT_WEIGHT
 
     shapes, embeddings, surfaces, extras, cases = {}, {}, {}, {}, []
     with progress_bar(len(pairs), "pairs", progress) as bar:

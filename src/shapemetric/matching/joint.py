@@ -29,12 +29,6 @@ DEFAULT_WEIGHT = 1.0
 DEFAULT_ROUNDS = 5
 
 
-def _functional(source: Embedding, target: Embedding, p2p: np.ndarray) -> np.ndarray:
-    """(k, k) ``Phi_t^T B_t Phi_s[p2p]`` for the common size k."""
-    k = min(source.m, target.m)
-    return target.truncated(k).project(source.basis[p2p, :k])
-
-
 def check_second(source, target, source_extra, target_extra, weight) -> None:
     """One-line errors unless the second pair fits the first (same vertices, same inner
     product) and ``weight`` is a finite number >= 0."""
@@ -79,6 +73,8 @@ def joint_refine(
     rounds : int >= 1
         Most fit-and-remap rounds; fewer when the map stops changing.
     """
+    from shapemetric.matching.correspond import functional_from_map  # (correspond uses this)
+
     check_second(source, target, source_extra, target_extra, weight)
     if not isinstance(rounds, (int, np.integer)) or rounds < 1:
         raise InvalidInputError(f"rounds should be an integer >= 1, is {rounds!r}")
@@ -89,8 +85,8 @@ def joint_refine(
     q = min(source_extra.m, target_extra.m)
     query = np.hstack([target.basis[:, :k], weight * target_extra.basis[:, :q]])
     for _ in range(rounds):
-        C = _functional(source, target, p2p)
-        D = _functional(source_extra, target_extra, p2p)
+        C = functional_from_map(source, target, p2p, k)
+        D = functional_from_map(source_extra, target_extra, p2p, q)
         points = np.hstack([source.basis[:, :k] @ C.T, weight * source_extra.basis[:, :q] @ D.T])
         mapped = cKDTree(points).query(query, workers=-1)[1].astype(np.int64)
         if np.array_equal(mapped, p2p):
