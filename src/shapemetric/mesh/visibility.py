@@ -1,0 +1,81 @@
+"""Which directions a surface point can be seen from, by marching rays through its distance field.
+
+A point is visible from direction d when the ray p + t d, t > 0, leaves the shape's box
+without coming near the surface again. The surface is the thin band of the Gaussian
+distance field (``mesh.distance_field``), so meshes and point clouds are treated alike and
+no triangle is intersected: the ray is sampled every voxel, and it is blocked where the
+field exceeds ``threshold`` (exp(-d^2 / 2) > 0.3: within about 1.55 voxels of the surface).
+The march starts ``start`` voxels from the point, outside the point's own band, so rays
+that graze the point's own surface (within about 25 degrees of its tangent plane) count as
+blocked, as do those into the solid.
+
+Viewers in the gaze experiments looked at upright objects from the side and from above;
+``VIEW_DIRECTIONS`` are the 6 axis directions and the 8 diagonals of the data's own axes.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from shapemetric.errors import InvalidInputError
+from shapemetric.mesh.distance_field import DistanceField
+
+#: points marched together; bounds memory to about BLOCK * directions * steps * 4 bytes
+BLOCK = 256
+
+
+def view_directions() -> np.ndarray:
+    """(14, 3) unit directions: +-x, +-y, +-z, then the 8 diagonals (+-1, +-1, +-1) / sqrt 3."""
+    axes = np.vstack([np.eye(3), -np.eye(3)])
+    signs = np.array([[sx, sy, sz] for sx in (1, -1) for sy in (1, -1) for sz in (1, -1)], float)
+    return np.vstack([axes, signs / np.sqrt(3.0)])
+
+
+def sphere_directions(count: int) -> np.ndarray:
+    """(count, 3) unit directions spread evenly over the sphere (a Fibonacci lattice)."""
+    if count < 1:
+        raise InvalidInputError(f"count should be >= 1, is {count}")
+    i = np.arange(count) + 0.5
+    z = 1.0 - 2.0 * i / count
+    angle = np.pi * (1.0 + np.sqrt(5.0)) * i
+    r = np.sqrt(1.0 - z * z)
+    return np.stack([r * np.cos(angle), r * np.sin(angle), z], axis=1)
+
+
+def ray_visibility(
+    field: DistanceField,
+    points: np.ndarray,
+    directions: np.ndarray,
+    start: float = 3.0,
+    threshold: float = 0.3,
+) -> np.ndarray:
+    """Whether each point sees out of the shape's box along each direction.
+
+    Parameters
+    ----------
+    field : DistanceField of the surface, normalised units.
+    points : (n, 3) float, surface points in the field's units.
+    directions : (k, 3) float, unit directions in the field's units.
+    start : float, voxels from the point where the march begins.
+    threshold : float in (0, 1), field value that blocks a ray.
+
+    Returns
+    -------
+    (n, k) bool: True where the ray is never blocked.
+    """
+    p = np.asarray(points, dtype=np.float64)
+    d = np.asarray(directions, dtype=np.float64)
+    if p.ndim != 2 or p.shape[1] != 3 or d.ndim != 2 or d.shape[1] != 3:
+        raise InvalidInputError("points and directions should have shape (n, 3)")
+    if not 0.0 < threshold < 1.0:
+        raise InvalidInputError(f"threshold should be in (0, 1), is {threshold}")
+    d = d / np.linalg.norm(d, axis=1, keepdims=True)
+    # no ray inside the box is longer than its diagonal
+    reach = np.linalg.norm(np.asarray(field.values.shape, dtype=np.float64))
+    t = field.spacing * np.arange(start, reach + 1.0)
+    offsets = (d[:, None, :] * t[None, :, None]).reshape(-1, 3)
+    out = np.empty((len(p), len(d)), dtype=bool)
+    for lo in range(0, len(p), BLOCK):
+        samples = field.sample_around(p[lo : lo + BLOCK], offsets)
+        out[lo : lo + BLOCK] = samples.reshape(-1, len(d), len(t)).max(axis=2) < threshold
+    return out
