@@ -168,10 +168,14 @@ def test_learned_saliency_is_rotation_invariant_without_orientation_channels():
     learned = LearnedMetric(TINY_FEATURES, TINY_NETWORK, _tiny_net().float())
     rotation = random_rotation(3)
     rotated = validate_shape(shape.vertices @ rotation.T, shape.faces)
-    a = learned.saliency(shape, points=150, seed=0)[0]
-    b = learned.saliency(rotated, points=150, seed=0)[0]
-    assert np.corrcoef(a, b)[0, 1] > 0.95
-    assert np.abs(a - b).max() < 0.15
+    a, ids_a, point_a, _ = learned.saliency(shape, points=150, seed=0)
+    b, ids_b, point_b, _ = learned.saliency(rotated, points=150, seed=0)
+    np.testing.assert_array_equal(ids_a, ids_b)
+    np.testing.assert_allclose(point_a, point_b, atol=0.02)
+    # between 150 points most vertices take their nearest point's value, and a vertex halfway
+    # between two may go either way under rounding: compare the maps as a whole
+    assert np.corrcoef(a, b)[0, 1] > 0.98
+    assert np.abs(a - b).mean() < 0.01
 
 
 def test_height_channel_follows_the_up_axis():
@@ -188,6 +192,29 @@ def test_height_channel_follows_the_up_axis():
     assert np.allclose(np.linalg.norm(normals, axis=1), 1.0, atol=1e-5)
     radial = shape.vertices[ids] / np.linalg.norm(shape.vertices[ids], axis=1, keepdims=True)
     assert np.mean(np.sum(normals * radial, axis=1)) > 0.8  # outward on a bumpy sphere
+
+
+def test_visibility_follows_the_input_axes_and_openness_turns_with_the_shape():
+    shape = _sphere()
+    rotation = random_rotation(5)
+    rotated = validate_shape(shape.vertices @ rotation.T, shape.faces)
+    ids = np.arange(0, len(shape.vertices), 5)
+    settings = FeatureSettings(shells=2, bands=2, grid=64, extra=("visibility", "openness"))
+    assert settings.step_width == 4 + 14 + 1
+    raw, turned = (raw_features(s, ids, settings) for s in (shape, rotated))
+    seen, openness = raw[:, 4:18], raw[:, 18]
+    assert set(np.unique(seen)) <= {0.0, 1.0}
+    # on a (bumpy) sphere a point sees out along the input directions it faces
+    radial = shape.vertices[ids] / np.linalg.norm(shape.vertices[ids], axis=1, keepdims=True)
+    from shapemetric.mesh.visibility import view_directions
+
+    facing = radial @ view_directions().T
+    assert seen[facing > 0.8].mean() > 0.9
+    assert seen[facing < -0.2].mean() < 0.05
+    # openness is counted in the normalising frame, so it barely changes with a rotation;
+    # visibility is counted along the input axes, so it changes
+    assert np.abs(openness - turned[:, 18]).mean() < 0.05
+    assert np.abs(seen - turned[:, 4:18]).mean() > 0.1
 
 
 def test_unknown_channel_is_refused():

@@ -67,7 +67,8 @@ def add_learn(commands, parser_class) -> None:
     t.add_argument(
         "--extra",
         default="",
-        help="extra input channels, comma-separated: height, normal (not rotation invariant)",
+        help="extra input channels, comma-separated: height, normal, visibility (not rotation "
+        "invariant) and openness (rotation invariant)",
     )
     t.add_argument("--optimiser", choices=("sgd", "adam"), default="adam")
     t.add_argument(

@@ -10,7 +10,11 @@ create a dimension of 256" (docs/decisions.md).
 The diameter is taken in the rotation-invariant normalising frame (radius 1, so a diameter of
 2 and an outermost shell of 0.25). Optional channels, appended to every step, are *not*
 rotation invariant: ``height`` (the input coordinate along ``up_axis``, rescaled to [0, 1]
-over the shape) and ``normal`` (the unit normal in input coordinates, 3 values).
+over the shape), ``normal`` (the unit normal in input coordinates, 3 values) and
+``visibility`` (whether the point sees out of the shape along each of the 14
+``mesh.visibility.view_directions`` of the input axes, 0 or 1). ``openness``, the fraction
+of OPENNESS_DIRECTIONS directions spread over the sphere that the point sees out along, is
+rotation invariant up to the voxel grid: it turns with the normalising frame.
 """
 
 from __future__ import annotations
@@ -25,9 +29,13 @@ from shapemetric.mesh.descriptors import shell_descriptors
 from shapemetric.mesh.distance_field import gaussian_distance_field
 from shapemetric.mesh.normalise import normalising_frame
 from shapemetric.mesh.validate import Shape
+from shapemetric.mesh.visibility import ray_visibility, sphere_directions, view_directions
 
 #: optional input channels and their widths
-EXTRA_CHANNELS = {"height": 1, "normal": 3}
+EXTRA_CHANNELS = {"height": 1, "normal": 3, "visibility": 14, "openness": 1}
+
+#: directions over the sphere that ``openness`` counts
+OPENNESS_DIRECTIONS = 64
 
 #: neighbours used to estimate a point-cloud normal
 NORMAL_NEIGHBOURS = 12
@@ -149,9 +157,16 @@ def raw_features(shape: Shape, points: np.ndarray, settings: FeatureSettings) ->
         if name == "height":
             up = shape.vertices[:, settings.up_axis]
             span = max(float(np.ptp(up)), 1e-12)
-            columns.append(((up[ids] - up.min()) / span)[:, None].astype(np.float32))
+            column = ((up[ids] - up.min()) / span)[:, None]
+        elif name == "normal":
+            column = point_normals(shape)[ids]
+        elif name == "visibility":
+            # input-axis directions, turned into the normalising frame the field lives in
+            column = ray_visibility(field, normalised[ids], view_directions() @ frame.axes.T)
         else:
-            columns.append(point_normals(shape)[ids].astype(np.float32))
+            seen = ray_visibility(field, normalised[ids], sphere_directions(OPENNESS_DIRECTIONS))
+            column = seen.mean(axis=1, keepdims=True)
+        columns.append(np.asarray(column, dtype=np.float32))
     return np.concatenate(columns, axis=1)
 
 
