@@ -55,7 +55,7 @@ CACHE = Path(os.environ.get("SHAPEMETRIC_CACHE", Path.home() / ".cache" / "shape
 
 BUNNY = REPO / "src" / "shapemetric" / "data" / "bunny.ply"
 #: the extra input channels of the reported model (docs/decisions.md)
-EXTRA = "height,normal"
+EXTRA = "height,normal,visibility,openness"
 TRAIN_ARGS = f"--extra {EXTRA} --hidden 128"
 
 EMBEDDINGS = ("rnn", "mlp-single", "mlp-shared", "mlp-multiple")
@@ -65,6 +65,8 @@ CONSISTENCY_PAIRS = 20
 THETAS = (0.001, 0.003, 0.01, 0.03, 0.1)
 #: weights of the learned embeddings beside the spectral ones tried there
 WEIGHTS = (0.5, 1.0, 2.0)
+#: widths (normalised units) of the Gaussian carrying point saliency to vertices, compared
+INTERPOLATION_WIDTHS = (0.01, 0.015, 0.02, 0.03, 0.05)
 #: every N-th training-people pair of test_pairs.txt is used to choose theta
 THETA_PAIRS_EVERY = 16
 
@@ -356,6 +358,50 @@ def _matching_report(
     return summary
 
 
+def _interpolation(model: Path) -> dict:
+    """Width of the Gaussian that carries the point saliency to every vertex, compared on the
+    training gaze shapes (never the validation ones), scored as ``evaluate saliency`` does."""
+    from shapemetric.evaluate.measures import auc_blur_curves, lcc
+    from shapemetric.evaluate.readers.vr_gaze import read_vr_gaze
+    from shapemetric.evaluate.saliency_benchmark import BLUR_SCALES
+    from shapemetric.learned.data import gaze_split
+    from shapemetric.learned.store import SIGMA, load_model
+    from shapemetric.mesh.interpolate import gaussian_interpolate
+    from shapemetric.mesh.normalise import normalising_frame
+    from shapemetric.mesh.validate import validate_shape
+
+    learned = load_model(model)
+    records = read_vr_gaze(GAZE)
+    training, _ = gaze_split([r.name for r in records])
+    scores = {width: [] for width in INTERPOLATION_WIDTHS}
+    for record in records:
+        if record.name not in training:
+            continue
+        shape = validate_shape(record.points, record.faces)
+        _, ids, point_values, _ = learned.saliency(shape)
+        points = normalising_frame(shape).apply(shape.vertices)
+        maps = np.stack(
+            [
+                gaussian_interpolate(points[ids], point_values, points, width)
+                for width in INTERPOLATION_WIDTHS
+            ],
+            axis=1,
+        )
+        salient = np.asarray(record.salient, dtype=bool)
+        curves = auc_blur_curves(points, maps, salient, np.asarray(BLUR_SCALES))
+        for width, curve, values in zip(INTERPOLATION_WIDTHS, curves, maps.T, strict=True):
+            scores[width].append((curve.peak_auc, lcc(values, record.fixation_time)))
+    rows = [
+        {
+            "width": w,
+            "auc": float(np.mean([a for a, _ in r])),
+            "lcc": float(np.mean([c for _, c in r])),
+        }
+        for w, r in scores.items()
+    ]
+    return {"shapes": len(training), "library_width": SIGMA, "rows": rows}
+
+
 def _rotation_lcc(model: Path, out: Path) -> float:
     """LCC between the learned map of the bundled bunny and of a rotated copy, carried back."""
     folder = out / f"rotation_{model.name}"
@@ -466,6 +512,25 @@ def _markdown(report: dict) -> str:
         f"Inputs: {report['inputs']}. LCC between the learned map of the bundled bunny and of a "
         f"randomly rotated copy (carried back): {report['rotation_lcc']:.3f}.",
     ]
+    interpolation = report.get("interpolation")
+    if interpolation:
+        best = max(interpolation["rows"], key=lambda r: r["auc"] + r["lcc"])
+        lines += [
+            "",
+            f"## Interpolation width, compared on the {interpolation['shapes']} training gaze "
+            "shapes",
+            "",
+            "The Gaussian that carries the saliency of the metric's points to every vertex "
+            f"(normalised units). The library's width: {interpolation['library_width']:g}; the "
+            f"best here (AUC + LCC): {best['width']:g}. The model was trained on these shapes, "
+            "so the scores are optimistic: only their order is used.",
+            "",
+            "| width | AUC | LCC |",
+            "|---:|---:|---:|",
+        ]
+        lines += [
+            f"| {r['width']:g} | {r['auc']:.3f} | {r['lcc']:.3f} |" for r in interpolation["rows"]
+        ]
     selection = report.get("selection")
     if selection:
         chosen = selection["chosen"]
@@ -608,6 +673,7 @@ def main_(argv=None) -> int:
     )
     report["saliency"] = _saliency_report(model, out)
     report["rotation_lcc"] = _rotation_lcc(model, out)
+    report["interpolation"] = _interpolation(model)
     _save(report)  # after every stage, so that a later failure keeps what was measured
     report["selection"] = _selection(model)
     _save(report)

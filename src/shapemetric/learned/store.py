@@ -32,8 +32,9 @@ WEIGHTS = "model.pt"
 
 #: points the metric is built on at inference
 INFERENCE_POINTS = 2000
-#: width of the Gaussian that carries point saliency to vertices, normalised units
-SIGMA = 0.03
+#: width of the Gaussian that carries point saliency to vertices, normalised units; chosen on
+#: the training gaze shapes (docs/decisions.md, "Interpolation width")
+SIGMA = 0.015
 
 
 @dataclass(frozen=True)
