@@ -2,15 +2,16 @@
 
 Run from the repository root (part of ``make learned-report``; needs the ``bench`` extra)::
 
-    python benchmarks/per_point_baseline.py
+    python benchmarks/per_point_baseline.py [--targets fixation,salient,smoothed]
 
 Issue 6 quotes a gradient-boosted per-point predictor as the bar the learned metric should
 beat. This script measures one on exactly the inputs, pools, split and scoring of the learned
 metric, so that the two can be compared: scikit-learn's ``HistGradientBoostingRegressor``
 (300 trees, learning rate 0.05, seed 0), fitted on every pool point of the 34 training gaze
 shapes, for each training target of ``learned.data.TARGETS``, with the SH amplitudes
-standardised per shape (as the network's first layer does) and with or without the height
-and normal channels. Its predictions at the 3,000 pool points of each validation shape are
+standardised per shape (as the network's first layer does), with the reported model's extra
+channels (``learned_metric.EXTRA``), with height and normal only, and with none. Its
+predictions at the 3,000 pool points of each validation shape are
 interpolated to every point as the learned metric's saliency is (``learned.store.SIGMA``),
 then scored as ``evaluate saliency`` scores every method: peak AUC over blur, LCC, NSS.
 
@@ -19,6 +20,7 @@ Writes ``benchmarks/results/per_point_baseline.json`` and ``.md``.
 
 from __future__ import annotations
 
+import argparse
 import datetime
 import json
 import os
@@ -35,7 +37,7 @@ from shapemetric.evaluate.readers.vr_gaze import read_vr_gaze
 from shapemetric.evaluate.saliency_benchmark import BLUR_SCALES
 from shapemetric.files import atomic_path
 from shapemetric.learned.data import TARGETS, cached_pools, gaze_split
-from shapemetric.learned.features import FeatureSettings
+from shapemetric.learned.features import EXTRA_CHANNELS, FeatureSettings
 from shapemetric.learned.store import SIGMA
 from shapemetric.mesh.interpolate import gaussian_interpolate
 from shapemetric.mesh.normalise import normalising_frame
@@ -45,21 +47,31 @@ REPO = Path(__file__).resolve().parent.parent
 GAZE = REPO / ".." / "shared" / "data" / "saliency" / "vr_gaze"
 OUT = REPO / "benchmarks" / "results"
 CACHE = Path(os.environ.get("SHAPEMETRIC_CACHE", Path.home() / ".cache" / "shapemetric"))
-#: the learned metric's command-line input settings and pool (learn train defaults)
-FEATURES = FeatureSettings(grid=192, extra=("height", "normal"))
+#: the reported model's input settings and pool (learn train defaults; learned_metric.EXTRA)
+FEATURES = FeatureSettings(grid=192, extra=("height", "normal", "visibility", "openness"))
 POOL, SEED = 3000, 0
+#: the extra channels of each input variant compared
+VARIANTS = (FEATURES.extra, ("height", "normal"), ())
 
 
-def _inputs(raw: np.ndarray, extra: bool) -> np.ndarray:
+def _inputs(raw: np.ndarray, extra: tuple[str, ...]) -> np.ndarray:
+    """The per-shape standardised SH amplitudes and the chosen extra channels of raw rows."""
     width = FEATURES.shells * FEATURES.bands
     sh = raw[:, :width]
     columns = [(sh - sh.mean(axis=0)) / (sh.std(axis=0) + 1e-5)]
-    if extra:
-        columns.append(raw[:, width:])
+    start = width
+    for name in FEATURES.extra:
+        if name in extra:
+            columns.append(raw[:, start : start + EXTRA_CHANNELS[name]])
+        start += EXTRA_CHANNELS[name]
     return np.concatenate(columns, axis=1)
 
 
-def _scores(model, pools, extra: bool, records) -> dict:
+def _label(extra: tuple[str, ...]) -> str:
+    return "SH + " + ", ".join(extra) if extra else "SH only"
+
+
+def _scores(model, pools, extra: tuple[str, ...], records) -> dict:
     per_shape = {}
     for pool in pools:
         record = records[pool.name]
@@ -80,21 +92,29 @@ def _scores(model, pools, extra: bool, records) -> dict:
     return {"mean": mean, "per_shape": per_shape}
 
 
-def main() -> int:
+def main(argv=None) -> int:
     from sklearn.ensemble import HistGradientBoostingRegressor
+
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--targets", default=",".join(TARGETS), help="training targets")
+    args = parser.parse_args(argv)
+    targets = [t for t in args.targets.split(",") if t]
+    unknown = [t for t in targets if t not in TARGETS]
+    if unknown:
+        raise SystemExit(f"--targets: unknown {unknown[0]!r}; choose from {', '.join(TARGETS)}")
 
     if not GAZE.is_dir():
         raise SystemExit(f"{GAZE}: the shared data are needed")
     records = {r.name: r for r in read_vr_gaze(GAZE)}
     train_names, validation_names = gaze_split(list(records))
     rows = []
-    for target in TARGETS:
+    for target in targets:
         pools = cached_pools(
             "vr-gaze", GAZE, FEATURES, POOL, SEED, cache=CACHE / "learned", target=target
         )
         train = [p for p in pools if p.name in train_names]
         validation = [p for p in pools if p.name in validation_names]
-        for extra in (True, False):
+        for extra in VARIANTS:
             x = np.concatenate([_inputs(p.raw, extra) for p in train])
             y = np.concatenate([p.target / max(p.target.max(), 1e-12) for p in train])
             started = time.perf_counter()
@@ -104,7 +124,7 @@ def main() -> int:
             seconds = time.perf_counter() - started
             row = {
                 "target": target,
-                "inputs": "SH + height, normal" if extra else "SH only",
+                "inputs": _label(extra),
                 "fit_seconds": seconds,
                 **_scores(model, validation, extra, records),
             }
@@ -117,7 +137,7 @@ def main() -> int:
             "cores": os.cpu_count(),
             "python": platform.python_version(),
         },
-        "command": "python benchmarks/per_point_baseline.py",
+        "command": "python benchmarks/per_point_baseline.py " + " ".join(argv or sys.argv[1:]),
         "training_points": sum(len(p.vertices) for p in train),
         "validation_shapes": validation_names,
         "rows": rows,
