@@ -67,6 +67,8 @@ THETAS = (0.001, 0.003, 0.01, 0.03, 0.1)
 WEIGHTS = (0.5, 1.0, 2.0)
 #: widths (normalised units) of the Gaussian carrying point saliency to vertices, compared
 INTERPOLATION_WIDTHS = (0.01, 0.015, 0.02, 0.03, 0.05)
+#: widths whose AUC + LCC are this close to the best one's are reported as tied with it
+WIDTH_TIE = 0.002
 #: every N-th training-people pair of test_pairs.txt is used to choose theta
 THETA_PAIRS_EVERY = 16
 
@@ -514,7 +516,12 @@ def _markdown(report: dict) -> str:
     ]
     interpolation = report.get("interpolation")
     if interpolation:
-        best = max(interpolation["rows"], key=lambda r: r["auc"] + r["lcc"])
+        top = max(r["auc"] + r["lcc"] for r in interpolation["rows"])
+        best = ", ".join(
+            f"{r['width']:g}"
+            for r in interpolation["rows"]
+            if r["auc"] + r["lcc"] >= top - WIDTH_TIE
+        )
         lines += [
             "",
             f"## Interpolation width, compared on the {interpolation['shapes']} training gaze "
@@ -522,7 +529,8 @@ def _markdown(report: dict) -> str:
             "",
             "The Gaussian that carries the saliency of the metric's points to every vertex "
             f"(normalised units). The library's width: {interpolation['library_width']:g}; the "
-            f"best here (AUC + LCC): {best['width']:g}. The model was trained on these shapes, "
+            f"best here (AUC + LCC, within {WIDTH_TIE:g} of the top): {best}. The model was "
+            "trained on these shapes, "
             "so the scores are optimistic: only their order is used.",
             "",
             "| width | AUC | LCC |",

@@ -99,6 +99,8 @@ def main(argv=None) -> int:
     parser.add_argument("--targets", default=",".join(TARGETS), help="training targets")
     args = parser.parse_args(argv)
     targets = [t for t in args.targets.split(",") if t]
+    if not targets:
+        raise SystemExit("--targets: name at least one target")
     unknown = [t for t in targets if t not in TARGETS]
     if unknown:
         raise SystemExit(f"--targets: unknown {unknown[0]!r}; choose from {', '.join(TARGETS)}")
@@ -137,7 +139,7 @@ def main(argv=None) -> int:
             "cores": os.cpu_count(),
             "python": platform.python_version(),
         },
-        "command": "python benchmarks/per_point_baseline.py " + " ".join(argv or sys.argv[1:]),
+        "command": " ".join(["python benchmarks/per_point_baseline.py", *(argv or sys.argv[1:])]),
         "training_points": sum(len(p.vertices) for p in train),
         "validation_shapes": validation_names,
         "rows": rows,

@@ -1,6 +1,7 @@
 """The learned metric of chapter 4: model mathematics, training, storage and inference."""
 
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -8,7 +9,9 @@ import pytest
 from shapemetric.errors import InvalidInputError
 from shapemetric.learned.data import PointPool, faust_split, gaze_split
 from shapemetric.learned.features import FeatureSettings, raw_features, scale_steps
+from shapemetric.mesh.io import load_shape
 from shapemetric.mesh.validate import validate_shape
+from shapemetric.mesh.visibility import view_directions
 from tests.shapes import make_bumpy_sphere, random_rotation
 
 torch = pytest.importorskip("torch")
@@ -22,6 +25,7 @@ from shapemetric.learned.store import (  # noqa: E402
 )
 from shapemetric.learned.training import Trainer, TrainSettings, train  # noqa: E402
 
+BUNNY = Path(__file__).resolve().parent.parent / "src" / "shapemetric" / "data" / "bunny.ply"
 TINY_FEATURES = FeatureSettings(shells=4, bands=4, outer_radius=0.5, grid=40)
 TINY_NETWORK = NetworkSettings(hidden=12, layers=2)
 
@@ -196,25 +200,33 @@ def test_height_channel_follows_the_up_axis():
 
 def test_visibility_follows_the_input_axes_and_openness_turns_with_the_shape():
     shape = _sphere()
-    rotation = random_rotation(5)
-    rotated = validate_shape(shape.vertices @ rotation.T, shape.faces)
     ids = np.arange(0, len(shape.vertices), 5)
     settings = FeatureSettings(shells=2, bands=2, grid=64, extra=("visibility", "openness"))
     assert settings.step_width == 4 + 14 + 1
-    raw, turned = (raw_features(s, ids, settings) for s in (shape, rotated))
-    seen, openness = raw[:, 4:18], raw[:, 18]
+    raw = raw_features(shape, ids, settings)
+    assert raw.shape == (len(ids), settings.step_width)
+    seen = raw[:, 4:18]
     assert set(np.unique(seen)) <= {0.0, 1.0}
     # on a (bumpy) sphere a point sees out along the input directions it faces
     radial = shape.vertices[ids] / np.linalg.norm(shape.vertices[ids], axis=1, keepdims=True)
-    from shapemetric.mesh.visibility import view_directions
-
     facing = radial @ view_directions().T
     assert seen[facing > 0.8].mean() > 0.9
     assert seen[facing < -0.2].mean() < 0.05
-    # openness is counted in the normalising frame, so it barely changes with a rotation;
-    # visibility is counted along the input axes, so it changes
-    assert np.abs(openness - turned[:, 18]).mean() < 0.05
-    assert np.abs(seen - turned[:, 4:18]).mean() > 0.1
+
+
+def test_openness_is_rotation_invariant_and_visibility_is_not():
+    bunny = load_shape(BUNNY)
+    turned = validate_shape(bunny.vertices @ random_rotation(5).T, bunny.faces)
+    ids = np.arange(0, len(bunny.vertices), 3)
+    settings = FeatureSettings(shells=2, bands=2, grid=96, extra=("visibility", "openness"))
+    raw, raw_turned = (raw_features(s, ids, settings) for s in (bunny, turned))
+    openness = raw[:, 18]
+    assert openness.std() > 0.05  # it varies over the bunny: ears, belly, between the feet
+    # counted in the normalising frame, openness follows each vertex through the rotation
+    # (to rounding; counted along the input axes it would differ by about 0.017 on average);
+    # visibility is counted along the input axes, so it does not
+    assert np.abs(openness - raw_turned[:, 18]).mean() < 0.002
+    assert np.abs(raw[:, 4:18] - raw_turned[:, 4:18]).mean() > 0.1
 
 
 def test_unknown_channel_is_refused():

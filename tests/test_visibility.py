@@ -54,6 +54,20 @@ def test_the_floor_of_a_cup_sees_up_only_between_its_walls():
     np.testing.assert_array_equal(seen, np.tile(expected, (2, 1)))
 
 
+def test_rays_grazing_a_plane_are_blocked_below_about_30_degrees():
+    plane = (
+        trimesh.Trimesh([[-1, -1, 0], [1, -1, 0], [1, 1, 0], [-1, 1, 0]], [[0, 1, 2], [0, 2, 3]])
+        .subdivide()
+        .subdivide()
+    )
+    field = _field(np.asarray(plane.vertices), np.asarray(plane.faces))
+    elevation = np.radians([10.0, 25.0, 36.0, 60.0, 90.0])
+    directions = np.stack([np.cos(elevation), 0 * elevation, np.sin(elevation)], axis=1)
+    seen = ray_visibility(field, np.zeros((1, 3)), directions)[0]
+    # asin(1.55 / 3) = 31 degrees at the default start and threshold
+    np.testing.assert_array_equal(seen, [False, False, True, True, True])
+
+
 def test_bad_threshold_and_shapes_are_refused():
     sphere = trimesh.creation.icosphere(subdivisions=2)
     field = _field(np.asarray(sphere.vertices), np.asarray(sphere.faces), 32)
@@ -63,3 +77,9 @@ def test_bad_threshold_and_shapes_are_refused():
         ray_visibility(field, np.zeros((3, 2)), view_directions())
     with pytest.raises(InvalidInputError, match="count"):
         sphere_directions(0)
+    with pytest.raises(InvalidInputError, match="zero length"):
+        ray_visibility(field, sphere.vertices, np.zeros((1, 3)))
+    with pytest.raises(InvalidInputError, match="finite"):
+        ray_visibility(field, np.full((1, 3), np.nan), view_directions())
+    with pytest.raises(InvalidInputError, match="start"):
+        ray_visibility(field, sphere.vertices, view_directions(), start=1e6)

@@ -67,8 +67,8 @@ def add_learn(commands, parser_class) -> None:
     t.add_argument(
         "--extra",
         default="",
-        help="extra input channels, comma-separated: height, normal, visibility (not rotation "
-        "invariant) and openness (rotation invariant)",
+        help="extra input channels, comma-separated: height, normal, visibility (these three "
+        "are not rotation invariant), openness (rotation invariant)",
     )
     t.add_argument("--optimiser", choices=("sgd", "adam"), default="adam")
     t.add_argument(

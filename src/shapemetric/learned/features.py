@@ -13,8 +13,8 @@ rotation invariant: ``height`` (the input coordinate along ``up_axis``, rescaled
 over the shape), ``normal`` (the unit normal in input coordinates, 3 values) and
 ``visibility`` (whether the point sees out of the shape along each of the 14
 ``mesh.visibility.view_directions`` of the input axes, 0 or 1). ``openness``, the fraction
-of OPENNESS_DIRECTIONS directions spread over the sphere that the point sees out along, is
-rotation invariant up to the voxel grid: it turns with the normalising frame.
+of ``OPENNESS_DIRECTIONS`` directions spread over the sphere that the point sees out along,
+is counted in the normalising frame, so it is rotation invariant as the SH amplitudes are.
 """
 
 from __future__ import annotations

@@ -1,16 +1,16 @@
 """Which directions a surface point can be seen from, by marching rays through its distance field.
 
-A point is visible from direction d when the ray p + t d, t > 0, leaves the shape's box
+A point is visible from direction d when the ray p + t d, t > 0, leaves the field's grid
 without coming near the surface again. The surface is the thin band of the Gaussian
 distance field (``mesh.distance_field``), so meshes and point clouds are treated alike and
 no triangle is intersected: the ray is sampled every voxel, and it is blocked where the
 field exceeds ``threshold`` (exp(-d^2 / 2) > 0.3: within about 1.55 voxels of the surface).
 The march starts ``start`` voxels from the point, outside the point's own band, so rays
-that graze the point's own surface (within about 25 degrees of its tangent plane) count as
-blocked, as do those into the solid.
+that graze the point's own surface (within about 30 degrees of its tangent plane at the
+defaults: asin(1.55 / 3)) count as blocked, as do those into the solid.
 
 Viewers in the gaze experiments looked at upright objects from the side and from above;
-``VIEW_DIRECTIONS`` are the 6 axis directions and the 8 diagonals of the data's own axes.
+``view_directions`` are the 6 axis directions and the 8 diagonals of the data's own axes.
 """
 
 from __future__ import annotations
@@ -20,8 +20,8 @@ import numpy as np
 from shapemetric.errors import InvalidInputError
 from shapemetric.mesh.distance_field import DistanceField
 
-#: points marched together; bounds memory to about BLOCK * directions * steps * 4 bytes
-BLOCK = 256
+#: field samples held at once (float32): the points marched together are sized to it
+BLOCK_SAMPLES = 2**23
 
 
 def view_directions() -> np.ndarray:
@@ -54,7 +54,8 @@ def ray_visibility(
     Parameters
     ----------
     field : DistanceField of the surface, normalised units.
-    points : (n, 3) float, surface points in the field's units.
+    points : (n, 3) float, surface points in the field's units, inside its grid (outside,
+        samples take the nearest boundary cell's value, which is 0 there: the point sees out).
     directions : (k, 3) float, unit directions in the field's units.
     start : float, voxels from the point where the march begins.
     threshold : float in (0, 1), field value that blocks a ray.
@@ -67,15 +68,23 @@ def ray_visibility(
     d = np.asarray(directions, dtype=np.float64)
     if p.ndim != 2 or p.shape[1] != 3 or d.ndim != 2 or d.shape[1] != 3:
         raise InvalidInputError("points and directions should have shape (n, 3)")
+    if not (np.all(np.isfinite(p)) and np.all(np.isfinite(d))):
+        raise InvalidInputError("points and directions should be finite")
+    length = np.linalg.norm(d, axis=1, keepdims=True)
+    if np.any(length == 0):
+        raise InvalidInputError("a direction has zero length")
     if not 0.0 < threshold < 1.0:
         raise InvalidInputError(f"threshold should be in (0, 1), is {threshold}")
-    d = d / np.linalg.norm(d, axis=1, keepdims=True)
-    # no ray inside the box is longer than its diagonal
-    reach = np.linalg.norm(np.asarray(field.values.shape, dtype=np.float64))
+    # no ray inside the grid is longer than its diagonal
+    reach = float(np.linalg.norm(np.asarray(field.values.shape, dtype=np.float64)))
+    if not 0.0 <= start < reach:
+        raise InvalidInputError(f"start should be in [0, {reach:.0f}) voxels, is {start}")
+    d = d / length
     t = field.spacing * np.arange(start, reach + 1.0)
     offsets = (d[:, None, :] * t[None, :, None]).reshape(-1, 3)
+    block = max(1, BLOCK_SAMPLES // len(offsets))
     out = np.empty((len(p), len(d)), dtype=bool)
-    for lo in range(0, len(p), BLOCK):
-        samples = field.sample_around(p[lo : lo + BLOCK], offsets)
-        out[lo : lo + BLOCK] = samples.reshape(-1, len(d), len(t)).max(axis=2) < threshold
+    for lo in range(0, len(p), block):
+        samples = field.sample_around(p[lo : lo + block], offsets)
+        out[lo : lo + block] = samples.reshape(-1, len(d), len(t)).max(axis=2) < threshold
     return out
