@@ -321,6 +321,42 @@ def test_same_seed_same_model_and_refusals(tmp_path):
         load_model(tmp_path)
 
 
+def test_model_records_its_channel_constants_and_interpolation_width(tmp_path):
+    from shapemetric.learned import features as feature_module
+    from shapemetric.learned.store import SIGMA, LearnedMetric, build_network
+
+    settings = FeatureSettings(shells=4, bands=4, outer_radius=0.5, grid=40, extra=("openness",))
+    learned = LearnedMetric(settings, TINY_NETWORK, build_network(settings, TINY_NETWORK))
+    learned.save(tmp_path / "m")
+    config = json.loads((tmp_path / "m" / "config.json").read_text())
+    assert config["channels"]["openness_directions"] == feature_module.OPENNESS_DIRECTIONS
+    assert config["inference"] == {"interpolation_width": SIGMA}
+    # a recorded width is the one used: wider carries more smoothly, so the maps differ
+    config["inference"]["interpolation_width"] = 4 * SIGMA
+    (tmp_path / "m" / "config.json").write_text(json.dumps(config))
+    wide = load_model(tmp_path / "m")
+    assert wide.interpolation_width == 4 * SIGMA
+    shape = _sphere()
+    narrow_map = learned.saliency(shape, points=60)[0]
+    wide_map = wide.saliency(shape, points=60)[0]
+    assert not np.allclose(narrow_map, wide_map)
+    # inputs computed with other constants are refused, not silently reused
+    config["channels"]["openness_directions"] += 1
+    (tmp_path / "m" / "config.json").write_text(json.dumps(config))
+    with pytest.raises(InvalidInputError, match="retrain it"):
+        load_model(tmp_path / "m")
+
+
+def test_pool_cache_key_follows_the_channel_constants(monkeypatch):
+    from shapemetric.learned import data as data_module
+    from shapemetric.learned import features as feature_module
+
+    settings = FeatureSettings(extra=("openness",))
+    key = data_module._cache_key("vr-gaze", ".", settings, 500, 0, None)
+    monkeypatch.setattr(feature_module, "OPENNESS_DIRECTIONS", 32)
+    assert data_module._cache_key("vr-gaze", ".", settings, 500, 0, None) != key
+
+
 # -- saliency-induced embeddings (eq. 4.2) ---------------------------------------------------
 
 

@@ -25,7 +25,7 @@ from pathlib import Path
 import numpy as np
 
 from shapemetric.errors import InvalidInputError
-from shapemetric.learned.features import FeatureSettings, raw_features
+from shapemetric.learned.features import FeatureSettings, channel_parameters, raw_features
 from shapemetric.mesh.normalise import normalising_frame
 from shapemetric.mesh.validate import validate_shape
 from shapemetric.progress import progress_bar
@@ -175,6 +175,7 @@ def _cache_key(kind, directory, settings: FeatureSettings, pool, seed, names) ->
             kind,
             str(Path(directory).resolve()),
             settings.to_json(),
+            channel_parameters(settings.extra),
             pool,
             seed,
             sorted(names) if names is not None else None,

@@ -40,6 +40,25 @@ OPENNESS_DIRECTIONS = 64
 #: neighbours used to estimate a point-cloud normal
 NORMAL_NEIGHBOURS = 12
 
+#: where a visibility ray starts (voxels from its point) and the field value that blocks it
+VISIBILITY_START = 3.0
+VISIBILITY_THRESHOLD = 0.3
+
+
+def channel_parameters(extra: tuple[str, ...]) -> dict:
+    """Constants of the optional channels ``extra`` that ``FeatureSettings`` does not carry.
+    Model configs and the pool cache key record them, so that a change here is refused by
+    old models and rebuilds cached inputs instead of silently reusing them."""
+    parameters = {}
+    if "normal" in extra:
+        parameters["normal_neighbours"] = NORMAL_NEIGHBOURS
+    if "visibility" in extra or "openness" in extra:
+        parameters["visibility_start"] = VISIBILITY_START
+        parameters["visibility_threshold"] = VISIBILITY_THRESHOLD
+    if "openness" in extra:
+        parameters["openness_directions"] = OPENNESS_DIRECTIONS
+    return parameters
+
 
 @dataclass(frozen=True)
 class FeatureSettings:
@@ -126,6 +145,10 @@ def point_normals(shape: Shape) -> np.ndarray:
     return _unit(normals)
 
 
+def _seen(field, points: np.ndarray, directions: np.ndarray) -> np.ndarray:
+    return ray_visibility(field, points, directions, VISIBILITY_START, VISIBILITY_THRESHOLD)
+
+
 def raw_features(shape: Shape, points: np.ndarray, settings: FeatureSettings) -> np.ndarray:
     """Per-point raw inputs at chosen vertices of a shape.
 
@@ -162,9 +185,9 @@ def raw_features(shape: Shape, points: np.ndarray, settings: FeatureSettings) ->
             column = point_normals(shape)[ids]
         elif name == "visibility":
             # input-axis directions, turned into the normalising frame the field lives in
-            column = ray_visibility(field, normalised[ids], view_directions() @ frame.axes.T)
+            column = _seen(field, normalised[ids], view_directions() @ frame.axes.T)
         else:
-            seen = ray_visibility(field, normalised[ids], sphere_directions(OPENNESS_DIRECTIONS))
+            seen = _seen(field, normalised[ids], sphere_directions(OPENNESS_DIRECTIONS))
             column = seen.mean(axis=1, keepdims=True)
         columns.append(np.asarray(column, dtype=np.float32))
     return np.concatenate(columns, axis=1)

@@ -1,7 +1,8 @@
 """A trained metric on disk, and its use on any shape: the metric among chosen vertices, saliency.
 
 A model directory holds ``config.json`` (format, version, feature and network settings, the
-training settings and data provenance), ``model.pt`` (the network's weights), and, from
+constants of its optional input channels, the inference interpolation width, the training
+settings and data provenance), ``model.pt`` (the network's weights), and, from
 training, ``checkpoint.pt`` (weights, optimiser, step, RNG states) and ``losses.csv``.
 
 At inference the metric is built on ``points`` vertices of the shape (2,000 by default, a
@@ -20,7 +21,12 @@ import numpy as np
 
 from shapemetric.errors import InvalidInputError
 from shapemetric.files import atomic_path, read_model_config, save_torch
-from shapemetric.learned.features import FeatureSettings, raw_features, scale_steps
+from shapemetric.learned.features import (
+    FeatureSettings,
+    channel_parameters,
+    raw_features,
+    scale_steps,
+)
 from shapemetric.mesh.interpolate import gaussian_interpolate
 from shapemetric.mesh.normalise import normalising_frame
 from shapemetric.mesh.validate import Shape
@@ -73,6 +79,12 @@ class LearnedMetric:
         self.net = net
         self.config = config or {}
 
+    @property
+    def interpolation_width(self) -> float:
+        """Width of the Gaussian that carries point saliency to vertices (normalised units):
+        the model's recorded one, else ``SIGMA`` (models saved before it was recorded)."""
+        return float(self.config.get("inference", {}).get("interpolation_width", SIGMA))
+
     def metric_at(self, shape: Shape, ids: np.ndarray) -> np.ndarray:
         """(n, n) float64 learned metric M among vertices ``ids`` of ``shape``."""
         import torch
@@ -114,7 +126,7 @@ class LearnedMetric:
         # the Perron vector: non-negative up to rounding, sign fixed by principal_eigenpair
         v = np.clip(principal_eigenpair(metric).vector, 0.0, None)
         normalised = normalising_frame(shape).apply(shape.vertices)
-        values = gaussian_interpolate(normalised[ids], v, normalised, SIGMA)
+        values = gaussian_interpolate(normalised[ids], v, normalised, self.interpolation_width)
         peak = values.max()
         return (values / peak if peak > 0 else values), ids, v, metric
 
@@ -127,9 +139,11 @@ class LearnedMetric:
             "version": VERSION,
             "features": self.features.to_json(),
             "network": self.network.to_json(),
+            "inference": {"interpolation_width": self.interpolation_width},
             **(extra_config or self.config),
         }
         config["format"], config["version"] = FORMAT, VERSION
+        config["channels"] = channel_parameters(self.features.extra)
         save_torch(self.net.state_dict(), folder / WEIGHTS)
         with atomic_path(folder / CONFIG) as tmp:  # last: a complete folder
             tmp.write_text(json.dumps(config, indent=2) + "\n")
@@ -150,6 +164,12 @@ def load_model(folder: str | os.PathLike) -> LearnedMetric:
         network = NetworkSettings(**config["network"])
     except (KeyError, TypeError) as error:
         raise InvalidInputError(f"{folder / CONFIG}: incomplete settings ({error})") from None
+    recorded = config.get("channels")  # absent in models saved before it was recorded
+    if recorded is not None and recorded != channel_parameters(features.extra):
+        raise InvalidInputError(
+            f"{folder}: its input channels were computed with {recorded}, this version uses "
+            f"{channel_parameters(features.extra)}; retrain it"
+        )
     net = build_network(features, network)
     path = folder / WEIGHTS
     if not path.is_file():
