@@ -65,12 +65,22 @@ CONSISTENCY_PAIRS = 20
 THETAS = (0.001, 0.003, 0.01, 0.03, 0.1)
 #: weights of the learned embeddings beside the spectral ones tried there
 WEIGHTS = (0.5, 1.0, 2.0)
-#: widths (normalised units) of the Gaussian carrying point saliency to vertices, compared
-INTERPOLATION_WIDTHS = (0.01, 0.015, 0.02, 0.03, 0.05)
+#: widths (normalised units) of the Gaussian carrying point saliency to vertices, and numbers
+#: of draws averaged, compared
+INTERPOLATION_WIDTHS = (0.01, 0.015, 0.02, 0.03)
+INFERENCE_DRAWS = (1, 2, 4, 8)
 #: widths whose AUC + LCC are this close to the best one's are reported as tied with it
 WIDTH_TIE = 0.002
 #: every N-th training-people pair of test_pairs.txt is used to choose theta
 THETA_PAIRS_EVERY = 16
+#: the report's stages (``--stages``) and the report keys each one writes
+STAGES = {
+    "saliency": ("saliency", "rotation_lcc"),
+    "interpolation": ("interpolation",),
+    "selection": ("selection",),
+    "matching": ("matching", "untrained_control"),
+    "ablations": ("ablations",),
+}
 
 
 def _run(args: list[str]) -> None:
@@ -239,8 +249,11 @@ def _selection(model: Path) -> dict:
     training people. Per pair: the spectral map (orientation test on); the same map after
     the joint rounds with weight 0 (the control: more ZoomOut, nothing learned); then, for
     each of ``THETAS``, the learned embeddings alone through the matcher, and the spectral
-    map refined beside them with each of ``WEIGHTS`` (``matching.joint``). A shape's metric
-    is computed once for all theta. Held-out people are never looked at here.
+    map refined beside them with each of ``WEIGHTS`` (``matching.joint``); and, at every
+    theta and weight, the untrained control: the same refinement beside the embeddings of
+    an all-zero metric (``_untrained``), so that what the learning adds shows apart from
+    what the constant part of S adds. A shape's metric is computed once for all theta.
+    Held-out people are never looked at here.
     """
     from shapemetric.cli import _learned_model
     from shapemetric.evaluate.matching import MatchingCase, evaluate_pairs, summarise
@@ -255,7 +268,7 @@ def _selection(model: Path) -> dict:
     started = time.perf_counter()
     pairs = _pairs_of("training")[::THETA_PAIRS_EVERY]
     learned = _learned_model("learned", str(model))
-    shapes, spectral, surfaces, embeddings = {}, {}, {}, {}
+    shapes, spectral, surfaces, embeddings, untrained = {}, {}, {}, {}, {}
     for name in dict.fromkeys(n for pair in pairs for n in pair):
         shapes[name] = read_faust_shape(FAUST, name)
         shape = validate_shape(shapes[name].vertices, shapes[name].faces)
@@ -264,21 +277,24 @@ def _selection(model: Path) -> dict:
         metric = learned.metric_at(shape, np.arange(len(shape.vertices)))
         for theta in THETAS:
             embeddings[name, theta] = learned_embedding(shape, learned, theta, metric=metric)
+            untrained[name, theta] = _untrained(theta)(shape)
         print(f"embedded {name}", file=sys.stderr)
-    # (theta, weight): theta 0 is spectral; weight None the learned embeddings alone
+    # (theta, weight, metric): theta 0 is spectral; weight None the learned embeddings alone
     maps: dict[tuple, list] = {}
     for a, b in pairs:
         oriented = {"source_surface": surfaces[a], "target_surface": surfaces[b]}
         base = match(spectral[a], spectral[b], **oriented)
-        maps.setdefault((0.0, None), []).append(base)
+        maps.setdefault((0.0, None, None), []).append(base)
         control = joint_refine(spectral[a], spectral[b], base, spectral[a], spectral[b], 0.0)
-        maps.setdefault((0.0, 0.0), []).append(control)
+        maps.setdefault((0.0, 0.0, None), []).append(control)
         for theta in THETAS:
             source, target = embeddings[a, theta], embeddings[b, theta]
-            maps.setdefault((theta, None), []).append(match(source, target, **oriented))
-            for weight in WEIGHTS:
-                refined = joint_refine(spectral[a], spectral[b], base, source, target, weight)
-                maps.setdefault((theta, weight), []).append(refined)
+            maps.setdefault((theta, None, "learned"), []).append(match(source, target, **oriented))
+            for metric, second in (("learned", embeddings), ("untrained", untrained)):
+                source, target = second[a, theta], second[b, theta]
+                for weight in WEIGHTS:
+                    refined = joint_refine(spectral[a], spectral[b], base, source, target, weight)
+                    maps.setdefault((theta, weight, metric), []).append(refined)
         print(f"matched {a} {b}", file=sys.stderr)
     cases = []
     for predicted in maps.values():
@@ -288,27 +304,42 @@ def _selection(model: Path) -> dict:
             cases.append(MatchingCase(a, b, p2p, target_points, source_points, mirror))
     scored = evaluate_pairs(cases, lambda n: (shapes[n].vertices, shapes[n].faces))["pairs"]
     rows = []
-    for i, (theta, weight) in enumerate(maps):
+    for i, (theta, weight, metric) in enumerate(maps):
         s = summarise(scored[i * len(pairs) : (i + 1) * len(pairs)])
         rows.append(
             {
                 "theta": theta,
                 "weight": weight,
+                "metric": metric,
                 "mean_error": s["mean_error"],
                 "mirror_allowed_mean_error": s["symmetric"]["mean_error"],
                 "flipped_pairs": s["symmetric"]["flipped_pairs"],
             }
         )
-        print(f"theta {theta:g}, weight {weight}: {s['mean_error']:.4f}", file=sys.stderr)
-    joint = min((r for r in rows if r["theta"] > 0 and r["weight"]), key=_error)
-    alone = min((r for r in rows if r["theta"] > 0 and r["weight"] is None), key=_error)
+        print(f"theta {theta:g}, weight {weight}, {metric}: {s['mean_error']:.4f}", file=sys.stderr)
+    joint = min((r for r in rows if r["metric"] == "learned" and r["weight"]), key=_error)
+    alone = min((r for r in rows if r["metric"] == "learned" and r["weight"] is None), key=_error)
+    control = min((r for r in rows if r["metric"] == "untrained"), key=_error)
     return {
         "pairs": [list(p) for p in pairs],
         "rows": rows,
         "chosen": {"theta": joint["theta"], "weight": joint["weight"]},
         "chosen_alone": {"theta": alone["theta"]},
+        "chosen_untrained": {"theta": control["theta"], "weight": control["weight"]},
         "seconds": time.perf_counter() - started,
     }
+
+
+def _untrained(theta: float):
+    """shape -> the embeddings of ``learned_embedding`` from an all-zero metric (S = 1 off the
+    diagonal, balanced as usual): the control for what a trained metric adds."""
+    from shapemetric.learned.embedding import learned_embedding
+
+    def embed(shape):
+        n = len(shape.vertices)
+        return learned_embedding(shape, None, theta, metric=np.zeros((n, n)))
+
+    return embed
 
 
 def _error(row: dict) -> float:
@@ -360,48 +391,90 @@ def _matching_report(
     return summary
 
 
+def _untrained_report(out: Path, limit: int | None, theta: float, weight: float) -> dict:
+    """The untrained control on the held-out pairs, at its own chosen theta and weight, and
+    pair by pair against the spectral and spectral + learned maps of ``_matching_report``
+    (read back from its ``matching.json``)."""
+    from shapemetric.evaluate.matching import evaluate_faust
+
+    pairs = _pairs_of("held-out")[:limit] if limit else _pairs_of("held-out")
+    started = time.perf_counter()
+    results = evaluate_faust(FAUST, pairs, extra=_untrained(theta), extra_weight=weight)
+    seconds = time.perf_counter() - started
+    errors = np.array([p["mean_error"] for p in results["pairs"]])
+    reported = json.loads((out / "matching_held_out" / "matching.json").read_text())["methods"]
+    compared = {}
+    for label, run in reported.items():
+        if label.startswith(("spectral, ", "spectral + learned")):
+            other = np.array([p["mean_error"] for p in run["pairs"]])
+            if len(other) == len(errors):
+                compared[label] = {
+                    "pairs_below_control": int(np.sum(other < errors)),
+                    "median_difference": float(np.median(other - errors)),
+                }
+    s = results["summary"]
+    return {
+        "theta": theta,
+        "weight": weight,
+        "pairs": s["pairs"],
+        "mean_error": s["mean_error"],
+        "curve_area": s["curve_area"],
+        "mirror_allowed_mean_error": s.get("symmetric", {}).get("mean_error"),
+        "flipped_pairs": s.get("symmetric", {}).get("flipped_pairs"),
+        "against": compared,
+        "seconds": seconds,
+    }
+
+
 def _interpolation(model: Path) -> dict:
-    """Width of the Gaussian that carries the point saliency to every vertex, compared on the
-    training gaze shapes (never the validation ones), scored as ``evaluate saliency`` does."""
+    """Draws and width of the Gaussian that carry the point saliency to every vertex, compared
+    on the training gaze shapes (never the validation ones), scored as ``evaluate saliency``
+    does. Each shape's ``max(INFERENCE_DRAWS)`` draws are computed once; a smaller ensemble
+    is their first draws."""
     from shapemetric.evaluate.measures import auc_blur_curves, lcc
     from shapemetric.evaluate.readers.vr_gaze import read_vr_gaze
     from shapemetric.evaluate.saliency_benchmark import BLUR_SCALES
     from shapemetric.learned.data import gaze_split
-    from shapemetric.learned.store import SIGMA, load_model
-    from shapemetric.mesh.interpolate import gaussian_interpolate
+    from shapemetric.learned.store import INFERENCE_POINTS, carry_draws, load_model
     from shapemetric.mesh.normalise import normalising_frame
     from shapemetric.mesh.validate import validate_shape
 
     learned = load_model(model)
     records = read_vr_gaze(GAZE)
     training, _ = gaze_split([r.name for r in records])
-    scores = {width: [] for width in INTERPOLATION_WIDTHS}
+    grid = [(k, w) for k in INFERENCE_DRAWS for w in INTERPOLATION_WIDTHS]
+    scores = {setting: [] for setting in grid}
     for record in records:
         if record.name not in training:
             continue
         shape = validate_shape(record.points, record.faces)
-        _, ids, point_values, _ = learned.saliency(shape)
+        result = learned.saliency(shape, INFERENCE_POINTS, draws=max(INFERENCE_DRAWS))
         points = normalising_frame(shape).apply(shape.vertices)
         maps = np.stack(
-            [
-                gaussian_interpolate(points[ids], point_values, points, width)
-                for width in INTERPOLATION_WIDTHS
-            ],
+            [carry_draws(points, result.ids[:k], result.point_values[:k], w) for k, w in grid],
             axis=1,
         )
         salient = np.asarray(record.salient, dtype=bool)
         curves = auc_blur_curves(points, maps, salient, np.asarray(BLUR_SCALES))
-        for width, curve, values in zip(INTERPOLATION_WIDTHS, curves, maps.T, strict=True):
-            scores[width].append((curve.peak_auc, lcc(values, record.fixation_time)))
+        for setting, curve, values in zip(grid, curves, maps.T, strict=True):
+            scores[setting].append((curve.peak_auc, lcc(values, record.fixation_time)))
+        print(f"interpolated {record.name}", file=sys.stderr)
     rows = [
         {
+            "draws": k,
             "width": w,
             "auc": float(np.mean([a for a, _ in r])),
             "lcc": float(np.mean([c for _, c in r])),
         }
-        for w, r in scores.items()
+        for (k, w), r in scores.items()
     ]
-    return {"shapes": len(training), "library_width": SIGMA, "rows": rows}
+    return {
+        "shapes": len(training),
+        "points": INFERENCE_POINTS,
+        "library_width": learned.interpolation_width,
+        "library_draws": learned.inference_draws,
+        "rows": rows,
+    }
 
 
 def _rotation_lcc(model: Path, out: Path) -> float:
@@ -492,6 +565,30 @@ def _ablations(cache: Path, out: Path, steps: int, hidden: int) -> dict:
     return {"target_gini": target_gini, "steps": steps, "hidden": hidden, "rows": rows}
 
 
+def _setting(row: dict) -> str:
+    draws = row.get("draws", 1)
+    return f"{draws} draw{'' if draws == 1 else 's'} at width {row['width']:g}"
+
+
+def _carried(report: dict, key: str) -> list[str]:
+    """A note and a blank line for a section carried over from an earlier run, else none."""
+    date = report.get("carried_over", {}).get(key)
+    if date is None and isinstance(report.get(key), dict):
+        date = report[key].get("date")  # ablations of reports before "carried_over"
+    return [f"From the run of {date}: this run did not repeat it.", ""] if date else []
+
+
+def _untrained_choice(selection: dict) -> str:
+    control = selection.get("chosen_untrained")  # absent in reports before the control
+    if control is None:
+        return ""
+    return (
+        " The untrained control (the embeddings of an all-zero metric, S = 1 off the "
+        "diagonal) is chosen the same way: theta = "
+        f"{control['theta']:g}, weight = {control['weight']:g}."
+    )
+
+
 def _markdown(report: dict) -> str:
     lines = [
         "# The learned metric (thesis ch. 4)",
@@ -504,6 +601,7 @@ def _markdown(report: dict) -> str:
         "",
         "## Saliency on the VR gaze validation shapes (8 shapes, never trained on)",
         "",
+        *_carried(report, "saliency"),
         "| method | AUC | LCC | NSS |",
         "|---|---:|---:|---:|",
     ]
@@ -516,28 +614,31 @@ def _markdown(report: dict) -> str:
     ]
     interpolation = report.get("interpolation")
     if interpolation:
-        top = max(r["auc"] + r["lcc"] for r in interpolation["rows"])
-        best = ", ".join(
-            f"{r['width']:g}"
-            for r in interpolation["rows"]
-            if r["auc"] + r["lcc"] >= top - WIDTH_TIE
-        )
+        rows = interpolation["rows"]
+        top = max(r["auc"] + r["lcc"] for r in rows)
+        best = ", ".join(_setting(r) for r in rows if r["auc"] + r["lcc"] >= top - WIDTH_TIE)
+        library = f"width {interpolation['library_width']:g}"
+        if "library_draws" in interpolation:  # reports before the draws compared widths only
+            library = f"{interpolation['library_draws']} draws of {interpolation['points']} "
+            library += f"points, {library}"
         lines += [
             "",
-            f"## Interpolation width, compared on the {interpolation['shapes']} training gaze "
-            "shapes",
+            f"## Inference draws and interpolation width, compared on the "
+            f"{interpolation['shapes']} training gaze shapes",
             "",
-            "The Gaussian that carries the saliency of the metric's points to every vertex "
-            f"(normalised units). The library's width: {interpolation['library_width']:g}; the "
-            f"best here (AUC + LCC, within {WIDTH_TIE:g} of the top): {best}. The model was "
-            "trained on these shapes, "
-            "so the scores are optimistic: only their order is used.",
+            *_carried(report, "interpolation"),
+            "The saliency is the mean over draws of points of the metric's principal "
+            "eigenvector on the draw, carried to every vertex by a Gaussian (width in "
+            f"normalised units). The library's setting: {library}; the best here (AUC + LCC, "
+            f"within {WIDTH_TIE:g} of the top): {best}. The model was trained on these "
+            "shapes, so the scores are optimistic: only their order is used.",
             "",
-            "| width | AUC | LCC |",
-            "|---:|---:|---:|",
+            "| draws | width | AUC | LCC |",
+            "|---:|---:|---:|---:|",
         ]
         lines += [
-            f"| {r['width']:g} | {r['auc']:.3f} | {r['lcc']:.3f} |" for r in interpolation["rows"]
+            f"| {r.get('draws', 1)} | {r['width']:g} | {r['auc']:.3f} | {r['lcc']:.3f} |"
+            for r in rows
         ]
     selection = report.get("selection")
     if selection:
@@ -547,11 +648,13 @@ def _markdown(report: dict) -> str:
             f"## theta and weight, chosen on {len(selection['pairs'])} FAUST pairs of training "
             "people 0-6",
             "",
+            *_carried(report, "selection"),
             "Mean geodesic error (Princeton protocol, orientation test on). theta = 0 is the "
             "spectral map, and with weight 0 the same map after the joint rounds (the control); "
             "'alone' is the learned embeddings alone through the matcher, a weight the spectral "
             f"map refined beside them. Chosen: theta = {chosen['theta']:g}, weight = "
-            f"{chosen['weight']:g}; alone, theta = {selection['chosen_alone']['theta']:g}.",
+            f"{chosen['weight']:g}; alone, theta = {selection['chosen_alone']['theta']:g}."
+            + _untrained_choice(selection),
             "",
             "| theta | learned embeddings | mean geodesic error | mirror allowed | flipped |",
             "|---:|---|---:|---:|---:|",
@@ -559,8 +662,12 @@ def _markdown(report: dict) -> str:
         for r in selection["rows"]:
             if r["theta"] == 0:
                 how = "none" if r["weight"] is None else "none, joint rounds (control)"
+            elif r["weight"] is None:
+                how = "alone"
+            elif r.get("metric") == "untrained":
+                how = f"untrained (zero metric) beside spectral, weight {r['weight']:g}"
             else:
-                how = "alone" if r["weight"] is None else f"beside spectral, weight {r['weight']:g}"
+                how = f"beside spectral, weight {r['weight']:g}"
             lines.append(
                 f"| {r['theta']:g} | {how} | {r['mean_error']:.4f} | "
                 f"{r['mirror_allowed_mean_error']:.4f} | {r['flipped_pairs']} |"
@@ -571,30 +678,40 @@ def _markdown(report: dict) -> str:
             "",
             "## FAUST matching, held-out people 7-9 (Princeton protocol)",
             "",
+            *_carried(report, "matching"),
             "One matcher, with the orientation test against mirror images; theta and weight as "
             "chosen above.",
             "",
             "| embedding | pairs | mean geodesic error | mirror allowed | flipped |",
             "|---|---:|---:|---:|---:|",
         ]
-        for label, s in matching.items():
-            if label == "seconds":
-                continue
+        rows = [(label, s) for label, s in matching.items() if label != "seconds"]
+        control = report.get("untrained_control")
+        if control:
+            label = (
+                f"spectral + untrained (zero metric), theta = {control['theta']:g}, "
+                f"weight = {control['weight']:g}"
+            )
+            rows.append((label, control))
+        for label, s in rows:
             lines.append(
                 f"| {label} | {s['pairs']} | {s['mean_error']:.4f} | "
                 f"{s['mirror_allowed_mean_error']:.4f} | {s['flipped_pairs']} |"
             )
+        if control:
+            lines += ["", "Pair by pair against the untrained control:", ""]
+            lines += [
+                f"- {label}: below it on {c['pairs_below_control']} of {control['pairs']} pairs, "
+                f"median difference {c['median_difference']:+.4f}"
+                for label, c in control["against"].items()
+            ]
     ablations = report.get("ablations")
     if ablations:
         lines += [
             "",
             f"## Ablations ({ablations['steps']} steps, hidden {ablations['hidden']})",
             "",
-            *(  # only ablations carried over from an earlier run have a date
-                [f"From the run of {ablations['date']} (this run skipped them).", ""]
-                if "date" in ablations
-                else []
-            ),
+            *_carried(report, "ablations"),
             f"Target Gini index on the validation points: {ablations['target_gini']:.3f}. "
             "The target rows' fitting losses are each against their own target: compare their "
             "AUC and LCC.",
@@ -649,8 +766,22 @@ def main_(argv=None) -> int:
         action="store_true",
         help="skip the ablations; the report keeps the last run's, marked with their date",
     )
+    parser.add_argument(
+        "--stages",
+        default=",".join(STAGES),
+        help="stages to run, comma-separated (default all); the others are carried over from "
+        "the last report and marked with the date they were measured",
+    )
     parser.add_argument("--matching-limit", type=int, default=None)
     args = parser.parse_args(argv)
+    stages = {s.strip() for s in args.stages.split(",") if s.strip()}
+    unknown = stages - set(STAGES)
+    if unknown:
+        parser.error(
+            f"--stages: unknown {', '.join(sorted(unknown))}; choose from {', '.join(STAGES)}"
+        )
+    if args.no_ablations:
+        stages.discard("ablations")
     for folder in (GAZE, FAUST):
         if not folder.is_dir():
             raise SystemExit(f"{folder}: the shared data are needed")
@@ -679,32 +810,65 @@ def main_(argv=None) -> int:
         + (" + " + ", ".join(config["features"]["extra"]) if config["features"]["extra"] else "")
         + f", hidden {config['network']['hidden']}, {config['network']['embedding']}"
     )
-    report["saliency"] = _saliency_report(model, out)
-    report["rotation_lcc"] = _rotation_lcc(model, out)
-    report["interpolation"] = _interpolation(model)
-    _save(report)  # after every stage, so that a later failure keeps what was measured
-    report["selection"] = _selection(model)
-    _save(report)
-    chosen = report["selection"]["chosen"]
-    report["matching"] = _matching_report(
-        model, out, args.matching_limit, chosen["theta"], chosen["weight"], "matching_held_out"
-    )
-    _save(report)
-    alone = report["selection"]["chosen_alone"]["theta"]
-    if alone != chosen["theta"]:  # the learned embeddings alone at their own best theta
-        extra = _matching_report(
-            model, out, args.matching_limit, alone, chosen["weight"], "matching_held_out_alone"
-        )
-        report["matching"].update({k: v for k, v in extra.items() if "alone" in k})
+    # stages not run are carried over first, so that every intermediate save is whole
+    report["carried_over"] = {}
+    for stage, keys in STAGES.items():
+        if stage in stages:
+            continue
+        for key in keys:
+            if key in previous:
+                report[key] = previous[key]
+                report["carried_over"][key] = _measured_on(previous, key)
+    if "saliency" in stages:
+        report["saliency"] = _saliency_report(model, out)
+        report["rotation_lcc"] = _rotation_lcc(model, out)
         _save(report)
-    if not args.no_ablations:
+    if "interpolation" in stages:
+        report["interpolation"] = _interpolation(model)
+        _save(report)
+    if "selection" in stages:
+        report["selection"] = _selection(model)
+        _save(report)
+    if "matching" in stages:
+        if "selection" not in report:
+            raise SystemExit("the matching stage needs a selection: run --stages selection,...")
+        selection = report["selection"]
+        chosen = selection["chosen"]
+        report["matching"] = _matching_report(
+            model, out, args.matching_limit, chosen["theta"], chosen["weight"], "matching_held_out"
+        )
+        _save(report)
+        alone = selection["chosen_alone"]["theta"]
+        if alone != chosen["theta"]:  # the learned embeddings alone at their own best theta
+            extra = _matching_report(
+                model, out, args.matching_limit, alone, chosen["weight"], "matching_held_out_alone"
+            )
+            report["matching"].update({k: v for k, v in extra.items() if "alone" in k})
+            _save(report)
+        control = selection.get("chosen_untrained")
+        if control is not None:
+            report["untrained_control"] = _untrained_report(
+                out, args.matching_limit, control["theta"], control["weight"]
+            )
+            _save(report)
+    if "ablations" in stages:
         report["ablations"] = _ablations(cache, out, args.ablation_steps, args.ablation_hidden)
         _save(report)
-    elif previous.get("ablations"):  # kept, and marked as from their own run
-        report["ablations"] = {"date": previous["date"], **previous["ablations"]}
-        _save(report)
+    _save(report)
     print(_markdown(report))
     return 0
+
+
+def _measured_on(previous: dict, key: str) -> str:
+    """The date a stage's result in the last report was measured (it may itself have been
+    carried over; ablations of older reports hold their date)."""
+    carried = previous.get("carried_over", {}).get(key)
+    if carried:
+        return carried
+    value = previous[key]
+    if isinstance(value, dict) and "date" in value:
+        return value["date"]
+    return previous["date"]
 
 
 def _save(report: dict) -> None:

@@ -9,7 +9,9 @@ import pytest
 from shapemetric.errors import InvalidInputError
 from shapemetric.learned.data import PointPool, faust_split, gaze_split
 from shapemetric.learned.features import FeatureSettings, raw_features, scale_steps
+from shapemetric.mesh.interpolate import gaussian_interpolate
 from shapemetric.mesh.io import load_shape
+from shapemetric.mesh.normalise import normalising_frame
 from shapemetric.mesh.validate import validate_shape
 from shapemetric.mesh.visibility import view_directions
 from tests.shapes import make_bumpy_sphere, random_rotation
@@ -18,6 +20,7 @@ torch = pytest.importorskip("torch")
 
 from shapemetric.learned import model as m  # noqa: E402
 from shapemetric.learned.store import (  # noqa: E402
+    SIGMA,
     LearnedMetric,
     NetworkSettings,
     build_network,
@@ -172,14 +175,39 @@ def test_learned_saliency_is_rotation_invariant_without_orientation_channels():
     learned = LearnedMetric(TINY_FEATURES, TINY_NETWORK, _tiny_net().float())
     rotation = random_rotation(3)
     rotated = validate_shape(shape.vertices @ rotation.T, shape.faces)
-    a, ids_a, point_a, _ = learned.saliency(shape, points=150, seed=0)
-    b, ids_b, point_b, _ = learned.saliency(rotated, points=150, seed=0)
-    np.testing.assert_array_equal(ids_a, ids_b)
-    np.testing.assert_allclose(point_a, point_b, atol=0.02)
+    first = learned.saliency(shape, points=150, seed=0)
+    second = learned.saliency(rotated, points=150, seed=0)
+    a, b = first.values, second.values
+    for k in range(learned.inference_draws):
+        np.testing.assert_array_equal(first.ids[k], second.ids[k])
+        np.testing.assert_allclose(first.point_values[k], second.point_values[k], atol=0.02)
     # between 150 points most vertices take their nearest point's value, and a vertex halfway
     # between two may go either way under rounding: compare the maps as a whole
     assert np.corrcoef(a, b)[0, 1] > 0.98
     assert np.abs(a - b).mean() < 0.01
+
+
+def test_saliency_draws_average_the_single_draw_maps_computed_one_by_one():
+    from shapemetric.metric.truncated_power import principal_eigenpair
+
+    shape = _sphere()
+    learned = LearnedMetric(TINY_FEATURES, TINY_NETWORK, _tiny_net().float())
+    result = learned.saliency(shape, points=90, seed=3, draws=3)
+    normalised = normalising_frame(shape).apply(shape.vertices)
+    expected = np.zeros(len(shape.vertices))
+    for k in range(3):
+        ids = learned.inference_points(shape, 90, (3, k))
+        np.testing.assert_array_equal(result.ids[k], ids)
+        vector = np.clip(principal_eigenpair(learned.metric_at(shape, ids)).vector, 0.0, None)
+        np.testing.assert_allclose(result.point_values[k], vector, atol=1e-12)
+        carried = gaussian_interpolate(normalised[ids], vector, normalised, SIGMA)
+        expected += carried / carried.max()
+    np.testing.assert_allclose(result.values, expected / expected.max(), atol=1e-12)
+    assert len({tuple(ids) for ids in result.ids}) == 3  # the draws differ
+    again = learned.saliency(shape, points=90, seed=3, draws=3)
+    np.testing.assert_array_equal(result.values, again.values)
+    with pytest.raises(InvalidInputError, match="draws"):
+        learned.saliency(shape, points=90, draws=0)
 
 
 def test_height_channel_follows_the_up_axis():
@@ -272,8 +300,8 @@ def test_training_writes_a_model_that_loads_to_identical_outputs(tmp_path):
     config = json.loads((tmp_path / "model" / "config.json").read_text())
     assert config["version"] == 1 and config["training"]["steps"] == 6
     loaded = load_model(tmp_path / "model")
-    a = learned.saliency(shape, points=120)[0]
-    b = loaded.saliency(shape, points=120)[0]
+    a = learned.saliency(shape, points=120).values
+    b = loaded.saliency(shape, points=120).values
     assert np.array_equal(a, b)
     rows = (tmp_path / "model" / "losses.csv").read_text().splitlines()
     assert len(rows) == 7
@@ -323,22 +351,22 @@ def test_same_seed_same_model_and_refusals(tmp_path):
 
 def test_model_records_its_channel_constants_and_interpolation_width(tmp_path):
     from shapemetric.learned import features as feature_module
-    from shapemetric.learned.store import SIGMA, LearnedMetric, build_network
+    from shapemetric.learned.store import INFERENCE_DRAWS
 
     settings = FeatureSettings(shells=4, bands=4, outer_radius=0.5, grid=40, extra=("openness",))
     learned = LearnedMetric(settings, TINY_NETWORK, build_network(settings, TINY_NETWORK))
     learned.save(tmp_path / "m")
     config = json.loads((tmp_path / "m" / "config.json").read_text())
     assert config["channels"]["openness_directions"] == feature_module.OPENNESS_DIRECTIONS
-    assert config["inference"] == {"interpolation_width": SIGMA}
+    assert config["inference"] == {"interpolation_width": SIGMA, "draws": INFERENCE_DRAWS}
     # a recorded width is the one used: wider carries more smoothly, so the maps differ
     config["inference"]["interpolation_width"] = 4 * SIGMA
     (tmp_path / "m" / "config.json").write_text(json.dumps(config))
     wide = load_model(tmp_path / "m")
     assert wide.interpolation_width == 4 * SIGMA
     shape = _sphere()
-    narrow_map = learned.saliency(shape, points=60)[0]
-    wide_map = wide.saliency(shape, points=60)[0]
+    narrow_map = learned.saliency(shape, points=60).values
+    wide_map = wide.saliency(shape, points=60).values
     assert not np.allclose(narrow_map, wide_map)
     # inputs computed with other constants are refused, not silently reused
     config["channels"]["openness_directions"] += 1

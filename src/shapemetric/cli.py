@@ -80,8 +80,9 @@ def _add_method_options(p) -> None:
     p.add_argument(
         "--samples",
         type=int,
-        default=5000,
-        help="surface samples N (default 5000; for 'learned', the points its metric is built on)",
+        default=None,
+        help="surface samples N (default 5000); for 'learned', the points of each draw its "
+        "metric is built on (default 2000)",
     )
     p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
     p.add_argument(
@@ -110,8 +111,9 @@ def _parameters(args):
     from shapemetric.saliency import SaliencyParameters
 
     overrides = {} if args.scales is None else {"scales": args.scales}
+    if args.samples is not None:
+        overrides["n_samples"] = args.samples
     return SaliencyParameters(
-        n_samples=args.samples,
         seed=args.seed,
         sparsity=args.sparsity,
         sigma=args.sigma,
@@ -174,7 +176,12 @@ def _run_saliency(args) -> int:
     model = _learned_model(args.method, args.model)
     shape = load_shape(source)
     result = saliency_map(
-        shape, args.method, parameters, progress=not (args.json or args.quiet), model=model
+        shape,
+        args.method,
+        parameters,
+        progress=not (args.json or args.quiet),
+        model=model,
+        points=args.samples,
     )
     values = result.values
 
@@ -241,7 +248,9 @@ def _run_features(args) -> int:
         method = "values file"
     else:
         model = _learned_model(args.method, args.model)
-        values = saliency_map(shape, args.method, _parameters(args), not args.quiet, model).values
+        values = saliency_map(
+            shape, args.method, _parameters(args), not args.quiet, model, args.samples
+        ).values
         method = args.method
     points = feature_points(shape, values, args.separation)
     document = {
@@ -296,7 +305,10 @@ def _add_evaluate(commands) -> None:
     s.add_argument("--seed", type=int, default=0, help="random seed of 'ours' (default 0)")
     s.add_argument("--model", help="trained model folder, for method 'learned'")
     s.add_argument(
-        "--samples", type=int, default=None, help="samples of 'ours' and 'learned' (default 5000)"
+        "--samples",
+        type=int,
+        default=None,
+        help="samples of 'ours' (default 5000) and points of each draw of 'learned' (default 2000)",
     )
     s.add_argument(
         "--split",

@@ -116,7 +116,8 @@ def evaluate_dataset(
     Returns the JSON-ready ``{"dataset", "scales", "methods": {NAME: {"mean": {"auc",
     "lcc", "nss"}, "per_shape": {SHAPE: {...}}, "auc_curve": [...], "lorenz": [...]}}}``,
     with ``auc`` the peak of the blur curve. ``model`` is the trained model that method
-    ``learned`` needs; ``samples`` overrides the methods' default sample count.
+    ``learned`` needs; ``samples`` overrides the methods' default sample count (for
+    ``learned``, the points of each draw).
     """
     names = list(methods) + list(REFERENCES)
     per_shape = {name: {} for name in names}
@@ -136,7 +137,7 @@ def evaluate_dataset(
             human[shape_data.name] = {"top_height": height, "top_extremity": extremity}
             maps = np.stack(
                 [
-                    saliency_map(shape, name, parameters, model=model).values
+                    saliency_map(shape, name, parameters, model=model, points=samples).values
                     if name in METHODS
                     else _reference_map(name, shape.vertices, seed)
                     for name in names

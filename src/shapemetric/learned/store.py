@@ -38,6 +38,9 @@ WEIGHTS = "model.pt"
 
 #: points the metric is built on at inference
 INFERENCE_POINTS = 2000
+#: seeded draws of points whose maps are averaged; chosen on the training gaze shapes
+#: (docs/decisions.md, "Inference draws")
+INFERENCE_DRAWS = 4
 #: width of the Gaussian that carries point saliency to vertices, normalised units; chosen on
 #: the training gaze shapes (docs/decisions.md, "Interpolation width")
 SIGMA = 0.015
@@ -70,6 +73,28 @@ def build_network(features: FeatureSettings, network: NetworkSettings):
     )
 
 
+@dataclass(frozen=True)
+class LearnedSaliency:
+    """values: (V,) float64 in [0, 1], peak 1; ids[k]: (n,) the vertices of draw k;
+    point_values[k]: (n,) the principal eigenvector of draw k's metric (unit length)."""
+
+    values: np.ndarray
+    ids: list
+    point_values: list
+
+
+def carry_draws(points: np.ndarray, ids: list, point_values: list, width: float) -> np.ndarray:
+    """(V,) the mean over draws of each draw's point values carried to ``points`` (normalised
+    frame) by Gaussian interpolation of ``width`` and scaled to peak 1, then scaled to peak 1."""
+    total = np.zeros(len(points))
+    for draw, values in zip(ids, point_values, strict=True):
+        carried = gaussian_interpolate(points[draw], values, points, width)
+        peak = carried.max()
+        total += carried / peak if peak > 0 else carried
+    peak = total.max()
+    return total / peak if peak > 0 else total
+
+
 class LearnedMetric:
     """A metric network with the settings of its inputs."""
 
@@ -85,19 +110,29 @@ class LearnedMetric:
         the model's recorded one, else ``SIGMA`` (models saved before it was recorded)."""
         return float(self.config.get("inference", {}).get("interpolation_width", SIGMA))
 
+    @property
+    def inference_draws(self) -> int:
+        """Seeded draws of points whose maps ``saliency`` averages: the model's recorded
+        number, else ``INFERENCE_DRAWS``."""
+        return int(self.config.get("inference", {}).get("draws", INFERENCE_DRAWS))
+
     def metric_at(self, shape: Shape, ids: np.ndarray) -> np.ndarray:
         """(n, n) float64 learned metric M among vertices ``ids`` of ``shape``."""
+        return self.metric_of(raw_features(shape, ids, self.features))
+
+    def metric_of(self, raw: np.ndarray) -> np.ndarray:
+        """(n, n) float64 learned metric M of n points' ``raw_features``."""
         import torch
 
-        raw = raw_features(shape, ids, self.features)
         with torch.no_grad():
             steps = scale_steps(torch.from_numpy(raw), self.features)
             # float32 rounding can leave the largest entry a hair above 1
             return np.clip(self.net(steps).double().numpy(), 0.0, 1.0)
 
-    def inference_points(self, shape: Shape, points: int, seed: int) -> np.ndarray:
+    def inference_points(self, shape: Shape, points: int, seed) -> np.ndarray:
         """(n,) sorted vertex ids the metric is built on: a seeded choice of ``points``
-        vertices used by a face (any point of a cloud), or all of them when fewer."""
+        vertices used by a face (any point of a cloud), or all of them when fewer.
+        ``seed``: anything ``numpy.random.default_rng`` takes."""
         if shape.faces is not None:
             candidates = np.flatnonzero(~shape.unreferenced)
         else:
@@ -107,28 +142,31 @@ class LearnedMetric:
         rng = np.random.default_rng(seed)
         return np.sort(rng.choice(candidates, points, replace=False))
 
-    def saliency(self, shape: Shape, points: int = INFERENCE_POINTS, seed: int = 0):
-        """Per-vertex saliency in [0, 1] (max 1) and the per-point details.
-
-        Returns
-        -------
-        values : (V,) float64
-        ids : (n,) int, the vertices the metric was built on.
-        point_values : (n,) float64, the principal eigenvector there (unit length).
-        metric : (n, n) float64
-        """
+    def saliency(
+        self, shape: Shape, points: int = INFERENCE_POINTS, seed: int = 0, draws=None
+    ) -> LearnedSaliency:
+        """Per-vertex saliency: the mean over ``draws`` seeded draws of ``points`` vertices
+        (None: ``inference_draws``) of the metric's principal eigenvector on the draw,
+        carried to every vertex and scaled to peak 1. Draw k is seeded by (seed, k). The
+        raw inputs are computed once, on the union of the draws."""
         from shapemetric.metric.truncated_power import principal_eigenpair
 
         if points < 4:
             raise InvalidInputError(f"points should be >= 4, is {points}")
-        ids = self.inference_points(shape, points, seed)
-        metric = self.metric_at(shape, ids)
-        # the Perron vector: non-negative up to rounding, sign fixed by principal_eigenpair
-        v = np.clip(principal_eigenpair(metric).vector, 0.0, None)
+        draws = self.inference_draws if draws is None else draws
+        if draws < 1:
+            raise InvalidInputError(f"draws should be >= 1, is {draws}")
+        chosen = [self.inference_points(shape, points, (seed, k)) for k in range(draws)]
+        union = np.unique(np.concatenate(chosen))
+        raw = raw_features(shape, union, self.features)
+        vectors = []
+        for ids in chosen:
+            metric = self.metric_of(raw[np.searchsorted(union, ids)])
+            # the Perron vector: non-negative up to rounding, sign fixed by principal_eigenpair
+            vectors.append(np.clip(principal_eigenpair(metric).vector, 0.0, None))
         normalised = normalising_frame(shape).apply(shape.vertices)
-        values = gaussian_interpolate(normalised[ids], v, normalised, self.interpolation_width)
-        peak = values.max()
-        return (values / peak if peak > 0 else values), ids, v, metric
+        values = carry_draws(normalised, chosen, vectors, self.interpolation_width)
+        return LearnedSaliency(values, chosen, vectors)
 
     def save(self, folder: str | os.PathLike, extra_config: dict | None = None) -> Path:
 
@@ -139,7 +177,10 @@ class LearnedMetric:
             "version": VERSION,
             "features": self.features.to_json(),
             "network": self.network.to_json(),
-            "inference": {"interpolation_width": self.interpolation_width},
+            "inference": {
+                "interpolation_width": self.interpolation_width,
+                "draws": self.inference_draws,
+            },
             **(extra_config or self.config),
         }
         config["format"], config["version"] = FORMAT, VERSION

@@ -55,6 +55,7 @@ def saliency_map(
     parameters: SaliencyParameters | None = None,
     progress: bool = False,
     model=None,
+    points: int | None = None,
 ) -> SaliencyMap:
     """Compute the saliency of a validated shape with the named method.
 
@@ -66,12 +67,14 @@ def saliency_map(
         papers' settings).
     progress : bool, a progress bar on a terminal (``ours`` only).
     model : ``learned.store.LearnedMetric``, needed by ``learned`` (``load_model(dir)``); its
-        metric is built on ``parameters.n_samples`` vertices (seeded by ``parameters.seed``).
+        metric is built on the model's number of draws of ``points`` vertices each (None:
+        ``learned.store.INFERENCE_POINTS``), seeded by ``parameters.seed``.
+    points : int or None, ``learned`` only (``ours`` takes ``parameters.n_samples``).
     """
     check_method(method)
     start = time.perf_counter()
     if method == "learned":
-        return _learned(shape, parameters or SaliencyParameters(), model, start)
+        return _learned(shape, parameters or SaliencyParameters(), model, points, start)
     if method == "ours":
         result = compute_saliency(
             shape, parameters=parameters or SaliencyParameters(), progress=progress
@@ -103,14 +106,22 @@ def saliency_map(
     return SaliencyMap(values, method, seconds, details)
 
 
-def _learned(shape: Shape, parameters: SaliencyParameters, model, start: float) -> SaliencyMap:
+def _learned(
+    shape: Shape, parameters: SaliencyParameters, model, points: int | None, start: float
+) -> SaliencyMap:
+    from shapemetric.learned.store import INFERENCE_POINTS
+
     if model is None:
         raise InvalidInputError("method 'learned' needs a trained model (--model MODEL_DIR)")
-    values, ids, point_values, _ = model.saliency(shape, parameters.n_samples, parameters.seed)
+    points = INFERENCE_POINTS if points is None else points
+    result = model.saliency(shape, points, parameters.seed)
+    values = result.values
+    point_values = np.concatenate(result.point_values)
     seconds = time.perf_counter() - start
     details = {
         "n_vertices": int(values.size),
-        "n_samples": int(ids.size),
+        "n_samples": int(result.ids[0].size),
+        "draws": len(result.ids),
         "gini": gini_index(values) if values.max() > 0 else 0.0,
         "point_gini": gini_index(point_values) if point_values.max() > 0 else 0.0,
         "iterations": None,
