@@ -11,9 +11,10 @@ metric, so that the two can be compared: scikit-learn's ``HistGradientBoostingRe
 shapes, for each training target of ``learned.data.TARGETS``, with the SH amplitudes
 standardised per shape (as the network's first layer does), with the reported model's extra
 channels (``learned_metric.EXTRA``), with height and normal only, and with none. Its
-predictions at the 3,000 pool points of each validation shape are
-interpolated to every point as the learned metric's saliency is (``learned.store.SIGMA``),
-then scored as ``evaluate saliency`` scores every method: peak AUC over blur, LCC, NSS.
+predictions are scored twice: at the 3,000 pool points of each validation shape,
+interpolated to every point as the learned metric's saliency is (``learned.store.SIGMA``);
+and at every point, which a per-point learner can do and a dense metric cannot. Both are
+scored as ``evaluate saliency`` scores every method: peak AUC over blur, LCC, NSS.
 
 Writes ``benchmarks/results/per_point_baseline.json`` and ``.md``.
 """
@@ -37,7 +38,7 @@ from shapemetric.evaluate.readers.vr_gaze import read_vr_gaze
 from shapemetric.evaluate.saliency_benchmark import BLUR_SCALES
 from shapemetric.files import atomic_path
 from shapemetric.learned.data import TARGETS, cached_pools, gaze_split
-from shapemetric.learned.features import EXTRA_CHANNELS, FeatureSettings
+from shapemetric.learned.features import EXTRA_CHANNELS, FeatureSettings, raw_features
 from shapemetric.learned.store import SIGMA
 from shapemetric.mesh.interpolate import gaussian_interpolate
 from shapemetric.mesh.normalise import normalising_frame
@@ -52,6 +53,9 @@ FEATURES = FeatureSettings(grid=192, extra=("height", "normal", "visibility", "o
 POOL, SEED = 3000, 0
 #: the extra channels of each input variant compared
 VARIANTS = (FEATURES.extra, ("height", "normal"), ())
+#: where the predictions are made: at the pool points, carried to every point as the learned
+#: metric's are; or at every point
+AT = ("pool points, interpolated", "every point")
 
 
 def _inputs(raw: np.ndarray, extra: tuple[str, ...]) -> np.ndarray:
@@ -71,16 +75,34 @@ def _label(extra: tuple[str, ...]) -> str:
     return "SH + " + ", ".join(extra) if extra else "SH only"
 
 
-def _scores(model, pools, extra: tuple[str, ...], records) -> dict:
+def _every_point_raw(names, records) -> dict:
+    """name -> (V, width) raw inputs at every point of the shape (the per-point learner needs
+    no interpolation: it can be asked at every point, as a dense map)."""
+    raw = {}
+    for name in names:
+        record = records[name]
+        shape = validate_shape(record.points, record.faces)
+        raw[name] = raw_features(shape, np.arange(len(shape.vertices)), FEATURES)
+        print(f"inputs at every point of {name}", file=sys.stderr)
+    return raw
+
+
+def _scores(model, pools, extra: tuple[str, ...], records, dense=None) -> dict:
+    """Scores of the predictions at the pool points carried to every point (``dense`` None),
+    or of the predictions at every point (``dense``: ``_every_point_raw``)."""
     per_shape = {}
     for pool in pools:
         record = records[pool.name]
         shape = validate_shape(record.points, record.faces)
         points = normalising_frame(shape).apply(shape.vertices)
-        predicted = model.predict(_inputs(pool.raw, extra))
-        values = gaussian_interpolate(
-            points[pool.vertices], predicted - predicted.min(), points, SIGMA
-        )
+        if dense is None:
+            predicted = model.predict(_inputs(pool.raw, extra))
+            values = gaussian_interpolate(
+                points[pool.vertices], predicted - predicted.min(), points, SIGMA
+            )
+        else:
+            predicted = model.predict(_inputs(dense[pool.name], extra))
+            values = predicted - predicted.min()
         salient = np.asarray(record.salient, dtype=bool)
         curve = auc_blur_curves(points, values[:, None], salient, np.asarray(BLUR_SCALES))[0]
         per_shape[pool.name] = {
@@ -109,7 +131,7 @@ def main(argv=None) -> int:
         raise SystemExit(f"{GAZE}: the shared data are needed")
     records = {r.name: r for r in read_vr_gaze(GAZE)}
     train_names, validation_names = gaze_split(list(records))
-    rows = []
+    rows, dense = [], None
     for target in targets:
         pools = cached_pools(
             "vr-gaze", GAZE, FEATURES, POOL, SEED, cache=CACHE / "learned", target=target
@@ -124,14 +146,18 @@ def main(argv=None) -> int:
                 max_iter=300, learning_rate=0.05, random_state=0
             ).fit(x, y)
             seconds = time.perf_counter() - started
-            row = {
-                "target": target,
-                "inputs": _label(extra),
-                "fit_seconds": seconds,
-                **_scores(model, validation, extra, records),
-            }
-            rows.append(row)
-            print(row["target"], row["inputs"], row["mean"], file=sys.stderr)
+            for at in AT:
+                if at == AT[1] and dense is None:
+                    dense = _every_point_raw(validation_names, records)
+                row = {
+                    "target": target,
+                    "inputs": _label(extra),
+                    "at": at,
+                    "fit_seconds": seconds,
+                    **_scores(model, validation, extra, records, dense if at == AT[1] else None),
+                }
+                rows.append(row)
+                print(row["target"], row["inputs"], at, row["mean"], file=sys.stderr)
     report = {
         "date": datetime.date.today().isoformat(),
         "machine": {
@@ -156,14 +182,14 @@ def main(argv=None) -> int:
         f"Trained on {report['training_points']} pool points of the 34 training gaze shapes; "
         "scored on the 8 validation shapes as `evaluate saliency` scores every method.",
         "",
-        "| target | inputs | AUC | LCC | NSS | fit s |",
-        "|---|---|---:|---:|---:|---:|",
+        "| target | inputs | predicted at | AUC | LCC | NSS | fit s |",
+        "|---|---|---|---:|---:|---:|---:|",
     ]
     for r in rows:
         m = r["mean"]
         lines.append(
-            f"| {r['target']} | {r['inputs']} | {m['auc']:.3f} | {m['lcc']:.3f} | "
-            f"{m['nss']:.3f} | {r['fit_seconds']:.0f} |"
+            f"| {r['target']} | {r['inputs']} | {r.get('at', AT[0])} | {m['auc']:.3f} | "
+            f"{m['lcc']:.3f} | {m['nss']:.3f} | {r['fit_seconds']:.0f} |"
         )
     with atomic_path(OUT / "per_point_baseline.md") as tmp:
         tmp.write_text("\n".join(lines) + "\n")

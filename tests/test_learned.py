@@ -208,6 +208,9 @@ def test_saliency_draws_average_the_single_draw_maps_computed_one_by_one():
     np.testing.assert_array_equal(result.values, again.values)
     with pytest.raises(InvalidInputError, match="draws"):
         learned.saliency(shape, points=90, draws=0)
+    # a draw of every vertex is the same draw each time: one is computed
+    whole = learned.saliency(shape, points=len(shape.vertices), draws=3)
+    assert len(whole.ids) == 1 and len(whole.ids[0]) == len(shape.vertices)
 
 
 def test_height_channel_follows_the_up_axis():

@@ -95,6 +95,13 @@ def carry_draws(points: np.ndarray, ids: list, point_values: list, width: float)
     return total / peak if peak > 0 else total
 
 
+def _candidates(shape: Shape) -> np.ndarray:
+    """The vertices a metric may be built on: those used by a face (any point of a cloud)."""
+    if shape.faces is not None:
+        return np.flatnonzero(~shape.unreferenced)
+    return np.arange(len(shape.vertices))
+
+
 class LearnedMetric:
     """A metric network with the settings of its inputs."""
 
@@ -133,10 +140,7 @@ class LearnedMetric:
         """(n,) sorted vertex ids the metric is built on: a seeded choice of ``points``
         vertices used by a face (any point of a cloud), or all of them when fewer.
         ``seed``: anything ``numpy.random.default_rng`` takes."""
-        if shape.faces is not None:
-            candidates = np.flatnonzero(~shape.unreferenced)
-        else:
-            candidates = np.arange(len(shape.vertices))
+        candidates = _candidates(shape)
         if points >= len(candidates):
             return candidates
         rng = np.random.default_rng(seed)
@@ -147,8 +151,9 @@ class LearnedMetric:
     ) -> LearnedSaliency:
         """Per-vertex saliency: the mean over ``draws`` seeded draws of ``points`` vertices
         (None: ``inference_draws``) of the metric's principal eigenvector on the draw,
-        carried to every vertex and scaled to peak 1. Draw k is seeded by (seed, k). The
-        raw inputs are computed once, on the union of the draws."""
+        carried to every vertex and scaled to peak 1. Draw k is seeded by (seed, k); a shape
+        with ``points`` vertices or fewer has a single draw, of all of them. The raw inputs
+        are computed once, on the union of the draws."""
         from shapemetric.metric.truncated_power import principal_eigenpair
 
         if points < 4:
@@ -156,6 +161,8 @@ class LearnedMetric:
         draws = self.inference_draws if draws is None else draws
         if draws < 1:
             raise InvalidInputError(f"draws should be >= 1, is {draws}")
+        if points >= len(_candidates(shape)):  # every draw would take every vertex
+            draws = 1
         chosen = [self.inference_points(shape, points, (seed, k)) for k in range(draws)]
         union = np.unique(np.concatenate(chosen))
         raw = raw_features(shape, union, self.features)
