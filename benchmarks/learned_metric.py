@@ -3,6 +3,7 @@
 Run from the repository root (``make learned-report``)::
 
     python benchmarks/learned_metric.py [--steps 1500] [--ablation-steps 300] [--no-ablations]
+        [--skip-training] [--stages saliency,interpolation,selection,matching,alone,control,...]
 
 1. ``shapemetric learn train`` on the VR gaze training split and FAUST people 0-6 (the model
    goes to ``--model``, default ``~/.cache/shapemetric/learned/model``).
@@ -13,7 +14,8 @@ Run from the repository root (``make learned-report``)::
    pairs of training people 0-6 only; then ``shapemetric evaluate matching --model --theta
    --weight``: spectral, learned alone, and spectral + learned on the ``test_pairs.txt``
    pairs whose two shapes are both of held-out people 7-9. The matcher tells maps from their
-   mirror images by the surfaces' orientation.
+   mirror images by the surfaces' orientation. The untrained control (the embeddings of an
+   all-zero metric) goes through the same choice and the same held-out pairs.
 4. Ablations on the validation split with a smaller network (``--ablation-hidden``, default
    64) and fewer steps, all else equal: the RNN against the three MLPs of Fig. 4.7, each with
    and without the soft threshold (saliency fitting only); the training target (fixation
@@ -21,6 +23,9 @@ Run from the repository root (``make learned-report``)::
    is against its own target); the loss weights (alpha, beta,
    gamma) of Fig. 4.11, scored also by consistency on held-out FAUST pairs. Each row is the
    mean of the last three validation measurements.
+
+``--stages`` reruns some stages only (with ``--skip-training``, on the same model); the
+others are carried over from the last report and marked with the date they were measured.
 
 Writes ``benchmarks/results/learned_metric.json`` and ``.md`` (and the command outputs under
 ``benchmarks/results/learned_metric/``).
@@ -78,7 +83,9 @@ STAGES = {
     "saliency": ("saliency", "rotation_lcc"),
     "interpolation": ("interpolation",),
     "selection": ("selection",),
-    "matching": ("matching", "untrained_control"),
+    "matching": ("matching",),
+    "alone": ("matching_alone",),
+    "control": ("untrained_control",),
     "ablations": ("ablations",),
 }
 
@@ -242,17 +249,16 @@ def _held_out_pairs(out: Path) -> Path:
     return path
 
 
-def _selection(model: Path) -> dict:
-    """theta and the learned embeddings' weight, chosen on FAUST pairs of training people 0-6.
+def _selection(model: Path | None) -> dict:
+    """theta and the second embeddings' weight, chosen on FAUST pairs of training people 0-6.
 
     Every ``THETA_PAIRS_EVERY``-th ``test_pairs.txt`` pair whose two shapes are both of
     training people. Per pair: the spectral map (orientation test on); the same map after
-    the joint rounds with weight 0 (the control: more ZoomOut, nothing learned); then, for
-    each of ``THETAS``, the learned embeddings alone through the matcher, and the spectral
-    map refined beside them with each of ``WEIGHTS`` (``matching.joint``); and, at every
-    theta and weight, the untrained control: the same refinement beside the embeddings of
-    an all-zero metric (``_untrained``), so that what the learning adds shows apart from
-    what the constant part of S adds. A shape's metric is computed once for all theta.
+    the joint rounds with weight 0 (more ZoomOut, nothing learned); then, for each of
+    ``THETAS``, the spectral map refined beside the second embeddings with each of
+    ``WEIGHTS`` (``matching.joint``), and with a model also those embeddings alone through
+    the matcher. The second embeddings are ``model``'s, or with ``model`` None those of the
+    untrained control (``_untrained``). A shape's metric is computed once for all theta.
     Held-out people are never looked at here.
     """
     from shapemetric.cli import _learned_model
@@ -267,34 +273,33 @@ def _selection(model: Path) -> dict:
 
     started = time.perf_counter()
     pairs = _pairs_of("training")[::THETA_PAIRS_EVERY]
-    learned = _learned_model("learned", str(model))
-    shapes, spectral, surfaces, embeddings, untrained = {}, {}, {}, {}, {}
+    learned = None if model is None else _learned_model("learned", str(model))
+    shapes, spectral, surfaces, embeddings = {}, {}, {}, {}
     for name in dict.fromkeys(n for pair in pairs for n in pair):
         shapes[name] = read_faust_shape(FAUST, name)
         shape = validate_shape(shapes[name].vertices, shapes[name].faces)
         spectral[name] = mesh_embedding(shape.vertices, shape.faces, m=30)
         surfaces[name] = surface(shape.vertices, shape.faces)
-        metric = learned.metric_at(shape, np.arange(len(shape.vertices)))
+        n = len(shape.vertices)
+        metric = np.zeros((n, n)) if learned is None else learned.metric_at(shape, np.arange(n))
         for theta in THETAS:
             embeddings[name, theta] = learned_embedding(shape, learned, theta, metric=metric)
-            untrained[name, theta] = _untrained(theta)(shape)
         print(f"embedded {name}", file=sys.stderr)
-    # (theta, weight, metric): theta 0 is spectral; weight None the learned embeddings alone
+    # (theta, weight): theta 0 is spectral; weight None the second embeddings alone
     maps: dict[tuple, list] = {}
     for a, b in pairs:
         oriented = {"source_surface": surfaces[a], "target_surface": surfaces[b]}
         base = match(spectral[a], spectral[b], **oriented)
-        maps.setdefault((0.0, None, None), []).append(base)
+        maps.setdefault((0.0, None), []).append(base)
         control = joint_refine(spectral[a], spectral[b], base, spectral[a], spectral[b], 0.0)
-        maps.setdefault((0.0, 0.0, None), []).append(control)
+        maps.setdefault((0.0, 0.0), []).append(control)
         for theta in THETAS:
             source, target = embeddings[a, theta], embeddings[b, theta]
-            maps.setdefault((theta, None, "learned"), []).append(match(source, target, **oriented))
-            for metric, second in (("learned", embeddings), ("untrained", untrained)):
-                source, target = second[a, theta], second[b, theta]
-                for weight in WEIGHTS:
-                    refined = joint_refine(spectral[a], spectral[b], base, source, target, weight)
-                    maps.setdefault((theta, weight, metric), []).append(refined)
+            if learned is not None:
+                maps.setdefault((theta, None), []).append(match(source, target, **oriented))
+            for weight in WEIGHTS:
+                refined = joint_refine(spectral[a], spectral[b], base, source, target, weight)
+                maps.setdefault((theta, weight), []).append(refined)
         print(f"matched {a} {b}", file=sys.stderr)
     cases = []
     for predicted in maps.values():
@@ -304,30 +309,29 @@ def _selection(model: Path) -> dict:
             cases.append(MatchingCase(a, b, p2p, target_points, source_points, mirror))
     scored = evaluate_pairs(cases, lambda n: (shapes[n].vertices, shapes[n].faces))["pairs"]
     rows = []
-    for i, (theta, weight, metric) in enumerate(maps):
+    for i, (theta, weight) in enumerate(maps):
         s = summarise(scored[i * len(pairs) : (i + 1) * len(pairs)])
         rows.append(
             {
                 "theta": theta,
                 "weight": weight,
-                "metric": metric,
                 "mean_error": s["mean_error"],
                 "mirror_allowed_mean_error": s["symmetric"]["mean_error"],
                 "flipped_pairs": s["symmetric"]["flipped_pairs"],
             }
         )
-        print(f"theta {theta:g}, weight {weight}, {metric}: {s['mean_error']:.4f}", file=sys.stderr)
-    joint = min((r for r in rows if r["metric"] == "learned" and r["weight"]), key=_error)
-    alone = min((r for r in rows if r["metric"] == "learned" and r["weight"] is None), key=_error)
-    control = min((r for r in rows if r["metric"] == "untrained"), key=_error)
-    return {
+        print(f"theta {theta:g}, weight {weight}: {s['mean_error']:.4f}", file=sys.stderr)
+    joint = min((r for r in rows if r["theta"] > 0 and r["weight"]), key=_error)
+    chosen = {
         "pairs": [list(p) for p in pairs],
         "rows": rows,
         "chosen": {"theta": joint["theta"], "weight": joint["weight"]},
-        "chosen_alone": {"theta": alone["theta"]},
-        "chosen_untrained": {"theta": control["theta"], "weight": control["weight"]},
         "seconds": time.perf_counter() - started,
     }
+    if learned is not None:
+        alone = min((r for r in rows if r["theta"] > 0 and r["weight"] is None), key=_error)
+        chosen["chosen_alone"] = {"theta": alone["theta"]}
+    return chosen
 
 
 def _untrained(theta: float):
@@ -578,17 +582,6 @@ def _carried(report: dict, key: str) -> list[str]:
     return [f"From the run of {date}: this run did not repeat it.", ""] if date else []
 
 
-def _untrained_choice(selection: dict) -> str:
-    control = selection.get("chosen_untrained")  # absent in reports before the control
-    if control is None:
-        return ""
-    return (
-        " The untrained control (the embeddings of an all-zero metric, S = 1 off the "
-        "diagonal) is chosen the same way: theta = "
-        f"{control['theta']:g}, weight = {control['weight']:g}."
-    )
-
-
 def _markdown(report: dict) -> str:
     lines = [
         "# The learned metric (thesis ch. 4)",
@@ -653,8 +646,7 @@ def _markdown(report: dict) -> str:
             "spectral map, and with weight 0 the same map after the joint rounds (the control); "
             "'alone' is the learned embeddings alone through the matcher, a weight the spectral "
             f"map refined beside them. Chosen: theta = {chosen['theta']:g}, weight = "
-            f"{chosen['weight']:g}; alone, theta = {selection['chosen_alone']['theta']:g}."
-            + _untrained_choice(selection),
+            f"{chosen['weight']:g}; alone, theta = {selection['chosen_alone']['theta']:g}.",
             "",
             "| theta | learned embeddings | mean geodesic error | mirror allowed | flipped |",
             "|---:|---|---:|---:|---:|",
@@ -662,12 +654,8 @@ def _markdown(report: dict) -> str:
         for r in selection["rows"]:
             if r["theta"] == 0:
                 how = "none" if r["weight"] is None else "none, joint rounds (control)"
-            elif r["weight"] is None:
-                how = "alone"
-            elif r.get("metric") == "untrained":
-                how = f"untrained (zero metric) beside spectral, weight {r['weight']:g}"
             else:
-                how = f"beside spectral, weight {r['weight']:g}"
+                how = "alone" if r["weight"] is None else f"beside spectral, weight {r['weight']:g}"
             lines.append(
                 f"| {r['theta']:g} | {how} | {r['mean_error']:.4f} | "
                 f"{r['mirror_allowed_mean_error']:.4f} | {r['flipped_pairs']} |"
@@ -686,24 +674,55 @@ def _markdown(report: dict) -> str:
             "|---|---:|---:|---:|---:|",
         ]
         rows = [(label, s) for label, s in matching.items() if label != "seconds"]
-        control = report.get("untrained_control")
-        if control:
-            label = (
-                f"spectral + untrained (zero metric), theta = {control['theta']:g}, "
-                f"weight = {control['weight']:g}"
-            )
-            rows.append((label, control))
+        alone = report.get("matching_alone", {})
+        alone_date = report.get("carried_over", {}).get("matching_alone")
+        rows += [
+            (label + (f" (run of {alone_date})" if alone_date else ""), s)
+            for label, s in alone.items()
+            if label not in matching
+        ]
         for label, s in rows:
             lines.append(
                 f"| {label} | {s['pairs']} | {s['mean_error']:.4f} | "
                 f"{s['mirror_allowed_mean_error']:.4f} | {s['flipped_pairs']} |"
             )
-        if control:
-            lines += ["", "Pair by pair against the untrained control:", ""]
+    control = report.get("untrained_control")
+    if control:
+        selection, held_out = control["selection"], control["held_out"]
+        lines += [
+            "",
+            "## The untrained control",
+            "",
+            *_carried(report, "untrained_control"),
+            "The second embeddings of an all-zero metric (S = 1 off the diagonal, balanced as "
+            "usual; nothing learned), refined beside the spectral ones exactly as the learned "
+            "embeddings are, theta and weight chosen the same way on the same training-people "
+            f"pairs: theta = {selection['chosen']['theta']:g}, weight = "
+            f"{selection['chosen']['weight']:g}. What the learned embeddings add over this "
+            "control is what was learned.",
+            "",
+            "| theta | weight | mean geodesic error (selection pairs) | mirror allowed |",
+            "|---:|---:|---:|---:|",
+        ]
+        lines += [
+            f"| {r['theta']:g} | {r['weight']:g} | {r['mean_error']:.4f} | "
+            f"{r['mirror_allowed_mean_error']:.4f} |"
+            for r in selection["rows"]
+            if r["theta"] > 0
+        ]
+        lines += [
+            "",
+            f"Held-out people 7-9, {held_out['pairs']} pairs: mean geodesic error "
+            f"{held_out['mean_error']:.4f} (mirror allowed "
+            f"{held_out['mirror_allowed_mean_error']:.4f}, {held_out['flipped_pairs']} "
+            "flipped).",
+        ]
+        if held_out["against"]:
+            lines += ["", "Pair by pair against it, the held-out maps above:", ""]
             lines += [
-                f"- {label}: below it on {c['pairs_below_control']} of {control['pairs']} pairs, "
-                f"median difference {c['median_difference']:+.4f}"
-                for label, c in control["against"].items()
+                f"- {label}: below it on {c['pairs_below_control']} of {held_out['pairs']} "
+                f"pairs, median difference {c['median_difference']:+.4f}"
+                for label, c in held_out["against"].items()
             ]
     ablations = report.get("ablations")
     if ablations:
@@ -829,28 +848,32 @@ def main_(argv=None) -> int:
     if "selection" in stages:
         report["selection"] = _selection(model)
         _save(report)
+    if stages & {"matching", "alone"} and "selection" not in report:
+        raise SystemExit("the matching stages need a selection: run --stages selection,...")
     if "matching" in stages:
-        if "selection" not in report:
-            raise SystemExit("the matching stage needs a selection: run --stages selection,...")
-        selection = report["selection"]
-        chosen = selection["chosen"]
+        chosen = report["selection"]["chosen"]
         report["matching"] = _matching_report(
             model, out, args.matching_limit, chosen["theta"], chosen["weight"], "matching_held_out"
         )
         _save(report)
-        alone = selection["chosen_alone"]["theta"]
-        if alone != chosen["theta"]:  # the learned embeddings alone at their own best theta
-            extra = _matching_report(
-                model, out, args.matching_limit, alone, chosen["weight"], "matching_held_out_alone"
-            )
-            report["matching"].update({k: v for k, v in extra.items() if "alone" in k})
-            _save(report)
-        control = selection.get("chosen_untrained")
-        if control is not None:
-            report["untrained_control"] = _untrained_report(
-                out, args.matching_limit, control["theta"], control["weight"]
-            )
-            _save(report)
+    if "alone" in stages:  # the learned embeddings alone at their own best theta
+        chosen = report["selection"]["chosen"]
+        alone = report["selection"]["chosen_alone"]["theta"]
+        extra = _matching_report(
+            model, out, args.matching_limit, alone, chosen["weight"], "matching_held_out_alone"
+        )
+        report["matching_alone"] = {k: v for k, v in extra.items() if "alone" in k}
+        _save(report)
+    if "control" in stages:
+        selection = _selection(None)
+        chosen = selection["chosen"]
+        report["untrained_control"] = {
+            "selection": selection,
+            "held_out": _untrained_report(
+                out, args.matching_limit, chosen["theta"], chosen["weight"]
+            ),
+        }
+        _save(report)
     if "ablations" in stages:
         report["ablations"] = _ablations(cache, out, args.ablation_steps, args.ablation_hidden)
         _save(report)
