@@ -73,7 +73,7 @@ WEIGHTS = (0.5, 1.0, 2.0)
 #: widths (normalised units) of the Gaussian carrying point saliency to vertices, and numbers
 #: of draws averaged, compared
 INTERPOLATION_WIDTHS = (0.01, 0.015, 0.02, 0.03)
-INFERENCE_DRAWS = (1, 2, 4, 8)
+INFERENCE_DRAWS = (1, 2, 4)
 #: widths whose AUC + LCC are this close to the best one's are reported as tied with it
 WIDTH_TIE = 0.002
 #: every N-th training-people pair of test_pairs.txt is used to choose theta
@@ -351,10 +351,17 @@ def _error(row: dict) -> float:
 
 
 def _matching_report(
-    model: Path, out: Path, limit: int | None, theta: float, weight: float, name: str
+    model: Path,
+    out: Path,
+    limit: int | None,
+    theta: float,
+    weight: float,
+    name: str,
+    alone_only: bool = False,
 ) -> dict:
     """``evaluate matching --model`` on the held-out pairs: spectral, the learned embeddings
-    alone and the spectral map refined beside them, at ``theta`` and ``weight``."""
+    alone and (unless ``alone_only``) the spectral map refined beside them, at ``theta`` and
+    ``weight``."""
     pairs = _held_out_pairs(out)
     folder = out / name
     args = [
@@ -377,6 +384,8 @@ def _matching_report(
     ]
     if limit:
         args += ["--limit", str(limit)]
+    if alone_only:
+        args.append("--learned-only")
     started = time.perf_counter()
     _run(args)
     seconds = time.perf_counter() - started
@@ -860,7 +869,13 @@ def main_(argv=None) -> int:
         chosen = report["selection"]["chosen"]
         alone = report["selection"]["chosen_alone"]["theta"]
         extra = _matching_report(
-            model, out, args.matching_limit, alone, chosen["weight"], "matching_held_out_alone"
+            model,
+            out,
+            args.matching_limit,
+            alone,
+            chosen["weight"],
+            "matching_held_out_alone",
+            alone_only=True,
         )
         report["matching_alone"] = {k: v for k, v in extra.items() if "alone" in k}
         _save(report)

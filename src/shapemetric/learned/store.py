@@ -5,9 +5,10 @@ constants of its optional input channels, the inference interpolation width, the
 settings and data provenance), ``model.pt`` (the network's weights), and, from
 training, ``checkpoint.pt`` (weights, optimiser, step, RNG states) and ``losses.csv``.
 
-At inference the metric is built on ``points`` vertices of the shape (2,000 by default, a
-seeded random choice; all vertices when fewer) and the saliency at the other vertices is
-carried from them by Gaussian interpolation in the normalising frame, as in chapter 3.
+At inference the metric is built on ``points`` vertices of the shape (4,000 by default, a
+seeded random choice; all vertices when fewer), its principal eigenvector is carried to
+every vertex by Gaussian interpolation in the normalising frame, as in chapter 3, and the
+saliency is the mean of such maps over several seeded draws of points (4 by default).
 """
 
 from __future__ import annotations
@@ -36,14 +37,13 @@ VERSION = 1
 CONFIG = "config.json"
 WEIGHTS = "model.pt"
 
-#: points the metric is built on at inference
-INFERENCE_POINTS = 2000
-#: seeded draws of points whose maps are averaged; chosen on the training gaze shapes
-#: (docs/decisions.md, "Inference draws")
+#: points of each draw the metric is built on at inference, and draws averaged; chosen on the
+#: training gaze shapes (docs/decisions.md, "Inference points and draws")
+INFERENCE_POINTS = 4000
 INFERENCE_DRAWS = 4
 #: width of the Gaussian that carries point saliency to vertices, normalised units; chosen on
 #: the training gaze shapes (docs/decisions.md, "Interpolation width")
-SIGMA = 0.015
+SIGMA = 0.01
 
 
 @dataclass(frozen=True)
