@@ -73,7 +73,7 @@ WEIGHTS = (0.5, 1.0, 2.0)
 #: widths (normalised units) of the Gaussian carrying point saliency to vertices, and numbers
 #: of draws averaged, compared
 INTERPOLATION_WIDTHS = (0.01, 0.015, 0.02, 0.03)
-INFERENCE_DRAWS = (1, 2, 4)
+DRAW_COUNTS = (1, 2, 4)
 #: widths whose AUC + LCC are this close to the best one's are reported as tied with it
 WIDTH_TIE = 0.002
 #: every N-th training-people pair of test_pairs.txt is used to choose theta
@@ -414,16 +414,18 @@ def _untrained_report(out: Path, limit: int | None, theta: float, weight: float)
     started = time.perf_counter()
     results = evaluate_faust(FAUST, pairs, extra=_untrained(theta), extra_weight=weight)
     seconds = time.perf_counter() - started
-    errors = np.array([p["mean_error"] for p in results["pairs"]])
-    reported = json.loads((out / "matching_held_out" / "matching.json").read_text())["methods"]
+    mine = {(p["source"], p["target"]): p["mean_error"] for p in results["pairs"]}
+    path = out / "matching_held_out" / "matching.json"
+    reported = json.loads(path.read_text())["methods"] if path.is_file() else {}
     compared = {}
     for label, run in reported.items():
         if label.startswith(("spectral, ", "spectral + learned")):
-            other = np.array([p["mean_error"] for p in run["pairs"]])
-            if len(other) == len(errors):
+            theirs = {(p["source"], p["target"]): p["mean_error"] for p in run["pairs"]}
+            if theirs.keys() == mine.keys():  # the same pairs (not a --matching-limit run)
+                difference = np.array([theirs[k] - mine[k] for k in mine])
                 compared[label] = {
-                    "pairs_below_control": int(np.sum(other < errors)),
-                    "median_difference": float(np.median(other - errors)),
+                    "pairs_below_control": int(np.sum(difference < 0)),
+                    "median_difference": float(np.median(difference)),
                 }
     s = results["summary"]
     return {
@@ -442,26 +444,26 @@ def _untrained_report(out: Path, limit: int | None, theta: float, weight: float)
 def _interpolation(model: Path) -> dict:
     """Draws and width of the Gaussian that carry the point saliency to every vertex, compared
     on the training gaze shapes (never the validation ones), scored as ``evaluate saliency``
-    does. Each shape's ``max(INFERENCE_DRAWS)`` draws are computed once; a smaller ensemble
-    is their first draws."""
+    does. Each shape's ``max(DRAW_COUNTS)`` draws are computed once; a smaller ensemble is
+    their first draws."""
     from shapemetric.evaluate.measures import auc_blur_curves, lcc
     from shapemetric.evaluate.readers.vr_gaze import read_vr_gaze
     from shapemetric.evaluate.saliency_benchmark import BLUR_SCALES
     from shapemetric.learned.data import gaze_split
-    from shapemetric.learned.store import INFERENCE_POINTS, carry_draws, load_model
+    from shapemetric.learned.store import carry_draws, load_model
     from shapemetric.mesh.normalise import normalising_frame
     from shapemetric.mesh.validate import validate_shape
 
     learned = load_model(model)
     records = read_vr_gaze(GAZE)
     training, _ = gaze_split([r.name for r in records])
-    grid = [(k, w) for k in INFERENCE_DRAWS for w in INTERPOLATION_WIDTHS]
+    grid = [(k, w) for k in DRAW_COUNTS for w in INTERPOLATION_WIDTHS]
     scores = {setting: [] for setting in grid}
     for record in records:
         if record.name not in training:
             continue
         shape = validate_shape(record.points, record.faces)
-        result = learned.saliency(shape, INFERENCE_POINTS, draws=max(INFERENCE_DRAWS))
+        result = learned.saliency(shape, draws=max(DRAW_COUNTS))
         points = normalising_frame(shape).apply(shape.vertices)
         maps = np.stack(
             [carry_draws(points, result.ids[:k], result.point_values[:k], w) for k, w in grid],
@@ -483,7 +485,7 @@ def _interpolation(model: Path) -> dict:
     ]
     return {
         "shapes": len(training),
-        "points": INFERENCE_POINTS,
+        "points": learned.draw_points,
         "library_width": learned.interpolation_width,
         "library_draws": learned.inference_draws,
         "rows": rows,
@@ -607,13 +609,14 @@ def _markdown(report: dict) -> str:
         "| method | AUC | LCC | NSS |",
         "|---|---:|---:|---:|",
     ]
-    for name, mean in report["saliency"].items():
+    for name, mean in report.get("saliency", {}).items():
         lines.append(f"| {name} | {mean['auc']:.3f} | {mean['lcc']:.3f} | {mean['nss']:.3f} |")
-    lines += [
-        "",
-        f"Inputs: {report['inputs']}. LCC between the learned map of the bundled bunny and of a "
-        f"randomly rotated copy (carried back): {report['rotation_lcc']:.3f}.",
-    ]
+    lines += ["", f"Inputs: {report['inputs']}."]
+    if "rotation_lcc" in report:
+        lines[-1] += (
+            " LCC between the learned map of the bundled bunny and of a randomly rotated copy "
+            f"(carried back): {report['rotation_lcc']:.3f}."
+        )
     interpolation = report.get("interpolation")
     if interpolation:
         rows = interpolation["rows"]
@@ -810,6 +813,12 @@ def main_(argv=None) -> int:
         )
     if args.no_ablations:
         stages.discard("ablations")
+    skipped = set(STAGES) - stages - {"ablations"}  # ablations train their own models
+    if skipped and not args.skip_training:
+        parser.error(
+            f"--stages without {', '.join(sorted(skipped))} needs --skip-training: a new "
+            "model's results would be mixed with the old model's carried-over ones"
+        )
     for folder in (GAZE, FAUST):
         if not folder.is_dir():
             raise SystemExit(f"{folder}: the shared data are needed")
@@ -865,9 +874,11 @@ def main_(argv=None) -> int:
             model, out, args.matching_limit, chosen["theta"], chosen["weight"], "matching_held_out"
         )
         _save(report)
-    if "alone" in stages:  # the learned embeddings alone at their own best theta
-        chosen = report["selection"]["chosen"]
-        alone = report["selection"]["chosen_alone"]["theta"]
+    chosen = report.get("selection", {}).get("chosen", {})
+    alone = report.get("selection", {}).get("chosen_alone", {}).get("theta")
+    if "alone" in stages and alone != chosen.get("theta"):
+        # the learned embeddings alone at their own best theta (at the joint theta the
+        # matching stage has them already)
         extra = _matching_report(
             model,
             out,

@@ -11,9 +11,10 @@ metric, so that the two can be compared: scikit-learn's ``HistGradientBoostingRe
 shapes, for each training target of ``learned.data.TARGETS``, with the SH amplitudes
 standardised per shape (as the network's first layer does), with the reported model's extra
 channels (``learned_metric.EXTRA``), with height and normal only, and with none. Its
-predictions are scored twice: at the 3,000 pool points of each validation shape,
-interpolated to every point as the learned metric's saliency is (``learned.store.SIGMA``);
-and at every point, which a per-point learner can do and a dense metric cannot. Both are
+predictions are scored twice: at the 3,000 pool points of each validation shape, carried to
+every point by the library's interpolation width (``learned.store.SIGMA``; one draw, where
+the learned metric averages several); and at every point, which a per-point learner can do
+and a dense metric cannot, so no interpolation is involved. Both are
 scored as ``evaluate saliency`` scores every method: peak AUC over blur, LCC, NSS.
 
 Writes ``benchmarks/results/per_point_baseline.json`` and ``.md``.

@@ -210,3 +210,15 @@ def test_render_option_writes_a_picture(tmp_path):
     assert result.returncode == 0, result.stderr
     assert result.stderr == ""  # VTK's warnings stay off the terminal
     assert (tmp_path / "bunny.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_samples_left_unset_keep_each_methods_default():
+    import argparse
+
+    from shapemetric.cli import _parameters
+    from shapemetric.saliency import SaliencyParameters
+
+    options = dict(scales=None, seed=0, sparsity=0.2, sigma=0.02, grid=256, continuation=0.0)
+    unset = _parameters(argparse.Namespace(samples=None, **options))
+    assert unset.n_samples == SaliencyParameters().n_samples == 5000
+    assert _parameters(argparse.Namespace(samples=900, **options)).n_samples == 900

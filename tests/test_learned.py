@@ -354,14 +354,19 @@ def test_same_seed_same_model_and_refusals(tmp_path):
 
 def test_model_records_its_channel_constants_and_interpolation_width(tmp_path):
     from shapemetric.learned import features as feature_module
-    from shapemetric.learned.store import INFERENCE_DRAWS
+    from shapemetric.learned.store import INFERENCE_DRAWS, INFERENCE_POINTS
+    from shapemetric.saliency.methods import saliency_map
 
     settings = FeatureSettings(shells=4, bands=4, outer_radius=0.5, grid=40, extra=("openness",))
     learned = LearnedMetric(settings, TINY_NETWORK, build_network(settings, TINY_NETWORK))
     learned.save(tmp_path / "m")
     config = json.loads((tmp_path / "m" / "config.json").read_text())
     assert config["channels"]["openness_directions"] == feature_module.OPENNESS_DIRECTIONS
-    assert config["inference"] == {"interpolation_width": SIGMA, "draws": INFERENCE_DRAWS}
+    assert config["inference"] == {
+        "points": INFERENCE_POINTS,
+        "draws": INFERENCE_DRAWS,
+        "interpolation_width": SIGMA,
+    }
     # a recorded width is the one used: wider carries more smoothly, so the maps differ
     config["inference"]["interpolation_width"] = 4 * SIGMA
     (tmp_path / "m" / "config.json").write_text(json.dumps(config))
@@ -371,6 +376,20 @@ def test_model_records_its_channel_constants_and_interpolation_width(tmp_path):
     narrow_map = learned.saliency(shape, points=60).values
     wide_map = wide.saliency(shape, points=60).values
     assert not np.allclose(narrow_map, wide_map)
+    # a recorded number of draws and points is the one used
+    config["inference"].update(draws=2, points=50)
+    (tmp_path / "m" / "config.json").write_text(json.dumps(config))
+    recorded = load_model(tmp_path / "m").saliency(shape)
+    assert len(recorded.ids) == 2 and all(len(ids) == 50 for ids in recorded.ids)
+    details = saliency_map(shape, "learned", model=load_model(tmp_path / "m")).details
+    assert (details["n_samples"], details["draws"]) == (50, 2)
+    # a model saved before the inference settings and channel constants were recorded loads
+    # with the library's defaults
+    old = {k: v for k, v in config.items() if k not in ("inference", "channels")}
+    (tmp_path / "m" / "config.json").write_text(json.dumps(old))
+    before = load_model(tmp_path / "m")
+    assert before.interpolation_width == SIGMA
+    assert (before.draw_points, before.inference_draws) == (INFERENCE_POINTS, INFERENCE_DRAWS)
     # inputs computed with other constants are refused, not silently reused
     config["channels"]["openness_directions"] += 1
     (tmp_path / "m" / "config.json").write_text(json.dumps(config))

@@ -123,7 +123,9 @@ def evaluate_dataset(
     per_shape = {name: {} for name in names}
     human = {}
     lorenz = {name: [] for name in names + ["human"]}
-    parameters = SaliencyParameters(seed=seed, **({"n_samples": samples} if samples else {}))
+    parameters = SaliencyParameters(
+        seed=seed, **({"n_samples": samples} if samples is not None else {})
+    )
     with progress_bar(len(shapes), "shapes", progress) as bar:
         for shape_data in shapes:
             shape = validate_shape(shape_data.points, shape_data.faces)

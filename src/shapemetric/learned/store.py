@@ -118,6 +118,12 @@ class LearnedMetric:
         return float(self.config.get("inference", {}).get("interpolation_width", SIGMA))
 
     @property
+    def draw_points(self) -> int:
+        """Points of each draw ``saliency`` builds the metric on by default: the model's
+        recorded number, else ``INFERENCE_POINTS``."""
+        return int(self.config.get("inference", {}).get("points", INFERENCE_POINTS))
+
+    @property
     def inference_draws(self) -> int:
         """Seeded draws of points whose maps ``saliency`` averages: the model's recorded
         number, else ``INFERENCE_DRAWS``."""
@@ -147,15 +153,17 @@ class LearnedMetric:
         return np.sort(rng.choice(candidates, points, replace=False))
 
     def saliency(
-        self, shape: Shape, points: int = INFERENCE_POINTS, seed: int = 0, draws=None
+        self, shape: Shape, points: int | None = None, seed: int = 0, draws: int | None = None
     ) -> LearnedSaliency:
         """Per-vertex saliency: the mean over ``draws`` seeded draws of ``points`` vertices
-        (None: ``inference_draws``) of the metric's principal eigenvector on the draw,
+        (None: ``inference_draws`` and ``draw_points``) of the metric's principal
+        eigenvector on the draw,
         carried to every vertex and scaled to peak 1. Draw k is seeded by (seed, k); a shape
         with ``points`` vertices or fewer has a single draw, of all of them. The raw inputs
         are computed once, on the union of the draws."""
         from shapemetric.metric.truncated_power import principal_eigenpair
 
+        points = self.draw_points if points is None else points
         if points < 4:
             raise InvalidInputError(f"points should be >= 4, is {points}")
         draws = self.inference_draws if draws is None else draws
@@ -185,8 +193,9 @@ class LearnedMetric:
             "features": self.features.to_json(),
             "network": self.network.to_json(),
             "inference": {
-                "interpolation_width": self.interpolation_width,
+                "points": self.draw_points,
                 "draws": self.inference_draws,
+                "interpolation_width": self.interpolation_width,
             },
             **(extra_config or self.config),
         }

@@ -68,7 +68,7 @@ def saliency_map(
     progress : bool, a progress bar on a terminal (``ours`` only).
     model : ``learned.store.LearnedMetric``, needed by ``learned`` (``load_model(dir)``); its
         metric is built on the model's number of draws of ``points`` vertices each (None:
-        ``learned.store.INFERENCE_POINTS``), seeded by ``parameters.seed``.
+        the model's ``draw_points``), seeded by ``parameters.seed``.
     points : int or None, ``learned`` only (``ours`` takes ``parameters.n_samples``).
     """
     check_method(method)
@@ -109,11 +109,8 @@ def saliency_map(
 def _learned(
     shape: Shape, parameters: SaliencyParameters, model, points: int | None, start: float
 ) -> SaliencyMap:
-    from shapemetric.learned.store import INFERENCE_POINTS
-
     if model is None:
         raise InvalidInputError("method 'learned' needs a trained model (--model MODEL_DIR)")
-    points = INFERENCE_POINTS if points is None else points
     result = model.saliency(shape, points, parameters.seed)
     values = result.values
     point_values = np.concatenate(result.point_values)
@@ -123,6 +120,7 @@ def _learned(
         "n_samples": int(result.ids[0].size),
         "draws": len(result.ids),
         "gini": gini_index(values) if values.max() > 0 else 0.0,
+        # over the principal eigenvectors of all draws together
         "point_gini": gini_index(point_values) if point_values.max() > 0 else 0.0,
         "iterations": None,
         "dropped_faces": shape.dropped_faces,
