@@ -624,8 +624,10 @@ def _markdown(report: dict) -> str:
         best = ", ".join(_setting(r) for r in rows if r["auc"] + r["lcc"] >= top - WIDTH_TIE)
         library = f"width {interpolation['library_width']:g}"
         if "library_draws" in interpolation:  # reports before the draws compared widths only
-            library = f"{interpolation['library_draws']} draws of {interpolation['points']} "
-            library += f"points, {library}"
+            library = (
+                f"{interpolation['library_draws']} draws of {interpolation['points']} points, "
+                + library
+            )
         lines += [
             "",
             f"## Inference draws and interpolation width, compared on the "
