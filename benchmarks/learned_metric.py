@@ -436,6 +436,7 @@ def _untrained_report(out: Path, limit: int | None, theta: float, weight: float)
         "curve_area": s["curve_area"],
         "mirror_allowed_mean_error": s.get("symmetric", {}).get("mean_error"),
         "flipped_pairs": s.get("symmetric", {}).get("flipped_pairs"),
+        "seconds_per_pair": s.get("seconds_per_pair"),
         "against": compared,
         "seconds": seconds,
     }
