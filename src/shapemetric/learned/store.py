@@ -157,10 +157,9 @@ class LearnedMetric:
     ) -> LearnedSaliency:
         """Per-vertex saliency: the mean over ``draws`` seeded draws of ``points`` vertices
         (None: ``inference_draws`` and ``draw_points``) of the metric's principal
-        eigenvector on the draw,
-        carried to every vertex and scaled to peak 1. Draw k is seeded by (seed, k); a shape
-        with ``points`` vertices or fewer has a single draw, of all of them. The raw inputs
-        are computed once, on the union of the draws."""
+        eigenvector on the draw, carried to every vertex and scaled to peak 1. Draw k is
+        seeded by (seed, k); a shape with ``points`` vertices or fewer has a single draw, of
+        all of them. The raw inputs are computed once, on the union of the draws."""
         from shapemetric.metric.truncated_power import principal_eigenpair
 
         points = self.draw_points if points is None else points
