@@ -280,8 +280,7 @@ def _selection(model: Path | None) -> dict:
         shape = validate_shape(shapes[name].vertices, shapes[name].faces)
         spectral[name] = mesh_embedding(shape.vertices, shape.faces, m=30)
         surfaces[name] = surface(shape.vertices, shape.faces)
-        n = len(shape.vertices)
-        metric = np.zeros((n, n)) if learned is None else learned.metric_at(shape, np.arange(n))
+        metric = _full_metric(learned, shape)
         for theta in THETAS:
             embeddings[name, theta] = learned_embedding(shape, learned, theta, metric=metric)
         print(f"embedded {name}", file=sys.stderr)
@@ -334,14 +333,19 @@ def _selection(model: Path | None) -> dict:
     return chosen
 
 
+def _full_metric(learned, shape) -> np.ndarray:
+    """(n, n) metric over every vertex: ``learned``'s, or with ``learned`` None the untrained
+    control's, all zeros (S = 1 off the diagonal, balanced as usual)."""
+    n = len(shape.vertices)
+    return np.zeros((n, n)) if learned is None else learned.metric_at(shape, np.arange(n))
+
+
 def _untrained(theta: float):
-    """shape -> the embeddings of ``learned_embedding`` from an all-zero metric (S = 1 off the
-    diagonal, balanced as usual): the control for what a trained metric adds."""
+    """shape -> the untrained control's embeddings (``_full_metric`` with no model)."""
     from shapemetric.learned.embedding import learned_embedding
 
     def embed(shape):
-        n = len(shape.vertices)
-        return learned_embedding(shape, None, theta, metric=np.zeros((n, n)))
+        return learned_embedding(shape, None, theta, metric=_full_metric(None, shape))
 
     return embed
 
@@ -410,7 +414,7 @@ def _untrained_report(out: Path, limit: int | None, theta: float, weight: float)
     (read back from its ``matching.json``)."""
     from shapemetric.evaluate.matching import evaluate_faust
 
-    pairs = _pairs_of("held-out")[:limit] if limit else _pairs_of("held-out")
+    pairs = _pairs_of("held-out")[: limit or None]
     started = time.perf_counter()
     results = evaluate_faust(FAUST, pairs, extra=_untrained(theta), extra_weight=weight)
     seconds = time.perf_counter() - started

@@ -1,9 +1,10 @@
 """A trained metric on disk, and its use on any shape: the metric among chosen vertices, saliency.
 
 A model directory holds ``config.json`` (format, version, feature and network settings, the
-constants of its optional input channels, the inference interpolation width, the training
-settings and data provenance), ``model.pt`` (the network's weights), and, from
-training, ``checkpoint.pt`` (weights, optimiser, step, RNG states) and ``losses.csv``.
+constants of its optional input channels, the inference settings (points, draws,
+interpolation width), the training settings and data provenance), ``model.pt`` (the
+network's weights), and, from training, ``checkpoint.pt`` (weights, optimiser, step, RNG
+states) and ``losses.csv``.
 
 At inference the metric is built on ``points`` vertices of the shape (4,000 by default, a
 seeded random choice; all vertices when fewer), its principal eigenvector is carried to
