@@ -71,9 +71,9 @@ THETAS = (0.001, 0.003, 0.01, 0.03, 0.1)
 #: weights of the learned embeddings beside the spectral ones tried there
 WEIGHTS = (0.5, 1.0, 2.0)
 #: widths (normalised units) of the Gaussian carrying point saliency to vertices, and numbers
-#: of draws averaged, compared
-INTERPOLATION_WIDTHS = (0.01, 0.015, 0.02, 0.03)
-DRAW_COUNTS = (1, 2, 4)
+#: of sweeps of draws over every vertex averaged, compared
+INTERPOLATION_WIDTHS = (0.005, 0.01, 0.015, 0.02)
+SWEEP_COUNTS = (1, 2)
 #: widths whose AUC + LCC are this close to the best one's are reported as tied with it
 WIDTH_TIE = 0.002
 #: every N-th training-people pair of test_pairs.txt is used to choose theta
@@ -447,10 +447,10 @@ def _untrained_report(out: Path, limit: int | None, theta: float, weight: float)
 
 
 def _interpolation(model: Path) -> dict:
-    """Draws and width of the Gaussian that carry the point saliency to every vertex, compared
-    on the training gaze shapes (never the validation ones), scored as ``evaluate saliency``
-    does. Each shape's ``max(DRAW_COUNTS)`` draws are computed once; a smaller ensemble is
-    their first draws."""
+    """Sweeps of draws and width of the Gaussian that carry the point saliency to every
+    vertex, compared on the training gaze shapes (never the validation ones), scored as
+    ``evaluate saliency`` does. Each shape's ``max(SWEEP_COUNTS)`` sweeps are computed once;
+    fewer sweeps are their first draws."""
     from shapemetric.evaluate.measures import auc_blur_curves, lcc
     from shapemetric.evaluate.readers.vr_gaze import read_vr_gaze
     from shapemetric.evaluate.saliency_benchmark import BLUR_SCALES
@@ -462,16 +462,23 @@ def _interpolation(model: Path) -> dict:
     learned = load_model(model)
     records = read_vr_gaze(GAZE)
     training, _ = gaze_split([r.name for r in records])
-    grid = [(k, w) for k in DRAW_COUNTS for w in INTERPOLATION_WIDTHS]
+    grid = [(k, w) for k in SWEEP_COUNTS for w in INTERPOLATION_WIDTHS]
     scores = {setting: [] for setting in grid}
     for record in records:
         if record.name not in training:
             continue
         shape = validate_shape(record.points, record.faces)
-        result = learned.saliency(shape, draws=max(DRAW_COUNTS))
+        most = max(SWEEP_COUNTS)
+        result = learned.saliency(shape, sweeps=most)
+        per_sweep = len(result.ids) // most
         points = normalising_frame(shape).apply(shape.vertices)
         maps = np.stack(
-            [carry_draws(points, result.ids[:k], result.point_values[:k], w) for k, w in grid],
+            [
+                carry_draws(
+                    points, result.ids[: k * per_sweep], result.point_values[: k * per_sweep], w
+                )
+                for k, w in grid
+            ],
             axis=1,
         )
         salient = np.asarray(record.salient, dtype=bool)
@@ -481,7 +488,7 @@ def _interpolation(model: Path) -> dict:
         print(f"interpolated {record.name}", file=sys.stderr)
     rows = [
         {
-            "draws": k,
+            "sweeps": k,
             "width": w,
             "auc": float(np.mean([a for a, _ in r])),
             "lcc": float(np.mean([c for _, c in r])),
@@ -492,7 +499,7 @@ def _interpolation(model: Path) -> dict:
         "shapes": len(training),
         "points": learned.draw_points,
         "library_width": learned.interpolation_width,
-        "library_draws": learned.inference_draws,
+        "library_sweeps": learned.inference_sweeps,
         "rows": rows,
     }
 
@@ -586,8 +593,11 @@ def _ablations(cache: Path, out: Path, steps: int, hidden: int) -> dict:
 
 
 def _setting(row: dict) -> str:
-    draws = row.get("draws", 1)
-    return f"{draws} draw{'' if draws == 1 else 's'} at width {row['width']:g}"
+    if "sweeps" in row:
+        count, what = row["sweeps"], "sweep"
+    else:  # reports before 2026-12-14's sweeps: random draws
+        count, what = row.get("draws", 1), "random draw"
+    return f"{count} {what}{'' if count == 1 else 's'} at width {row['width']:g}"
 
 
 def _carried(report: dict, key: str) -> list[str]:
@@ -596,6 +606,25 @@ def _carried(report: dict, key: str) -> list[str]:
     if date is None and isinstance(report.get(key), dict):
         date = report[key].get("date")  # ablations of reports before "carried_over"
     return [f"From the run of {date}: this run did not repeat it.", ""] if date else []
+
+
+def _provenance(report: dict) -> list[str]:
+    """Lines naming, for each section, the run and command that measured it."""
+    commands = report.get("section_commands")
+    if not commands:
+        return []
+    lines = ["Sections and the runs that measured them:", ""]
+    for key, command in commands.items():
+        if key not in report:  # a stage that had nothing to do (alone at the joint theta)
+            continue
+        date = report.get("carried_over", {}).get(key, report["date"])
+        lines.append(f"- `{key}`: {date}, `{command}`")
+    unknown = sorted(set(report.get("carried_over", {})) - set(commands))
+    if unknown:
+        lines.append(
+            f"- {', '.join(f'`{k}`' for k in unknown)}: carried over, command not recorded"
+        )
+    return [*lines, ""]
 
 
 def _markdown(report: dict) -> str:
@@ -608,6 +637,7 @@ def _markdown(report: dict) -> str:
         f"Model: {report['training']['steps']} steps, trained in "
         f"{report['training']['seconds']:.0f} s; settings in `config.json` of the model.",
         "",
+        *_provenance(report),
         "## Saliency on the VR gaze validation shapes (8 shapes, never trained on)",
         "",
         *_carried(report, "saliency"),
@@ -628,28 +658,36 @@ def _markdown(report: dict) -> str:
         top = max(r["auc"] + r["lcc"] for r in rows)
         best = ", ".join(_setting(r) for r in rows if r["auc"] + r["lcc"] >= top - WIDTH_TIE)
         library = f"width {interpolation['library_width']:g}"
-        if "library_draws" in interpolation:  # reports before the draws compared widths only
+        if "library_sweeps" in interpolation:
             library = (
-                f"{interpolation['library_draws']} draws of {interpolation['points']} points, "
-                + library
+                f"{interpolation['library_sweeps']} sweep(s) of draws of "
+                f"{interpolation['points']} points, " + library
+            )
+        elif "library_draws" in interpolation:  # reports of random draws
+            library = (
+                f"{interpolation['library_draws']} random draws of {interpolation['points']} "
+                "points, " + library
             )
         lines += [
             "",
-            f"## Inference draws and interpolation width, compared on the "
+            f"## Inference sweeps and interpolation width, compared on the "
             f"{interpolation['shapes']} training gaze shapes",
             "",
             *_carried(report, "interpolation"),
             "The saliency is the mean over draws of points of the metric's principal "
             "eigenvector on the draw, carried to every vertex by a Gaussian (width in "
-            f"normalised units). The library's setting: {library}; the best here (AUC + LCC, "
+            "normalised units); a sweep cuts a seeded permutation of the vertices into "
+            "draws, so that every vertex is in one draw of each sweep. The library's "
+            f"setting: {library}; the best here (AUC + LCC, "
             f"within {WIDTH_TIE:g} of the top): {best}. The model was trained on these "
             "shapes, so the scores are optimistic: only their order is used.",
             "",
             "| draws | width | AUC | LCC |",
-            "|---:|---:|---:|---:|",
+            "|---|---:|---:|---:|",
         ]
         lines += [
-            f"| {r.get('draws', 1)} | {r['width']:g} | {r['auc']:.3f} | {r['lcc']:.3f} |"
+            f"| {_setting(r).rsplit(' at ', 1)[0]} | {r['width']:g} | {r['auc']:.3f} | "
+            f"{r['lcc']:.3f} |"
             for r in rows
         ]
     selection = report.get("selection")
@@ -856,13 +894,17 @@ def main_(argv=None) -> int:
     )
     # stages not run are carried over first, so that every intermediate save is whole
     report["carried_over"] = {}
+    report["section_commands"] = {}
     for stage, keys in STAGES.items():
-        if stage in stages:
-            continue
         for key in keys:
-            if key in previous:
+            if stage in stages:
+                report["section_commands"][key] = report["command"]
+            elif key in previous:
                 report[key] = previous[key]
                 report["carried_over"][key] = _measured_on(previous, key)
+                command = _measured_by(previous, key)
+                if command:
+                    report["section_commands"][key] = command
     if "saliency" in stages:
         report["saliency"] = _saliency_report(model, out)
         report["rotation_lcc"] = _rotation_lcc(model, out)
@@ -925,6 +967,17 @@ def _measured_on(previous: dict, key: str) -> str:
     if isinstance(value, dict) and "date" in value:
         return value["date"]
     return previous["date"]
+
+
+def _measured_by(previous: dict, key: str) -> str | None:
+    """The command that measured a stage's result in the last report, where known (reports
+    before 2026-12-14 named only their own command)."""
+    commands = previous.get("section_commands", {})
+    if key in commands:
+        return commands[key]
+    if key not in previous.get("carried_over", {}):
+        return previous.get("command")
+    return None
 
 
 def _save(report: dict) -> None:

@@ -222,3 +222,33 @@ def test_samples_left_unset_keep_each_methods_default():
     unset = _parameters(argparse.Namespace(samples=None, **options))
     assert unset.n_samples == SaliencyParameters().n_samples == 5000
     assert _parameters(argparse.Namespace(samples=900, **options)).n_samples == 900
+
+
+def test_rank_colour_scale_colours_the_ply_by_rank(bunny_run, tmp_path):
+    from shapemetric.viz.colormap import saliency_colors
+
+    folder, _ = bunny_run
+    result = run(
+        "saliency",
+        BUNNY,
+        "-o",
+        tmp_path / "rank.ply",
+        "--colour-scale",
+        "rank",
+        "--seed",
+        "3",
+        *FAST,
+    )
+    assert result.returncode == 0, result.stderr
+    vertex = plyfile.PlyData.read(str(tmp_path / "rank.ply"))["vertex"]
+    values = np.load(folder / "out.npy")  # same seed: the same map
+    np.testing.assert_array_equal(vertex["quality"], values)  # the values are unchanged
+    rgb = np.stack([vertex[c] for c in ("red", "green", "blue")], axis=1)
+    # (the file's values are float32: values equal there but not in float64 rank apart)
+    expected = saliency_colors(values, scale="rank")[:, :3].astype(int)
+    assert np.abs(rgb.astype(int) - expected).max() <= 3
+    linear = plyfile.PlyData.read(str(folder / "out.ply"))["vertex"]
+    assert not np.array_equal(rgb[:, 0], linear["red"])
+    bad = run("saliency", BUNNY, "-o", tmp_path / "bad.ply", "--colour-scale", "log", *FAST)
+    assert bad.returncode == 2 and "colour-scale" in bad.stderr
+    assert not (tmp_path / "bad.ply").exists()

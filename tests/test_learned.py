@@ -178,7 +178,8 @@ def test_learned_saliency_is_rotation_invariant_without_orientation_channels():
     first = learned.saliency(shape, points=150, seed=0)
     second = learned.saliency(rotated, points=150, seed=0)
     a, b = first.values, second.values
-    for k in range(learned.inference_draws):
+    assert len(first.ids) == len(second.ids) > 1
+    for k in range(len(first.ids)):
         np.testing.assert_array_equal(first.ids[k], second.ids[k])
         np.testing.assert_allclose(first.point_values[k], second.point_values[k], atol=0.02)
     # between 150 points most vertices take their nearest point's value, and a vertex halfway
@@ -191,26 +192,42 @@ def test_saliency_draws_average_the_single_draw_maps_computed_one_by_one():
     from shapemetric.metric.truncated_power import principal_eigenpair
 
     shape = _sphere()
+    n = len(shape.vertices)
     learned = LearnedMetric(TINY_FEATURES, TINY_NETWORK, _tiny_net().float())
-    result = learned.saliency(shape, points=90, seed=3, draws=3)
+    result = learned.saliency(shape, points=90, seed=3, sweeps=2)
+    per_sweep = -(-n // 90)
+    assert len(result.ids) == 2 * per_sweep
     normalised = normalising_frame(shape).apply(shape.vertices)
-    expected = np.zeros(len(shape.vertices))
-    for k in range(3):
-        ids = learned.inference_points(shape, 90, (3, k))
-        np.testing.assert_array_equal(result.ids[k], ids)
+    expected = np.zeros(n)
+    for k, ids in enumerate(result.ids):
+        assert len(ids) == 90 and np.all(np.diff(ids) > 0)
         vector = np.clip(principal_eigenpair(learned.metric_at(shape, ids)).vector, 0.0, None)
         np.testing.assert_allclose(result.point_values[k], vector, atol=1e-12)
         carried = gaussian_interpolate(normalised[ids], vector, normalised, SIGMA)
         expected += carried / carried.max()
     np.testing.assert_allclose(result.values, expected / expected.max(), atol=1e-12)
-    assert len({tuple(ids) for ids in result.ids}) == 3  # the draws differ
-    again = learned.saliency(shape, points=90, seed=3, draws=3)
+    for sweep in range(2):
+        draws = result.ids[sweep * per_sweep : (sweep + 1) * per_sweep]
+        counts = np.bincount(np.concatenate(draws), minlength=n)
+        # every vertex is drawn once a sweep, and only the last draw's fill-up twice
+        assert counts.min() == 1 and counts.sum() - n == per_sweep * 90 - n
+        assert set(np.flatnonzero(counts == 2)) <= set(draws[-1])
+    assert len({tuple(ids) for ids in result.ids}) == len(result.ids)  # the draws differ
+    again = learned.saliency(shape, points=90, seed=3, sweeps=2)
     np.testing.assert_array_equal(result.values, again.values)
-    with pytest.raises(InvalidInputError, match="draws"):
-        learned.saliency(shape, points=90, draws=0)
+    other = learned.saliency(shape, points=90, seed=4, sweeps=2)
+    assert not np.array_equal(result.ids[0], other.ids[0])
+    # the first sweep of two is the sweep of one
+    single = learned.saliency(shape, points=90, seed=3, sweeps=1)
+    for a, b in zip(single.ids, result.ids[:per_sweep], strict=False):
+        np.testing.assert_array_equal(a, b)
+    with pytest.raises(InvalidInputError, match="sweeps"):
+        learned.saliency(shape, points=90, sweeps=0)
+    with pytest.raises(InvalidInputError, match="points"):
+        learned.saliency(shape, points=3)
     # a draw of every vertex is the same draw each time: one is computed
-    whole = learned.saliency(shape, points=len(shape.vertices), draws=3)
-    assert len(whole.ids) == 1 and len(whole.ids[0]) == len(shape.vertices)
+    whole = learned.saliency(shape, points=n, sweeps=3)
+    assert len(whole.ids) == 1 and len(whole.ids[0]) == n
 
 
 def test_height_channel_follows_the_up_axis():
@@ -354,7 +371,7 @@ def test_same_seed_same_model_and_refusals(tmp_path):
 
 def test_model_records_its_channel_constants_and_interpolation_width(tmp_path):
     from shapemetric.learned import features as feature_module
-    from shapemetric.learned.store import INFERENCE_DRAWS, INFERENCE_POINTS
+    from shapemetric.learned.store import INFERENCE_POINTS, INFERENCE_SWEEPS
     from shapemetric.saliency.methods import saliency_map
 
     settings = FeatureSettings(shells=4, bands=4, outer_radius=0.5, grid=40, extra=("openness",))
@@ -364,32 +381,33 @@ def test_model_records_its_channel_constants_and_interpolation_width(tmp_path):
     assert config["channels"]["openness_directions"] == feature_module.OPENNESS_DIRECTIONS
     assert config["inference"] == {
         "points": INFERENCE_POINTS,
-        "draws": INFERENCE_DRAWS,
+        "sweeps": INFERENCE_SWEEPS,
         "interpolation_width": SIGMA,
     }
     # a recorded width is the one used: wider carries more smoothly, so the maps differ
-    config["inference"]["interpolation_width"] = 4 * SIGMA
+    config["inference"]["interpolation_width"] = 20 * SIGMA
     (tmp_path / "m" / "config.json").write_text(json.dumps(config))
     wide = load_model(tmp_path / "m")
-    assert wide.interpolation_width == 4 * SIGMA
+    assert wide.interpolation_width == 20 * SIGMA
     shape = _sphere()
     narrow_map = learned.saliency(shape, points=60).values
     wide_map = wide.saliency(shape, points=60).values
     assert not np.allclose(narrow_map, wide_map)
-    # a recorded number of draws and points is the one used
-    config["inference"].update(draws=2, points=50)
+    # a recorded number of sweeps and points is the one used
+    config["inference"].update(sweeps=2, points=50)
     (tmp_path / "m" / "config.json").write_text(json.dumps(config))
     recorded = load_model(tmp_path / "m").saliency(shape)
-    assert len(recorded.ids) == 2 and all(len(ids) == 50 for ids in recorded.ids)
+    draws = 2 * -(-len(shape.vertices) // 50)
+    assert len(recorded.ids) == draws and all(len(ids) == 50 for ids in recorded.ids)
     details = saliency_map(shape, "learned", model=load_model(tmp_path / "m")).details
-    assert (details["n_samples"], details["draws"]) == (50, 2)
+    assert (details["n_samples"], details["draws"], details["sweeps"]) == (50, draws, 2)
     # a model saved before the inference settings and channel constants were recorded loads
     # with the library's defaults
     old = {k: v for k, v in config.items() if k not in ("inference", "channels")}
     (tmp_path / "m" / "config.json").write_text(json.dumps(old))
     before = load_model(tmp_path / "m")
     assert before.interpolation_width == SIGMA
-    assert (before.draw_points, before.inference_draws) == (INFERENCE_POINTS, INFERENCE_DRAWS)
+    assert (before.draw_points, before.inference_sweeps) == (INFERENCE_POINTS, INFERENCE_SWEEPS)
     # inputs computed with other constants are refused, not silently reused
     config["channels"]["openness_directions"] += 1
     (tmp_path / "m" / "config.json").write_text(json.dumps(config))

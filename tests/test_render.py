@@ -41,3 +41,48 @@ def test_colours_are_monotone_in_lightness():
     rgb = saliency_colors(np.linspace(0, 1, 50))[:, :3] / 255.0
     lightness = rgb @ np.array([0.2126, 0.7152, 0.0722])
     assert np.all(np.diff(lightness) > 0)
+
+
+def test_rank_scale_shows_the_order_of_a_heavy_tailed_map():
+    from shapemetric.viz.colormap import colour_positions
+
+    rng = np.random.default_rng(0)
+    values = rng.exponential(size=500) ** 6  # a few peaks, the rest near zero
+    linear = colour_positions(values, "linear")
+    rank = colour_positions(values, "rank")
+    np.testing.assert_allclose(linear, (values - values.min()) / np.ptp(values))
+    # rank positions are evenly spread and keep the order
+    np.testing.assert_allclose(np.sort(rank), np.linspace(0, 1, 500), atol=1e-12)
+    assert np.array_equal(np.argsort(rank), np.argsort(values))
+    assert np.median(linear) < 0.01 < 0.4 < np.median(rank)
+    # the rank scale does not change under an increasing transform; the linear one does
+    np.testing.assert_allclose(colour_positions(np.log(values), "rank"), rank)
+    assert not np.allclose(colour_positions(np.log(values), "linear"), linear)
+    # equal values share a colour; a constant map is one colour
+    tied = colour_positions(np.array([3.0, 1.0, 3.0, 2.0]), "rank")
+    assert tied[0] == tied[2] and tied[1] == 0.0 and tied[0] == 1.0
+    assert np.all(colour_positions(np.full(4, 2.0), "rank") == 0.0)
+    with pytest.raises(ValueError, match="colour scale"):
+        colour_positions(values, "log")
+
+
+def test_rank_scale_render_differs_from_linear(tmp_path):
+    shape = load_shape(BUNNY)
+    values = np.exp(
+        8 * (shape.vertices[:, 1] - shape.vertices[:, 1].max()) / np.ptp(shape.vertices[:, 1])
+    )
+    linear = render_saliency(
+        tmp_path / "l.png", shape.vertices, shape.faces, values, panel_size=120
+    )
+    rank = render_saliency(
+        tmp_path / "r.png", shape.vertices, shape.faces, values, panel_size=120, scale="rank"
+    )
+    # most of a map dominated by its top is the low colour on the linear scale, not on rank
+    low = saliency_colors(np.array([0.0, 1.0]))[0, :3].astype(int)
+
+    def near_low(image):
+        pixels = image.reshape(-1, 3).astype(int)
+        shape_pixels = pixels[~np.all(pixels == 255, axis=1)]
+        return np.mean(np.abs(shape_pixels - low).sum(axis=1) < 80)
+
+    assert near_low(linear) > near_low(rank) + 0.2

@@ -154,6 +154,13 @@ def _add_saliency(commands) -> None:
     p.add_argument("-o", "--output", help="coloured PLY with a per-vertex 'quality' property")
     p.add_argument("--values", help="float32 .npy, one value per input vertex, input order")
     p.add_argument("--render", help="PNG picture of the coloured shape from four sides")
+    p.add_argument(
+        "--colour-scale",
+        choices=("linear", "rank"),
+        default="linear",
+        help="colours of -o and --render: 'linear' over [min, max] (default) or 'rank', each "
+        "vertex by its rank, which shows the order of a map dominated by a few peaks",
+    )
     _add_method_options(p)
     p.add_argument("--json", action="store_true", help="print one JSON object to stdout")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -188,14 +195,14 @@ def _run_saliency(args) -> int:
     if ply is not None:
         from shapemetric.viz.ply import write_saliency_ply
 
-        write_saliency_ply(ply, shape.vertices, shape.faces, values)
+        write_saliency_ply(ply, shape.vertices, shape.faces, values, scale=args.colour_scale)
     if values_path is not None:
         with atomic_path(values_path) as temporary:
             np.save(temporary, values.astype(np.float32))
     if picture is not None:
         from shapemetric.viz.render import render_saliency
 
-        render_saliency(picture, shape.vertices, shape.faces, values)
+        render_saliency(picture, shape.vertices, shape.faces, values, scale=args.colour_scale)
     if args.json:
         summary = {"input": str(source), "method": args.method, **result.details}
         summary["outputs"] = {

@@ -6,10 +6,12 @@ interpolation width), the training settings and data provenance), ``model.pt`` (
 network's weights), and, from training, ``checkpoint.pt`` (weights, optimiser, step, RNG
 states) and ``losses.csv``.
 
-At inference the metric is built on ``points`` vertices of the shape (4,000 by default, a
-seeded random choice; all vertices when fewer), its principal eigenvector is carried to
-every vertex by Gaussian interpolation in the normalising frame, as in chapter 3, and the
-saliency is the mean of such maps over several seeded draws of points (4 by default).
+At inference the metric is built on draws of ``points`` vertices each (4,000 by default; all
+vertices when fewer). A sweep is a seeded permutation of the vertices cut into consecutive
+draws, so that every vertex is in one draw (the last draw wraps round to the start of the
+permutation to fill up to ``points``). Each draw's principal eigenvector is carried to every
+vertex by Gaussian interpolation in the normalising frame, as in chapter 3, and the saliency
+is the mean of these maps over the draws of ``sweeps`` sweeps (1 by default).
 """
 
 from __future__ import annotations
@@ -32,19 +34,20 @@ from shapemetric.learned.features import (
 from shapemetric.mesh.interpolate import gaussian_interpolate
 from shapemetric.mesh.normalise import normalising_frame
 from shapemetric.mesh.validate import Shape
+from shapemetric.progress import progress_bar
 
 FORMAT = "shapemetric-learned-metric"
 VERSION = 1
 CONFIG = "config.json"
 WEIGHTS = "model.pt"
 
-#: points of each draw the metric is built on at inference, and draws averaged; chosen on the
-#: training gaze shapes (docs/decisions.md, "Inference points and draws")
+#: points of each draw the metric is built on at inference, and sweeps over every vertex;
+#: chosen on the training gaze shapes (docs/decisions.md, "Inference points and draws")
 INFERENCE_POINTS = 4000
-INFERENCE_DRAWS = 4
+INFERENCE_SWEEPS = 1
 #: width of the Gaussian that carries point saliency to vertices, normalised units; chosen on
 #: the training gaze shapes (docs/decisions.md, "Interpolation width")
-SIGMA = 0.01
+SIGMA = 0.005
 
 
 @dataclass(frozen=True)
@@ -125,10 +128,11 @@ class LearnedMetric:
         return int(self.config.get("inference", {}).get("points", INFERENCE_POINTS))
 
     @property
-    def inference_draws(self) -> int:
-        """Seeded draws of points whose maps ``saliency`` averages: the model's recorded
-        number, else ``INFERENCE_DRAWS``."""
-        return int(self.config.get("inference", {}).get("draws", INFERENCE_DRAWS))
+    def inference_sweeps(self) -> int:
+        """Sweeps of draws over every vertex whose maps ``saliency`` averages: the model's
+        recorded number, else ``INFERENCE_SWEEPS`` (also for models that recorded a number
+        of random ``draws``, as the library drew before 2026-12-14)."""
+        return int(self.config.get("inference", {}).get("sweeps", INFERENCE_SWEEPS))
 
     def metric_at(self, shape: Shape, ids: np.ndarray) -> np.ndarray:
         """(n, n) float64 learned metric M among vertices ``ids`` of ``shape``."""
@@ -143,42 +147,56 @@ class LearnedMetric:
             # float32 rounding can leave the largest entry a hair above 1
             return np.clip(self.net(steps).double().numpy(), 0.0, 1.0)
 
-    def inference_points(self, shape: Shape, points: int, seed) -> np.ndarray:
-        """(n,) sorted vertex ids the metric is built on: a seeded choice of ``points``
-        vertices used by a face (any point of a cloud), or all of them when fewer.
-        ``seed``: anything ``numpy.random.default_rng`` takes."""
+    def draws(self, shape: Shape, points: int, sweeps: int, seed: int = 0) -> list[np.ndarray]:
+        """The vertex ids (sorted, (points,) each) of every draw the metric is built on.
+
+        Sweep s permutes the vertices used by a face (any point of a cloud), seeded by
+        (seed, s), and cuts the permutation into ceil(n / points) consecutive draws, the last
+        one filled up from the permutation's start: every vertex is in a draw of each sweep.
+        A shape with ``points`` such vertices or fewer has one draw, of all of them.
+        """
+        if points < 4:
+            raise InvalidInputError(f"points should be >= 4, is {points}")
+        if sweeps < 1:
+            raise InvalidInputError(f"sweeps should be >= 1, is {sweeps}")
         candidates = _candidates(shape)
-        if points >= len(candidates):
-            return candidates
-        rng = np.random.default_rng(seed)
-        return np.sort(rng.choice(candidates, points, replace=False))
+        n = len(candidates)
+        if points >= n:
+            return [candidates]
+        chosen = []
+        for sweep in range(sweeps):
+            order = np.random.default_rng((seed, sweep)).permutation(candidates)
+            for start in range(0, n, points):
+                chosen.append(np.sort(order[np.arange(start, start + points) % n]))
+        return chosen
 
     def saliency(
-        self, shape: Shape, points: int | None = None, seed: int = 0, draws: int | None = None
+        self,
+        shape: Shape,
+        points: int | None = None,
+        seed: int = 0,
+        sweeps: int | None = None,
+        progress: bool = False,
     ) -> LearnedSaliency:
-        """Per-vertex saliency: the mean over ``draws`` seeded draws of ``points`` vertices
-        (None: ``inference_draws`` and ``draw_points``) of the metric's principal
-        eigenvector on the draw, carried to every vertex and scaled to peak 1. Draw k is
-        seeded by (seed, k); a shape with ``points`` vertices or fewer has a single draw, of
-        all of them. The raw inputs are computed once, on the union of the draws."""
+        """Per-vertex saliency: the mean over the ``draws`` of ``points`` vertices in
+        ``sweeps`` sweeps (None: ``draw_points``, ``inference_sweeps``) of each draw's
+        principal metric eigenvector, carried to every vertex and scaled to peak 1. The raw
+        inputs are computed once, on the union of the draws. ``progress``: a bar over the
+        draws on a terminal."""
         from shapemetric.metric.truncated_power import principal_eigenpair
 
         points = self.draw_points if points is None else points
-        if points < 4:
-            raise InvalidInputError(f"points should be >= 4, is {points}")
-        draws = self.inference_draws if draws is None else draws
-        if draws < 1:
-            raise InvalidInputError(f"draws should be >= 1, is {draws}")
-        if points >= len(_candidates(shape)):  # every draw would take every vertex
-            draws = 1
-        chosen = [self.inference_points(shape, points, (seed, k)) for k in range(draws)]
+        sweeps = self.inference_sweeps if sweeps is None else sweeps
+        chosen = self.draws(shape, points, sweeps, seed)
         union = np.unique(np.concatenate(chosen))
         raw = raw_features(shape, union, self.features)
         vectors = []
-        for ids in chosen:
-            metric = self.metric_of(raw[np.searchsorted(union, ids)])
-            # the Perron vector: non-negative up to rounding, sign fixed by principal_eigenpair
-            vectors.append(np.clip(principal_eigenpair(metric).vector, 0.0, None))
+        with progress_bar(len(chosen), "draws", progress) as bar:
+            for ids in chosen:
+                metric = self.metric_of(raw[np.searchsorted(union, ids)])
+                # the Perron vector: non-negative up to rounding; sign fixed by the solver
+                vectors.append(np.clip(principal_eigenpair(metric).vector, 0.0, None))
+                bar.update(1)
         normalised = normalising_frame(shape).apply(shape.vertices)
         values = carry_draws(normalised, chosen, vectors, self.interpolation_width)
         return LearnedSaliency(values, chosen, vectors)
@@ -194,7 +212,7 @@ class LearnedMetric:
             "network": self.network.to_json(),
             "inference": {
                 "points": self.draw_points,
-                "draws": self.inference_draws,
+                "sweeps": self.inference_sweeps,
                 "interpolation_width": self.interpolation_width,
             },
             **(extra_config or self.config),

@@ -65,16 +65,16 @@ def saliency_map(
     method : one of ``METHODS``.
     parameters : SaliencyParameters, used by ``ours`` only (the baselines take their
         papers' settings).
-    progress : bool, a progress bar on a terminal (``ours`` only).
+    progress : bool, a progress bar on a terminal (``ours`` and ``learned``).
     model : ``learned.store.LearnedMetric``, needed by ``learned`` (``load_model(dir)``); its
-        metric is built on the model's number of draws of ``points`` vertices each (None:
-        the model's ``draw_points``), seeded by ``parameters.seed``.
+        metric is built on draws of ``points`` vertices each (None: the model's
+        ``draw_points``) in the model's number of sweeps, seeded by ``parameters.seed``.
     points : int or None, ``learned`` only (``ours`` takes ``parameters.n_samples``).
     """
     check_method(method)
     start = time.perf_counter()
     if method == "learned":
-        return _learned(shape, parameters or SaliencyParameters(), model, points, start)
+        return _learned(shape, parameters or SaliencyParameters(), model, points, start, progress)
     if method == "ours":
         result = compute_saliency(
             shape, parameters=parameters or SaliencyParameters(), progress=progress
@@ -107,11 +107,16 @@ def saliency_map(
 
 
 def _learned(
-    shape: Shape, parameters: SaliencyParameters, model, points: int | None, start: float
+    shape: Shape,
+    parameters: SaliencyParameters,
+    model,
+    points: int | None,
+    start: float,
+    progress: bool,
 ) -> SaliencyMap:
     if model is None:
         raise InvalidInputError("method 'learned' needs a trained model (--model MODEL_DIR)")
-    result = model.saliency(shape, points, parameters.seed)
+    result = model.saliency(shape, points, parameters.seed, progress=progress)
     values = result.values
     point_values = np.concatenate(result.point_values)
     seconds = time.perf_counter() - start
@@ -119,6 +124,7 @@ def _learned(
         "n_vertices": int(values.size),
         "n_samples": int(result.ids[0].size),
         "draws": len(result.ids),
+        "sweeps": model.inference_sweeps,
         "gini": gini_index(values) if values.max() > 0 else 0.0,
         # over the principal eigenvectors of all draws together
         "point_gini": gini_index(point_values) if point_values.max() > 0 else 0.0,

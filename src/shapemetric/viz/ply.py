@@ -17,6 +17,7 @@ def write_saliency_ply(
     faces: np.ndarray | None,
     values: np.ndarray,
     colormap: str = DEFAULT_COLORMAP,
+    scale: str = "linear",
 ) -> None:
     """Write a binary PLY: x, y, z (float32), quality (float32), red, green, blue, alpha.
 
@@ -25,13 +26,14 @@ def write_saliency_ply(
     path : output file, written atomically.
     vertices : (V, 3) float, input units.
     faces : (F, 3) int or None (a point cloud).
-    values : (V,) float, one per vertex.
+    values : (V,) float, one per vertex, stored as they are in ``quality``.
+    colormap, scale : the colours' map and scale (``viz.colormap.COLOUR_SCALES``).
     """
     vertices = np.asarray(vertices)
     values = np.asarray(values)
     if values.shape != (len(vertices),):
         raise ValueError(f"values should have shape ({len(vertices)},), shape is {values.shape}")
-    rgba = saliency_colors(values, colormap)
+    rgba = saliency_colors(values, colormap, scale)
     vertex = np.empty(
         len(vertices),
         dtype=[

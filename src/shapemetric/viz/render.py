@@ -7,7 +7,7 @@ import os
 import numpy as np
 
 from shapemetric.files import atomic_path
-from shapemetric.viz.colormap import DEFAULT_COLORMAP
+from shapemetric.viz.colormap import DEFAULT_COLORMAP, colour_positions
 
 #: camera azimuths (degrees about the up axis y) of the panels, left to right, top to bottom
 VIEW_AZIMUTHS = (0.0, 90.0, 180.0, 270.0)
@@ -52,6 +52,7 @@ def render_saliency(
     colormap: str = DEFAULT_COLORMAP,
     panel_size: int = 480,
     markers: np.ndarray | None = None,
+    scale: str = "linear",
 ) -> np.ndarray:
     """Render the coloured shape from four sides into one PNG, written atomically.
 
@@ -59,7 +60,8 @@ def render_saliency(
     ----------
     path : output .png
     vertices : (V, 3) float; faces : (F, 3) int or None (points are drawn as spheres).
-    values : (V,) float, coloured with ``colormap`` over [min, max].
+    values : (V,) float, coloured with ``colormap`` by ``scale`` (``linear``: over [min, max];
+        ``rank``: by rank; ``viz.colormap.colour_positions``).
     panel_size : int, pixels per panel side.
     markers : (k, 3) float, optional
         Points to mark with small green spheres (feature points), same units as vertices.
@@ -74,7 +76,7 @@ def render_saliency(
         data = pv.PolyData(vertices)
     else:
         data = pv.PolyData(vertices, vtk_cells(faces))
-    data.point_data["saliency"] = np.asarray(values, dtype=np.float64)
+    data.point_data["saliency"] = colour_positions(values, scale)
     rows, cols = 2, 2
     plotter = pv.Plotter(
         off_screen=True,
@@ -89,7 +91,7 @@ def render_saliency(
         marker_glyphs = pv.PolyData(np.asarray(markers, dtype=np.float64)).glyph(
             geom=pv.Sphere(radius=0.025 * radius), scale=False, orient=False
         )
-    clim = (float(np.min(values)), float(np.max(values)) or 1.0)
+    clim = (0.0, 1.0)
     for panel, azimuth in enumerate(VIEW_AZIMUTHS):
         plotter.subplot(panel // cols, panel % cols)
         plotter.set_background("white")
