@@ -468,9 +468,8 @@ def _interpolation(model: Path) -> dict:
         if record.name not in training:
             continue
         shape = validate_shape(record.points, record.faces)
-        most = max(SWEEP_COUNTS)
-        result = learned.saliency(shape, sweeps=most)
-        per_sweep = len(result.ids) // most
+        result = learned.saliency(shape, sweeps=max(SWEEP_COUNTS))
+        per_sweep = len(result.ids) // result.sweeps
         points = normalising_frame(shape).apply(shape.vertices)
         maps = np.stack(
             [
@@ -595,7 +594,7 @@ def _ablations(cache: Path, out: Path, steps: int, hidden: int) -> dict:
 def _setting(row: dict) -> str:
     if "sweeps" in row:
         count, what = row["sweeps"], "sweep"
-    else:  # reports before 2026-12-14's sweeps: random draws
+    else:  # reports of random draws (before commit 6a7a41b)
         count, what = row.get("draws", 1), "random draw"
     return f"{count} {what}{'' if count == 1 else 's'} at width {row['width']:g}"
 
@@ -677,12 +676,12 @@ def _markdown(report: dict) -> str:
             "The saliency is the mean over draws of points of the metric's principal "
             "eigenvector on the draw, carried to every vertex by a Gaussian (width in "
             "normalised units); a sweep cuts a seeded permutation of the vertices into "
-            "draws, so that every vertex is in one draw of each sweep. The library's "
+            "draws, so that every vertex is in at least one draw of each sweep. The library's "
             f"setting: {library}; the best here (AUC + LCC, "
             f"within {WIDTH_TIE:g} of the top): {best}. The model was trained on these "
             "shapes, so the scores are optimistic: only their order is used.",
             "",
-            "| draws | width | AUC | LCC |",
+            "| setting | width | AUC | LCC |",
             "|---|---:|---:|---:|",
         ]
         lines += [
@@ -971,11 +970,13 @@ def _measured_on(previous: dict, key: str) -> str:
 
 def _measured_by(previous: dict, key: str) -> str | None:
     """The command that measured a stage's result in the last report, where known (reports
-    before 2026-12-14 named only their own command)."""
+    before commit 6a7a41b named only their own command)."""
     commands = previous.get("section_commands", {})
     if key in commands:
         return commands[key]
-    if key not in previous.get("carried_over", {}):
+    if _measured_on(previous, key) == previous["date"] and key not in previous.get(
+        "carried_over", {}
+    ):
         return previous.get("command")
     return None
 

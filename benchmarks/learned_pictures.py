@@ -4,7 +4,8 @@ Run from the repository root after ``make learned-report``::
 
     python benchmarks/learned_pictures.py [--model ~/.cache/shapemetric/learned/model]
 
-Writes ``docs/images/bunny_learned_saliency.png`` (the learned map, four views) and
+Writes ``docs/images/bunny_learned_saliency.png`` (the learned map, four views, coloured by
+rank: the map is heavy-tailed, and on a linear scale its peak leaves the rest dark) and
 ``docs/images/bunny_learned_matching.png``: the bunny matched to a bent, re-ordered copy of
 itself with ``match --model`` (the spectral map refined beside the learned embeddings),
 shown as colour transfer (thesis Fig. 4.2). The copy is
@@ -67,6 +68,8 @@ def main_(argv=None) -> int:
             "1839",
             "--render",
             str(saliency),
+            "--colour-scale",
+            "rank",
             "--quiet",
         ]
     )

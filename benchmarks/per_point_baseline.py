@@ -12,8 +12,8 @@ shapes, for each training target of ``learned.data.TARGETS``, with the SH amplit
 standardised per shape (as the network's first layer does), with the reported model's extra
 channels (``learned_metric.EXTRA``), with height and normal only, and with none. Its
 predictions are scored twice: at the 3,000 pool points of each validation shape, carried to
-every point by the library's interpolation width (``learned.store.SIGMA``; one draw, where
-the learned metric averages several); and at every point, which a per-point learner can do
+every point by a Gaussian of width ``CARRY_WIDTH`` (one draw, where the learned metric
+averages several); and at every point, which a per-point learner can do
 and a dense metric cannot, so no interpolation is involved. Both are
 scored as ``evaluate saliency`` scores every method: peak AUC over blur, LCC, NSS.
 
@@ -40,7 +40,6 @@ from shapemetric.evaluate.saliency_benchmark import BLUR_SCALES
 from shapemetric.files import atomic_path
 from shapemetric.learned.data import TARGETS, cached_pools, gaze_split
 from shapemetric.learned.features import EXTRA_CHANNELS, FeatureSettings, raw_features
-from shapemetric.learned.store import SIGMA
 from shapemetric.mesh.interpolate import gaussian_interpolate
 from shapemetric.mesh.normalise import normalising_frame
 from shapemetric.mesh.validate import validate_shape
@@ -57,6 +56,10 @@ VARIANTS = (FEATURES.extra, ("height", "normal"), ())
 #: where the predictions are made: at the pool points, carried to every point as the learned
 #: metric's are; or at every point
 AT = ("pool points, interpolated", "every point")
+#: width (normalised units) of the Gaussian carrying pool-point predictions to every point:
+#: the learned metric's width when this baseline was reported (2026-12-14, 0.01; the learned
+#: metric has since moved to 0.005 with sweeps of draws, docs/decisions.md)
+CARRY_WIDTH = 0.01
 
 
 def _inputs(raw: np.ndarray, extra: tuple[str, ...]) -> np.ndarray:
@@ -99,7 +102,7 @@ def _scores(model, pools, extra: tuple[str, ...], records, dense=None) -> dict:
         if dense is None:
             predicted = model.predict(_inputs(pool.raw, extra))
             values = gaussian_interpolate(
-                points[pool.vertices], predicted - predicted.min(), points, SIGMA
+                points[pool.vertices], predicted - predicted.min(), points, CARRY_WIDTH
             )
         else:
             predicted = model.predict(_inputs(dense[pool.name], extra))

@@ -244,11 +244,13 @@ def test_rank_colour_scale_colours_the_ply_by_rank(bunny_run, tmp_path):
     values = np.load(folder / "out.npy")  # same seed: the same map
     np.testing.assert_array_equal(vertex["quality"], values)  # the values are unchanged
     rgb = np.stack([vertex[c] for c in ("red", "green", "blue")], axis=1)
-    # (the file's values are float32: values equal there but not in float64 rank apart)
+    # the colours were ranked in float64, the file holds float32: values that round to the
+    # same float32 may rank apart, so a few colours differ by a step
     expected = saliency_colors(values, scale="rank")[:, :3].astype(int)
     assert np.abs(rgb.astype(int) - expected).max() <= 3
     linear = plyfile.PlyData.read(str(folder / "out.ply"))["vertex"]
     assert not np.array_equal(rgb[:, 0], linear["red"])
     bad = run("saliency", BUNNY, "-o", tmp_path / "bad.ply", "--colour-scale", "log", *FAST)
     assert bad.returncode == 2 and "colour-scale" in bad.stderr
+    assert len(bad.stderr.strip().splitlines()) == 1
     assert not (tmp_path / "bad.ply").exists()

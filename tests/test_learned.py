@@ -206,11 +206,13 @@ def test_saliency_draws_average_the_single_draw_maps_computed_one_by_one():
         carried = gaussian_interpolate(normalised[ids], vector, normalised, SIGMA)
         expected += carried / carried.max()
     np.testing.assert_allclose(result.values, expected / expected.max(), atol=1e-12)
+    assert result.sweeps == 2
     for sweep in range(2):
         draws = result.ids[sweep * per_sweep : (sweep + 1) * per_sweep]
         counts = np.bincount(np.concatenate(draws), minlength=n)
         # every vertex is drawn once a sweep, and only the last draw's fill-up twice
-        assert counts.min() == 1 and counts.sum() - n == per_sweep * 90 - n
+        assert counts.min() == 1 and counts.max() == 2
+        assert (counts == 2).sum() == per_sweep * 90 - n
         assert set(np.flatnonzero(counts == 2)) <= set(draws[-1])
     assert len({tuple(ids) for ids in result.ids}) == len(result.ids)  # the draws differ
     again = learned.saliency(shape, points=90, seed=3, sweeps=2)
@@ -219,7 +221,8 @@ def test_saliency_draws_average_the_single_draw_maps_computed_one_by_one():
     assert not np.array_equal(result.ids[0], other.ids[0])
     # the first sweep of two is the sweep of one
     single = learned.saliency(shape, points=90, seed=3, sweeps=1)
-    for a, b in zip(single.ids, result.ids[:per_sweep], strict=False):
+    assert len(single.ids) == per_sweep and single.sweeps == 1
+    for a, b in zip(single.ids, result.ids[:per_sweep], strict=True):
         np.testing.assert_array_equal(a, b)
     with pytest.raises(InvalidInputError, match="sweeps"):
         learned.saliency(shape, points=90, sweeps=0)
@@ -227,7 +230,24 @@ def test_saliency_draws_average_the_single_draw_maps_computed_one_by_one():
         learned.saliency(shape, points=3)
     # a draw of every vertex is the same draw each time: one is computed
     whole = learned.saliency(shape, points=n, sweeps=3)
-    assert len(whole.ids) == 1 and len(whole.ids[0]) == n
+    assert len(whole.ids) == 1 and len(whole.ids[0]) == n and whole.sweeps == 1
+
+
+@pytest.mark.parametrize("extra", [0, 1, 45])
+def test_draws_cover_the_used_vertices_at_any_count(extra):
+    """n an exact multiple of points (no fill-up), n = points + 1, and vertices no face uses
+    (never drawn)."""
+    shape = _sphere()
+    n = len(shape.vertices)
+    learned = LearnedMetric(TINY_FEATURES, TINY_NETWORK, _tiny_net().float())
+    points = n // 2 - extra if extra != 1 else n - 1
+    vertices = np.vstack([shape.vertices, [[5.0, 5.0, 5.0], [6.0, 6.0, 6.0]]])  # unused
+    loose = validate_shape(vertices, shape.faces)
+    draws = learned.draws(loose, points, sweeps=1, seed=0)
+    assert len(draws) == -(-n // points) and all(len(d) == points for d in draws)
+    counts = np.bincount(np.concatenate(draws), minlength=n + 2)
+    assert counts[n:].sum() == 0 and counts[:n].min() == 1
+    assert counts.sum() - n == len(draws) * points - n
 
 
 def test_height_channel_follows_the_up_axis():
@@ -408,6 +428,15 @@ def test_model_records_its_channel_constants_and_interpolation_width(tmp_path):
     before = load_model(tmp_path / "m")
     assert before.interpolation_width == SIGMA
     assert (before.draw_points, before.inference_sweeps) == (INFERENCE_POINTS, INFERENCE_SWEEPS)
+    # so does one that recorded random draws, whose width went with them
+    legacy = {**old, "inference": {"points": 50, "draws": 4, "interpolation_width": 0.3}}
+    (tmp_path / "m" / "config.json").write_text(json.dumps(legacy))
+    random_draws = load_model(tmp_path / "m")
+    assert random_draws.interpolation_width == SIGMA
+    assert (random_draws.draw_points, random_draws.inference_sweeps) == (
+        INFERENCE_POINTS,
+        INFERENCE_SWEEPS,
+    )
     # inputs computed with other constants are refused, not silently reused
     config["channels"]["openness_directions"] += 1
     (tmp_path / "m" / "config.json").write_text(json.dumps(config))

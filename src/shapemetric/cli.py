@@ -158,8 +158,9 @@ def _add_saliency(commands) -> None:
         "--colour-scale",
         choices=("linear", "rank"),
         default="linear",
-        help="colours of -o and --render: 'linear' over [min, max] (default) or 'rank', each "
-        "vertex by its rank, which shows the order of a map dominated by a few peaks",
+        help="colours of -o and --render (the values are unchanged): 'linear' over [min, max] "
+        "(default) or 'rank', each vertex by its rank, which shows the order of a map "
+        "dominated by a few peaks",
     )
     _add_method_options(p)
     p.add_argument("--json", action="store_true", help="print one JSON object to stdout")

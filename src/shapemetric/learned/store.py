@@ -1,15 +1,15 @@
 """A trained metric on disk, and its use on any shape: the metric among chosen vertices, saliency.
 
 A model directory holds ``config.json`` (format, version, feature and network settings, the
-constants of its optional input channels, the inference settings (points, draws,
+constants of its optional input channels, the inference settings (points, sweeps,
 interpolation width), the training settings and data provenance), ``model.pt`` (the
 network's weights), and, from training, ``checkpoint.pt`` (weights, optimiser, step, RNG
 states) and ``losses.csv``.
 
 At inference the metric is built on draws of ``points`` vertices each (4,000 by default; all
 vertices when fewer). A sweep is a seeded permutation of the vertices cut into consecutive
-draws, so that every vertex is in one draw (the last draw wraps round to the start of the
-permutation to fill up to ``points``). Each draw's principal eigenvector is carried to every
+draws, so that every vertex is in at least one draw (the last draw wraps round to the start
+of the permutation to fill up to ``points``). Each draw's principal eigenvector is carried to every
 vertex by Gaussian interpolation in the normalising frame, as in chapter 3, and the saliency
 is the mean of these maps over the draws of ``sweeps`` sweeps (1 by default).
 """
@@ -80,11 +80,13 @@ def build_network(features: FeatureSettings, network: NetworkSettings):
 @dataclass(frozen=True)
 class LearnedSaliency:
     """values: (V,) float64 in [0, 1], peak 1; ids[k]: (n,) the vertices of draw k;
-    point_values[k]: (n,) the principal eigenvector of draw k's metric (unit length)."""
+    point_values[k]: (n,) the principal eigenvector of draw k's metric (unit length); sweeps:
+    the sweeps drawn (1 where one draw took every vertex), each of len(ids) / sweeps draws."""
 
     values: np.ndarray
     ids: list
     point_values: list
+    sweeps: int
 
 
 def carry_draws(points: np.ndarray, ids: list, point_values: list, width: float) -> np.ndarray:
@@ -116,23 +118,29 @@ class LearnedMetric:
         self.config = config or {}
 
     @property
+    def _inference(self) -> dict:
+        """The recorded inference settings; none for models saved before they were recorded,
+        or with random ``draws`` (before commit 6a7a41b), whose width went with those draws."""
+        recorded = self.config.get("inference", {})
+        return {} if "draws" in recorded else recorded
+
+    @property
     def interpolation_width(self) -> float:
         """Width of the Gaussian that carries point saliency to vertices (normalised units):
-        the model's recorded one, else ``SIGMA`` (models saved before it was recorded)."""
-        return float(self.config.get("inference", {}).get("interpolation_width", SIGMA))
+        the model's recorded one, else ``SIGMA``."""
+        return float(self._inference.get("interpolation_width", SIGMA))
 
     @property
     def draw_points(self) -> int:
         """Points of each draw ``saliency`` builds the metric on by default: the model's
         recorded number, else ``INFERENCE_POINTS``."""
-        return int(self.config.get("inference", {}).get("points", INFERENCE_POINTS))
+        return int(self._inference.get("points", INFERENCE_POINTS))
 
     @property
     def inference_sweeps(self) -> int:
         """Sweeps of draws over every vertex whose maps ``saliency`` averages: the model's
-        recorded number, else ``INFERENCE_SWEEPS`` (also for models that recorded a number
-        of random ``draws``, as the library drew before 2026-12-14)."""
-        return int(self.config.get("inference", {}).get("sweeps", INFERENCE_SWEEPS))
+        recorded number, else ``INFERENCE_SWEEPS``."""
+        return int(self._inference.get("sweeps", INFERENCE_SWEEPS))
 
     def metric_at(self, shape: Shape, ids: np.ndarray) -> np.ndarray:
         """(n, n) float64 learned metric M among vertices ``ids`` of ``shape``."""
@@ -152,7 +160,9 @@ class LearnedMetric:
 
         Sweep s permutes the vertices used by a face (any point of a cloud), seeded by
         (seed, s), and cuts the permutation into ceil(n / points) consecutive draws, the last
-        one filled up from the permutation's start: every vertex is in a draw of each sweep.
+        one filled up from the permutation's start: every vertex is in at least one draw of
+        each sweep, and the fill-up in two. (So n just above ``points`` costs two nearly
+        equal draws: every draw has ``points`` vertices, the size the metric was chosen at.)
         A shape with ``points`` such vertices or fewer has one draw, of all of them.
         """
         if points < 4:
@@ -191,7 +201,7 @@ class LearnedMetric:
         union = np.unique(np.concatenate(chosen))
         raw = raw_features(shape, union, self.features)
         vectors = []
-        with progress_bar(len(chosen), "draws", progress) as bar:
+        with progress_bar(len(chosen), "draws", progress, unit="draw") as bar:
             for ids in chosen:
                 metric = self.metric_of(raw[np.searchsorted(union, ids)])
                 # the Perron vector: non-negative up to rounding; sign fixed by the solver
@@ -199,7 +209,7 @@ class LearnedMetric:
                 bar.update(1)
         normalised = normalising_frame(shape).apply(shape.vertices)
         values = carry_draws(normalised, chosen, vectors, self.interpolation_width)
-        return LearnedSaliency(values, chosen, vectors)
+        return LearnedSaliency(values, chosen, vectors, sweeps if len(chosen) > 1 else 1)
 
     def save(self, folder: str | os.PathLike, extra_config: dict | None = None) -> Path:
 

@@ -124,7 +124,7 @@ def _learned(
         "n_vertices": int(values.size),
         "n_samples": int(result.ids[0].size),
         "draws": len(result.ids),
-        "sweeps": model.inference_sweeps,
+        "sweeps": result.sweeps,
         "gini": gini_index(values) if values.max() > 0 else 0.0,
         # over the principal eigenvectors of all draws together
         "point_gini": gini_index(point_values) if point_values.max() > 0 else 0.0,
