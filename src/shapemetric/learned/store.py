@@ -11,7 +11,7 @@ vertices when fewer). A sweep is a seeded permutation of the vertices cut into c
 draws, so that every vertex is in at least one draw (the last draw wraps round to the start
 of the permutation to fill up to ``points``). Each draw's principal eigenvector is carried to every
 vertex by Gaussian interpolation in the normalising frame, as in chapter 3, and the saliency
-is the mean of these maps over the draws of ``sweeps`` sweeps (1 by default).
+is the mean of these maps over the draws of ``sweeps`` sweeps (2 by default).
 """
 
 from __future__ import annotations
@@ -42,9 +42,9 @@ CONFIG = "config.json"
 WEIGHTS = "model.pt"
 
 #: points of each draw the metric is built on at inference, and sweeps over every vertex;
-#: chosen on the training gaze shapes (docs/decisions.md, "Inference points and draws")
+#: chosen on the training gaze shapes (docs/decisions.md, "Inference points and sweeps")
 INFERENCE_POINTS = 4000
-INFERENCE_SWEEPS = 1
+INFERENCE_SWEEPS = 2
 #: width of the Gaussian that carries point saliency to vertices, normalised units; chosen on
 #: the training gaze shapes (docs/decisions.md, "Interpolation width")
 SIGMA = 0.005
