@@ -591,12 +591,17 @@ def _ablations(cache: Path, out: Path, steps: int, hidden: int) -> dict:
     return {"target_gini": target_gini, "steps": steps, "hidden": hidden, "rows": rows}
 
 
-def _setting(row: dict) -> str:
+def _draws_label(row: dict) -> str:
+    """'2 sweeps', or for reports of random draws (before commit 6a7a41b) '4 random draws'."""
     if "sweeps" in row:
         count, what = row["sweeps"], "sweep"
-    else:  # reports of random draws (before commit 6a7a41b)
+    else:
         count, what = row.get("draws", 1), "random draw"
-    return f"{count} {what}{'' if count == 1 else 's'} at width {row['width']:g}"
+    return f"{count} {what}{'' if count == 1 else 's'}"
+
+
+def _setting(row: dict) -> str:
+    return f"{_draws_label(row)} at width {row['width']:g}"
 
 
 def _carried(report: dict, key: str) -> list[str]:
@@ -685,8 +690,7 @@ def _markdown(report: dict) -> str:
             "|---|---:|---:|---:|",
         ]
         lines += [
-            f"| {_setting(r).rsplit(' at ', 1)[0]} | {r['width']:g} | {r['auc']:.3f} | "
-            f"{r['lcc']:.3f} |"
+            f"| {_draws_label(r)} | {r['width']:g} | {r['auc']:.3f} | {r['lcc']:.3f} |"
             for r in rows
         ]
     selection = report.get("selection")

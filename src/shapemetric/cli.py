@@ -11,6 +11,7 @@ from pathlib import Path
 import numpy as np
 
 from shapemetric.errors import InvalidInputError
+from shapemetric.viz.colormap import COLOUR_SCALES
 
 EXIT_BAD_INPUT = 2
 
@@ -156,7 +157,7 @@ def _add_saliency(commands) -> None:
     p.add_argument("--render", help="PNG picture of the coloured shape from four sides")
     p.add_argument(
         "--colour-scale",
-        choices=("linear", "rank"),
+        choices=COLOUR_SCALES,
         default="linear",
         help="colours of -o and --render (the values are unchanged): 'linear' over [min, max] "
         "(default) or 'rank', each vertex by its rank, which shows the order of a map "
