@@ -7,9 +7,14 @@ DEMO   ?= demo-output
 
 .PHONY: demo test bench report human-report learned-report browser fixtures clean
 
+# the environment takes about 3.2 GB (torch 754 MB, VTK 566 MB, warp 401 MB for anny); pip's
+# cache is off so that the install needs no second copy of the wheels
 $(STAMP): pyproject.toml
+	@free=$$(df -Pk . | awk 'NR==2 {print $$4}'); [ "$$free" -ge 3500000 ] || \
+		echo "warning: $$((free / 1024)) MB free here; the environment needs about 3.5 GB"
 	$(PYTHON) -m venv $(VENV)
-	$(PY) -m pip install --quiet --disable-pip-version-check -e '.[render,face,web,dev,human]'
+	$(PY) -m pip install --quiet --disable-pip-version-check --no-cache-dir \
+		-e '.[render,face,web,dev,human]'
 	touch $(STAMP)
 
 demo: $(STAMP)
@@ -23,14 +28,14 @@ demo: $(STAMP)
 # running as root (CI); elsewhere the browser tests skip and say why
 browser:
 	@command -v chromium >/dev/null || { [ "$$(id -u)" = 0 ] && apt-get update -qq && \
-		DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium >/dev/null; } || \
+		DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium >/dev/null && apt-get clean; } || \
 		echo "chromium is not installed: the browser tests will skip"
 
 # BVH fixtures for the pose reader's tests: Debian's assimp-testmodels (CMU clips), installed
 # when running as root (CI); elsewhere those tests skip and say why
 fixtures:
 	@[ -d /usr/share/assimp/models/BVH ] || { [ "$$(id -u)" = 0 ] && apt-get update -qq && \
-		DEBIAN_FRONTEND=noninteractive apt-get install -y -qq assimp-testmodels >/dev/null; } || \
+		DEBIAN_FRONTEND=noninteractive apt-get install -y -qq assimp-testmodels >/dev/null && apt-get clean; } || \
 		echo "assimp-testmodels is not installed: the BVH fixture tests will skip"
 
 test: $(STAMP) browser fixtures
@@ -51,7 +56,7 @@ human-report: $(STAMP)
 # trains the chapter-4 learned metric, then writes its validation, matching and ablation report,
 # and the per-point gradient-boosting baseline on the same inputs (scikit-learn: the bench extra)
 learned-report: $(STAMP)
-	$(PY) -m pip install --quiet --disable-pip-version-check -e '.[bench]'
+	$(PY) -m pip install --quiet --disable-pip-version-check --no-cache-dir -e '.[bench]'
 	$(PY) benchmarks/learned_metric.py
 	$(PY) benchmarks/per_point_baseline.py
 
