@@ -24,8 +24,9 @@ Run from the repository root (``make learned-report``)::
    gamma) of Fig. 4.11, scored also by consistency on held-out FAUST pairs. Each row is the
    mean of the last three validation measurements.
 
-``--stages`` reruns some stages only (with ``--skip-training``, on the same model); the
-others are carried over from the last report and marked with the date they were measured.
+``--stages`` reruns some stages only (with ``--skip-training``, on the same model: the report
+keeps a digest of the model's weights and refuses to carry over another model's sections);
+the others are carried over from the last report and marked with the date they were measured.
 
 Writes ``benchmarks/results/learned_metric.json`` and ``.md`` (and the command outputs under
 ``benchmarks/results/learned_metric/``).
@@ -88,6 +89,9 @@ STAGES = {
     "control": ("untrained_control",),
     "ablations": ("ablations",),
 }
+#: report keys that do not depend on the trained model (the control's embeddings are an
+#: all-zero metric's; the ablations train their own models)
+MODEL_FREE = {"untrained_control", "ablations"}
 
 
 def _run(args: list[str]) -> None:
@@ -119,6 +123,20 @@ def _train(out: Path, cache: Path, extra: list[str]) -> float:
         ]
     )
     return time.perf_counter() - started
+
+
+def _model_fingerprint(model: Path) -> str:
+    """A digest of the model's weights, so that a report never mixes two models' sections."""
+    import hashlib
+
+    import torch
+
+    state = torch.load(model / "model.pt", map_location="cpu", weights_only=True)
+    digest = hashlib.sha256()
+    for name in sorted(state):
+        digest.update(name.encode())
+        digest.update(state[name].detach().contiguous().numpy().tobytes())
+    return digest.hexdigest()[:16]
 
 
 def _last_validation(model: Path) -> dict:
@@ -639,7 +657,8 @@ def _markdown(report: dict) -> str:
         f"Date {report['date']}. Command: `{report['command']}`.",
         "",
         f"Model: {report['training']['steps']} steps, trained in "
-        f"{report['training']['seconds']:.0f} s; settings in `config.json` of the model.",
+        f"{report['training']['seconds']:.0f} s; settings in `config.json` of the model"
+        + (f", weights' digest `{report['model']['fingerprint']}`." if "model" in report else "."),
         "",
         *_provenance(report),
         "## Saliency on the VR gaze validation shapes (8 shapes, never trained on)",
@@ -889,6 +908,21 @@ def main_(argv=None) -> int:
     if not args.skip_training:
         _train(model, cache, ["--steps", str(args.steps), "--quiet", *args.train_args.split()])
     config = json.loads((model / "config.json").read_text())
+    report["model"] = {"fingerprint": _model_fingerprint(model)}
+    carried_model = previous.get("model", {}).get("fingerprint")
+    mixed = sorted(
+        key
+        for stage, keys in STAGES.items()
+        if stage not in stages
+        for key in keys
+        if key in previous and key not in MODEL_FREE
+    )
+    if mixed and carried_model != report["model"]["fingerprint"]:
+        raise SystemExit(
+            f"{model}: not the model of the last report ("
+            + (f"its weights' digest is {carried_model}" if carried_model else "which has none")
+            + f"), whose {', '.join(mixed)} would be carried over; run those stages too"
+        )
     report["training"] = {"steps": config["training"]["steps"], **_last_validation(model)}
     report["inputs"] = (
         "SH amplitudes"
