@@ -199,13 +199,17 @@ def test_saliency_draws_average_the_single_draw_maps_computed_one_by_one():
     assert len(result.ids) == 2 * per_sweep
     normalised = normalising_frame(shape).apply(shape.vertices)
     expected = np.zeros(n)
+    # the network runs in float32, and the inputs of one draw computed alone may round
+    # differently in the last bits from those of all draws at once (seen: 3e-7 on a loaded
+    # machine); a wrong draw or vector would be off by about 1e-2
+    float32_close = 1e-5
     for k, ids in enumerate(result.ids):
         assert len(ids) == 90 and np.all(np.diff(ids) > 0)
         vector = np.clip(principal_eigenpair(learned.metric_at(shape, ids)).vector, 0.0, None)
-        np.testing.assert_allclose(result.point_values[k], vector, atol=1e-12)
+        np.testing.assert_allclose(result.point_values[k], vector, atol=float32_close)
         carried = gaussian_interpolate(normalised[ids], vector, normalised, SIGMA)
         expected += carried / carried.max()
-    np.testing.assert_allclose(result.values, expected / expected.max(), atol=1e-12)
+    np.testing.assert_allclose(result.values, expected / expected.max(), atol=float32_close)
     assert result.sweeps == 2
     for sweep in range(2):
         draws = result.ids[sweep * per_sweep : (sweep + 1) * per_sweep]
