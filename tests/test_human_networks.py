@@ -40,7 +40,9 @@ def test_basis_initialisation_is_pca_and_round_trips_in_its_span():
         assert torch.allclose(charted, direct, rtol=1e-3)
         # lifting chosen columns equals lifting everything, then selecting
         columns = torch.tensor([0, 3, 7])
-        assert torch.allclose(basis.lift(coordinates, columns), basis.lift(coordinates)[:, columns])
+        # float32: a column lifted alone may round differently from all columns at once
+        lifted = basis.lift(coordinates)[:, columns]
+        assert torch.allclose(basis.lift(coordinates, columns), lifted, atol=1e-5)
 
 
 def test_basis_ignores_directions_without_variance():
