@@ -125,7 +125,7 @@ def _train(out: Path, cache: Path, extra: list[str]) -> float:
     return time.perf_counter() - started
 
 
-def _model_fingerprint(model: Path) -> str:
+def model_fingerprint(model: Path) -> str:
     """A digest of the model's weights, so that a report never mixes two models' sections."""
     import hashlib
 
@@ -908,7 +908,7 @@ def main_(argv=None) -> int:
     if not args.skip_training:
         _train(model, cache, ["--steps", str(args.steps), "--quiet", *args.train_args.split()])
     config = json.loads((model / "config.json").read_text())
-    report["model"] = {"fingerprint": _model_fingerprint(model)}
+    report["model"] = {"fingerprint": model_fingerprint(model)}
     carried_model = previous.get("model", {}).get("fingerprint")
     mixed = sorted(
         key

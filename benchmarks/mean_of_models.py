@@ -12,14 +12,14 @@ standard way to cut the variance between training runs; this measures whether it
 The models' own scores come from ``evaluate saliency --model`` with one model each.
 
 Writes ``OUT/results.json``, ``OUT/report.md`` and the plots of ``evaluate saliency``, with
-the models' folders and weight digests in ``results["models"]``.
+the models' folders and weight digests (``learned_metric.model_fingerprint``) in
+``results["models"]``.
 """
 
 from __future__ import annotations
 
 import argparse
 import datetime
-import hashlib
 import platform
 import sys
 import time
@@ -27,6 +27,7 @@ from pathlib import Path
 
 import numpy as np
 
+from learned_metric import model_fingerprint
 from machine import cpu_model
 from shapemetric.evaluate.readers.vr_gaze import read_vr_gaze
 from shapemetric.evaluate.saliency_benchmark import evaluate_dataset, write_report
@@ -54,10 +55,6 @@ class MeanOfModels:
         return LearnedSaliency(values, first.ids, first.point_values, first.sweeps)
 
 
-def _weights_digest(folder: Path) -> str:
-    return hashlib.sha256((folder / "model.pt").read_bytes()).hexdigest()[:16]
-
-
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("models", nargs="+", type=Path, help="model folders (learn train)")
@@ -75,7 +72,7 @@ def main(argv=None) -> int:
     results = evaluate_dataset(shapes, ["learned"], "vr-gaze", model=MeanOfModels(models))
     results["split"] = args.split
     results["models"] = [
-        {"folder": str(folder), "weights_sha256": _weights_digest(folder)} for folder in args.models
+        {"folder": str(folder), "fingerprint": model_fingerprint(folder)} for folder in args.models
     ]
     results["seconds"] = round(time.perf_counter() - started, 1)
     results["date"] = datetime.date.today().isoformat()
