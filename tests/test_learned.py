@@ -102,6 +102,26 @@ def test_squared_distances_equal_the_obvious_computation():
     assert torch.allclose(m.squared_distances(f), slow, atol=1e-10)
 
 
+@pytest.mark.parametrize("embedding", ["rnn", "mlp-single"])
+def test_inference_metric_equals_the_training_one(embedding):
+    # without autograd the pooled metric is built in place; it must equal the autograd path
+    torch.manual_seed(3)
+    net = m.MetricNet(d_in=6, steps=4, hidden=8, embedding=embedding).double()
+    net.threshold.data.fill_(0.1)
+    steps = torch.randn(4, 40, 6, dtype=torch.float64)
+    training = net(steps)
+    assert training.requires_grad
+    with torch.no_grad():
+        inference = net(steps)
+    assert torch.allclose(inference, training.detach(), atol=1e-12)
+    assert (inference == 0).any() and inference.max() > 0
+    # and in float32, at the width the library runs at, to rounding; exactly symmetric
+    features = torch.randn(5, 300, 16)
+    fast = m.pooled_distances_in_place(features)
+    assert torch.allclose(fast, m.pooled_distances(features), atol=1e-6)
+    assert torch.equal(fast, fast.T) and torch.all(fast.diagonal() == 0)
+
+
 def test_standardise_is_per_feature_over_points():
     x = torch.randn(50, 4, dtype=torch.float64) * 3 + 5
     x[:, 3] = 2.0  # a constant (e.g. zero-padded) feature stays 0

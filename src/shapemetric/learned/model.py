@@ -9,6 +9,8 @@ Shapes: N points of one shape, T scale steps, d input width per step, h hidden w
 * ``MetricNet``: (T, N, d) inputs -> (N, N) metric M = max(M_dot - theta_t, 0) (eq. 4.5), M_dot
   the element-wise max over steps of squared feature distances, divided by its largest
   entry so that M lies in [0, 1] and S = 1 - M is an affinity (§4.2.3, docs/decisions.md).
+* ``pooled_distances``: M_dot with autograd (training); ``pooled_distances_in_place`` the
+  same without it (inference), in two (N, N) buffers.
 * ``principal_vector`` (no gradient) and ``reparameterised_saliency`` (eq. 4.7).
 * ``loss_terms``: the three terms of eq. 4.6, the metric-consistency term made scale-free.
 """
@@ -156,17 +158,48 @@ class MetricNet(nn.Module):
     def pooled_metric(self, steps: torch.Tensor) -> torch.Tensor:
         """M_dot: (T, N, d) -> (N, N), max over steps of squared distances, scaled to [0, 1]."""
         features = self.embed(steps)
-        pooled = None
-        for f in features:  # one step at a time keeps a single (N, N) buffer alive
-            d = squared_distances(f, zero_diagonal=False)
-            pooled = d if pooled is None else torch.maximum(pooled, d)
-        eye = torch.eye(pooled.shape[-1], dtype=torch.bool, device=pooled.device)
-        pooled = pooled.masked_fill(eye, 0.0)
-        return pooled / pooled.max().clamp_min(1e-12)
+        if features.requires_grad:
+            return pooled_distances(features)
+        return pooled_distances_in_place(features)
 
     def forward(self, steps: torch.Tensor) -> torch.Tensor:
         """(T, N, d) raw inputs -> (N, N) metric M in [0, 1], symmetric, zero diagonal."""
-        return soft_threshold(self.pooled_metric(steps), self.threshold)
+        pooled = self.pooled_metric(steps)
+        if pooled.requires_grad:
+            return soft_threshold(pooled, self.threshold)
+        return pooled.sub_(self.threshold.detach()).relu_()  # inference: in place
+
+
+def pooled_distances(features: torch.Tensor) -> torch.Tensor:
+    """(T, N, h) embeddings -> (N, N) max over steps of squared distances, zero diagonal,
+    divided by its largest entry; differentiable (the training path)."""
+    pooled = None
+    for f in features:  # one step at a time keeps a single (N, N) buffer alive
+        d = squared_distances(f, zero_diagonal=False)
+        pooled = d if pooled is None else torch.maximum(pooled, d)
+    eye = torch.eye(pooled.shape[-1], dtype=torch.bool, device=pooled.device)
+    pooled = pooled.masked_fill(eye, 0.0)
+    return pooled / pooled.max().clamp_min(1e-12)
+
+
+@torch.no_grad()
+def pooled_distances_in_place(features: torch.Tensor) -> torch.Tensor:
+    """``pooled_distances`` without autograd (the inference path), in two (N, N) buffers.
+
+    Each step's squared distances are written into the second (the norms' sum, exactly
+    symmetric, then -2 f f' added in place), folded into the first by an in-place maximum,
+    and clamped at 0 once at the end (the clamp commutes with the max). Several times faster
+    than a new matrix a step at N = 4,000 (``benchmarks/learned_timing.py``)."""
+    pooled, step = None, None
+    for f in features:
+        sq = (f * f).sum(dim=-1)
+        step = torch.add(sq[:, None], sq[None, :], out=step).addmm_(f, f.T, alpha=-2.0)
+        if pooled is None:
+            pooled, step = step, None
+        else:
+            torch.maximum(pooled, step, out=pooled)
+    pooled.clamp_(min=0.0).fill_diagonal_(0.0)
+    return pooled.div_(pooled.max().clamp_min(1e-12))
 
 
 @torch.no_grad()

@@ -153,7 +153,7 @@ class LearnedMetric:
         with torch.no_grad():
             steps = scale_steps(torch.from_numpy(raw), self.features)
             # float32 rounding can leave the largest entry a hair above 1
-            return np.clip(self.net(steps).double().numpy(), 0.0, 1.0)
+            return self.net(steps).clamp_(0.0, 1.0).double().numpy()
 
     def draws(self, shape: Shape, points: int, sweeps: int, seed: int = 0) -> list[np.ndarray]:
         """The vertex ids (sorted, (points,) each) of every draw the metric is built on.
