@@ -1,0 +1,208 @@
+"""Time of the learned metric's inference (thesis chapter 4), with and without the in-place
+pooled metric.
+
+Run from the repository root::
+
+    python benchmarks/learned_timing.py [--model DIR] [--mesh PATH] [--repeats 5] [--out DIR]
+
+Two measurements, each for both ways of building the pooled metric M_dot (the element-wise
+max over scale steps of squared embedding distances): ``autograd``, one new (N, N) matrix a
+step, as training builds it, and ``in place``, two (N, N) buffers, as inference builds it
+(``learned.model.pooled_distances_in_place``):
+
+1. one draw's M_dot from (16, N, h) embeddings, for N in ``POINTS`` (median of the repeats);
+2. ``LearnedMetric.saliency`` of a whole shape, 2 sweeps of draws of 4,000 to 20,000
+   points (``SALIENCY_RUNS``): raw inputs, every draw's metric and eigenvector,
+   interpolation; each in a fresh process, with its peak resident memory.
+
+The network is ``--model`` when given, else the reported model's architecture (SH + height,
+normal, visibility, openness; hidden 128) with seeded random weights: time does not depend
+on the weights beyond the eigensolver's iterations. Results go to ``learned_timing.json``
+and ``learned_timing.md`` in ``--out`` (default ``benchmarks/results``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime
+import json
+import os
+import platform
+import resource
+import statistics
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+from machine import cpu_model
+
+REPO = Path(__file__).resolve().parent.parent
+DEFAULT_OUT = REPO / "benchmarks" / "results"
+DEFAULT_MESH = REPO / ".." / "shared" / "data" / "meshes" / "cgal" / "armadillo.off"
+BUNDLED = REPO / "src" / "shapemetric" / "data" / "bunny.ply"
+POINTS = (2000, 4000, 8000)
+STEPS, HIDDEN = 16, 128
+EXTRA = ("height", "normal", "visibility", "openness")
+#: (pooled-metric path, points a draw) of the whole-shape runs
+SALIENCY_RUNS = (("autograd", 4000), ("in place", 4000), ("in place", 10000), ("in place", 20000))
+
+
+def _network(model: Path | None):
+    import torch
+
+    from shapemetric.learned.features import FeatureSettings
+    from shapemetric.learned.store import LearnedMetric, NetworkSettings, build_network, load_model
+
+    if model is not None:
+        return load_model(model), str(model)
+    features, network = FeatureSettings(extra=EXTRA), NetworkSettings(hidden=HIDDEN)
+    torch.manual_seed(0)
+    net = build_network(features, network).eval()
+    return LearnedMetric(features, network, net), "random weights, reported architecture"
+
+
+def _median_seconds(run, repeats: int) -> float:
+    run()  # warm-up: first-call allocations
+    times = []
+    for _ in range(repeats):
+        started = time.perf_counter()
+        run()
+        times.append(time.perf_counter() - started)
+    return statistics.median(times)
+
+
+def _paths():
+    from shapemetric.learned import model
+
+    return {"autograd": model.pooled_distances, "in place": model.pooled_distances_in_place}
+
+
+def time_pooled(repeats: int) -> list[dict]:
+    """Median seconds of one draw's M_dot from random (16, N, 128) embeddings, both paths."""
+    import torch
+
+    rows = []
+    for n in POINTS:
+        features = torch.randn(STEPS, n, HIDDEN, generator=torch.Generator().manual_seed(n))
+        row = {"points": n}
+        with torch.no_grad():
+            for name, pooled in _paths().items():
+                row[name] = _median_seconds(lambda p=pooled, f=features: p(f), repeats)
+        rows.append(row)
+        print(f"pooled metric, N = {n}: {row}", file=sys.stderr)
+    return rows
+
+
+def _worker(model: str, mesh: str, path: str, points: int, repeats: int) -> None:
+    """In a fresh process: median seconds and peak memory of ``saliency`` with one path."""
+    from shapemetric.learned import model as m
+    from shapemetric.mesh.io import load_shape
+
+    learned, _ = _network(Path(model) if model else None)
+    m.pooled_distances_in_place = _paths()[path]
+    learned.saliency(load_shape(BUNDLED), points=1000)  # warm-up: first-use compilation
+    shape = load_shape(mesh)
+    seconds = _median_seconds(lambda: learned.saliency(shape, points=points), repeats - 1)
+    draws = len(learned.draws(shape, points, learned.inference_sweeps))
+    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    print(json.dumps({"seconds": seconds, "peak_mib": peak, "draws": draws}))
+
+
+def time_saliency(model: Path | None, mesh: Path, repeats: int) -> list[dict]:
+    """Whole-shape saliency for each (path, points per draw) of ``SALIENCY_RUNS``, each in a
+    fresh process (its peak resident memory its own)."""
+    from shapemetric.mesh.io import load_shape
+
+    vertices = int(len(load_shape(mesh).vertices))
+    rows = []
+    for path, points in SALIENCY_RUNS:
+        command = [sys.executable, __file__, "--worker", str(model or ""), str(mesh), path]
+        output = subprocess.run(
+            [*command, str(points), str(repeats)], check=True, capture_output=True, text=True
+        ).stdout
+        row = {"mesh": mesh.name, "vertices": vertices, "path": path, "points": points}
+        rows.append({**row, **json.loads(output.strip().splitlines()[-1])})
+        print(f"saliency: {rows[-1]}", file=sys.stderr)
+    return rows
+
+
+def markdown(report: dict) -> str:
+    lines = [
+        "# Learned metric inference time",
+        "",
+        f"{report['date']}, {report['machine']}, {report['threads']} torch threads; "
+        f"network: {report['network']}; command `{report['command']}`. Medians of "
+        f"{report['repeats']} repeats after a warm-up.",
+        "",
+        "## One draw's pooled metric (16 steps, hidden 128)",
+        "",
+        "| points | autograd path (s) | in place (s) | speed-up |",
+        "|---:|---:|---:|---:|",
+    ]
+    for row in report["pooled"]:
+        lines.append(
+            f"| {row['points']:,} | {row['autograd']:.2f} | {row['in place']:.2f} | "
+            f"{row['autograd'] / row['in place']:.1f}x |"
+        )
+    first = report["saliency"][0]
+    lines += [
+        "",
+        f"## Whole-shape saliency ({first['mesh']}, {first['vertices']:,} vertices, 2 sweeps)",
+        "",
+        "Each in a fresh process: a warm-up on the bundled bunny and one run on the shape, "
+        f"then the median of {report['saliency_repeats'] - 1} runs.",
+        "",
+        "| pooled metric | points a draw | draws | seconds | peak memory (MiB) |",
+        "|---|---:|---:|---:|---:|",
+    ]
+    for row in report["saliency"]:
+        lines.append(
+            f"| {row['path']} | {row['points']:,} | {row['draws']} | {row['seconds']:.1f} | "
+            f"{row['peak_mib']:,.0f} |"
+        )
+    lines.append("")
+    return "\n".join(lines)
+
+
+def main(argv=None) -> int:
+    import torch
+
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--model", type=Path, help="a model folder (default: random weights)")
+    parser.add_argument("--mesh", type=Path, help="shape for whole-shape saliency")
+    parser.add_argument("--repeats", type=int, default=5)
+    parser.add_argument(
+        "--saliency-repeats", type=int, default=3, help="whole-shape runs, the first a warm-up"
+    )
+    parser.add_argument("--out", type=Path, default=DEFAULT_OUT)
+    parser.add_argument("--worker", nargs=5, help=argparse.SUPPRESS)
+    args = parser.parse_args(argv)
+    if args.worker:
+        model, mesh, path, points, repeats = args.worker
+        _worker(model, mesh, path, int(points), int(repeats))
+        return 0
+    mesh = args.mesh or (DEFAULT_MESH if DEFAULT_MESH.exists() else BUNDLED)
+    _, network = _network(args.model)
+    torch.set_num_threads(min(2, os.cpu_count() or 1))
+    report = {
+        "date": datetime.date.today().isoformat(),
+        "machine": f"{cpu_model()}, {os.cpu_count()} cores, {platform.machine()}",
+        "threads": torch.get_num_threads(),
+        "torch": torch.__version__,
+        "network": network,
+        "repeats": args.repeats,
+        "command": "python benchmarks/learned_timing.py " + " ".join(argv or sys.argv[1:]),
+        "pooled": time_pooled(args.repeats),
+        "saliency_repeats": args.saliency_repeats,
+        "saliency": time_saliency(args.model, mesh, args.saliency_repeats),
+    }
+    args.out.mkdir(parents=True, exist_ok=True)
+    (args.out / "learned_timing.json").write_text(json.dumps(report, indent=2) + "\n")
+    (args.out / "learned_timing.md").write_text(markdown(report))
+    print(markdown(report))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
