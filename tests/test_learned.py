@@ -24,6 +24,7 @@ from shapemetric.learned.store import (  # noqa: E402
     LearnedMetric,
     NetworkSettings,
     build_network,
+    draw_vector,
     load_model,
 )
 from shapemetric.learned.training import Trainer, TrainSettings, train  # noqa: E402
@@ -120,6 +121,17 @@ def test_inference_metric_equals_the_training_one(embedding):
     fast = m.pooled_distances_in_place(features)
     assert torch.allclose(fast, m.pooled_distances(features), atol=1e-6)
     assert torch.equal(fast, fast.T) and torch.all(fast.diagonal() == 0)
+
+
+def test_draw_vector_in_float32_is_the_principal_eigenvector():
+    rng = np.random.default_rng(5)
+    x = rng.random((300, 300))
+    metric = np.maximum(x + x.T - 1.2, 0.0)  # symmetric, non-negative, sparse like a draw's
+    values, vectors = np.linalg.eigh(metric)
+    expected = vectors[:, -1] * np.sign(vectors[:, -1].sum())
+    got = draw_vector(metric.astype(np.float32))
+    assert np.linalg.norm(got) == pytest.approx(1.0)
+    assert np.abs(got - expected).max() < 1e-5
 
 
 def test_standardise_is_per_feature_over_points():

@@ -83,7 +83,7 @@ def _add_method_options(p) -> None:
         type=int,
         default=None,
         help="surface samples N (default 5000); for 'learned', the points of each draw its "
-        "metric is built on (default 4000)",
+        "metric is built on (default: the model's, 20000 for models trained since 2026-12-17)",
     )
     p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
     p.add_argument(
@@ -317,7 +317,8 @@ def _add_evaluate(commands) -> None:
         "--samples",
         type=int,
         default=None,
-        help="samples of 'ours' (default 5000) and points of each draw of 'learned' (default 4000)",
+        help="samples of 'ours' (default 5000) and points of each draw of 'learned' (default: "
+        "the model's)",
     )
     s.add_argument(
         "--split",

@@ -6,7 +6,7 @@ interpolation width), the training settings and data provenance), ``model.pt`` (
 network's weights), and, from training, ``checkpoint.pt`` (weights, optimiser, step, RNG
 states) and ``losses.csv``.
 
-At inference the metric is built on draws of ``points`` vertices each (4,000 by default; all
+At inference the metric is built on draws of ``points`` vertices each (20,000 by default; all
 vertices when fewer). A sweep is a seeded permutation of the vertices cut into consecutive
 draws, so that every vertex is in at least one draw (the last draw wraps round to the start
 of the permutation to fill up to ``points``). Each draw's principal eigenvector is carried to every
@@ -42,9 +42,12 @@ CONFIG = "config.json"
 WEIGHTS = "model.pt"
 
 #: points of each draw the metric is built on at inference, and sweeps over every vertex;
-#: chosen on the training gaze shapes (docs/decisions.md, "Inference points and sweeps")
-INFERENCE_POINTS = 4000
+#: chosen on the training gaze shapes (docs/decisions.md, "Inference points and sweeps");
+#: models saved before 2026-12-17 record 4,000
+INFERENCE_POINTS = 20000
 INFERENCE_SWEEPS = 2
+#: relative accuracy of each draw's principal eigenvalue (the metric is float32)
+DRAW_TOL = 1e-6
 #: width of the Gaussian that carries point saliency to vertices, normalised units; chosen on
 #: the training gaze shapes (docs/decisions.md, "Interpolation width")
 SIGMA = 0.005
@@ -87,6 +90,20 @@ class LearnedSaliency:
     ids: list
     point_values: list
     sweeps: int
+
+
+def draw_vector(metric: np.ndarray) -> np.ndarray:
+    """(n,) unit principal eigenvector of a float32 (n, n) metric, by Lanczos with products
+    in float32, to the relative accuracy ``DRAW_TOL`` (float32 cannot reach float64's)."""
+    from scipy.sparse.linalg import LinearOperator
+
+    from shapemetric.metric.truncated_power import principal_eigenpair
+
+    def product(x):
+        return (metric @ x.astype(np.float32)).astype(np.float64)
+
+    operator = LinearOperator(metric.shape, matvec=product, dtype=np.float64)
+    return principal_eigenpair(operator, tol=DRAW_TOL).vector
 
 
 def carry_draws(points: np.ndarray, ids: list, point_values: list, width: float) -> np.ndarray:
@@ -148,12 +165,16 @@ class LearnedMetric:
 
     def metric_of(self, raw: np.ndarray) -> np.ndarray:
         """(n, n) float64 learned metric M of n points' ``raw_features``."""
+        return self._metric32(raw).astype(np.float64)
+
+    def _metric32(self, raw: np.ndarray) -> np.ndarray:
+        """``metric_of`` in the network's float32 (half the memory)."""
         import torch
 
         with torch.no_grad():
             steps = scale_steps(torch.from_numpy(raw), self.features)
             # float32 rounding can leave the largest entry a hair above 1
-            return self.net(steps).clamp_(0.0, 1.0).double().numpy()
+            return self.net(steps).clamp_(0.0, 1.0).numpy()
 
     def draws(self, shape: Shape, points: int, sweeps: int, seed: int = 0) -> list[np.ndarray]:
         """The vertex ids (sorted, (points,) each) of every draw the metric is built on.
@@ -193,8 +214,6 @@ class LearnedMetric:
         principal metric eigenvector, carried to every vertex and scaled to peak 1. The raw
         inputs are computed once, on the union of the draws. ``progress``: a bar over the
         draws on a terminal."""
-        from shapemetric.metric.truncated_power import principal_eigenpair
-
         points = self.draw_points if points is None else points
         sweeps = self.inference_sweeps if sweeps is None else sweeps
         chosen = self.draws(shape, points, sweeps, seed)
@@ -203,9 +222,11 @@ class LearnedMetric:
         vectors = []
         with progress_bar(len(chosen), "draws", progress, unit="draw") as bar:
             for ids in chosen:
-                metric = self.metric_of(raw[np.searchsorted(union, ids)])
-                # the Perron vector: non-negative up to rounding; sign fixed by the solver
-                vectors.append(np.clip(principal_eigenpair(metric).vector, 0.0, None))
+                # the Perron vector: non-negative up to rounding; sign fixed by the solver;
+                # the metric is freed before the next draw's is built
+                metric = self._metric32(raw[np.searchsorted(union, ids)])
+                vectors.append(np.clip(draw_vector(metric), 0.0, None))
+                del metric
                 bar.update(1)
         normalised = normalising_frame(shape).apply(shape.vertices)
         values = carry_draws(normalised, chosen, vectors, self.interpolation_width)
