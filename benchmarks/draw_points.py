@@ -12,8 +12,11 @@ principal eigenvector, and the map of the first sweep and of both, carried at th
 interpolation width and scored as ``evaluate saliency`` scores (peak AUC over blurs, LCC).
 An entry ending in ``c`` scales each draw's pooled metric as a 500-point draw's would be
 (by the mean largest entry of 500-point diagonal blocks, clipped at 1) before the threshold:
-the training draws' scale. Shapes already in OUT.json are skipped, so a run cut off can be
-continued. Prints the means over the shapes done; ``OUT.md`` gets the table.
+the training draws' scale. Eigenvectors are float64 (``metric_of``, ``principal_eigenpair``),
+as when the committed outputs were computed; the library's saliency now takes the float32
+``learned.store.draw_vector``, which agrees to 1e-5 in its test. Shapes already in OUT.json
+are skipped, so a run cut off can be continued. Prints the means over the shapes done;
+``OUT.md`` gets the table.
 """
 
 from __future__ import annotations
@@ -77,8 +80,10 @@ def score_shape(learned, record, specs: list[str]) -> dict:
         vectors = []
         for ids in chosen:
             draw = raw[np.searchsorted(candidates, ids)]
-            metric = calibrated_metric(learned, draw) if spec.endswith("c") else None
-            metric = learned.metric_of(draw) if metric is None else metric
+            if spec.endswith("c"):
+                metric = calibrated_metric(learned, draw)
+            else:
+                metric = learned.metric_of(draw)
             vectors.append(np.clip(principal_eigenpair(metric).vector, 0.0, None))
         row[f"{spec}_s"] = time.perf_counter() - started
         row[f"{spec}_draws"] = len(chosen)
