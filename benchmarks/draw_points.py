@@ -45,6 +45,8 @@ def calibrated_metric(learned, raw: np.ndarray) -> np.ndarray:
 
     from shapemetric.learned.features import scale_steps
 
+    if learned.net.scale != "largest":
+        raise SystemExit("entries ending in c rescale a largest-entry metric; this model's is not")
     with torch.no_grad():
         pooled = learned.net.pooled_metric(scale_steps(torch.from_numpy(raw), learned.features))
         n = pooled.shape[0]

@@ -115,6 +115,26 @@ def test_resume_continues_and_a_second_run_from_the_cache_is_identical(data, tmp
     assert len((tmp_path / "m" / "losses.csv").read_text().splitlines()) == 7
 
 
+def test_mean_metric_scale_is_recorded_with_its_threshold_pace(data, tmp_path):
+    from shapemetric.cli_learn import MEAN_SCALE_THRESHOLD_PACE
+    from shapemetric.learned.store import load_model
+
+    out = tmp_path / "mean"
+    args = ["learn", "train", "--saliency", "vr-gaze", str(data["gaze"]), "--out", str(out)]
+    args += ["--beta", "0", "--gamma", "0", "--metric-scale", "mean", *SMOKE]
+    assert main(args) == 0
+    config = json.loads((out / "config.json").read_text())
+    assert config["network"]["scale"] == "mean"
+    training = config["training"]
+    assert training["threshold_learning_rate"] == pytest.approx(
+        MEAN_SCALE_THRESHOLD_PACE * training["learning_rate"]
+    )
+    assert load_model(out).net.scale == "mean"
+    default = json.loads((data["model"] / "config.json").read_text())
+    assert default["network"]["scale"] == "largest"
+    assert default["training"]["threshold_learning_rate"] == default["training"]["learning_rate"]
+
+
 def test_saliency_with_the_learned_model(data, tmp_path, capsys):
     out = tmp_path / "s.ply"
     code = main(
@@ -269,6 +289,24 @@ def test_evaluate_matching_learned_against_spectral(data, tmp_path):
             "--weight",
         ),
         (["match", "{mesh}", "{mesh}", "--learned-only", "-o", "{root}/m.txt"], "needs --model"),
+        (
+            [
+                "learn",
+                "train",
+                "--saliency",
+                "vr-gaze",
+                "{gaze}",
+                "--beta",
+                "0",
+                "--gamma",
+                "0",
+                "--threshold-learning-rate",
+                "0",
+                "--out",
+                "{root}/y",
+            ],
+            "--threshold-learning-rate",
+        ),
     ],
 )
 def test_bad_input_is_one_line_and_exit_2(data, capsys, args, message):

@@ -103,12 +103,13 @@ def test_squared_distances_equal_the_obvious_computation():
     assert torch.allclose(m.squared_distances(f), slow, atol=1e-10)
 
 
+@pytest.mark.parametrize("scale", m.METRIC_SCALES)
 @pytest.mark.parametrize("embedding", ["rnn", "mlp-single"])
-def test_inference_metric_equals_the_training_one(embedding):
+def test_inference_metric_equals_the_training_one(embedding, scale):
     # without autograd the pooled metric is built in place; it must equal the autograd path
     torch.manual_seed(3)
-    net = m.MetricNet(d_in=6, steps=4, hidden=8, embedding=embedding).double()
-    net.threshold.data.fill_(0.1)
+    net = m.MetricNet(d_in=6, steps=4, hidden=8, embedding=embedding, scale=scale).double()
+    net.threshold.data.fill_(0.1 if scale == "largest" else 1.0)
     steps = torch.randn(4, 40, 6, dtype=torch.float64)
     training = net(steps)
     assert training.requires_grad
@@ -118,9 +119,32 @@ def test_inference_metric_equals_the_training_one(embedding):
     assert (inference == 0).any() and inference.max() > 0
     # and in float32, at the width the library runs at, to rounding; exactly symmetric
     features = torch.randn(5, 300, 16)
-    fast = m.pooled_distances_in_place(features)
-    assert torch.allclose(fast, m.pooled_distances(features), atol=1e-6)
+    fast = m.pooled_distances_in_place(features, scale)
+    assert torch.allclose(fast, m.pooled_distances(features, scale), atol=1e-6 * fast.max())
     assert torch.equal(fast, fast.T) and torch.all(fast.diagonal() == 0)
+
+
+def test_mean_scale_is_the_mean_pair_and_does_not_grow_with_the_points():
+    g = torch.Generator().manual_seed(4)
+    features = torch.randn(3, 4000, 8, dtype=torch.float64, generator=g)
+    pooled = m.pooled_distances(features, "mean")
+    n = pooled.shape[0]
+    assert float(pooled.sum()) / (n * (n - 1)) == pytest.approx(1.0, abs=1e-12)
+    # scaling the embeddings changes neither scale's metric
+    assert torch.allclose(m.pooled_distances(3 * features, "mean"), pooled, atol=1e-12)
+    big = m.pooled_distances(features, "largest")
+    assert torch.allclose(m.pooled_distances(3 * features, "largest"), big, atol=1e-12)
+    # one threshold cuts the same share of pairs in a 500-point draw of the same points as
+    # in all 4,000 when the scale is the mean, not when it is the largest entry
+    draw = torch.randperm(n, generator=g)[:500]
+    for scale, threshold in (("mean", 1.0), ("largest", 0.3)):
+        small = m.pooled_distances(features[:, draw], scale)
+        whole = m.pooled_distances(features, scale)
+        share = [float((x > threshold).sum()) / (len(x) * (len(x) - 1)) for x in (small, whole)]
+        if scale == "mean":
+            assert share[0] == pytest.approx(share[1], abs=0.02)
+        else:
+            assert share[0] > share[1] + 0.05
 
 
 def test_draw_vector_in_float32_is_the_principal_eigenvector():
@@ -362,19 +386,22 @@ def _pools(shape, n_pools, seed, target=True):
     return pools
 
 
-def _trainer(pools, steps=6, **kw):
+def _trainer(pools, steps=6, network=TINY_NETWORK, **kw):
     settings = TrainSettings(
         steps=steps, points=40, validate_every=3, checkpoint_every=3, threads=1, **kw
     )
-    return Trainer(TINY_FEATURES, TINY_NETWORK, settings, pools[:2], pools[2:], pools)
+    return Trainer(TINY_FEATURES, network, settings, pools[:2], pools[2:], pools)
 
 
-def test_training_writes_a_model_that_loads_to_identical_outputs(tmp_path):
+@pytest.mark.parametrize("scale", m.METRIC_SCALES)
+def test_training_writes_a_model_that_loads_to_identical_outputs(tmp_path, scale):
     shape = _sphere()
     pools = _pools(shape, 3, 0)
-    learned = train(_trainer(pools), tmp_path / "model", {"fingerprint": "f"})
+    network = NetworkSettings(**{**TINY_NETWORK.to_json(), "scale": scale})
+    learned = train(_trainer(pools, network=network), tmp_path / "model", {"fingerprint": "f"})
     config = json.loads((tmp_path / "model" / "config.json").read_text())
     assert config["version"] == 1 and config["training"]["steps"] == 6
+    assert config["network"]["scale"] == scale and learned.net.scale == scale
     loaded = load_model(tmp_path / "model")
     a = learned.saliency(shape, points=120).values
     b = loaded.saliency(shape, points=120).values
@@ -459,10 +486,12 @@ def test_model_records_its_channel_constants_and_interpolation_width(tmp_path):
     assert (details["n_samples"], details["draws"], details["sweeps"]) == (50, draws, 2)
     # a model saved before the inference settings and channel constants were recorded loads
     # with the library's defaults
+    # (and, before the metric's scale was, divided its metric by the largest entry)
     old = {k: v for k, v in config.items() if k not in ("inference", "channels")}
+    old["network"] = {k: v for k, v in config["network"].items() if k != "scale"}
     (tmp_path / "m" / "config.json").write_text(json.dumps(old))
     before = load_model(tmp_path / "m")
-    assert before.interpolation_width == SIGMA
+    assert before.interpolation_width == SIGMA and before.net.scale == "largest"
     assert (before.draw_points, before.inference_sweeps) == (INFERENCE_POINTS, INFERENCE_SWEEPS)
     # so does one that recorded random draws, whose width went with them
     legacy = {**old, "inference": {"points": 50, "draws": 4, "interpolation_width": 0.3}}

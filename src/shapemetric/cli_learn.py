@@ -12,6 +12,11 @@ SALIENCY_SETS = ("vr-gaze",)
 #: ``learned.data.TARGETS``, repeated so that the parser need not import numba (tested equal)
 TARGETS = ("fixation", "salient", "smoothed")
 MATCHING_SETS = ("faust",)
+#: with ``--metric-scale mean`` the threshold is in units of the mean pair distance, about 6
+#: times smaller than the largest entry of a 500-point draw (median 6.4, 4.8-9.6, on 9
+#: training gaze shapes, the reported model): its default Adam rate is this much larger, so
+#: that it moves at the same pace relative to the metric
+MEAN_SCALE_THRESHOLD_PACE = 6.0
 
 
 def add_learn(commands, parser_class) -> None:
@@ -65,6 +70,13 @@ def add_learn(commands, parser_class) -> None:
         help="no learned soft threshold (eq. 4.5), for the ablation",
     )
     t.add_argument(
+        "--metric-scale",
+        choices=("largest", "mean"),
+        default="largest",
+        help="what the pooled metric is divided by before the soft threshold: its largest "
+        "entry (default) or its mean entry, which does not grow with the points of a draw",
+    )
+    t.add_argument(
         "--extra",
         default="",
         help="extra input channels, comma-separated: height, normal, visibility (these three "
@@ -76,6 +88,13 @@ def add_learn(commands, parser_class) -> None:
         type=float,
         default=None,
         help="weights' rate (default 0.1 for sgd as the thesis, 1e-3 for adam)",
+    )
+    t.add_argument(
+        "--threshold-learning-rate",
+        type=float,
+        default=None,
+        help="the soft threshold's rate (default 1e-4 for sgd as the thesis, the weights' rate "
+        f"for adam, {MEAN_SCALE_THRESHOLD_PACE:g} times that with --metric-scale mean)",
     )
     t.add_argument(
         "--decays",
@@ -119,13 +138,23 @@ def _run_train(args) -> int:
     extra = tuple(e.strip() for e in args.extra.split(",") if e.strip())
     features = FeatureSettings(grid=192, extra=extra)
     network = NetworkSettings(
-        hidden=args.hidden, embedding=args.embedding, threshold=not args.no_threshold
+        hidden=args.hidden,
+        embedding=args.embedding,
+        threshold=not args.no_threshold,
+        scale=args.metric_scale,
     )
     if args.hidden < 2:
         raise InvalidInputError(f"--hidden should be >= 2, is {args.hidden}")
     if args.pool < args.points:
         raise InvalidInputError(f"--pool ({args.pool}) should be >= --points ({args.points})")
     rate = args.learning_rate or (0.1 if args.optimiser == "sgd" else 1e-3)
+    threshold_rate = args.threshold_learning_rate
+    if threshold_rate is None:
+        threshold_rate = 1e-4 if args.optimiser == "sgd" else rate
+        if args.metric_scale == "mean":
+            threshold_rate *= MEAN_SCALE_THRESHOLD_PACE
+    if threshold_rate <= 0:
+        raise InvalidInputError(f"--threshold-learning-rate should be > 0, is {threshold_rate}")
     settings = TrainSettings(
         alpha=args.alpha,
         beta=args.beta,
@@ -135,7 +164,7 @@ def _run_train(args) -> int:
         seed=args.seed,
         optimiser=args.optimiser,
         learning_rate=rate,
-        threshold_learning_rate=1e-4 if args.optimiser == "sgd" else rate,
+        threshold_learning_rate=threshold_rate,
         decays=args.decays,
     )
     out = Path(args.out)

@@ -7,8 +7,10 @@ Shapes: N points of one shape, T scale steps, d input width per step, h hidden w
 * ``ScaleRNN``: layers of the scale-interpolation cell (eq. 4.4); ``MLPEmbedding``: the
   three baselines of Fig. 4.7.
 * ``MetricNet``: (T, N, d) inputs -> (N, N) metric M = max(M_dot - theta_t, 0) (eq. 4.5), M_dot
-  the element-wise max over steps of squared feature distances, divided by its largest
-  entry so that M lies in [0, 1] and S = 1 - M is an affinity (§4.2.3, docs/decisions.md).
+  the element-wise max over steps of squared feature distances divided by a scale
+  (``METRIC_SCALES``: its largest entry, or its mean off-diagonal entry, which does not grow
+  with N), so that M lies in [0, 1] and S = 1 - M is an affinity (§4.2.3,
+  docs/decisions.md).
 * ``pooled_distances``: M_dot with autograd (training); ``pooled_distances_in_place`` the
   same without it (inference), in two (N, N) buffers.
 * ``principal_vector`` (no gradient) and ``reparameterised_saliency`` (eq. 4.7).
@@ -25,6 +27,13 @@ EPS = 1e-5
 
 #: the embeddings of Fig. 4.7 and ours
 EMBEDDINGS = ("rnn", "mlp-single", "mlp-shared", "mlp-multiple")
+
+#: what the pooled metric is divided by before the threshold: ``largest``, its largest entry
+#: (M then lies in [0, 1 - theta_t]); ``mean``, its mean off-diagonal entry, an estimate of
+#: the shape's mean pair distance whatever the number of points, so that a threshold learned
+#: on 500 points cuts alike at 20,000; M is then divided by its largest entry, after the
+#: threshold
+METRIC_SCALES = ("largest", "mean")
 
 
 def standardise(x: torch.Tensor) -> torch.Tensor:
@@ -135,6 +144,7 @@ class MetricNet(nn.Module):
     hidden, layers : int, the embedding's width and depth (thesis: 256 and 3).
     embedding : one of ``EMBEDDINGS``.
     threshold : bool, learn the soft threshold of eq. 4.5 (else theta_t stays 0).
+    scale : one of ``METRIC_SCALES``.
     """
 
     def __init__(
@@ -145,10 +155,14 @@ class MetricNet(nn.Module):
         layers: int = 3,
         embedding: str = "rnn",
         threshold: bool = True,
+        scale: str = "largest",
     ):
         super().__init__()
         if embedding not in EMBEDDINGS:
             raise ValueError(f"embedding should be one of {EMBEDDINGS}, is {embedding!r}")
+        if scale not in METRIC_SCALES:
+            raise ValueError(f"scale should be one of {METRIC_SCALES}, is {scale!r}")
+        self.scale = scale
         if embedding == "rnn":
             self.embed = ScaleRNN(d_in, hidden, layers)
         else:
@@ -156,34 +170,54 @@ class MetricNet(nn.Module):
         self.threshold = nn.Parameter(torch.zeros(()), requires_grad=threshold)
 
     def pooled_metric(self, steps: torch.Tensor) -> torch.Tensor:
-        """M_dot: (T, N, d) -> (N, N), max over steps of squared distances, scaled to [0, 1]."""
+        """M_dot: (T, N, d) -> (N, N), max over steps of squared distances, divided by the
+        network's ``scale``."""
         features = self.embed(steps)
         if features.requires_grad:
-            return pooled_distances(features)
-        return pooled_distances_in_place(features)
+            return pooled_distances(features, self.scale)
+        return pooled_distances_in_place(features, self.scale)
 
     def forward(self, steps: torch.Tensor) -> torch.Tensor:
         """(T, N, d) raw inputs -> (N, N) metric M in [0, 1], symmetric, zero diagonal."""
         pooled = self.pooled_metric(steps)
         if pooled.requires_grad:
-            return soft_threshold(pooled, self.threshold)
-        return pooled.sub_(self.threshold.detach()).relu_()  # inference: in place
+            metric = soft_threshold(pooled, self.threshold)
+            if self.scale == "mean":
+                metric = metric / metric.max().clamp_min(1e-12)
+            return metric
+        metric = pooled.sub_(self.threshold.detach()).relu_()  # inference: in place
+        if self.scale == "mean":
+            metric.div_(metric.max().clamp_min(1e-12))
+        return metric
 
 
-def pooled_distances(features: torch.Tensor) -> torch.Tensor:
+def _scale_of(pooled: torch.Tensor, scale: str) -> torch.Tensor:
+    """The divisor of a zero-diagonal (N, N) pooled metric: its largest or mean off-diagonal
+    entry (``METRIC_SCALES``), at least 1e-12."""
+    if scale == "largest":
+        value = pooled.max()
+    elif scale == "mean":
+        n = pooled.shape[-1]
+        value = pooled.sum() / max(n * (n - 1), 1)
+    else:
+        raise ValueError(f"scale should be one of {METRIC_SCALES}, is {scale!r}")
+    return value.clamp_min(1e-12)
+
+
+def pooled_distances(features: torch.Tensor, scale: str = "largest") -> torch.Tensor:
     """(T, N, h) embeddings -> (N, N) max over steps of squared distances, zero diagonal,
-    divided by its largest entry; differentiable (the training path)."""
+    divided by ``_scale_of`` it; differentiable (the training path)."""
     pooled = None
     for f in features:  # one step at a time keeps a single (N, N) buffer alive
         d = squared_distances(f, zero_diagonal=False)
         pooled = d if pooled is None else torch.maximum(pooled, d)
     eye = torch.eye(pooled.shape[-1], dtype=torch.bool, device=pooled.device)
     pooled = pooled.masked_fill(eye, 0.0)
-    return pooled / pooled.max().clamp_min(1e-12)
+    return pooled / _scale_of(pooled, scale)
 
 
 @torch.no_grad()
-def pooled_distances_in_place(features: torch.Tensor) -> torch.Tensor:
+def pooled_distances_in_place(features: torch.Tensor, scale: str = "largest") -> torch.Tensor:
     """``pooled_distances`` without autograd (the inference path), in two (N, N) buffers.
 
     Each step's squared distances are written into the second (the norms' sum, exactly
@@ -199,7 +233,7 @@ def pooled_distances_in_place(features: torch.Tensor) -> torch.Tensor:
         else:
             torch.maximum(pooled, step, out=pooled)
     pooled.clamp_(min=0.0).fill_diagonal_(0.0)
-    return pooled.div_(pooled.max().clamp_min(1e-12))
+    return pooled.div_(_scale_of(pooled, scale))
 
 
 @torch.no_grad()

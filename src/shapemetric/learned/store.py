@@ -56,12 +56,14 @@ SIGMA = 0.005
 @dataclass(frozen=True)
 class NetworkSettings:
     """hidden, layers: embedding width and depth; embedding: ``model.EMBEDDINGS``;
-    threshold: whether eq. 4.5's threshold is learned."""
+    threshold: whether eq. 4.5's threshold is learned; scale: ``model.METRIC_SCALES`` (models
+    saved before it was recorded used ``largest``)."""
 
     hidden: int = 256
     layers: int = 3
     embedding: str = "rnn"
     threshold: bool = True
+    scale: str = "largest"
 
     def to_json(self) -> dict:
         return dict(self.__dict__)
@@ -77,6 +79,7 @@ def build_network(features: FeatureSettings, network: NetworkSettings):
         layers=network.layers,
         embedding=network.embedding,
         threshold=network.threshold,
+        scale=network.scale,
     )
 
 
