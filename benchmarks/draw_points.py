@@ -11,9 +11,11 @@ sweeps of draws of that many points (``LearnedMetric.draws``), each draw's metri
 principal eigenvector, and the map of the first sweep and of both, carried at the model's
 interpolation width and scored as ``evaluate saliency`` scores (peak AUC over blurs, LCC).
 An entry ending in ``c`` scales each draw's pooled metric as a 500-point draw's would be
-(by the mean largest entry of 500-point diagonal blocks, clipped at 1) before the threshold:
-the training draws' scale. Eigenvectors are float64 (``metric_of``, ``principal_eigenpair``),
-as when the committed outputs were computed; the library's saliency now takes the float32
+(by the mean largest entry of 500-point diagonal blocks, clipped at 1, ``model.block_scale``)
+before the threshold: the training draws' scale, which the library's saliency now takes
+(``store.SCALE_AS_TRAINING``); the entries without ``c`` are the metric as it is.
+Eigenvectors are float64 (``metric_of``, ``principal_eigenpair``), as when the committed
+outputs were computed; the library's saliency now takes the float32
 ``learned.store.draw_vector``, which agrees to 1e-5 in its test. Shapes already in OUT.json
 are skipped, so a run cut off can be continued. Prints the means over the shapes done;
 ``OUT.md`` gets the table.
@@ -36,27 +38,6 @@ REPO = Path(__file__).resolve().parent.parent
 GAZE = REPO / ".." / "shared" / "data" / "saliency" / "vr_gaze"
 #: points of the training draws, whose metric scale the ``c`` entries reproduce
 TRAINING_DRAW = 500
-
-
-def calibrated_metric(learned, raw: np.ndarray) -> np.ndarray:
-    """(n, n) metric of one draw with its pooled distances scaled as a ``TRAINING_DRAW``-point
-    draw's: divided by the mean largest entry of the diagonal blocks of a seeded partition."""
-    import torch
-
-    from shapemetric.learned.features import scale_steps
-
-    if learned.net.scale != "largest":
-        raise SystemExit("entries ending in c rescale a largest-entry metric; this model's is not")
-    with torch.no_grad():
-        pooled = learned.net.pooled_metric(scale_steps(torch.from_numpy(raw), learned.features))
-        n = pooled.shape[0]
-        order = torch.from_numpy(np.random.default_rng(7).permutation(n))
-        blocks = [
-            order[s : s + TRAINING_DRAW] for s in range(0, n - TRAINING_DRAW + 1, TRAINING_DRAW)
-        ]
-        scale = torch.stack([pooled[b][:, b].max() for b in blocks]).mean()
-        pooled = (pooled / scale).clamp_(max=1.0)
-        return torch.relu(pooled - learned.net.threshold).clamp_(0, 1).double().numpy()
 
 
 def score_shape(learned, record, specs: list[str]) -> dict:
@@ -82,10 +63,7 @@ def score_shape(learned, record, specs: list[str]) -> dict:
         vectors = []
         for ids in chosen:
             draw = raw[np.searchsorted(candidates, ids)]
-            if spec.endswith("c"):
-                metric = calibrated_metric(learned, draw)
-            else:
-                metric = learned.metric_of(draw)
+            metric = learned.metric_of(draw, TRAINING_DRAW if spec.endswith("c") else None)
             vectors.append(np.clip(principal_eigenpair(metric).vector, 0.0, None))
         row[f"{spec}_s"] = time.perf_counter() - started
         row[f"{spec}_draws"] = len(chosen)

@@ -147,6 +147,39 @@ def test_mean_scale_is_the_mean_pair_and_does_not_grow_with_the_points():
             assert share[0] > share[1] + 0.05
 
 
+def test_a_large_draw_scaled_as_a_training_draw_thresholds_like_one():
+    g = torch.Generator().manual_seed(6)
+    features = torch.randn(3, 2000, 8, generator=g)
+    pooled = m.pooled_distances_in_place(features)
+    # one block of every point is the whole matrix; its largest entry is 1 after the division
+    assert float(m.block_scale(pooled, 2000)) == pytest.approx(1.0)
+    # a 200-point block's largest entry is smaller, near that of independent 200-point draws
+    scale = float(m.block_scale(pooled, 200))
+    rng = np.random.default_rng(1)
+    draws = [torch.from_numpy(rng.choice(2000, 200, replace=False)) for _ in range(40)]
+    independent = np.mean([float(pooled[d][:, d].max()) for d in draws])
+    assert scale < 0.9 and scale == pytest.approx(independent, rel=0.1)
+    # so the threshold cuts the large draw scaled as a 200-point draw as it cuts those draws
+    torch.manual_seed(0)
+    net = m.MetricNet(d_in=6, steps=4, hidden=8)
+    net.threshold.data.fill_(0.3)
+    steps = torch.randn(4, 2000, 6, generator=g)
+    with torch.no_grad():
+        plain, scaled = net(steps), net(steps, scale_as=200)
+        small = [net(steps[:, d]) for d in draws[:10]]
+    zeros = [float((x == 0).float().mean()) for x in (plain, scaled)]
+    small_zeros = np.mean([float((x == 0).float().mean()) for x in small])
+    assert abs(zeros[1] - small_zeros) < 0.5 * abs(zeros[0] - small_zeros)
+    with torch.no_grad():
+        pooled = net.pooled_metric(steps)
+        expected = (pooled / m.block_scale(pooled, 200)).clamp(max=1.0) - 0.3
+    assert torch.equal(scaled, expected.relu())
+    with torch.no_grad():  # no-ops: a draw no larger than scale_as, and the mean scale
+        assert torch.equal(net(steps[:, :150], scale_as=200), net(steps[:, :150]))
+        mean_net = m.MetricNet(d_in=6, steps=4, hidden=8, scale="mean")
+        assert torch.equal(mean_net(steps, scale_as=200), mean_net(steps))
+
+
 def test_draw_vector_in_float32_is_the_principal_eigenvector():
     rng = np.random.default_rng(5)
     x = rng.random((300, 300))
@@ -242,6 +275,23 @@ def test_learned_saliency_is_rotation_invariant_without_orientation_channels():
     # between two may go either way under rounding: compare the maps as a whole
     assert np.corrcoef(a, b)[0, 1] > 0.98
     assert np.abs(a - b).mean() < 0.01
+
+
+@pytest.mark.parametrize("scaled", [True, False])
+def test_saliency_scales_draws_larger_than_the_training_ones_as_recorded(scaled):
+    from shapemetric.metric.truncated_power import principal_eigenpair
+
+    shape = _sphere()
+    config = {"training": {"points": 40}, "inference": {"scale_as_training": scaled}}
+    learned = LearnedMetric(TINY_FEATURES, TINY_NETWORK, _tiny_net().float(), config)
+    learned.net.threshold.data.fill_(0.2)
+    assert learned.scale_as_training is scaled and learned.training_points == 40
+    result = learned.saliency(shape, points=150, seed=1, sweeps=1)
+    raw = raw_features(shape, result.ids[0], TINY_FEATURES)
+    as_training, plain = learned.metric_of(raw, scale_as=40), learned.metric_of(raw)
+    assert not np.array_equal(as_training, plain)
+    expected = principal_eigenpair(as_training if scaled else plain).vector
+    np.testing.assert_allclose(result.point_values[0], np.clip(expected, 0, None), atol=1e-5)
 
 
 def test_saliency_draws_average_the_single_draw_maps_computed_one_by_one():
@@ -466,6 +516,7 @@ def test_model_records_its_channel_constants_and_interpolation_width(tmp_path):
         "points": INFERENCE_POINTS,
         "sweeps": INFERENCE_SWEEPS,
         "interpolation_width": SIGMA,
+        "scale_as_training": True,
     }
     # a recorded width is the one used: wider carries more smoothly, so the maps differ
     config["inference"]["interpolation_width"] = 20 * SIGMA
@@ -492,6 +543,7 @@ def test_model_records_its_channel_constants_and_interpolation_width(tmp_path):
     (tmp_path / "m" / "config.json").write_text(json.dumps(old))
     before = load_model(tmp_path / "m")
     assert before.interpolation_width == SIGMA and before.net.scale == "largest"
+    assert before.scale_as_training is True
     assert (before.draw_points, before.inference_sweeps) == (INFERENCE_POINTS, INFERENCE_SWEEPS)
     # so does one that recorded random draws, whose width went with them
     legacy = {**old, "inference": {"points": 50, "draws": 4, "interpolation_width": 0.3}}

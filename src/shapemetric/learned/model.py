@@ -13,12 +13,15 @@ Shapes: N points of one shape, T scale steps, d input width per step, h hidden w
   docs/decisions.md).
 * ``pooled_distances``: M_dot with autograd (training); ``pooled_distances_in_place`` the
   same without it (inference), in two (N, N) buffers.
+* ``block_scale``: the largest entry a smaller draw's pooled metric would be divided by, so
+  that inference on many points can be scaled as training on few was.
 * ``principal_vector`` (no gradient) and ``reparameterised_saliency`` (eq. 4.7).
 * ``loss_terms``: the three terms of eq. 4.6, the metric-consistency term made scale-free.
 """
 
 from __future__ import annotations
 
+import numpy as np
 import torch
 from torch import nn
 
@@ -177,9 +180,15 @@ class MetricNet(nn.Module):
             return pooled_distances(features, self.scale)
         return pooled_distances_in_place(features, self.scale)
 
-    def forward(self, steps: torch.Tensor) -> torch.Tensor:
-        """(T, N, d) raw inputs -> (N, N) metric M in [0, 1], symmetric, zero diagonal."""
+    def forward(self, steps: torch.Tensor, scale_as: int | None = None) -> torch.Tensor:
+        """(T, N, d) raw inputs -> (N, N) metric M in [0, 1], symmetric, zero diagonal.
+
+        ``scale_as``: at inference, with the ``largest`` scale and N above it, divide the
+        pooled metric as a draw of ``scale_as`` points would be (``block_scale``, clipped
+        at 1) before the threshold: the scale the threshold was learned at."""
         pooled = self.pooled_metric(steps)
+        if scale_as is not None and self.scale == "largest" and len(pooled) > scale_as:
+            pooled.div_(block_scale(pooled, scale_as)).clamp_(max=1.0)
         if pooled.requires_grad:
             metric = soft_threshold(pooled, self.threshold)
             if self.scale == "mean":
@@ -234,6 +243,21 @@ def pooled_distances_in_place(features: torch.Tensor, scale: str = "largest") ->
             torch.maximum(pooled, step, out=pooled)
     pooled.clamp_(min=0.0).fill_diagonal_(0.0)
     return pooled.div_(_scale_of(pooled, scale))
+
+
+@torch.no_grad()
+def block_scale(pooled: torch.Tensor, points: int, seed: int = 7) -> torch.Tensor:
+    """The mean largest entry of the diagonal blocks of an (N, N) pooled metric, N >= points,
+    taken over floor(N / points) disjoint sets of ``points`` indices (consecutive in a
+    permutation seeded by ``seed``): the largest entry a draw of ``points`` of the N points
+    would be divided by, on average. Seed 7 as in ``benchmarks/draw_points.py``, which
+    chose this scaling."""
+    n = pooled.shape[-1]
+    if not 2 <= points <= n:
+        raise ValueError(f"points should be in [2, {n}], is {points}")
+    order = torch.from_numpy(np.random.default_rng(seed).permutation(n))
+    blocks = [order[s : s + points] for s in range(0, n - points + 1, points)]
+    return torch.stack([pooled[b][:, b].max() for b in blocks]).mean().clamp_min(1e-12)
 
 
 @torch.no_grad()

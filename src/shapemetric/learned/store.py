@@ -11,7 +11,9 @@ vertices when fewer). A sweep is a seeded permutation of the vertices cut into c
 draws, so that every vertex is in at least one draw (the last draw wraps round to the start
 of the permutation to fill up to ``points``). Each draw's principal eigenvector is carried to every
 vertex by Gaussian interpolation in the normalising frame, as in chapter 3, and the saliency
-is the mean of these maps over the draws of ``sweeps`` sweeps (2 by default).
+is the mean of these maps over the draws of ``sweeps`` sweeps (2 by default). A draw larger
+than the training draws has its pooled metric scaled as theirs would be (``scale_as_training``),
+so that the learned threshold cuts as it did in training.
 """
 
 from __future__ import annotations
@@ -46,6 +48,13 @@ WEIGHTS = "model.pt"
 #: models saved before 2026-12-17 record 4,000
 INFERENCE_POINTS = 20000
 INFERENCE_SWEEPS = 2
+#: whether saliency scales each draw's pooled metric as a training draw's would be (the
+#: ``largest`` scale only, ``model.block_scale``): the learned threshold is a fraction of the
+#: largest entry of a training draw, which grows with the points of a draw; chosen on the
+#: training gaze shapes (docs/decisions.md, "Scaled as a training draw")
+SCALE_AS_TRAINING = True
+#: points of a training draw, for model folders that do not record them
+TRAINING_POINTS = 500
 #: relative accuracy of each draw's principal eigenvalue (the metric is float32)
 DRAW_TOL = 1e-6
 #: width of the Gaussian that carries point saliency to vertices, normalised units; chosen on
@@ -162,22 +171,34 @@ class LearnedMetric:
         recorded number, else ``INFERENCE_SWEEPS``."""
         return int(self._inference.get("sweeps", INFERENCE_SWEEPS))
 
+    @property
+    def scale_as_training(self) -> bool:
+        """Whether ``saliency`` scales each draw's metric as a training draw's: the model's
+        recorded choice, else ``SCALE_AS_TRAINING``."""
+        return bool(self._inference.get("scale_as_training", SCALE_AS_TRAINING))
+
+    @property
+    def training_points(self) -> int:
+        """Points of the training draws (``TRAINING_POINTS`` where not recorded)."""
+        return int(self.config.get("training", {}).get("points", TRAINING_POINTS))
+
     def metric_at(self, shape: Shape, ids: np.ndarray) -> np.ndarray:
         """(n, n) float64 learned metric M among vertices ``ids`` of ``shape``."""
         return self.metric_of(raw_features(shape, ids, self.features))
 
-    def metric_of(self, raw: np.ndarray) -> np.ndarray:
-        """(n, n) float64 learned metric M of n points' ``raw_features``."""
-        return self._metric32(raw).astype(np.float64)
+    def metric_of(self, raw: np.ndarray, scale_as: int | None = None) -> np.ndarray:
+        """(n, n) float64 learned metric M of n points' ``raw_features``; ``scale_as``: see
+        ``MetricNet.forward`` (None: as it is, the metric matching uses)."""
+        return self._metric32(raw, scale_as).astype(np.float64)
 
-    def _metric32(self, raw: np.ndarray) -> np.ndarray:
+    def _metric32(self, raw: np.ndarray, scale_as: int | None = None) -> np.ndarray:
         """``metric_of`` in the network's float32 (half the memory)."""
         import torch
 
         with torch.no_grad():
             steps = scale_steps(torch.from_numpy(raw), self.features)
             # float32 rounding can leave the largest entry a hair above 1
-            return self.net(steps).clamp_(0.0, 1.0).numpy()
+            return self.net(steps, scale_as).clamp_(0.0, 1.0).numpy()
 
     def draws(self, shape: Shape, points: int, sweeps: int, seed: int = 0) -> list[np.ndarray]:
         """The vertex ids (sorted, (points,) each) of every draw the metric is built on.
@@ -223,11 +244,12 @@ class LearnedMetric:
         union = np.unique(np.concatenate(chosen))
         raw = raw_features(shape, union, self.features)
         vectors = []
+        scale_as = self.training_points if self.scale_as_training else None
         with progress_bar(len(chosen), "draws", progress, unit="draw") as bar:
             for ids in chosen:
                 # the Perron vector: non-negative up to rounding; sign fixed by the solver;
                 # the metric is freed before the next draw's is built
-                metric = self._metric32(raw[np.searchsorted(union, ids)])
+                metric = self._metric32(raw[np.searchsorted(union, ids)], scale_as)
                 vectors.append(np.clip(draw_vector(metric), 0.0, None))
                 del metric
                 bar.update(1)
@@ -248,6 +270,7 @@ class LearnedMetric:
                 "points": self.draw_points,
                 "sweeps": self.inference_sweeps,
                 "interpolation_width": self.interpolation_width,
+                "scale_as_training": self.scale_as_training,
             },
             **(extra_config or self.config),
         }
