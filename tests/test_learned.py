@@ -500,6 +500,11 @@ def test_same_seed_same_model_and_refusals(tmp_path):
         load_model(tmp_path / "a")
     with pytest.raises(InvalidInputError, match="not a learned-metric model"):
         load_model(tmp_path)
+    config["version"] = 1
+    config["network"]["scale"] = "median"
+    (tmp_path / "a" / "config.json").write_text(json.dumps(config))
+    with pytest.raises(InvalidInputError, match="scale should be one of"):
+        load_model(tmp_path / "a")
 
 
 def test_model_records_its_channel_constants_and_interpolation_width(tmp_path):

@@ -302,7 +302,10 @@ def load_model(folder: str | os.PathLike) -> LearnedMetric:
             f"{folder}: its input channels were computed with {recorded}, this version uses "
             f"{channel_parameters(features.extra)}; retrain it"
         )
-    net = build_network(features, network)
+    try:
+        net = build_network(features, network)
+    except ValueError as error:  # an unknown embedding or scale
+        raise InvalidInputError(f"{folder / CONFIG}: {error}") from None
     path = folder / WEIGHTS
     if not path.is_file():
         raise InvalidInputError(f"{folder}: no {WEIGHTS}")
