@@ -153,29 +153,33 @@ class LearnedMetric:
         recorded = self.config.get("inference", {})
         return {} if "draws" in recorded else recorded
 
+    def _recorded(self, key: str, default):
+        """The recorded inference setting ``key``, else ``default``, of the default's type."""
+        return type(default)(self._inference.get(key, default))
+
     @property
     def interpolation_width(self) -> float:
         """Width of the Gaussian that carries point saliency to vertices (normalised units):
         the model's recorded one, else ``SIGMA``."""
-        return float(self._inference.get("interpolation_width", SIGMA))
+        return self._recorded("interpolation_width", float(SIGMA))
 
     @property
     def draw_points(self) -> int:
         """Points of each draw ``saliency`` builds the metric on by default: the model's
         recorded number, else ``INFERENCE_POINTS``."""
-        return int(self._inference.get("points", INFERENCE_POINTS))
+        return self._recorded("points", int(INFERENCE_POINTS))
 
     @property
     def inference_sweeps(self) -> int:
         """Sweeps of draws over every vertex whose maps ``saliency`` averages: the model's
         recorded number, else ``INFERENCE_SWEEPS``."""
-        return int(self._inference.get("sweeps", INFERENCE_SWEEPS))
+        return self._recorded("sweeps", int(INFERENCE_SWEEPS))
 
     @property
     def scale_as_training(self) -> bool:
         """Whether ``saliency`` scales each draw's metric as a training draw's: the model's
         recorded choice, else ``SCALE_AS_TRAINING``."""
-        return bool(self._inference.get("scale_as_training", SCALE_AS_TRAINING))
+        return self._recorded("scale_as_training", bool(SCALE_AS_TRAINING))
 
     @property
     def training_points(self) -> int:
