@@ -9,6 +9,9 @@ Run from the repository root (``make learned-report``)::
    goes to ``--model``, default ``~/.cache/shapemetric/learned/model``).
 2. ``shapemetric evaluate saliency --split validation`` with ``learned`` beside the chapter-3
    method and the references: AUC, LCC, NSS on the 8 validation shapes.
+   Then the inference settings on every other training gaze shape (``INFERENCE_SPECS``:
+   4,000 points a draw, the old default, against 20,000, plain and scaled as a training
+   draw), to check the library's setting without looking at validation.
 3. theta of A = (1 - theta) C + theta S (``THETAS``) and the weight of the learned
    embeddings beside the spectral ones (``WEIGHTS``, ``matching.joint``) chosen on FAUST
    pairs of training people 0-6 only; then ``shapemetric evaluate matching --model --theta
@@ -71,12 +74,13 @@ CONSISTENCY_PAIRS = 20
 THETAS = (0.001, 0.003, 0.01, 0.03, 0.1)
 #: weights of the learned embeddings beside the spectral ones tried there
 WEIGHTS = (0.5, 1.0, 2.0)
-#: widths (normalised units) of the Gaussian carrying point saliency to vertices, and numbers
-#: of sweeps of draws over every vertex averaged, compared
-INTERPOLATION_WIDTHS = (0.005, 0.01, 0.015, 0.02)
-SWEEP_COUNTS = (1, 2)
-#: widths whose AUC + LCC are this close to the best one's are reported as tied with it
-WIDTH_TIE = 0.002
+#: inference settings compared on training gaze shapes (``draw_points.score_shape`` specs):
+#: points a draw, "c" for each draw scaled as a training draw (``store.SCALE_AS_TRAINING``)
+INFERENCE_SPECS = ("4000", "20000", "20000c")
+#: every N-th training gaze shape is scored there
+INFERENCE_EVERY = 2
+#: settings whose AUC + LCC are this close to the best one's are reported as tied with it
+SETTING_TIE = 0.002
 #: every N-th training-people pair of test_pairs.txt is used to choose theta
 THETA_PAIRS_EVERY = 16
 #: the report's stages (``--stages``) and the report keys each one writes
@@ -465,59 +469,53 @@ def _untrained_report(out: Path, limit: int | None, theta: float, weight: float)
 
 
 def _interpolation(model: Path) -> dict:
-    """Sweeps of draws and width of the Gaussian that carry the point saliency to every
-    vertex, compared on the training gaze shapes (never the validation ones), scored as
-    ``evaluate saliency`` does. Each shape's ``max(SWEEP_COUNTS)`` sweeps are computed once;
-    fewer sweeps are their first draws."""
-    from shapemetric.evaluate.measures import auc_blur_curves, lcc
+    """Points a draw, sweeps and the scaling of each draw as a training draw, compared on
+    every ``INFERENCE_EVERY``-th training gaze shape (never a validation one) at the model's
+    interpolation width, scored as ``evaluate saliency`` does (``draw_points.score_shape``:
+    each shape's raw inputs once, then each of ``INFERENCE_SPECS``)."""
+    from draw_points import score_shape
     from shapemetric.evaluate.readers.vr_gaze import read_vr_gaze
-    from shapemetric.evaluate.saliency_benchmark import BLUR_SCALES
     from shapemetric.learned.data import gaze_split
-    from shapemetric.learned.store import carry_draws, load_model
-    from shapemetric.mesh.normalise import normalising_frame
-    from shapemetric.mesh.validate import validate_shape
+    from shapemetric.learned.store import load_model
 
+    started = time.perf_counter()
     learned = load_model(model)
     records = read_vr_gaze(GAZE)
     training, _ = gaze_split([r.name for r in records])
-    grid = [(k, w) for k in SWEEP_COUNTS for w in INTERPOLATION_WIDTHS]
-    scores = {setting: [] for setting in grid}
+    names = training[::INFERENCE_EVERY]
+    shapes = {}
     for record in records:
-        if record.name not in training:
-            continue
-        shape = validate_shape(record.points, record.faces)
-        result = learned.saliency(shape, sweeps=max(SWEEP_COUNTS))
-        per_sweep = len(result.ids) // result.sweeps
-        points = normalising_frame(shape).apply(shape.vertices)
-        maps = np.stack(
-            [
-                carry_draws(
-                    points, result.ids[: k * per_sweep], result.point_values[: k * per_sweep], w
-                )
-                for k, w in grid
-            ],
-            axis=1,
-        )
-        salient = np.asarray(record.salient, dtype=bool)
-        curves = auc_blur_curves(points, maps, salient, np.asarray(BLUR_SCALES))
-        for setting, curve, values in zip(grid, curves, maps.T, strict=True):
-            scores[setting].append((curve.peak_auc, lcc(values, record.fixation_time)))
-        print(f"interpolated {record.name}", file=sys.stderr)
-    rows = [
-        {
-            "sweeps": k,
-            "width": w,
-            "auc": float(np.mean([a for a, _ in r])),
-            "lcc": float(np.mean([c for _, c in r])),
-        }
-        for (k, w), r in scores.items()
-    ]
+        if record.name in names:
+            shapes[record.name] = score_shape(learned, record, list(INFERENCE_SPECS))
+            print(f"scored the inference settings on {record.name}", file=sys.stderr)
+    rows = []
+    for spec in INFERENCE_SPECS:
+        for sweeps in (1, 2):
+            scores = np.array([s[f"{spec}x{sweeps}"] for s in shapes.values()])
+            # seconds of a shape's draws (both sweeps' in score_shape), for this many sweeps
+            share = [1.0 if s[f"{spec}_draws"] == 1 else sweeps / 2 for s in shapes.values()]
+            seconds = [s[f"{spec}_s"] * f for s, f in zip(shapes.values(), share, strict=True)]
+            rows.append(
+                {
+                    "points": int(spec.rstrip("c")),
+                    "sweeps": sweeps,
+                    "scaled": spec.endswith("c"),
+                    "auc": float(scores[:, 0].mean()),
+                    "lcc": float(scores[:, 1].mean()),
+                    "median_seconds": float(np.median(seconds)),
+                }
+            )
     return {
-        "shapes": len(training),
-        "points": learned.draw_points,
-        "library_width": learned.interpolation_width,
-        "library_sweeps": learned.inference_sweeps,
+        "shapes": list(shapes),
+        "width": learned.interpolation_width,
+        "library": {
+            "points": learned.draw_points,
+            "sweeps": learned.inference_sweeps,
+            "scaled": learned.scale_as_training,
+        },
         "rows": rows,
+        "per_shape": shapes,
+        "seconds": time.perf_counter() - started,
     }
 
 
@@ -609,17 +607,10 @@ def _ablations(cache: Path, out: Path, steps: int, hidden: int) -> dict:
     return {"target_gini": target_gini, "steps": steps, "hidden": hidden, "rows": rows}
 
 
-def _draws_label(row: dict) -> str:
-    """'2 sweeps', or for reports of random draws (before commit 6a7a41b) '4 random draws'."""
-    if "sweeps" in row:
-        count, what = row["sweeps"], "sweep"
-    else:
-        count, what = row.get("draws", 1), "random draw"
-    return f"{count} {what}{'' if count == 1 else 's'}"
-
-
 def _setting(row: dict) -> str:
-    return f"{_draws_label(row)} at width {row['width']:g}"
+    """'draws of 20000 points, 2 sweeps, scaled' for a row or the library's setting."""
+    sweeps = f"{row['sweeps']} sweep{'' if row['sweeps'] == 1 else 's'}"
+    return f"draws of {row['points']} points, {sweeps}{', scaled' if row['scaled'] else ''}"
 
 
 def _carried(report: dict, key: str) -> list[str]:
@@ -676,40 +667,33 @@ def _markdown(report: dict) -> str:
             f"(carried back): {report['rotation_lcc']:.3f}."
         )
     interpolation = report.get("interpolation")
-    if interpolation:
+    if interpolation and "library" in interpolation:  # reports before the scaling: not shown
         rows = interpolation["rows"]
         top = max(r["auc"] + r["lcc"] for r in rows)
-        best = ", ".join(_setting(r) for r in rows if r["auc"] + r["lcc"] >= top - WIDTH_TIE)
-        library = f"width {interpolation['library_width']:g}"
-        if "library_sweeps" in interpolation:
-            library = (
-                f"{interpolation['library_sweeps']} sweep(s) of draws of "
-                f"{interpolation['points']} points, " + library
-            )
-        elif "library_draws" in interpolation:  # reports of random draws
-            library = (
-                f"{interpolation['library_draws']} random draws of {interpolation['points']} "
-                "points, " + library
-            )
+        best = ", ".join(_setting(r) for r in rows if r["auc"] + r["lcc"] >= top - SETTING_TIE)
         lines += [
             "",
-            f"## Inference sweeps and interpolation width, compared on the "
-            f"{interpolation['shapes']} training gaze shapes",
+            f"## Inference settings, compared on {len(interpolation['shapes'])} training gaze "
+            "shapes",
             "",
             *_carried(report, "interpolation"),
             "The saliency is the mean over draws of points of the metric's principal "
-            "eigenvector on the draw, carried to every vertex by a Gaussian (width in "
-            "normalised units); a sweep cuts a seeded permutation of the vertices into "
-            "draws, so that every vertex is in at least one draw of each sweep. The library's "
-            f"setting: {library}; the best here (AUC + LCC, "
-            f"within {WIDTH_TIE:g} of the top): {best}. The model was trained on these "
-            "shapes, so the scores are optimistic: only their order is used.",
+            "eigenvector on the draw, carried to every vertex by a Gaussian of width "
+            f"{interpolation['width']:g} (normalised units); a sweep cuts a seeded permutation "
+            "of the vertices into draws, so that every vertex is in at least one draw of each "
+            "sweep (a shape with fewer vertices than a draw's points is one draw). 'Scaled': "
+            "each draw's pooled metric scaled as a 500-point training draw's before the "
+            f"threshold. The library's setting: {_setting(interpolation['library'])}; the best "
+            f"here (AUC + LCC, within {SETTING_TIE:g} of the top): {best}. The model was "
+            "trained on these shapes, so the scores are optimistic: only their order is used. "
+            f"Shapes: {', '.join(interpolation['shapes'])}.",
             "",
-            "| setting | width | AUC | LCC |",
-            "|---|---:|---:|---:|",
+            "| points a draw | sweeps | scaled | AUC | LCC | s a shape (median) |",
+            "|---:|---:|---|---:|---:|---:|",
         ]
         lines += [
-            f"| {_draws_label(r)} | {r['width']:g} | {r['auc']:.3f} | {r['lcc']:.3f} |"
+            f"| {r['points']} | {r['sweeps']} | {'yes' if r['scaled'] else 'no'} | "
+            f"{r['auc']:.3f} | {r['lcc']:.3f} | {r['median_seconds']:.0f} |"
             for r in rows
         ]
     selection = report.get("selection")
