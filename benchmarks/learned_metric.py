@@ -864,7 +864,9 @@ def main_(argv=None) -> int:
         )
     if args.no_ablations:
         stages.discard("ablations")
-    skipped = set(STAGES) - stages - {"ablations"}  # ablations train their own models
+    # the control and the ablations do not depend on the model: they may be carried over
+    model_free = {stage for stage, keys in STAGES.items() if set(keys) <= MODEL_FREE}
+    skipped = set(STAGES) - stages - model_free
     if skipped and not args.skip_training:
         parser.error(
             f"--stages without {', '.join(sorted(skipped))} needs --skip-training: a new "
