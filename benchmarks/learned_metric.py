@@ -781,7 +781,7 @@ def _markdown(report: dict) -> str:
             "flipped).",
         ]
         if held_out["against"]:
-            lines += ["", "Pair by pair against it, the held-out maps above:", ""]
+            lines += ["", "Pair by pair against it, the held-out maps of its run:", ""]
             lines += [
                 f"- {label}: below it on {c['pairs_below_control']} of {held_out['pairs']} "
                 f"pairs, median difference {c['median_difference']:+.4f}"
