@@ -257,7 +257,7 @@ def block_scale(pooled: torch.Tensor, points: int, seed: int = 7) -> torch.Tenso
         raise ValueError(f"points should be in [2, {n}], is {points}")
     order = torch.from_numpy(np.random.default_rng(seed).permutation(n))
     blocks = [order[s : s + points] for s in range(0, n - points + 1, points)]
-    return torch.stack([pooled[b][:, b].max() for b in blocks]).mean().clamp_min(1e-12)
+    return torch.stack([pooled[b[:, None], b].max() for b in blocks]).mean().clamp_min(1e-12)
 
 
 @torch.no_grad()
