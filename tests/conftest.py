@@ -2,7 +2,7 @@
 
 import pytest
 
-from .shapes import make_bumpy_sphere
+from tests.shapes import make_bumpy_sphere
 
 
 @pytest.fixture(scope="session")

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import contextlib
+import errno
 import os
 import shutil
 import tempfile
@@ -21,66 +22,157 @@ def _umask() -> int:
     return mask
 
 
+def _naming(error: OSError, target: Path) -> OSError:
+    """``error`` again, naming ``target`` (the user's path) instead of a temporary one."""
+    return OSError(error.errno, error.strerror or str(error), str(target))
+
+
+def _is_under(name, folder: Path) -> bool:
+    """Whether the file name of an OSError is ``folder`` or lies in it."""
+    if not isinstance(name, (str, os.PathLike)):
+        return False
+    return Path(name) == folder or folder in Path(name).parents
+
+
 @contextlib.contextmanager
 def atomic_path(target: str | os.PathLike) -> Iterator[Path]:
     """Yield a temporary path in the target's folder; rename it onto the target on success.
 
     On any error the temporary file is removed and the target is left as it was.
-    The temporary name keeps the target's suffix, for writers that look at it.
+    The temporary name keeps the target's suffix, for writers that look at it. An OSError
+    while creating, writing (one naming the temporary file, or naming no file) or renaming
+    names ``target``, never the temporary file.
     """
     target = Path(target)
     folder = target.parent if str(target.parent) else Path(".")
     if not folder.is_dir():
-        raise FileNotFoundError(f"{folder}: output folder does not exist")
-    handle, name = tempfile.mkstemp(prefix=f".{target.name}.", suffix=target.suffix, dir=folder)
-    os.close(handle)
+        raise FileNotFoundError(
+            errno.ENOENT, f"the output folder {folder} does not exist", str(target)
+        )
+    try:
+        handle, name = tempfile.mkstemp(prefix=f".{target.name}.", suffix=target.suffix, dir=folder)
+        os.close(handle)
+    except OSError as error:
+        raise _naming(error, target) from error
     temporary = Path(name)
     try:
-        yield temporary
-        os.chmod(temporary, 0o666 & ~_umask())  # mkstemp makes 0600; give what open() gives
-        os.replace(temporary, target)
+        try:
+            yield temporary
+        except OSError as error:
+            if _is_under(error.filename, temporary) or (
+                error.filename is None and error.errno is not None
+            ):
+                raise _naming(error, target) from error
+            raise
+        try:
+            os.chmod(temporary, 0o666 & ~_umask())  # mkstemp makes 0600; as open() makes
+            os.replace(temporary, target)
+        except OSError as error:
+            raise _naming(error, target) from error
     finally:
-        if temporary.exists():
-            temporary.unlink()
+        with contextlib.suppress(OSError):
+            temporary.unlink(missing_ok=True)
 
 
 @contextlib.contextmanager
-def atomic_folder(target: str | os.PathLike) -> Iterator[Path]:
+def atomic_folder(target: str | os.PathLike, replace: bool = False) -> Iterator[Path]:
     """Yield a new temporary folder beside ``target``; it becomes ``target`` on success.
 
-    ``target`` must not exist or be an empty folder. On any error the temporary folder is
-    removed and ``target`` is left as it was.
+    ``target`` must not exist or be an empty folder, unless ``replace``: then a non-empty
+    folder is replaced as a whole on success. On any error the temporary folder is removed and
+    ``target`` is left as it was. An OSError while creating, writing (naming a file in the
+    temporary folder) or renaming names ``target`` (or the file's place in it).
     """
     target = Path(target)
     parent = target.parent if str(target.parent) else Path(".")
-    if target.exists() and (not target.is_dir() or any(target.iterdir())):
+    if target.exists() and not target.is_dir():
+        raise InvalidInputError(f"{target}: exists and is not a folder")
+    if target.exists() and any(target.iterdir()) and not replace:
         raise InvalidInputError(f"{target}: exists and is not an empty folder")
     if not parent.is_dir():
         raise InvalidInputError(f"{target}: the folder {parent} does not exist")
-    staging = Path(tempfile.mkdtemp(prefix=f".{target.name}.", dir=parent))
     try:
-        yield staging
-        os.chmod(staging, 0o777 & ~_umask())  # mkdtemp makes 0700; give what mkdir() gives
-        if target.exists():
-            target.rmdir()
-        os.replace(staging, target)
+        staging = Path(tempfile.mkdtemp(prefix=f".{target.name}.", dir=parent))
+    except OSError as error:
+        raise _naming(error, target) from error
+    try:
+        try:
+            yield staging
+        except OSError as error:
+            if _is_under(error.filename, staging):
+                inside = target / Path(error.filename).relative_to(staging)
+                raise _naming(error, inside) from error
+            raise
+        old = None
+        try:
+            os.chmod(staging, 0o777 & ~_umask())  # mkdtemp makes 0700; as mkdir() makes
+            if target.exists():
+                old = Path(tempfile.mkdtemp(prefix=f".{target.name}.old.", dir=parent))
+                os.replace(target, old / target.name)
+            os.replace(staging, target)
+        except OSError as error:
+            if old is not None and (old / target.name).exists():
+                with contextlib.suppress(OSError):
+                    os.replace(old / target.name, target)  # put the old folder back
+            raise _naming(error, target) from error
+        finally:
+            if old is not None:
+                shutil.rmtree(old, ignore_errors=True)
     finally:
         if staging.exists():
-            shutil.rmtree(staging)
+            shutil.rmtree(staging, ignore_errors=True)
 
 
 def read_npz(path: str | os.PathLike, what: str) -> dict[str, np.ndarray]:
-    """All arrays of an .npz file (no pickles), or a one-line InvalidInputError naming the
-    file as not a ``what`` file."""
+    """All arrays of an .npz file (no pickles), or a one-line InvalidInputError that names
+    the file and says what it is not."""
     path = Path(path)
+    if not path.exists():
+        raise InvalidInputError(f"{path}: {what} file not found")
+    if not path.is_file():
+        raise InvalidInputError(f"{path}: is a folder, not a {what} (.npz) file")
+    if not zipfile.is_zipfile(path):
+        raise InvalidInputError(f"{path}: not a {what} (.npz) file: it is {_what_file(path)}")
     try:
         with np.load(path, allow_pickle=False) as data:
             return {key: data[key] for key in data.files}
-    except FileNotFoundError:
-        raise InvalidInputError(f"{path}: {what} file not found") from None
-    except (OSError, ValueError, TypeError, AttributeError, EOFError, zipfile.BadZipFile) as exc:
-        reason = str(exc).splitlines()[0][:100] if str(exc) else type(exc).__name__
-        raise InvalidInputError(f"{path}: not a {what} (.npz) file ({reason})") from None
+    except ValueError:
+        raise InvalidInputError(
+            f"{path}: not a {what} (.npz) file: it holds pickled Python objects, never read"
+        ) from None
+    except (OSError, TypeError, AttributeError, EOFError, zipfile.BadZipFile):
+        raise InvalidInputError(f"{path}: not a {what} (.npz) file: a damaged archive") from None
+
+
+#: the first bytes of files that are often given where an .npz is wanted -> what they are
+_MAGIC = (
+    (b"\x93NUMPY", "a single .npy array"),
+    (b"ply", "a PLY file"),
+    (b"OFF", "an OFF mesh"),
+    (b"glTF", "a glTF (.glb) file"),
+    (b"\x89PNG", "a PNG image"),
+    (b"\xff\xd8\xff", "a JPEG image"),
+    (b"HIERARCHY", "a BVH motion file"),
+    (b"PK", "a damaged zip archive"),
+    (b"\x80", "a Python pickle"),
+)
+
+
+def _what_file(path: Path) -> str:
+    """What a file that is not an .npz archive seems to be, for messages."""
+    try:
+        with open(path, "rb") as handle:
+            head = handle.read(512)
+    except OSError as error:
+        return f"unreadable ({error.strerror})"
+    if not head:
+        return "empty"
+    for magic, kind in _MAGIC:
+        if head.startswith(magic):
+            return kind
+    if b"\0" in head:
+        return "not an .npz archive of arrays"
+    return "a text file, not an .npz archive of arrays"
 
 
 def read_model_config(directory, fmt: str, version: int, what: str, retrain: str) -> dict:

@@ -1,6 +1,6 @@
-"""Measures of saliency maps."""
+"""Benchmark runners and interest-point measures; the map measures are re-exported from
+``shapemetric.measures``."""
 
-from shapemetric.evaluate.gini import gini_index, lorenz_curve
 from shapemetric.evaluate.interest_points import (
     DetectionCurve,
     GroundTruth,
@@ -9,7 +9,8 @@ from shapemetric.evaluate.interest_points import (
     euclidean_distance,
     ground_truth_points,
 )
-from shapemetric.evaluate.measures import (
+from shapemetric.measures.gini import gini_index, lorenz_curve
+from shapemetric.measures.maps import (
     BlurCurve,
     auc_blur_curve,
     auc_blur_curves,
@@ -17,7 +18,7 @@ from shapemetric.evaluate.measures import (
     lcc,
     nss,
 )
-from shapemetric.evaluate.roc import roc_auc
+from shapemetric.measures.roc import roc_auc
 
 __all__ = [
     "BlurCurve",

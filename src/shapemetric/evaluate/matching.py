@@ -268,6 +268,8 @@ def evaluate_pairs(
     method : "heat" or "exact"
         Geodesic distances (``GeodesicDistances``).
 
+    Notes
+    -----
     Cases are scored grouped by source, so each source's distance fields are computed once
     and then dropped; the output keeps the input order.
     """
@@ -389,7 +391,7 @@ def evaluate_faust(
     """
     import time
 
-    from shapemetric.evaluate.readers.faust import ground_truth_points, read_faust_shape
+    from shapemetric.datasets.faust import ground_truth_points, read_faust_shape
     from shapemetric.matching.correspond import match
     from shapemetric.matching.embedding import mesh_embedding
     from shapemetric.matching.joint import DEFAULT_WEIGHT

@@ -19,9 +19,9 @@ from pathlib import Path
 
 import numpy as np
 
-from shapemetric.evaluate.gini import gini_index, lorenz_curve
-from shapemetric.evaluate.measures import auc_blur_curves, lcc, nss
 from shapemetric.files import atomic_path
+from shapemetric.measures.gini import gini_index, lorenz_curve
+from shapemetric.measures.maps import auc_blur_curves, lcc, nss
 from shapemetric.mesh.normalise import normalising_frame
 from shapemetric.mesh.validate import validate_shape
 from shapemetric.progress import progress_bar
@@ -39,7 +39,7 @@ LORENZ_POINTS = 101
 
 
 def _read_vr_gaze(directory: Path):
-    from shapemetric.evaluate.readers.vr_gaze import read_vr_gaze
+    from shapemetric.datasets.vr_gaze import read_vr_gaze
 
     return read_vr_gaze(directory)
 

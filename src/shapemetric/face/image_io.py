@@ -8,6 +8,8 @@ from __future__ import annotations
 
 import io
 import os
+import re
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -19,7 +21,8 @@ from shapemetric.files import atomic_path
 MAX_PIXELS = 50_000_000
 """Largest image accepted, in pixels (width x height, 50 megapixels), checked on the header
 before decoding: a 50 MP RGB image takes 150 MB decoded, and larger files are far more often
-decompression bombs than portraits."""
+decompression bombs than portraits. It is below Pillow's own limit (``MAX_IMAGE_PIXELS``),
+whose warning and error `read_image` turns into this one message."""
 
 FORMATS = ("JPEG", "PNG", "WEBP")
 """Formats `write_image` and `encode_image` write."""
@@ -94,6 +97,20 @@ def validate_pixels(pixels: object) -> np.ndarray:
     return a
 
 
+def _too_many_pixels(name: str, width: int | None = None, height: int | None = None, pixels=None):
+    """The one message for an image over `MAX_PIXELS`: its size and the limit."""
+    if width is not None and height is not None:
+        pixels = width * height
+        size = f"{width} x {height} = {pixels / 1e6:.0f} megapixels"
+    elif pixels is not None:
+        size = f"{pixels / 1e6:.0f} megapixels"
+    else:
+        size = "more than Pillow's limit"
+    return InvalidInputError(
+        f"{name}: image has too many pixels ({size}); the limit is {MAX_PIXELS / 1e6:g} megapixels"
+    )
+
+
 def read_image(source: str | os.PathLike[str] | bytes) -> Photo:
     """Decode a photo from a file or from bytes.
 
@@ -131,15 +148,16 @@ def read_image(source: str | os.PathLike[str] | bytes) -> Photo:
     if stream.getbuffer().nbytes == 0:
         raise InvalidInputError(f"{name}: empty file, not an image")
     try:
-        with image_mod.open(stream) as image:
+        with warnings.catch_warnings():
+            # Pillow warns above its own limit, which is above ours: the check below says it
+            warnings.simplefilter("ignore", image_mod.DecompressionBombWarning)
+            image = image_mod.open(stream)
+        with image:
             width, height = image.size
             if width == 0 or height == 0:
                 raise InvalidInputError(f"{name}: image has zero size ({width} x {height})")
             if width * height > MAX_PIXELS:
-                raise InvalidInputError(
-                    f"{name}: image has too many pixels ({width} x {height}); the limit is "
-                    f"{MAX_PIXELS // 1_000_000} megapixels"
-                )
+                raise _too_many_pixels(name, width, height)
             fmt = image.format or "unknown"
             fmt = "JPEG" if fmt == "MPO" else fmt  # multi-picture JPEG (many cameras)
             image.load()  # full decode now, so truncated files fail here
@@ -154,10 +172,9 @@ def read_image(source: str | os.PathLike[str] | bytes) -> Photo:
         raise
     except UnidentifiedImageError:
         raise InvalidInputError(f"{name}: not an image (unknown format)") from None
-    except image_mod.DecompressionBombError:
-        raise InvalidInputError(
-            f"{name}: image has too many pixels; the limit is {MAX_PIXELS // 1_000_000} megapixels"
-        ) from None
+    except (image_mod.DecompressionBombError, image_mod.DecompressionBombWarning) as exc:
+        found = re.search(r"\((\d+) pixels\)", str(exc))
+        raise _too_many_pixels(name, pixels=int(found.group(1)) if found else None) from None
     except (OSError, ValueError, SyntaxError) as exc:
         raise InvalidInputError(f"{name}: corrupted or truncated image ({exc})") from None
     return Photo(pixels=pixels, format=fmt, icc_profile=icc, exif=exif_bytes)

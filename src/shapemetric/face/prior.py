@@ -292,16 +292,22 @@ class FacePrior:
         path = Path(path)
         arrays = read_npz(path, "face prior")
         if "kind" not in arrays:
-            raise InvalidInputError(f"{path} is not a face prior file (no 'kind' entry)")
+            raise InvalidInputError(
+                f"{path}: not a face prior file: an .npz archive of other arrays (no 'kind' entry)"
+            )
         if str(arrays["kind"]) != FORMAT_KIND:
             raise InvalidInputError(
-                f"{path} holds {str(arrays['kind'])!r}, not a face prior ({FORMAT_KIND!r})"
+                f"{path}: not a face prior file: it holds {str(arrays['kind'])!r}, not "
+                f"{FORMAT_KIND!r}"
             )
-        version = int(arrays.get("format_version", -1))
+        try:
+            version = int(arrays.get("format_version", -1))
+        except (TypeError, ValueError):
+            version = -1
         if version != FORMAT_VERSION:
             raise InvalidInputError(
-                f"{path} is face prior format version {version}; this version reads "
-                f"{FORMAT_VERSION}"
+                f"{path}: face prior format version {version}; this shapemetric reads version "
+                f"{FORMAT_VERSION}: rebuild it with `shapemetric face build-prior`"
             )
         fields = (
             "source",
@@ -317,7 +323,7 @@ class FacePrior:
         )
         missing = [f for f in fields if f not in arrays]
         if missing:
-            raise InvalidInputError(f"{path} is missing face prior entries: {', '.join(missing)}")
+            raise InvalidInputError(f"{path}: face prior file lacks {', '.join(missing)}")
         numbers = ("mean", "components", "coefficients", "explained_variance", "bandwidths")
         if not all(np.all(np.isfinite(np.asarray(arrays[f], dtype=np.float64))) for f in numbers):
             raise InvalidInputError(f"{path}: the face prior holds NaN or inf values")

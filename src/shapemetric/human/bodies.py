@@ -208,9 +208,13 @@ def load_bodies(
     path = Path(path)
     arrays = read_npz(path, "body")
     if "kind" not in arrays:
-        raise InvalidInputError(f"{path}: not a shapemetric body file (no 'kind' entry)")
+        raise InvalidInputError(
+            f"{path}: not a body file: an .npz archive of other arrays (no 'kind' entry)"
+        )
     if str(arrays["kind"]) != FORMAT_KIND:
-        raise InvalidInputError(f"{path}: holds {str(arrays['kind'])!r}, not {FORMAT_KIND!r}")
+        raise InvalidInputError(
+            f"{path}: not a body file: it holds {str(arrays['kind'])!r}, not {FORMAT_KIND!r}"
+        )
     try:
         version = int(arrays.get("format_version", -1))
     except (TypeError, ValueError):
@@ -361,7 +365,7 @@ def sample_bodies(
 
     vertices = np.empty((n, model.template_vertices.shape[0], 3), dtype=np.float32)
     bone_heads = np.empty((n, model.bone_count, 3), dtype=np.float32)
-    with torch.no_grad(), progress_bar(n, "bodies", progress) as bar:
+    with torch.no_grad(), progress_bar(n, "bodies", progress, unit="body") as bar:
         for start in range(0, n, batch):
             stop = min(start + batch, n)
             chunk = {k: phenotypes[start:stop, i] for i, k in enumerate(labels)}

@@ -20,7 +20,6 @@ from __future__ import annotations
 
 import math
 import warnings
-import zipfile
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -28,6 +27,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from shapemetric.errors import InvalidInputError
+from shapemetric.files import read_npz
 from shapemetric.human.bvh import (
     Motion,
     Skeleton,
@@ -196,16 +196,13 @@ def expmap_rotations(rows) -> tuple[np.ndarray, np.ndarray]:
 
 def _read_expmap_npz(path: Path):
     """(data (N,117) float64, clip names, clip lengths) of an exp-map .npz, validated."""
-    try:
-        with np.load(path, allow_pickle=False) as npz:
-            missing = [k for k in ("data", "clip_names", "clip_lengths") if k not in npz.files]
-            if missing:
-                raise InvalidInputError(
-                    f"{path}: not a CMU exp-map set: no {', '.join(missing)} array"
-                )
-            data, names, lengths = npz["data"], npz["clip_names"], npz["clip_lengths"]
-    except (OSError, ValueError, zipfile.BadZipFile, EOFError) as exc:
-        raise InvalidInputError(f"{path}: not a readable .npz file ({exc})") from None
+    arrays = read_npz(path, "CMU exp-map pose")
+    missing = [k for k in ("data", "clip_names", "clip_lengths") if k not in arrays]
+    if missing:
+        raise InvalidInputError(
+            f"{path}: not a CMU exp-map pose file: an .npz archive without {', '.join(missing)}"
+        )
+    data, names, lengths = arrays["data"], arrays["clip_names"], arrays["clip_lengths"]
     if data.ndim != 2 or data.shape[1] != EXPMAP_VALUES:
         raise InvalidInputError(
             f"{path}: data has shape {data.shape}, a CMU exp-map set has (N, {EXPMAP_VALUES})"
@@ -336,7 +333,8 @@ def load_poses(
         fmt = "cmu expmap"
     else:
         raise InvalidInputError(
-            f"{path}: poses come from a .bvh file, a folder of them or a CMU exp-map .npz"
+            f"{path}: not a pose file: poses come from a .bvh file, a folder of them or a CMU "
+            "exp-map .npz"
         )
     skeleton = clips[0][1]
     parts, clip_ids, records = [], [], []
@@ -575,6 +573,12 @@ def _euler(rotations, orders) -> np.ndarray:
 SPLITS = ("train", "test", "all")
 
 
+def has_split(poses: PoseSet) -> bool:
+    """Whether the clips' names put them in ``train/`` and ``test/`` folders."""
+    names = [str(clip.get("name", "")) for clip in poses.source.get("clips", [])]
+    return any(f"/{s}/" in f"/{name}" for name in names for s in ("train", "test"))
+
+
 def split_poses(poses: PoseSet, split: str) -> PoseSet:
     """The poses of the clips of one split, read from the clip names' ``/train/`` or
     ``/test/`` folder (as in the CMU exp-map set); ``"all"`` keeps every pose.
@@ -587,7 +591,7 @@ def split_poses(poses: PoseSet, split: str) -> PoseSet:
         return poses
     names = [str(clip.get("name", "")) for clip in poses.source.get("clips", [])]
     marked = np.array([f"/{split}/" in f"/{name}" for name in names], dtype=bool)
-    if not any(f"/{s}/" in f"/{name}" for name in names for s in ("train", "test")):
+    if not has_split(poses):
         raise InvalidInputError(
             f"{poses.source.get('path', 'the pose source')}: its clips are not split into "
             "train/ and test/; use split 'all' and give held-out poses separately"

@@ -26,6 +26,7 @@ import numpy as np
 
 from shapemetric.errors import InvalidInputError
 from shapemetric.learned.features import FeatureSettings, channel_parameters, raw_features
+from shapemetric.learned.recipe import TARGETS
 from shapemetric.mesh.normalise import normalising_frame
 from shapemetric.mesh.validate import validate_shape
 from shapemetric.progress import progress_bar
@@ -38,8 +39,6 @@ FAUST_TRAIN_SHAPES = 70
 #: width of the Gaussian of the ``smoothed`` target, normalised units
 TARGET_SIGMA = 0.03
 
-#: per-point training targets of the gaze pools (see the module notes); the first is the default
-TARGETS = ("fixation", "salient", "smoothed")
 
 
 @dataclass(frozen=True)
@@ -78,7 +77,7 @@ def fixation_map(shape, fixation_time: np.ndarray, ids: np.ndarray) -> np.ndarra
 
 def gaze_target(shape_data, ids: np.ndarray, kind: str = TARGETS[0]) -> np.ndarray:
     """(len(ids),) float64 target of kind ``kind`` (one of ``TARGETS``) at vertices ids of
-    a gaze shape (``evaluate.readers.vr_gaze`` record)."""
+    a gaze shape (``datasets.vr_gaze`` record)."""
     if kind not in TARGETS:
         raise InvalidInputError(f"unknown target {kind!r}; choose from {', '.join(TARGETS)}")
     if kind == "fixation":
@@ -91,7 +90,7 @@ def gaze_target(shape_data, ids: np.ndarray, kind: str = TARGETS[0]) -> np.ndarr
 
 def with_targets(pools: list[PointPool], directory, kind: str = TARGETS[0]) -> list[PointPool]:
     """The gaze pools with their targets set to kind ``kind``."""
-    from shapemetric.evaluate.readers.vr_gaze import read_vr_gaze
+    from shapemetric.datasets.vr_gaze import read_vr_gaze
 
     shapes = {s.name: s for s in read_vr_gaze(directory)}
     return [
@@ -127,7 +126,7 @@ def gaze_pools(
 ) -> list[PointPool]:
     """Pools of ``pool`` random gaze points per shape (all points when fewer), with targets
     of kind ``target``."""
-    from shapemetric.evaluate.readers.vr_gaze import read_vr_gaze
+    from shapemetric.datasets.vr_gaze import read_vr_gaze
 
     shapes = read_vr_gaze(directory)
     if names is not None:
@@ -148,7 +147,7 @@ def faust_pools(
     directory, settings: FeatureSettings, pool: int, seed: int, names=None, progress=False
 ) -> list[PointPool]:
     """Pools at the same ``pool`` template points on every FAUST shape named."""
-    from shapemetric.evaluate.readers.faust import faust_shapes, read_faust_shape
+    from shapemetric.datasets.faust import faust_shapes, read_faust_shape
 
     names = sorted(names) if names is not None else faust_shapes(directory)
     pools, template = [], None

@@ -25,18 +25,16 @@ import numpy as np
 import torch
 from torch import nn
 
+from shapemetric.learned.recipe import EMBEDDINGS, METRIC_SCALES
+
 #: variance floor of the standardisation (constant, e.g. zero-padded, features stay 0)
 EPS = 1e-5
 
-#: the embeddings of Fig. 4.7 and ours
-EMBEDDINGS = ("rnn", "mlp-single", "mlp-shared", "mlp-multiple")
-
-#: what the pooled metric is divided by before the threshold: ``largest``, its largest entry
-#: (M then lies in [0, 1 - theta_t]); ``mean``, its mean off-diagonal entry, an estimate of
-#: the shape's mean pair distance whatever the number of points, so that a threshold learned
-#: on 500 points cuts alike at 20,000; M is then divided by its largest entry, after the
-#: threshold
-METRIC_SCALES = ("largest", "mean")
+# EMBEDDINGS: the embeddings of Fig. 4.7 and ours. METRIC_SCALES: what the pooled metric is
+# divided by before the threshold: ``largest``, its largest entry (M then lies in
+# [0, 1 - theta_t]); ``mean``, its mean off-diagonal entry, an estimate of the shape's mean
+# pair distance whatever the number of points, so that a threshold learned on 500 points cuts
+# alike at 20,000; M is then divided by its largest entry, after the threshold.
 
 
 def standardise(x: torch.Tensor) -> torch.Tensor:

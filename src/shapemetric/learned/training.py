@@ -26,6 +26,7 @@ from shapemetric.errors import InvalidInputError
 from shapemetric.files import atomic_path, save_torch
 from shapemetric.learned.data import PointPool
 from shapemetric.learned.features import FeatureSettings, scale_steps
+from shapemetric.learned.recipe import TRAINING_GRID, Recipe
 from shapemetric.learned.store import LearnedMetric, NetworkSettings, build_network
 from shapemetric.progress import progress_bar
 
@@ -47,20 +48,20 @@ LOSS_COLUMNS = (
 @dataclass(frozen=True)
 class TrainSettings:
     """Loss weights (eq. 4.6), schedule and sizes; see the module notes. The defaults are the
-    command line's; the thesis' are ``optimiser="sgd", learning_rate=0.1,
-    threshold_learning_rate=1e-4, decays=3`` over 20,000 steps."""
+    recommended recipe's (``learned.recipe.Recipe``); the thesis' are ``optimiser="sgd",
+    learning_rate=0.1, threshold_learning_rate=1e-4, decays=3`` over 20,000 steps."""
 
-    alpha: float = 1.0
-    beta: float = 0.02
-    gamma: float = 0.02
-    steps: int = 2000
-    points: int = 500
-    seed: int = 0
-    learning_rate: float = 1e-3
-    threshold_learning_rate: float = 1e-3
+    alpha: float = Recipe.alpha
+    beta: float = Recipe.beta
+    gamma: float = Recipe.gamma
+    steps: int = Recipe.steps
+    points: int = Recipe.points
+    seed: int = Recipe.seed
+    learning_rate: float = Recipe().rates[0]
+    threshold_learning_rate: float = Recipe().rates[1]
     momentum: float = 0.9
-    optimiser: str = "adam"
-    decays: int = 1
+    optimiser: str = Recipe.optimiser
+    decays: int = Recipe.decays
     validate_every: int = 100
     checkpoint_every: int = 100
     threads: int = 2
@@ -85,7 +86,7 @@ class TrainSettings:
 
 
 def _gini(values: np.ndarray) -> float:
-    from shapemetric.evaluate.gini import gini_index
+    from shapemetric.measures.gini import gini_index
 
     values = np.abs(values)
     return gini_index(values) if values.max() > 0 else 0.0
@@ -301,3 +302,132 @@ def train(
         torch.set_num_threads(threads)
     trainer.net.eval()
     return learned
+
+
+def _folder(path, what: str) -> Path:
+    folder = Path(path)
+    if not folder.is_dir():
+        raise InvalidInputError(f"{folder}: no such folder ({what})")
+    return folder
+
+
+def train_model(
+    out: str | os.PathLike,
+    gaze: str | os.PathLike,
+    faust: str | os.PathLike | None = None,
+    recipe: Recipe | None = None,
+    *,
+    cache: str | os.PathLike | None = None,
+    resume: bool = False,
+    progress: bool = False,
+) -> LearnedMetric:
+    """Train the learned metric with ``recipe`` on the training splits and write ``out``.
+
+    Parameters
+    ----------
+    out : path
+        The model folder: new or empty, or the folder to continue with ``resume``.
+    gaze : path
+        The VR gaze set's folder; its training split is trained on, its validation split
+        (``learned.data.gaze_split``) only measured.
+    faust : path or None
+        The FAUST folder holding ``vtx_5k/``, needed when ``recipe.uses_matching``; its
+        training people (``learned.data.faust_split``) are used.
+    recipe : Recipe or None
+        Sizes, network and schedule; None: the recommended recipe, ``Recipe()``.
+    cache : path or None
+        Folder to keep the computed inputs in, for later runs.
+
+    Returns
+    -------
+    LearnedMetric
+        The trained model; ``out/config.json`` records the recipe, the splits (shape names),
+        the data folders and a fingerprint of the inputs, so that a resumed run can check that
+        it continues the same training.
+    """
+    from shapemetric.datasets.faust import faust_shapes
+    from shapemetric.datasets.vr_gaze import read_vr_gaze
+    from shapemetric.learned.data import cached_pools, faust_split, gaze_split
+    from shapemetric.learned.store import NetworkSettings
+
+    recipe = Recipe() if recipe is None else recipe
+    try:
+        import torch  # noqa: F401
+    except ImportError:
+        raise InvalidInputError("training needs torch: pip install 'shapemetric[torch]'") from None
+    gaze = _folder(gaze, "the gaze data set")
+    features = FeatureSettings(grid=TRAINING_GRID, extra=recipe.extra)
+    network = NetworkSettings(
+        hidden=recipe.hidden,
+        embedding=recipe.embedding,
+        threshold=recipe.threshold,
+        scale=recipe.metric_scale,
+    )
+    rate, threshold_rate = recipe.rates
+    settings = TrainSettings(
+        alpha=recipe.alpha,
+        beta=recipe.beta,
+        gamma=recipe.gamma,
+        steps=recipe.steps,
+        points=recipe.points,
+        seed=recipe.seed,
+        optimiser=recipe.optimiser,
+        learning_rate=rate,
+        threshold_learning_rate=threshold_rate,
+        decays=recipe.decays,
+    )
+    folder = Path(out)
+    if folder.exists() and not folder.is_dir():
+        raise InvalidInputError(f"{folder}: exists and is not a folder")
+    if not resume and folder.is_dir() and any(folder.iterdir()):
+        raise InvalidInputError(f"{folder}: exists and is not empty (resume, or a new folder)")
+    if recipe.uses_matching:
+        if faust is None:
+            raise InvalidInputError("beta or gamma > 0 needs the FAUST data set")
+        faust = _folder(faust, "the FAUST data set")
+    else:
+        faust = None
+
+    names = [s.name for s in read_vr_gaze(gaze)]
+    train_names, validation_names = gaze_split(names)
+    pools = cached_pools(
+        "vr-gaze",
+        gaze,
+        features,
+        recipe.pool,
+        recipe.seed,
+        cache=cache,
+        progress=progress,
+        target=recipe.target,
+    )
+    saliency = [p for p in pools if p.name in train_names]
+    validation = [p for p in pools if p.name in validation_names]
+    matching, matching_names = [], []
+    if faust is not None:
+        matching_names = faust_split(faust_shapes(faust))[0]
+        matching = cached_pools(
+            "faust",
+            faust,
+            features,
+            recipe.pool,
+            recipe.seed,
+            names=matching_names,
+            cache=cache,
+            progress=progress,
+        )
+    provenance = {
+        "saliency": {
+            "dataset": "vr-gaze",
+            "folder": str(gaze.resolve()),
+            "train": train_names,
+            "validation": validation_names,
+            "target": recipe.target,
+        },
+        "matching": None
+        if faust is None
+        else {"dataset": "faust", "folder": str(faust.resolve()), "train": matching_names},
+        "pool": recipe.pool,
+        "fingerprint": data_fingerprint(pools + matching),
+    }
+    trainer = Trainer(features, network, settings, saliency, validation, matching)
+    return train(trainer, folder, provenance, resume=resume, progress=progress)

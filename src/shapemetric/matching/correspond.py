@@ -54,10 +54,15 @@ from __future__ import annotations
 import itertools
 
 import numpy as np
-from scipy.spatial import cKDTree
 
 from shapemetric.errors import InvalidInputError
 from shapemetric.matching.embedding import Embedding
+from shapemetric.matching.functional_maps import (
+    DEFAULT_COMMUTATIVITY,
+    functional_map,
+    map_from_functional,
+    nearest_rows,
+)
 from shapemetric.matching.joint import DEFAULT_WEIGHT, check_second, joint_refine
 from shapemetric.matching.orientation import Surface, orientation_agreement, surface
 
@@ -69,12 +74,8 @@ DEFAULT_SELECT_SIZE = 12
 DEFAULT_STEP = 2
 #: source vertices ZoomOut matches onto before its last step (half as many target vertices)
 SAMPLE = 1000
-#: nearest-neighbour queries above which cKDTree uses all cores
-PARALLEL_QUERIES = 2000
 #: functional map size of a descriptor-based hypothesis
 DEFAULT_DESCRIPTOR_SIZE = 10
-#: weight of the Laplacian commutativity term (dimensionless, see ``functional_map``)
-DEFAULT_COMMUTATIVITY = 1e-1
 #: energies of the wave kernel signature
 DEFAULT_ENERGIES = 100
 #: WKS bandwidth in units of the energy step (Aubry et al. 2011 use 7)
@@ -136,59 +137,6 @@ def _has_spectrum(embedding: Embedding) -> bool:
     )
 
 
-def functional_map(
-    source: Embedding,
-    target: Embedding,
-    source_descriptors: np.ndarray,
-    target_descriptors: np.ndarray,
-    k: int,
-    commutativity: float = DEFAULT_COMMUTATIVITY,
-) -> np.ndarray:
-    """(k, k) map of source coefficients to target coefficients from paired descriptors.
-
-    Minimises ``||C A - B||^2 + w sum_ij C_ij^2 (lt_i - ls_j)^2``, ``A``, ``B`` the
-    descriptors' coefficients, ``lt``, ``ls`` the eigenvalues over each shape's k-th, and
-    ``w = commutativity * trace(A A^T) / k`` (so ``commutativity`` is dimensionless); solved
-    exactly row by row. Without eigenvalues (plain arrays) the second term is left out.
-    """
-    a = source.truncated(k).project(source_descriptors)  # (k, p)
-    b = target.truncated(k).project(target_descriptors)
-    ls = source.eigenvalues[:k] / np.abs(source.eigenvalues[:k]).max(initial=1e-300)
-    lt = target.eigenvalues[:k] / np.abs(target.eigenvalues[:k]).max(initial=1e-300)
-    penalty = (lt[:, None] - ls[None, :]) ** 2
-    if not np.all(np.isfinite(penalty)):
-        penalty = np.zeros((k, k))
-    gram = a @ a.T
-    weight = commutativity * np.trace(gram) / k
-    rhs = b @ a.T  # row i: A b_i
-    C = np.empty((k, k))
-    for i in range(k):
-        C[i] = np.linalg.lstsq(gram + weight * np.diag(penalty[i]), rhs[i], rcond=None)[0]
-    return C
-
-
-def _nearest(source: Embedding, C: np.ndarray, target_rows: np.ndarray, columns=None):
-    """(distances, source ids) of ``target_rows`` (p, k_t) among the rows of ``Phi_s C^T``
-    (only source vertices ``columns`` when given)."""
-    basis = (
-        source.basis[:, : C.shape[1]] if columns is None else source.basis[columns, : C.shape[1]]
-    )
-    workers = -1 if len(target_rows) > PARALLEL_QUERIES else 1  # threads cost ~1 ms to start
-    distances, ids = cKDTree(basis @ C.T).query(target_rows, workers=workers)
-    ids = ids.astype(np.int64)
-    return distances, (ids if columns is None else columns[ids])
-
-
-def map_from_functional(source: Embedding, target: Embedding, C: np.ndarray) -> np.ndarray:
-    """(n_target,) source vertex per target vertex: nearest neighbour of ``Phi_s C^T`` rows."""
-    return _nearest(source, C, target.basis[:, : C.shape[0]])[1]
-
-
-def functional_from_map(source: Embedding, target: Embedding, p2p: np.ndarray, k: int):
-    """(k, k) functional map ``Phi_t^T B_t Phi_s[p2p]`` of a target-to-source vertex map."""
-    return target.truncated(k).project(source.basis[p2p, :k])
-
-
 def _sizes(k_start: int, k_end: int, step: int) -> list[int]:
     """k_start, k_start + step, ..., always ending with k_end (empty if k_start > k_end)."""
     return [*range(k_start, k_end, step), k_end] if k_start <= k_end else []
@@ -220,9 +168,9 @@ def _zoomout(source, target, p2p, k_start, k_end, step=1, rows=None, columns=Non
     (all when None); the final (rows,) map."""
     rows = np.arange(target.n) if rows is None else rows
     for k in _sizes(k_start, k_end, step):
-        p2p = _nearest(source, _fit(source, target, p2p, rows, k), target.basis[rows, :k], columns)[
-            1
-        ]
+        p2p = nearest_rows(
+            source, _fit(source, target, p2p, rows, k), target.basis[rows, :k], columns
+        )[1]
     return p2p
 
 
@@ -230,7 +178,7 @@ def _rigid_residual(source, target, p2p, rows, k, columns=None) -> float:
     """Mean squared distance from target rows to the source, aligned by the map's nearest
     orthogonal functional map (k x k): small only for a map close to an isometry."""
     u, _, vt = np.linalg.svd(_fit(source, target, p2p, rows, k))
-    distances = _nearest(source, u @ vt, target.basis[rows, :k], columns)[0]
+    distances = nearest_rows(source, u @ vt, target.basis[rows, :k], columns)[0]
     weights = _weights(target, rows)
     return float(weights @ distances**2 / weights.sum())
 
@@ -429,7 +377,7 @@ def match(
     def point_map(C, p2p):
         if p2p is not None:
             return p2p[rows]
-        return _nearest(source, C, target.basis[rows, : C.shape[0]], columns)[1]
+        return nearest_rows(source, C, target.basis[rows, : C.shape[0]], columns)[1]
 
     starts = [(min(k + step, k_select), point_map(C, p2p)) for k, C, p2p in hypotheses]
     stages = _Stages(source, target, rows, columns, k_select, k_final, step)
@@ -446,7 +394,7 @@ def match(
     for j in range(k_select):  # the best map with one source eigenvector's sign flipped
         flipped = C.copy()
         flipped[:, j] *= -1
-        start = _nearest(source, flipped, target.basis[rows, :k_select], columns)[1]
+        start = nearest_rows(source, flipped, target.basis[rows, :k_select], columns)[1]
         finals.append(stages.finish(start))
     finals = list({p2p.tobytes(): p2p for p2p in finals}.values())  # many candidates agree
     scores = [agreement(p2p) for p2p in finals]
@@ -525,7 +473,7 @@ def _self_reflection(source, surface, sign_search, k_select, k_final, step):
     starts = [
         (
             min(sign_search + step, k_select),
-            _nearest(source, np.diag(signs), source.basis[rows, :sign_search], columns)[1],
+            nearest_rows(source, np.diag(signs), source.basis[rows, :sign_search], columns)[1],
         )
         for signs in itertools.product((1.0, -1.0), repeat=sign_search)
         if min(signs) < 0  # all + is the identity

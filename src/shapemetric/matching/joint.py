@@ -21,6 +21,7 @@ from scipy.spatial import cKDTree
 
 from shapemetric.errors import InvalidInputError
 from shapemetric.matching.embedding import Embedding
+from shapemetric.matching.functional_maps import functional_from_map
 
 #: weight ``w`` of the second pair of embeddings (chosen on FAUST pairs of training people,
 #: ``benchmarks/learned_metric.py``)
@@ -73,8 +74,6 @@ def joint_refine(
     rounds : int >= 1
         Most fit-and-remap rounds; fewer when the map stops changing.
     """
-    from shapemetric.matching.correspond import functional_from_map  # (correspond uses this)
-
     check_second(source, target, source_extra, target_extra, weight)
     if not isinstance(rounds, (int, np.integer)) or rounds < 1:
         raise InvalidInputError(f"rounds should be an integer >= 1, is {rounds!r}")

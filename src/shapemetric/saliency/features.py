@@ -26,6 +26,10 @@ CLOUD_NEIGHBOURS = 10
 SMALL_CLOUD = 40
 
 
+#: least geodesic spacing of feature points, normalised units
+SEPARATION = 0.15
+
+
 @dataclass(frozen=True)
 class FeaturePoints:
     """Feature points of a shape, most salient first.
@@ -107,7 +111,7 @@ class _Geodesics:
         return distance
 
 
-def feature_points(shape: Shape, values, separation: float = 0.15) -> FeaturePoints:
+def feature_points(shape: Shape, values, separation: float = SEPARATION) -> FeaturePoints:
     """Well-separated salient vertices (thesis §3.4.5).
 
     Parameters

@@ -8,7 +8,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from shapemetric.errors import InvalidInputError
-from shapemetric.evaluate.gini import gini_index
+from shapemetric.measures.gini import gini_index
 from shapemetric.mesh.validate import Shape
 from shapemetric.saliency.sparse_metric import SaliencyParameters, compute_saliency
 

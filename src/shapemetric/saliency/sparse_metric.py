@@ -14,7 +14,7 @@ import numpy as np
 from threadpoolctl import threadpool_limits
 
 from shapemetric.errors import InvalidInputError
-from shapemetric.evaluate.gini import gini_index
+from shapemetric.measures.gini import gini_index
 from shapemetric.mesh.descriptors import THESIS_SCALES, shell_descriptors
 from shapemetric.mesh.distance_field import gaussian_distance_field
 from shapemetric.mesh.interpolate import gaussian_interpolate

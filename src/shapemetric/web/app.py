@@ -370,7 +370,7 @@ def create_app(
     return app
 
 
-def serve(prior: Any, host: str = "127.0.0.1", port: int = 8000) -> None:
+def serve(prior: Any, host: str = "127.0.0.1", port: int = 8000, quiet: bool = False) -> None:
     """Run the app with uvicorn until interrupted (Ctrl-C).
 
     Parameters
@@ -379,12 +379,35 @@ def serve(prior: Any, host: str = "127.0.0.1", port: int = 8000) -> None:
     host : str
         Interface to listen on; the default is reachable from this machine only.
     port : int
+        1-65535. A port already in use is an ``InvalidInputError``, before anything starts.
+    quiet : bool
+        Log warnings only, not each request.
     """
+    import errno
+    import socket
+
     try:
         import uvicorn
     except ImportError:
         raise ImportError(f"serving the web app needs uvicorn: {PIP_LINE}") from None
-    uvicorn.run(create_app(prior), host=host, port=port)
+    from shapemetric.errors import InvalidInputError
+
+    if not 0 < int(port) < 65536:
+        raise InvalidInputError(f"port {port}: a port lies in 1-65535")
+    # bind once here, so that a port in use is one line before uvicorn starts (and logs)
+    family = socket.AF_INET6 if ":" in host else socket.AF_INET
+    with socket.socket(family, socket.SOCK_STREAM) as probe:
+        probe.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)  # as uvicorn does
+        try:
+            probe.bind((host, port))
+        except OSError as exc:
+            in_use = exc.errno == errno.EADDRINUSE
+            reason = "already in use" if in_use else (exc.strerror or str(exc))
+            raise InvalidInputError(f"cannot listen on {host}:{port}: {reason}") from None
+    options = {"log_level": "warning"} if quiet else {}
+    if not quiet:
+        print(f"shapemetric: serving on http://{host}:{port} (Ctrl-C stops)", flush=True)
+    uvicorn.run(create_app(prior), host=host, port=port, **options)
 
 
 __all__ = ["MEDIA_TYPES", "STATIC_DIR", "create_app", "parse_weights", "serve"]

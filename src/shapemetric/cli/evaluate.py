@@ -1,0 +1,229 @@
+"""``shapemetric evaluate``: saliency against human data, robustness under corruption, and
+matching by the Princeton protocol."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+from shapemetric.cli import _common as common
+
+#: the methods measured unless --methods says otherwise
+METHODS = ("ours", "mc", "ms", "si")
+
+
+def configure(verb: str, p) -> None:
+    tasks = p.add_subparsers(dest="task", required=True, parser_class=common.Parser)
+
+    s = tasks.add_parser(
+        "saliency",
+        help="AUC (over blur scales), LCC and NSS of methods on a saliency data set",
+        description="Run each method on every shape of a data set and compare with the human "
+        "data. Writes OUT/results.json, OUT/report.md and PNG plots. " + common.OVERWRITE_RULE,
+    )
+    common.add_dataset(s, ("vr-gaze",))
+    _add_methods(s)
+    common.add_out_folder(s, "folder for results.json, report.md and the plots")
+    s.add_argument(
+        "--limit", type=common.positive, default=None, help="only the first N shapes (by name)"
+    )
+    s.add_argument("--seed", type=common.non_negative, default=0, help="random seed of 'ours'")
+    s.add_argument("--model", help="trained model folder, for method 'learned'")
+    s.add_argument(
+        "--samples",
+        type=int,
+        default=None,
+        help="samples of 'ours' and points of each draw of 'learned' (None: each method's own)",
+    )
+    s.add_argument(
+        "--split",
+        choices=("all", "train", "validation"),
+        default="all",
+        help="for vr-gaze, only the learned metric's training or validation shapes",
+    )
+    common.add_force(s)
+    common.add_json(s)
+    common.add_quiet(s)
+    s.set_defaults(run=run_saliency)
+
+    r = tasks.add_parser(
+        "robustness",
+        help="how much each method's map changes under noise, simplification, holes, ...",
+        description="For each mesh, method and corruption, the LCC between the map of the "
+        "original and the map of the corrupted mesh carried back by nearest neighbour. "
+        "Writes OUT/robustness.json and OUT/robustness.md. " + common.OVERWRITE_RULE,
+    )
+    r.add_argument("meshes", nargs="+", help="meshes to corrupt")
+    _add_methods(r)
+    common.add_out_folder(r, "folder for robustness.json and robustness.md")
+    r.add_argument("--seed", type=common.non_negative, default=0, help="seed of the corruptions")
+    r.add_argument("--model", help="trained model folder, for method 'learned'")
+    common.add_force(r)
+    common.add_json(r)
+    common.add_quiet(r)
+    r.set_defaults(run=run_robustness)
+
+    e = tasks.add_parser(
+        "matching",
+        help="the Princeton protocol on FAUST (spectral, and learned with --model)",
+        description="Match the pairs of a FAUST folder (BCICP layout) with the spectral "
+        "embeddings and, with --model, with the learned ones alone and beside the spectral "
+        "ones; write the geodesic errors (Kim et al. 2011): JSON, markdown, curves. "
+        + common.OVERWRITE_RULE,
+    )
+    common.add_dataset(e, ("faust",))
+    e.add_argument("--pairs", help="pairs file, 'source target' a line (None: DIR/test_pairs.txt)")
+    e.add_argument("--every", type=common.positive, default=1, help="take every N-th pair")
+    e.add_argument("--limit", type=common.positive, help="at most N pairs")
+    common.add_matching_options(e)
+    common.add_out_folder(e, "folder for matching.json, matching.md and matching.png")
+    common.add_force(e)
+    common.add_json(e)
+    common.add_quiet(e)
+    e.set_defaults(run=run_matching)
+
+
+def _add_methods(p) -> None:
+    from shapemetric.saliency.methods import METHODS as ALL
+
+    p.add_argument(
+        "--methods",
+        type=common.name_list,
+        default=",".join(METHODS),
+        help=f"saliency methods to measure, comma-separated, from: {', '.join(ALL)}",
+    )
+
+
+def _emit(args, out: Path, names, **result) -> None:
+    """The --json line: the output folder, the files written in it, and the results."""
+    import json
+
+    files = [str(out / name) for name in names if (out / name).exists()]
+    common.emit(json.dumps({"output": str(out), "files": files, **result}))
+
+
+def run_saliency(args) -> int:
+    from shapemetric.errors import InvalidInputError
+    from shapemetric.evaluate.saliency_benchmark import DATASETS, evaluate_dataset, write_report
+
+    if args.samples is not None and args.samples < 4:
+        raise InvalidInputError(f"--samples should be >= 4, is {args.samples}")
+    methods = common.checked_methods(args.methods)
+    folder = common.datasets(args.dataset, tuple(DATASETS))
+    ((name, directory),) = folder.items()
+    out = common.out_folder(args.out, force=args.force)
+    model = common.learned_model(methods, args.model)
+    shapes = DATASETS[name](directory)
+    if args.split != "all":
+        from shapemetric.learned.data import gaze_split
+
+        keep = set(gaze_split([s.name for s in shapes])[args.split == "validation"])
+        shapes = [s for s in shapes if s.name in keep]
+    if args.limit is not None:
+        shapes = shapes[: args.limit]
+    results = evaluate_dataset(
+        shapes,
+        methods,
+        name,
+        seed=args.seed,
+        progress=common.progress(args),
+        model=model,
+        samples=args.samples,
+    )
+    results["split"] = args.split
+    out.mkdir(exist_ok=True)
+    write_report(results, out)
+    if args.json:
+        names = ["results.json", "report.md"] + sorted(p.name for p in out.glob("*.png"))
+        _emit(args, out, names, results=results)
+    common.note(args, f"wrote {out / 'results.json'} and {out / 'report.md'}")
+    return 0
+
+
+def run_robustness(args) -> int:
+    from shapemetric.errors import InvalidInputError
+    from shapemetric.evaluate.robustness import evaluate_robustness, write_robustness
+    from shapemetric.mesh import load_shape
+
+    methods = common.checked_methods(args.methods)
+    out = common.out_folder(args.out, force=args.force)
+    model = common.learned_model(methods, args.model)
+    stems = [Path(m).stem for m in args.meshes]
+    if len(set(stems)) < len(stems):
+        raise InvalidInputError("two meshes share a file name; rename one (results are by name)")
+    shapes = {Path(m).stem: load_shape(m) for m in args.meshes}
+    if any(shape.is_point_cloud for shape in shapes.values()):
+        raise InvalidInputError("robustness needs triangle meshes, not point clouds")
+    results = evaluate_robustness(
+        shapes, methods, seed=args.seed, progress=common.progress(args), model=model
+    )
+    out.mkdir(exist_ok=True)
+    write_robustness(results, out)
+    if args.json:
+        _emit(args, out, ["robustness.json", "robustness.md"], results=results)
+    common.note(args, f"wrote {out / 'robustness.json'} and {out / 'robustness.md'}")
+    return 0
+
+
+def run_matching(args) -> int:
+    from shapemetric.datasets.faust import read_pairs
+    from shapemetric.evaluate.matching import (
+        evaluate_faust,
+        write_curve_plot,
+        write_json,
+        write_markdown,
+    )
+
+    directory = common.datasets(args.dataset, ("faust",))["faust"]
+    out = common.out_folder(args.out, force=args.force)
+    pairs = read_pairs(args.pairs or directory)[:: args.every][: args.limit]
+    learned = common.learned_embedder(args)
+    # label: (embedding, second embedding refined beside it)
+    runs = {f"spectral, m = {args.m}": (None, None)}
+    if learned is not None:
+        runs[f"learned alone, theta = {common.theta(args, True):g}"] = (
+            lambda shape: learned(shape, alone=True),
+            None,
+        )
+        if not args.learned_only:
+            label = (
+                f"spectral + learned, theta = {common.theta(args, False):g}, "
+                f"weight = {args.weight:g}"
+            )
+            runs[label] = (None, lambda shape: learned(shape, alone=False))
+    results = {}
+    for label, (embed, extra) in runs.items():
+        results[label] = evaluate_faust(
+            directory,
+            pairs,
+            m=args.m,
+            progress=common.progress(args),
+            embed=embed,
+            orientation=not args.intrinsic,
+            extra=extra,
+            extra_weight=args.weight,
+        )
+    out.mkdir(exist_ok=True)
+    write_json({"methods": results}, out / "matching.json")
+    summaries = {label: r["summary"] for label, r in results.items()}
+    write_markdown(summaries, out / "matching.md", title=f"FAUST, {len(pairs)} pairs")
+    curves = {}
+    for label, summary in summaries.items():
+        curves[label] = summary
+        if summary.get("symmetric"):
+            curves[f"{label}, symmetric"] = summary["symmetric"]
+    write_curve_plot(curves, out / "matching.png")
+    if args.json:
+        _emit(args, out, ["matching.json", "matching.md", "matching.png"], summaries=summaries)
+    elif not args.quiet:
+        for label, summary in summaries.items():
+            mirror = ""
+            if summary.get("symmetric"):
+                mirror = f" (mirror allowed {summary['symmetric']['mean_error']:.4f})"
+            print(
+                f"{label}: {len(pairs)} pairs, mean geodesic error "
+                f"{summary['mean_error']:.4f}{mirror}",
+                file=sys.stderr,
+            )
+        print(f"results in {out}", file=sys.stderr)
+    return 0

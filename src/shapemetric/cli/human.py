@@ -1,0 +1,314 @@
+"""``shapemetric human ...``: body data, training, sampling and evaluation of the chapter 6
+priors."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+from shapemetric.cli import _common as common
+
+
+def configure(verb: str, p) -> None:
+    tasks = p.add_subparsers(dest="task", required=True, parser_class=common.Parser)
+
+    b = tasks.add_parser(
+        "bodies",
+        help="sample realistic adult bodies from the anny model",
+        description="Sample bodies from anny's realistic sampler into a body set (.npz; an "
+        "existing file is overwritten).",
+    )
+    b.add_argument("--n", type=common.positive, required=True, help="number of bodies")
+    b.add_argument("-o", "--output", required=True, help="output .npz")
+    b.add_argument("--seed", type=common.non_negative, default=0, help="random seed")
+    common.add_json(b)
+    common.add_quiet(b)
+    b.set_defaults(run=run_bodies)
+
+    t = tasks.add_parser(
+        "train",
+        help="train shape and/or pose priors into a model folder",
+        description="Train the auto-encoders and latent GANs (or the geometry-space baseline) "
+        "on a body set and/or poses. " + common.TRAIN_RULE,
+    )
+    t.add_argument("--bodies", help="body set .npz from `human bodies`")
+    t.add_argument("--poses", help="a .bvh file, a folder of .bvh files, or the CMU exp-map .npz")
+    t.add_argument(
+        "--pose-split",
+        default="auto",
+        choices=("auto", "train", "test", "all"),
+        help="clips to train on: auto takes the train/ clips when the source has train/ and "
+        "test/ clips, and every clip otherwise",
+    )
+    t.add_argument("--fps", type=_fps, default=4.0, help="poses a second taken from each clip")
+    t.add_argument("--out", required=True, help="model folder (new or empty, or with --resume)")
+    t.add_argument("--steps", type=common.positive, default=20000, help="training cycles")
+    t.add_argument("--seed", type=common.non_negative, default=0, help="random seed")
+    t.add_argument(
+        "--method",
+        choices=("latent", "geometry"),
+        default="latent",
+        help="latent: GANs in auto-encoder latent spaces (ours); geometry: the baseline GANs "
+        "in the data spaces",
+    )
+    t.add_argument(
+        "--representation",
+        choices=("expmap", "rot6d", "euler"),
+        default="expmap",
+        help="pose rotation features (expmap measured best; see the decisions)",
+    )
+    t.add_argument(
+        "--checkpoint-every", type=common.positive, default=2000, help="cycles between checkpoints"
+    )
+    t.add_argument("--resume", action="store_true", help="continue the model in --out")
+    t.add_argument("--device", default="cpu", help="torch device, e.g. cuda")
+    common.add_json(t)
+    common.add_quiet(t)
+    t.set_defaults(run=run_train)
+
+    s = tasks.add_parser(
+        "sample",
+        help="draw bodies (PLY/OBJ) and poses (BVH) from a model",
+        description="Draw samples from a trained model into a new (or empty) folder; with "
+        "--force, a non-empty folder is replaced as a whole.",
+    )
+    s.add_argument("--model", required=True, help="model folder from `human train`")
+    s.add_argument("--n", type=common.positive, required=True, help="number of samples")
+    common.add_out_folder(s, "output folder", flags=("-o", "--output"))
+    s.add_argument("--seed", type=common.non_negative, default=0, help="random seed")
+    s.add_argument("--format", choices=("ply", "obj"), default="ply", help="body mesh format")
+    s.add_argument("--render", help="picture grid of (up to 12) samples, .png")
+    common.add_force(s, replaces=True)
+    common.add_json(s)
+    common.add_quiet(s)
+    s.set_defaults(run=run_sample)
+
+    e = tasks.add_parser(
+        "evaluate",
+        help="Table 6.1 distances, coverage and plausibility",
+        description="Measure priors against training and held-out data; writes "
+        "OUT/human_priors.json and OUT/human_priors.md. " + common.OVERWRITE_RULE,
+    )
+    e.add_argument(
+        "--model",
+        action="append",
+        required=True,
+        help="model folder (repeat to compare, e.g. ours and the baseline)",
+    )
+    e.add_argument("--bodies", help="the training body set .npz")
+    e.add_argument("--heldout-bodies", help="held-out body set .npz (another seed)")
+    e.add_argument(
+        "--poses",
+        help="pose source; its test/ clips are the held-out poses unless --heldout-poses is given",
+    )
+    e.add_argument("--heldout-poses", help="held-out pose source")
+    e.add_argument("--fps", type=_fps, default=4.0, help="poses a second taken from each clip")
+    e.add_argument("--samples", type=common.positive, default=10000, help="samples per prior")
+    e.add_argument("--seed", type=common.non_negative, default=1, help="random seed")
+    common.add_out_folder(e, "folder for human_priors.json and human_priors.md")
+    common.add_force(e)
+    common.add_json(e)
+    common.add_quiet(e)
+    e.set_defaults(run=run_evaluate)
+
+
+def run_bodies(args) -> int:
+    from shapemetric.human.bodies import sample_bodies, save_bodies
+
+    out = common.output(args.output, ".npz", "-o", [])
+    bodies = sample_bodies(args.n, seed=args.seed, progress=common.progress(args))
+    save_bodies(out, bodies)
+    if args.json:
+        common.emit(
+            json.dumps(
+                {
+                    "output": str(out),
+                    "bodies": len(bodies),
+                    "n_vertices": int(bodies.n_vertices),
+                    "seed": args.seed,
+                }
+            )
+        )
+    common.note(args, f"wrote {len(bodies)} bodies ({bodies.n_vertices} vertices each) to {out}")
+    return 0
+
+
+def _fps(text: str) -> float:
+    import argparse
+    import math
+
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
+    if not (math.isfinite(value) and value > 0):
+        raise argparse.ArgumentTypeError(f"should be a number > 0, got {text}")
+    return value
+
+
+def _poses(source: str, split: str, fps: float, option: str = "--poses", fix: str = ""):
+    """The poses of one split of ``source``, with the options in any message; ``fix`` says
+    what to do when the source has no train/test split."""
+    from shapemetric.errors import InvalidInputError
+    from shapemetric.human.poses import has_split, load_poses, split_poses
+
+    try:
+        poses = load_poses(source, fps=fps)
+    except InvalidInputError as error:
+        if str(error).startswith("sampling at"):
+            raise InvalidInputError(f"--fps {fps:g}: {error}") from None
+        raise
+    if split == "auto":
+        split = "train" if has_split(poses) else "all"
+    if split != "all" and not has_split(poses):
+        raise InvalidInputError(
+            f"{option} {source}: its clips are not split into train/ and test/ folders; {fix}"
+        )
+    return split_poses(poses, split)
+
+
+def _torch(verb: str):
+    """torch, or a one-line message saying how to install it."""
+    from shapemetric.errors import InvalidInputError
+
+    try:
+        import torch
+    except ImportError:
+        raise InvalidInputError(
+            f"human {verb} needs torch: pip install 'shapemetric[human]'"
+        ) from None
+    return torch
+
+
+def _device(name: str) -> str:
+    from shapemetric.errors import InvalidInputError
+
+    torch = _torch("train")
+    try:
+        device = torch.device(name)
+        torch.zeros(1, device=device)
+    except (RuntimeError, AssertionError) as error:
+        raise InvalidInputError(f"--device {name}: not available ({error})") from None
+    return name
+
+
+def run_train(args) -> int:
+    from shapemetric.errors import InvalidInputError
+    from shapemetric.human.bodies import load_bodies
+
+    if args.bodies is None and args.poses is None:
+        raise InvalidInputError("give --bodies, --poses or both")
+    out = common.out_folder(args.out, force=args.resume, hint="--resume")
+    bodies = load_bodies(args.bodies) if args.bodies else None
+    poses = None
+    if args.poses:
+        fix = "use --pose-split all (or auto)"
+        poses = _poses(args.poses, args.pose_split, args.fps, fix=fix)
+    device = _device(args.device)
+    from shapemetric.human.training import TrainSettings, train
+
+    settings = TrainSettings(
+        steps=args.steps,
+        seed=args.seed,
+        method=args.method,
+        representation=args.representation,
+        checkpoint_every=args.checkpoint_every,
+        device=device,
+    )
+    prior = train(out, bodies, poses, settings, resume=args.resume, progress=common.progress(args))
+    seconds = prior.info.get("train_seconds", 0.0)
+    if args.json:
+        common.emit(
+            json.dumps(
+                {
+                    "model": str(out),
+                    "method": prior.method,
+                    "steps": settings.steps,
+                    "seconds": round(float(seconds), 1),
+                }
+            )
+        )
+    common.note(
+        args, f"trained {prior.method} priors for {settings.steps} steps ({seconds:.0f} s) in {out}"
+    )
+    return 0
+
+
+def run_sample(args) -> int:
+    out = common.out_folder(args.output, "-o", force=args.force)
+    render = common.output(args.render, ".png", "--render", [])
+    common.check_renderer(render)
+    _torch("sample")
+    from shapemetric.human.export import write_samples
+    from shapemetric.human.prior import load_prior
+
+    prior, _ = load_prior(Path(args.model))
+    summary = write_samples(
+        out,
+        prior,
+        args.n,
+        seed=args.seed,
+        mesh_format=args.format,
+        render=render,
+        replace=args.force,
+    )
+    if args.json:
+        common.emit(json.dumps({"output": str(out), "n": args.n, **summary}))
+    common.note(
+        args,
+        f"wrote {args.n} samples to {out}: "
+        + ", ".join(summary[k] for k in ("bodies", "poses") if k in summary),
+    )
+    return 0
+
+
+def run_evaluate(args) -> int:
+    from shapemetric.errors import InvalidInputError
+    from shapemetric.files import atomic_path
+    from shapemetric.human.bodies import load_bodies
+
+    out = common.out_folder(args.out, force=args.force)
+    if bool(args.bodies) != bool(args.heldout_bodies):
+        raise InvalidInputError("give both --bodies and --heldout-bodies, or neither")
+    if not args.bodies and not args.poses:
+        raise InvalidInputError("give --bodies/--heldout-bodies, --poses or both")
+    bodies = heldout_bodies = poses = heldout_poses = None
+    if args.bodies:
+        bodies = load_bodies(args.bodies)
+        heldout_bodies = load_bodies(args.heldout_bodies, faces=bodies.faces)
+    if args.poses:
+        if args.heldout_poses:
+            poses = _poses(args.poses, "all", args.fps)
+            heldout_poses = _poses(args.heldout_poses, "all", args.fps)
+        else:
+            fix = "give the held-out poses with --heldout-poses"
+            poses = _poses(args.poses, "train", args.fps, fix=fix)
+            heldout_poses = _poses(args.poses, "test", args.fps, fix=fix)
+    _torch("evaluate")
+    from shapemetric.human.evaluation import evaluate_bodies, evaluate_poses, markdown_table
+    from shapemetric.human.prior import load_prior
+
+    models = {Path(m).name: load_prior(Path(m))[0] for m in args.model}
+    results = {}
+    for name, prior in models.items():
+        result = {}
+        if bodies is not None and prior.shape is not None:
+            result["bodies"] = evaluate_bodies(
+                prior, bodies, heldout_bodies, args.samples, seed=args.seed
+            )
+        if poses is not None and prior.pose is not None:
+            result["poses"] = evaluate_poses(
+                prior, poses, heldout_poses, args.samples, seed=args.seed
+            )
+        results[name] = result
+    out.mkdir(exist_ok=True)
+    table = markdown_table(results)
+    with atomic_path(out / "human_priors.json") as tmp:
+        tmp.write_text(json.dumps(results, indent=2) + "\n")
+    with atomic_path(out / "human_priors.md") as tmp:
+        tmp.write_text(table)
+    if args.json:
+        common.emit(json.dumps({"output": str(out), "results": results}))
+    elif not args.quiet:
+        print(table, end="")
+    return 0

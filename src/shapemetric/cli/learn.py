@@ -1,0 +1,187 @@
+"""``shapemetric learn train``: learn the unified metric of chapter 4 from saliency and
+matching data (thesis §4.3-4.4). The recipe and its defaults are the library's
+(``learned.recipe.Recipe``); this module only maps options onto it."""
+
+from __future__ import annotations
+
+from shapemetric.cli import _common as common
+
+
+def configure(verb: str, p) -> None:
+    from shapemetric.learned.recipe import EMBEDDINGS, METRIC_SCALES, TARGETS, Recipe
+
+    d = Recipe()
+    tasks = p.add_subparsers(dest="task", required=True, parser_class=common.Parser)
+    t = tasks.add_parser(
+        "train",
+        help="train a metric model folder",
+        description="Train the learned metric on the training split of a saliency set (and of "
+        "a matching set when beta or gamma > 0). The validation shapes are never trained on. "
+        "The defaults are the recommended recipe. " + common.TRAIN_RULE,
+    )
+    common.add_dataset(t, ("vr-gaze", "faust"), repeat=True)
+    t.add_argument("--out", required=True, help="model folder (new or empty, or with --resume)")
+    t.add_argument("--alpha", type=float, default=d.alpha, help="saliency fitting weight")
+    t.add_argument("--beta", type=float, default=d.beta, help="saliency consistency weight")
+    t.add_argument("--gamma", type=float, default=d.gamma, help="metric consistency weight")
+    t.add_argument("--steps", type=common.positive, default=d.steps, help="optimiser steps")
+    t.add_argument(
+        "--points", type=common.positive, default=d.points, help="points per shape and step"
+    )
+    t.add_argument(
+        "--pool",
+        type=common.positive,
+        default=d.pool,
+        help="points per shape whose inputs are computed once",
+    )
+    t.add_argument("--seed", type=common.non_negative, default=d.seed, help="random seed")
+    t.add_argument(
+        "--target",
+        choices=TARGETS,
+        default=d.target,
+        help="saliency target per point: stored fixation times, salient labels, or the times "
+        "smoothed over the shape",
+    )
+    t.add_argument(
+        "--embedding",
+        default=d.embedding,
+        choices=EMBEDDINGS,
+        help="multi-scale embedding (Fig. 4.7): ours, or an MLP baseline",
+    )
+    t.add_argument("--hidden", type=int, default=d.hidden, help="embedding width")
+    t.add_argument(
+        "--no-threshold",
+        action="store_true",
+        help="no learned soft threshold (eq. 4.5), for the ablation",
+    )
+    t.add_argument(
+        "--metric-scale",
+        choices=METRIC_SCALES,
+        default=d.metric_scale,
+        help="what the pooled metric is divided by before the soft threshold: its largest "
+        "entry, or its mean entry, which does not grow with the points of a draw",
+    )
+    t.add_argument(
+        "--extra",
+        default=",".join(d.extra),
+        help="extra input channels, comma-separated (empty for none): height, normal, "
+        "visibility (these three depend on the up axis), openness (rotation invariant)",
+    )
+    t.add_argument("--optimiser", choices=("sgd", "adam"), default=d.optimiser, help="optimiser")
+    t.add_argument(
+        "--learning-rate",
+        type=float,
+        default=None,
+        help="weights' rate (None: 0.1 for sgd as the thesis, 1e-3 for adam)",
+    )
+    t.add_argument(
+        "--threshold-learning-rate",
+        type=float,
+        default=None,
+        help="the soft threshold's rate (None: 1e-4 for sgd as the thesis, the weights' rate "
+        "for adam, 6 times that with --metric-scale mean)",
+    )
+    t.add_argument(
+        "--decays",
+        type=common.non_negative,
+        default=d.decays,
+        help="times the rates are divided by 10, evenly spaced",
+    )
+    t.add_argument("--cache", help="folder to keep the computed inputs in, for later runs")
+    t.add_argument("--resume", action="store_true", help="continue the model in --out")
+    common.add_json(t)
+    common.add_quiet(t)
+    t.set_defaults(run=run_train)
+
+
+def _check_options(args) -> None:
+    """The recipe's checks, in the options' names."""
+    import math
+
+    from shapemetric.errors import InvalidInputError
+    from shapemetric.learned.features import EXTRA_CHANNELS
+
+    def number(value) -> bool:
+        return value is not None and math.isfinite(value)
+
+    checks = [
+        (number(args.alpha) and args.alpha >= 0, f"--alpha should be >= 0, is {args.alpha}"),
+        (number(args.beta) and args.beta >= 0, f"--beta should be >= 0, is {args.beta}"),
+        (number(args.gamma) and args.gamma >= 0, f"--gamma should be >= 0, is {args.gamma}"),
+        (args.hidden >= 2, f"--hidden should be >= 2, is {args.hidden}"),
+        (
+            args.pool >= args.points,
+            f"--pool ({args.pool}) should be >= --points ({args.points})",
+        ),
+    ]
+    for option, rate in (
+        ("--learning-rate", args.learning_rate),
+        ("--threshold-learning-rate", args.threshold_learning_rate),
+    ):
+        checks.append(
+            (rate is None or (number(rate) and rate > 0), f"{option} should be > 0, is {rate}")
+        )
+    unknown = [e.strip() for e in args.extra.split(",") if e.strip() not in ("", *EXTRA_CHANNELS)]
+    checks.append(
+        (
+            not unknown,
+            f"--extra {unknown[0] if unknown else ''!r}: unknown; choose from "
+            f"{', '.join(EXTRA_CHANNELS)}",
+        )
+    )
+    for ok, message in checks:
+        if not ok:
+            raise InvalidInputError(message)
+
+
+def run_train(args) -> int:
+    import json
+
+    from shapemetric.errors import InvalidInputError
+    from shapemetric.learned.recipe import Recipe
+
+    out = common.out_folder(args.out, force=args.resume, hint="--resume")
+    found = common.datasets(args.dataset, ("vr-gaze", "faust"))
+    if "vr-gaze" not in found:
+        raise InvalidInputError("learn train needs --dataset vr-gaze DIR (the saliency data)")
+    _check_options(args)
+    recipe = Recipe(
+        alpha=args.alpha,
+        beta=args.beta,
+        gamma=args.gamma,
+        steps=args.steps,
+        points=args.points,
+        pool=args.pool,
+        seed=args.seed,
+        target=args.target,
+        embedding=args.embedding,
+        hidden=args.hidden,
+        threshold=not args.no_threshold,
+        metric_scale=args.metric_scale,
+        extra=tuple(e.strip() for e in args.extra.split(",") if e.strip()),
+        optimiser=args.optimiser,
+        learning_rate=args.learning_rate,
+        threshold_learning_rate=args.threshold_learning_rate,
+        decays=args.decays,
+    )
+    if recipe.uses_matching and "faust" not in found:
+        raise InvalidInputError("--beta or --gamma > 0 needs --dataset faust DIR")
+    try:
+        from shapemetric.learned.training import train_model
+    except ImportError:
+        raise InvalidInputError(
+            "learn train needs torch: pip install 'shapemetric[torch]'"
+        ) from None
+    train_model(
+        out,
+        found["vr-gaze"],
+        found.get("faust"),
+        recipe,
+        cache=args.cache,
+        resume=args.resume,
+        progress=common.progress(args),
+    )
+    if args.json:
+        common.emit(json.dumps({"model": str(out), "recipe": recipe.to_json()}))
+    common.note(args, f"wrote the model to {out}")
+    return 0

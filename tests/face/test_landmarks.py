@@ -1,0 +1,161 @@
+"""Photo I/O and landmark detection (thesis §5.2.1)."""
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from shapemetric.errors import InvalidInputError
+from shapemetric.face import image_io
+from shapemetric.face.image_io import Photo, encode_image, read_image, write_image
+from shapemetric.face.pts import read_pts
+
+PIL = pytest.importorskip("PIL.Image")
+HELEN = Path(__file__).resolve().parents[3] / "shared" / "data" / "faces" / "helen_test"
+
+
+def _gradient(h=40, w=60):
+    y, x = np.mgrid[0:h, 0:w]
+    return np.stack([x * 4 % 256, y * 6 % 256, (x + y) % 256], axis=-1).astype(np.uint8)
+
+
+def test_png_round_trip_is_exact_and_atomic(tmp_path):
+    pixels = _gradient()
+    path = tmp_path / "out.png"
+    write_image(path, pixels)
+    photo = read_image(path)
+    assert photo.format == "PNG" and photo.size == (60, 40)
+    assert np.array_equal(photo.pixels, pixels)
+    assert [p.name for p in tmp_path.iterdir()] == ["out.png"]
+    assert not photo.pixels.flags.writeable
+
+
+def test_jpeg_and_webp_bytes_decode_close():
+    pixels = _gradient()
+    for fmt in ("JPEG", "WEBP"):
+        photo = read_image(encode_image(pixels, fmt))
+        assert photo.format == fmt
+        assert np.mean(np.abs(photo.pixels.astype(int) - pixels)) < 6
+
+
+def test_exif_orientation_is_applied():
+    pixels = _gradient()
+    image = PIL.fromarray(pixels)
+    exif = image.getexif()
+    exif[0x0112] = 6  # rotate 90 degrees clockwise on display
+    import io
+
+    buffer = io.BytesIO()
+    image.save(buffer, format="PNG", exif=exif)
+    photo = read_image(buffer.getvalue())
+    assert photo.size == (40, 60)
+    assert np.array_equal(photo.pixels, np.rot90(pixels, k=-1))
+
+
+def _encoded(image, **options) -> bytes:
+    import io
+
+    buffer = io.BytesIO()
+    image.save(buffer, **options)
+    return buffer.getvalue()
+
+
+def test_opaque_alpha_and_grey_become_rgb_and_transparency_is_refused():
+    rgba = np.full((5, 7, 4), 200, np.uint8)
+    rgba[..., 3] = 255
+    opaque = read_image(_encoded(PIL.fromarray(rgba, mode="RGBA"), format="PNG"))
+    assert opaque.pixels.shape == (5, 7, 3) and np.all(opaque.pixels == 200)
+    grey = read_image(_encoded(PIL.fromarray(np.full((5, 7), 90, np.uint8)), format="PNG"))
+    assert np.all(grey.pixels == 90)
+    rgba[0, 0, 3] = 10
+    with pytest.raises(InvalidInputError, match="transparent"):
+        read_image(_encoded(PIL.fromarray(rgba, mode="RGBA"), format="PNG"))
+
+
+def test_sixteen_bit_images_are_scaled_not_clipped():
+    deep = (np.arange(64 * 64).reshape(64, 64) * 16).astype(np.uint16)  # up to 65520
+    photo = read_image(_encoded(PIL.fromarray(deep), format="PNG"))
+    expected = np.round(deep / 65535 * 255).astype(np.uint8)
+    np.testing.assert_array_equal(photo.pixels[..., 0], expected)
+
+
+def test_multi_picture_jpeg_reads_as_jpeg():
+    image = PIL.fromarray(_gradient(40, 30))
+    data = _encoded(image, format="MPO", save_all=True, append_images=[image])
+    assert read_image(data).format == "JPEG"
+
+
+def test_colour_profile_and_exif_survive_with_orientation_reset(tmp_path):
+    from PIL import ImageCms
+
+    profile = ImageCms.ImageCmsProfile(ImageCms.createProfile("sRGB")).tobytes()
+    pixels = _gradient(40, 30)
+    image = PIL.fromarray(pixels)
+    exif = PIL.Exif()
+    exif[0x0112] = 6  # rotate 90 degrees to display
+    exif[0x010F] = "camera maker"
+    source = tmp_path / "in.jpg"
+    image.save(source, format="JPEG", icc_profile=profile, exif=exif.tobytes())
+    photo = read_image(source)
+    assert photo.pixels.shape[:2] == pixels.shape[1::-1]  # upright: width and height swap
+    out = tmp_path / "out.jpg"
+    write_image(out, photo.pixels, photo.format, like=photo)
+    with PIL.open(out) as written:
+        assert written.info.get("icc_profile") == profile
+        assert written.getexif()[0x010F] == "camera maker"
+        assert written.getexif()[0x0112] == 1  # already upright: shown as it is
+
+
+def test_bad_input_gives_one_line(tmp_path, monkeypatch):
+    good = encode_image(_gradient(200, 200), "JPEG")
+    (tmp_path / "t.jpg").write_bytes(good[: len(good) // 2])
+    cases = {
+        b"not an image at all": "not an image",
+        b"": "empty",
+        str(tmp_path / "t.jpg"): "truncated",
+        str(tmp_path / "missing.png"): "not found",
+    }
+    for source, words in cases.items():
+        with pytest.raises(InvalidInputError, match=words) as info:
+            read_image(source)
+        assert "\n" not in str(info.value)
+    monkeypatch.setattr(image_io, "MAX_PIXELS", 100)
+    with pytest.raises(InvalidInputError, match="too many pixels.*limit"):
+        read_image(good)
+
+
+def test_bad_pixels_and_formats_rejected(tmp_path):
+    with pytest.raises(InvalidInputError, match="zero size"):
+        Photo(np.zeros((0, 4, 3), np.uint8), "PNG")
+    with pytest.raises(InvalidInputError, match="uint8"):
+        encode_image(np.zeros((4, 4, 3)), "PNG")
+    with pytest.raises(InvalidInputError, match="format"):
+        encode_image(_gradient(), "GIF")
+    with pytest.raises(InvalidInputError, match="format"):
+        write_image(tmp_path / "x.bmp", _gradient())
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_detector_finds_helen_faces_accurately():
+    pytest.importorskip("dlib")
+    pytest.importorskip("face_recognition_models")
+    if not HELEN.is_dir():
+        pytest.skip(f"Helen test photos not found at {HELEN}")
+    from shapemetric.face.landmarks import DlibDetector, detect_faces
+
+    detector = DlibDetector()
+    photos = sorted(HELEN.glob("*.jpg"))[:10]
+    errors = []
+    for path in photos:
+        truth = read_pts(path.with_suffix(".pts"))
+        faces = detect_faces(read_image(path).pixels, detector)
+        if not faces:
+            continue
+        face = min(faces, key=lambda f: np.linalg.norm(f.landmarks.mean(0) - truth.mean(0)))
+        assert face.landmarks.shape == (68, 2)
+        x0, y0, x1, y1 = face.box
+        assert x0 < truth[30, 0] < x1 and y0 < truth[30, 1] < y1  # nose tip inside the box
+        inter_ocular = np.linalg.norm(truth[36] - truth[45])
+        errors.append(np.linalg.norm(face.landmarks - truth, axis=1).mean() / inter_ocular)
+    assert len(errors) >= 8
+    assert np.mean(errors) < 0.05

@@ -1,0 +1,137 @@
+"""Results are generated, not edited: every file under docs/results/ is a make target's output.
+
+The outputs are declared in one place, ``benchmarks/pages.py`` (``PAGES``), which the
+benchmark scripts also write through. "Tracked" here means what a commit of the working tree
+would hold: the files git tracks that are still there, and the files git does not ignore.
+"""
+
+from __future__ import annotations
+
+import re
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+REPO = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(REPO / "benchmarks"))
+
+import pages  # noqa: E402
+
+
+def _git(*args: str) -> list[str]:
+    done = subprocess.run(
+        ["git", *args], cwd=REPO, capture_output=True, text=True, check=True
+    ).stdout
+    return [line for line in done.splitlines() if line]
+
+
+def _tracked(folder: str) -> set[str]:
+    """The files under ``folder`` a commit of the working tree would hold."""
+    if shutil.which("git") is None:
+        pytest.skip("git is not installed")
+    try:
+        inside = _git("rev-parse", "--is-inside-work-tree")
+    except subprocess.CalledProcessError:
+        pytest.skip("not in a git checkout")
+    if inside != ["true"]:
+        pytest.skip("not in a git checkout")
+    files = set(_git("ls-files", "--cached", "--others", "--exclude-standard", "--", folder))
+    return files - set(_git("ls-files", "--deleted", "--", folder))
+
+
+def _recipes() -> dict[str, str]:
+    """Makefile target -> its recipe lines, joined."""
+    recipes: dict[str, list[str]] = {}
+    current = None
+    for line in (REPO / "Makefile").read_text().splitlines():
+        rule = re.match(r"^([A-Za-z0-9_.$()-]+):", line)
+        if rule and not line.startswith("\t"):
+            current = rule.group(1)
+            recipes[current] = []
+        elif line.startswith("\t") and current is not None:
+            recipes[current].append(line)
+        elif line.strip() and not line.startswith("#"):
+            current = None
+    return {target: "\n".join(lines) for target, lines in recipes.items()}
+
+
+def test_every_results_file_is_declared_and_every_declared_file_is_there():
+    declared = {path for page in pages.PAGES.values() for path in page.outputs()}
+    tracked = _tracked("docs/results")
+    assert not tracked - declared, (
+        "files under docs/results that no make target writes (declare them in "
+        f"benchmarks/pages.py, or move them to benchmarks/out/): {sorted(tracked - declared)}"
+    )
+    assert not declared - tracked, f"declared outputs missing: {sorted(declared - tracked)}"
+
+
+def test_benchmarks_holds_scripts_only():
+    tracked = _tracked("benchmarks")
+    assert tracked, "no benchmark scripts found"
+    not_scripts = sorted(path for path in tracked if not path.endswith(".py"))
+    assert not not_scripts, f"benchmarks/ should hold scripts only: {not_scripts}"
+    results = sorted(path for path in tracked if {"results", "out"} & set(Path(path).parts[1:-1]))
+    assert not results, f"results are tracked under benchmarks/: {results}"
+
+
+def test_each_page_is_written_by_its_make_target():
+    recipes = _recipes()
+    for page in pages.PAGES.values():
+        assert page.target in recipes, f"{page.name}: no make target {page.target!r}"
+        assert (REPO / page.script).is_file(), f"{page.name}: {page.script} is missing"
+        assert re.search(rf"\$\(PY\) {re.escape(page.script)}(\s|$)", recipes[page.target]), (
+            f"{page.name}: `make {page.target}` does not run {page.script}"
+        )
+
+
+def test_each_page_opens_with_command_commit_machine_and_date():
+    for page in pages.PAGES.values():
+        lines = page.markdown_path().read_text().splitlines()
+        assert lines[0] == f"# {page.title}", f"{page.name}: the title should come first"
+        assert lines[1] == ""
+        fields = [re.match(r"- (\w+): (.+)$", line) for line in lines[2 : 2 + len(pages.FIELDS)]]
+        assert all(fields), f"{page.name}: the header should be {pages.FIELDS}: {lines[2:6]}"
+        assert tuple(f.group(1) for f in fields) == pages.FIELDS, page.name
+        values = {f.group(1): f.group(2) for f in fields}
+        assert values["command"].startswith(f"`make {page.target}`"), page.name
+
+
+def test_page_headers_match_their_json():
+    for page in pages.PAGES.values():
+        record = pages.read(page)["provenance"]
+        text = page.markdown_path().read_text()
+        opening = "\n".join(text.splitlines()[2 : 2 + len(pages.header(record))])
+        assert opening == "\n".join(pages.header(record)), (
+            f"{page.name}: the page's header is not its JSON's (python benchmarks/pages.py render)"
+        )
+
+
+def test_links_stay_inside_docs_and_resolve():
+    docs = (REPO / "docs").resolve()
+    for page in pages.PAGES.values():
+        path = page.markdown_path()
+        for target in pages.links(path.read_text()):
+            assert "://" not in target and not target.startswith("/"), (
+                f"{page.name}: link {target!r} should be relative, to a file under docs/"
+            )
+            resolved = (path.parent / target.split("#", 1)[0]).resolve()
+            assert resolved.is_relative_to(docs), f"{page.name}: {target!r} leaves docs/"
+            assert resolved.is_file(), f"{page.name}: {target!r} does not exist"
+
+
+def test_pictures_are_under_their_page():
+    for page in pages.PAGES.values():
+        for picture in page.pictures:
+            assert Path(picture).parts[0] == page.name, picture
+            assert picture in page.markdown_path().read_text(), (
+                f"{page.name}: {picture} is declared but the page does not show it"
+            )
+
+
+def test_mkdocs_nav_names_every_page():
+    nav = (REPO / "mkdocs.yml").read_text()
+    for page in pages.PAGES.values():
+        assert f"results/{page.name}.md" in nav, f"{page.name}: not in the nav of mkdocs.yml"
