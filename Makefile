@@ -5,7 +5,8 @@ PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
 DEMO   ?= demo-output
 
-.PHONY: demo test bench report human-report learned-report browser fixtures clean
+.PHONY: demo test docs bench report human-report learned-report learned-bench pages browser \
+	fixtures clean
 
 # the environment takes about 3.2 GB (torch 754 MB, VTK 566 MB, warp 401 MB for anny); pip's
 # cache is off so that the install needs no second copy of the wheels
@@ -14,7 +15,7 @@ $(STAMP): pyproject.toml
 		echo "warning: $$((free / 1024)) MB free here; the environment needs about 3.5 GB"
 	$(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --disable-pip-version-check --no-cache-dir \
-		-e '.[render,face,web,dev,human]'
+		-e '.[render,face,web,dev,docs,human]'
 	touch $(STAMP)
 
 demo: $(STAMP)
@@ -41,7 +42,15 @@ fixtures:
 test: $(STAMP) browser fixtures
 	$(PY) -m ruff check src tests benchmarks
 	$(PY) -m pytest
+	NO_MKDOCS_2_WARNING=1 $(VENV)/bin/mkdocs build --strict --quiet --site-dir $$(mktemp -d)
 
+# the documentation site (user guides, CLI and API reference, decisions, results) -> site/
+docs: $(STAMP)
+	NO_MKDOCS_2_WARNING=1 $(VENV)/bin/mkdocs build --strict --site-dir site
+
+# Result pages: each target below writes its pages, their JSON and pictures to docs/results/
+# (declared in benchmarks/pages.py, checked by tests/test_results_pages.py) and everything
+# else (raw outputs, models) to benchmarks/out/, which git ignores
 bench: $(STAMP)
 	$(PY) benchmarks/saliency_timing.py
 	$(PY) benchmarks/face_timing.py
@@ -60,5 +69,15 @@ learned-report: $(STAMP)
 	$(PY) benchmarks/learned_metric.py
 	$(PY) benchmarks/per_point_baseline.py
 
+# the chapter-4 benchmarks that need no trained model: the learned metric's inference time
+# (random weights of the recommended architecture) and the spectral matching baseline on FAUST
+learned-bench: $(STAMP)
+	$(PY) benchmarks/learned_timing.py
+	$(PY) benchmarks/matching_faust.py
+
+# re-render every result page from its JSON (nothing is rerun)
+pages: $(STAMP)
+	$(PY) benchmarks/pages.py render
+
 clean:
-	rm -rf $(VENV) $(DEMO) .pytest_cache
+	rm -rf $(VENV) $(DEMO) site .pytest_cache benchmarks/out

@@ -2,7 +2,7 @@
 
 Run from the repository root::
 
-    python benchmarks/draw_points.py MODEL OUT.json [--points 4000,4000c,6667,10000]
+    python benchmarks/draw_points.py MODEL [OUT.json] [--points 4000,4000c,6667,10000]
         [--every 2] [--shapes N]
 
 For every ``--every``-th training gaze shape (never a validation one), the raw inputs are
@@ -18,7 +18,8 @@ Eigenvectors are float64 (``metric_of``, ``principal_eigenpair``), as when the c
 outputs were computed; the library's saliency now takes the float32
 ``learned.store.draw_vector``, which agrees to 1e-5 in its test. Shapes already in OUT.json
 are skipped, so a run cut off can be continued. Prints the means over the shapes done;
-``OUT.md`` gets the table.
+``OUT.md`` gets the table. OUT.json defaults to ``benchmarks/out/draw-points/draws.json``
+(git-ignored): an exploratory run writes no result page.
 """
 
 from __future__ import annotations
@@ -32,6 +33,7 @@ from pathlib import Path
 
 import numpy as np
 
+import pages
 from machine import cpu_model
 
 REPO = Path(__file__).resolve().parent.parent
@@ -41,10 +43,10 @@ TRAINING_DRAW = 500
 
 
 def score_shape(learned, record, specs: list[str]) -> dict:
-    from shapemetric.evaluate.measures import auc_blur_curves, lcc
     from shapemetric.evaluate.saliency_benchmark import BLUR_SCALES
     from shapemetric.learned.features import raw_features
     from shapemetric.learned.store import _candidates, carry_draws
+    from shapemetric.measures.maps import auc_blur_curves, lcc
     from shapemetric.mesh.normalise import normalising_frame
     from shapemetric.mesh.validate import validate_shape
     from shapemetric.metric.truncated_power import principal_eigenpair
@@ -109,13 +111,19 @@ def markdown(results: dict, specs: list[str], header: str) -> str:
 
 
 def main(argv=None) -> int:
-    from shapemetric.evaluate.readers.vr_gaze import read_vr_gaze
+    from shapemetric.datasets.vr_gaze import read_vr_gaze
     from shapemetric.learned.data import gaze_split
     from shapemetric.learned.store import load_model
 
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("model", type=Path)
-    parser.add_argument("out", type=Path, help="results JSON (continued if it exists)")
+    parser.add_argument(
+        "out",
+        type=Path,
+        nargs="?",
+        default=pages.OUT / "draw-points" / "draws.json",
+        help="results JSON, continued if it exists (default %(default)s)",
+    )
     parser.add_argument("--points", default="4000,4000c,6667,10000")
     parser.add_argument("--every", type=int, default=2, help="every N-th training shape")
     parser.add_argument("--shapes", type=int, help="only the first N of those")
@@ -126,6 +134,7 @@ def main(argv=None) -> int:
     records = read_vr_gaze(args.gaze)
     training, _ = gaze_split([r.name for r in records])
     names = training[:: args.every][: args.shapes]
+    args.out.parent.mkdir(parents=True, exist_ok=True)
     results = json.loads(args.out.read_text()) if args.out.exists() else {}
     results.setdefault("shapes", {})
     results.update(

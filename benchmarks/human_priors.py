@@ -2,7 +2,7 @@
 
 Run from the repository root (``make human-report`` runs it)::
 
-    python benchmarks/human_priors.py [--steps 10000] [--samples 10000]
+    python benchmarks/human_priors.py [--steps 10000] [--samples 10000] [--page-only]
 
 1. Bodies: 4,000 training and 1,000 held-out adults from anny (seeds 0 and 1), generated once
    into ``--cache`` (default ``~/.cache/shapemetric``; never the repository).
@@ -14,13 +14,14 @@ Run from the repository root (``make human-report`` runs it)::
 4. Sampling speed (bodies decoded per second, batch of 10,000; median of 5).
 5. ``shapemetric human evaluate``'s measures for both, and picture grids of their samples.
 
-Writes ``benchmarks/results/human_priors.json`` and ``.md`` and ``docs/images/human_*.png``.
+Writes ``docs/results/human-priors.json`` and ``.md`` (``benchmarks/pages.py``; ``--page-only``
+re-renders the page from the JSON), the README's pictures ``docs/images/human_*.png``, and the
+trained models under ``benchmarks/out/human-priors/``.
 """
 
 from __future__ import annotations
 
 import argparse
-import datetime
 import json
 import shutil
 import statistics
@@ -30,8 +31,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from machine import cpu_model
-from shapemetric.files import atomic_path
+import pages
 from shapemetric.human.bodies import load_bodies, sample_bodies, save_bodies
 from shapemetric.human.evaluation import evaluate_bodies, evaluate_poses, markdown_table
 from shapemetric.human.export import render_samples
@@ -43,7 +43,7 @@ from shapemetric.viz.human import render_bodies, render_skeletons
 
 REPO = Path(__file__).resolve().parent.parent
 POSES = REPO / ".." / "shared" / "data" / "human" / "cmu_expmap" / "cmu_expmap_38clips.npz"
-RESULTS = REPO / "benchmarks" / "results"
+PAGE = pages.PAGES["human-priors"]
 IMAGES = REPO / "docs" / "images"
 
 
@@ -109,24 +109,34 @@ def sampling_speed(prior, n: int = 10000, repeats: int = 5) -> dict:
     return {"bodies": n, "median_seconds": median, "bodies_per_second": n / median}
 
 
-def main() -> None:
+def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--steps", type=int, default=10000)
     parser.add_argument("--study-steps", type=int, default=3000)
     parser.add_argument("--samples", type=int, default=10000)
-    parser.add_argument("--cache", type=Path, default=Path.home() / ".cache" / "shapemetric")
-    args = parser.parse_args()
-    RESULTS.mkdir(parents=True, exist_ok=True)
+    parser.add_argument(
+        "--cache",
+        type=Path,
+        default=Path.home() / ".cache" / "shapemetric",
+        help="folder for the generated bodies (default ~/.cache/shapemetric)",
+    )
+    pages.add_arguments(parser)
+    args = parser.parse_args(argv)
+    if args.page_only:
+        pages.rerender(PAGE, markdown, args.results)
+        return 0
+    record = pages.provenance(PAGE, argv)
     IMAGES.mkdir(parents=True, exist_ok=True)
-    work = args.cache / "human_models"
+    work = PAGE.out_for(args.results) / "models"
     work.mkdir(parents=True, exist_ok=True)
 
     bodies, heldout_bodies = body_sets(args.cache)
     poses = load_poses(POSES)
     train_poses, heldout_poses = split_poses(poses, "train"), split_poses(poses, "test")
     report: dict = {
-        "machine": f"{cpu_model()}, {torch.get_num_threads()} torch threads, no GPU",
-        "date": datetime.date.today().isoformat(),
+        "provenance": record,
+        "torch": f"{torch.get_num_threads()} torch threads, "
+        + ("CUDA available" if torch.cuda.is_available() else "no GPU"),
         "data": {
             "train_bodies": len(bodies),
             "heldout_bodies": len(heldout_bodies),
@@ -168,17 +178,15 @@ def main() -> None:
         up=1,
     )
     report["results"] = results
-    with atomic_path(RESULTS / "human_priors.json") as tmp:
-        tmp.write_text(json.dumps(report, indent=2) + "\n")
-    with atomic_path(RESULTS / "human_priors.md") as tmp:
-        tmp.write_text(markdown(report))
+    pages.write(PAGE, report, markdown(report), args.results)
     print(markdown(report))
+    return 0
 
 
 def markdown(report: dict) -> str:
+    """The page's body from the results."""
     lines = [
-        f"# Human priors ({report['date']}; {report['machine']})",
-        "",
+        f"Torch: {report.get('torch') or pages.NOT_RECORDED}. "
         f"Data: {json.dumps(report['data'])}; {report['steps']} training steps a model.",
         "",
         "## Table 6.1 and coverage (bodies: metres, Frobenius over all vertices; poses: "
@@ -208,4 +216,4 @@ def markdown(report: dict) -> str:
 
 
 if __name__ == "__main__":
-    main()
+    raise SystemExit(main())

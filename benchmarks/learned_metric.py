@@ -4,35 +4,40 @@ Run from the repository root (``make learned-report``)::
 
     python benchmarks/learned_metric.py [--steps 1500] [--ablation-steps 300] [--no-ablations]
         [--skip-training] [--stages saliency,interpolation,selection,matching,alone,control,...]
+        [--page-only]
 
-1. ``shapemetric learn train`` on the VR gaze training split and FAUST people 0-6 (the model
-   goes to ``--model``, default ``~/.cache/shapemetric/learned/model``).
-2. ``shapemetric evaluate saliency --split validation`` with ``learned`` beside the chapter-3
+1. ``learned.training.train_model`` with the recommended recipe (``learned.recipe.Recipe()``,
+   as ``shapemetric learn train`` with its defaults) on the VR gaze training split and FAUST
+   people 0-6 (the model goes to ``--model``, default ``benchmarks/out/learned-metric/model``).
+2. ``evaluate.saliency_benchmark.evaluate_dataset`` on the validation split (as ``shapemetric
+   evaluate saliency --split validation``) with ``learned`` beside the chapter-3
    method and the references: AUC, LCC, NSS on the 8 validation shapes.
    Then the inference settings on every other training gaze shape (``INFERENCE_SPECS``:
    4,000 points a draw, the old default, against 20,000, plain and scaled as a training
    draw), to check the library's setting without looking at validation.
 3. theta of A = (1 - theta) C + theta S (``THETAS``) and the weight of the learned
    embeddings beside the spectral ones (``WEIGHTS``, ``matching.joint``) chosen on FAUST
-   pairs of training people 0-6 only; then ``shapemetric evaluate matching --model --theta
-   --weight``: spectral, learned alone, and spectral + learned on the ``test_pairs.txt``
+   pairs of training people 0-6 only; then ``evaluate.matching.evaluate_faust`` (as
+   ``shapemetric evaluate matching --model --theta --weight``): spectral, learned alone, and
+   spectral + learned on the ``test_pairs.txt``
    pairs whose two shapes are both of held-out people 7-9. The matcher tells maps from their
    mirror images by the surfaces' orientation. The untrained control (the embeddings of an
    all-zero metric) goes through the same choice and the same held-out pairs.
 4. Ablations on the validation split with a smaller network (``--ablation-hidden``, default
-   64) and fewer steps, all else equal: the RNN against the three MLPs of Fig. 4.7, each with
-   and without the soft threshold (saliency fitting only); the training target (fixation
-   times, salient labels, smoothed fixation maps; scored by AUC and LCC, as each fitting loss
-   is against its own target); the loss weights (alpha, beta,
-   gamma) of Fig. 4.11, scored also by consistency on held-out FAUST pairs. Each row is the
+   64) and fewer steps, all else the recommended recipe (``Recipe.with_``): the RNN against
+   the three MLPs of Fig. 4.7, each with and without the soft threshold (saliency fitting
+   only); the training target (fixation times, salient labels, smoothed fixation maps; scored
+   by AUC and LCC, as each fitting loss is against its own target); the loss weights (alpha,
+   beta, gamma) of Fig. 4.11, scored also by consistency on held-out FAUST pairs. Each row is the
    mean of the last three validation measurements.
 
 ``--stages`` reruns some stages only (with ``--skip-training``, on the same model: the report
 keeps a digest of the model's weights and refuses to carry over another model's sections);
 the others are carried over from the last report and marked with the date they were measured.
 
-Writes ``benchmarks/results/learned_metric.json`` and ``.md`` (and the command outputs under
-``benchmarks/results/learned_metric/``).
+Writes ``docs/results/learned-metric.json`` and ``.md`` (``benchmarks/pages.py``;
+``--page-only`` re-renders the page from the JSON), and every stage's own outputs, the
+ablation models among them, under ``benchmarks/out/learned-metric/``.
 """
 
 from __future__ import annotations
@@ -50,24 +55,24 @@ from pathlib import Path
 
 import numpy as np
 
-from machine import cpu_model
-from shapemetric.cli import main
-from shapemetric.files import atomic_path
-from shapemetric.learned.data import TARGETS
+import pages
+from machine import cores, cpu_model
+from shapemetric.learned.recipe import EMBEDDINGS, TARGETS, Recipe
+from shapemetric.matching.embedding import DEFAULT_DIMENSION
 
 REPO = Path(__file__).resolve().parent.parent
 SHARED = REPO / ".." / "shared" / "data"
 GAZE = SHARED / "saliency" / "vr_gaze"
 FAUST = SHARED / "correspondence" / "bcicp" / "Dataset" / "FAUST"
-OUT = REPO / "benchmarks" / "results"
+PAGE = pages.PAGES["learned-metric"]
+#: the reported model's folder (git-ignored)
+MODEL = PAGE.out / "model"
 CACHE = Path(os.environ.get("SHAPEMETRIC_CACHE", Path.home() / ".cache" / "shapemetric"))
 
 BUNNY = REPO / "src" / "shapemetric" / "data" / "bunny.ply"
-#: the extra input channels of the reported model (docs/decisions.md)
-EXTRA = "height,normal,visibility,openness"
-TRAIN_ARGS = f"--extra {EXTRA} --hidden 128"
+#: embedding size of every matching run
+M = DEFAULT_DIMENSION
 
-EMBEDDINGS = ("rnn", "mlp-single", "mlp-shared", "mlp-multiple")
 LOSS_WEIGHTS = ((1.0, 0.0, 0.0), (1.0, 0.02, 0.0), (1.0, 0.0, 0.02), (1.0, 0.02, 0.02))
 CONSISTENCY_PAIRS = 20
 #: theta of A = (1 - theta) C + theta S tried on training people's pairs (the thesis: 0.1)
@@ -98,34 +103,15 @@ STAGES = {
 MODEL_FREE = {"untrained_control", "ablations"}
 
 
-def _run(args: list[str]) -> None:
-    print("shapemetric", " ".join(args), file=sys.stderr)
-    code = main(args)
-    if code != 0:
-        raise SystemExit(f"shapemetric {' '.join(args)} failed with status {code}")
+def _train(out: Path, cache: Path, recipe: Recipe) -> float:
+    """Train ``recipe`` into a new ``out`` (an old one is removed); the seconds it took."""
+    from shapemetric.learned.training import train_model
 
-
-def _train(out: Path, cache: Path, extra: list[str]) -> float:
     if out.exists():
         shutil.rmtree(out)
+    print(f"training {out}: {recipe}", file=sys.stderr)
     started = time.perf_counter()
-    _run(
-        [
-            "learn",
-            "train",
-            "--saliency",
-            "vr-gaze",
-            str(GAZE),
-            "--matching",
-            "faust",
-            str(FAUST),
-            "--out",
-            str(out),
-            "--cache",
-            str(cache),
-            *extra,
-        ]
-    )
+    train_model(out, GAZE, FAUST, recipe, cache=cache, progress=False)
     return time.perf_counter() - started
 
 
@@ -181,7 +167,7 @@ def _model_and_pools(kind: str, model: Path, cache: Path, names=None):
 
 def _target_gini(cache: Path, model: Path) -> float:
     """Mean Gini index of the validation targets at the points the trainer validates on."""
-    from shapemetric.evaluate.gini import gini_index
+    from shapemetric.measures.gini import gini_index
 
     learned, pools = _model_and_pools("vr-gaze", model, cache)
     config = learned.config
@@ -199,7 +185,7 @@ def _consistency(cache: Path, model: Path) -> dict:
     """Saliency, metric and 'other' consistency errors on held-out FAUST pairs (Fig. 4.11)."""
     import torch
 
-    from shapemetric.evaluate.readers.faust import faust_shapes
+    from shapemetric.datasets.faust import faust_shapes
     from shapemetric.learned import model as m
     from shapemetric.learned.data import faust_split
     from shapemetric.learned.features import scale_steps
@@ -228,35 +214,31 @@ def _consistency(cache: Path, model: Path) -> dict:
 
 
 def _saliency_report(
-    model: Path, out: Path, name: str = "saliency_validation", methods: str = "learned,ours"
+    model: Path, out: Path, name: str = "saliency_validation", methods=("learned", "ours")
 ) -> dict:
+    """The methods on the validation gaze shapes, as ``evaluate saliency --split validation``
+    scores them; its outputs go to ``out/name``; the mean scores of each method."""
+    from shapemetric.datasets.vr_gaze import read_vr_gaze
+    from shapemetric.evaluate.saliency_benchmark import evaluate_dataset, write_report
+    from shapemetric.learned.data import gaze_split
+    from shapemetric.learned.store import load_model
+
+    shapes = read_vr_gaze(GAZE)
+    validation = set(gaze_split([s.name for s in shapes])[1])
+    shapes = [s for s in shapes if s.name in validation]
+    learned = load_model(model) if "learned" in methods else None
+    results = evaluate_dataset(shapes, list(methods), "vr-gaze", model=learned)
+    results["split"] = "validation"
     folder = out / name
-    _run(
-        [
-            "evaluate",
-            "saliency",
-            "--dataset",
-            "vr-gaze",
-            str(GAZE),
-            "--methods",
-            methods,
-            "--model",
-            str(model),
-            "--split",
-            "validation",
-            "--out",
-            str(folder),
-            "--quiet",
-        ]
-    )
-    results = json.loads((folder / "results.json").read_text())
+    folder.mkdir(parents=True, exist_ok=True)
+    write_report(results, folder)
     return {name: method["mean"] for name, method in results["methods"].items()}
 
 
 def _pairs_of(people: str) -> list[tuple[str, str]]:
     """The ``test_pairs.txt`` pairs whose two shapes are both of ``people`` ("training" 0-6 or
     "held-out" 7-9, ``learned.data.faust_split``), in file order."""
-    from shapemetric.evaluate.readers.faust import read_pairs
+    from shapemetric.datasets.faust import read_pairs
     from shapemetric.learned.data import faust_split
 
     pairs = read_pairs(FAUST)
@@ -283,10 +265,10 @@ def _selection(model: Path | None) -> dict:
     untrained control (``_untrained``). A shape's metric is computed once for all theta.
     Held-out people are never looked at here.
     """
-    from shapemetric.cli import _learned_model
+    from shapemetric.datasets.faust import ground_truth_points, read_faust_shape
     from shapemetric.evaluate.matching import MatchingCase, evaluate_pairs, summarise
-    from shapemetric.evaluate.readers.faust import ground_truth_points, read_faust_shape
     from shapemetric.learned.embedding import learned_embedding
+    from shapemetric.learned.store import load_model
     from shapemetric.matching.correspond import match
     from shapemetric.matching.embedding import mesh_embedding
     from shapemetric.matching.joint import joint_refine
@@ -295,12 +277,12 @@ def _selection(model: Path | None) -> dict:
 
     started = time.perf_counter()
     pairs = _pairs_of("training")[::THETA_PAIRS_EVERY]
-    learned = None if model is None else _learned_model("learned", str(model))
+    learned = None if model is None else load_model(model)
     shapes, spectral, surfaces, embeddings = {}, {}, {}, {}
     for name in dict.fromkeys(n for pair in pairs for n in pair):
         shapes[name] = read_faust_shape(FAUST, name)
         shape = validate_shape(shapes[name].vertices, shapes[name].faces)
-        spectral[name] = mesh_embedding(shape.vertices, shape.faces, m=30)
+        spectral[name] = mesh_embedding(shape.vertices, shape.faces, m=M)
         surfaces[name] = surface(shape.vertices, shape.faces)
         metric = _full_metric(learned, shape)
         for theta in THETAS:
@@ -385,40 +367,53 @@ def _matching_report(
     name: str,
     alone_only: bool = False,
 ) -> dict:
-    """``evaluate matching --model`` on the held-out pairs: spectral, the learned embeddings
-    alone and (unless ``alone_only``) the spectral map refined beside them, at ``theta`` and
-    ``weight``."""
-    pairs = _held_out_pairs(out)
-    folder = out / name
-    args = [
-        "evaluate",
-        "matching",
-        "--dataset",
-        "faust",
-        str(FAUST),
-        "--pairs",
-        str(pairs),
-        "--model",
-        str(model),
-        "--theta",
-        repr(theta),
-        "--weight",
-        repr(weight),
-        "--out",
-        str(folder),
-        "--quiet",
-    ]
-    if limit:
-        args += ["--limit", str(limit)]
-    if alone_only:
-        args.append("--learned-only")
+    """The held-out pairs as ``evaluate matching --model --theta --weight`` matches them:
+    spectral, the learned embeddings alone and (unless ``alone_only``) the spectral map
+    refined beside them, at ``theta`` and ``weight``; the outputs go to ``out/name``."""
+    from shapemetric.evaluate.matching import (
+        evaluate_faust,
+        write_curve_plot,
+        write_json,
+        write_markdown,
+    )
+    from shapemetric.learned.embedding import learned_embedding
+    from shapemetric.learned.store import load_model
+
+    pairs = _pairs_of("held-out")[:limit]
+    _held_out_pairs(out)
+    learned = load_model(model)
+    computed = {}
+
+    def embed(shape):
+        # each shape once for both runs that use it (as ``evaluate matching`` does)
+        key = (shape.vertices.tobytes(), shape.faces.tobytes())
+        if key not in computed:
+            computed[key] = learned_embedding(shape, learned, theta=theta, m=M)
+        return computed[key]
+
+    # label: (embedding, second embedding refined beside the spectral one)
+    runs = {f"spectral, m = {M}": (None, None), f"learned alone, theta = {theta:g}": (embed, None)}
+    if not alone_only:
+        runs[f"spectral + learned, theta = {theta:g}, weight = {weight:g}"] = (None, embed)
     started = time.perf_counter()
-    _run(args)
+    results = {
+        label: evaluate_faust(FAUST, pairs, m=M, embed=first, extra=extra, extra_weight=weight)
+        for label, (first, extra) in runs.items()
+    }
     seconds = time.perf_counter() - started
-    results = json.loads((folder / "matching.json").read_text())["methods"]
+    folder = out / name
+    folder.mkdir(parents=True, exist_ok=True)
+    write_json({"methods": results}, folder / "matching.json")
+    summaries = {label: r["summary"] for label, r in results.items()}
+    write_markdown(summaries, folder / "matching.md", title=f"FAUST, {len(pairs)} pairs")
+    curves = {}
+    for label, s in summaries.items():
+        curves[label] = s
+        if s.get("symmetric"):
+            curves[f"{label}, symmetric"] = s["symmetric"]
+    write_curve_plot(curves, folder / "matching.png")
     summary = {}
-    for label, run in results.items():
-        s = run["summary"]
+    for label, s in summaries.items():
         summary[label] = {
             "pairs": s["pairs"],
             "mean_error": s["mean_error"],
@@ -474,7 +469,7 @@ def _interpolation(model: Path) -> dict:
     interpolation width, scored as ``evaluate saliency`` does (``draw_points.score_shape``:
     each shape's raw inputs once, then each of ``INFERENCE_SPECS``)."""
     from draw_points import score_shape
-    from shapemetric.evaluate.readers.vr_gaze import read_vr_gaze
+    from shapemetric.datasets.vr_gaze import read_vr_gaze
     from shapemetric.learned.data import gaze_split
     from shapemetric.learned.store import load_model
 
@@ -520,39 +515,37 @@ def _interpolation(model: Path) -> dict:
 
 
 def _rotation_lcc(model: Path, out: Path) -> float:
-    """LCC between the learned map of the bundled bunny and of a rotated copy, carried back."""
-    folder = out / f"rotation_{model.name}"
-    _run(
-        [
-            "evaluate",
-            "robustness",
-            str(BUNNY),
-            "--methods",
-            "learned",
-            "--model",
-            str(model),
-            "--out",
-            str(folder),
-            "--quiet",
-        ]
+    """LCC between the learned map of the bundled bunny and of a rotated copy, carried back
+    (as ``evaluate robustness --methods learned``; its outputs go to ``out/rotation_NAME``)."""
+    from shapemetric.evaluate.robustness import evaluate_robustness, write_robustness
+    from shapemetric.learned.store import load_model
+    from shapemetric.mesh import load_shape
+
+    results = evaluate_robustness(
+        {BUNNY.stem: load_shape(BUNNY)}, ["learned"], model=load_model(model)
     )
-    results = json.loads((folder / "robustness.json").read_text())
+    folder = out / f"rotation_{model.name}"
+    folder.mkdir(parents=True, exist_ok=True)
+    write_robustness(results, folder)
     return float(results["mean"]["learned"]["rotation"])
 
 
 def _ablations(cache: Path, out: Path, steps: int, hidden: int) -> dict:
-    plain = ["--steps", str(steps), "--hidden", str(hidden), "--quiet"]
-    base = [*plain, "--extra", EXTRA]
+    """The ablation studies, each a recipe changed from ``base`` (the recommended recipe at
+    the ablation size, saliency fitting only); a recipe equal to one already trained reuses
+    its model."""
+    base = Recipe(steps=steps, hidden=hidden, beta=0.0, gamma=0.0)
+    folder = out / "ablation"
     rows = []
-    for extra in (True, False):
-        name = "rnn" if extra else "rnn-no-extra"
-        model = out / "ablation" / name
-        _train(model, cache, [*(base if extra else plain), "--beta", "0", "--gamma", "0"])
-        saliency = _saliency_report(model, out, f"saliency_{name}", "learned")["learned"]
+    for recipe in (base, base.with_(extra=())):
+        name = "rnn" if recipe.extra else "rnn-no-extra"
+        model = folder / name
+        _train(model, cache, recipe)
+        saliency = _saliency_report(model, out, f"saliency_{name}", ("learned",))["learned"]
         rows.append(
             {
                 "study": "inputs",
-                "extra": EXTRA if extra else "",
+                "extra": ",".join(recipe.extra),
                 **saliency,
                 "rotation_lcc": _rotation_lcc(model, out),
                 **_last_validation(model),
@@ -560,20 +553,21 @@ def _ablations(cache: Path, out: Path, steps: int, hidden: int) -> dict:
         )
         print(rows[-1], file=sys.stderr)
     for target in TARGETS:
-        model = out / "ablation" / ("rnn" if target == TARGETS[0] else f"target-{target}")
-        if target != TARGETS[0]:  # (the default target is the inputs' run)
-            _train(model, cache, [*base, "--beta", "0", "--gamma", "0", "--target", target])
-        saliency = _saliency_report(model, out, f"saliency_target_{target}", "learned")["learned"]
-        rows.append({"study": "target", "target": target, **saliency, **_last_validation(model)})
+        recipe = base.with_(target=target)
+        model = folder / ("rnn" if recipe == base else f"target-{target}")
+        if recipe != base:  # (the base recipe's target is the inputs' run)
+            _train(model, cache, recipe)
+        saliency = _saliency_report(model, out, f"saliency_target_{target}", ("learned",))
+        rows.append(
+            {"study": "target", "target": target, **saliency["learned"], **_last_validation(model)}
+        )
         print(rows[-1], file=sys.stderr)
     for embedding in EMBEDDINGS:
         for threshold in (True, False):
-            model = out / "ablation" / f"{embedding}{'' if threshold else '-no-threshold'}"
-            extra = [*base, "--beta", "0", "--gamma", "0", "--embedding", embedding]
-            if not threshold:
-                extra.append("--no-threshold")
-            if extra != [*base, "--beta", "0", "--gamma", "0", "--embedding", "rnn"]:
-                _train(model, cache, extra)  # (the RNN with threshold is the inputs' run)
+            recipe = base.with_(embedding=embedding, threshold=threshold)
+            model = folder / f"{embedding}{'' if threshold else '-no-threshold'}"
+            if recipe != base:  # (the RNN with threshold is the inputs' run)
+                _train(model, cache, recipe)
             rows.append(
                 {
                     "study": "embedding",
@@ -583,18 +577,14 @@ def _ablations(cache: Path, out: Path, steps: int, hidden: int) -> dict:
                 }
             )
             print(rows[-1], file=sys.stderr)
-    target_gini = _target_gini(cache, out / "ablation" / "rnn")
+    target_gini = _target_gini(cache, folder / "rnn")
     for alpha, beta, gamma in LOSS_WEIGHTS:
-        name = f"weights-{alpha:g}-{beta:g}-{gamma:g}"
-        model = out / "ablation" / name
-        if (beta, gamma) == (0.0, 0.0):
-            model = out / "ablation" / "rnn"  # the same run as the embedding study's
+        recipe = base.with_(alpha=alpha, beta=beta, gamma=gamma)
+        model = folder / f"weights-{alpha:g}-{beta:g}-{gamma:g}"
+        if recipe == base:
+            model = folder / "rnn"  # the same run as the embedding study's
         else:
-            _train(
-                model,
-                cache,
-                [*base, "--alpha", str(alpha), "--beta", str(beta), "--gamma", str(gamma)],
-            )
+            _train(model, cache, recipe)
         rows.append(
             {
                 "study": "loss weights",
@@ -604,7 +594,13 @@ def _ablations(cache: Path, out: Path, steps: int, hidden: int) -> dict:
             }
         )
         print(rows[-1], file=sys.stderr)
-    return {"target_gini": target_gini, "steps": steps, "hidden": hidden, "rows": rows}
+    return {
+        "target_gini": target_gini,
+        "steps": steps,
+        "hidden": hidden,
+        "recipe": base.to_json(),
+        "rows": rows,
+    }
 
 
 def _setting(row: dict) -> str:
@@ -622,16 +618,18 @@ def _carried(report: dict, key: str) -> list[str]:
 
 
 def _provenance(report: dict) -> list[str]:
-    """Lines naming, for each section, the run and command that measured it."""
+    """Lines naming, for each section, the run, commit and command that measured it."""
     commands = report.get("section_commands")
     if not commands:
         return []
+    commits = report.get("section_commits", {})
     lines = ["Sections and the runs that measured them:", ""]
     for key, command in commands.items():
         if key not in report:  # a stage that had nothing to do (alone at the joint theta)
             continue
         date = report.get("carried_over", {}).get(key, report["date"])
-        lines.append(f"- `{key}`: {date}, `{command}`")
+        commit = commits.get(key) or pages.NOT_RECORDED
+        lines.append(f"- `{key}`: {date}, commit {commit}, `{command}`")
     unknown = sorted(set(report.get("carried_over", {})) - set(commands))
     if unknown:
         lines.append(
@@ -640,13 +638,9 @@ def _provenance(report: dict) -> list[str]:
     return [*lines, ""]
 
 
-def _markdown(report: dict) -> str:
+def markdown(report: dict) -> str:
+    """The page's body from the report."""
     lines = [
-        "# The learned metric (thesis ch. 4)",
-        "",
-        f"Machine: {report['machine']['cpu']}, {report['machine']['cores']} cores, no GPU. "
-        f"Date {report['date']}. Command: `{report['command']}`.",
-        "",
         f"Model: {report['training']['steps']} steps, trained in "
         f"{report['training']['seconds']:.0f} s; settings in `config.json` of the model"
         + (f", weights' digest `{report['model']['fingerprint']}`." if "model" in report else "."),
@@ -833,12 +827,11 @@ def _markdown(report: dict) -> str:
 
 def main_(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    parser.add_argument("--steps", type=int, default=1500)
-    parser.add_argument("--model", default=str(CACHE / "learned" / "model"))
     parser.add_argument(
-        "--train-args",
-        default=TRAIN_ARGS,
-        help=f"more learn-train options, quoted (default {TRAIN_ARGS!r})",
+        "--steps", type=int, default=Recipe().steps, help="training steps of the model"
+    )
+    parser.add_argument(
+        "--model", type=Path, default=MODEL, help="the model folder (default %(default)s)"
     )
     parser.add_argument("--skip-training", action="store_true", help="reuse --model")
     parser.add_argument("--ablation-steps", type=int, default=300)
@@ -855,7 +848,11 @@ def main_(argv=None) -> int:
         "the last report and marked with the date they were measured",
     )
     parser.add_argument("--matching-limit", type=int, default=None)
+    pages.add_arguments(parser)
     args = parser.parse_args(argv)
+    if args.page_only:
+        pages.rerender(PAGE, markdown, args.results)
+        return 0
     stages = {s.strip() for s in args.stages.split(",") if s.strip()}
     unknown = stages - set(STAGES)
     if unknown:
@@ -877,22 +874,21 @@ def main_(argv=None) -> int:
             raise SystemExit(f"{folder}: the shared data are needed")
     cache = CACHE / "learned"
     cache.mkdir(parents=True, exist_ok=True)
-    out = OUT / "learned_metric"
+    out = PAGE.out_for(args.results)
     out.mkdir(parents=True, exist_ok=True)
-    model = Path(args.model)
-    previous_path = OUT / "learned_metric.json"
+    model = args.model
+    previous_path = PAGE.json_path(args.results)
     previous = json.loads(previous_path.read_text()) if previous_path.exists() else {}
+    record = pages.provenance(PAGE, argv)
     report = {
+        "provenance": record,
         "date": datetime.date.today().isoformat(),
-        "command": "python benchmarks/learned_metric.py " + " ".join(argv or sys.argv[1:]),
-        "machine": {
-            "cpu": cpu_model(),
-            "cores": os.cpu_count(),
-            "python": platform.python_version(),
-        },
+        "command": record["ran"],
+        "machine": {"cpu": cpu_model(), "cores": cores(), "python": platform.python_version()},
     }
     if not args.skip_training:
-        _train(model, cache, ["--steps", str(args.steps), "--quiet", *args.train_args.split()])
+        model.parent.mkdir(parents=True, exist_ok=True)
+        _train(model, cache, Recipe(steps=args.steps))
     config = json.loads((model / "config.json").read_text())
     report["model"] = {"fingerprint": model_fingerprint(model)}
     carried_model = previous.get("model", {}).get("fingerprint")
@@ -918,26 +914,31 @@ def main_(argv=None) -> int:
     # stages not run are carried over first, so that every intermediate save is whole
     report["carried_over"] = {}
     report["section_commands"] = {}
+    report["section_commits"] = {}
     for stage, keys in STAGES.items():
         for key in keys:
             if stage in stages:
                 report["section_commands"][key] = report["command"]
+                report["section_commits"][key] = record["commit"]
             elif key in previous:
                 report[key] = previous[key]
                 report["carried_over"][key] = _measured_on(previous, key)
                 command = _measured_by(previous, key)
                 if command:
                     report["section_commands"][key] = command
+                commit = previous.get("section_commits", {}).get(key)
+                if commit:
+                    report["section_commits"][key] = commit
     if "saliency" in stages:
         report["saliency"] = _saliency_report(model, out)
         report["rotation_lcc"] = _rotation_lcc(model, out)
-        _save(report)
+        _save(report, args.results)
     if "interpolation" in stages:
         report["interpolation"] = _interpolation(model)
-        _save(report)
+        _save(report, args.results)
     if "selection" in stages:
         report["selection"] = _selection(model)
-        _save(report)
+        _save(report, args.results)
     if stages & {"matching", "alone"} and "selection" not in report:
         raise SystemExit("the matching stages need a selection: run --stages selection,...")
     if "matching" in stages:
@@ -945,7 +946,7 @@ def main_(argv=None) -> int:
         report["matching"] = _matching_report(
             model, out, args.matching_limit, chosen["theta"], chosen["weight"], "matching_held_out"
         )
-        _save(report)
+        _save(report, args.results)
     chosen = report.get("selection", {}).get("chosen", {})
     alone = report.get("selection", {}).get("chosen_alone", {}).get("theta")
     if "alone" in stages and alone != chosen.get("theta"):
@@ -961,7 +962,7 @@ def main_(argv=None) -> int:
             alone_only=True,
         )
         report["matching_alone"] = {k: v for k, v in extra.items() if "alone" in k}
-        _save(report)
+        _save(report, args.results)
     if "control" in stages:
         selection = _selection(None)
         chosen = selection["chosen"]
@@ -971,12 +972,12 @@ def main_(argv=None) -> int:
                 out, args.matching_limit, chosen["theta"], chosen["weight"]
             ),
         }
-        _save(report)
+        _save(report, args.results)
     if "ablations" in stages:
         report["ablations"] = _ablations(cache, out, args.ablation_steps, args.ablation_hidden)
-        _save(report)
-    _save(report)
-    print(_markdown(report))
+        _save(report, args.results)
+    _save(report, args.results)
+    print(markdown(report))
     return 0
 
 
@@ -1005,11 +1006,10 @@ def _measured_by(previous: dict, key: str) -> str | None:
     return None
 
 
-def _save(report: dict) -> None:
-    with atomic_path(OUT / "learned_metric.json") as tmp:
-        tmp.write_text(json.dumps(report, indent=2) + "\n")
-    with atomic_path(OUT / "learned_metric.md") as tmp:
-        tmp.write_text(_markdown(report))
+def _save(report: dict, results: Path) -> None:
+    """Write the page and its JSON (after every stage, so that a run cut off keeps its
+    finished stages)."""
+    pages.write(PAGE, report, markdown(report), results)
 
 
 if __name__ == "__main__":

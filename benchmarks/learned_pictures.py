@@ -2,35 +2,34 @@
 
 Run from the repository root after ``make learned-report``::
 
-    python benchmarks/learned_pictures.py [--model ~/.cache/shapemetric/learned/model]
+    python benchmarks/learned_pictures.py [--model benchmarks/out/learned-metric/model]
 
 Writes ``docs/images/bunny_learned_saliency.png`` (the learned map, four views, coloured by
 rank: the map is heavy-tailed, and on a linear scale its peak leaves the rest dark) and
 ``docs/images/bunny_learned_matching.png``: the bunny matched to a bent, re-ordered copy of
-itself with ``match --model`` (the spectral map refined beside the learned embeddings),
-shown as colour transfer (thesis Fig. 4.2). The copy is
-bent about the vertical axis by up to 0.8 rad along its length: a deformation that keeps the
-surface's intrinsic geometry, as the poses of a body do.
+itself as ``shapemetric match --model`` matches (the spectral map refined beside the learned
+embeddings), shown as colour transfer (thesis Fig. 4.2). The copy is bent about the vertical
+axis by up to 0.8 rad along its length: a deformation that keeps the surface's intrinsic
+geometry, as the poses of a body do. All through the library: ``saliency.methods``,
+``matching``, ``learned.embedding`` and ``viz.render``.
 """
 
 from __future__ import annotations
 
 import argparse
-import os
 import sys
-import tempfile
 from pathlib import Path
 
 import numpy as np
-import trimesh
 
-from shapemetric.cli import main
+from learned_metric import MODEL
 
 REPO = Path(__file__).resolve().parent.parent
 BUNNY = REPO / "src" / "shapemetric" / "data" / "bunny.ply"
 IMAGES = REPO / "docs" / "images"
-CACHE = Path(os.environ.get("SHAPEMETRIC_CACHE", Path.home() / ".cache" / "shapemetric"))
 BEND = 0.8
+#: points of each draw of the learned saliency (the bunny's vertices, in one draw)
+SALIENCY_POINTS = 1839
 
 
 def bent_copy(vertices: np.ndarray, seed: int = 0):
@@ -51,53 +50,68 @@ def bent_copy(vertices: np.ndarray, seed: int = 0):
     return bent[order], order
 
 
+def correspondences(source, target, learned) -> dict:
+    """label -> the source vertex of each target vertex, as ``shapemetric match`` maps them
+    (told from mirror images by the surfaces' orientation): with the learned embeddings
+    beside the spectral ones (``--model``), alone (``--learned-only``) and spectral only."""
+    from shapemetric.learned.embedding import ALONE_THETA, LEARNED_THETA, learned_embedding
+    from shapemetric.matching.correspond import match
+    from shapemetric.matching.embedding import DEFAULT_DIMENSION, mesh_embedding
+    from shapemetric.matching.joint import DEFAULT_WEIGHT
+    from shapemetric.matching.orientation import surface
+
+    shapes = (source, target)
+    oriented = {
+        "source_surface": surface(source.vertices, source.faces),
+        "target_surface": surface(target.vertices, target.faces),
+    }
+    spectral = [mesh_embedding(s.vertices, s.faces, m=DEFAULT_DIMENSION) for s in shapes]
+    beside = [learned_embedding(s, learned, LEARNED_THETA, DEFAULT_DIMENSION) for s in shapes]
+    alone = [learned_embedding(s, learned, ALONE_THETA, DEFAULT_DIMENSION) for s in shapes]
+    extra = {"source_extra": beside[0], "target_extra": beside[1], "extra_weight": DEFAULT_WEIGHT}
+    return {
+        "spectral + learned": match(*spectral, **oriented, **extra),
+        "learned alone": match(*alone, **oriented),
+        "spectral": match(*spectral, **oriented),
+    }
+
+
 def main_(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    parser.add_argument("--model", default=str(CACHE / "learned" / "model"))
-    args = parser.parse_args(argv)
-    saliency = IMAGES / "bunny_learned_saliency.png"
-    code = main(
-        [
-            "saliency",
-            str(BUNNY),
-            "--method",
-            "learned",
-            "--model",
-            args.model,
-            "--samples",
-            "1839",
-            "--render",
-            str(saliency),
-            "--colour-scale",
-            "rank",
-            "--quiet",
-        ]
+    parser.add_argument(
+        "--model", type=Path, default=MODEL, help="the model folder (default %(default)s)"
     )
-    if code:
-        return code
-    mesh = trimesh.load(BUNNY, process=False)
-    vertices, faces = np.asarray(mesh.vertices), np.asarray(mesh.faces)
-    bent, order = bent_copy(vertices)
-    with tempfile.TemporaryDirectory() as folder:
-        target = Path(folder) / "bent.ply"
-        trimesh.Trimesh(bent, np.argsort(order)[faces], process=False).export(target)
-        errors = {}
-        picture = str(IMAGES / "bunny_learned_matching.png")
-        for label, extra in (
-            ("spectral + learned", ["--model", args.model, "--render", picture]),
-            ("learned alone", ["--model", args.model, "--learned-only"]),
-            ("spectral", []),
-        ):
-            result = Path(folder) / f"map_{label}.txt"
-            code = main(["match", str(BUNNY), str(target), "-o", str(result), *extra])
-            if code:
-                return code
-            correspondence = np.loadtxt(result, dtype=int)
-            # Euclidean error on the unbent bunny, over its bounding-box diagonal
-            miss = np.linalg.norm(vertices[correspondence] - vertices[order], axis=1)
-            errors[label] = float(miss.mean() / np.linalg.norm(np.ptp(vertices, axis=0)))
+    args = parser.parse_args(argv)
+    from shapemetric.learned.store import load_model
+    from shapemetric.mesh import load_shape, validate_shape
+    from shapemetric.saliency.methods import saliency_map
+    from shapemetric.viz.render import render_correspondence, render_saliency
+
+    learned = load_model(args.model)
+    bunny = load_shape(BUNNY)
+    saliency = IMAGES / "bunny_learned_saliency.png"
+    values = saliency_map(bunny, "learned", model=learned, points=SALIENCY_POINTS).values
+    render_saliency(saliency, bunny.vertices, bunny.faces, values, scale="rank")
+
+    bent, order = bent_copy(bunny.vertices)
+    target = validate_shape(bent, np.argsort(order)[bunny.faces])
+    maps = correspondences(bunny, target, learned)
+    picture = IMAGES / "bunny_learned_matching.png"
+    render_correspondence(
+        picture,
+        (bunny.vertices, bunny.faces),
+        (target.vertices, target.faces),
+        maps["spectral + learned"],
+    )
+    # Euclidean error on the unbent bunny, over its bounding-box diagonal
+    diagonal = np.linalg.norm(np.ptp(bunny.vertices, axis=0))
+    errors = {
+        label: float(np.linalg.norm(bunny.vertices[p] - bunny.vertices[order], axis=1).mean())
+        / diagonal
+        for label, p in maps.items()
+    }
     print(
-        f"wrote {saliency} and the matching picture; mean error over the box diagonal: "
+        f"wrote {saliency} and {picture}; mean error over the box diagonal: "
         + ", ".join(f"{k} {v:.3f}" for k, v in errors.items())
     )
     return 0

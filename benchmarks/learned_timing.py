@@ -1,9 +1,9 @@
 """Time of the learned metric's inference (thesis chapter 4), with and without the in-place
 pooled metric.
 
-Run from the repository root::
+Run from the repository root (``make learned-bench`` runs it)::
 
-    python benchmarks/learned_timing.py [--model DIR] [--mesh PATH] [--repeats 5] [--out DIR]
+    python benchmarks/learned_timing.py [--model DIR] [--mesh PATH] [--repeats 5] [--page-only]
 
 Two measurements, each for both ways of building the pooled metric M_dot (the element-wise
 max over scale steps of squared embedding distances): ``autograd``, one new (N, N) matrix a
@@ -17,17 +17,16 @@ step, as training builds it, and ``in place``, two (N, N) buffers, as inference 
 
 The network is ``--model`` when given, else the reported model's architecture (SH + height,
 normal, visibility, openness; hidden 128) with seeded random weights: time does not depend
-on the weights beyond the eigensolver's iterations. Results go to ``learned_timing.json``
-and ``learned_timing.md`` in ``--out`` (default ``benchmarks/results``).
+on the weights beyond the eigensolver's iterations. Results go to
+``docs/results/learned-timing.json`` and ``.md`` (``benchmarks/pages.py``; ``--page-only``
+re-renders the page from the JSON).
 """
 
 from __future__ import annotations
 
 import argparse
-import datetime
 import json
 import os
-import platform
 import resource
 import statistics
 import subprocess
@@ -35,15 +34,14 @@ import sys
 import time
 from pathlib import Path
 
-from machine import cpu_model
+import pages
 
 REPO = Path(__file__).resolve().parent.parent
-DEFAULT_OUT = REPO / "benchmarks" / "results"
+PAGE = pages.PAGES["learned-timing"]
 DEFAULT_MESH = REPO / ".." / "shared" / "data" / "meshes" / "cgal" / "armadillo.off"
 BUNDLED = REPO / "src" / "shapemetric" / "data" / "bunny.ply"
 POINTS = (2000, 4000, 8000)
-STEPS, HIDDEN = 16, 128
-EXTRA = ("height", "normal", "visibility", "openness")
+STEPS = 16
 #: (pooled-metric path, points a draw) of the whole-shape runs
 SALIENCY_RUNS = (("autograd", 4000), ("in place", 4000), ("in place", 10000), ("in place", 20000))
 
@@ -52,11 +50,14 @@ def _network(model: Path | None):
     import torch
 
     from shapemetric.learned.features import FeatureSettings
+    from shapemetric.learned.recipe import Recipe
     from shapemetric.learned.store import LearnedMetric, NetworkSettings, build_network, load_model
 
     if model is not None:
         return load_model(model), str(model)
-    features, network = FeatureSettings(extra=EXTRA), NetworkSettings(hidden=HIDDEN)
+    recipe = Recipe()  # the recommended recipe's inputs and width
+    features = FeatureSettings(extra=recipe.extra)
+    network = NetworkSettings(hidden=recipe.hidden, embedding=recipe.embedding)
     torch.manual_seed(0)
     net = build_network(features, network).eval()
     return LearnedMetric(features, network, net), "random weights, reported architecture"
@@ -79,12 +80,16 @@ def _paths():
 
 
 def time_pooled(repeats: int) -> list[dict]:
-    """Median seconds of one draw's M_dot from random (16, N, 128) embeddings, both paths."""
+    """Median seconds of one draw's M_dot from random (16, N, hidden) embeddings, both paths
+    (hidden: the recommended recipe's)."""
     import torch
+
+    from shapemetric.learned.recipe import Recipe
 
     rows = []
     for n in POINTS:
-        features = torch.randn(STEPS, n, HIDDEN, generator=torch.Generator().manual_seed(n))
+        generator = torch.Generator().manual_seed(n)
+        features = torch.randn(STEPS, n, Recipe().hidden, generator=generator)
         row = {"points": n}
         with torch.no_grad():
             for name, pooled in _paths().items():
@@ -128,14 +133,14 @@ def time_saliency(model: Path | None, mesh: Path, repeats: int) -> list[dict]:
 
 
 def markdown(report: dict) -> str:
+    """The page's body from the report."""
+    hidden = report.get("hidden", 128)  # (reports before "hidden" timed 128)
     lines = [
-        "# Learned metric inference time",
-        "",
-        f"{report['date']}, {report['machine']}, {report['threads']} torch threads; "
-        f"network: {report['network']}; command `{report['command']}`. Medians of "
+        f"torch {report['torch']}, {report['threads']} torch threads; "
+        f"network: {report['network']}. Medians of "
         f"{report['repeats']} repeats after a warm-up.",
         "",
-        "## One draw's pooled metric (16 steps, hidden 128)",
+        f"## One draw's pooled metric ({STEPS} steps, hidden {hidden})",
         "",
         "| points | autograd path (s) | in place (s) | speed-up |",
         "|---:|---:|---:|---:|",
@@ -175,31 +180,34 @@ def main(argv=None) -> int:
     parser.add_argument(
         "--saliency-repeats", type=int, default=3, help="whole-shape runs, the first a warm-up"
     )
-    parser.add_argument("--out", type=Path, default=DEFAULT_OUT)
     parser.add_argument("--worker", nargs=5, help=argparse.SUPPRESS)
+    pages.add_arguments(parser)
     args = parser.parse_args(argv)
     if args.worker:
         model, mesh, path, points, repeats = args.worker
         _worker(model, mesh, path, int(points), int(repeats))
         return 0
+    if args.page_only:
+        pages.rerender(PAGE, markdown, args.results)
+        return 0
+    from shapemetric.learned.recipe import Recipe
+
+    record = pages.provenance(PAGE, argv)
     mesh = args.mesh or (DEFAULT_MESH if DEFAULT_MESH.exists() else BUNDLED)
     _, network = _network(args.model)
     torch.set_num_threads(min(2, os.cpu_count() or 1))
     report = {
-        "date": datetime.date.today().isoformat(),
-        "machine": f"{cpu_model()}, {os.cpu_count()} cores, {platform.machine()}",
+        "provenance": record,
         "threads": torch.get_num_threads(),
         "torch": torch.__version__,
         "network": network,
+        "hidden": Recipe().hidden,
         "repeats": args.repeats,
-        "command": "python benchmarks/learned_timing.py " + " ".join(argv or sys.argv[1:]),
         "pooled": time_pooled(args.repeats),
         "saliency_repeats": args.saliency_repeats,
         "saliency": time_saliency(args.model, mesh, args.saliency_repeats),
     }
-    args.out.mkdir(parents=True, exist_ok=True)
-    (args.out / "learned_timing.json").write_text(json.dumps(report, indent=2) + "\n")
-    (args.out / "learned_timing.md").write_text(markdown(report))
+    pages.write(PAGE, report, markdown(report), args.results)
     print(markdown(report))
     return 0
 

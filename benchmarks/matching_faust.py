@@ -1,9 +1,9 @@
 """The spectral matching baseline on FAUST (BCICP's 5k re-meshing), by the Princeton protocol.
 
-Run from the repository root::
+Run from the repository root (``make learned-bench`` runs it)::
 
     python benchmarks/matching_faust.py [--data ../shared/data/correspondence/bcicp/Dataset/FAUST]
-                                        [--pairs FILE] [--limit N] [--workers 2]
+                                        [--pairs FILE] [--limit N] [--workers 2] [--page-only]
 
 For each pair of ``test_pairs.txt`` (first name the source, second the target) it embeds both
 shapes (``mesh_embedding``: the m = 30 cotangent-Laplacian eigenvectors, the theta = 0 case of
@@ -11,26 +11,28 @@ thesis eq. 4.2), matches them twice (``matching.match``: sign hypotheses, WKS hy
 ZoomOut to m; *intrinsic*, and *oriented*: also given the two meshes, so that it tells maps
 from their mirror images) and scores each target-to-source map on the source with heat-method
 geodesics (``evaluate.matching``), with and without the left-right symmetry. Writes
-``benchmarks/results/matching_faust.json``, ``.md`` and ``.png``; prints the mean errors and
-the times. Nothing is tuned on these pairs: the matcher's settings were chosen on 8 random
-pairs that are not in ``test_pairs.txt``, and its orientation step on pairs of FAUST people
-0-6 listed there (``benchmarks/learned_metric.py`` uses only people 7-9 for its report).
+``docs/results/matching-faust.json`` and ``.md`` and the curves
+``docs/results/matching-faust/curves.png`` (``benchmarks/pages.py``; ``--page-only``
+re-renders the page from the JSON), and every pair's scores to
+``benchmarks/out/matching-faust/pairs.json``; prints the mean errors and the times. Nothing is
+tuned on these pairs: the matcher's settings were chosen on 8 random pairs that are not in
+``test_pairs.txt``, and its orientation step on pairs of FAUST people 0-6 listed there
+(``benchmarks/learned_metric.py`` uses only people 7-9 for its report).
 """
 
 from __future__ import annotations
 
 import argparse
-import datetime
 import os
 import platform
-import sys
 import time
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 import numpy as np
 
-from machine import cpu_model
+import pages
+from shapemetric.datasets.faust import ground_truth_points, read_faust_shape, read_pairs
 from shapemetric.evaluate.matching import (
     THRESHOLDS,
     GeodesicDistances,
@@ -42,8 +44,6 @@ from shapemetric.evaluate.matching import (
     write_curve_plot,
     write_json,
 )
-from shapemetric.evaluate.readers.faust import ground_truth_points, read_faust_shape, read_pairs
-from shapemetric.files import atomic_path
 from shapemetric.matching.correspond import match
 from shapemetric.matching.embedding import DEFAULT_DIMENSION, mesh_embedding
 from shapemetric.matching.orientation import surface
@@ -51,7 +51,7 @@ from shapemetric.progress import progress_bar
 
 REPO = Path(__file__).resolve().parent.parent
 DATA = REPO / ".." / "shared" / "data" / "correspondence" / "bcicp" / "Dataset" / "FAUST"
-OUT = REPO / "benchmarks" / "results"
+PAGE = pages.PAGES["matching-faust"]
 #: the two matchers compared: without and with the meshes' orientation
 VARIANTS = ("intrinsic", "oriented")
 
@@ -113,12 +113,85 @@ def _subject(name: str) -> str:
     return digits[:-1] if digits.isdigit() else name
 
 
-def _machine() -> str:
-    cpu = cpu_model()
+def _platform() -> str:
     load = ", ".join(f"{x:.2f}" for x in os.getloadavg())
     return (
-        f"{cpu}, {os.cpu_count()} CPUs; {platform.platform()}; Python {platform.python_version()}, "
+        f"{platform.platform()}; Python {platform.python_version()}, "
         f"numpy {np.__version__}; load average at start {load}"
+    )
+
+
+def _table(report: dict) -> dict:
+    """label -> summary: each variant's pairs, then its same-person and other-person pairs."""
+    label = f"spectral, m = {report['m']}"
+    table = {}
+    for variant in VARIANTS:
+        table[f"{label}, {variant}: all pairs"] = report["summary"][variant]
+        for group in ("same person, other pose", "other person"):
+            key = f"{label}, {variant}: {group}"
+            if key in report["groups"]:
+                table[key] = report["groups"][key]
+    return table
+
+
+def markdown(report: dict) -> str:
+    """The page's body from the report."""
+    every, limit, listed, run = (
+        report["every"],
+        report["limit"],
+        report["pairs_listed"],
+        report["pairs_run"],
+    )
+    intrinsic, oriented = report["summary"]["intrinsic"], report["summary"]["oriented"]
+    sym = intrinsic["symmetric"]
+    per_pair = {v: report["times"][v] for v in VARIANTS}
+    times = ", ".join(
+        f"{v} matching {per_pair[v]['match_seconds']:.2f} s per pair" for v in VARIANTS
+    )
+    picture = Path(PAGE.pictures[0]).as_posix()
+    return "\n".join(
+        [
+            f"{report['platform']}.",
+            "",
+            f"Pairs: {run} of the {listed} in "
+            f"`{Path(report['pairs_file']).name}` (first name the source, second the target): "
+            f"lines 1, {1 + every}, {1 + 2 * every} and so on"
+            + (f", at most {limit}" if limit else "")
+            + ". The file lists 100 pairs of one person in two poses, then 200 pairs of two "
+            "people; a stride keeps that mix, the full list would take about "
+            f"{report['wall_seconds'] * listed / max(run, 1) / 60:.0f} min here.",
+            "",
+            "Method: the m = 30 eigenvectors of each shape's cotangent Laplacian (thesis eq. 4.2 "
+            "with theta = 0), matched by `shapemetric.matching.match` (16 sign hypotheses and a "
+            "WKS hypothesis, each refined by ZoomOut to size 12 and judged by its rigid fit; the "
+            "winner refined by ZoomOut to 30). *Intrinsic*: that alone. *Oriented*: the matcher "
+            "also gets the two meshes; it finishes more candidate maps and keeps the one that "
+            "preserves the surfaces' orientation with the least area distortion (module notes "
+            "of `matching.correspond`, step 5). Errors by the Princeton protocol (Kim et al. "
+            "2011): heat-method geodesic distance on the source between the predicted and the "
+            "true vertex of each of the 5,000 ground-truth points, over sqrt(source area). "
+            "*Symmetric*: each map also scored against the mirror-image truth (`.sym.vts`), the "
+            "better of the two kept, as Kim et al. do.",
+            "",
+            markdown_table(_table(report)).rstrip(),
+            "",
+            f"Intrinsic: mean geodesic error **{intrinsic['mean_error']:.4f}**, allowing the "
+            f"left-right symmetry **{sym['mean_error']:.4f}** ({sym['flipped_pairs']} of "
+            f"{run} maps came out mirrored; no intrinsic quantity tells them apart). "
+            f"Oriented: **{oriented['mean_error']:.4f}** "
+            f"({oriented['symmetric']['flipped_pairs']} mirrored). Fraction of points within "
+            f"0.05: {intrinsic['curve'][20]:.3f} intrinsic ({sym['curve'][20]:.3f} symmetric), "
+            f"{oriented['curve'][20]:.3f} oriented.",
+            "",
+            f"Times: {times}; embedding "
+            f"{report['times']['embedding_seconds_per_shape']:.2f} s per shape, evaluation "
+            f"{per_pair['intrinsic']['evaluation_seconds']:.2f} s per map (heat-method fields), "
+            f"each in one of {report['workers']} worker processes with one BLAS thread; wall "
+            f"{report['wall_seconds']:.0f} s.",
+            "",
+            f"![cumulative curves]({picture})",
+            "",
+        ]
     )
 
 
@@ -132,15 +205,19 @@ def main(argv=None) -> int:
     parser.add_argument("--limit", type=int, default=None, help="at most N pairs")
     parser.add_argument("--workers", type=int, default=2, help="processes (default 2)")
     parser.add_argument("--m", type=int, default=DEFAULT_DIMENSION, help="embedding size")
-    parser.add_argument("--out", type=Path, default=OUT, help="results folder")
+    pages.add_arguments(parser)
     args = parser.parse_args(argv)
+    if args.page_only:
+        pages.rerender(PAGE, markdown, args.results)
+        return 0
 
+    record = pages.provenance(PAGE, argv)
     data = args.data.resolve()
     pairs_file = args.pairs or data / "test_pairs.txt"
     pairs = read_pairs(pairs_file)
     total_listed = len(pairs)
     pairs = pairs[:: max(args.every, 1)][: args.limit]
-    machine = _machine()
+    platform_line = _platform()
     groups: dict[str, list[tuple[int, str]]] = {}
     for index, (source, target) in enumerate(pairs):
         groups.setdefault(source, []).append((index, target))
@@ -165,107 +242,55 @@ def main(argv=None) -> int:
     wall = time.perf_counter() - start
 
     label = f"spectral, m = {args.m}"
-    summaries, table, per_pair = {}, {}, {}
+    summaries, groups, per_pair = {}, {}, {}
     for variant in VARIANTS:
         runs = [r[variant] for r in results]
         summaries[variant] = summarise(runs)
         same = [r for r in runs if _subject(r["source"]) == _subject(r["target"])]
         other = [r for r in runs if _subject(r["source"]) != _subject(r["target"])]
-        table[f"{label}, {variant}: all pairs"] = summaries[variant]
         if same and other:
-            table[f"{label}, {variant}: same person, other pose"] = summarise(same)
-            table[f"{label}, {variant}: other person"] = summarise(other)
+            groups[f"{label}, {variant}: same person, other pose"] = summarise(same)
+            groups[f"{label}, {variant}: other person"] = summarise(other)
         per_pair[variant] = {
             "match_seconds": float(np.mean([r["seconds"] for r in runs])),
             "evaluation_seconds": float(np.mean([r["evaluation_seconds"] for r in runs])),
         }
-    embedding_seconds = float(np.mean(embed_seconds))
-    command = "python benchmarks/matching_faust.py" + "".join(
-        f" {a}" for a in (argv if argv is not None else sys.argv[1:])
-    )
     report = {
+        "provenance": record,
         "dataset": "FAUST, BCICP 5k re-meshing (Ren et al. 2018)",
         "pairs_file": str(pairs_file),
         "pairs_listed": total_listed,
         "pairs_run": len(pairs),
+        "every": args.every,
+        "limit": args.limit,
+        "m": args.m,
         "method": f"spectral embedding (m = {args.m}, theta = 0) + sign hypotheses + ZoomOut; "
         "intrinsic, and oriented (the meshes' orientation tells mirror images)",
-        "command": command,
-        "machine": machine,
-        "date": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
+        "platform": platform_line,
         "workers": args.workers,
         "wall_seconds": wall,
-        "times": {"embedding_seconds_per_shape": embedding_seconds, **per_pair},
+        "times": {"embedding_seconds_per_shape": float(np.mean(embed_seconds)), **per_pair},
         "thresholds": [round(float(t), 6) for t in THRESHOLDS],
         "summary": summaries,
-        "groups": {k: v for k, v in table.items() if not k.endswith("all pairs")},
-        "pairs": results,
+        "groups": groups,
     }
-    args.out.mkdir(parents=True, exist_ok=True)
-    write_json(report, args.out / "matching_faust.json")
+    out = PAGE.out_for(args.results)
+    out.mkdir(parents=True, exist_ok=True)
+    write_json({"pairs": results}, out / "pairs.json")
     curves = {f"{label}, {v}": summaries[v] for v in VARIANTS}
     curves[f"{label}, intrinsic, symmetric"] = summaries["intrinsic"]["symmetric"]
     write_curve_plot(
         curves,
-        args.out / "matching_faust.png",
+        PAGE.picture("curves.png", args.results),
         title=f"FAUST, {len(pairs)} pairs: spectral baseline",
     )
+    pages.write(PAGE, report, markdown(report), args.results)
     intrinsic, oriented = summaries["intrinsic"], summaries["oriented"]
     sym = intrinsic["symmetric"]
-    times = ", ".join(
-        f"{v} matching {per_pair[v]['match_seconds']:.2f} s per pair" for v in VARIANTS
-    )
-    text = "\n".join(
-        [
-            "# Matching: the spectral baseline on FAUST",
-            "",
-            f"{report['date']}; {machine}.",
-            "",
-            f"Command: `{command}`. Pairs: {len(pairs)} of the {total_listed} in "
-            f"`{pairs_file.name}` (first name the source, second the target): lines 1, "
-            f"{1 + args.every}, {1 + 2 * args.every} and so on"
-            + (f", at most {args.limit}" if args.limit else "")
-            + ". The file lists 100 pairs of one person in two poses, then 200 pairs of two "
-            "people; a stride keeps that mix, the full list would take about "
-            f"{wall * total_listed / max(len(pairs), 1) / 60:.0f} min here.",
-            "",
-            "Method: the m = 30 eigenvectors of each shape's cotangent Laplacian (thesis eq. 4.2 "
-            "with theta = 0), matched by `shapemetric.matching.match` (16 sign hypotheses and a "
-            "WKS hypothesis, each refined by ZoomOut to size 12 and judged by its rigid fit; the "
-            "winner refined by ZoomOut to 30). *Intrinsic*: that alone. *Oriented*: the matcher "
-            "also gets the two meshes; it finishes more candidate maps and keeps the one that "
-            "preserves the surfaces' orientation with the least area distortion (module notes "
-            "of `matching.correspond`, step 5). Errors by the Princeton protocol (Kim et al. "
-            "2011): heat-method geodesic distance on the source between the predicted and the "
-            "true vertex of each of the 5,000 ground-truth points, over sqrt(source area). "
-            "*Symmetric*: each map also scored against the mirror-image truth (`.sym.vts`), the "
-            "better of the two kept, as Kim et al. do.",
-            "",
-            markdown_table(table).rstrip(),
-            "",
-            f"Intrinsic: mean geodesic error **{intrinsic['mean_error']:.4f}**, allowing the "
-            f"left-right symmetry **{sym['mean_error']:.4f}** ({sym['flipped_pairs']} of "
-            f"{len(pairs)} maps came out mirrored; no intrinsic quantity tells them apart). "
-            f"Oriented: **{oriented['mean_error']:.4f}** "
-            f"({oriented['symmetric']['flipped_pairs']} mirrored). Fraction of points within "
-            f"0.05: {intrinsic['curve'][20]:.3f} intrinsic ({sym['curve'][20]:.3f} symmetric), "
-            f"{oriented['curve'][20]:.3f} oriented.",
-            "",
-            f"Times: {times}; embedding {embedding_seconds:.2f} s per shape, evaluation "
-            f"{per_pair['intrinsic']['evaluation_seconds']:.2f} s per map (heat-method fields), "
-            f"each in one of {args.workers} worker processes with one BLAS thread; wall "
-            f"{wall:.0f} s.",
-            "",
-            "![cumulative curves](matching_faust.png)",
-            "",
-        ]
-    )
-    with atomic_path(args.out / "matching_faust.md") as temporary:
-        temporary.write_text(text)
     print(
         f"intrinsic {intrinsic['mean_error']:.4f} (symmetric {sym['mean_error']:.4f}, "
         f"{sym['flipped_pairs']} mirrored); oriented {oriented['mean_error']:.4f} "
-        f"({oriented['symmetric']['flipped_pairs']} mirrored); {times}; wall {wall:.0f} s"
+        f"({oriented['symmetric']['flipped_pairs']} mirrored); wall {wall:.0f} s"
     )
     return 0
 

@@ -2,7 +2,7 @@
 
 Run from the repository root::
 
-    python benchmarks/mean_of_models.py MODEL_DIR MODEL_DIR [...] --out OUT [--split validation]
+    python benchmarks/mean_of_models.py MODEL_DIR MODEL_DIR [...] [--out OUT] [--split validation]
 
 Each model computes its map of every gaze shape with its own inference settings, exactly as
 ``shapemetric saliency --method learned`` does (each map has peak 1); the maps are averaged
@@ -13,7 +13,8 @@ The models' own scores come from ``evaluate saliency --model`` with one model ea
 
 Writes ``OUT/results.json``, ``OUT/report.md`` and the plots of ``evaluate saliency``, with
 the models' folders and weight digests (``learned_metric.model_fingerprint``) in
-``results["models"]``.
+``results["models"]``. OUT defaults to ``benchmarks/out/mean-of-models/`` (git-ignored): an
+exploratory run writes no result page.
 """
 
 from __future__ import annotations
@@ -27,9 +28,10 @@ from pathlib import Path
 
 import numpy as np
 
+import pages
 from learned_metric import model_fingerprint
 from machine import cpu_model
-from shapemetric.evaluate.readers.vr_gaze import read_vr_gaze
+from shapemetric.datasets.vr_gaze import read_vr_gaze
 from shapemetric.evaluate.saliency_benchmark import evaluate_dataset, write_report
 from shapemetric.files import atomic_path
 from shapemetric.learned.data import gaze_split
@@ -58,7 +60,12 @@ class MeanOfModels:
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("models", nargs="+", type=Path, help="model folders (learn train)")
-    parser.add_argument("--out", type=Path, required=True)
+    parser.add_argument(
+        "--out",
+        type=Path,
+        default=pages.OUT / "mean-of-models",
+        help="output folder (default %(default)s)",
+    )
     parser.add_argument("--split", choices=("validation", "training"), default="validation")
     parser.add_argument("--gaze", type=Path, default=GAZE)
     args = parser.parse_args(argv)

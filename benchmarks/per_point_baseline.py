@@ -2,7 +2,7 @@
 
 Run from the repository root (part of ``make learned-report``; needs the ``bench`` extra)::
 
-    python benchmarks/per_point_baseline.py [--targets fixation,salient,smoothed]
+    python benchmarks/per_point_baseline.py [--targets fixation,salient,smoothed] [--page-only]
 
 Issue 6 quotes a gradient-boosted per-point predictor as the bar the learned metric should
 beat. This script measures one on exactly the inputs, pools, split and scoring of the learned
@@ -10,46 +10,44 @@ metric, so that the two can be compared: scikit-learn's ``HistGradientBoostingRe
 (300 trees, learning rate 0.05, seed 0), fitted on every pool point of the 34 training gaze
 shapes, for each training target of ``learned.data.TARGETS``, with the SH amplitudes
 standardised per shape (as the network's first layer does), with the reported model's extra
-channels (``learned_metric.EXTRA``), with height and normal only, and with none. Its
+channels (``learned.recipe.RECOMMENDED_EXTRA``), with height and normal only, and with none. Its
 predictions are scored twice: at the 3,000 pool points of each validation shape, carried to
 every point by a Gaussian of width ``CARRY_WIDTH`` (one draw, where the learned metric
 averages several); and at every point, which a per-point learner can do
 and a dense metric cannot, so no interpolation is involved. Both are
 scored as ``evaluate saliency`` scores every method: peak AUC over blur, LCC, NSS.
 
-Writes ``benchmarks/results/per_point_baseline.json`` and ``.md``.
+Writes ``docs/results/per-point-baseline.json`` and ``.md`` (``benchmarks/pages.py``;
+``--page-only`` re-renders the page from the JSON).
 """
 
 from __future__ import annotations
 
 import argparse
-import datetime
-import json
 import os
-import platform
 import sys
 import time
 from pathlib import Path
 
 import numpy as np
 
-from machine import cpu_model
-from shapemetric.evaluate.measures import auc_blur_curves, lcc, nss
-from shapemetric.evaluate.readers.vr_gaze import read_vr_gaze
+import pages
+from shapemetric.datasets.vr_gaze import read_vr_gaze
 from shapemetric.evaluate.saliency_benchmark import BLUR_SCALES
-from shapemetric.files import atomic_path
 from shapemetric.learned.data import TARGETS, cached_pools, gaze_split
 from shapemetric.learned.features import EXTRA_CHANNELS, FeatureSettings, raw_features
+from shapemetric.learned.recipe import RECOMMENDED_EXTRA, TRAINING_GRID
+from shapemetric.measures.maps import auc_blur_curves, lcc, nss
 from shapemetric.mesh.interpolate import gaussian_interpolate
 from shapemetric.mesh.normalise import normalising_frame
 from shapemetric.mesh.validate import validate_shape
 
 REPO = Path(__file__).resolve().parent.parent
 GAZE = REPO / ".." / "shared" / "data" / "saliency" / "vr_gaze"
-OUT = REPO / "benchmarks" / "results"
+PAGE = pages.PAGES["per-point-baseline"]
 CACHE = Path(os.environ.get("SHAPEMETRIC_CACHE", Path.home() / ".cache" / "shapemetric"))
-#: the reported model's input settings and pool (learn train defaults; learned_metric.EXTRA)
-FEATURES = FeatureSettings(grid=192, extra=("height", "normal", "visibility", "openness"))
+#: the reported model's input settings and pool (the defaults of ``learned.recipe.Recipe``)
+FEATURES = FeatureSettings(grid=TRAINING_GRID, extra=RECOMMENDED_EXTRA)
 POOL, SEED = 3000, 0
 #: the extra channels of each input variant compared
 VARIANTS = (FEATURES.extra, ("height", "normal"), ())
@@ -118,12 +116,34 @@ def _scores(model, pools, extra: tuple[str, ...], records, dense=None) -> dict:
     return {"mean": mean, "per_shape": per_shape}
 
 
-def main(argv=None) -> int:
-    from sklearn.ensemble import HistGradientBoostingRegressor
+def markdown(report: dict) -> str:
+    """The page's body from the report."""
+    lines = [
+        f"Trained on {report['training_points']} pool points of the 34 training gaze shapes; "
+        "scored on the 8 validation shapes as `evaluate saliency` scores every method.",
+        "",
+        "| target | inputs | predicted at | AUC | LCC | NSS | fit s |",
+        "|---|---|---|---:|---:|---:|---:|",
+    ]
+    for r in report["rows"]:
+        m = r["mean"]
+        lines.append(
+            f"| {r['target']} | {r['inputs']} | {r.get('at', AT[0])} | {m['auc']:.3f} | "
+            f"{m['lcc']:.3f} | {m['nss']:.3f} | {r['fit_seconds']:.0f} |"
+        )
+    return "\n".join(lines) + "\n"
 
+
+def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--targets", default=",".join(TARGETS), help="training targets")
+    pages.add_arguments(parser)
     args = parser.parse_args(argv)
+    if args.page_only:
+        pages.rerender(PAGE, markdown, args.results)
+        return 0
+    from sklearn.ensemble import HistGradientBoostingRegressor
+
     targets = [t for t in args.targets.split(",") if t]
     if not targets:
         raise SystemExit("--targets: name at least one target")
@@ -133,6 +153,7 @@ def main(argv=None) -> int:
 
     if not GAZE.is_dir():
         raise SystemExit(f"{GAZE}: the shared data are needed")
+    record = pages.provenance(PAGE, argv)
     records = {r.name: r for r in read_vr_gaze(GAZE)}
     train_names, validation_names = gaze_split(list(records))
     rows, dense = [], None
@@ -163,41 +184,13 @@ def main(argv=None) -> int:
                 rows.append(row)
                 print(row["target"], row["inputs"], at, row["mean"], file=sys.stderr)
     report = {
-        "date": datetime.date.today().isoformat(),
-        "machine": {
-            "cpu": cpu_model(),
-            "cores": os.cpu_count(),
-            "python": platform.python_version(),
-        },
-        "command": " ".join(["python benchmarks/per_point_baseline.py", *(argv or sys.argv[1:])]),
+        "provenance": record,
         "training_points": sum(len(p.vertices) for p in train),
         "validation_shapes": validation_names,
         "rows": rows,
     }
-    OUT.mkdir(parents=True, exist_ok=True)
-    with atomic_path(OUT / "per_point_baseline.json") as tmp:
-        tmp.write_text(json.dumps(report, indent=2) + "\n")
-    lines = [
-        "# A per-point gradient-boosting baseline on the learned metric's inputs",
-        "",
-        f"Machine: {report['machine']['cpu']}, {report['machine']['cores']} cores. "
-        f"Date {report['date']}. Command: `{report['command']}`.",
-        "",
-        f"Trained on {report['training_points']} pool points of the 34 training gaze shapes; "
-        "scored on the 8 validation shapes as `evaluate saliency` scores every method.",
-        "",
-        "| target | inputs | predicted at | AUC | LCC | NSS | fit s |",
-        "|---|---|---|---:|---:|---:|---:|",
-    ]
-    for r in rows:
-        m = r["mean"]
-        lines.append(
-            f"| {r['target']} | {r['inputs']} | {r.get('at', AT[0])} | {m['auc']:.3f} | "
-            f"{m['lcc']:.3f} | {m['nss']:.3f} | {r['fit_seconds']:.0f} |"
-        )
-    with atomic_path(OUT / "per_point_baseline.md") as tmp:
-        tmp.write_text("\n".join(lines) + "\n")
-    print(f"wrote {OUT / 'per_point_baseline.md'}", file=sys.stderr)
+    path = pages.write(PAGE, report, markdown(report), args.results)
+    print(f"wrote {path}", file=sys.stderr)
     return 0
 
 

@@ -4,7 +4,7 @@ Run from the repository root (``make bench`` runs the first line)::
 
     python benchmarks/saliency_timing.py
     python benchmarks/saliency_timing.py --dragon437k /path/to/dragon_vrip.ply
-    python benchmarks/saliency_timing.py --quick --out /tmp/benchout
+    python benchmarks/saliency_timing.py --quick --results /tmp/benchout
 
 Every configuration runs in a fresh Python process, so its peak resident memory is its own:
 the worker loads the mesh once, does one untimed warm-up run (numba compiles on first use),
@@ -13,8 +13,8 @@ C (interpolation) and of the total, with the total's min and max.
 
 Two sets are measured: each mesh at thesis settings (N = 5000, grid 256), and a scale curve
 on bunny00 over N. Meshes not found (the shared data lives outside the repository) are
-skipped with a note. Results go to ``saliency_timing.json`` and ``saliency_timing.md`` in
-``--out`` (default ``benchmarks/results``).
+skipped with a note. Results go to ``docs/results/saliency-timing.json`` and ``.md``
+(``benchmarks/pages.py``; ``--page-only`` re-renders the page from the JSON).
 """
 
 from __future__ import annotations
@@ -31,14 +31,14 @@ import resource
 import statistics
 import subprocess
 import sys
-import tempfile
 import time
 from pathlib import Path
 
+import pages
 from machine import cpu_model
 
 REPO = Path(__file__).resolve().parent.parent
-DEFAULT_OUT = REPO / "benchmarks" / "results"
+PAGE = pages.PAGES["saliency-timing"]
 
 # (name, path relative to the repository root); dragon_res2.ply is the 100k-vertex dragon.
 MESHES = [
@@ -194,12 +194,9 @@ def scale_table(rows: list[dict]) -> list[str]:
 
 
 def markdown(report: dict) -> str:
-    """The two result tables with a header naming machine and protocol."""
+    """The page's body: the two result tables with the platform and the protocol."""
     machine, settings = report["machine"], report["settings"]
     lines = [
-        "# Saliency timing",
-        "",
-        f"{machine['date']}; {machine['cpu_model']}, {machine['cpu_count']} CPUs; "
         f"{machine['platform']}; Python {machine['python']}, numpy {machine['numpy']}, "
         f"scipy {machine['scipy']}, numba {machine['numba']}; load average at start "
         + ", ".join(f"{x:.2f}" for x in machine["load_average_at_start"])
@@ -228,20 +225,6 @@ def markdown(report: dict) -> str:
     return "\n".join(lines) + "\n"
 
 
-def write_atomic(path: Path, text: str) -> None:
-    """Write ``text`` to ``path`` through a temporary file in the same folder."""
-    with tempfile.NamedTemporaryFile(
-        "w", encoding="utf-8", dir=path.parent, prefix=f".{path.name}.", delete=False
-    ) as handle:
-        handle.write(text)
-    try:
-        os.chmod(handle.name, 0o644)  # NamedTemporaryFile makes it private (0600)
-        os.replace(handle.name, path)
-    except OSError:
-        os.unlink(handle.name)
-        raise
-
-
 def find_meshes(dragon437k: str | None) -> tuple[list[tuple[str, str, Path]], list[dict]]:
     """The meshes present as (name, path as given, file), and those missing."""
     candidates = [(name, path, REPO / path) for name, path in MESHES]
@@ -257,10 +240,13 @@ def find_meshes(dragon437k: str | None) -> tuple[list[tuple[str, str, Path]], li
     return found, skipped
 
 
-def run_benchmark(repeats: int, scale_repeats: int, scale_n, dragon437k, out: Path) -> dict:
-    """Measure every mesh found and the scale curve; write and return the report."""
+def run_benchmark(
+    repeats: int, scale_repeats: int, scale_n, dragon437k, results: Path, argv=None
+) -> dict:
+    """Measure every mesh found and the scale curve; write the page and return the report."""
     found, skipped = find_meshes(dragon437k)
     report = {
+        "provenance": pages.provenance(PAGE, argv),
         "machine": machine_info(),
         "settings": {
             "n_samples": THESIS_N,
@@ -302,9 +288,7 @@ def run_benchmark(repeats: int, scale_repeats: int, scale_n, dragon437k, out: Pa
                 )
             report["scale_curve"].append(row)
 
-    out.mkdir(parents=True, exist_ok=True)
-    write_atomic(out / "saliency_timing.json", json.dumps(report, indent=2) + "\n")
-    write_atomic(out / "saliency_timing.md", markdown(report))
+    pages.write(PAGE, report, markdown(report), results)
     return report
 
 
@@ -324,7 +308,7 @@ def main(argv=None) -> int:
         type=positive_int,
         help="timed runs per configuration (default 5, 3 on the scale curve, 1 with --quick)",
     )
-    parser.add_argument("--out", type=Path, default=DEFAULT_OUT, help="folder for the results")
+    pages.add_arguments(parser)
     parser.add_argument(
         "--quick",
         action="store_true",
@@ -340,14 +324,17 @@ def main(argv=None) -> int:
         result = run_worker(args.worker, args.n_samples, args.grid, args.repeats or 1)
         print(json.dumps(result))
         return 0
+    if args.page_only:
+        pages.rerender(PAGE, markdown, args.results)
+        return 0
 
     repeats = args.repeats or (1 if args.quick else 5)
     scale_repeats = args.repeats or (1 if args.quick else 3)
     scale_n = QUICK_SCALE_N if args.quick else SCALE_N
-    report = run_benchmark(repeats, scale_repeats, scale_n, args.dragon437k, args.out)
+    report = run_benchmark(repeats, scale_repeats, scale_n, args.dragon437k, args.results, argv)
     print()
     print(markdown(report))
-    print(f"wrote {args.out / 'saliency_timing.json'} and {args.out / 'saliency_timing.md'}")
+    print(f"wrote {PAGE.markdown_path(args.results)} and {PAGE.json_path(args.results)}")
     return 0
 
 
