@@ -16,6 +16,7 @@ ROOT = Path(__file__).resolve().parents[1] / "src" / "shapemetric"
 LAYERS = {
     "errors": 0,
     "data": 0,  # the bundled example meshes
+    "_lazy": 0,
     "files": 1,
     "progress": 1,
     "metric": 2,
@@ -177,3 +178,31 @@ def test_verbs_never_import_each_other():
     verbs = {m for m in edges if m.startswith("shapemetric.cli.") and "._" not in m}
     crossing = [(m, t) for m in verbs for t in edges[m] if t in verbs]
     assert crossing == []
+
+
+@pytest.mark.parametrize(
+    "package",
+    ["shapemetric", "shapemetric.measures", "shapemetric.evaluate", "shapemetric.datasets"],
+)
+def test_every_lazy_name_resolves_to_its_definition(package):
+    import importlib
+
+    module = importlib.import_module(package)
+    assert sorted(module.__all__) == sorted(module._NAMES) and module.__all__
+    for name in module.__all__:
+        value = getattr(module, name)
+        assert getattr(value, "__name__", name) == name
+    with pytest.raises(AttributeError, match="no attribute"):
+        module.not_a_name  # noqa: B018
+
+
+def test_a_light_module_does_not_import_its_heavy_siblings():
+    import subprocess
+    import sys
+
+    code = (
+        "import sys; import shapemetric.measures.gini; "
+        "print('scipy.stats' in sys.modules, 'shapemetric.measures.maps' in sys.modules)"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.split() == ["False", "False"]

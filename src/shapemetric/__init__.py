@@ -7,31 +7,20 @@ The names below are imported on first use, so that ``import shapemetric`` (and t
 line's start-up) costs nothing until a job is used.
 """
 
-from __future__ import annotations
-
-import importlib
+from shapemetric._lazy import lazy_names
 
 __version__ = "0.1.0"
 
-#: public name -> module that defines it
-_PUBLIC = {
-    "InvalidInputError": "shapemetric.errors",
-    "SaliencyParameters": "shapemetric.saliency.sparse_metric",
-    "SaliencyResult": "shapemetric.saliency.sparse_metric",
-    "compute_saliency": "shapemetric.saliency.sparse_metric",
-    "Shape": "shapemetric.mesh.validate",
-    "load_shape": "shapemetric.mesh.io",
-    "validate_shape": "shapemetric.mesh.validate",
+#: public name -> submodule that defines it
+_NAMES = {
+    "InvalidInputError": "errors",
+    "SaliencyParameters": "saliency.sparse_metric",
+    "SaliencyResult": "saliency.sparse_metric",
+    "compute_saliency": "saliency.sparse_metric",
+    "Shape": "mesh.validate",
+    "load_shape": "mesh.io",
+    "validate_shape": "mesh.validate",
 }
 
-__all__ = sorted(_PUBLIC)
-
-
-def __getattr__(name: str):
-    if name in _PUBLIC:
-        return getattr(importlib.import_module(_PUBLIC[name]), name)
-    raise AttributeError(f"module 'shapemetric' has no attribute {name!r}")
-
-
-def __dir__() -> list[str]:
-    return sorted([*globals(), *_PUBLIC])
+__getattr__, __dir__ = lazy_names(__name__, _NAMES)
+__all__ = sorted(_NAMES)

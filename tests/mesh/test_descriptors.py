@@ -137,3 +137,25 @@ def test_quadrature_exists_for_supported_bands(bands):
     quad = sphere_quadrature(bands)
     assert quad.basis.shape[1] == bands**2
     assert quadrature_for(bands, 10**6).basis.shape[1] == bands**2  # capped at the largest rule
+
+
+def test_a_cached_sphere_rule_is_the_computed_one_bit_for_bit(tmp_path, monkeypatch):
+    from shapemetric.mesh import descriptors
+
+    monkeypatch.setenv("SHAPEMETRIC_CACHE", str(tmp_path))
+    descriptors.sphere_quadrature.cache_clear()
+    try:
+        first = descriptors.sphere_quadrature(8, 21)  # computed, then stored
+        stored = list((tmp_path / "sphere").glob("sh8_lebedev21_*.npz"))
+        assert len(stored) == 1
+        descriptors.sphere_quadrature.cache_clear()
+        again = descriptors.sphere_quadrature(8, 21)  # read back from the cache
+        slow = descriptors.computed_sphere_quadrature(8, 21)
+        for name in ("directions", "weights", "basis", "band"):
+            assert np.array_equal(getattr(again, name), getattr(slow, name))
+            assert np.array_equal(getattr(first, name), getattr(slow, name))
+        stored[0].write_bytes(b"damaged")  # a damaged file is recomputed, not trusted
+        descriptors.sphere_quadrature.cache_clear()
+        assert np.array_equal(descriptors.sphere_quadrature(8, 21).basis, slow.basis)
+    finally:
+        descriptors.sphere_quadrature.cache_clear()

@@ -1,30 +1,26 @@
 """Readers of public data set formats: human saliency and interest points (VR gaze, Schelling,
 Dutagaci) and correspondence (FAUST). A leaf: nothing here imports a job. Each module names its
-source."""
+source.
 
-from shapemetric.datasets.dutagaci import (
-    DutagaciModel,
-    read_dutagaci,
-    read_model,
-    read_point_ids,
-)
-from shapemetric.datasets.schelling import (
-    SchellingShape,
-    read_pid,
-    read_schelling,
-    read_val,
-)
-from shapemetric.datasets.vr_gaze import GazeShape, read_vr_gaze
+Names are imported on first use, so that one light module of this package does not pull in
+its heavy siblings.
+"""
 
-__all__ = [
-    "DutagaciModel",
-    "GazeShape",
-    "SchellingShape",
-    "read_dutagaci",
-    "read_model",
-    "read_pid",
-    "read_point_ids",
-    "read_schelling",
-    "read_val",
-    "read_vr_gaze",
-]
+from shapemetric._lazy import lazy_names
+
+#: public name -> submodule that defines it
+_NAMES = {
+    "DutagaciModel": "dutagaci",
+    "GazeShape": "vr_gaze",
+    "SchellingShape": "schelling",
+    "read_dutagaci": "dutagaci",
+    "read_model": "dutagaci",
+    "read_pid": "schelling",
+    "read_point_ids": "dutagaci",
+    "read_schelling": "schelling",
+    "read_val": "schelling",
+    "read_vr_gaze": "vr_gaze",
+}
+
+__getattr__, __dir__ = lazy_names(__name__, _NAMES)
+__all__ = sorted(_NAMES)

@@ -405,7 +405,7 @@ def evaluate_faust(
             return mesh_embedding(shape.vertices, shape.faces, m=m)
 
     shapes, embeddings, surfaces, extras, cases = {}, {}, {}, {}, []
-    with progress_bar(len(pairs), "pairs", progress) as bar:
+    with progress_bar(len(pairs), "pairs", progress, unit="pair") as bar:
         for source, target in pairs:
             for name in (source, target):
                 if name not in shapes:

@@ -178,7 +178,7 @@ def evaluate_robustness(
     table = corruptions()
     per_mesh: dict = {}
     total = len(shapes) * len(table)
-    with progress_bar(total, "robustness", progress) as bar:
+    with progress_bar(total, "robustness", progress, unit="corruption") as bar:
         for mesh_index, (name, shape) in enumerate(shapes.items()):
             rng = np.random.default_rng([seed, mesh_index])
             corrupted = {}

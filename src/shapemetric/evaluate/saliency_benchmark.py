@@ -126,7 +126,7 @@ def evaluate_dataset(
     parameters = SaliencyParameters(
         seed=seed, **({"n_samples": samples} if samples is not None else {})
     )
-    with progress_bar(len(shapes), "shapes", progress) as bar:
+    with progress_bar(len(shapes), "shapes", progress, unit="shape") as bar:
         for shape_data in shapes:
             shape = validate_shape(shape_data.points, shape_data.faces)
             mode = "points" if shape.is_point_cloud else "mesh"

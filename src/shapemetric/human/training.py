@@ -140,8 +140,9 @@ def _train(directory, bodies, poses, settings, resume, progress) -> HumanPrior:
             optimisers={name: t.state_dict() for name, t in trainers.items()},
         )
 
-    bar = progress_bar(settings.steps - done, f"training {settings.method} priors", progress)
-    bar.unit = "step"
+    bar = progress_bar(
+        settings.steps - done, f"training {settings.method} priors", progress, unit="cycle"
+    )
     started = time.perf_counter()
     for step in range(done + 1, settings.steps + 1):
         row: dict[str, float] = {"step": step}

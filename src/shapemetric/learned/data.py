@@ -132,7 +132,7 @@ def gaze_pools(
     if names is not None:
         shapes = [s for s in shapes if s.name in set(names)]
     pools = []
-    with progress_bar(len(shapes), "gaze shapes", progress) as bar:
+    with progress_bar(len(shapes), "gaze shapes", progress, unit="shape") as bar:
         for k, s in enumerate(shapes):
             shape = validate_shape(s.points, s.faces)
             rng = np.random.default_rng([seed, k])
@@ -151,7 +151,7 @@ def faust_pools(
 
     names = sorted(names) if names is not None else faust_shapes(directory)
     pools, template = [], None
-    with progress_bar(len(names), "FAUST shapes", progress) as bar:
+    with progress_bar(len(names), "FAUST shapes", progress, unit="shape") as bar:
         for name in names:
             s = read_faust_shape(directory, name)
             if template is None:

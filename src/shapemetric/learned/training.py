@@ -277,7 +277,7 @@ def train(
     try:
         with (
             torch.random.fork_rng(),
-            progress_bar(settings.steps - trainer.step, "steps", progress) as bar,
+            progress_bar(settings.steps - trainer.step, "training", progress, unit="step") as bar,
         ):
             trainer.net.train()
             while trainer.step < settings.steps:

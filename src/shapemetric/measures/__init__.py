@@ -1,25 +1,24 @@
 """Measures of saliency maps: Gini index and Lorenz curve, ROC AUC, LCC, NSS and AUC over blur
-scales. A leaf below the jobs: the saliency methods, training and the evaluation all use it."""
+scales. A leaf below the jobs: the saliency methods, training and the evaluation all use it.
 
-from shapemetric.measures.gini import gini_index, lorenz_curve
-from shapemetric.measures.maps import (
-    BlurCurve,
-    auc_blur_curve,
-    auc_blur_curves,
-    gaussian_blur,
-    lcc,
-    nss,
-)
-from shapemetric.measures.roc import roc_auc
+Names are imported on first use, so that one light module of this package does not pull in
+its heavy siblings.
+"""
 
-__all__ = [
-    "BlurCurve",
-    "auc_blur_curve",
-    "auc_blur_curves",
-    "gaussian_blur",
-    "gini_index",
-    "lcc",
-    "lorenz_curve",
-    "nss",
-    "roc_auc",
-]
+from shapemetric._lazy import lazy_names
+
+#: public name -> submodule that defines it
+_NAMES = {
+    "BlurCurve": "maps",
+    "auc_blur_curve": "maps",
+    "auc_blur_curves": "maps",
+    "gaussian_blur": "maps",
+    "gini_index": "gini",
+    "lcc": "maps",
+    "lorenz_curve": "gini",
+    "nss": "maps",
+    "roc_auc": "roc",
+}
+
+__getattr__, __dir__ = lazy_names(__name__, _NAMES)
+__all__ = sorted(_NAMES)

@@ -10,12 +10,12 @@ enough for the voxel size (see ``quadrature_for``).
 
 from __future__ import annotations
 
+import os
 from dataclasses import dataclass
 from functools import lru_cache
+from pathlib import Path
 
 import numpy as np
-from scipy.integrate import lebedev_rule
-from scipy.special import sph_harm_y
 
 from shapemetric.mesh.distance_field import DistanceField
 
@@ -133,10 +133,32 @@ def sphere_quadrature(bands: int, order: int | None = None) -> SphereQuadrature:
     for products of two functions of degree < bands) with the real SH basis of the bands.
 
     The rule is octahedrally symmetric, so reflecting the shape in a coordinate plane
-    permutes the directions and leaves the amplitudes exactly unchanged.
+    permutes the directions and leaves the amplitudes exactly unchanged. Rules are kept in the
+    user's cache folder (``cache_folder()``) after their first use, which spares later runs
+    the import of scipy's quadrature and special functions; the cached rule is the computed
+    one, bit for bit.
     """
     least = 2 * bands - 1
     order = min(o for o in LEBEDEV_ORDERS if o >= (least if order is None else order))
+    path = _cache_path(bands, order)
+    if path is not None and path.is_file():
+        try:
+            with np.load(path, allow_pickle=False) as data:
+                arrays = [data[key] for key in ("directions", "weights", "basis", "band")]
+            return SphereQuadrature(*arrays)
+        except (OSError, ValueError, KeyError, EOFError):
+            pass  # a damaged cache file is recomputed and rewritten
+    rule = computed_sphere_quadrature(bands, order)
+    if path is not None:
+        _store(path, rule)
+    return rule
+
+
+def computed_sphere_quadrature(bands: int, order: int) -> SphereQuadrature:
+    """``sphere_quadrature`` computed with scipy, without the cache."""
+    from scipy.integrate import lebedev_rule
+    from scipy.special import sph_harm_y
+
     directions, weights = lebedev_rule(order)
     directions = directions.T
     polar = np.arccos(np.clip(directions[:, 2], -1.0, 1.0))
@@ -154,6 +176,41 @@ def sphere_quadrature(bands: int, order: int | None = None) -> SphereQuadrature:
             degree.append(ell)
     basis = np.stack(columns, axis=1) * weights[:, None]
     return SphereQuadrature(directions, weights, basis, np.asarray(degree))
+
+
+def cache_folder() -> Path:
+    """Where computed rules are kept: ``$SHAPEMETRIC_CACHE``, else
+    ``$XDG_CACHE_HOME/shapemetric`` or ``~/.cache/shapemetric``."""
+    if os.environ.get("SHAPEMETRIC_CACHE"):
+        return Path(os.environ["SHAPEMETRIC_CACHE"])
+    base = os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache"
+    return Path(base) / "shapemetric"
+
+
+def _cache_path(bands: int, order: int) -> Path | None:
+    if os.environ.get("SHAPEMETRIC_NO_CACHE") == "1":
+        return None
+    import scipy  # the package alone, cheap; its rules may change between releases
+
+    return cache_folder() / "sphere" / f"sh{bands}_lebedev{order}_scipy{scipy.__version__}.npz"
+
+
+def _store(path: Path, rule: SphereQuadrature) -> None:
+    """Write the rule atomically; a cache that cannot be written is simply not used."""
+    from shapemetric.files import atomic_path
+
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        with atomic_path(path) as temporary:
+            np.savez(
+                temporary,
+                directions=rule.directions,
+                weights=rule.weights,
+                basis=rule.basis,
+                band=rule.band,
+            )
+    except OSError:
+        pass
 
 
 def shell_radii(scales, shells: int) -> tuple[np.ndarray, np.ndarray]:
