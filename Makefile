@@ -5,7 +5,7 @@ PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
 DEMO   ?= demo-output
 
-.PHONY: demo test docs bench report human-report learned-report learned-bench pages browser \
+.PHONY: demo test docs models bench report human-report learned-report learned-bench pages browser \
 	fixtures clean
 
 # the environment takes about 3.2 GB (torch 754 MB, VTK 566 MB, warp 401 MB for anny); pip's
@@ -18,12 +18,15 @@ $(STAMP): pyproject.toml
 		-e '.[render,face,web,dev,docs,human]'
 	touch $(STAMP)
 
+# every job on bundled, freely licensed inputs with the bundled models -> demo-output/index.html
 demo: $(STAMP)
 	mkdir -p $(DEMO)
 	$(VENV)/bin/shapemetric saliency src/shapemetric/data/bunny.ply \
 		-o $(DEMO)/bunny_saliency.ply --values $(DEMO)/bunny_saliency.npy \
 		--render $(DEMO)/bunny_saliency.png
-	@echo "wrote $(DEMO)/bunny_saliency.ply, .npy and .png"
+	$(VENV)/bin/shapemetric beautify src/shapemetric/data/astronaut.jpg \
+		-o $(DEMO)/astronaut_beautified.jpg
+	$(PY) -m shapemetric.viz.demo_page $(DEMO)
 
 # headless Chromium for the web app's end-to-end tests: Debian's package, installed when
 # running as root (CI); elsewhere the browser tests skip and say why
@@ -74,6 +77,11 @@ learned-report: $(STAMP)
 learned-bench: $(STAMP)
 	$(PY) benchmarks/learned_timing.py
 	$(PY) benchmarks/matching_faust.py
+
+# re-creates every bundled model (src/shapemetric/models/) from ../shared/data with the commands
+# in their cards, and rewrites the cards (scores, sizes, SHA-256)
+models: $(STAMP)
+	$(PY) benchmarks/build_models.py
 
 # re-render every result page from its JSON (nothing is rerun)
 pages: $(STAMP)

@@ -23,6 +23,7 @@ VERBS = {
     "match": ("match", "vertex correspondence between two shapes (spectral or learned)"),
     "learn": ("learn", "learn the unified saliency + matching metric (thesis ch. 4)"),
     "human": ("human", "human body shape and pose priors (thesis ch. 6)"),
+    "models": ("models", "the trained models bundled with shapemetric"),
 }
 
 

@@ -264,17 +264,39 @@ def learned_model(methods, folder):
         if folder is not None:
             raise InvalidInputError("--model is used by method 'learned' only")
         return None
-    if folder is None:
-        raise InvalidInputError(
-            "method 'learned' needs --model MODEL_DIR (from shapemetric learn train)"
-        )
     try:
         from shapemetric.learned.store import load_model
     except ImportError:
         raise InvalidInputError(
             "method 'learned' needs torch: pip install 'shapemetric[torch]'"
         ) from None
-    return load_model(folder)
+    return load_model(model_folder(folder, "learned", "--model"))
+
+
+def model_folder(given: str | None, job: str, option: str) -> Path:
+    """The folder or file a model option names: the user's path, or the bundled model of
+    ``job`` when the option is not given or says ``default``."""
+    from shapemetric import models
+    from shapemetric.errors import InvalidInputError
+
+    if given is not None and given != models.DEFAULT_NAME:
+        return Path(given)
+    name = models.DEFAULTS[job]
+    if name not in {c.name for c in models.cards()}:
+        raise InvalidInputError(
+            f"no {name} model is bundled with this installation: give {option} PATH"
+        )
+    return models.bundled(name)
+
+
+def face_prior(given: str | None):
+    """The face prior of --prior, or the bundled one."""
+    from shapemetric.face.prior import FacePrior
+
+    path = model_folder(given, "face", "--prior")
+    if path.is_dir() and (path / "prior.npz").is_file():  # a model folder (bundled, exported)
+        path = path / "prior.npz"
+    return FacePrior.load(path)
 
 
 def add_method_options(p) -> None:
@@ -290,7 +312,9 @@ def add_method_options(p) -> None:
         help="saliency method: " + "; ".join(f"{k}: {v}" for k, v in METHODS.items()),
     )
     p.add_argument(
-        "--model", help="trained model folder of method 'learned' (shapemetric learn train)"
+        "--model",
+        help="model folder of method 'learned' (shapemetric learn train); the bundled "
+        "learned-metric when not given",
     )
     p.add_argument(
         "--samples",
@@ -393,7 +417,11 @@ def add_matching_options(p) -> None:
     p.add_argument(
         "--m", type=positive, default=DEFAULT_DIMENSION, help="embedding size (as thesis §4.4.5)"
     )
-    p.add_argument("--model", help="learned-metric model folder (shapemetric learn train)")
+    p.add_argument(
+        "--model",
+        help="learned-metric model folder (shapemetric learn train), or 'default' for the "
+        "bundled one; without it the embeddings are spectral only",
+    )
     p.add_argument(
         "--theta",
         type=float,
@@ -447,7 +475,7 @@ def learned_embedder(args):
         return None
     from shapemetric.learned.embedding import learned_embedding
 
-    model = learned_model("learned", args.model)
+    model = learned_model("learned", args.model)  # 'default': the bundled model
     computed = {}
 
     def embed(shape, alone: bool):

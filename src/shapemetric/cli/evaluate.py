@@ -28,7 +28,10 @@ def configure(verb: str, p) -> None:
         "--limit", type=common.positive, default=None, help="only the first N shapes (by name)"
     )
     s.add_argument("--seed", type=common.non_negative, default=0, help="random seed of 'ours'")
-    s.add_argument("--model", help="trained model folder, for method 'learned'")
+    s.add_argument(
+        "--model",
+        help="model folder of method 'learned'; the bundled learned-metric when not given",
+    )
     s.add_argument(
         "--samples",
         type=int,
@@ -57,7 +60,10 @@ def configure(verb: str, p) -> None:
     _add_methods(r)
     common.add_out_folder(r, "folder for robustness.json and robustness.md")
     r.add_argument("--seed", type=common.non_negative, default=0, help="seed of the corruptions")
-    r.add_argument("--model", help="trained model folder, for method 'learned'")
+    r.add_argument(
+        "--model",
+        help="model folder of method 'learned'; the bundled learned-metric when not given",
+    )
     common.add_force(r)
     common.add_json(r)
     common.add_quiet(r)

@@ -62,7 +62,11 @@ def _configure_beautify(p) -> None:
         help="output photo (same format), or for a folder of photos an output folder (new or "
         "empty unless --force)",
     )
-    p.add_argument("--prior", required=True, help="face prior from 'shapemetric face build-prior'")
+    p.add_argument(
+        "--prior",
+        help="face prior from 'shapemetric face build-prior'; the bundled face-prior-300w "
+        "(research use only) when not given",
+    )
     p.add_argument(
         "--weight",
         action="append",
@@ -262,7 +266,6 @@ def run_beautify(args) -> int:
 
     from shapemetric.errors import InvalidInputError
     from shapemetric.face.image_io import read_image
-    from shapemetric.face.prior import FacePrior
     from shapemetric.progress import progress_bar
 
     weights = _parse_weights(args.weight)
@@ -284,7 +287,7 @@ def run_beautify(args) -> int:
         if suffix not in WRITABLE_IMAGES:
             raise InvalidInputError(f"-o {args.output}: use a .jpg, .png or .webp name")
         targets = [common.output(args.output, suffix, "-o", [source])]
-    prior = FacePrior.load(args.prior)
+    prior = common.face_prior(args.prior)
     source_landmarks = None
     if args.source:
         from shapemetric.face.landmarks import detect_faces

@@ -4,7 +4,6 @@ priors."""
 from __future__ import annotations
 
 import json
-from pathlib import Path
 
 from shapemetric.cli import _common as common
 
@@ -72,7 +71,10 @@ def configure(verb: str, p) -> None:
         description="Draw samples from a trained model into a new (or empty) folder; with "
         "--force, a non-empty folder is replaced as a whole.",
     )
-    s.add_argument("--model", required=True, help="model folder from `human train`")
+    s.add_argument(
+        "--model",
+        help="model folder from `human train`; the bundled human-priors when not given",
+    )
     s.add_argument("--n", type=common.positive, required=True, help="number of samples")
     common.add_out_folder(s, "output folder", flags=("-o", "--output"))
     s.add_argument("--seed", type=common.non_negative, default=0, help="random seed")
@@ -92,8 +94,8 @@ def configure(verb: str, p) -> None:
     e.add_argument(
         "--model",
         action="append",
-        required=True,
-        help="model folder (repeat to compare, e.g. ours and the baseline)",
+        help="model folder (repeat to compare, e.g. ours and the baseline); the bundled "
+        "human-priors when not given ('default' names it among others)",
     )
     e.add_argument("--bodies", help="the training body set .npz")
     e.add_argument("--heldout-bodies", help="held-out body set .npz (another seed)")
@@ -242,7 +244,7 @@ def run_sample(args) -> int:
     from shapemetric.human.export import write_samples
     from shapemetric.human.prior import load_prior
 
-    prior, _ = load_prior(Path(args.model))
+    prior, _ = load_prior(common.model_folder(args.model, "human", "--model"))
     summary = write_samples(
         out,
         prior,
@@ -288,7 +290,8 @@ def run_evaluate(args) -> int:
     from shapemetric.human.evaluation import evaluate_bodies, evaluate_poses, markdown_table
     from shapemetric.human.prior import load_prior
 
-    models = {Path(m).name: load_prior(Path(m))[0] for m in args.model}
+    folders = [common.model_folder(m, "human", "--model") for m in args.model or [None]]
+    models = {folder.name: load_prior(folder)[0] for folder in folders}
     results = {}
     for name, prior in models.items():
         result = {}

@@ -22,7 +22,10 @@ def configure(verb: str, p) -> None:
         "Serve the beautification app: upload a photo, move the part sliders, download the "
         "result. Stop with Ctrl-C."
     )
-    p.add_argument("--prior", required=True, help="face prior (.npz)")
+    p.add_argument(
+        "--prior",
+        help="face prior (.npz); the bundled face-prior-300w (research use only) when not given",
+    )
     p.add_argument("--host", default="127.0.0.1", help="address to listen on")
     p.add_argument("--port", type=_port, default=8000, help="port to listen on")
     common.add_quiet(p)
@@ -31,10 +34,9 @@ def configure(verb: str, p) -> None:
 
 def run(args) -> int:
     from shapemetric.errors import InvalidInputError
-    from shapemetric.face.prior import FacePrior
     from shapemetric.web.app import serve
 
-    prior = FacePrior.load(args.prior)
+    prior = common.face_prior(args.prior)
     try:
         serve(prior, host=args.host, port=args.port, quiet=args.quiet)
     except InvalidInputError as error:

@@ -1,0 +1,210 @@
+"""Build the models bundled in ``src/shapemetric/models/`` from ``../shared/data``: ``make models``.
+
+Each recipe below is the exact command line that makes the model (the command a user could run
+with the same data), then the numbers its card records, measured here through the library. The
+card (``card.json`` for programs, ``MODEL.md`` for people) states the data and its terms, the
+commands, the headline scores and the command that measures them, and the size and SHA-256 of
+every file; ``tests/models/test_bundled.py`` checks the checksums and reproduces one number of
+each card.
+
+    python benchmarks/build_models.py                      # every model
+    python benchmarks/build_models.py face-prior-300w      # one
+    python benchmarks/build_models.py learned-metric --from MODEL_DIR   # card an existing run
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import shlex
+import shutil
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parent.parent
+SHARED = REPO.parent / "shared" / "data"
+MODELS = REPO / "src" / "shapemetric" / "models"
+#: the command line of the environment the make targets build
+SHAPEMETRIC = Path(sys.executable).parent / "shapemetric"
+
+GAZE = "../shared/data/saliency/vr_gaze"
+FAUST = "../shared/data/correspondence/bcicp/Dataset/FAUST"
+LANDMARKS = "../shared/data/faces/300w_prior"
+#: the gaze validation shape whose learned AUC the card records (the first by name)
+CHECK_SHAPE_INDEX = 0
+
+RECIPES = {
+    "face-prior-300w": {
+        "job": "face",
+        "summary": "Face prior for beautification: PCA of the projection metrics of 1,207 faces "
+        "with the adaptive mean-shift bandwidths (thesis ch. 5).",
+        "data": "the 68-point iBUG 300-W annotations of the Helen training set (870 faces) and "
+        "AFW (337 faces), landmarks only: no image is used or shipped",
+        "licence": "research use only: the 300-W annotations' terms (the annotations dlib's "
+        "68-point predictor was trained on, shipped under the same terms as "
+        "face-recognition-models ships that predictor); not for commercial use",
+        "commands": [f"shapemetric face build-prior --landmarks {LANDMARKS} -o {{out}}/prior.npz"],
+        "files": ["prior.npz"],
+        "score_command": "make bench (face timing); the numbers below are read from the prior",
+    },
+    "learned-metric": {
+        "job": "learned",
+        "summary": "The learned unified metric (thesis ch. 4): saliency where people look, and "
+        "embeddings for matching; the recommended recipe (learned.recipe.Recipe).",
+        "data": "the training split of the VR gaze set (34 of 42 shapes: fixation times of 32 "
+        "people) and FAUST's training people (70 shapes of people 0-6); validation and "
+        "held-out shapes are never trained on",
+        "licence": "research use only: the gaze data state no licence (local evaluation) and "
+        "FAUST is for non-commercial research; the weights carry those terms",
+        "commands": [
+            f"shapemetric learn train --dataset vr-gaze {GAZE} --dataset faust {FAUST} "
+            "--out {out}"
+        ],
+        "files": ["config.json", "model.pt"],
+        "score_command": "make learned-report",
+    },
+}
+
+
+def _run(command: str, out: Path) -> None:
+    line = command.format(out=out)
+    print(line, file=sys.stderr)
+    words = shlex.split(line)
+    subprocess.run([str(SHAPEMETRIC), *words[1:]], cwd=REPO, check=True)
+
+
+def _face_numbers(folder: Path) -> tuple[dict, dict]:
+    from shapemetric.face.prior import FacePrior
+
+    prior = FacePrior.load(folder / "prior.npz")
+    scores = {
+        "faces": int(prior.coefficients.shape[0]),
+        "components": int(prior.components.shape[0]),
+        "explained variance": round(prior.explained_variance_ratio, 4),
+    }
+    reproduce = {
+        "what": "components and explained variance of the prior rebuilt from the same data",
+        "command": RECIPES["face-prior-300w"]["commands"][0],
+        "value": {"components": scores["components"], "explained": prior.explained_variance_ratio},
+        "tolerance": 1e-9,
+    }
+    return scores, reproduce
+
+
+def learned_check_auc(folder: Path, gaze: Path) -> tuple[str, float]:
+    """(shape name, AUC) of the model at ``folder`` on the first validation gaze shape."""
+    from shapemetric.datasets.vr_gaze import read_vr_gaze
+    from shapemetric.learned.data import gaze_split
+    from shapemetric.learned.store import load_model
+    from shapemetric.measures.roc import roc_auc
+    from shapemetric.mesh.validate import validate_shape
+    from shapemetric.saliency.methods import saliency_map
+
+    shapes = read_vr_gaze(gaze)
+    name = gaze_split([s.name for s in shapes])[1][CHECK_SHAPE_INDEX]
+    record = next(s for s in shapes if s.name == name)
+    shape = validate_shape(record.points, record.faces)
+    values = saliency_map(shape, "learned", model=load_model(folder)).values
+    return name, float(roc_auc(values, record.salient))
+
+
+def _learned_numbers(folder: Path) -> tuple[dict, dict]:
+    name, auc = learned_check_auc(folder, REPO / GAZE)
+    scores = {
+        "validation AUC (8 gaze shapes, make learned-report)": 0.803,
+        "validation LCC": 0.354,
+        f"AUC on {name}": round(auc, 4),
+    }
+    reproduce = {
+        "what": f"AUC against the salient points of the validation gaze shape {name}",
+        "shape": name,
+        "value": auc,
+        "tolerance": 0.005,
+    }
+    return scores, reproduce
+
+
+NUMBERS = {"face-prior-300w": _face_numbers, "learned-metric": _learned_numbers}
+
+
+def _card(name: str, folder: Path, scores: dict, reproduce: dict) -> dict:
+    from shapemetric.models import sha256
+
+    recipe = RECIPES[name]
+    files = {
+        f: {"bytes": (folder / f).stat().st_size, "sha256": sha256(folder / f)}
+        for f in recipe["files"]
+    }
+    return {
+        "name": name,
+        "job": recipe["job"],
+        "summary": recipe["summary"],
+        "data": recipe["data"],
+        "licence": recipe["licence"],
+        "commands": [c.format(out="MODEL_DIR") for c in recipe["commands"]],
+        "scores": scores,
+        "score_command": recipe["score_command"],
+        "reproduce": reproduce,
+        "files": files,
+    }
+
+
+def _model_md(card: dict) -> str:
+    lines = [f"# {card['name']}", "", card["summary"], ""]
+    lines += ["## Data", "", card["data"] + ".", ""]
+    lines += ["## How it was made", "", "From the repository root, with `../shared/data`:", ""]
+    lines += ["```", *card["commands"], "```", ""]
+    lines += ["## Scores", "", f"Measured by `{card['score_command']}`.", ""]
+    lines += ["| measure | value |", "|---|---:|"]
+    lines += [f"| {k} | {v} |" for k, v in card["scores"].items()]
+    lines += ["", "## Licence", "", card["licence"] + ".", "", "## Files", ""]
+    lines += ["| file | bytes | SHA-256 |", "|---|---:|---|"]
+    lines += [f"| {f} | {e['bytes']:,} | `{e['sha256']}` |" for f, e in card["files"].items()]
+    return "\n".join(lines) + "\n"
+
+
+def build(name: str, existing: Path | None = None) -> Path:
+    """Make model ``name`` (or take the files of ``existing``) and write it with its card."""
+    recipe = RECIPES[name]
+    target = MODELS / name
+    with tempfile.TemporaryDirectory() as work:
+        made = Path(work) / "model"
+        if existing is None:
+            made.mkdir()
+            for command in recipe["commands"]:
+                _run(command, made)
+        else:
+            made = existing
+        scores, reproduce = NUMBERS[name](made)
+        if target.exists():
+            shutil.rmtree(target)
+        target.mkdir(parents=True)
+        for f in recipe["files"]:
+            shutil.copy2(made / f, target / f)
+    card = _card(name, target, scores, reproduce)
+    (target / "card.json").write_text(json.dumps(card, indent=1) + "\n")
+    (target / "MODEL.md").write_text(_model_md(card))
+    print(f"wrote {target}", file=sys.stderr)
+    return target
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("names", nargs="*", help=f"models: {', '.join(RECIPES)} (default all)")
+    parser.add_argument("--from", dest="existing", help="card this already trained model folder")
+    args = parser.parse_args(argv)
+    names = args.names or list(RECIPES)
+    unknown = [n for n in names if n not in RECIPES]
+    if unknown:
+        parser.error(f"unknown model {unknown[0]!r}; choose from {', '.join(RECIPES)}")
+    if args.existing and len(names) != 1:
+        parser.error("--from goes with one model name")
+    for name in names:
+        build(name, Path(args.existing) if args.existing else None)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
