@@ -198,13 +198,24 @@ def test_an_unwritable_folder_names_the_users_path(capsys, tmp_path):
         folder.chmod(0o700)
 
 
-def _refuse(*args, **kwargs):
-    raise PermissionError(errno.EACCES, "Permission denied", str(args[0]), None, str(args[1]))
+_REAL_REPLACE = os.replace
+
+
+def _refuse_under(folder):
+    """os.replace that refuses renames into ``folder`` (the test's outputs) and does the others
+    (numba, for one, writes its cache with os.replace)."""
+
+    def replace(source, target, *args, **kwargs):
+        if Path(target).resolve().is_relative_to(Path(folder).resolve()):
+            raise PermissionError(errno.EACCES, "Permission denied", str(source), None, str(target))
+        return _REAL_REPLACE(source, target, *args, **kwargs)
+
+    return replace
 
 
 def test_a_failed_rename_names_the_target_not_the_temporary_file(monkeypatch, tmp_path):
     target = tmp_path / "out.ply"
-    monkeypatch.setattr(files_module.os, "replace", _refuse)
+    monkeypatch.setattr(files_module.os, "replace", _refuse_under(tmp_path))
     with pytest.raises(PermissionError) as info, atomic_path(target) as temporary:
         temporary.write_text("data")
     assert info.value.filename == str(target) and info.value.filename2 is None
@@ -245,7 +256,7 @@ def test_a_failed_folder_names_the_target_folder(monkeypatch, tmp_path):
         (staging / "bodies").mkdir()
         raise OSError(errno.ENOSPC, "No space left", str(staging / "bodies" / "b.ply"))
     assert info.value.filename == str(target / "bodies" / "b.ply")
-    monkeypatch.setattr(files_module.os, "replace", _refuse)
+    monkeypatch.setattr(files_module.os, "replace", _refuse_under(tmp_path))
     with pytest.raises(PermissionError) as info, atomic_folder(target) as staging:
         (staging / "a.txt").write_text("a")
     assert info.value.filename == str(target)
@@ -253,7 +264,7 @@ def test_a_failed_folder_names_the_target_folder(monkeypatch, tmp_path):
 
 
 def test_the_cli_reports_an_unwritable_output_by_the_users_path(monkeypatch, capsys, tmp_path):
-    monkeypatch.setattr(files_module.os, "replace", _refuse)
+    monkeypatch.setattr(files_module.os, "replace", _refuse_under(tmp_path))
     out = tmp_path / "values.npy"
     code, stdout, err = cli(capsys, "saliency", BUNNY, "--method", "mc", "--values", out)
     line = one_line(code, err, f"{out}: Permission denied")
