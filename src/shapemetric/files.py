@@ -75,11 +75,12 @@ def atomic_path(target: str | os.PathLike) -> Iterator[Path]:
 
 
 @contextlib.contextmanager
-def atomic_folder(target: str | os.PathLike, replace: bool = False) -> Iterator[Path]:
+def atomic_folder(target: str | os.PathLike, merge: bool = False) -> Iterator[Path]:
     """Yield a new temporary folder beside ``target``; it becomes ``target`` on success.
 
-    ``target`` must not exist or be an empty folder, unless ``replace``: then a non-empty
-    folder is replaced as a whole on success. On any error the temporary folder is removed and
+    ``target`` must not exist or be an empty folder, unless ``merge``: then, on success, each
+    entry of the temporary folder replaces the entry of the same name in ``target``, and the
+    other entries of ``target`` stay. On any error the temporary folder is removed and
     ``target`` is left as it was. An OSError while creating, writing (naming a file in the
     temporary folder) or renaming names ``target`` (or the file's place in it).
     """
@@ -87,7 +88,7 @@ def atomic_folder(target: str | os.PathLike, replace: bool = False) -> Iterator[
     parent = target.parent if str(target.parent) else Path(".")
     if target.exists() and not target.is_dir():
         raise InvalidInputError(f"{target}: exists and is not a folder")
-    if target.exists() and any(target.iterdir()) and not replace:
+    if target.exists() and any(target.iterdir()) and not merge:
         raise InvalidInputError(f"{target}: exists and is not an empty folder")
     if not parent.is_dir():
         raise InvalidInputError(f"{target}: the folder {parent} does not exist")
@@ -103,6 +104,16 @@ def atomic_folder(target: str | os.PathLike, replace: bool = False) -> Iterator[
                 inside = target / Path(error.filename).relative_to(staging)
                 raise _naming(error, inside) from error
             raise
+        if merge and target.is_dir() and any(target.iterdir()):
+            try:
+                for entry in sorted(staging.iterdir()):
+                    place = target / entry.name
+                    if place.is_dir() and not place.is_symlink():
+                        shutil.rmtree(place)
+                    os.replace(entry, place)
+            except OSError as error:
+                raise _naming(error, target) from error
+            return
         old = None
         try:
             os.chmod(staging, 0o777 & ~_umask())  # mkdtemp makes 0700; as mkdir() makes

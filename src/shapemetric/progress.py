@@ -19,6 +19,7 @@ class _Lines:
         self.n = 0
         self._clock = clock
         self._start = self._last = clock()
+        self._closed = False
 
     def update(self, n=1) -> None:
         self.n += n
@@ -39,7 +40,10 @@ class _Lines:
         pass
 
     def close(self) -> None:
-        pass
+        """A last line for work long enough to have printed one, so a log ends at 100 %."""
+        if self._last > self._start and not self._closed:
+            self._write(self._clock())
+        self._closed = True
 
     def __enter__(self):
         return self

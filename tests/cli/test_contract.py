@@ -633,3 +633,30 @@ def test_the_parser_without_a_verb_imports_no_numpy():
     assert result.stdout.strip() == ""
     help_run = run("--help")
     assert help_run.returncode == 0 and "saliency" in help_run.stdout
+
+
+# ------------------------------------------------------------------ what a review found
+
+
+@pytest.mark.parametrize("option", [["--theta", "0.3"], ["--weight", "3"]])
+def test_a_learned_option_without_a_model_is_refused(capsys, tmp_path, option):
+    code, _, err = cli(capsys, "match", BUNNY, BUNNY, "-o", tmp_path / "m.txt", *option)
+    one_line(code, err, f"{option[0]} needs --model")
+    assert not (tmp_path / "m.txt").exists()
+
+
+def test_a_values_file_of_strings_is_one_line(capsys, tmp_path):
+    strings = tmp_path / "strings.npy"
+    np.save(strings, np.array(["a"] * 1839))
+    code, _, err = cli(capsys, "features", BUNNY, "-o", tmp_path / "p.json", "--values", strings)
+    one_line(code, err, f"--values {strings}: not a .npy array of numbers")
+
+
+@pytest.mark.parametrize("flag", ["-o", "--values", "--render"])
+def test_an_output_that_cannot_be_written_fails_before_any_work_or_file(capsys, tmp_path, flag):
+    suffix = {"-o": ".ply", "--values": ".npy", "--render": ".png"}[flag]
+    good = tmp_path / "good.ply"
+    args = ["-o", good] if flag != "-o" else ["--values", tmp_path / "good.npy"]
+    code, _, err = cli(capsys, "saliency", BUNNY, *args, flag, f"/proc/x{suffix}", *FAST)
+    one_line(code, err, f"{flag} /proc/x{suffix}", "cannot write there")
+    assert list(tmp_path.iterdir()) == []  # the other, writable output was not written either

@@ -121,5 +121,5 @@ def test_a_job_without_a_bundled_model_says_which_option_to_give(tmp_path, capsy
     monkeypatch.setattr(models, "DEFAULTS", {**models.DEFAULTS, "human": "not-bundled"})
     code = main(["human", "sample", "--n", "2", "-o", str(tmp_path / "s")])
     assert code == 2
-    assert "no not-bundled model is bundled" in capsys.readouterr().err
+    assert "no not-bundled model is bundled" in capsys.readouterr().err  # needs --model
     assert not (tmp_path / "s").exists()

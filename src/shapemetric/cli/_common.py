@@ -135,9 +135,9 @@ def add_json(p) -> None:
     )
 
 
-def add_force(p, what: str = "the output folder", replaces: bool = False) -> None:
-    """``--force``: accept a non-empty output folder (``replaces``: replace it as a whole)."""
-    action = "replace " + what + " as a whole" if replaces else "write into " + what
+def add_force(p, what: str = "the output folder") -> None:
+    """``--force``: write into a non-empty output folder."""
+    action = "write into " + what
     p.add_argument(
         "--force",
         action="store_true",
@@ -215,6 +215,7 @@ def output(path: str | None, suffix: str, option: str, inputs: list[Path]) -> Pa
         raise InvalidInputError(f"{option} {out}: the folder {folder} is not writable")
     if any(out.resolve() == p.resolve() for p in inputs):
         raise InvalidInputError(f"{option} {out}: refusing to overwrite the input")
+    _check_writable(folder, f"{option} {out}")
     return out
 
 
@@ -233,7 +234,21 @@ def out_folder(
         raise InvalidInputError(f"{option} {out}: the folder {out.parent} does not exist")
     if out.is_dir() and any(out.iterdir()) and not force:
         raise InvalidInputError(f"{option} {out}: exists and is not empty (use {hint})")
+    _check_writable(out if out.is_dir() else parent, f"{option} {out}")
     return out
+
+
+def _check_writable(folder: Path, what: str) -> None:
+    """Fail now, before any work, when nothing can be created in ``folder`` (a probe, since
+    permission bits say nothing for root or for special file systems)."""
+    import tempfile
+
+    from shapemetric.errors import InvalidInputError
+
+    try:
+        Path(tempfile.mkdtemp(prefix=".shapemetric-probe-", dir=folder)).rmdir()
+    except OSError as exc:
+        raise InvalidInputError(f"{what}: cannot write there ({exc.strerror or exc})") from None
 
 
 def check_dimension(m: int, path, n_vertices: int) -> None:
@@ -284,7 +299,7 @@ def model_folder(given: str | None, job: str, option: str) -> Path:
     name = models.DEFAULTS[job]
     if name not in {c.name for c in models.cards()}:
         raise InvalidInputError(
-            f"no {name} model is bundled with this installation: give {option} PATH"
+            f"no {name} model is bundled with this installation, so this needs {option} PATH"
         )
     return models.bundled(name)
 
@@ -320,8 +335,8 @@ def add_method_options(p) -> None:
         "--samples",
         type=int,
         default=None,
-        help=f"surface samples N of 'ours' (None: {d.n_samples}); for 'learned', the points of "
-        "each draw its metric is built on (None: the model's)",
+        help=f"surface samples N of 'ours' (default: {d.n_samples}); for 'learned', the points of "
+        "each draw its metric is built on (default: the model's)",
     )
     p.add_argument("--seed", type=non_negative, default=d.seed, help="random seed")
     p.add_argument(
@@ -426,7 +441,7 @@ def add_matching_options(p) -> None:
         "--theta",
         type=float,
         default=None,
-        help="weight of the learned affinity in A = (1-theta) C + theta S (None: "
+        help="weight of the learned affinity in A = (1-theta) C + theta S (default: "
         f"{LEARNED_THETA:g} beside the spectral embeddings, {ALONE_THETA:g} alone: each the "
         "best on FAUST training people; the thesis uses 0.1)",
     )
@@ -470,8 +485,15 @@ def learned_embedder(args):
     if not 0.0 <= args.weight < float("inf"):
         raise InvalidInputError(f"--weight should be a number >= 0, is {args.weight}")
     if args.model is None:
-        if args.learned_only:
-            raise InvalidInputError("--learned-only needs --model")
+        from shapemetric.matching.joint import DEFAULT_WEIGHT
+
+        for given, option in (
+            (args.learned_only, "--learned-only"),
+            (args.theta is not None, "--theta"),
+            (args.weight != DEFAULT_WEIGHT, "--weight"),
+        ):
+            if given:
+                raise InvalidInputError(f"{option} needs --model (the learned embeddings)")
         return None
     from shapemetric.learned.embedding import learned_embedding
 

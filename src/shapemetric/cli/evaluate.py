@@ -36,7 +36,7 @@ def configure(verb: str, p) -> None:
         "--samples",
         type=int,
         default=None,
-        help="samples of 'ours' and points of each draw of 'learned' (None: each method's own)",
+        help="samples of 'ours' and points of each draw of 'learned' (default: each method's own)",
     )
     s.add_argument(
         "--split",
@@ -78,7 +78,9 @@ def configure(verb: str, p) -> None:
         + common.OVERWRITE_RULE,
     )
     common.add_dataset(e, ("faust",))
-    e.add_argument("--pairs", help="pairs file, 'source target' a line (None: DIR/test_pairs.txt)")
+    e.add_argument(
+        "--pairs", help="pairs file, 'source target' a line (default: DIR/test_pairs.txt)"
+    )
     e.add_argument("--every", type=common.positive, default=1, help="take every N-th pair")
     e.add_argument("--limit", type=common.positive, help="at most N pairs")
     common.add_matching_options(e)

@@ -37,10 +37,9 @@ def _load_values(path: Path, n_vertices: int):
     if not path.is_file():
         raise InvalidInputError(f"--values {path}: no such file")
     try:
-        values = np.load(path, allow_pickle=False)
+        values = np.asarray(np.load(path, allow_pickle=False), dtype=np.float64).ravel()
     except Exception:
         raise InvalidInputError(f"--values {path}: not a .npy array of numbers") from None
-    values = np.asarray(values, dtype=np.float64).ravel()
     if values.size != n_vertices:
         raise InvalidInputError(
             f"--values {path}: {values.size} values but the mesh has {n_vertices} vertices"

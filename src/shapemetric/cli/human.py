@@ -80,7 +80,7 @@ def configure(verb: str, p) -> None:
     s.add_argument("--seed", type=common.non_negative, default=0, help="random seed")
     s.add_argument("--format", choices=("ply", "obj"), default="ply", help="body mesh format")
     s.add_argument("--render", help="picture grid of (up to 12) samples, .png")
-    common.add_force(s, replaces=True)
+    common.add_force(s)
     common.add_json(s)
     common.add_quiet(s)
     s.set_defaults(run=run_sample)
@@ -252,7 +252,7 @@ def run_sample(args) -> int:
         seed=args.seed,
         mesh_format=args.format,
         render=render,
-        replace=args.force,
+        merge=args.force,
     )
     if args.json:
         common.emit(json.dumps({"output": str(out), "n": args.n, **summary}))
@@ -291,6 +291,11 @@ def run_evaluate(args) -> int:
     from shapemetric.human.prior import load_prior
 
     folders = [common.model_folder(m, "human", "--model") for m in args.model or [None]]
+    names = [folder.name for folder in folders]
+    if len(set(names)) < len(names):
+        raise InvalidInputError(
+            "two --model folders share a name (results are by name); rename one"
+        )
     models = {folder.name: load_prior(folder)[0] for folder in folders}
     results = {}
     for name, prior in models.items():

@@ -72,13 +72,13 @@ def configure(verb: str, p) -> None:
         "--learning-rate",
         type=float,
         default=None,
-        help="weights' rate (None: 0.1 for sgd as the thesis, 1e-3 for adam)",
+        help="weights' rate (default: 0.1 for sgd as the thesis, 1e-3 for adam)",
     )
     t.add_argument(
         "--threshold-learning-rate",
         type=float,
         default=None,
-        help="the soft threshold's rate (None: 1e-4 for sgd as the thesis, the weights' rate "
+        help="the soft threshold's rate (default: 1e-4 for sgd as the thesis, the weights' rate "
         "for adam, 6 times that with --metric-scale mean)",
     )
     t.add_argument(

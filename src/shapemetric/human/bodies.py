@@ -296,8 +296,15 @@ def _check_topology(path, vertices, file_faces, faces, n_vertices) -> None:
 def _anny():
     """Import torch and anny, or raise ImportError naming the extra to install."""
     try:
-        import anny
         import torch
+
+        try:  # anny's warp prints a banner on stdout when it starts: keep stdout for results
+            import warp
+
+            warp.config.quiet = True
+        except ImportError:
+            pass
+        import anny
     except ImportError as exc:
         raise ImportError(
             f"sampling bodies needs torch and anny ({exc.name} is missing): {PIP_LINE}"

@@ -25,20 +25,21 @@ def write_samples(
     mesh_format: str = "ply",
     render: Path | None = None,
     render_count: int = 12,
-    replace: bool = False,
+    merge: bool = False,
 ) -> dict:
     """Sample ``n`` bodies and/or poses from ``prior`` into a new folder ``out``.
 
     Bodies go to ``bodies/body_00000.ply`` (or .obj) on the model's topology, poses to
     ``poses.bvh`` (one sample a frame, on the training skeleton, root at the origin), arrays
     to ``samples.npz``. The folder appears complete or not at all; a non-empty ``out`` is an
-    error unless ``replace``, which replaces it as a whole. Returns a summary dict.
+    error unless ``merge``, which writes into it (same-named entries replaced, others kept).
+    Returns a summary dict.
     """
     if mesh_format not in MESH_FORMATS:
         raise InvalidInputError(f"unknown mesh format {mesh_format!r}: ply or obj")
     if n <= 0:
         raise InvalidInputError(f"the sample count must be positive, not {n}")
-    with atomic_folder(out, replace=replace) as staging:
+    with atomic_folder(out, merge=merge) as staging:
         summary = _write(staging, prior, n, seed, mesh_format)
         if render is not None:
             render_samples(render, prior, min(n, render_count), seed)

@@ -15,6 +15,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from shapemetric.errors import InvalidInputError
+
 
 def _distance_blocks(a: np.ndarray, b: np.ndarray, block: int = 2048):
     """Yield (start, rows) with rows the (<= block, m) distances from a's rows to b's.
@@ -67,7 +69,10 @@ def precision_recall(real: np.ndarray, generated: np.ndarray, k: int = 3) -> dic
     recall: fraction of real samples within the k-NN radius of some generated sample.
     """
     if min(len(real), len(generated)) <= k:
-        raise ValueError(f"precision/recall needs more than k = {k} samples in each set")
+        raise InvalidInputError(
+            f"precision and recall need more than {k} samples and {k} held-out items; "
+            "give more samples or a larger held-out set"
+        )
     cross = pairwise_distances(generated, real)  # (g, r)
     real_radii = _knn_radius(pairwise_distances(real, real), k)
     generated_radii = _knn_radius(pairwise_distances(generated, generated), k)

@@ -388,6 +388,10 @@ def train_model(
     else:
         faust = None
 
+    if faust is not None:
+        faust_shapes(faust)  # a FAUST folder, checked before minutes of work on the gaze set
+    if cache is not None and Path(cache).exists() and not Path(cache).is_dir():
+        raise InvalidInputError(f"{cache}: exists and is not a folder (the input cache)")
     names = [s.name for s in read_vr_gaze(gaze)]
     train_names, validation_names = gaze_split(names)
     pools = cached_pools(
