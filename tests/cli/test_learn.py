@@ -244,7 +244,6 @@ def test_evaluate_matching_learned_against_spectral(data, tmp_path):
 @pytest.mark.parametrize(
     "args, message",
     [
-        (["saliency", "{mesh}", "--method", "learned", "--json"], "needs --model"),
         (["saliency", "{mesh}", "--model", "{model}", "--json"], "used by method 'learned'"),
         (
             ["saliency", "{mesh}", "--method", "learned", "--model", "{root}", "--json"],

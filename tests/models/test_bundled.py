@@ -123,3 +123,28 @@ def test_a_job_without_a_bundled_model_says_which_option_to_give(tmp_path, capsy
     assert code == 2
     assert "no not-bundled model is bundled" in capsys.readouterr().err  # needs --model
     assert not (tmp_path / "s").exists()
+
+
+def test_learned_saliency_without_a_bundled_model_needs_model(capsys, monkeypatch):
+    monkeypatch.setattr(models, "DEFAULTS", {**models.DEFAULTS, "learned": "not-bundled"})
+    code = main(["saliency", str(models.FOLDER.parent / "data" / "bunny.ply"), "--method",
+                 "learned", "--json"])  # fmt: skip
+    err = capsys.readouterr().err
+    assert code == 2 and "needs --model" in err and len(err.strip().splitlines()) == 1
+
+
+@pytest.mark.skipif(
+    "learned-metric" not in {c.name for c in models.cards()}, reason="no bundled learned metric"
+)
+def test_learned_saliency_uses_the_bundled_model_when_none_is_given(tmp_path, capsys):
+    pytest.importorskip("torch")
+    bunny = models.FOLDER.parent / "data" / "bunny.ply"
+    exported = tmp_path / "metric"
+    assert main(["models", "export", "learned-metric", str(exported), "--quiet"]) == 0
+    runs = {}
+    for name, extra in (("bundled", []), ("exported", ["--model", str(exported)])):
+        out = tmp_path / f"{name}.npy"
+        args = ["saliency", str(bunny), "--method", "learned", "--values", str(out), "--quiet"]
+        assert main([*args, *extra]) == 0
+        runs[name] = np.load(out)
+    assert np.array_equal(runs["bundled"], runs["exported"]) and runs["bundled"].std() > 0
