@@ -24,6 +24,8 @@ demo: $(STAMP)
 	$(VENV)/bin/shapemetric saliency src/shapemetric/data/bunny.ply \
 		-o $(DEMO)/bunny_saliency.ply --values $(DEMO)/bunny_saliency.npy \
 		--render $(DEMO)/bunny_saliency.png
+	$(VENV)/bin/shapemetric saliency src/shapemetric/data/bunny.ply --method learned \
+		--colour-scale rank --render $(DEMO)/bunny_learned_saliency.png --quiet
 	$(VENV)/bin/shapemetric beautify src/shapemetric/data/astronaut.jpg \
 		-o $(DEMO)/astronaut_beautified.jpg
 	$(PY) -m shapemetric.viz.demo_page $(DEMO)

@@ -62,8 +62,9 @@ RECIPES = {
             f"shapemetric learn train --dataset vr-gaze {GAZE} --dataset faust {FAUST} "
             "--out {out}"
         ],
-        "files": ["config.json", "model.pt"],
-        "score_command": "make learned-report",
+        "files": ["config.json", "model.pt", "losses.csv"],
+        "score_command": "python benchmarks/build_models.py learned-metric (one shape; "
+        "make learned-report scores all validation shapes and FAUST held-out pairs)",
     },
 }
 
@@ -111,11 +112,14 @@ def learned_check_auc(folder: Path, gaze: Path) -> tuple[str, float]:
 
 
 def _learned_numbers(folder: Path) -> tuple[dict, dict]:
+    import csv
+
     name, auc = learned_check_auc(folder, REPO / GAZE)
+    with open(folder / "losses.csv") as handle:
+        rows = [r for r in csv.DictReader(handle) if r["validation_fitting"]]
     scores = {
-        "validation AUC (8 gaze shapes, make learned-report)": 0.803,
-        "validation LCC": 0.354,
-        f"AUC on {name}": round(auc, 4),
+        f"AUC on the validation gaze shape {name}": round(auc, 4),
+        "validation fitting loss at the last step": round(float(rows[-1]["validation_fitting"]), 4),
     }
     reproduce = {
         "what": f"AUC against the salient points of the validation gaze shape {name}",
