@@ -12,7 +12,10 @@ from pathlib import Path
 #: (file in the demo folder, what it shows), in page order; missing files are left out
 PICTURES = (
     ("bunny_saliency.png", "Chapter-3 saliency of the bundled bunny (four views)."),
-    ("bunny_learned_saliency.png", "Learned saliency (chapter 4) of the same bunny."),
+    (
+        "bunny_learned_saliency.png",
+        "Learned saliency (chapter 4) of the same bunny, coloured by rank.",
+    ),
     ("bunny_matching.png", "The bunny matched to a bent, re-ordered copy (colour transfer)."),
     (
         "astronaut_before_after.png",
