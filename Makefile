@@ -28,6 +28,8 @@ demo: $(STAMP)
 		--colour-scale rank --render $(DEMO)/bunny_learned_saliency.png --quiet
 	$(VENV)/bin/shapemetric beautify src/shapemetric/data/astronaut.jpg \
 		-o $(DEMO)/astronaut_beautified.jpg
+	$(VENV)/bin/shapemetric human sample --n 12 -o $(DEMO)/human --force \
+		--render $(DEMO)/human_samples.png --quiet
 	$(PY) -m shapemetric.viz.demo_page $(DEMO)
 
 # headless Chromium for the web app's end-to-end tests: Debian's package, installed when

@@ -32,6 +32,9 @@ SHAPEMETRIC = Path(sys.executable).parent / "shapemetric"
 GAZE = "../shared/data/saliency/vr_gaze"
 FAUST = "../shared/data/correspondence/bcicp/Dataset/FAUST"
 LANDMARKS = "../shared/data/faces/300w_prior"
+POSES = "../shared/data/human/cmu_expmap/cmu_expmap_38clips.npz"
+#: bodies drawn from the human prior for the card's mean height
+HEIGHT_SAMPLES = 1000
 #: the gaze validation shape whose learned AUC the card records (the first by name)
 CHECK_SHAPE_INDEX = 0
 
@@ -66,11 +69,30 @@ RECIPES = {
         "score_command": "python benchmarks/build_models.py learned-metric (one shape; "
         "make learned-report scores all validation shapes and FAUST held-out pairs)",
     },
+    "human-priors": {
+        "job": "human",
+        "summary": "Human shape and pose priors (thesis ch. 6): auto-encoders with a GAN in "
+        "each latent space, for realistic adult bodies (13,718 vertices, rest pose) and mocap "
+        "poses (BVH on the CMU skeleton).",
+        "data": "4,000 adult bodies sampled from the anny body model (seed 0) and the poses of "
+        "the training clips of the CMU motion-capture exp-map set (4 frames a second); the "
+        "bundled checkpoint keeps the networks only (no optimiser state: it is not resumable)",
+        "licence": "bodies: anny (Apache-2.0 code, CC0 assets); poses: CMU motion capture, free "
+        "for research and commercial use",
+        "commands": [
+            "shapemetric human bodies --n 4000 --seed 0 -o {work}/bodies.npz",
+            f"shapemetric human train --bodies {{work}}/bodies.npz --poses {POSES} "
+            "--out {out} --steps 10000",
+        ],
+        "files": None,  # every file of the trained folder
+        "score_command": "make human-report (precision, recall, plausibility against held-out "
+        "data); the mean height below: python benchmarks/build_models.py human-priors",
+    },
 }
 
 
 def _run(command: str, out: Path) -> None:
-    line = command.format(out=out)
+    line = command.format(out=out, work=out.parent)
     print(line, file=sys.stderr)
     words = shlex.split(line)
     subprocess.run([str(SHAPEMETRIC), *words[1:]], cwd=REPO, check=True)
@@ -130,7 +152,57 @@ def _learned_numbers(folder: Path) -> tuple[dict, dict]:
     return scores, reproduce
 
 
-NUMBERS = {"face-prior-300w": _face_numbers, "learned-metric": _learned_numbers}
+def human_mean_height(folder: Path) -> float:
+    """Mean height (metres) of ``HEIGHT_SAMPLES`` bodies drawn with seed 0 from the prior."""
+    from shapemetric.human.plausibility import body_height
+    from shapemetric.human.prior import load_prior
+
+    prior = load_prior(folder)[0]
+    return float(body_height(prior.sample_bodies(HEIGHT_SAMPLES, seed=0)).mean())
+
+
+def _human_numbers(folder: Path) -> tuple[dict, dict]:
+    height = human_mean_height(folder)
+    scores = {f"mean height of {HEIGHT_SAMPLES} sampled bodies (m)": round(height, 4)}
+    reproduce = {
+        "what": f"mean height of {HEIGHT_SAMPLES} bodies sampled with seed 0",
+        "value": height,
+        "tolerance": 1e-4,
+    }
+    return scores, reproduce
+
+
+NUMBERS = {
+    "face-prior-300w": _face_numbers,
+    "learned-metric": _learned_numbers,
+    "human-priors": _human_numbers,
+}
+
+
+def _strip_optimisers(folder: Path) -> None:
+    """Keep the networks of the human priors' checkpoint and drop the optimiser and random
+    states (about 5 MB): the bundled folder samples and evaluates, it is not resumed."""
+    import torch
+
+    from shapemetric.files import save_torch
+
+    state = torch.load(folder / "checkpoint.pt", map_location="cpu", weights_only=True)
+    save_torch({k: state[k] for k in ("shape", "pose") if k in state}, folder / "checkpoint.pt")
+
+
+#: model -> what is done to the trained folder before it is bundled
+FINISH = {"human-priors": _strip_optimisers}
+
+
+def _files(name: str, folder: Path) -> list[str]:
+    listed = RECIPES[name]["files"]
+    if listed is not None:
+        return listed
+    return sorted(
+        str(p.relative_to(folder))
+        for p in folder.rglob("*")
+        if p.is_file() and p.name not in ("card.json", "MODEL.md")
+    )
 
 
 def _card(name: str, folder: Path, scores: dict, reproduce: dict) -> dict:
@@ -139,7 +211,7 @@ def _card(name: str, folder: Path, scores: dict, reproduce: dict) -> dict:
     recipe = RECIPES[name]
     files = {
         f: {"bytes": (folder / f).stat().st_size, "sha256": sha256(folder / f)}
-        for f in recipe["files"]
+        for f in _files(name, folder)
     }
     return {
         "name": name,
@@ -147,7 +219,7 @@ def _card(name: str, folder: Path, scores: dict, reproduce: dict) -> dict:
         "summary": recipe["summary"],
         "data": recipe["data"],
         "licence": recipe["licence"],
-        "commands": [c.format(out="MODEL_DIR") for c in recipe["commands"]],
+        "commands": [c.format(out="MODEL_DIR", work="WORK") for c in recipe["commands"]],
         "scores": scores,
         "score_command": recipe["score_command"],
         "reproduce": reproduce,
@@ -176,16 +248,22 @@ def build(name: str, existing: Path | None = None) -> Path:
     with tempfile.TemporaryDirectory() as work:
         made = Path(work) / "model"
         if existing is None:
-            made.mkdir()
+            made.mkdir()  # the commands take an empty folder
             for command in recipe["commands"]:
                 _run(command, made)
         else:
             made = existing
+        if name in FINISH:
+            if existing is not None:
+                made = Path(work) / "copy"
+                shutil.copytree(existing, made)
+            FINISH[name](made)
         scores, reproduce = NUMBERS[name](made)
         if target.exists():
             shutil.rmtree(target)
         target.mkdir(parents=True)
-        for f in recipe["files"]:
+        for f in _files(name, made):
+            (target / f).parent.mkdir(parents=True, exist_ok=True)
             shutil.copy2(made / f, target / f)
     card = _card(name, target, scores, reproduce)
     (target / "card.json").write_text(json.dumps(card, indent=1) + "\n")

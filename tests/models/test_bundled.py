@@ -148,3 +148,22 @@ def test_learned_saliency_uses_the_bundled_model_when_none_is_given(tmp_path, ca
         assert main([*args, *extra]) == 0
         runs[name] = np.load(out)
     assert np.array_equal(runs["bundled"], runs["exported"]) and runs["bundled"].std() > 0
+
+
+@pytest.mark.skipif(
+    "human-priors" not in {c.name for c in models.cards()}, reason="no bundled human priors"
+)
+def test_the_human_priors_reproduce_their_mean_height_and_sample_without_model(tmp_path):
+    pytest.importorskip("torch")
+    import sys
+
+    sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "benchmarks"))
+    from build_models import human_mean_height
+
+    reproduce = models.card("human-priors").fields["reproduce"]
+    height = human_mean_height(models.bundled("human-priors"))
+    assert abs(height - reproduce["value"]) <= reproduce["tolerance"]
+    assert 1.4 < height < 2.0  # adults, in metres
+    out = tmp_path / "samples"
+    assert main(["human", "sample", "--n", "2", "-o", str(out), "--quiet"]) == 0
+    assert len(list((out / "bodies").glob("*.ply"))) == 2 and (out / "poses.bvh").is_file()
