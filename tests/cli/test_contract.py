@@ -660,3 +660,10 @@ def test_an_output_that_cannot_be_written_fails_before_any_work_or_file(capsys, 
     code, _, err = cli(capsys, "saliency", BUNNY, *args, flag, f"/proc/x{suffix}", *FAST)
     one_line(code, err, f"{flag} /proc/x{suffix}", "cannot write there")
     assert list(tmp_path.iterdir()) == []  # the other, writable output was not written either
+
+
+def test_learned_saliency_without_torch_names_the_extra(capsys, tmp_path, monkeypatch):
+    monkeypatch.setitem(sys.modules, "torch", None)  # import torch now raises ImportError
+    values = tmp_path / "v.npy"
+    code, _, err = cli(capsys, "saliency", BUNNY, "--method", "learned", "--values", values)
+    one_line(code, err, "needs torch: pip install 'shapemetric[torch]'")

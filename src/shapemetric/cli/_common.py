@@ -280,6 +280,8 @@ def learned_model(methods, folder):
             raise InvalidInputError("--model is used by method 'learned' only")
         return None
     try:
+        import torch  # noqa: F401  (the store imports it only when a model is loaded)
+
         from shapemetric.learned.store import load_model
     except ImportError:
         raise InvalidInputError(
