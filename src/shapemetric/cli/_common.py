@@ -374,31 +374,16 @@ _SALIENCY_OPTIONS = {
 
 
 def saliency_parameters(args):
-    """SaliencyParameters of the method options, with option names in any error."""
-    import math
-
+    """SaliencyParameters of the method options. The library checks the values; its message
+    is given back naming the option (``_SALIENCY_OPTIONS``)."""
     from shapemetric.errors import InvalidInputError
     from shapemetric.saliency.sparse_metric import SaliencyParameters
 
     scales = args.scales if isinstance(args.scales, tuple) else float_list(args.scales)
-    checks = [
-        (args.samples is None or args.samples >= 4, f"--samples should be >= 4, is {args.samples}"),
-        (0 < args.sparsity <= 1, f"--sparsity should lie in (0, 1], is {args.sparsity}"),
-        (0 < args.sigma < math.inf, f"--sigma should be a number > 0, is {args.sigma}"),
-        (32 <= args.grid <= 1024, f"--grid should lie in [32, 1024], is {args.grid}"),
-        (
-            all(0 < s <= 1 for s in scales),
-            "--scales should all lie in (0, 1] (radii, normalised units), are "
-            + ",".join(f"{s:g}" for s in scales),
-        ),
-        (
-            args.continuation == 0 or 0 < args.continuation < 1,
-            f"--continuation should be 0 or lie in (0, 1), is {args.continuation}",
-        ),
-    ]
-    for ok, message in checks:
-        if not ok:
-            raise InvalidInputError(message)
+    if not (args.continuation == 0 or 0 < args.continuation < 1):  # 0 is the library's None
+        raise InvalidInputError(
+            f"--continuation should be 0 or lie in (0, 1), is {args.continuation}"
+        )
     overrides = {} if args.samples is None else {"n_samples": args.samples}
     try:
         return SaliencyParameters(
@@ -410,7 +395,7 @@ def saliency_parameters(args):
             scales=scales,
             **overrides,
         )
-    except InvalidInputError as error:  # a check above missed: name the option all the same
+    except InvalidInputError as error:
         message = str(error)
         for field, option in _SALIENCY_OPTIONS.items():
             if message.startswith(field + " "):

@@ -16,7 +16,6 @@ PICTURES = (
         "bunny_learned_saliency.png",
         "Learned saliency (chapter 4) of the same bunny, coloured by rank.",
     ),
-    ("bunny_matching.png", "The bunny matched to a bent, re-ordered copy (colour transfer)."),
     (
         "astronaut_before_after.png",
         "A public-domain portrait (NASA) before and after beautification with the bundled "
