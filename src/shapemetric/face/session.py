@@ -17,7 +17,7 @@ an interactive user can move part sliders at the cost of a warp.
 from __future__ import annotations
 
 import time
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -63,8 +63,13 @@ class SessionFace:
     beautified: Beautified
 
 
-def _target_metric(landmarks: np.ndarray, prior: FacePrior, source_tail: np.ndarray | None):
-    """Steps (b) and (c) for one face: (Beautified, metric seconds, optimise seconds)."""
+def target_metric(
+    landmarks: np.ndarray, prior: FacePrior, source_tail: np.ndarray | None = None
+) -> tuple[Beautified, float, float]:
+    """Steps (b) and (c) for one face: (Beautified, metric seconds, optimise seconds).
+
+    ``source_tail``: the coefficients after ``prior.n_fixed`` to give the face (shape
+    transfer); mean-shift beautification when None."""
     t0 = time.perf_counter()
     m = projection_metric(landmarks)
     lam = prior.project(m)
@@ -80,6 +85,85 @@ def _target_metric(landmarks: np.ndarray, prior: FacePrior, source_tail: np.ndar
         metric=m, metric_star=m_star, coefficients=lam, coefficients_star=lam_star, scales=scales
     )
     return result, t1 - t0, t2 - t1
+
+
+def support_boxes(boxes: Sequence[np.ndarray]) -> np.ndarray:
+    """Each face's box enlarged `SUPPORT_SCALE` times about its centre, (F, 4) pixels."""
+    b = np.asarray(boxes, dtype=np.float64).reshape(-1, 4)
+    centre = (b[:, :2] + b[:, 2:]) / 2
+    half = (b[:, 2:] - b[:, :2]) / 2 * SUPPORT_SCALE
+    return np.hstack([centre - half, centre + half])
+
+
+def anchor_points(boxes: Sequence[np.ndarray]) -> np.ndarray:
+    """Fixed control points on the support boxes' edges, none inside another face's box."""
+    t = np.linspace(0.0, 1.0, ANCHORS_PER_SIDE + 1)[:-1]
+    points = []
+    for x0, y0, x1, y1 in support_boxes(boxes):
+        corners = np.array([[x0, y0], [x1, y0], [x1, y1], [x0, y1], [x0, y0]])
+        for a, b in zip(corners[:-1], corners[1:], strict=True):
+            points.append(a + t[:, None] * (b - a))
+    anchors = np.vstack(points)
+    keep = np.ones(len(anchors), dtype=bool)
+    for x0, y0, x1, y1 in np.asarray(boxes, dtype=np.float64).reshape(-1, 4):
+        inside = (anchors[:, 0] > x0) & (anchors[:, 0] < x1)
+        keep &= ~(inside & (anchors[:, 1] > y0) & (anchors[:, 1] < y1))
+    return anchors[keep]
+
+
+def render_faces(
+    pixels: np.ndarray,
+    boxes: Sequence[np.ndarray],
+    landmarks: Sequence[np.ndarray],
+    metric_stars: Sequence[np.ndarray],
+    weights: Mapping[str, float] | None = None,
+    *,
+    kind: str = "rigid",
+    grid: int = 16,
+) -> tuple[np.ndarray, list[np.ndarray], float]:
+    """Steps (d) and (e) for every face of one image: reshape the landmarks, warp once.
+
+    The one place a frame is rendered: `FaceSession.render` and video frames both call it.
+
+    Parameters
+    ----------
+    pixels : (H, W, 3) uint8
+        The image; not modified.
+    boxes : sequence of (4,) float
+        Each face's detection box (x0, y0, x1, y1), pixels.
+    landmarks : sequence of (68, 2) float
+        Each face's landmarks, pixels.
+    metric_stars : sequence of (68, 68) float
+        Each face's target metric M* (see `target_metric`).
+    weights : mapping of part or alias name to a weight in [0, 1], optional
+    kind : {"similarity", "rigid"}
+    grid : int
+        Node spacing of the warp's grid, pixels.
+
+    Returns
+    -------
+    pixels : (H, W, 3) uint8
+    after : list of (68, 2) float64
+        The landmarks each face was moved to, pixels.
+    reshape_seconds : float
+        Time spent reshaping (the rest is the warp).
+    """
+    if kind not in KINDS:
+        raise InvalidInputError(f"kind must be one of {', '.join(KINDS)}, got {kind!r}")
+    w = part_weights(weights)
+    t0 = time.perf_counter()
+    after = [reshape_landmarks(p, m, w) for p, m in zip(landmarks, metric_stars, strict=True)]
+    t1 = time.perf_counter()
+    anchors = anchor_points(boxes)
+    out = mls_warp(
+        pixels,
+        np.vstack([*landmarks, anchors]),
+        np.vstack([*after, anchors]),
+        kind=kind,
+        grid=grid,
+        support=support_boxes(boxes),
+    )
+    return out, after, t1 - t0
 
 
 class FaceSession:
@@ -146,35 +230,13 @@ class FaceSession:
             raise InvalidInputError("no face found in the photo")
         faces, t_metric, t_optimise = [], 0.0, 0.0
         for face in detected:
-            result, tm, to = _target_metric(face.landmarks, prior, source_tail)
+            result, tm, to = target_metric(face.landmarks, prior, source_tail)
             t_metric += tm
             t_optimise += to
             faces.append(SessionFace(face.box, face.landmarks, None, result))
         self._faces = faces
         self._setup = {"detect": t_detect, "metric": t_metric, "optimise": t_optimise}
         self._render = {"reshape": 0.0, "warp": 0.0}
-
-    def _support(self) -> np.ndarray:
-        """Each face's box enlarged `SUPPORT_SCALE` times about its centre, (F, 4) pixels."""
-        boxes = np.array([f.box for f in self._faces])
-        centre = (boxes[:, :2] + boxes[:, 2:]) / 2
-        half = (boxes[:, 2:] - boxes[:, :2]) / 2 * SUPPORT_SCALE
-        return np.hstack([centre - half, centre + half])
-
-    def _anchors(self) -> np.ndarray:
-        """Fixed control points on the support boxes' edges, none inside another face's box."""
-        t = np.linspace(0.0, 1.0, ANCHORS_PER_SIDE + 1)[:-1]
-        points = []
-        for x0, y0, x1, y1 in self._support():
-            corners = np.array([[x0, y0], [x1, y0], [x1, y1], [x0, y1], [x0, y0]])
-            for a, b in zip(corners[:-1], corners[1:], strict=True):
-                points.append(a + t[:, None] * (b - a))
-        anchors = np.vstack(points)
-        keep = np.ones(len(anchors), dtype=bool)
-        for x0, y0, x1, y1 in (f.box for f in self._faces):
-            inside = (anchors[:, 0] > x0) & (anchors[:, 0] < x1)
-            keep &= ~(inside & (anchors[:, 1] > y0) & (anchors[:, 1] < y1))
-        return anchors[keep]
 
     @property
     def faces(self) -> list[SessionFace]:
@@ -208,29 +270,24 @@ class FaceSession:
             An unknown part, a weight outside [0, 1], an unknown kind, or a target metric too
             far from a face's for the weights (see `reshape_landmarks`).
         """
-        if kind not in KINDS:
-            raise InvalidInputError(f"kind must be one of {', '.join(KINDS)}, got {kind!r}")
-        w = part_weights(weights)
         t0 = time.perf_counter()
-        after = [reshape_landmarks(f.landmarks, f.beautified.metric_star, w) for f in self._faces]
-        t1 = time.perf_counter()
-        anchors = self._anchors()
-        pixels = mls_warp(
+        pixels, after, t_reshape = render_faces(
             self.photo.pixels,
-            np.vstack([*(f.landmarks for f in self._faces), anchors]),
-            np.vstack([*after, anchors]),
+            [f.box for f in self._faces],
+            [f.landmarks for f in self._faces],
+            [f.beautified.metric_star for f in self._faces],
+            weights,
             kind=kind,
             grid=self.grid,
-            support=self._support(),
         )
-        t2 = time.perf_counter()
+        total = time.perf_counter() - t0
         for a in after:
             a.setflags(write=False)
         self._faces = [
             SessionFace(f.box, f.landmarks, a, f.beautified)
             for f, a in zip(self._faces, after, strict=True)
         ]
-        self._render = {"reshape": t1 - t0, "warp": t2 - t1}
+        self._render = {"reshape": t_reshape, "warp": total - t_reshape}
         return pixels
 
 
