@@ -9,10 +9,12 @@ import pytest
 from shapemetric.errors import InvalidInputError
 from shapemetric.face.image_io import Photo, read_image
 from shapemetric.face.landmarks import DetectedFace
+from shapemetric.face.moves import group_moves
 from shapemetric.face.prior import build_prior
 from shapemetric.face.pts import read_pts
+from shapemetric.face.render import SUPPORT_SCALE
 from shapemetric.face.reshape import beautify_landmarks, transfer_shape
-from shapemetric.face.session import SUPPORT_SCALE, FaceSession, beautify_photo
+from shapemetric.face.session import FaceSession, beautify_photo
 
 pytest.importorskip("dlib")
 pytest.importorskip("face_recognition_models")
@@ -77,9 +79,10 @@ def test_full_weight_changes_only_the_faces(sessions, prior):
             size = np.linalg.norm(np.ptp(face.landmarks, axis=0))
             move = np.linalg.norm(face.landmarks_after - face.landmarks, axis=1) / size
             assert 0.002 < move.mean() < 0.05 and move.max() < 0.15
-            assert np.allclose(
-                face.landmarks_after, beautify_landmarks(face.landmarks, prior), atol=1e-6
-            )
+            # the reshaping of eq. 5.9 with the mouth and eyes moved as pieces, all of it
+            assert face.fraction == 1.0
+            want = group_moves(face.landmarks, beautify_landmarks(face.landmarks, prior))
+            assert np.allclose(face.landmarks_after, want, atol=1e-6)
         t = session.timings
         assert set(t) == {"detect", "metric", "optimise", "reshape", "warp", "total"}
         assert t["total"] == pytest.approx(sum(v for k, v in t.items() if k != "total"))
@@ -102,7 +105,8 @@ def test_shape_transfer_and_one_call_helper(sessions, prior):
     pixels, session = beautify_photo(target.photo, prior, source=source.photo)
     face = session.faces[0]
     want = transfer_shape(face.landmarks, source.faces[0].landmarks, prior)
-    assert np.allclose(face.landmarks_after, want, atol=1e-6)
+    want = face.landmarks + face.fraction * (group_moves(face.landmarks, want) - face.landmarks)
+    assert face.fraction > 0.2 and np.allclose(face.landmarks_after, want, atol=1e-6)
     assert pixels.shape == target.photo.pixels.shape
     pixels, session = beautify_photo(target.photo, prior, {"all": 0})
     assert np.max(np.abs(pixels.astype(int) - target.photo.pixels)) <= 1

@@ -7,8 +7,8 @@ Steps and the timings they report (thesis Table 5.1):
 (c) ``optimise``: multi-scale mean-shift to M* (`shapemetric.face.meanshift`), or, for shape
     transfer (Fig. 5.7), M with the source face's coefficients;
 (d) ``reshape``: ``P* = [(1 - W) o M + W o M*] P`` for the chosen part weights;
-(e) ``warp``: one MLS warp of the whole photo with every face's landmarks as control points,
-    plus fixed points on each face's box enlarged 1.5 times, confined to those enlarged boxes.
+(e) ``warp``: one MLS warp of the photo, made safe (`shapemetric.face.render`: the mouth and
+    eyes move as pieces, contours move smoothly, no fold and no squeeze below half the area).
 
 `FaceSession` runs (a)-(c) once, at construction, and `FaceSession.render` only (d) and (e), so
 an interactive user can move part sliders at the cost of a warp.
@@ -17,7 +17,7 @@ an interactive user can move part sliders at the cost of a warp.
 from __future__ import annotations
 
 import time
-from collections.abc import Mapping, Sequence
+from collections.abc import Mapping
 from dataclasses import dataclass
 
 import numpy as np
@@ -27,17 +27,9 @@ from shapemetric.face.image_io import Photo
 from shapemetric.face.landmarks import DetectedFace, FaceDetector, detect_faces
 from shapemetric.face.meanshift import Beautified, beautify_coefficients
 from shapemetric.face.metric import projection_metric, validate_landmarks
-from shapemetric.face.parts import N_LANDMARKS, part_weights
+from shapemetric.face.parts import N_LANDMARKS
 from shapemetric.face.prior import FacePrior
-from shapemetric.face.reshape import reshape_landmarks
-from shapemetric.face.warp import KINDS, mls_warp
-
-SUPPORT_SCALE = 1.5
-"""A face's warp is confined to its detection box enlarged this many times about its centre
-(the displacement fades to zero over the outer 20 %, `shapemetric.face.warp.support_falloff`)."""
-
-ANCHORS_PER_SIDE = 4
-"""Fixed control points per side of each enlarged box."""
+from shapemetric.face.render import render_faces
 
 
 @dataclass(frozen=True, eq=False)
@@ -55,12 +47,17 @@ class SessionFace:
     beautified : Beautified
         M, M*, the coefficients before and after, and (beautification only) the mean-shift runs
         (empty ``scales`` for shape transfer).
+    fraction : float or None
+        How much of the intended move the last render made (`shapemetric.face.render`): 1 all
+        of it, less where the full move would have squeezed or folded the photo, 0 for a face
+        left unchanged (too small, or not warpable safely). None before the first render.
     """
 
     box: np.ndarray
     landmarks: np.ndarray
     landmarks_after: np.ndarray | None
     beautified: Beautified
+    fraction: float | None = None
 
 
 def target_metric(
@@ -85,85 +82,6 @@ def target_metric(
         metric=m, metric_star=m_star, coefficients=lam, coefficients_star=lam_star, scales=scales
     )
     return result, t1 - t0, t2 - t1
-
-
-def support_boxes(boxes: Sequence[np.ndarray]) -> np.ndarray:
-    """Each face's box enlarged `SUPPORT_SCALE` times about its centre, (F, 4) pixels."""
-    b = np.asarray(boxes, dtype=np.float64).reshape(-1, 4)
-    centre = (b[:, :2] + b[:, 2:]) / 2
-    half = (b[:, 2:] - b[:, :2]) / 2 * SUPPORT_SCALE
-    return np.hstack([centre - half, centre + half])
-
-
-def anchor_points(boxes: Sequence[np.ndarray]) -> np.ndarray:
-    """Fixed control points on the support boxes' edges, none inside another face's box."""
-    t = np.linspace(0.0, 1.0, ANCHORS_PER_SIDE + 1)[:-1]
-    points = []
-    for x0, y0, x1, y1 in support_boxes(boxes):
-        corners = np.array([[x0, y0], [x1, y0], [x1, y1], [x0, y1], [x0, y0]])
-        for a, b in zip(corners[:-1], corners[1:], strict=True):
-            points.append(a + t[:, None] * (b - a))
-    anchors = np.vstack(points)
-    keep = np.ones(len(anchors), dtype=bool)
-    for x0, y0, x1, y1 in np.asarray(boxes, dtype=np.float64).reshape(-1, 4):
-        inside = (anchors[:, 0] > x0) & (anchors[:, 0] < x1)
-        keep &= ~(inside & (anchors[:, 1] > y0) & (anchors[:, 1] < y1))
-    return anchors[keep]
-
-
-def render_faces(
-    pixels: np.ndarray,
-    boxes: Sequence[np.ndarray],
-    landmarks: Sequence[np.ndarray],
-    metric_stars: Sequence[np.ndarray],
-    weights: Mapping[str, float] | None = None,
-    *,
-    kind: str = "rigid",
-    grid: int = 16,
-) -> tuple[np.ndarray, list[np.ndarray], float]:
-    """Steps (d) and (e) for every face of one image: reshape the landmarks, warp once.
-
-    The one place a frame is rendered: `FaceSession.render` and video frames both call it.
-
-    Parameters
-    ----------
-    pixels : (H, W, 3) uint8
-        The image; not modified.
-    boxes : sequence of (4,) float
-        Each face's detection box (x0, y0, x1, y1), pixels.
-    landmarks : sequence of (68, 2) float
-        Each face's landmarks, pixels.
-    metric_stars : sequence of (68, 68) float
-        Each face's target metric M* (see `target_metric`).
-    weights : mapping of part or alias name to a weight in [0, 1], optional
-    kind : {"similarity", "rigid"}
-    grid : int
-        Node spacing of the warp's grid, pixels.
-
-    Returns
-    -------
-    pixels : (H, W, 3) uint8
-    after : list of (68, 2) float64
-        The landmarks each face was moved to, pixels.
-    reshape_seconds : float
-        Time spent reshaping (the rest is the warp).
-    """
-    if kind not in KINDS:
-        raise InvalidInputError(f"kind must be one of {', '.join(KINDS)}, got {kind!r}")
-    w = part_weights(weights)
-    t0 = time.perf_counter()
-    after = [reshape_landmarks(p, m, w) for p, m in zip(landmarks, metric_stars, strict=True)]
-    t1 = time.perf_counter()
-    anchors = anchor_points(boxes)
-    out = mls_warp(
-        pixels,
-        np.vstack([*landmarks, anchors]),
-        np.vstack([*after, anchors]),
-        kind=kind,
-        grid=grid,
-        support=support_boxes(boxes),
-    )
-    return out, after, t1 - t0
 
 
 class FaceSession:
@@ -271,7 +189,7 @@ class FaceSession:
             far from a face's for the weights (see `reshape_landmarks`).
         """
         t0 = time.perf_counter()
-        pixels, after, t_reshape = render_faces(
+        pixels, after, fractions, t_reshape = render_faces(
             self.photo.pixels,
             [f.box for f in self._faces],
             [f.landmarks for f in self._faces],
@@ -284,8 +202,8 @@ class FaceSession:
         for a in after:
             a.setflags(write=False)
         self._faces = [
-            SessionFace(f.box, f.landmarks, a, f.beautified)
-            for f, a in zip(self._faces, after, strict=True)
+            SessionFace(f.box, f.landmarks, a, f.beautified, fraction)
+            for f, a, fraction in zip(self._faces, after, fractions, strict=True)
         ]
         self._render = {"reshape": t_reshape, "warp": total - t_reshape}
         return pixels

@@ -38,6 +38,8 @@ fade has little left to cancel.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
 from shapemetric.errors import InvalidInputError
@@ -275,32 +277,95 @@ def _validate_boxes(boxes: object) -> np.ndarray:
     return b
 
 
-def dense_map(
+@dataclass(frozen=True, eq=False)
+class WarpMap:
+    """A backward map over a window of an image; every pixel outside the window stays put.
+
+    Attributes
+    ----------
+    x0, y0 : int
+        The window's top-left pixel in the image.
+    map_x, map_y : (h, w) float32
+        Input pixel (x, y), in the image's pixels, that each output pixel of the window samples.
+    """
+
+    x0: int
+    y0: int
+    map_x: np.ndarray
+    map_y: np.ndarray
+
+    @property
+    def window(self) -> tuple[slice, slice]:
+        """Row and column slices of the window in the image."""
+        h, w = self.map_x.shape
+        return slice(self.y0, self.y0 + h), slice(self.x0, self.x0 + w)
+
+    def jacobian_determinant(self, step: int = 1) -> np.ndarray:
+        """det of the backward map's Jacobian by central differences, every ``step`` pixels.
+
+        The forward map (input to output) has the reciprocal determinant: a value above 2
+        means the output squeezes the input to less than half its area there, and a value at
+        or below 0 means it folds.
+
+        Returns
+        -------
+        (ceil(h / step), ceil(w / step)) float32, dimensionless (1 for no change of area).
+        """
+        mx = self.map_x[::step, ::step]
+        my = self.map_y[::step, ::step]
+        if min(mx.shape) < 2:
+            return np.ones(mx.shape, dtype=np.float32)
+        xx, xy = np.gradient(mx, step)[::-1]  # d/dx (columns), d/dy (rows)
+        yx, yy = np.gradient(my, step)[::-1]
+        return (xx * yy - xy * yx).astype(np.float32)
+
+
+def _window(shape: tuple[int, int], boxes: np.ndarray | None) -> tuple[int, int, int, int]:
+    """(x0, y0, x1, y1): the image, or the pixels the support boxes cover, clipped to it."""
+    h, w = int(shape[0]), int(shape[1])
+    if boxes is None:
+        return 0, 0, w, h
+    x0 = int(np.clip(np.floor(boxes[:, 0].min()), 0, w))
+    y0 = int(np.clip(np.floor(boxes[:, 1].min()), 0, h))
+    x1 = int(np.clip(np.ceil(boxes[:, 2].max()) + 1, 0, w))
+    y1 = int(np.clip(np.ceil(boxes[:, 3].max()) + 1, 0, h))
+    return x0, y0, max(x1, x0 + 1), max(y1, y0 + 1)
+
+
+def warp_map(
     shape: tuple[int, int],
     source_points: np.ndarray,
     target_points: np.ndarray,
     kind: str = "rigid",
     grid: int = 16,
     support: np.ndarray | None = None,
-) -> tuple[np.ndarray, np.ndarray]:
-    """The per-pixel backward map of `mls_warp`: the coarse grid, upsampled (bilinear).
+) -> WarpMap:
+    """The per-pixel backward map of `mls_warp`, over the window the support boxes cover.
+
+    Without support the window is the whole image. With it, the window is the support boxes'
+    bounding box (clipped to the image): outside the boxes the displacement is exactly 0, so
+    nothing outside the window moves. The grid, its pinned ring and its border anchors are
+    those of the window (see the module docstring), and the displacement is upsampled from
+    the grid (bilinear) and multiplied by `support_falloff`.
 
     Parameters
     ----------
     shape : (H, W)
         Image size, pixels.
     source_points, target_points, kind, grid, support
-        As `mls_warp` (validated there).
+        As `mls_warp` (validated there), in pixels of the image.
 
     Returns
     -------
-    map_x, map_y : (H, W) float32
-        Input pixel (x, y) that each output pixel samples.
+    WarpMap
     """
     cv2 = _cv2()
-    h, w = int(shape[0]), int(shape[1])
-    src, dst = source_points, target_points
     boxes = None if support is None else _validate_boxes(support)
+    x0, y0, x1, y1 = _window(shape, boxes)
+    h, w = y1 - y0, x1 - x0
+    offset = np.array([x0, y0], dtype=np.float64)
+    src = np.asarray(source_points, dtype=np.float64) - offset
+    dst = np.asarray(target_points, dtype=np.float64) - offset
     coarse = backward_map((h, w), src, dst, kind, grid)
     gx, gy = np.meshgrid(_axis_nodes(w, grid), _axis_nodes(h, grid))
     # Upsample the displacement, not the position: replication past the outermost nodes then
@@ -312,11 +377,60 @@ def dense_map(
         (coarse[..., 1] - gy).astype(np.float32), (w, h), interpolation=cv2.INTER_LINEAR
     )
     if boxes is not None:
-        fade = support_falloff((h, w), boxes)
+        fade = support_falloff((h, w), boxes - np.tile(offset, 2))
         dx *= fade
         dy *= fade
-    map_x = dx + np.arange(w, dtype=np.float32)[None, :]
-    map_y = dy + np.arange(h, dtype=np.float32)[:, None]
+    map_x = dx + np.arange(x0, x1, dtype=np.float32)[None, :]
+    map_y = dy + np.arange(y0, y1, dtype=np.float32)[:, None]
+    return WarpMap(x0, y0, map_x, map_y)
+
+
+def apply_map(pixels: np.ndarray, warp: WarpMap) -> np.ndarray:
+    """The image warped by a `WarpMap`: a copy, resampled inside the window only.
+
+    Parameters
+    ----------
+    pixels : (H, W, 3) uint8
+        Not modified.
+    warp : WarpMap
+
+    Returns
+    -------
+    (H, W, 3) uint8.
+    """
+    out = np.array(pixels, copy=True)
+    out[warp.window] = remap(pixels, warp.map_x, warp.map_y)
+    return out
+
+
+def dense_map(
+    shape: tuple[int, int],
+    source_points: np.ndarray,
+    target_points: np.ndarray,
+    kind: str = "rigid",
+    grid: int = 16,
+    support: np.ndarray | None = None,
+) -> tuple[np.ndarray, np.ndarray]:
+    """The per-pixel backward map of `mls_warp` over the whole image.
+
+    Parameters
+    ----------
+    shape : (H, W)
+        Image size, pixels.
+    source_points, target_points, kind, grid, support
+        As `mls_warp`.
+
+    Returns
+    -------
+    map_x, map_y : (H, W) float32
+        Input pixel (x, y) that each output pixel samples.
+    """
+    h, w = int(shape[0]), int(shape[1])
+    warp = warp_map((h, w), source_points, target_points, kind, grid, support)
+    map_x = np.broadcast_to(np.arange(w, dtype=np.float32)[None, :], (h, w)).copy()
+    map_y = np.broadcast_to(np.arange(h, dtype=np.float32)[:, None], (h, w)).copy()
+    map_x[warp.window] = warp.map_x
+    map_y[warp.window] = warp.map_y
     return map_x, map_y
 
 
@@ -344,11 +458,13 @@ def mls_warp(
         Largest spacing of the grid the deformation is evaluated on, pixels (16).
     support : (b, 4) float, optional
         Boxes (x0, y0, x1, y1), pixels: when given, the displacement is multiplied by
-        `support_falloff`, so that nothing outside the boxes moves.
+        `support_falloff`, so that nothing outside the boxes moves, and only the boxes'
+        window is resampled.
 
     Returns
     -------
-    (H, W, 3) uint8, the deformed image; the border (about ``grid / 2`` pixels) unchanged.
+    (H, W, 3) uint8, the deformed image; the border of the warped window (about
+    ``grid / 2`` pixels) unchanged.
 
     Raises
     ------
@@ -357,5 +473,4 @@ def mls_warp(
         side of 32767 pixels or more (`cv2.remap`'s limit).
     """
     image, src, dst = _validate(pixels, source_points, target_points, kind, grid)
-    map_x, map_y = dense_map(image.shape[:2], src, dst, kind, grid, support)
-    return remap(image, map_x, map_y)
+    return apply_map(image, warp_map(image.shape[:2], src, dst, kind, grid, support))

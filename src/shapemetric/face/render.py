@@ -1,0 +1,219 @@
+"""Rendering one image's faces (thesis §5.2, steps (d) and (e)) so that the result looks right.
+
+Steps, for every face of the image:
+
+1. reshape the landmarks (eq. 5.9, `shapemetric.face.reshape.reshape_landmarks`);
+2. move the mouth and each eye as one piece (`shapemetric.face.moves.group_moves`), so a closed
+   mouth stays closed, an open one open, and lips never cross or tear;
+3. warp once with moving least squares, with control points along every curve of the face
+   (`shapemetric.face.moves.dense_points`) so contours move smoothly, fixed points on each
+   face's box enlarged `SUPPORT_SCALE` times, and the motion confined to those boxes;
+4. check the warp: where the output would squeeze the input to less than `MIN_AREA_RATIO` of
+   its area, or fold it over (the Jacobian determinant of the map from input to output below
+   that), the moves of the face concerned are scaled back and the warp is redone.
+   A face whose moves fall below `MIN_FRACTION` of the intended ones, or whose box is smaller
+   than `MIN_FACE_SIDE`, is left unchanged; `Rendered.fractions` says how much of each face's
+   move was made (1 for all of it, 0 for none).
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Mapping, Sequence
+from typing import NamedTuple
+
+import numpy as np
+
+from shapemetric.errors import InvalidInputError
+from shapemetric.face.moves import dense_points, group_moves
+from shapemetric.face.parts import part_weights
+from shapemetric.face.reshape import reshape_landmarks
+from shapemetric.face.warp import KINDS, WarpMap, apply_map, warp_map
+
+SUPPORT_SCALE = 1.5
+"""A face's warp is confined to its detection box enlarged this many times about its centre
+(the displacement fades to zero over the outer 20 %, `shapemetric.face.warp.support_falloff`)."""
+
+ANCHORS_PER_SIDE = 4
+"""Fixed control points per side of each enlarged box."""
+
+MIN_AREA_RATIO = 0.5
+"""Smallest area ratio (output over input, the Jacobian determinant of the forward map)
+accepted anywhere in a face's enlarged box; below it the face's moves are scaled back."""
+
+_CHECK_MARGIN = 1.1
+"""The check asks for ``MIN_AREA_RATIO * _CHECK_MARGIN``: it samples every `_CHECK_STEP`
+pixels, and the margin covers what falls between the samples."""
+
+_CHECK_STEP = 2
+"""Pixel step of the Jacobian check."""
+
+BACKOFF = 0.5
+"""Factor a face's moves are scaled by after a check that found a fold (a squeeze is scaled
+back to the fraction estimated to just pass, `_backed_off`)."""
+
+MIN_FRACTION = 0.2
+"""Below this fraction of its intended moves a face is left unchanged."""
+
+MIN_FACE_SIDE = 40
+"""Faces whose detection box is narrower than this (pixels) are left unchanged: too few
+pixels to reshape safely."""
+
+
+class Rendered(NamedTuple):
+    """One image rendered by `render_faces`."""
+
+    pixels: np.ndarray
+    """(H, W, 3) uint8, the result."""
+    landmarks: list[np.ndarray]
+    """Each face's landmarks in the result, (68, 2) float64 pixels."""
+    fractions: list[float]
+    """How much of each face's intended move was made: 1 all, 0 none (left unchanged)."""
+    reshape_seconds: float
+    """Time of steps 1 and 2 (the rest of the call is the warp and its check)."""
+
+
+def support_boxes(boxes: Sequence[np.ndarray]) -> np.ndarray:
+    """Each face's box enlarged `SUPPORT_SCALE` times about its centre, (F, 4) pixels."""
+    b = np.asarray(boxes, dtype=np.float64).reshape(-1, 4)
+    centre = (b[:, :2] + b[:, 2:]) / 2
+    half = (b[:, 2:] - b[:, :2]) / 2 * SUPPORT_SCALE
+    return np.hstack([centre - half, centre + half])
+
+
+def anchor_points(boxes: Sequence[np.ndarray]) -> np.ndarray:
+    """Fixed control points on the support boxes' edges, none inside another face's box."""
+    t = np.linspace(0.0, 1.0, ANCHORS_PER_SIDE + 1)[:-1]
+    points = []
+    for x0, y0, x1, y1 in support_boxes(boxes):
+        corners = np.array([[x0, y0], [x1, y0], [x1, y1], [x0, y1], [x0, y0]])
+        for a, b in zip(corners[:-1], corners[1:], strict=True):
+            points.append(a + t[:, None] * (b - a))
+    anchors = np.vstack(points)
+    keep = np.ones(len(anchors), dtype=bool)
+    for x0, y0, x1, y1 in np.asarray(boxes, dtype=np.float64).reshape(-1, 4):
+        inside = (anchors[:, 0] > x0) & (anchors[:, 0] < x1)
+        keep &= ~(inside & (anchors[:, 1] > y0) & (anchors[:, 1] < y1))
+    return anchors[keep]
+
+
+def smallest_area_ratio(warp: WarpMap, box: np.ndarray, step: int = 1) -> float:
+    """The smallest output-to-input area ratio of a warp inside a box (pixels of the image).
+
+    The ratio is the Jacobian determinant of the forward map, the reciprocal of the backward
+    map's (`WarpMap.jacobian_determinant`); a fold, where the backward determinant is 0 or
+    negative, counts as ratio 0.
+
+    Returns
+    -------
+    float, dimensionless: 1 for a map that keeps areas, 0 for a fold.
+    """
+    det = warp.jacobian_determinant(step)
+    h, w = det.shape
+    x0 = int(np.clip((box[0] - warp.x0) // step, 0, w))
+    x1 = int(np.clip(-(-(box[2] - warp.x0) // step), 0, w))
+    y0 = int(np.clip((box[1] - warp.y0) // step, 0, h))
+    y1 = int(np.clip(-(-(box[3] - warp.y0) // step), 0, h))
+    inside = det[y0:y1, x0:x1]
+    if inside.size == 0:
+        return 1.0
+    largest = float(inside.max())
+    if float(inside.min()) <= 0.0:
+        return 0.0
+    return 1.0 / largest
+
+
+def _control_points(landmarks, targets, anchors) -> tuple[np.ndarray, np.ndarray]:
+    src = [np.vstack([p, dense_points(p)]) for p in landmarks]
+    dst = [np.vstack([q, dense_points(q)]) for q in targets]
+    return np.vstack([*src, anchors]), np.vstack([*dst, anchors])
+
+
+def render_faces(
+    pixels: np.ndarray,
+    boxes: Sequence[np.ndarray],
+    landmarks: Sequence[np.ndarray],
+    metric_stars: Sequence[np.ndarray],
+    weights: Mapping[str, float] | None = None,
+    *,
+    kind: str = "rigid",
+    grid: int = 16,
+) -> Rendered:
+    """Reshape every face of one image and warp it once, safely (see the module docstring).
+
+    Parameters
+    ----------
+    pixels : (H, W, 3) uint8
+        The image; not modified.
+    boxes : sequence of (4,) float
+        Each face's detection box (x0, y0, x1, y1), pixels.
+    landmarks : sequence of (68, 2) float
+        Each face's landmarks, pixels.
+    metric_stars : sequence of (68, 68) float
+        Each face's target metric M* (`shapemetric.face.session.target_metric`).
+    weights : mapping of part or alias name to a weight in [0, 1], optional
+        As `shapemetric.face.parts.part_weights`: all parts 1 when omitted; 0 keeps a part.
+    kind : {"similarity", "rigid"}
+        MLS variant of the warp.
+    grid : int
+        Node spacing of the warp's grid, pixels.
+
+    Returns
+    -------
+    Rendered
+        The image (the input's pixels, to within 1, when every weight is 0), each face's new
+        landmarks and the fraction of its move that was made.
+
+    Raises
+    ------
+    InvalidInputError
+        An unknown part, a weight outside [0, 1], an unknown kind, or a target metric too far
+        from a face's for the weights (see `reshape_landmarks`).
+    """
+    if kind not in KINDS:
+        raise InvalidInputError(f"kind must be one of {', '.join(KINDS)}, got {kind!r}")
+    w = part_weights(weights)
+    t0 = time.perf_counter()
+    before = [np.asarray(p, dtype=np.float64) for p in landmarks]
+    intended = [
+        group_moves(p, reshape_landmarks(p, m, w))
+        for p, m in zip(before, metric_stars, strict=True)
+    ]
+    reshape_seconds = time.perf_counter() - t0
+    boxes = np.asarray(boxes, dtype=np.float64).reshape(-1, 4)
+    if len(before) == 0:
+        return Rendered(np.array(pixels, copy=True), [], [], reshape_seconds)
+    support = support_boxes(boxes)
+    anchors = anchor_points(boxes)
+    fractions = [1.0 if b[2] - b[0] >= MIN_FACE_SIDE else 0.0 for b in boxes]
+    wanted = MIN_AREA_RATIO * _CHECK_MARGIN
+    while True:
+        targets = [p + f * (q - p) for p, q, f in zip(before, intended, fractions, strict=True)]
+        if not any(fractions):
+            return Rendered(np.array(pixels, copy=True), targets, fractions, reshape_seconds)
+        src, dst = _control_points(before, targets, anchors)
+        warp = warp_map(pixels.shape[:2], src, dst, kind, grid, support)
+        ratios = [smallest_area_ratio(warp, box, _CHECK_STEP) for box in support]
+        failed = {i for i, r in enumerate(ratios) if r < wanted}
+        if not failed:
+            return Rendered(apply_map(pixels, warp), targets, fractions, reshape_seconds)
+        if any(fractions[i] == 0 for i in failed):  # moved by a neighbour: all of them back off
+            failed = set(range(len(fractions)))
+        for i in failed:
+            fractions[i] = _backed_off(fractions[i], ratios[i], wanted)
+
+
+def _backed_off(fraction: float, ratio: float, wanted: float) -> float:
+    """A smaller fraction of the move, for a face whose smallest area ratio is ``ratio``.
+
+    To first order the backward map's determinant grows linearly with the fraction of the
+    move, from 1 at none, so the fraction that reaches ``wanted`` is read off that line (5 %
+    under it, and at least 3 % below the current one so the loop ends); a fold (ratio 0)
+    scales the fraction by `BACKOFF`. Below `MIN_FRACTION`, 0.
+    """
+    if ratio <= 0.0:
+        f = BACKOFF * fraction
+    else:
+        f = 0.95 * fraction * (1.0 / wanted - 1.0) / max(1.0 / ratio - 1.0, 1e-12)
+        f = min(f, 0.97 * fraction)
+    return f if f >= MIN_FRACTION else 0.0
