@@ -79,9 +79,11 @@ def test_full_weight_changes_only_the_faces(sessions, prior):
             size = np.linalg.norm(np.ptp(face.landmarks, axis=0))
             move = np.linalg.norm(face.landmarks_after - face.landmarks, axis=1) / size
             assert 0.002 < move.mean() < 0.05 and move.max() < 0.15
-            # the reshaping of eq. 5.9 with the mouth and eyes moved as pieces, all of it
-            assert face.fraction == 1.0
-            want = group_moves(face.landmarks, beautify_landmarks(face.landmarks, prior))
+            # the reshaping of eq. 5.9 with the mouth and eyes moved as pieces, all of it or
+            # the fraction that keeps the warp from squeezing the photo
+            full = group_moves(face.landmarks, beautify_landmarks(face.landmarks, prior))
+            want = face.landmarks + face.fraction * (full - face.landmarks)
+            assert 0.2 <= face.fraction <= 1.0
             assert np.allclose(face.landmarks_after, want, atol=1e-6)
         t = session.timings
         assert set(t) == {"detect", "metric", "optimise", "reshape", "warp", "total"}
