@@ -156,3 +156,26 @@ def test_warp_rejects_bad_arguments():
         mls_warp(image, p, p * np.nan)
     with pytest.raises(InvalidInputError, match=r"\(H, W, 3\)"):
         mls_warp(image[..., 0], p, p)
+
+
+def _mls_obvious(v, p, q, kind):
+    """The paper's similarity / rigid MLS at one point, term by term (no expansion)."""
+    w = 1.0 / np.maximum(np.sum((p - v) ** 2, axis=1), 1e-10)
+    p_star, q_star = w @ p / w.sum(), w @ q / w.sum()
+    ph, qh = p - p_star, q - q_star
+    pc, qc = ph[:, 0] + 1j * ph[:, 1], qh[:, 0] + 1j * qh[:, 1]
+    a = np.sum(w * np.conj(pc) * qc)
+    a = a / abs(a) if kind == "rigid" else a / np.sum(w * np.abs(pc) ** 2)
+    f = a * complex(*(v - p_star)) + complex(*q_star)
+    return np.array([f.real, f.imag])
+
+
+@pytest.mark.parametrize("kind", ["similarity", "rigid"])
+def test_mls_map_equals_the_term_by_term_formula(kind):
+    rng = np.random.default_rng(5)
+    p = rng.uniform(500, 1500, (40, 2))  # far from the origin, as in a large photo
+    q = p + rng.normal(0, 15, p.shape)
+    v = np.vstack([rng.uniform(400, 1600, (200, 2)), p[:3] + 1e-7])
+    fast = mls_map(v, p, q, kind)
+    slow = np.array([_mls_obvious(x, p, q, kind) for x in v])
+    assert np.allclose(fast, slow, atol=1e-6)

@@ -107,26 +107,36 @@ def mls_map(
     -------
     (k, 2) float64, f(points) in pixels.
     """
-    v = points[:, 0] + 1j * points[:, 1]
-    p = from_points[:, 0] + 1j * from_points[:, 1]
-    q = to_points[:, 0] + 1j * to_points[:, 1]
-    out = np.empty(v.shape, dtype=np.complex128)
+    # Sums over control points expand into weighted means, one matrix product per chunk:
+    # with normalised weights, sum w conj(p^) q^ = <conj(p) q> - conj(p*) q* and
+    # sum w |p^|^2 = <|p|^2> - |p*|^2 (<.>: the weighted mean). Coordinates are taken about
+    # the control points' centroid to keep the differences well conditioned.
+    origin = from_points.mean(axis=0)
+    p = (from_points[:, 0] - origin[0]) + 1j * (from_points[:, 1] - origin[1])
+    q = (to_points[:, 0] - origin[0]) + 1j * (to_points[:, 1] - origin[1])
+    px, py = p.real, p.imag
+    columns = np.column_stack([p, q, np.conj(p) * q, (p * np.conj(p)).real.astype(complex)])
+    vx_all = points[:, 0] - origin[0]
+    vy_all = points[:, 1] - origin[1]
+    out = np.empty(vx_all.shape, dtype=np.complex128)
     step = max(1, _CHUNK // max(p.size, 1))
-    for start in range(0, v.size, step):
-        vc = v[start : start + step, None]
-        d2 = np.maximum(np.abs(p[None, :] - vc) ** 2, _EPS)
-        w = d2 ** (-alpha)
+    for start in range(0, vx_all.size, step):
+        vx = vx_all[start : start + step, None]
+        vy = vy_all[start : start + step, None]
+        d2 = np.maximum((px - vx) ** 2 + (py - vy) ** 2, _EPS)
+        w = 1.0 / d2 if alpha == 1.0 else d2 ** (-alpha)
         w /= w.sum(axis=1, keepdims=True)  # normalised: avoids overflow near control points
-        p_star = w @ p
-        q_star = w @ q
-        p_hat = p[None, :] - p_star[:, None]
-        q_hat = q[None, :] - q_star[:, None]
-        num = np.sum(w * np.conj(p_hat) * q_hat, axis=1)
+        means = w @ columns
+        p_star, q_star = means[:, 0], means[:, 1]
+        num = means[:, 2] - np.conj(p_star) * q_star
         if kind == "rigid":
             a = num / np.maximum(np.abs(num), 1e-300)
         else:
-            a = num / np.maximum(np.sum(w * np.abs(p_hat) ** 2, axis=1), 1e-300)
-        out[start : start + step] = a * (v[start : start + step] - p_star) + q_star
+            den = means[:, 3].real - (p_star * np.conj(p_star)).real
+            a = num / np.maximum(den, 1e-300)
+        v = vx[:, 0] + 1j * vy[:, 0]
+        out[start : start + step] = a * (v - p_star) + q_star
+    out += origin[0] + 1j * origin[1]
     return np.column_stack([out.real, out.imag])
 
 
