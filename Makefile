@@ -5,7 +5,7 @@ PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
 DEMO   ?= demo-output
 
-.PHONY: demo test docs models bench report human-report learned-report learned-bench pages browser \
+.PHONY: demo test docs models bench face-quality report human-report learned-report learned-bench pages browser \
 	fixtures clean
 
 # the environment takes about 3.2 GB (torch 754 MB, VTK 566 MB, warp 401 MB for anny); pip's
@@ -62,16 +62,28 @@ bench: $(STAMP)
 	$(PY) benchmarks/saliency_timing.py
 	$(PY) benchmarks/face_timing.py
 
+# damage measures of beautified photos (folds, bending, roughness, identity) and contact sheets
+face-quality: $(STAMP)
+	$(PY) benchmarks/face_quality.py
+
 report: $(STAMP)
 	$(PY) benchmarks/saliency_vr_gaze.py
 
 # trains both human priors (ours and the geometry-space baseline) and writes their report
-human-report: $(STAMP)
+human-# damage measures of beautified photos (folds, bending, roughness, identity) and contact sheets
+face-quality: $(STAMP)
+	$(PY) benchmarks/face_quality.py
+
+report: $(STAMP)
 	$(PY) benchmarks/human_priors.py
 
 # trains the chapter-4 learned metric, then writes its validation, matching and ablation report,
 # and the per-point gradient-boosting baseline on the same inputs (scikit-learn: the bench extra)
-learned-report: $(STAMP)
+learned-# damage measures of beautified photos (folds, bending, roughness, identity) and contact sheets
+face-quality: $(STAMP)
+	$(PY) benchmarks/face_quality.py
+
+report: $(STAMP)
 	$(PY) -m pip install --quiet --disable-pip-version-check --no-cache-dir -e '.[bench]'
 	$(PY) benchmarks/learned_metric.py
 	$(PY) benchmarks/per_point_baseline.py

@@ -107,6 +107,12 @@ PAGES = {
             "benchmarks/saliency_timing.py",
         ),
         Page(
+            "face-quality",
+            "Face beautification: does it look right?",
+            "face-quality",
+            "benchmarks/face_quality.py",
+        ),
+        Page(
             "face-timing",
             "Face beautification timing (thesis Table 5.1)",
             "bench",

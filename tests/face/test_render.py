@@ -7,13 +7,11 @@ from shapemetric.face.metric import projection_metric
 from shapemetric.face.render import (
     MIN_AREA_RATIO,
     MIN_FACE_SIDE,
-    _control_points,
-    anchor_points,
+    face_warp,
     render_faces,
     smallest_area_ratio,
     support_boxes,
 )
-from shapemetric.face.warp import warp_map
 from tests.face.test_moves import _closed_mouth
 from tests.face.test_synthetic import template
 
@@ -36,8 +34,7 @@ def _extreme_target(face):
 
 
 def _ratio(before, after, box):
-    src, dst = _control_points([before], [after], anchor_points([box]))
-    warp = warp_map((600, 600), src, dst, "rigid", 16, support_boxes([box]))
+    warp = face_warp((600, 600), [box], [before], [after])
     return smallest_area_ratio(warp, support_boxes([box])[0], step=1)
 
 

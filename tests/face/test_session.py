@@ -12,7 +12,7 @@ from shapemetric.face.landmarks import DetectedFace
 from shapemetric.face.moves import group_moves
 from shapemetric.face.prior import build_prior
 from shapemetric.face.pts import read_pts
-from shapemetric.face.render import SUPPORT_SCALE
+from shapemetric.face.render import SUPPORT_SCALE, face_extents
 from shapemetric.face.reshape import beautify_landmarks, transfer_shape
 from shapemetric.face.session import FaceSession, beautify_photo
 
@@ -72,7 +72,10 @@ def test_full_weight_changes_only_the_faces(sessions, prior):
         out = session.render()
         render = time.perf_counter() - start
         diff = np.max(np.abs(out.astype(int) - session.photo.pixels), axis=2)
-        outside = _outside(diff.shape, [f.box for f in session.faces])
+        outside = _outside(
+            diff.shape,
+            face_extents([f.box for f in session.faces], [f.landmarks for f in session.faces]),
+        )
         assert diff[outside].max() == 0  # the warp fades to exactly nothing off the faces
         assert diff[~outside].max() > 20  # the faces did change
         for face in session.faces:

@@ -7,7 +7,8 @@ Steps, for every face of the image:
    mouth stays closed, an open one open, and lips never cross or tear;
 3. warp once with moving least squares, with control points along every curve of the face
    (`shapemetric.face.moves.dense_points`) so contours move smoothly, fixed points on each
-   face's box enlarged `SUPPORT_SCALE` times, and the motion confined to those boxes;
+   face's extent (its box grown to hold its landmarks, `face_extents`) enlarged
+   `SUPPORT_SCALE` times, and the motion confined to the ellipses inscribed in those boxes;
 4. check the warp: where the output would squeeze the input to less than `MIN_AREA_RATIO` of
    its area, or fold it over (the Jacobian determinant of the map from input to output below
    that), the moves of the face concerned are scaled back and the warp is redone.
@@ -73,6 +74,21 @@ class Rendered(NamedTuple):
     """Time of steps 1 and 2 (the rest of the call is the warp and its check)."""
 
 
+def face_extents(boxes: Sequence[np.ndarray], landmarks: Sequence[np.ndarray]) -> np.ndarray:
+    """Each face's detection box grown to hold all its landmarks, (F, 4) pixels.
+
+    dlib's boxes run from the brows to about the mouth and often leave the chin outside;
+    the warp's support is built on this extent so that every landmark is well inside it.
+    """
+    b = np.asarray(boxes, dtype=np.float64).reshape(-1, 4)
+    out = b.copy()
+    for i, p in enumerate(landmarks):
+        p = np.asarray(p, dtype=np.float64)
+        out[i, :2] = np.minimum(b[i, :2], p.min(axis=0))
+        out[i, 2:] = np.maximum(b[i, 2:], p.max(axis=0))
+    return out
+
+
 def support_boxes(boxes: Sequence[np.ndarray]) -> np.ndarray:
     """Each face's box enlarged `SUPPORT_SCALE` times about its centre, (F, 4) pixels."""
     b = np.asarray(boxes, dtype=np.float64).reshape(-1, 4)
@@ -129,6 +145,37 @@ def _control_points(landmarks, targets, anchors) -> tuple[np.ndarray, np.ndarray
     return np.vstack([*src, anchors]), np.vstack([*dst, anchors])
 
 
+def face_warp(
+    shape: tuple[int, int],
+    boxes: Sequence[np.ndarray],
+    landmarks: Sequence[np.ndarray],
+    targets: Sequence[np.ndarray],
+    kind: str = "rigid",
+    grid: int = 16,
+) -> WarpMap:
+    """The backward map that moves each face's landmarks to its targets (step 3).
+
+    Parameters
+    ----------
+    shape : (H, W)
+        Image size, pixels.
+    boxes : sequence of (4,) float
+        Detection boxes, pixels.
+    landmarks, targets : sequence of (68, 2) float
+        Each face's landmarks and where they go, pixels. The support is built on
+        `face_extents` of the boxes and the landmarks.
+    kind, grid
+        As `render_faces`.
+
+    Returns
+    -------
+    WarpMap, over the window of the faces' enlarged boxes.
+    """
+    extents = face_extents(boxes, landmarks)
+    src, dst = _control_points(landmarks, targets, anchor_points(extents))
+    return warp_map(shape, src, dst, kind, grid, support_boxes(extents))
+
+
 def render_faces(
     pixels: np.ndarray,
     boxes: Sequence[np.ndarray],
@@ -183,16 +230,14 @@ def render_faces(
     boxes = np.asarray(boxes, dtype=np.float64).reshape(-1, 4)
     if len(before) == 0:
         return Rendered(np.array(pixels, copy=True), [], [], reshape_seconds)
-    support = support_boxes(boxes)
-    anchors = anchor_points(boxes)
+    support = support_boxes(face_extents(boxes, before))
     fractions = [1.0 if b[2] - b[0] >= MIN_FACE_SIDE else 0.0 for b in boxes]
     wanted = MIN_AREA_RATIO * _CHECK_MARGIN
     while True:
         targets = [p + f * (q - p) for p, q, f in zip(before, intended, fractions, strict=True)]
         if not any(fractions):
             return Rendered(np.array(pixels, copy=True), targets, fractions, reshape_seconds)
-        src, dst = _control_points(before, targets, anchors)
-        warp = warp_map(pixels.shape[:2], src, dst, kind, grid, support)
+        warp = face_warp(pixels.shape[:2], boxes, before, targets, kind, grid)
         ratios = [smallest_area_ratio(warp, box, _CHECK_STEP) for box in support]
         failed = {i for i, r in enumerate(ratios) if r < wanted}
         if not failed:

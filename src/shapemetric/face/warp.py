@@ -31,9 +31,10 @@ replicates the outermost nodes' displacement, every pixel between the ring and t
 Support. MLS weights fall off only as ``1 / d^2``, so a face's deformation reaches far into the
 background (a slight scale change of the face moves pixels hundreds of pixels away). Given
 support boxes, the upsampled per-pixel displacement is multiplied by `support_falloff`, 1 well
-inside a box and exactly 0 outside all of them; `shapemetric.face.session` passes each face's
-box enlarged 1.5 times and also puts fixed control points on that enlarged box, so that the
-fade has little left to cancel.
+inside the ellipse inscribed in a box and exactly 0 outside all of them; only the boxes'
+window is resampled. `shapemetric.face.render` passes each face's extent enlarged 1.5 times
+and also puts fixed control points on that enlarged box, so that the fade has little left to
+cancel.
 """
 
 from __future__ import annotations
@@ -248,12 +249,14 @@ def _fade(t: np.ndarray) -> np.ndarray:
 
 
 def support_falloff(shape: tuple[int, int], boxes: np.ndarray) -> np.ndarray:
-    """Per-pixel weight in [0, 1] that confines a deformation to boxes.
+    """Per-pixel weight in [0, 1] that confines a deformation to the ellipses in boxes.
 
-    For a box with centre c and half-sizes (hx, hy), ``t = max(|x - cx| / hx, |y - cy| / hy)``
-    (1 on the box's edge); the weight is 1 for ``t <= 1 - FALLOFF``, falls as a half cosine to
-    0 at ``t = 1`` and is 0 outside. With several boxes, the largest weight. Computed
-    separably: the fade is decreasing, so ``fade(max(tx, ty)) = min(fade(tx), fade(ty))``.
+    For a box with centre c and half-sizes (hx, hy),
+    ``t = sqrt(((x - cx) / hx)^2 + ((y - cy) / hy)^2)`` (1 on the ellipse inscribed in the
+    box); the weight is 1 for ``t <= 1 - FALLOFF``, falls as a half cosine to 0 at ``t = 1``
+    and is 0 outside. With several boxes, the largest weight. An ellipse, not the box itself:
+    the weight is then smooth everywhere inside (a box's weight would crease along its
+    diagonals, and so would the contours the warp moves across them).
 
     Parameters
     ----------
@@ -267,12 +270,13 @@ def support_falloff(shape: tuple[int, int], boxes: np.ndarray) -> np.ndarray:
     (H, W) float32 in [0, 1].
     """
     h, w = int(shape[0]), int(shape[1])
-    xs, ys = np.arange(w), np.arange(h)
+    xs, ys = np.arange(w, dtype=np.float32), np.arange(h, dtype=np.float32)
     weight = np.zeros((h, w), dtype=np.float32)
     for x0, y0, x1, y1 in boxes:
-        fx = _fade(np.abs(xs - (x0 + x1) / 2) / ((x1 - x0) / 2)).astype(np.float32)
-        fy = _fade(np.abs(ys - (y0 + y1) / 2) / ((y1 - y0) / 2)).astype(np.float32)
-        np.maximum(weight, np.minimum(fy[:, None], fx[None, :]), out=weight)
+        u = ((xs - (x0 + x1) / 2) / ((x1 - x0) / 2)) ** 2
+        v = ((ys - (y0 + y1) / 2) / ((y1 - y0) / 2)) ** 2
+        t = np.sqrt(v[:, None] + u[None, :])
+        np.maximum(weight, _fade(t).astype(np.float32), out=weight)
     return weight
 
 
