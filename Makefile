@@ -70,20 +70,12 @@ report: $(STAMP)
 	$(PY) benchmarks/saliency_vr_gaze.py
 
 # trains both human priors (ours and the geometry-space baseline) and writes their report
-human-# damage measures of beautified photos (folds, bending, roughness, identity) and contact sheets
-face-quality: $(STAMP)
-	$(PY) benchmarks/face_quality.py
-
-report: $(STAMP)
+human-report: $(STAMP)
 	$(PY) benchmarks/human_priors.py
 
 # trains the chapter-4 learned metric, then writes its validation, matching and ablation report,
 # and the per-point gradient-boosting baseline on the same inputs (scikit-learn: the bench extra)
-learned-# damage measures of beautified photos (folds, bending, roughness, identity) and contact sheets
-face-quality: $(STAMP)
-	$(PY) benchmarks/face_quality.py
-
-report: $(STAMP)
+learned-report: $(STAMP)
 	$(PY) -m pip install --quiet --disable-pip-version-check --no-cache-dir -e '.[bench]'
 	$(PY) benchmarks/learned_metric.py
 	$(PY) benchmarks/per_point_baseline.py
