@@ -60,8 +60,9 @@ def markdown(result: dict) -> str:
             + " | ".join(f"{medians[s]:.3f}" for s in steps)
             + f" | {result['median_render_seconds']:.3f} |",
             "",
-            "Detection (dlib HOG at about 1000 px, one upsampling) dominates; a slider move in "
-            "the app redoes only the reshape and the warp.",
+            "Detection is a quick HOG pass at 400 px, and a thorough one at 1000 px when the "
+            "quick one finds no face; the warp includes its fold check. A slider move in the "
+            "app redoes only the reshape and the warp. Decoding and encoding are not counted.",
             "",
             f"Landmarks: a face found on {len(rows)} of {len(rows) + len(result['missed'])} "
             f"photos; mean NME (inter-ocular, points 36-45) {result['mean_nme']:.3f} against the "

@@ -130,9 +130,9 @@ def test_bad_pixels_and_formats_rejected(tmp_path):
     with pytest.raises(InvalidInputError, match="uint8"):
         encode_image(np.zeros((4, 4, 3)), "PNG")
     with pytest.raises(InvalidInputError, match="format"):
-        encode_image(_gradient(), "GIF")
+        encode_image(_gradient(), "PCX")
     with pytest.raises(InvalidInputError, match="format"):
-        write_image(tmp_path / "x.bmp", _gradient())
+        write_image(tmp_path / "x.pcx", _gradient())
     assert list(tmp_path.iterdir()) == []
 
 
@@ -159,3 +159,21 @@ def test_detector_finds_helen_faces_accurately():
         errors.append(np.linalg.norm(face.landmarks - truth, axis=1).mean() / inter_ocular)
     assert len(errors) >= 8
     assert np.mean(errors) < 0.05
+
+
+def test_the_thorough_pass_runs_only_when_the_quick_one_finds_nothing():
+    import cv2
+
+    from shapemetric.face.landmarks import DlibDetector
+
+    astronaut = read_image(Path(__file__).parents[2] / "src/shapemetric/data/astronaut.jpg")
+    big = DlibDetector().detect(astronaut.pixels)  # the quick pass: the same largest face
+    thorough = DlibDetector(quick_side=None).detect(astronaut.pixels)
+    assert np.abs(big[0].landmarks - thorough[0].landmarks).mean() < 3.0
+    # the face small in a large canvas: too small for the quick pass, found by the thorough one
+    canvas = np.full((2000, 2000, 3), 128, np.uint8)
+    canvas[800:1160, 900:1260] = cv2.resize(astronaut.pixels, (360, 360))
+    quick_only = DlibDetector(detect_side=400, upsample=0, quick_side=None)
+    assert quick_only.detect(canvas) == []
+    found = DlibDetector().detect(canvas)[0]
+    assert 900 < found.box[0] < found.box[2] < 1260 and 800 < found.box[1] < found.box[3] < 1160

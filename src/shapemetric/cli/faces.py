@@ -9,9 +9,11 @@ from pathlib import Path
 
 from shapemetric.cli import _common as common
 
-#: photos build-prior reads; beautify reads and writes only the formats it can write back
-READABLE_IMAGES = (".jpg", ".jpeg", ".png", ".webp", ".bmp", ".tif", ".tiff")
-WRITABLE_IMAGES = {".jpg": "JPEG", ".jpeg": "JPEG", ".png": "PNG", ".webp": "WEBP"}
+#: photos build-prior and beautify read, and beautify writes (shapemetric.face.image_io.SUFFIXES)
+READABLE_IMAGES = (".jpg", ".jpeg", ".png", ".webp", ".gif", ".bmp", ".tif", ".tiff")
+#: inputs beautify takes for videos by their name alone, besides the suffixes it writes
+#: (shapemetric.face.video.VIDEO_SUFFIXES); otherwise the output's suffix decides
+OTHER_VIDEO_INPUTS = (".mpg", ".mpeg", ".ts", ".m2ts", ".mts", ".flv", ".wmv", ".3gp", ".ogv")
 
 
 def configure(verb: str, p) -> None:
@@ -51,16 +53,23 @@ def _configure_beautify(p) -> None:
     p.description = (
         "Detect faces, move each face's metric towards nearby face modes of the prior "
         "(multi-scale adaptive mean-shift), reshape its landmarks with the part weights and "
-        "warp the photo (moving least squares). A folder in gives a folder out. "
+        "warp the photo (moving least squares). A folder in gives a folder out. A video "
+        "(-o with a video suffix) is beautified frame by frame, its faces tracked and smoothed, "
+        "its audio kept; an animated GIF to a .gif is beautified frame by frame too. "
         + common.OVERWRITE_RULE
     )
-    p.add_argument("image", help="a photo, or a folder of photos")
+    p.add_argument(
+        "image",
+        help="a photo (JPEG, PNG, WebP, GIF, BMP, TIFF), a video (any FFmpeg reads), or a "
+        "folder of photos",
+    )
     p.add_argument(
         "-o",
         "--output",
         required=True,
-        help="output photo (same format), or for a folder of photos an output folder (new or "
-        "empty unless --force)",
+        help="output photo, its format from its suffix (.jpg, .png, .webp, .gif, .bmp, .tif); "
+        "output video (.mp4, .m4v, .mov, .mkv, .webm, .avi); or for a folder of photos an "
+        "output folder (new or empty unless --force)",
     )
     p.add_argument(
         "--prior",
@@ -232,19 +241,19 @@ def run_build_prior(args) -> int:
 
 
 def _beautify_one(path: Path, target: Path, prior, weights, source_landmarks, kind) -> dict:
+    """One photo (or an animated GIF to a .gif) to the format of ``target``'s suffix."""
     import numpy as np
 
-    from shapemetric.errors import InvalidInputError
-    from shapemetric.face.image_io import read_image, write_image
+    from shapemetric.face.image_io import ANIMATED_FORMATS, SUFFIXES, read_image, write_image
     from shapemetric.face.session import FaceSession
 
     photo = read_image(path)
-    wanted = WRITABLE_IMAGES[target.suffix.lower()]
-    if photo.format != wanted:
-        raise InvalidInputError(f"{path} is {photo.format}: give -o a matching suffix")
+    fmt = SUFFIXES[target.suffix.lower()]
+    if photo.frames > 1 and photo.format in ANIMATED_FORMATS and fmt in ANIMATED_FORMATS:
+        return _beautify_animation(path, target, prior, weights, source_landmarks, kind)
     session = FaceSession(photo, prior, source_landmarks=source_landmarks)
     pixels = session.render(weights, kind=kind)
-    write_image(target, pixels, photo.format, like=photo)
+    write_image(target, pixels, fmt, like=photo)
     return {
         "input": str(path),
         "output": str(target),
@@ -261,19 +270,93 @@ def _beautify_one(path: Path, target: Path, prior, weights, source_landmarks, ki
     }
 
 
-def run_beautify(args) -> int:
+def _beautify_animation(path: Path, target: Path, prior, weights, source_landmarks, kind) -> dict:
+    """Every frame of an animated GIF, tracked as a video's; an animated GIF out."""
+    import time
+
+    from shapemetric.errors import InvalidInputError
+    from shapemetric.face.image_io import read_animation, write_animation
+    from shapemetric.face.video import beautify_animation
+
+    start = time.perf_counter()
+    animation = read_animation(path)
+    result, counts = beautify_animation(
+        animation, prior, weights, kind=kind, source_landmarks=source_landmarks
+    )
+    if not counts["faces"]:
+        raise InvalidInputError(f"{path}: no face found in {counts['frames']} frames")
+    write_animation(target, result)
+    return {
+        "input": str(path),
+        "output": str(target),
+        "frames": counts["frames"],
+        "frames_with_faces": counts["with_faces"],
+        "frames_without_faces": counts["without_faces"],
+        "frames_not_reshaped": counts["not_reshaped"],
+        "faces_tracked": counts["faces"],
+        "timings": {"total": time.perf_counter() - start},
+    }
+
+
+def _beautify_video(args, source: Path, target: Path, prior, weights, source_landmarks) -> int:
+    from shapemetric.face.video import beautify_video
+
+    report = beautify_video(
+        source,
+        target,
+        prior,
+        weights,
+        kind=args.kind,
+        source_landmarks=source_landmarks,
+        progress=common.progress(args),
+    )
+    if args.json:
+        common.emit(json.dumps(report.to_dict()))
+    common.note(
+        args,
+        f"{target}: {report.frames} frames ({report.frames_with_faces} with a face beautified, "
+        f"{report.frames_without_faces} without a face), {report.faces_tracked} face(s) tracked, "
+        f"{report.timings['total']:.1f} s ({report.to_dict()['frames_per_second']:.1f} frames/s)",
+    )
+    return 0
+
+
+def _source_landmarks(sources):
+    """The largest face of each --from photo, stacked (k, 68, 2); None without --from."""
     import numpy as np
 
     from shapemetric.errors import InvalidInputError
     from shapemetric.face.image_io import read_image
+    from shapemetric.face.landmarks import detect_faces
+
+    if not sources:
+        return None
+    shapes = []
+    for other in sources:
+        faces = detect_faces(read_image(Path(other)).pixels)
+        if not faces:
+            raise InvalidInputError(f"--from {other}: no face found")
+        shapes.append(faces[0].landmarks)  # the largest face
+    return np.stack(shapes)
+
+
+def _suffixes(names) -> str:
+    return ", ".join(names)
+
+
+def run_beautify(args) -> int:
+    from shapemetric.errors import InvalidInputError
+    from shapemetric.face.video import VIDEO_SUFFIXES
     from shapemetric.progress import progress_bar
 
     weights = _parse_weights(args.weight)
+    videos = tuple(VIDEO_SUFFIXES)
     source = Path(args.image)
+    suffix = Path(args.output).suffix.lower()
     if source.is_dir():
-        inputs = _files(source, tuple(WRITABLE_IMAGES), "beautify")
+        inputs = _files(source, READABLE_IMAGES, "beautify")
         if not inputs:
-            raise InvalidInputError(f"{source}: no photos found (.jpg, .png, .webp)")
+            raise InvalidInputError(f"{source}: no photos found ({_suffixes(READABLE_IMAGES)})")
         out_folder = Path(args.output).resolve()
         if out_folder == source.resolve() or source.resolve() in out_folder.parents:
             raise InvalidInputError("-o: the output folder may not be inside the input folder")
@@ -281,24 +364,24 @@ def run_beautify(args) -> int:
         targets = [Path(args.output) / path.relative_to(source) for path in inputs]
     elif not source.exists():
         raise InvalidInputError(f"{source}: no such file")
+    elif suffix in videos:
+        target = common.output(args.output, suffix, "-o", [source])
+        prior = common.face_prior(args.prior)
+        return _beautify_video(args, source, target, prior, weights, _source_landmarks(args.source))
+    elif source.suffix.lower() in (*videos, *OTHER_VIDEO_INPUTS):
+        raise InvalidInputError(
+            f"-o {args.output}: {source} is a video; give -o a video name ({_suffixes(videos)})"
+        )
     else:
         inputs = [source]
-        suffix = Path(args.output).suffix.lower()
-        if suffix not in WRITABLE_IMAGES:
-            raise InvalidInputError(f"-o {args.output}: use a .jpg, .png or .webp name")
+        if suffix not in READABLE_IMAGES:
+            raise InvalidInputError(
+                f"-o {args.output}: use a photo name ({_suffixes(READABLE_IMAGES)}) or a video "
+                f"name ({_suffixes(videos)})"
+            )
         targets = [common.output(args.output, suffix, "-o", [source])]
     prior = common.face_prior(args.prior)
-    source_landmarks = None
-    if args.source:
-        from shapemetric.face.landmarks import detect_faces
-
-        shapes = []
-        for other in args.source:
-            faces = detect_faces(read_image(Path(other)).pixels)
-            if not faces:
-                raise InvalidInputError(f"--from {other}: no face found")
-            shapes.append(faces[0].landmarks)  # the largest face
-        source_landmarks = np.stack(shapes)
+    source_landmarks = _source_landmarks(args.source)
     report, failed = [], []
     show = len(inputs) > 1 and common.progress(args)
     with progress_bar(len(inputs), "photos", show, unit="photo") as bar:
@@ -322,7 +405,7 @@ def run_beautify(args) -> int:
         )
     elif not args.quiet:
         total = sum(r["timings"].get("total", 0.0) for r in report)
-        faces = sum(len(r["faces"]) for r in report)
+        faces = sum(len(r.get("faces", ())) + r.get("faces_tracked", 0) for r in report)
         print(f"{len(report)} photo(s), {faces} face(s), {total:.2f} s", file=sys.stderr)
     if failed:
         raise InvalidInputError(

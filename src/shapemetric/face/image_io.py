@@ -6,6 +6,7 @@ applied, so that landmarks (x, y) in pixels index ``pixels[y, x]``.
 
 from __future__ import annotations
 
+import contextlib
 import io
 import os
 import re
@@ -24,13 +25,27 @@ before decoding: a 50 MP RGB image takes 150 MB decoded, and larger files are fa
 decompression bombs than portraits. It is below Pillow's own limit (``MAX_IMAGE_PIXELS``),
 whose warning and error `read_image` turns into this one message."""
 
-FORMATS = ("JPEG", "PNG", "WEBP")
-"""Formats `write_image` and `encode_image` write."""
+FORMATS = ("JPEG", "PNG", "WEBP", "GIF", "BMP", "TIFF")
+"""Formats `read_image` reads and `write_image` and `encode_image` write."""
+
+SUFFIXES = {
+    ".jpg": "JPEG",
+    ".jpeg": "JPEG",
+    ".png": "PNG",
+    ".webp": "WEBP",
+    ".gif": "GIF",
+    ".bmp": "BMP",
+    ".tif": "TIFF",
+    ".tiff": "TIFF",
+}
+"""File name suffix (lower case) -> the format `write_image` writes."""
+
+METADATA_FORMATS = ("JPEG", "PNG", "WEBP", "TIFF")
+"""Formats that carry the colour profile and EXIF block written back (GIF and BMP hold
+neither)."""
 
 PIP_LINE = "pip install 'shapemetric[face]'"
 """The install line named when an optional face dependency is missing."""
-
-_SUFFIXES = {".jpg": "JPEG", ".jpeg": "JPEG", ".png": "PNG", ".webp": "WEBP"}
 
 
 def _pillow():
@@ -57,12 +72,16 @@ class Photo:
     exif : bytes or None
         The EXIF block with its orientation reset to 1 (the pixels are already upright),
         written back with the result.
+    frames : int
+        Frames in the file (more than 1 for an animated GIF, whose first frame `pixels` is;
+        `read_animation` reads them all).
     """
 
     pixels: np.ndarray
     format: str
     icc_profile: bytes | None = None
     exif: bytes | None = None
+    frames: int = 1
 
     def __post_init__(self) -> None:
         pixels = validate_pixels(self.pixels).copy()
@@ -111,13 +130,72 @@ def _too_many_pixels(name: str, width: int | None = None, height: int | None = N
     )
 
 
+def _source(source) -> tuple[str, io.BytesIO]:
+    """(name for messages, the bytes) of a path or of bytes."""
+    if isinstance(source, (bytes, bytearray, memoryview)):
+        name = "image data"
+        stream = io.BytesIO(bytes(source))
+    else:
+        path = Path(source)
+        name = str(path)
+        try:
+            stream = io.BytesIO(path.read_bytes())
+        except FileNotFoundError:
+            raise InvalidInputError(f"{name}: file not found") from None
+        except IsADirectoryError:
+            raise InvalidInputError(f"{name}: is a folder, not an image") from None
+        except OSError as exc:
+            raise InvalidInputError(f"{name}: cannot read file ({exc.strerror})") from None
+    if stream.getbuffer().nbytes == 0:
+        raise InvalidInputError(f"{name}: empty file, not an image")
+    return name, stream
+
+
+@contextlib.contextmanager
+def _opened(source, limit: int | None = None):
+    """(name, the open Pillow image) of a file or bytes, its size checked against ``limit``
+    pixels (`MAX_PIXELS` when None); Pillow's errors turned into one-line `InvalidInputError`."""
+    image_mod, _ = _pillow()
+    from PIL import UnidentifiedImageError
+
+    name, stream = _source(source)
+    try:
+        with warnings.catch_warnings():
+            # Pillow warns above its own limit, which is above ours: the check below says it
+            warnings.simplefilter("ignore", image_mod.DecompressionBombWarning)
+            image = image_mod.open(stream)
+        with image:
+            width, height = image.size
+            if width == 0 or height == 0:
+                raise InvalidInputError(f"{name}: image has zero size ({width} x {height})")
+            if width * height > (MAX_PIXELS if limit is None else limit):
+                raise _too_many_pixels(name, width, height)
+            yield name, image
+    except InvalidInputError:
+        raise
+    except UnidentifiedImageError:
+        raise InvalidInputError(f"{name}: not an image (unknown format)") from None
+    except (image_mod.DecompressionBombError, image_mod.DecompressionBombWarning) as exc:
+        found = re.search(r"\((\d+) pixels\)", str(exc))
+        raise _too_many_pixels(name, pixels=int(found.group(1)) if found else None) from None
+    except (OSError, ValueError, SyntaxError, EOFError) as exc:
+        raise InvalidInputError(f"{name}: corrupted or truncated image ({exc})") from None
+
+
+def _format(image) -> str:
+    fmt = image.format or "unknown"
+    return "JPEG" if fmt == "MPO" else fmt  # multi-picture JPEG (many cameras)
+
+
 def read_image(source: str | os.PathLike[str] | bytes) -> Photo:
     """Decode a photo from a file or from bytes.
 
     Parameters
     ----------
     source : path-like or bytes
-        A file path, or the file's content (e.g. an upload).
+        A file path, or the file's content (e.g. an upload): JPEG, PNG, WebP, GIF, BMP, TIFF
+        or any other format Pillow reads. Of an animated GIF (or a multi-page TIFF), the first
+        frame.
 
     Returns
     -------
@@ -130,58 +208,154 @@ def read_image(source: str | os.PathLike[str] | bytes) -> Photo:
         A missing file, not an image, a corrupted or truncated file, zero size, or more than
         `MAX_PIXELS` pixels; one line naming the problem.
     """
-    image_mod, image_ops = _pillow()
-    from PIL import UnidentifiedImageError
+    _, image_ops = _pillow()
+    with _opened(source) as (name, image):
+        fmt = _format(image)
+        frames = int(getattr(image, "n_frames", 1) or 1)
+        image.load()  # full decode now, so truncated files fail here
+        icc = image.info.get("icc_profile")
+        exif = image.getexif()
+        upright = image_ops.exif_transpose(image)
+        pixels = _to_rgb(upright, name)
+        for tag in _STRUCTURE_TAGS:  # a TIFF's own layout, not the photo's metadata
+            exif.pop(tag, None)
+        if exif:
+            exif[_ORIENTATION] = 1
+        exif_bytes = exif.tobytes() if exif else None
+    return Photo(pixels=pixels, format=fmt, icc_profile=icc, exif=exif_bytes, frames=frames)
 
-    if isinstance(source, (bytes, bytearray, memoryview)):
-        name = "image data"
-        stream = io.BytesIO(bytes(source))
-    else:
-        path = Path(source)
-        name = str(path)
-        try:
-            stream = io.BytesIO(path.read_bytes())
-        except FileNotFoundError:
-            raise InvalidInputError(f"{name}: file not found") from None
-        except OSError as exc:
-            raise InvalidInputError(f"{name}: cannot read file ({exc.strerror})") from None
-    if stream.getbuffer().nbytes == 0:
-        raise InvalidInputError(f"{name}: empty file, not an image")
-    try:
-        with warnings.catch_warnings():
-            # Pillow warns above its own limit, which is above ours: the check below says it
-            warnings.simplefilter("ignore", image_mod.DecompressionBombWarning)
-            image = image_mod.open(stream)
-        with image:
-            width, height = image.size
-            if width == 0 or height == 0:
-                raise InvalidInputError(f"{name}: image has zero size ({width} x {height})")
-            if width * height > MAX_PIXELS:
-                raise _too_many_pixels(name, width, height)
-            fmt = image.format or "unknown"
-            fmt = "JPEG" if fmt == "MPO" else fmt  # multi-picture JPEG (many cameras)
-            image.load()  # full decode now, so truncated files fail here
-            icc = image.info.get("icc_profile")
-            exif = image.getexif()
-            upright = image_ops.exif_transpose(image)
-            pixels = _to_rgb(upright, name)
-            if exif:
-                exif[_ORIENTATION] = 1
-            exif_bytes = exif.tobytes() if exif else None
-    except InvalidInputError:
-        raise
-    except UnidentifiedImageError:
-        raise InvalidInputError(f"{name}: not an image (unknown format)") from None
-    except (image_mod.DecompressionBombError, image_mod.DecompressionBombWarning) as exc:
-        found = re.search(r"\((\d+) pixels\)", str(exc))
-        raise _too_many_pixels(name, pixels=int(found.group(1)) if found else None) from None
-    except (OSError, ValueError, SyntaxError) as exc:
-        raise InvalidInputError(f"{name}: corrupted or truncated image ({exc})") from None
-    return Photo(pixels=pixels, format=fmt, icc_profile=icc, exif=exif_bytes)
+
+ANIMATED_FORMATS = ("GIF",)
+"""Formats `read_animation` reads every frame of and `write_animation` writes."""
+
+MAX_ANIMATION_PIXELS = 4 * MAX_PIXELS
+"""Largest animation accepted, in pixels over all its frames (200 megapixels: 600 MB
+decoded)."""
+
+
+@dataclass(frozen=True, eq=False)
+class Animation:
+    """The frames of an animated image.
+
+    Attributes
+    ----------
+    frames : tuple of (H, W, 3) uint8
+        RGB, each frame as shown (composited over the earlier ones); read-only.
+    durations : tuple of int
+        How long each frame is shown, milliseconds.
+    loop : int or None
+        Times the animation repeats (0: for ever); None when the file plays it once.
+    format : str
+        The file's format ("GIF").
+    """
+
+    frames: tuple[np.ndarray, ...]
+    durations: tuple[int, ...]
+    loop: int | None
+    format: str
+
+    def __post_init__(self) -> None:
+        frames = []
+        for pixels in self.frames:
+            frame = validate_pixels(pixels).copy()
+            frame.setflags(write=False)
+            frames.append(frame)
+        if not frames:
+            raise InvalidInputError("an animation needs at least one frame")
+        if len({f.shape for f in frames}) != 1:
+            raise InvalidInputError("the frames of an animation should have one size")
+        durations = tuple(int(d) for d in self.durations)
+        if len(durations) != len(frames) or any(d < 0 for d in durations):
+            raise InvalidInputError(
+                f"durations should be {len(frames)} times >= 0 ms, are {durations}"
+            )
+        object.__setattr__(self, "frames", tuple(frames))
+        object.__setattr__(self, "durations", durations)
+
+
+def read_animation(source: str | os.PathLike[str] | bytes) -> Animation:
+    """Decode every frame of an animated GIF (a still image gives one frame).
+
+    Parameters
+    ----------
+    source : path-like or bytes
+
+    Returns
+    -------
+    Animation
+        Frames as shown, with their durations (GIF frames without one: 100 ms) and loop count.
+
+    Raises
+    ------
+    InvalidInputError
+        As `read_image`; also more than `MAX_ANIMATION_PIXELS` over all frames, or a frame
+        with transparent pixels.
+    """
+    from PIL import ImageSequence
+
+    with _opened(source) as (name, image):
+        fmt = _format(image)
+        width, height = image.size
+        count = int(getattr(image, "n_frames", 1) or 1)
+        if width * height * count > MAX_ANIMATION_PIXELS:
+            raise InvalidInputError(
+                f"{name}: animation has too many pixels ({count} frames of {width} x {height}); "
+                f"the limit is {MAX_ANIMATION_PIXELS / 1e6:g} megapixels over all frames"
+            )
+        loop = image.info.get("loop")
+        frames, durations = [], []
+        for k, frame in enumerate(ImageSequence.Iterator(image)):
+            frame.load()
+            frames.append(_to_rgb(frame, f"{name} (frame {k + 1})"))
+            durations.append(int(frame.info.get("duration") or 100))
+    return Animation(frames=tuple(frames), durations=tuple(durations), loop=loop, format=fmt)
+
+
+def write_animation(path: str | os.PathLike[str], animation: Animation) -> None:
+    """Write an animated GIF atomically (a palette of 256 colours per frame).
+
+    Parameters
+    ----------
+    path : path-like
+        Its suffix should be .gif.
+    animation : Animation
+        The frames, their durations and the loop count to write.
+    """
+    image_mod, _ = _pillow()
+    path = Path(path)
+    if SUFFIXES.get(path.suffix.lower()) not in ANIMATED_FORMATS:
+        raise InvalidInputError(f"{path}: an animation is written as .gif")
+    images = [image_mod.fromarray(np.ascontiguousarray(f), mode="RGB") for f in animation.frames]
+    options = {"loop": animation.loop} if animation.loop is not None else {}
+    with atomic_path(path) as temporary:
+        images[0].save(
+            temporary,
+            format="GIF",
+            save_all=True,
+            append_images=images[1:],
+            duration=list(animation.durations),
+            **options,
+        )
 
 
 #: the EXIF tag of the orientation
 _ORIENTATION = 0x0112
+
+#: TIFF tags of the file's own layout (size, strips, compression, colour map, profile), which a
+#: TIFF's EXIF block holds and which say nothing about the pixels once decoded
+_STRUCTURE_TAGS = (
+    *range(0x0100, 0x0104),  # width, height, bits per sample, compression
+    0x0106,  # photometric interpretation
+    0x0111,  # strip offsets
+    *range(0x0115, 0x0118),  # samples per pixel, rows per strip, strip byte counts
+    0x011C,  # planar configuration
+    0x013D,  # predictor
+    0x0140,  # colour map
+    *range(0x0142, 0x0146),  # tiles
+    0x0152,  # extra samples
+    0x0153,  # sample format
+    0x8773,  # the ICC profile (written back on its own)
+)
 
 
 def _to_rgb(image, name: str) -> np.ndarray:
@@ -202,7 +376,7 @@ def _to_rgb(image, name: str) -> np.ndarray:
 
 def _check_format(format: str) -> str:
     fmt = str(format).upper()
-    fmt = "JPEG" if fmt == "JPG" else fmt
+    fmt = {"JPG": "JPEG", "TIF": "TIFF"}.get(fmt, fmt)
     if fmt not in FORMATS:
         raise InvalidInputError(f"cannot write format {format!r}; use one of {', '.join(FORMATS)}")
     return fmt
@@ -211,11 +385,14 @@ def _check_format(format: str) -> str:
 def _save(pixels: np.ndarray, target, fmt: str, like: Photo | None = None) -> None:
     image_mod, _ = _pillow()
     image = image_mod.fromarray(np.ascontiguousarray(validate_pixels(pixels)), mode="RGB")
-    options = {"quality": 95} if fmt in ("JPEG", "WEBP") else {}
-    if like is not None and like.icc_profile:
-        options["icc_profile"] = like.icc_profile
-    if like is not None and like.exif and fmt in ("JPEG", "PNG", "WEBP"):
-        options["exif"] = like.exif
+    options: dict = {"quality": 95} if fmt in ("JPEG", "WEBP") else {}
+    if fmt == "TIFF":
+        options["compression"] = "tiff_lzw"
+    if like is not None and fmt in METADATA_FORMATS:
+        if like.icc_profile:
+            options["icc_profile"] = like.icc_profile
+        if like.exif:
+            options["exif"] = like.exif
     image.save(target, format=fmt, **options)
 
 
@@ -226,7 +403,8 @@ def encode_image(pixels: np.ndarray, format: str = "JPEG") -> bytes:
     ----------
     pixels : (H, W, 3) uint8, RGB
     format : str
-        "JPEG" (quality 95), "PNG" or "WEBP" (quality 95); case-insensitive, "JPG" accepted.
+        One of `FORMATS`: "JPEG" (quality 95), "PNG", "WEBP" (quality 95), "GIF" (256
+        colours), "BMP" or "TIFF" (LZW-compressed); case-insensitive, "JPG" and "TIF" accepted.
 
     Returns
     -------
@@ -251,9 +429,10 @@ def write_image(
     path : path-like
     pixels : (H, W, 3) uint8, RGB
     format : str, optional
-        As `encode_image`; from the path's suffix (.jpg, .jpeg, .png, .webp) when omitted.
+        As `encode_image`; from the path's suffix (`SUFFIXES`) when omitted.
     like : Photo, optional
-        The photo the pixels came from: its colour profile and EXIF are written too.
+        The photo the pixels came from: its colour profile and EXIF are written too, where
+        the format holds them (`METADATA_FORMATS`).
 
     Raises
     ------
@@ -263,12 +442,12 @@ def write_image(
     path = Path(path)
     if format is None:
         suffix = path.suffix.lower()
-        if suffix not in _SUFFIXES:
+        if suffix not in SUFFIXES:
             raise InvalidInputError(
                 f"{path}: cannot tell the image format from {suffix!r}; "
-                f"use .jpg, .png or .webp, or name the format"
+                f"use {', '.join(SUFFIXES)}, or name the format"
             )
-        format = _SUFFIXES[suffix]
+        format = SUFFIXES[suffix]
     fmt = _check_format(format)
     validate_pixels(pixels)
     with atomic_path(path) as temporary:

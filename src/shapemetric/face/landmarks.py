@@ -22,11 +22,25 @@ from shapemetric.errors import InvalidInputError
 from shapemetric.face.image_io import PIP_LINE, validate_pixels
 from shapemetric.face.parts import N_LANDMARKS
 
+QUICK_SIDE = 400
+"""Longer side (pixels) of the copy the first, quick HOG pass runs on, without upsampling: it
+finds faces from about 80 px at 400 px, a fifth of the photo's longer side. On the 100
+shared Helen photos it finds the annotated face on 99, as the thorough pass does, in a
+fourteenth of the time (`docs/decisions`)."""
+
+QUICK_THRESHOLD = 0.1
+"""Smallest HOG score the quick pass accepts: it drops the false face the quick pass finds on
+the suit of the bundled astronaut portrait (score 0.01; her face scores 1.7)."""
+
 DETECT_SIDE = 1000
-"""Longer side (pixels) of the copy the HOG detector runs on."""
+"""Longer side (pixels) of the copy the thorough HOG pass runs on, when the quick one finds
+no face."""
 
 UPSAMPLE = 1
-"""Times the HOG detector upsamples the image (finds faces down to about 40 px at 1000 px)."""
+"""Times the thorough pass upsamples the image (finds faces down to about 40 px at 1000 px)."""
+
+REGION_SIDE = 240
+"""Longer side (pixels) of the copy `DlibDetector.detect_in` searches a region on."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -62,6 +76,26 @@ class DetectedFace:
         object.__setattr__(self, "landmarks", landmarks)
 
 
+def _cv2():
+    try:
+        import cv2
+    except ImportError:
+        raise ImportError(f"face detection needs OpenCV: {PIP_LINE}") from None
+    return cv2
+
+
+def _copy(image: np.ndarray, side: int) -> tuple[np.ndarray, float, float]:
+    """The image resized (area) so that its longer side is at most ``side``, and the scale
+    factors (x, y) back to the image's pixels."""
+    h, w = image.shape[:2]
+    scale = min(1.0, side / max(h, w))
+    if scale == 1.0:
+        return image, 1.0, 1.0
+    size = (max(1, round(w * scale)), max(1, round(h * scale)))
+    small = _cv2().resize(image, size, interpolation=_cv2().INTER_AREA)
+    return small, w / size[0], h / size[1]
+
+
 @runtime_checkable
 class FaceDetector(Protocol):
     """Anything that finds faces and their 68 landmarks in an (H, W, 3) uint8 RGB image."""
@@ -74,17 +108,21 @@ class FaceDetector(Protocol):
 class DlibDetector:
     """dlib's HOG face detector plus its 68-point shape predictor.
 
-    The HOG detector runs on a copy resized so that its longer side is `detect_side` pixels
-    (smaller images are not enlarged), with `upsample` upsamplings; each box is scaled back
-    and the predictor runs on the full-resolution image inside it. The models are loaded once,
-    on the first `detect`, and shared by all instances.
+    Two passes: the HOG detector first runs on a copy whose longer side is `quick_side`
+    pixels, without upsampling; only when that finds no face does it run on a copy of
+    `detect_side` pixels with `upsample` upsamplings (smaller images are never enlarged).
+    Each box is scaled back and the predictor runs on the full-resolution image inside it.
+    The models are loaded once, on the first `detect`, and shared by all instances.
 
     Parameters
     ----------
     detect_side : int
-        Longer side (pixels) of the detection copy.
+        Longer side (pixels) of the thorough pass's copy.
     upsample : int
-        HOG upsamplings.
+        HOG upsamplings of the thorough pass.
+    quick_side : int or None
+        Longer side (pixels) of the quick pass's copy; None for the thorough pass alone
+        (finds small faces beside a large one, at about 14 times the cost).
     """
 
     _models: tuple | None = None
@@ -93,13 +131,20 @@ class DlibDetector:
     #: app served two uploads together): every detection holds this lock
     _run_lock = threading.Lock()
 
-    def __init__(self, detect_side: int = DETECT_SIDE, upsample: int = UPSAMPLE) -> None:
-        if detect_side < 64:
-            raise InvalidInputError(f"detect_side must be >= 64 pixels, got {detect_side}")
+    def __init__(
+        self,
+        detect_side: int = DETECT_SIDE,
+        upsample: int = UPSAMPLE,
+        quick_side: int | None = QUICK_SIDE,
+    ) -> None:
+        for name, side in (("detect_side", detect_side), ("quick_side", quick_side)):
+            if side is not None and side < 64:
+                raise InvalidInputError(f"{name} must be >= 64 pixels, got {side}")
         if upsample < 0:
             raise InvalidInputError(f"upsample must be >= 0, got {upsample}")
         self.detect_side = int(detect_side)
         self.upsample = int(upsample)
+        self.quick_side = None if quick_side is None else int(quick_side)
 
     @classmethod
     def _load(cls) -> tuple:
@@ -133,32 +178,46 @@ class DlibDetector:
         list of DetectedFace, in pixels of the input, sorted by decreasing box area.
         """
         dlib, hog, predictor = self._load()
-        try:
-            import cv2
-        except ImportError:
-            raise ImportError(f"face detection needs OpenCV: {PIP_LINE}") from None
         image = np.ascontiguousarray(validate_pixels(pixels))
-        h, w = image.shape[:2]
-        scale = min(1.0, self.detect_side / max(h, w))
-        if scale < 1.0:
-            size = (max(1, round(w * scale)), max(1, round(h * scale)))
-            small = cv2.resize(image, size, interpolation=cv2.INTER_AREA)
-            sx, sy = w / size[0], h / size[1]
-        else:
-            small, sx, sy = image, 1.0, 1.0
+        passes = [(self.detect_side, self.upsample, 0.0)]
+        if self.quick_side is not None:
+            passes.insert(0, (self.quick_side, 0, QUICK_THRESHOLD))
         with self._run_lock:
-            return self._detect(dlib, hog, predictor, image, small, sx, sy)
+            for side, upsample, threshold in passes:
+                small, sx, sy = _copy(image, side)
+                faces = self._detect(
+                    dlib, hog, predictor, image, small, sx, sy, upsample, threshold=threshold
+                )
+                if faces:
+                    return faces
+        return []
 
-    def _detect(self, dlib, hog, predictor, image, small, sx, sy) -> list[DetectedFace]:
-        rects, scores, _ = hog.run(small, self.upsample, 0.0)
+    def _detect(
+        self,
+        dlib,
+        hog,
+        predictor,
+        image,
+        small,
+        sx,
+        sy,
+        upsample=None,
+        offset=(0.0, 0.0),
+        threshold=0.0,
+    ) -> list[DetectedFace]:
+        """HOG on ``small`` (detections scoring at least ``threshold``); boxes scaled by
+        (sx, sy) and moved by ``offset`` into ``image``, where the predictor runs."""
+        upsample = self.upsample if upsample is None else upsample
+        rects, scores, _ = hog.run(small, upsample, threshold)
+        ox, oy = offset
         faces = []
         for rect, score in zip(rects, scores, strict=True):
             box = np.array(
                 [
-                    rect.left() * sx,
-                    rect.top() * sy,
-                    (rect.right() + 1) * sx,
-                    (rect.bottom() + 1) * sy,
+                    rect.left() * sx + ox,
+                    rect.top() * sy + oy,
+                    (rect.right() + 1) * sx + ox,
+                    (rect.bottom() + 1) * sy + oy,
                 ]
             )
             full = dlib.rectangle(
@@ -169,6 +228,79 @@ class DlibDetector:
             faces.append(DetectedFace(box=box, landmarks=points, score=float(score)))
         faces.sort(key=lambda f: -(f.box[2] - f.box[0]) * (f.box[3] - f.box[1]))
         return faces
+
+    def landmarks_in(self, pixels: np.ndarray, box: np.ndarray) -> np.ndarray:
+        """The 68 landmarks of the face inside a given box, without detection (about 1.5 ms).
+
+        This is the fast half of `detect`, for tracking a face from frame to frame: the box
+        should look like a box the HOG detector would give (square, about brow to chin). The
+        predictor always returns 68 points, face or not: whether a face is still there is
+        `detect_in`'s question.
+
+        Parameters
+        ----------
+        pixels : (H, W, 3) uint8, RGB
+        box : (4,) float
+            (x0, y0, x1, y1), pixels of the image, x1/y1 exclusive; it may reach outside it.
+
+        Returns
+        -------
+        (68, 2) float64, (x, y) in pixels of the image, 0-based.
+        """
+        dlib, _, predictor = self._load()
+        image = np.ascontiguousarray(validate_pixels(pixels))
+        b = np.asarray(box, dtype=np.float64)
+        if b.shape != (4,) or not np.all(np.isfinite(b)) or b[2] <= b[0] or b[3] <= b[1]:
+            raise InvalidInputError(f"box should be (x0, y0, x1, y1) with x1 > x0, y1 > y0, is {b}")
+        rect = dlib.rectangle(round(b[0]), round(b[1]), round(b[2]) - 1, round(b[3]) - 1)
+        with self._run_lock:
+            shape = predictor(image, rect)
+        return np.array([[p.x, p.y] for p in shape.parts()], dtype=np.float64)
+
+    def detect_in(
+        self, pixels: np.ndarray, region: np.ndarray, side: int = REGION_SIDE
+    ) -> list[DetectedFace]:
+        """Faces inside a region of the image, found on a small copy of the region only.
+
+        A cheap check that a tracked face is still there (about 5 ms for a region of 240 px,
+        against 40-120 ms for `detect` on a 640 x 480 frame): the region is cut out, resized
+        so that its longer side is `side` pixels, and searched without upsampling, so faces
+        of about a third of the region or more are found.
+
+        Parameters
+        ----------
+        pixels : (H, W, 3) uint8, RGB
+        region : (4,) float
+            (x0, y0, x1, y1), pixels of the image; clipped to it.
+        side : int
+            Longer side (pixels) of the copy searched.
+
+        Returns
+        -------
+        list of DetectedFace, in pixels of the whole image, sorted by decreasing box area;
+        empty when the region holds no face (or lies outside the image).
+        """
+        dlib, hog, predictor = self._load()
+        cv2 = _cv2()
+        image = np.ascontiguousarray(validate_pixels(pixels))
+        h, w = image.shape[:2]
+        r = np.asarray(region, dtype=np.float64)
+        if r.shape != (4,) or not np.all(np.isfinite(r)):
+            raise InvalidInputError(f"region should be a finite (x0, y0, x1, y1), is {r}")
+        x0, y0 = max(0, int(np.floor(r[0]))), max(0, int(np.floor(r[1])))
+        x1, y1 = min(w, int(np.ceil(r[2]))), min(h, int(np.ceil(r[3])))
+        if x1 - x0 < 16 or y1 - y0 < 16:
+            return []
+        crop = image[y0:y1, x0:x1]
+        scale = side / max(crop.shape[:2])
+        size = (max(1, round(crop.shape[1] * scale)), max(1, round(crop.shape[0] * scale)))
+        interpolation = cv2.INTER_AREA if scale < 1 else cv2.INTER_LINEAR
+        small = np.ascontiguousarray(cv2.resize(crop, size, interpolation=interpolation))
+        sx, sy = crop.shape[1] / size[0], crop.shape[0] / size[1]
+        with self._run_lock:
+            return self._detect(
+                dlib, hog, predictor, image, small, sx, sy, upsample=0, offset=(x0, y0)
+            )
 
 
 def detect_faces(pixels: np.ndarray, detector: FaceDetector | None = None) -> list[DetectedFace]:

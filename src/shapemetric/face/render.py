@@ -43,11 +43,11 @@ MIN_AREA_RATIO = 0.5
 accepted anywhere in a face's enlarged box; below it the face's moves are scaled back."""
 
 _CHECK_MARGIN = 1.1
-"""The check asks for ``MIN_AREA_RATIO * _CHECK_MARGIN``: it samples every `_CHECK_STEP`
-pixels, and the margin covers what falls between the samples."""
+"""The check asks for ``MIN_AREA_RATIO * _CHECK_MARGIN``: around the face it samples every
+`_CHECK_STEP` pixels, and the margin covers what falls between the samples."""
 
-_CHECK_STEP = 2
-"""Pixel step of the Jacobian check."""
+_CHECK_STEP = 4
+"""Pixel step of the Jacobian check around each face's extent (inside it, every pixel)."""
 
 BACKOFF = 0.5
 """Factor a face's moves are scaled by after a check that found a fold (a squeeze is scaled
@@ -117,26 +117,25 @@ def smallest_area_ratio(warp: WarpMap, box: np.ndarray, step: int = 1) -> float:
     """The smallest output-to-input area ratio of a warp inside a box (pixels of the image).
 
     The ratio is the Jacobian determinant of the forward map, the reciprocal of the backward
-    map's (`WarpMap.jacobian_determinant`); a fold, where the backward determinant is 0 or
-    negative, counts as ratio 0.
+    map's (`WarpMap.jacobian_determinant`), sampled every ``step`` pixels; a fold, where the
+    backward determinant is 0 or negative, counts as ratio 0.
 
     Returns
     -------
     float, dimensionless: 1 for a map that keeps areas, 0 for a fold.
     """
-    det = warp.jacobian_determinant(step)
-    h, w = det.shape
-    x0 = int(np.clip((box[0] - warp.x0) // step, 0, w))
-    x1 = int(np.clip(-(-(box[2] - warp.x0) // step), 0, w))
-    y0 = int(np.clip((box[1] - warp.y0) // step, 0, h))
-    y1 = int(np.clip(-(-(box[3] - warp.y0) // step), 0, h))
-    inside = det[y0:y1, x0:x1]
-    if inside.size == 0:
+    h, w = warp.map_x.shape
+    x0 = int(np.clip(np.floor(box[0]) - warp.x0 - 1, 0, w))
+    x1 = int(np.clip(np.ceil(box[2]) - warp.x0 + 2, 0, w))
+    y0 = int(np.clip(np.floor(box[1]) - warp.y0 - 1, 0, h))
+    y1 = int(np.clip(np.ceil(box[3]) - warp.y0 + 2, 0, h))
+    part = WarpMap(0, 0, warp.map_x[y0:y1, x0:x1], warp.map_y[y0:y1, x0:x1])
+    if min(part.map_x.shape) < 2:
         return 1.0
-    largest = float(inside.max())
-    if float(inside.min()) <= 0.0:
+    det = part.jacobian_determinant(step)
+    if float(det.min()) <= 0.0:
         return 0.0
-    return 1.0 / largest
+    return 1.0 / float(det.max())
 
 
 def _control_points(landmarks, targets, anchors) -> tuple[np.ndarray, np.ndarray]:
@@ -230,7 +229,8 @@ def render_faces(
     boxes = np.asarray(boxes, dtype=np.float64).reshape(-1, 4)
     if len(before) == 0:
         return Rendered(np.array(pixels, copy=True), [], [], reshape_seconds)
-    support = support_boxes(face_extents(boxes, before))
+    extents = face_extents(boxes, before)
+    support = support_boxes(extents)
     fractions = [1.0 if b[2] - b[0] >= MIN_FACE_SIDE else 0.0 for b in boxes]
     wanted = MIN_AREA_RATIO * _CHECK_MARGIN
     while True:
@@ -238,7 +238,13 @@ def render_faces(
         if not any(fractions):
             return Rendered(np.array(pixels, copy=True), targets, fractions, reshape_seconds)
         warp = face_warp(pixels.shape[:2], boxes, before, targets, kind, grid)
-        ratios = [smallest_area_ratio(warp, box, _CHECK_STEP) for box in support]
+        ratios = [
+            min(
+                smallest_area_ratio(warp, extent, 1),  # every pixel of the face
+                smallest_area_ratio(warp, box, _CHECK_STEP),  # and around it
+            )
+            for extent, box in zip(extents, support, strict=True)
+        ]
         failed = {i for i, r in enumerate(ratios) if r < wanted}
         if not failed:
             return Rendered(apply_map(pixels, warp), targets, fractions, reshape_seconds)
