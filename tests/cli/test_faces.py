@@ -186,6 +186,10 @@ def test_a_bad_photo_in_a_folder_is_named_and_the_rest_is_done(prior, tmp_path):
     report = json.loads(result.stdout)
     assert [r["input"] for r in report["photos"]] == [str(photos / "a.jpg")]
     assert all(face["converged"] in (True, False) for face in report["photos"][0]["faces"])
+    for face in report["photos"][0]["faces"]:  # the part of the move made, and so the moves
+        before, after = np.array(face["before"]), np.array(face["after"])
+        assert 0.0 <= face["fraction"] <= 1.0
+        assert (face["fraction"] == 0.0) == np.array_equal(before, after)
     assert sorted(p.name for p in out.iterdir()) == ["a.jpg"]
     inside = run("beautify", photos, "-o", photos / "sub", "--prior", prior)
     assert inside.returncode == 2 and "inside the input folder" in inside.stderr

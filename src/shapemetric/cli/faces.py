@@ -263,6 +263,7 @@ def _beautify_one(path: Path, target: Path, prior, weights, source_landmarks, ki
                 "before": np.asarray(face.landmarks).tolist(),
                 "after": np.asarray(face.landmarks_after).tolist(),
                 "converged": bool(face.beautified.converged),
+                "fraction": float(face.fraction),
             }
             for face in session.faces
         ],
