@@ -116,7 +116,9 @@ def mls_map(
     p = (from_points[:, 0] - origin[0]) + 1j * (from_points[:, 1] - origin[1])
     q = (to_points[:, 0] - origin[0]) + 1j * (to_points[:, 1] - origin[1])
     px, py = p.real, p.imag
-    columns = np.column_stack([p, q, np.conj(p) * q, (p * np.conj(p)).real.astype(complex)])
+    pq = np.conj(p) * q
+    # real columns, so that the product is one real BLAS call
+    columns = np.column_stack([px, py, q.real, q.imag, pq.real, pq.imag, px * px + py * py])
     vx_all = points[:, 0] - origin[0]
     vy_all = points[:, 1] - origin[1]
     out = np.empty(vx_all.shape, dtype=np.complex128)
@@ -124,16 +126,19 @@ def mls_map(
     for start in range(0, vx_all.size, step):
         vx = vx_all[start : start + step, None]
         vy = vy_all[start : start + step, None]
-        d2 = np.maximum((px - vx) ** 2 + (py - vy) ** 2, _EPS)
-        w = 1.0 / d2 if alpha == 1.0 else d2 ** (-alpha)
+        d2 = (px - vx) ** 2
+        d2 += (py - vy) ** 2
+        np.maximum(d2, _EPS, out=d2)
+        w = np.reciprocal(d2, out=d2) if alpha == 1.0 else d2 ** (-alpha)
         w /= w.sum(axis=1, keepdims=True)  # normalised: avoids overflow near control points
-        means = w @ columns
-        p_star, q_star = means[:, 0], means[:, 1]
-        num = means[:, 2] - np.conj(p_star) * q_star
+        m = w @ columns
+        p_star = m[:, 0] + 1j * m[:, 1]
+        q_star = m[:, 2] + 1j * m[:, 3]
+        num = (m[:, 4] + 1j * m[:, 5]) - np.conj(p_star) * q_star
         if kind == "rigid":
             a = num / np.maximum(np.abs(num), 1e-300)
         else:
-            den = means[:, 3].real - (p_star * np.conj(p_star)).real
+            den = m[:, 6] - (p_star * np.conj(p_star)).real
             a = num / np.maximum(den, 1e-300)
         v = vx[:, 0] + 1j * vy[:, 0]
         out[start : start + step] = a * (v - p_star) + q_star
