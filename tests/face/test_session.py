@@ -144,3 +144,28 @@ def test_errors_and_custom_detector(prior):
     with pytest.raises(InvalidInputError, match="kind"):
         session.render(kind="affine")
     assert session.render().shape == (300, 300, 3)
+
+
+def test_the_preview_is_the_render_at_a_smaller_size(sessions):
+    import cv2
+
+    session, _ = sessions[0]
+    weights = {"jawline": 0.8, "eyes": 0.5}
+    full = session.render(weights)
+    small = session.preview(weights, side=512)
+    h, w = full.shape[:2]
+    assert max(small.shape[:2]) == 512
+    reduced = cv2.resize(full, small.shape[1::-1], interpolation=cv2.INTER_AREA)
+    # the same reshaping at a smaller size: close to the reduced full render, and far closer
+    # to it than the unchanged photo is where the faces moved
+    original = cv2.resize(session.photo.pixels, small.shape[1::-1], interpolation=cv2.INTER_AREA)
+    moved = np.abs(reduced.astype(int) - original).max(axis=2) > 12
+    assert moved.sum() > 50
+    err = np.abs(small.astype(int) - reduced)[moved].mean()
+    base = np.abs(original.astype(int) - reduced)[moved].mean()
+    assert err < 0.5 * base
+    assert np.array_equal(
+        session.preview({"all": 0}, side=512), session.preview({"all": 0}, side=512)
+    )
+    with pytest.raises(InvalidInputError):
+        session.preview(weights, side=10)

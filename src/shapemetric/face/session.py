@@ -31,6 +31,9 @@ from shapemetric.face.parts import N_LANDMARKS
 from shapemetric.face.prior import FacePrior
 from shapemetric.face.render import render_faces
 
+PREVIEW_SIDE = 1024
+"""Longer side (pixels) of `FaceSession.preview`: about the width a browser shows a photo at."""
+
 
 @dataclass(frozen=True, eq=False)
 class SessionFace:
@@ -155,6 +158,7 @@ class FaceSession:
         self._faces = faces
         self._setup = {"detect": t_detect, "metric": t_metric, "optimise": t_optimise}
         self._render = {"reshape": 0.0, "warp": 0.0}
+        self._small: tuple[int, np.ndarray] | None = None  # (side, reduced pixels) of preview
 
     @property
     def faces(self) -> list[SessionFace]:
@@ -207,6 +211,57 @@ class FaceSession:
         ]
         self._render = {"reshape": t_reshape, "warp": total - t_reshape}
         return pixels
+
+    def preview(
+        self,
+        weights: Mapping[str, float] | None = None,
+        kind: str = "rigid",
+        side: int = PREVIEW_SIDE,
+    ) -> np.ndarray:
+        """A smaller copy of `render`'s result, for a slider being moved.
+
+        The photo is reduced once (area averaging) so that its longer side is at most
+        ``side`` pixels; the faces' boxes and landmarks are scaled with it, their target
+        metrics are kept (a metric does not change when its face is scaled), and the reduced
+        photo is rendered with the same grid spacing in its own pixels (so fewer nodes).
+        `faces` and `timings` are not changed.
+
+        Parameters
+        ----------
+        weights, kind
+            As `render`.
+        side : int
+            Longer side of the preview, pixels (>= 64); photos smaller than that are rendered
+            at their own size.
+
+        Returns
+        -------
+        (h, w, 3) uint8, RGB, with ``max(h, w) <= side``.
+        """
+        if isinstance(side, bool) or not isinstance(side, (int, np.integer)) or side < 64:
+            raise InvalidInputError(f"preview side must be an integer >= 64 pixels, got {side!r}")
+        h, w = self.photo.pixels.shape[:2]
+        scale = min(1.0, side / max(h, w))
+        if scale == 1.0:
+            return self.render(weights, kind)
+        if self._small is None or self._small[0] != side:
+            import cv2
+
+            size = (max(1, round(w * scale)), max(1, round(h * scale)))
+            self._small = (side, cv2.resize(self.photo.pixels, size, interpolation=cv2.INTER_AREA))
+        small = self._small[1]
+        sx, sy = small.shape[1] / w, small.shape[0] / h
+        factor = np.array([sx, sy])
+        result = render_faces(
+            small,
+            [f.box * np.tile(factor, 2) for f in self._faces],
+            [f.landmarks * factor for f in self._faces],
+            [f.beautified.metric_star for f in self._faces],
+            weights,
+            kind=kind,
+            grid=self.grid,
+        )
+        return result.pixels
 
 
 def beautify_photo(

@@ -249,8 +249,18 @@ def remap(pixels: np.ndarray, map_x: np.ndarray, map_y: np.ndarray) -> np.ndarra
 
 
 def _fade(t: np.ndarray) -> np.ndarray:
-    u = np.clip((t - (1.0 - FALLOFF)) / FALLOFF, 0.0, 1.0)
-    return 0.5 + 0.5 * np.cos(np.pi * u)
+    """1 for t <= 1 - FALLOFF, a half cosine down to 0 at t = 1, 0 beyond; float32."""
+    u = (np.asarray(t, dtype=np.float32) - np.float32(1.0 - FALLOFF)) / np.float32(FALLOFF)
+    out = (u <= 0).astype(np.float32)
+    ramp = (u > 0) & (u < 1)
+    out[ramp] = 0.5 + 0.5 * np.cos(np.pi * u[ramp])
+    return out
+
+
+_FALLOFF_CACHE: dict[tuple, np.ndarray] = {}
+"""The last few `support_falloff` results: a slider's renders reuse the same boxes."""
+
+_FALLOFF_CACHE_SIZE = 8
 
 
 def support_falloff(shape: tuple[int, int], boxes: np.ndarray) -> np.ndarray:
@@ -272,16 +282,25 @@ def support_falloff(shape: tuple[int, int], boxes: np.ndarray) -> np.ndarray:
 
     Returns
     -------
-    (H, W) float32 in [0, 1].
+    (H, W) float32 in [0, 1], read-only (the last few results are kept and shared).
     """
     h, w = int(shape[0]), int(shape[1])
+    boxes = np.asarray(boxes, dtype=np.float64)
+    key = (h, w, boxes.tobytes())
+    cached = _FALLOFF_CACHE.get(key)
+    if cached is not None:
+        return cached
     xs, ys = np.arange(w, dtype=np.float32), np.arange(h, dtype=np.float32)
     weight = np.zeros((h, w), dtype=np.float32)
     for x0, y0, x1, y1 in boxes:
-        u = ((xs - (x0 + x1) / 2) / ((x1 - x0) / 2)) ** 2
-        v = ((ys - (y0 + y1) / 2) / ((y1 - y0) / 2)) ** 2
+        u = ((xs - np.float32((x0 + x1) / 2)) / np.float32((x1 - x0) / 2)) ** 2
+        v = ((ys - np.float32((y0 + y1) / 2)) / np.float32((y1 - y0) / 2)) ** 2
         t = np.sqrt(v[:, None] + u[None, :])
-        np.maximum(weight, _fade(t).astype(np.float32), out=weight)
+        np.maximum(weight, _fade(t), out=weight)
+    weight.setflags(write=False)
+    if len(_FALLOFF_CACHE) >= _FALLOFF_CACHE_SIZE:
+        _FALLOFF_CACHE.pop(next(iter(_FALLOFF_CACHE)))
+    _FALLOFF_CACHE[key] = weight
     return weight
 
 
