@@ -5,7 +5,7 @@ PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
 DEMO   ?= demo-output
 
-.PHONY: demo test docs models bench face-quality report human-report learned-report learned-bench pages browser \
+.PHONY: demo test docs models bench app-bench face-quality report human-report learned-report learned-bench pages browser \
 	fixtures clean
 
 # the environment takes about 3.2 GB (torch 754 MB, VTK 566 MB, warp 401 MB for anny); pip's
@@ -65,6 +65,10 @@ bench: $(STAMP)
 # damage measures of beautified photos (folds, bending, roughness, identity) and contact sheets
 face-quality: $(STAMP)
 	$(PY) benchmarks/face_quality.py
+
+# the browser app under load: 1, 10 and 50 simulated users against a real `shapemetric serve`
+app-bench: $(STAMP)
+	$(PY) benchmarks/app_load.py
 
 report: $(STAMP)
 	$(PY) benchmarks/saliency_vr_gaze.py

@@ -82,6 +82,7 @@ nav:
       - Learned metric and matching (ch. 4): guide/learned.md
       - Faces (ch. 5): guide/faces.md
       - Human priors (ch. 6): guide/human.md
+      - Whole data sets (batch and Dask): guide/batch.md
   - Reference:
       - Command line: reference/cli.md
       - API:
@@ -138,6 +139,8 @@ nav:
           - decisions/target-metric.md
           - decisions/face-reshaping.md
           - decisions/face-warp.md
+          - decisions/face-safety.md
+          - decisions/face-detection.md
           - decisions/photo-io.md
       - Human priors (ch. 6):
           - decisions/human-bodies.md
@@ -150,6 +153,8 @@ nav:
   - Results:
       - Saliency timing: results/saliency-timing.md
       - Face timing: results/face-timing.md
+      - Does a face look right?: results/face-quality.md
+      - App under load: results/app-load.md
       - Saliency on VR gaze: results/saliency-vr-gaze.md
       - Human priors: results/human-priors.md
       - Learned metric: results/learned-metric.md

@@ -119,6 +119,12 @@ PAGES = {
             "benchmarks/face_timing.py",
         ),
         Page(
+            "app-load",
+            "The browser app under load",
+            "app-bench",
+            "benchmarks/app_load.py",
+        ),
+        Page(
             "saliency-vr-gaze",
             "Saliency on human eye-tracking data (thesis §3.4)",
             "report",

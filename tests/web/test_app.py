@@ -1,11 +1,17 @@
-"""The web app's routes, with a fake session (no detector): status codes, limits, traversal."""
+"""The web app's routes, with a fake session (no detector): status codes, limits, traversal,
+and the app under load: sessions bounded by memory, idle expiry (a fake clock), the 503 path,
+renders ahead of uploads, superseded renders skipped."""
 
 from __future__ import annotations
 
 import asyncio
 import io
 import json
+import struct
+import threading
+import time
 import warnings
+import zlib
 
 import numpy as np
 import pytest
@@ -15,8 +21,10 @@ pytest.importorskip("multipart")
 Image = pytest.importorskip("PIL.Image")
 
 from shapemetric.errors import InvalidInputError  # noqa: E402
+from shapemetric.face.image_io import MAX_PIXELS as LIBRARY_MAX_PIXELS  # noqa: E402
 from shapemetric.face.parts import PARTS, part_weights  # noqa: E402
 from shapemetric.web import create_app, parse_weights  # noqa: E402
+from shapemetric.web.limits import MAX_PIXELS, session_bytes  # noqa: E402
 
 with warnings.catch_warnings():
     warnings.simplefilter("ignore")  # Starlette's notice about httpx vs httpx2
@@ -62,7 +70,7 @@ def decode(data: bytes) -> np.ndarray:
 
 @pytest.fixture
 def app():
-    return create_app(PRIOR, session_factory=FakeSession, max_upload_bytes=50_000, max_sessions=3)
+    return create_app(PRIOR, session_factory=FakeSession, max_upload_bytes=50_000)
 
 
 @pytest.fixture
@@ -312,25 +320,24 @@ def test_unknown_session_is_404(client, route):
     assert "upload the photo again" in response.json()["error"]
 
 
-def test_sessions_are_an_lru(client, app):
-    first, second, third = (new_session(client)["id"] for _ in range(3))
-    assert client.get(f"/api/sessions/{first}/image").status_code == 200  # first is now recent
-    fourth = new_session(client)["id"]  # evicts second, the least recently used
-    assert len(app.state.sessions) == 3
-    assert client.get(f"/api/sessions/{second}/image").status_code == 404
-    for kept in (first, third, fourth):
-        assert client.get(f"/api/sessions/{kept}/original").status_code == 200
-    assert len({first, second, third, fourth}) == 4
-
-
 def test_wrong_methods(client):
     assert client.get("/api/sessions").status_code == 405
     assert client.post("/").status_code == 405
 
 
-@pytest.mark.parametrize("kwargs", [{"max_upload_bytes": 0}, {"max_sessions": 0}])
-def test_create_app_validates_limits(kwargs):
-    with pytest.raises(InvalidInputError):
+@pytest.mark.parametrize(
+    "kwargs, name",
+    [
+        ({"max_upload_bytes": 0}, "max_upload_bytes"),
+        ({"max_pixels": 0}, "max_pixels"),
+        ({"max_pixels": LIBRARY_MAX_PIXELS + 1}, "max_pixels"),
+        ({"max_session_bytes": 0}, "max_session_bytes"),
+        ({"idle_seconds": 0}, "idle_seconds"),
+        ({"workers": 0}, "workers"),
+    ],
+)
+def test_create_app_validates_limits(kwargs, name):
+    with pytest.raises(InvalidInputError, match=name):
         create_app(PRIOR, session_factory=FakeSession, **kwargs)
 
 
@@ -368,3 +375,313 @@ def test_errors_from_starlette_itself_are_json_too():
         response = getattr(client, method)(url)
         assert response.status_code == status
         assert "error" in response.json()
+
+
+# ------------------------------------------------------------------ limits of a photo
+
+
+def png_header(width: int, height: int) -> bytes:
+    """The first bytes of a PNG of this size: enough for its header, not for its pixels."""
+
+    def chunk(kind: bytes, body: bytes) -> bytes:
+        return (
+            struct.pack(">I", len(body)) + kind + body + struct.pack(">I", zlib.crc32(kind + body))
+        )
+
+    ihdr = struct.pack(">IIBBBBB", width, height, 8, 2, 0, 0, 0)
+    return b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", ihdr) + chunk(b"IDAT", zlib.compress(b""))
+
+
+@pytest.mark.parametrize(
+    "width, height, size",
+    [
+        (6000, 5000, "6000 x 5000 = 30 megapixels"),  # over the app's limit, under the library's
+        (12000, 12000, "12000 x 12000 = 144 megapixels"),  # over the library's limit too
+        (20000, 20000, "400 megapixels"),  # over twice Pillow's own limit
+    ],
+)
+def test_too_many_pixels_is_413_with_the_apps_limit(client, width, height, size):
+    response = upload(client, png_header(width, height))
+    assert response.status_code == 413
+    assert response.json()["error"] == (
+        f"photo too large for the app ({size}); the limit is {MAX_PIXELS / 1e6:g} megapixels"
+    )
+
+
+def test_the_pixel_limit_is_the_apps_own():
+    app = create_app(PRIOR, session_factory=FakeSession, max_pixels=100)
+    with TestClient(app) as client:
+        assert upload(client, image_bytes(size=(10, 10))).status_code == 201
+        response = upload(client, image_bytes(size=(11, 10)))
+    assert response.status_code == 413
+    assert "(11 x 10 = 0 megapixels); the limit is 0.0001 megapixels" in response.json()["error"]
+
+
+def test_a_photo_bigger_than_all_session_memory_is_413():
+    app = create_app(PRIOR, session_factory=FakeSession, max_session_bytes=10_000)
+    with TestClient(app) as client:
+        response = upload(client, image_bytes())
+    assert response.status_code == 413
+    assert "the server keeps 0 MB for all photos" in response.json()["error"]
+
+
+# ------------------------------------------------------------------ memory and idle expiry
+
+
+class FakeClock:
+    """A monotonic clock that moves only when told to."""
+
+    def __init__(self) -> None:
+        self.now = 1000.0
+
+    def __call__(self) -> float:
+        return self.now
+
+
+def room_for(n: int, data: bytes, width: int = 16, height: int = 12) -> int:
+    """Session memory for n sessions of this photo and the upload of one more (its bytes
+    are counted while it is turned into a session)."""
+    return n * session_bytes(width, height) + len(data)
+
+
+def test_sessions_used_within_the_idle_time_are_never_dropped():
+    clock, data = FakeClock(), image_bytes()
+    app = create_app(
+        PRIOR,
+        session_factory=FakeSession,
+        max_session_bytes=room_for(2, data),
+        idle_seconds=100,
+        clock=clock,
+    )
+    with TestClient(app) as client:
+        first = upload(client, data).json()["id"]
+        second = upload(client, data).json()["id"]
+        statuses = []
+        for _ in range(5):  # first is used every 99 s, far longer than the idle time in all
+            clock.now += 99
+            assert client.get(f"/api/sessions/{first}/image").status_code == 200
+            statuses.append(upload(client, data).status_code)
+        assert client.get(f"/api/sessions/{second}/image").status_code == 404
+    # room for one more only once the other session has been idle for over 100 s
+    assert statuses == [503, 201, 503, 201, 503]
+    assert app.state.sessions.get(first) is not None
+
+
+def test_a_full_server_answers_503_until_an_idle_session_expires():
+    clock, data = FakeClock(), image_bytes()
+    app = create_app(
+        PRIOR,
+        session_factory=FakeSession,
+        max_session_bytes=room_for(2, data),
+        idle_seconds=100,
+        clock=clock,
+    )
+    with TestClient(app) as client:
+        first = upload(client, data).json()["id"]  # used at 1000
+        clock.now = 1010.0
+        second = upload(client, data).json()["id"]  # used at 1010, then left alone
+        clock.now = 1090.0
+        assert client.get(f"/api/sessions/{first}/image").status_code == 200
+        clock.now = 1105.0
+        full = upload(client, data)
+        assert full.status_code == 503
+        # second is idle for more than 100 s from 1110 on: retry in 6 s, at 1111
+        assert full.headers["retry-after"] == "6"
+        message = full.json()["error"]
+        assert message.startswith("the server is full: ") and "\n" not in message
+        assert message.endswith("try again in 6 seconds")
+        assert app.state.sessions.get(first) is not None
+        assert app.state.sessions.get(second) is not None
+        clock.now = 1111.0
+        third = upload(client, data)
+        assert third.status_code == 201
+        assert client.get(f"/api/sessions/{first}/original").status_code == 200
+        assert client.get(f"/api/sessions/{third.json()['id']}/image").status_code == 200
+        gone = client.get(f"/api/sessions/{second}/image")
+    assert gone.status_code == 404
+    assert "upload the photo again" in gone.json()["error"]
+    assert len(app.state.sessions) == 2
+
+
+def test_a_full_server_waits_a_whole_idle_time_when_every_session_is_in_use():
+    clock, data = FakeClock(), image_bytes()
+    app = create_app(
+        PRIOR,
+        session_factory=FakeSession,
+        max_session_bytes=room_for(1, data),
+        idle_seconds=600,
+        clock=clock,
+    )
+    with TestClient(app) as client:
+        first = upload(client, data).json()["id"]
+        with app.state.sessions.use(first):  # a request of first is being answered
+            clock.now += 10_000
+            full = upload(client, data)
+        assert full.status_code == 503
+        assert full.headers["retry-after"] == "601"
+        assert full.json()["error"].endswith("try again in about 10 minutes")
+        assert app.state.sessions.get(first) is not None
+
+
+@pytest.mark.parametrize("bad", [_black_png(), b"not an image"], ids=["no-face", "not-an-image"])
+def test_failed_uploads_give_their_memory_back(bad):
+    data = image_bytes()
+    app = create_app(PRIOR, session_factory=FakeSession, max_session_bytes=room_for(1, data))
+    with TestClient(app) as client:
+        for _ in range(3):
+            assert upload(client, bad).status_code in (415, 422)
+        assert upload(client, data).status_code == 201
+        assert upload(client, data).status_code == 503
+    assert len(app.state.sessions) == 1
+
+
+# ------------------------------------------------------------------ the pool
+
+
+class Gates:
+    """Events a fake session's work waits on, and the order in which that work ran."""
+
+    def __init__(self) -> None:
+        self.events: list[str] = []
+        self.started = threading.Event()
+        self.release = threading.Event()
+        self.lock = threading.Lock()
+
+    def note(self, event: str) -> None:
+        with self.lock:
+            self.events.append(event)
+
+    def hold(self) -> None:
+        self.started.set()
+        assert self.release.wait(10), "the test never released the gate"
+
+
+def gated_factory(gates: Gates):
+    """Sessions whose construction (for a photo of value 77) or render (weights 'all': 0.1)
+    waits for ``gates.release``; every construction and render is noted."""
+
+    class GatedSession(FakeSession):
+        def __init__(self, photo, prior) -> None:
+            super().__init__(photo, prior)
+            gated = int(photo.pixels.max()) == 76
+            gates.note("build-gated" if gated else "build")
+            if gated:
+                gates.hold()
+
+        def render(self, weights):
+            gates.note(f"render {json.dumps(weights)}")
+            if weights == {"all": 0.1}:
+                gates.hold()
+            return super().render(weights)
+
+    return GatedSession
+
+
+def until(condition, what: str) -> None:
+    deadline = time.monotonic() + 10
+    while not condition():
+        assert time.monotonic() < deadline, f"timed out waiting for {what}"
+        time.sleep(0.005)
+
+
+class InThread(threading.Thread):
+    """One request in a thread of its own; ``response`` once done."""
+
+    def __init__(self, call) -> None:
+        super().__init__(daemon=True)
+        self.call, self.response = call, None
+        self.start()
+
+    def run(self) -> None:
+        self.response = self.call()
+
+
+def render_in_thread(client, session_id: str, weights: dict) -> InThread:
+    url = f"/api/sessions/{session_id}/image"
+    return InThread(lambda: client.get(url, params={"weights": json.dumps(weights)}))
+
+
+def test_a_render_superseded_while_waiting_is_skipped():
+    gates, clock = Gates(), FakeClock()
+    app = create_app(
+        PRIOR, session_factory=gated_factory(gates), workers=1, idle_seconds=100, clock=clock
+    )
+    work = app.state.work
+    with TestClient(app) as client:
+        try:
+            info = new_session(client)
+            session = app.state.sessions.get(info["id"]).session
+            first = render_in_thread(client, info["id"], {"all": 0.1})  # runs, held at the gate
+            assert gates.started.wait(10)
+            second = render_in_thread(client, info["id"], {"all": 0.2})  # waits behind first
+            until(lambda: work.waiting == 1, "the second render to wait")
+            third = render_in_thread(client, info["id"], {"all": 0.3})  # supersedes second
+            second.join(10)
+            assert second.response is not None, "the superseded render was not answered"
+            assert second.response.status_code == 204 and second.response.content == b""
+            assert first.is_alive()  # answered while the first render still runs
+            clock.now += 1000  # long past the idle time, but in use: kept
+            assert app.state.sessions.get(info["id"]) is not None
+            gates.release.set()
+            first.join(10)
+            third.join(10)
+        finally:
+            gates.release.set()  # never leave a request held
+    assert first.response.status_code == third.response.status_code == 200
+    assert session.calls == [{"all": 0.1}, {"all": 0.3}]
+    assert work.skipped == 1
+    ratio = decode(third.response.content).mean() / decode(first.response.content).mean()
+    assert ratio == pytest.approx(3, rel=0.05)
+
+
+def test_renders_go_ahead_of_waiting_uploads():
+    gates = Gates()
+    app = create_app(PRIOR, session_factory=gated_factory(gates), workers=1)
+    work = app.state.work
+    with TestClient(app) as client:
+        try:
+            info = new_session(client)
+            gated = InThread(lambda: upload(client, image_bytes(value=77)))
+            assert gates.started.wait(10)
+            later = InThread(lambda: upload(client, image_bytes()))
+            until(lambda: work.waiting == 1, "the second upload to wait")
+            render = render_in_thread(client, info["id"], {"all": 0.5})
+            until(lambda: work.waiting == 2, "the render to wait")
+            gates.release.set()
+            for thread in (gated, later, render):
+                thread.join(10)
+        finally:
+            gates.release.set()  # never leave a request held
+    assert [t.response.status_code for t in (gated, later, render)] == [201, 201, 200]
+    assert gates.events == ["build", "build-gated", 'render {"all": 0.5}', "build"]
+
+
+def test_a_worker_is_kept_for_renders_while_uploads_run():
+    gates = Gates()
+    app = create_app(PRIOR, session_factory=gated_factory(gates), workers=2)
+    with TestClient(app) as client:
+        try:
+            info = new_session(client)
+            gated = InThread(lambda: upload(client, image_bytes(value=77)))
+            assert gates.started.wait(10)
+            later = InThread(lambda: upload(client, image_bytes()))
+            until(lambda: app.state.work.waiting == 1, "the second upload to wait")
+            response = client.get(f"/api/sessions/{info['id']}/image")  # answered meanwhile
+            assert response.status_code == 200
+            assert gated.is_alive() and later.is_alive()
+            gates.release.set()
+            gated.join(10)
+            later.join(10)
+        finally:
+            gates.release.set()  # never leave a request held
+    assert gated.response.status_code == later.response.status_code == 201
+
+
+def test_answers_of_work_carry_server_timing(client):
+    info = upload(client, image_bytes())
+    image = client.get(f"/api/sessions/{info.json()['id']}/image")
+    for response in (info, image):
+        names = [
+            part.split(";")[0].strip() for part in response.headers["server-timing"].split(",")
+        ]
+        assert names == ["queue", "work"]

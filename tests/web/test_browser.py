@@ -27,6 +27,7 @@ Image = pytest.importorskip("PIL.Image")
 from shapemetric.errors import InvalidInputError  # noqa: E402
 from shapemetric.face.parts import part_weights  # noqa: E402
 from shapemetric.web import create_app  # noqa: E402
+from shapemetric.web.limits import session_bytes  # noqa: E402
 
 CHROMIUM_ARGS = [
     "--headless",
@@ -201,6 +202,60 @@ def test_api_errors_reach_the_status_line(page):
             sync_api.expect(status).to_contain_text(message)
             sync_api.expect(status).to_have_class("error")
             sync_api.expect(page.get_by_label("Jawline")).to_be_disabled()
+
+
+def test_a_full_server_says_so_on_the_page(page):
+    httpx = pytest.importorskip("httpx")
+    photo = png(np.full((48, 64, 3), 120, np.uint8))
+    # room for one session of this photo, and for the upload of one more
+    app = create_app(
+        object(),
+        session_factory=BrightnessSession,
+        max_session_bytes=session_bytes(64, 48) + len(photo),
+    )
+    with running(app) as url:
+        other_user = httpx.post(f"{url}/api/sessions", files={"photo": ("a.png", photo)})
+        assert other_user.status_code == 201
+        page.goto(url)
+        page.get_by_label("Photo").set_input_files(
+            {"name": "face.png", "mimeType": "image/png", "buffer": photo}
+        )
+        status = page.locator("#status")
+        sync_api.expect(status).to_contain_text("the server is full")
+        sync_api.expect(status).to_contain_text("try again in about 10 minutes")
+        sync_api.expect(status).to_have_class("error")
+        sync_api.expect(page.get_by_label("Jawline")).to_be_disabled()
+        sync_api.expect(page.locator("#waiting")).to_be_hidden()
+
+
+class HeldSession(BrightnessSession):
+    """Renders only once `release` is set."""
+
+    release = threading.Event()
+
+    def render(self, weights):
+        assert self.release.wait(TIMEOUT_MS / 1000), "the test never released the render"
+        return super().render(weights)
+
+
+def test_the_page_shows_that_it_is_waiting(page):
+    pixels = np.full((48, 64, 3), 120, np.uint8)
+    app = create_app(object(), session_factory=HeldSession)
+    HeldSession.release.clear()
+    with running(app) as url:
+        try:
+            page.goto(url)
+            page.get_by_label("Photo").set_input_files(
+                {"name": "face.png", "mimeType": "image/png", "buffer": png(pixels)}
+            )
+            sync_api.expect(page.locator("#status")).to_have_text("Waiting for the server…")
+            sync_api.expect(page.locator("#waiting")).to_be_visible()
+            sync_api.expect(page.locator("#result")).to_be_hidden()
+        finally:
+            HeldSession.release.set()
+        wait_for_render(page, "jawline", 1)
+        sync_api.expect(page.locator("#waiting")).to_be_hidden()
+        sync_api.expect(page.locator("#status")).to_contain_text("1 face found")
 
 
 @pytest.fixture(scope="module")

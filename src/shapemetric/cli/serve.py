@@ -17,10 +17,32 @@ def _port(text: str) -> int:
     return value
 
 
+def _number(low: float, high: float | None = None, integer: bool = False):
+    """An argparse type: a number above ``low`` and at most ``high``."""
+    import argparse
+
+    def parse(text: str) -> float:
+        try:
+            value = int(text) if integer else float(text)
+        except ValueError:
+            kind = "a whole number" if integer else "a number"
+            raise argparse.ArgumentTypeError(f"expected {kind}, got {text!r}") from None
+        if not value > low or (high is not None and value > high):
+            bound = f"above {low:g}" + (f" and at most {high:g}" if high is not None else "")
+            raise argparse.ArgumentTypeError(f"must be {bound}, got {text}")
+        return value
+
+    return parse
+
+
 def configure(verb: str, p) -> None:
+    from shapemetric.web import limits
+
     p.description = (
         "Serve the beautification app: upload a photo, move the part sliders, download the "
-        "result. Stop with Ctrl-C."
+        "result. Stop with Ctrl-C. Photos stay in memory only; a photo is forgotten after "
+        "--idle-minutes without use, never sooner, and when --session-memory is full new "
+        "uploads are asked to come back later (503)."
     )
     p.add_argument(
         "--prior",
@@ -28,17 +50,68 @@ def configure(verb: str, p) -> None:
     )
     p.add_argument("--host", default="127.0.0.1", help="address to listen on")
     p.add_argument("--port", type=_port, default=8000, help="port to listen on")
+    p.add_argument(
+        "--max-upload-mb",
+        type=_number(0),
+        default=limits.MAX_UPLOAD_BYTES // 1_000_000,
+        metavar="MB",
+        help="largest upload, megabytes",
+    )
+    p.add_argument(
+        "--max-megapixels",
+        type=_number(0),
+        default=limits.MAX_PIXELS // 1_000_000,
+        metavar="MP",
+        help="largest photo, megapixels; at most the library's limit for any photo",
+    )
+    p.add_argument(
+        "--session-memory",
+        type=_number(0),
+        default=limits.MAX_SESSION_BYTES // 1_000_000,
+        metavar="MB",
+        help="memory for all photos being edited, megabytes; each takes 3 bytes a pixel plus "
+        f"{limits.SESSION_OVERHEAD_BYTES / 1e6:g} MB",
+    )
+    p.add_argument(
+        "--idle-minutes",
+        type=_number(0),
+        default=round(limits.IDLE_SECONDS / 60),
+        metavar="MIN",
+        help="a photo is forgotten after this long without use, minutes",
+    )
+    p.add_argument(
+        "--workers",
+        type=_number(0, integer=True),
+        default=limits.WORKERS,
+        help="detections and renders at once; renders of photos being edited go first",
+    )
     common.add_quiet(p)
     p.set_defaults(run=run)
 
 
 def run(args) -> int:
     from shapemetric.errors import InvalidInputError
+    from shapemetric.face.image_io import MAX_PIXELS
     from shapemetric.web.app import serve
 
+    if args.max_megapixels * 1e6 > MAX_PIXELS:
+        raise InvalidInputError(
+            f"--max-megapixels {args.max_megapixels:g}: at most {MAX_PIXELS / 1e6:g}, the "
+            "library's limit for any photo"
+        )
     prior = common.face_prior(args.prior)
     try:
-        serve(prior, host=args.host, port=args.port, quiet=args.quiet)
+        serve(
+            prior,
+            host=args.host,
+            port=args.port,
+            quiet=args.quiet,
+            max_upload_bytes=round(args.max_upload_mb * 1e6),
+            max_pixels=round(args.max_megapixels * 1e6),
+            max_session_bytes=round(args.session_memory * 1e6),
+            idle_seconds=args.idle_minutes * 60,
+            workers=args.workers,
+        )
     except InvalidInputError as error:
         if str(error).startswith("cannot listen"):
             raise InvalidInputError(f"{error} (choose another --port or --host)") from None

@@ -13,37 +13,76 @@ Routes
     Files of this package's ``static`` folder, nothing outside it (404).
 ``POST /api/sessions``
     Multipart form with a ``photo`` file. 201 with ``{"id", "width", "height", "faces":
-    [{"box"}], "parts", "format", "timings"}``; 400 for a malformed form, 413 over the size
-    limit, 415 for a file that is not a readable image, 422 when no face is found.
+    [{"box"}], "parts", "format", "timings"}``; 400 for a malformed form; 413 over the upload
+    limit in bytes, or over the pixel limit (read from the image's header, before anything is
+    decoded), or for a photo that needs more memory than the server keeps for all sessions;
+    415 for a file that is not a readable image; 422 when no face is found; 503 with a
+    ``Retry-After`` (seconds) when the memory for sessions is full.
 ``GET /api/sessions/{id}/image?weights={"jawline": 0.5, ...}``
     The beautified photo in the upload's format (JPEG, PNG or WebP; other formats as PNG).
     ``weights`` is a JSON object of part (or alias) names to weights in [0, 1], every part 1
-    when omitted; 400 for bad weights, 404 for an unknown session, 422 when the session cannot
-    render these weights (its `InvalidInputError`).
+    when omitted. 204 (no body) when a newer request for the same session arrived while this
+    one was still waiting: this one is skipped and the newer one answered. 400 for bad weights,
+    404 for an unknown or expired session, 422 when the session cannot render these weights
+    (its `InvalidInputError`).
 ``GET /api/sessions/{id}/original``
     The uploaded photo, decoded and re-encoded like the result (EXIF orientation applied).
 
-Errors are JSON ``{"error": "<one line>"}``. Uploads are kept in memory only, never written to
-disk, in an LRU of at most ``max_sessions`` sessions; session ids are unguessable
+Errors are JSON ``{"error": "<one line>"}``. Session ids are unguessable
 (`secrets.token_urlsafe`).
+
+Under load
+----------
+Uploads are kept in memory only, never written to disk. Each session is counted at
+`session_bytes` (its decoded photo plus a fixed overhead) and all of them together at most at
+``max_session_bytes``. A session expires after ``idle_seconds`` without a request, and only
+then: a session in use is never dropped to make room. An upload that does not fit is refused
+with 503 and a ``Retry-After`` of the time until enough sessions could have expired.
+
+The expensive work (decoding an upload, finding its faces and running the mean-shift, i.e.
+building the session; rendering and encoding) runs at most ``workers`` jobs at once, of which
+at most ``workers - 1`` (at least 1) build sessions: renders of existing sessions go ahead of
+new uploads, and with two workers or more one is always left for them. A session renders one
+request at a time, and of those waiting behind it only the newest is kept. Work that runs
+answers with a ``Server-Timing`` header: ``queue`` (waiting for a worker) and ``work``, in
+milliseconds.
 """
 
 from __future__ import annotations
 
+import asyncio
+import io
 import json
+import math
+import re
 import secrets
 import threading
-from collections import OrderedDict
-from collections.abc import AsyncGenerator, Callable
+import time
+import warnings
+from collections import deque
+from collections.abc import AsyncGenerator, Callable, Iterator
+from concurrent.futures import ThreadPoolExecutor
+from contextlib import contextmanager
 from dataclasses import dataclass, field
+from functools import partial
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from shapemetric.errors import InvalidInputError
+from shapemetric.face import image_io
 from shapemetric.face.image_io import Photo, encode_image, read_image
 from shapemetric.face.parts import PARTS, part_weights
+from shapemetric.web.limits import (
+    IDLE_SECONDS,
+    MAX_PIXELS,
+    MAX_SESSION_BYTES,
+    MAX_UPLOAD_BYTES,
+    SESSION_OVERHEAD_BYTES,
+    WORKERS,
+    session_bytes,
+)
 
 PIP_LINE = "pip install 'shapemetric[web]'"
 """The install line named when the web extra is missing."""
@@ -83,8 +122,32 @@ SessionFactory = Callable[[Photo, Any], Any]
 ``.faces`` (each with a ``box``); raises `InvalidInputError` when no face is found."""
 
 
+def _megabytes(nbytes: float) -> str:
+    return f"{nbytes / 1e6:,.0f} MB"
+
+
+def _duration(seconds: float) -> str:
+    """A wait as a person reads it: "40 seconds", "about 3 minutes"."""
+    if seconds < 90:
+        whole = max(1, round(seconds))
+        return f"{whole} second{'s' if whole != 1 else ''}"
+    return f"about {round(seconds / 60)} minutes"
+
+
 class _TooLarge(Exception):
     """The request body went over the upload limit while streaming."""
+
+
+class _NotAnImage(Exception):
+    """`read_image` refused the upload (415); its message."""
+
+
+class _Full(Exception):
+    """No room for another session: the message and the seconds until there may be."""
+
+    def __init__(self, message: str, retry_after: int) -> None:
+        super().__init__(message)
+        self.retry_after = retry_after
 
 
 class _InMemoryMultiPartParser(MultiPartParser):
@@ -94,42 +157,302 @@ class _InMemoryMultiPartParser(MultiPartParser):
 
 
 @dataclass(eq=False)
+class _Ticket:
+    """One job's place in the queue; `future` is resolved on its event loop: True to run,
+    False when a newer render of the same session superseded it."""
+
+    future: asyncio.Future
+    loop: asyncio.AbstractEventLoop
+    upload: bool = False
+    queued_at: float = field(default_factory=time.perf_counter)
+    granted: bool = False
+    dropped: bool = False
+
+
+@dataclass(eq=False)
 class _Entry:
-    """A session with the photo it was made from and its output format."""
+    """A session with the photo it was made from, its output format and its bookkeeping."""
 
     session: Any
     photo: Photo
     format: str
-    lock: threading.Lock = field(default_factory=threading.Lock)
-    original: bytes | None = None
+    nbytes: int
+    last_used: float
+    active: int = 0  # requests of this session being answered now
+    waiting: _Ticket | None = None  # its newest render waiting for a worker
+    rendering: bool = False
 
 
 class _Sessions:
-    """A thread-safe LRU of sessions by id."""
+    """Sessions by id, bounded by the bytes they hold; a session expires only when idle.
 
-    def __init__(self, max_sessions: int) -> None:
-        self.max_sessions = max_sessions
-        self._entries: OrderedDict[str, _Entry] = OrderedDict()
+    ``clock() -> seconds`` (monotonic) is injectable for tests.
+    """
+
+    def __init__(self, max_bytes: int, idle_seconds: float, clock: Callable[[], float]) -> None:
+        self.max_bytes = max_bytes
+        self.idle_seconds = idle_seconds
+        self._clock = clock
+        self._entries: dict[str, _Entry] = {}
+        self._reserved = 0
         self._lock = threading.Lock()
 
-    def add(self, entry: _Entry) -> str:
+    def _expire(self, now: float) -> None:
+        for session_id, entry in list(self._entries.items()):
+            if entry.active == 0 and now - entry.last_used > self.idle_seconds:
+                del self._entries[session_id]
+
+    def _used(self) -> int:
+        return self._reserved + sum(e.nbytes for e in self._entries.values())
+
+    @property
+    def used_bytes(self) -> int:
+        """Bytes counted now: the sessions, and uploads being turned into sessions."""
+        with self._lock:
+            self._expire(self._clock())
+            return self._used()
+
+    def reserve(self, nbytes: int) -> None:
+        """Count ``nbytes`` for an upload in progress; `_Full` when they do not fit."""
+        with self._lock:
+            now = self._clock()
+            self._expire(now)
+            used = self._used()
+            if used + nbytes <= self.max_bytes:
+                self._reserved += nbytes
+                return
+            # the earliest time enough idle sessions can have expired (a full idle period when
+            # what holds the memory is in use or still being built)
+            need, freed, wait = used + nbytes - self.max_bytes, 0, self.idle_seconds
+            for entry in sorted(self._entries.values(), key=lambda e: e.last_used):
+                if entry.active == 0:
+                    freed += entry.nbytes
+                    if freed >= need:
+                        wait = entry.last_used + self.idle_seconds - now
+                        break
+            retry_after = math.floor(max(wait, 0.0)) + 1  # expiry needs strictly longer
+        raise _Full(
+            f"the server is full: the photos it holds take {_megabytes(used)} of its "
+            f"{_megabytes(self.max_bytes)}; try again in {_duration(retry_after)}",
+            retry_after,
+        )
+
+    def release(self, nbytes: int) -> None:
+        """Give back what `reserve` counted for an upload that did not become a session."""
+        with self._lock:
+            self._reserved -= nbytes
+
+    def add(self, entry: _Entry, reserved: int) -> str:
+        """Store a session in place of the ``reserved`` bytes of its upload; its new id."""
         session_id = secrets.token_urlsafe(16)
         with self._lock:
+            self._reserved -= reserved
+            entry.last_used = self._clock()
             self._entries[session_id] = entry
-            while len(self._entries) > self.max_sessions:
-                self._entries.popitem(last=False)
         return session_id
 
     def get(self, session_id: str) -> _Entry | None:
+        """The session with this id, None when unknown or expired (this is not a use)."""
         with self._lock:
+            self._expire(self._clock())
+            return self._entries.get(session_id)
+
+    @contextmanager
+    def use(self, session_id: str) -> Iterator[_Entry | None]:
+        """The session for a request: never expired while it lasts, idle from its end."""
+        with self._lock:
+            now = self._clock()
+            self._expire(now)
             entry = self._entries.get(session_id)
             if entry is not None:
-                self._entries.move_to_end(session_id)
-            return entry
+                entry.active += 1
+                entry.last_used = now
+        try:
+            yield entry
+        finally:
+            if entry is not None:
+                with self._lock:
+                    entry.active -= 1
+                    entry.last_used = self._clock()
 
     def __len__(self) -> int:
         with self._lock:
+            self._expire(self._clock())
             return len(self._entries)
+
+
+SKIPPED = object()
+"""What `_Work.render` gives for a render superseded while it waited."""
+
+
+def _resolve(future: asyncio.Future, value: bool) -> None:
+    if not future.done():
+        future.set_result(value)
+
+
+class _Work:
+    """The bounded pool of expensive work: at most ``workers`` jobs at once, renders first.
+
+    Jobs run in a pool of ``workers`` threads once admitted here. Renders (and encoding originals)
+    are admitted before uploads; at most ``max(1, workers - 1)`` uploads run at once. A session
+    renders one request at a time; a newer request for it replaces the one waiting (which is
+    answered `SKIPPED`), and sessions with a render waiting take turns.
+    """
+
+    def __init__(self, workers: int) -> None:
+        self.workers = workers
+        self.max_uploads = max(1, workers - 1)
+        self.skipped = 0
+        self._running = 0
+        self._running_uploads = 0
+        self._first: deque[_Entry | _Ticket] = deque()
+        self._uploads: deque[_Ticket] = deque()
+        self._queued: set[_Ticket] = set()
+        self._lock = threading.Lock()
+        # threads of its own, as many as may run: fewer threads, fewer malloc arenas holding
+        # freed photos (Starlette's pool has 40)
+        self._threads = ThreadPoolExecutor(workers, thread_name_prefix="shapemetric-web")
+
+    @property
+    def waiting(self) -> int:
+        """Jobs waiting for a worker now."""
+        with self._lock:
+            return len(self._queued)
+
+    @property
+    def running(self) -> int:
+        """Jobs running now."""
+        with self._lock:
+            return self._running
+
+    def _ticket(self, upload: bool = False) -> _Ticket:
+        loop = asyncio.get_running_loop()
+        ticket = _Ticket(future=loop.create_future(), loop=loop, upload=upload)
+        self._queued.add(ticket)
+        return ticket
+
+    def _grant(self, ticket: _Ticket, value: bool) -> None:
+        ticket.loop.call_soon_threadsafe(_resolve, ticket.future, value)
+
+    def _dispatch(self) -> None:
+        """Start what may start (holding the lock)."""
+        while self._running < self.workers:
+            ticket = None
+            while self._first and ticket is None:
+                item = self._first.popleft()
+                if isinstance(item, _Ticket):
+                    ticket = None if item.dropped else item
+                elif item.waiting is not None and not item.rendering:
+                    ticket, item.waiting, item.rendering = item.waiting, None, True
+            if ticket is None and self._running_uploads < self.max_uploads:
+                while self._uploads and ticket is None:
+                    item = self._uploads.popleft()
+                    ticket = None if item.dropped else item
+                if ticket is not None:
+                    self._running_uploads += 1
+            if ticket is None:
+                return
+            ticket.granted = True
+            self._queued.discard(ticket)
+            self._running += 1
+            self._grant(ticket, True)
+
+    def _finish(self, ticket: _Ticket, entry: _Entry | None) -> None:
+        """A job ended (holding the lock)."""
+        self._running -= 1
+        if ticket.upload:
+            self._running_uploads -= 1
+        if entry is not None:
+            entry.rendering = False
+            if entry.waiting is not None:
+                self._first.append(entry)
+        self._dispatch()
+
+    async def _run(self, ticket: _Ticket, entry: _Entry | None, fn, *args):
+        try:
+            granted = await ticket.future
+        except asyncio.CancelledError:
+            with self._lock:
+                if ticket.granted:
+                    self._finish(ticket, entry)
+                else:
+                    ticket.dropped = True
+                    self._queued.discard(ticket)
+                    if entry is not None and entry.waiting is ticket:
+                        entry.waiting = None
+            raise
+        if not granted:
+            return SKIPPED, time.perf_counter() - ticket.queued_at, 0.0
+        started = time.perf_counter()
+        job = asyncio.get_running_loop().run_in_executor(self._threads, partial(fn, *args))
+        try:
+            result = await asyncio.shield(job)
+        except asyncio.CancelledError:  # the request is gone; the job ends in its own time
+            job.add_done_callback(lambda done: self._ended(done, ticket, entry))
+            raise
+        except BaseException:
+            self._ended(job, ticket, entry)
+            raise
+        self._ended(job, ticket, entry)
+        return result, started - ticket.queued_at, time.perf_counter() - started
+
+    def _ended(self, job: asyncio.Future, ticket: _Ticket, entry: _Entry | None) -> None:
+        if not job.cancelled():
+            job.exception()  # retrieved: a request that went away has no one to tell
+        with self._lock:
+            self._finish(ticket, entry)
+
+    async def upload(self, fn, *args) -> tuple[Any, float, float]:
+        """Run ``fn(*args)`` as an upload; (its result, seconds queued, seconds run)."""
+        with self._lock:
+            ticket = self._ticket(upload=True)
+            self._uploads.append(ticket)
+            self._dispatch()
+        return await self._run(ticket, None, fn, *args)
+
+    async def first(self, fn, *args) -> tuple[Any, float, float]:
+        """Run ``fn(*args)`` ahead of uploads (short work for an existing session)."""
+        with self._lock:
+            ticket = self._ticket()
+            self._first.append(ticket)
+            self._dispatch()
+        return await self._run(ticket, None, fn, *args)
+
+    async def render(self, entry: _Entry, fn, *args) -> tuple[Any, float, float]:
+        """Run ``fn(*args)`` as the session's render, or give `SKIPPED` if superseded."""
+        with self._lock:
+            ticket = self._ticket()
+            previous, entry.waiting = entry.waiting, ticket
+            if previous is not None:
+                previous.dropped = True
+                self._queued.discard(previous)
+                self.skipped += 1
+                self._grant(previous, False)
+            elif not entry.rendering:
+                self._first.append(entry)
+            self._dispatch()
+        return await self._run(ticket, entry, fn, *args)
+
+
+def _header_pixels(data: bytes) -> tuple[int, str] | None:
+    """Pixels of an image from its header alone, and how to say them ("W x H = N
+    megapixels"); None when Pillow cannot read a header (`read_image` then names the
+    problem)."""
+    from PIL import Image, UnidentifiedImageError
+
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", Image.DecompressionBombWarning)
+            with Image.open(io.BytesIO(data)) as image:
+                width, height = image.size
+    except Image.DecompressionBombError as exc:  # above twice Pillow's own limit
+        found = re.search(r"\((\d+) pixels\)", str(exc))
+        pixels = int(found.group(1)) if found else 2 * (Image.MAX_IMAGE_PIXELS or 0) + 1
+        return pixels, f"{pixels / 1e6:,.0f} megapixels"
+    except (UnidentifiedImageError, OSError, ValueError, SyntaxError):
+        return None
+    pixels = width * height
+    return pixels, f"{width} x {height} = {pixels / 1e6:,.0f} megapixels"
 
 
 class _SecurityHeaders:
@@ -169,8 +492,10 @@ def _error(status: int, message: str) -> JSONResponse:
     return JSONResponse({"error": message}, status_code=status)
 
 
-def _image_response(data: bytes, fmt: str) -> Response:
-    return Response(data, media_type=MEDIA_TYPES[fmt], headers={"cache-control": "no-store"})
+def _image_response(data: bytes, fmt: str, headers: dict[str, str]) -> Response:
+    return Response(
+        data, media_type=MEDIA_TYPES[fmt], headers={"cache-control": "no-store", **headers}
+    )
 
 
 def parse_weights(text: str | None) -> dict[str, float] | None:
@@ -209,13 +534,19 @@ def _box(face: Any) -> list[float]:
     return np.asarray(face.box, dtype=np.float64).ravel().tolist()
 
 
+def _server_timing(queued: float, worked: float) -> dict[str, str]:
+    return {"server-timing": f"queue;dur={queued * 1e3:.1f}, work;dur={worked * 1e3:.1f}"}
+
+
 def create_app(
     prior: Any,
     session_factory: SessionFactory | None = None,
-    max_upload_bytes: int = 20_000_000,
-    max_sessions: int = 16,
-    max_pixels: int = 25_000_000,
-    max_parallel: int = 2,
+    max_upload_bytes: int = MAX_UPLOAD_BYTES,
+    max_pixels: int = MAX_PIXELS,
+    max_session_bytes: int = MAX_SESSION_BYTES,
+    idle_seconds: float = IDLE_SECONDS,
+    workers: int = WORKERS,
+    clock: Callable[[], float] = time.monotonic,
 ) -> Starlette:
     """Build the web app.
 
@@ -228,37 +559,57 @@ def create_app(
         `shapemetric.face.session.FaceSession` by default.
     max_upload_bytes : int
         Largest request body accepted by ``POST /api/sessions``, in bytes (the photo plus a few
-        hundred bytes of form framing); checked on Content-Length and while streaming.
-    max_sessions : int
-        Sessions kept in memory; the least recently used is dropped beyond this.
+        hundred bytes of form framing); checked on Content-Length and while streaming (413).
     max_pixels : int
-        Largest photo the app accepts (width x height; 413 beyond), below the command line's
-        limit: every session keeps its photo in memory.
-    max_parallel : int
-        Detections and renders run at once (each takes memory of the order of 20 bytes a
-        pixel); further requests wait.
+        Largest photo the app accepts, width x height (413 beyond), read from the image's
+        header before decoding; at most `shapemetric.face.image_io.MAX_PIXELS`.
+    max_session_bytes : int
+        Memory for all sessions together, bytes, each counted at `session_bytes`. An upload
+        that does not fit is refused (503 with ``Retry-After``); one that could never fit,
+        413.
+    idle_seconds : float
+        A session expires after this many seconds without a request, and never sooner.
+    workers : int
+        Jobs of expensive work at once (building a session, rendering, encoding); at most
+        ``workers - 1`` of them (at least 1) build sessions. Each running job takes about 24
+        bytes a pixel of its photo, on top of the sessions' memory.
+    clock : callable
+        ``clock() -> seconds``, monotonic; the session expiry's time (tests inject a fake).
 
     Returns
     -------
     starlette.applications.Starlette
-        With ``app.state.sessions`` the session store.
+        With ``app.state.sessions`` the session store and ``app.state.work`` the pool.
+
+    Raises
+    ------
+    InvalidInputError
+        A limit out of its range, naming it.
     """
     if max_upload_bytes < 1:
         raise InvalidInputError(f"max_upload_bytes must be >= 1, got {max_upload_bytes}")
-    if max_sessions < 1:
-        raise InvalidInputError(f"max_sessions must be >= 1, got {max_sessions}")
+    if not 1 <= max_pixels <= image_io.MAX_PIXELS:
+        raise InvalidInputError(
+            f"max_pixels must be in 1-{image_io.MAX_PIXELS:,} (the library's limit), "
+            f"got {max_pixels:,}"
+        )
+    if max_session_bytes < 1:
+        raise InvalidInputError(f"max_session_bytes must be >= 1, got {max_session_bytes}")
+    if not idle_seconds > 0:
+        raise InvalidInputError(f"idle_seconds must be > 0, got {idle_seconds}")
+    if workers < 1:
+        raise InvalidInputError(f"workers must be >= 1, got {workers}")
     if session_factory is None:
         from shapemetric.face.session import FaceSession
 
         session_factory = FaceSession
-    sessions = _Sessions(max_sessions)
-    work = threading.BoundedSemaphore(max_parallel)
-
-    def factory(photo, prior):
-        with work:
-            return session_factory(photo, prior)
-
+    sessions = _Sessions(max_session_bytes, idle_seconds, clock)
+    work = _Work(workers)
     too_large = f"upload too large; the limit is {max_upload_bytes:,} bytes"
+    expired = (
+        f"unknown or expired session (a photo is forgotten {_duration(idle_seconds)} after "
+        "its last use); upload the photo again"
+    )
 
     async def limited_stream(request: Request) -> AsyncGenerator[bytes, None]:
         size = 0
@@ -271,7 +622,15 @@ def create_app(
     async def page(request: Request) -> Response:
         return FileResponse(STATIC_DIR / "index.html", headers={"cache-control": "no-cache"})
 
-    async def create_session(request: Request) -> Response:
+    def build(data: bytes, photo: Photo | None) -> tuple[Photo, Any]:
+        if photo is None:
+            try:
+                photo = read_image(data)
+            except InvalidInputError as exc:
+                raise _NotAnImage(str(exc)) from None
+        return photo, session_factory(photo, prior)
+
+    async def read_upload(request: Request) -> bytes | Response:
         length = request.headers.get("content-length", "0")
         if not length.isdigit():
             return _error(400, f"bad Content-Length {length!r}")
@@ -292,22 +651,65 @@ def create_app(
             upload = form.get("photo")
             if not isinstance(upload, UploadFile):
                 return _error(400, "no file in the form field 'photo'")
-            data = await upload.read()
+            return await upload.read()
         finally:
             await form.close()
+
+    async def create_session(request: Request) -> Response:
+        data = await read_upload(request)
+        if isinstance(data, Response):
+            return data
+        photo = None
+        header = _header_pixels(data)
+        if header is None:  # not an image as far as Pillow can tell: read_image says why
+            try:
+                photo = await run_in_threadpool(read_image, data)
+            except InvalidInputError as exc:
+                return _error(415, str(exc))
+            header = (photo.pixels.shape[0] * photo.pixels.shape[1], "")
+        pixels, size = header
+        if pixels > max_pixels:
+            return _error(
+                413,
+                f"photo too large for the app ({size}); the limit is "
+                f"{max_pixels / 1e6:g} megapixels",
+            )
+        needed = 3 * pixels + SESSION_OVERHEAD_BYTES + len(data)  # decoded, plus the upload
+        if needed > max_session_bytes:
+            return _error(
+                413,
+                f"photo too large for this server: it needs {_megabytes(needed)} of memory and "
+                f"the server keeps {_megabytes(max_session_bytes)} for all photos",
+            )
         try:
-            photo = await run_in_threadpool(read_image, data)
-        except InvalidInputError as exc:
+            sessions.reserve(needed)
+        except _Full as full:
+            return JSONResponse(
+                {"error": str(full)},
+                status_code=503,
+                headers={"retry-after": str(full.retry_after)},
+            )
+        try:
+            (photo, session), queued, worked = await work.upload(build, data, photo)
+        except _NotAnImage as exc:
+            sessions.release(needed)
             return _error(415, str(exc))
-        if photo.pixels.shape[0] * photo.pixels.shape[1] > max_pixels:
-            return _error(413, f"photo too large for the app; the limit is {max_pixels:,} pixels")
-        try:
-            session = await run_in_threadpool(factory, photo, prior)
         except InvalidInputError as exc:
+            sessions.release(needed)
             return _error(422, str(exc))
+        except BaseException:
+            sessions.release(needed)
+            raise
         fmt = photo.format if photo.format in MEDIA_TYPES else "PNG"
-        session_id = sessions.add(_Entry(session=session, photo=photo, format=fmt))
         width, height = photo.size
+        entry = _Entry(
+            session=session,
+            photo=photo,
+            format=fmt,
+            nbytes=session_bytes(width, height),
+            last_used=clock(),
+        )
+        session_id = sessions.add(entry, needed)
         body = {
             "id": session_id,
             "width": width,
@@ -317,43 +719,34 @@ def create_app(
             "parts": list(PARTS),
             "timings": {k: float(v) for k, v in dict(getattr(session, "timings", {})).items()},
         }
-        return JSONResponse(body, status_code=201)
-
-    def lookup(request: Request) -> _Entry | None:
-        return sessions.get(request.path_params["session_id"])
+        return JSONResponse(body, status_code=201, headers=_server_timing(queued, worked))
 
     async def image(request: Request) -> Response:
-        entry = lookup(request)
-        if entry is None:
-            return _error(404, "unknown or expired session; upload the photo again")
-        try:
-            weights = parse_weights(request.query_params.get("weights"))
-        except InvalidInputError as exc:
-            return _error(400, str(exc))
+        with sessions.use(request.path_params["session_id"]) as entry:
+            if entry is None:
+                return _error(404, expired)
+            try:
+                weights = parse_weights(request.query_params.get("weights"))
+            except InvalidInputError as exc:
+                return _error(400, str(exc))
 
-        def render() -> bytes:
-            with entry.lock, work:
-                pixels = entry.session.render(weights)
-            return encode_image(pixels, entry.format)
+            def render() -> bytes:
+                return encode_image(entry.session.render(weights), entry.format)
 
-        try:
-            data = await run_in_threadpool(render)
-        except InvalidInputError as exc:
-            return _error(422, str(exc))
-        return _image_response(data, entry.format)
+            try:
+                data, queued, worked = await work.render(entry, render)
+            except InvalidInputError as exc:
+                return _error(422, str(exc))
+        if data is SKIPPED:
+            return Response(status_code=204, headers=_server_timing(queued, worked))
+        return _image_response(data, entry.format, _server_timing(queued, worked))
 
     async def original(request: Request) -> Response:
-        entry = lookup(request)
-        if entry is None:
-            return _error(404, "unknown or expired session; upload the photo again")
-
-        def encode() -> bytes:
-            with entry.lock:
-                if entry.original is None:
-                    entry.original = encode_image(entry.photo.pixels, entry.format)
-                return entry.original
-
-        return _image_response(await run_in_threadpool(encode), entry.format)
+        with sessions.use(request.path_params["session_id"]) as entry:
+            if entry is None:
+                return _error(404, expired)
+            data, queued, worked = await work.first(encode_image, entry.photo.pixels, entry.format)
+        return _image_response(data, entry.format, _server_timing(queued, worked))
 
     app = Starlette(
         routes=[
@@ -367,10 +760,13 @@ def create_app(
     )
     app.add_middleware(_SecurityHeaders)
     app.state.sessions = sessions
+    app.state.work = work
     return app
 
 
-def serve(prior: Any, host: str = "127.0.0.1", port: int = 8000, quiet: bool = False) -> None:
+def serve(
+    prior: Any, host: str = "127.0.0.1", port: int = 8000, quiet: bool = False, **limits: Any
+) -> None:
     """Run the app with uvicorn until interrupted (Ctrl-C).
 
     Parameters
@@ -382,6 +778,9 @@ def serve(prior: Any, host: str = "127.0.0.1", port: int = 8000, quiet: bool = F
         1-65535. A port already in use is an ``InvalidInputError``, before anything starts.
     quiet : bool
         Log warnings only, not each request.
+    **limits
+        `create_app`'s ``max_upload_bytes``, ``max_pixels``, ``max_session_bytes``,
+        ``idle_seconds`` and ``workers``; checked before anything starts.
     """
     import errno
     import socket
@@ -390,10 +789,10 @@ def serve(prior: Any, host: str = "127.0.0.1", port: int = 8000, quiet: bool = F
         import uvicorn
     except ImportError:
         raise ImportError(f"serving the web app needs uvicorn: {PIP_LINE}") from None
-    from shapemetric.errors import InvalidInputError
 
     if not 0 < int(port) < 65536:
         raise InvalidInputError(f"port {port}: a port lies in 1-65535")
+    app = create_app(prior, **limits)
     # bind once here, so that a port in use is one line before uvicorn starts (and logs)
     family = socket.AF_INET6 if ":" in host else socket.AF_INET
     with socket.socket(family, socket.SOCK_STREAM) as probe:
@@ -407,7 +806,7 @@ def serve(prior: Any, host: str = "127.0.0.1", port: int = 8000, quiet: bool = F
     options = {"log_level": "warning"} if quiet else {}
     if not quiet:
         print(f"shapemetric: serving on http://{host}:{port} (Ctrl-C stops)", flush=True)
-    uvicorn.run(create_app(prior), host=host, port=port, **options)
+    uvicorn.run(app, host=host, port=port, **options)
 
 
 __all__ = ["MEDIA_TYPES", "STATIC_DIR", "create_app", "parse_weights", "serve"]

@@ -14,6 +14,8 @@ const PARTS = [
 ];
 const EXTENSIONS = { JPEG: "jpg", PNG: "png", WEBP: "webp" };
 const DEBOUNCE_MS = 60;
+const WAIT_NOTICE_MS = 500; // a render slower than this says that it is waiting
+const UPLOAD_NOTICE_MS = 3000; // likewise an upload, which takes a second or more anyway
 
 const $ = (id) => document.getElementById(id);
 const state = {
@@ -23,6 +25,7 @@ const state = {
   timer: null,
   busy: false, // a render request is in flight
   pending: false, // sliders moved while it was
+  waiting: 0, // requests showing the waiting bar
   showOriginal: false,
 };
 
@@ -30,6 +33,28 @@ function setStatus(message, isError = false) {
   const status = $("status");
   status.textContent = message;
   status.classList.toggle("error", isError);
+}
+
+// After `delay` ms without an answer, show `message` and the waiting bar; call the returned
+// function when the answer has come.
+function waitNotice(delay, message) {
+  let shown = false;
+  const timer = setTimeout(() => {
+    shown = true;
+    state.waiting += 1;
+    $("waiting").hidden = false;
+    $("result").dataset.state = "waiting";
+    setStatus(message);
+  }, delay);
+  return () => {
+    clearTimeout(timer);
+    if (!shown) return;
+    state.waiting -= 1;
+    if (state.waiting === 0) {
+      $("waiting").hidden = true;
+      delete $("result").dataset.state;
+    }
+  };
 }
 
 async function errorMessage(response) {
@@ -98,10 +123,11 @@ async function renderOnce() {
   const weights = currentWeights();
   const query = encodeURIComponent(JSON.stringify(weights));
   const started = performance.now();
-  $("result").dataset.state = "busy";
+  const done = waitNotice(WAIT_NOTICE_MS, "Waiting for the server…");
   try {
     const response = await fetch(`/api/sessions/${encodeURIComponent(id)}/image?weights=${query}`);
     if (!response.ok) throw new Error(await errorMessage(response));
+    if (response.status === 204) return; // superseded by a newer request, answered instead
     const blob = await response.blob();
     if (id !== state.id) return; // a new photo was uploaded meanwhile
     await showResult(blob, weights);
@@ -109,7 +135,7 @@ async function renderOnce() {
   } catch (err) {
     setStatus(err.message, true);
   } finally {
-    $("result").dataset.state = "ready";
+    done();
   }
 }
 
@@ -154,13 +180,20 @@ async function upload(file) {
   const form = new FormData();
   form.append("photo", file);
   let info;
+  const done = waitNotice(
+    UPLOAD_NOTICE_MS,
+    "Still finding the faces: the server may be busy with other people's photos…",
+  );
   try {
     const response = await fetch("/api/sessions", { method: "POST", body: form });
+    // 503: the server holds as many photos as it can; its message says when to try again
     if (!response.ok) throw new Error(await errorMessage(response));
     info = await response.json();
   } catch (err) {
     setStatus(err.message, true);
     return;
+  } finally {
+    done();
   }
   state.id = info.id;
   state.format = info.format;
