@@ -66,8 +66,8 @@ RECIPES = {
             "--out {out}"
         ],
         "files": ["config.json", "model.pt", "losses.csv"],
-        "score_command": "python benchmarks/build_models.py learned-metric (one shape; "
-        "make learned-report scores all validation shapes and FAUST held-out pairs)",
+        "score_command": "shapemetric models export learned-metric DIR, then python "
+        "benchmarks/build_models.py learned-metric --from DIR (the validation gaze shapes)",
     },
     "human-priors": {
         "job": "human",
@@ -133,14 +133,39 @@ def learned_check_auc(folder: Path, gaze: Path) -> tuple[str, float]:
     return name, float(roc_auc(values, record.salient))
 
 
+def learned_validation_aucs(folder: Path, gaze: Path) -> dict[str, float]:
+    """AUC of the model at ``folder`` on every validation gaze shape, by name."""
+    from shapemetric.datasets.vr_gaze import read_vr_gaze
+    from shapemetric.learned.data import gaze_split
+    from shapemetric.learned.store import load_model
+    from shapemetric.measures.roc import roc_auc
+    from shapemetric.mesh.validate import validate_shape
+    from shapemetric.saliency.methods import saliency_map
+
+    shapes = read_vr_gaze(gaze)
+    names = gaze_split([s.name for s in shapes])[1]
+    model = load_model(folder)
+    out = {}
+    for record in (s for s in shapes if s.name in names):
+        shape = validate_shape(record.points, record.faces)
+        values = saliency_map(shape, "learned", model=model).values
+        out[record.name] = float(roc_auc(values, record.salient))
+    return out
+
+
 def _learned_numbers(folder: Path) -> tuple[dict, dict]:
     import csv
 
     name, auc = learned_check_auc(folder, REPO / GAZE)
+    aucs = learned_validation_aucs(folder, REPO / GAZE)
     with open(folder / "losses.csv") as handle:
         rows = [r for r in csv.DictReader(handle) if r["validation_fitting"]]
     scores = {
         f"AUC on the validation gaze shape {name}": round(auc, 4),
+        f"mean AUC over the {len(aucs)} validation gaze shapes": round(
+            sum(aucs.values()) / len(aucs), 4
+        ),
+        "lowest validation AUC": round(min(aucs.values()), 4),
         "validation fitting loss at the last step": round(float(rows[-1]["validation_fitting"]), 4),
     }
     reproduce = {
