@@ -5,7 +5,7 @@ PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
 DEMO   ?= demo-output
 
-.PHONY: demo test docs models bench app-bench face-quality report human-report learned-report learned-bench pages browser \
+.PHONY: demo test docs models bench batch-bench app-bench face-quality report human-report learned-report learned-bench pages browser \
 	fixtures clean
 
 # the environment takes about 3.2 GB (torch 754 MB, VTK 566 MB, warp 401 MB for anny); pip's
@@ -15,7 +15,7 @@ $(STAMP): pyproject.toml
 		echo "warning: $$((free / 1024)) MB free here; the environment needs about 3.5 GB"
 	$(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --disable-pip-version-check --no-cache-dir \
-		-e '.[render,face,web,dev,docs,human]'
+		-e '.[render,face,web,dev,docs,human,cluster]'
 	touch $(STAMP)
 
 # every job on bundled, freely licensed inputs with the bundled models -> demo-output/index.html
@@ -61,6 +61,10 @@ docs: $(STAMP)
 bench: $(STAMP)
 	$(PY) benchmarks/saliency_timing.py
 	$(PY) benchmarks/face_timing.py
+
+# meshes a minute over the shared CGAL meshes: 1 and 2 local workers, a local Dask cluster
+batch-bench: $(STAMP)
+	$(PY) benchmarks/batch_throughput.py
 
 # damage measures of beautified photos (folds, bending, roughness, identity) and contact sheets
 face-quality: $(STAMP)

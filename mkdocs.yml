@@ -155,6 +155,7 @@ nav:
       - Face timing: results/face-timing.md
       - Does a face look right?: results/face-quality.md
       - App under load: results/app-load.md
+      - Batch throughput: results/batch-throughput.md
       - Saliency on VR gaze: results/saliency-vr-gaze.md
       - Human priors: results/human-priors.md
       - Learned metric: results/learned-metric.md

@@ -119,6 +119,12 @@ PAGES = {
             "benchmarks/face_timing.py",
         ),
         Page(
+            "batch-throughput",
+            "Batch runs: meshes a minute on local workers and a Dask cluster",
+            "batch-bench",
+            "benchmarks/batch_throughput.py",
+        ),
+        Page(
             "app-load",
             "The browser app under load",
             "app-bench",

@@ -190,7 +190,17 @@ def test_a_bad_photo_in_a_folder_is_named_and_the_rest_is_done(prior, tmp_path):
         before, after = np.array(face["before"]), np.array(face["after"])
         assert 0.0 <= face["fraction"] <= 1.0
         assert (face["fraction"] == 0.0) == np.array_equal(before, after)
-    assert sorted(p.name for p in out.iterdir()) == ["a.jpg"]
+    # the photo, and the batch's results table (a row per photo) and journal (resume)
+    assert sorted(p.name for p in out.iterdir()) == [
+        ".shapemetric-batch.jsonl",
+        "a.jpg",
+        "results.csv",
+    ]
+    rows = (out / "results.csv").read_text().splitlines()
+    assert rows[1].startswith("a.jpg,done,") and rows[2].startswith("wall.jpg,failed,")
+    again = run("beautify", photos, "-o", out, "--prior", prior, "--json", "--quiet")
+    assert again.returncode == 2 and json.loads(again.stdout)["photos"][0]["faces"]
+    assert "a.jpg,skipped," in (out / "results.csv").read_text()
     inside = run("beautify", photos, "-o", photos / "sub", "--prior", prior)
     assert inside.returncode == 2 and "inside the input folder" in inside.stderr
 

@@ -270,14 +270,43 @@ def check_renderer(picture: Path | None) -> None:
         _import_pyvista()
 
 
-def learned_model(methods, folder):
-    """The model that method 'learned' needs (None when no method asks for one)."""
+def up_axis(text: str) -> str:
+    """--up: a signed input axis or 'auto' (``learned.up``, numpy only)."""
+    from shapemetric.errors import InvalidInputError
+    from shapemetric.learned.up import check_up
+
+    try:
+        return check_up(text)
+    except InvalidInputError as error:
+        raise argparse.ArgumentTypeError(str(error)) from None
+
+
+def add_up(p) -> None:
+    """--up of the commands that use the learned metric."""
+    from shapemetric.learned.up import AUTO, AXES
+
+    p.add_argument(
+        "--up",
+        type=up_axis,
+        default=None,
+        help=f"the input's up axis for the learned metric's height, normal and visibility "
+        f"inputs: {', '.join(AXES)}, or {AUTO} (a guess from the shape's base, right for about "
+        "half the training shapes); default: the model's recorded one, y (the gaze and FAUST "
+        "data's) for the bundled model",
+    )
+
+
+def learned_model(methods, folder, up: str | None = None):
+    """The model that method 'learned' needs (None when no method asks for one), reading
+    shapes as ``up``-up (None: the model's recorded up axis)."""
     from shapemetric.errors import InvalidInputError
 
     names = [methods] if isinstance(methods, str) else list(methods)
     if "learned" not in names:
         if folder is not None:
             raise InvalidInputError("--model is used by method 'learned' only")
+        if up is not None:
+            raise InvalidInputError("--up is used by method 'learned' only")
         return None
     try:
         import torch  # noqa: F401  (the store imports it only when a model is loaded)
@@ -287,7 +316,7 @@ def learned_model(methods, folder):
         raise InvalidInputError(
             "method 'learned' needs torch: pip install 'shapemetric[torch]'"
         ) from None
-    return load_model(model_folder(folder, "learned", "--model"))
+    return load_model(model_folder(folder, "learned", "--model")).with_up(up)
 
 
 def model_folder(given: str | None, job: str, option: str) -> Path:
@@ -352,6 +381,7 @@ def add_method_options(p) -> None:
     )
     p.add_argument("--sigma", type=float, default=d.sigma, help="vertex interpolation width")
     p.add_argument("--grid", type=int, default=d.grid, help="distance-field resolution")
+    add_up(p)
     p.add_argument(
         "--continuation",
         type=float,
@@ -451,6 +481,7 @@ def add_matching_options(p) -> None:
         help="ignore the surfaces' orientation: a bilaterally symmetric shape may then be "
         "matched to its mirror image",
     )
+    add_up(p)
 
 
 def theta(args, alone: bool) -> float:
@@ -478,13 +509,14 @@ def learned_embedder(args):
             (args.learned_only, "--learned-only"),
             (args.theta is not None, "--theta"),
             (args.weight != DEFAULT_WEIGHT, "--weight"),
+            (getattr(args, "up", None) is not None, "--up"),
         ):
             if given:
                 raise InvalidInputError(f"{option} needs --model (the learned embeddings)")
         return None
     from shapemetric.learned.embedding import learned_embedding
 
-    model = learned_model("learned", args.model)  # 'default': the bundled model
+    model = learned_model("learned", args.model, getattr(args, "up", None))  # 'default': bundled
     computed = {}
 
     def embed(shape, alone: bool):
@@ -495,3 +527,137 @@ def learned_embedder(args):
         return computed[key]
 
     return embed
+
+
+# ------------------------------------------------------------------ many inputs (batch)
+
+#: the batch contract, said in the help of every verb that takes many inputs
+BATCH_RULE = (
+    "Many inputs: give a folder (searched recursively), a glob or a .txt list of files, and "
+    "-o OUT_DIR; outputs mirror the inputs' relative paths, OUT_DIR/results.csv has a row per "
+    "input, a rerun skips inputs done with the same content and settings (--force redoes "
+    "them), and the exit status is 2 when any failed."
+)
+
+
+def add_batch_options(p, force: bool = True) -> None:
+    """--workers, --scheduler, --send-bytes (and --force) of a verb that takes many inputs."""
+    g = p.add_argument_group("many inputs")
+    g.add_argument(
+        "--workers",
+        type=positive,
+        default=None,
+        help="local worker processes, each running one input at a time on one thread "
+        "(default: the number of cores; 1 runs in this process)",
+    )
+    g.add_argument(
+        "--scheduler",
+        metavar="ADDRESS",
+        help="run the inputs on a Dask cluster, e.g. tcp://HOST:8786 (pip install "
+        "'shapemetric[cluster]' on every machine); workers read and write the paths",
+    )
+    g.add_argument(
+        "--send-bytes",
+        action="store_true",
+        help="send each input's bytes with its task and the outputs' bytes back, for cluster "
+        "workers that cannot see these paths",
+    )
+    if force:
+        g.add_argument(
+            "--force",
+            action="store_true",
+            help="redo inputs an earlier run into OUT_DIR finished, and write into a non-empty "
+            "folder that no batch run made",
+        )
+
+
+def batch_out_folder(path: str | None, force: bool) -> Path:
+    """The checked output folder of a batch run: new, empty, one an earlier batch run wrote
+    (it is resumed), or any folder with ``force``."""
+    from shapemetric.batch.record import is_batch_folder
+    from shapemetric.errors import InvalidInputError
+
+    if path is None:
+        raise InvalidInputError("many inputs need -o OUT_DIR, the output folder")
+    out = Path(path)
+    resumable = out.is_dir() and is_batch_folder(out)
+    return out_folder(path, "-o", force=force or resumable)
+
+
+def batch_inputs(spec: str, suffixes: tuple[str, ...], what: str, out: Path):
+    """The inputs of ``spec`` (a folder, glob or list), checked against the output folder."""
+    from shapemetric.batch.inputs import check_out_folder, collect_inputs
+
+    inputs = collect_inputs(spec, suffixes, what)
+    check_out_folder(out, inputs, spec)
+    return inputs
+
+
+def check_unique_outputs(tasks) -> None:
+    """Two inputs that would write the same output file are refused before any work."""
+    from shapemetric.errors import InvalidInputError
+
+    seen: dict[str, str] = {}
+    for task in tasks:
+        for path in task.outputs.values():
+            if path in seen:
+                raise InvalidInputError(f"{seen[path]} and {task.key} would both write {path}")
+            seen[path] = task.key
+
+
+def run_many(args, tasks, job, unit: str) -> int:
+    """Run a verb's tasks as a batch; summary on stderr, failures listed, exit 2 if any."""
+    from shapemetric.batch.execute import default_workers
+    from shapemetric.batch.run import plural, run_batch
+
+    check_unique_outputs(tasks)
+    if getattr(args, "send_bytes", False) and not getattr(args, "scheduler", None):
+        note(args, "--send-bytes without --scheduler: local workers read the paths anyway")
+    report = run_batch(
+        tasks,
+        job,
+        args.output,
+        workers=getattr(args, "workers", None) or default_workers(),
+        scheduler=getattr(args, "scheduler", None),
+        send_bytes=bool(getattr(args, "send_bytes", False) and getattr(args, "scheduler", None)),
+        force=getattr(args, "force", False),
+        progress=progress(args),
+        unit=unit,
+    )
+    counts = report.counts
+    done = counts["done"]
+    rate = 60.0 * done / report.seconds if report.seconds > 0 else 0.0
+    if args.json:
+        import json
+
+        emit(
+            json.dumps(
+                {
+                    "results": str(report.results),
+                    "inputs": len(tasks),
+                    **counts,
+                    "interrupted": report.interrupted,
+                    "seconds": round(report.seconds, 3),
+                    "failures": [{"input": r["input"], "error": r["error"]} for r in report.failed],
+                }
+            )
+        )
+    note(
+        args,
+        f"{done} done, {counts['skipped']} skipped, {counts['failed']} failed of {len(tasks)} "
+        f"{plural(unit)} in {report.seconds:.1f} s ({rate:.1f} {plural(unit)}/min); "
+        f"{report.results}",
+    )
+    for row in report.failed:
+        print(f"shapemetric: failed: {row['input']}: {row['error']}", file=sys.stderr)
+    if report.interrupted:
+        print("shapemetric: interrupted; finished work kept (rerun to resume)", file=sys.stderr)
+        return EXIT_INTERRUPTED
+    return EXIT_BAD_INPUT if report.failed else 0
+
+
+def warn(args, warnings) -> None:
+    """One ``shapemetric: warning:`` line per warning on stderr, unless ``--quiet``."""
+    if not getattr(args, "quiet", False):
+        for text in warnings:
+            print(f"shapemetric: warning: {text}", file=sys.stderr)

@@ -98,7 +98,14 @@ def _configure_beautify(p) -> None:
         default="rigid",
         help="moving-least-squares warp: rigid (as the thesis) or similarity",
     )
-    common.add_force(p, "the output folder of a folder of photos")
+    common.add_batch_options(p, force=False)
+    p.add_argument(
+        "--force",
+        action="store_true",
+        help="for a folder of photos: write into the output folder even when it is not empty "
+        "and no earlier run made it, and redo the photos done before (files are always "
+        "overwritten)",
+    )
     common.add_json(p)
     common.add_quiet(p)
     p.set_defaults(run=run_beautify)
@@ -341,6 +348,103 @@ def _source_landmarks(sources):
     return np.stack(shapes)
 
 
+def _beautify_folder(args, source: Path, weights) -> int:
+    """A folder of photos into a folder, through the batch machinery (resume, isolation,
+    results.csv, --workers, --scheduler)."""
+    from shapemetric.batch import Task
+    from shapemetric.batch.execute import default_workers
+    from shapemetric.batch.run import run_batch
+    from shapemetric.errors import InvalidInputError
+
+    inputs = _files(source, READABLE_IMAGES, "beautify")
+    if not inputs:
+        raise InvalidInputError(f"{source}: no photos found ({_suffixes(READABLE_IMAGES)})")
+    out = Path(args.output)
+    if out.resolve() == source.resolve() or source.resolve() in out.resolve().parents:
+        raise InvalidInputError("-o: the output folder may not be inside the input folder")
+    common.batch_out_folder(args.output, args.force)
+    prior = common.model_folder(args.prior, "face", "--prior")
+    common.face_prior(args.prior)  # a wrong prior fails now, before any photo
+    landmarks = _source_landmarks(args.source)
+    settings = {
+        "prior": str(prior.resolve()),
+        "weights": weights,
+        "kind": args.kind,
+        "source_landmarks": None if landmarks is None else landmarks.tolist(),
+    }
+    tasks = [
+        Task(
+            path.relative_to(source).as_posix(),
+            (str(path),),
+            {"photo": str(out / path.relative_to(source))},
+            settings,
+        )
+        for path in inputs
+    ]
+    report = run_batch(
+        tasks,
+        beautify_job,
+        out,
+        workers=args.workers or (1 if len(inputs) == 1 else min(default_workers(), len(inputs))),
+        scheduler=args.scheduler,
+        send_bytes=args.send_bytes,
+        force=args.force,
+        progress=common.progress(args),
+        unit="photo",
+    )
+    done = [r for r in report.rows if r["status"] != "failed"]
+    failed = [f"{r['input']} ({r['error']})" for r in report.failed]
+    if args.json:
+        photos = [r["fields"].get("_report", {}) for r in done]
+        summary = {"photos": photos, "failed": failed, "results": str(report.results)}
+        common.emit(json.dumps(summary))
+    elif not args.quiet:
+        total = sum(float(r.get("seconds") or 0.0) for r in done)
+        faces = sum(int(r["fields"].get("faces") or 0) for r in done)
+        skipped = report.counts["skipped"]
+        print(
+            f"{len(done)} photo(s) ({skipped} skipped, done before), {faces} face(s), "
+            f"{total:.2f} s; {report.results}",
+            file=sys.stderr,
+        )
+    if report.interrupted:
+        print("shapemetric: interrupted; finished work kept (rerun to resume)", file=sys.stderr)
+        return common.EXIT_INTERRUPTED
+    if failed:
+        raise InvalidInputError(
+            f"{len(failed)} of {len(inputs)} photos not beautified: " + "; ".join(failed)
+        )
+    return 0
+
+
+_PRIORS: dict = {}
+
+
+def beautify_job(inputs, outputs, settings) -> dict:
+    """One photo of a folder: the beautified photo; its summary back (the full report, kept
+    for --json, under ``_report``)."""
+    import numpy as np
+
+    if settings["prior"] not in _PRIORS:
+        _PRIORS[settings["prior"]] = common.face_prior(settings["prior"])
+    landmarks = settings["source_landmarks"]
+    report = _beautify_one(
+        inputs[0],
+        outputs["photo"],
+        _PRIORS[settings["prior"]],
+        settings["weights"],
+        None if landmarks is None else np.asarray(landmarks),
+        settings["kind"],
+    )
+    faces = report.get("faces", ())
+    return {
+        "faces": len(faces) + report.get("faces_tracked", 0),
+        "fractions": [round(face["fraction"], 4) for face in faces],
+        "timings": report.get("timings", {}),
+        "_report": report,
+    }
+
+
 def _suffixes(names) -> str:
     return ", ".join(names)
 
@@ -355,15 +459,8 @@ def run_beautify(args) -> int:
     source = Path(args.image)
     suffix = Path(args.output).suffix.lower()
     if source.is_dir():
-        inputs = _files(source, READABLE_IMAGES, "beautify")
-        if not inputs:
-            raise InvalidInputError(f"{source}: no photos found ({_suffixes(READABLE_IMAGES)})")
-        out_folder = Path(args.output).resolve()
-        if out_folder == source.resolve() or source.resolve() in out_folder.parents:
-            raise InvalidInputError("-o: the output folder may not be inside the input folder")
-        common.out_folder(args.output, "-o", force=args.force)
-        targets = [Path(args.output) / path.relative_to(source) for path in inputs]
-    elif not source.exists():
+        return _beautify_folder(args, source, weights)
+    if not source.exists():
         raise InvalidInputError(f"{source}: no such file")
     elif suffix in videos:
         target = common.output(args.output, suffix, "-o", [source])

@@ -14,19 +14,29 @@ def configure(verb: str, p) -> None:
     p.description = (
         "Local saliency maxima above the mean maximum, kept greedily at least SEPARATION apart "
         "(geodesic, normalised units). Writes JSON with vertex ids, coordinates (input units) "
-        "and saliency. Existing output files are overwritten."
+        "and saliency. Existing output files are overwritten. " + common.BATCH_RULE + " Each "
+        "input then gives OUT_DIR/<its path>.json."
     )
-    p.add_argument("mesh", help="triangle mesh or point cloud")
-    p.add_argument("-o", "--output", required=True, help="JSON file of the points")
+    p.add_argument(
+        "mesh", help="triangle mesh or point cloud; or a folder, a glob or a .txt list of them"
+    )
+    p.add_argument(
+        "-o", "--output", required=True, help="JSON file of the points; for many inputs, OUT_DIR"
+    )
     p.add_argument("--values", help="use this .npy map (one value per vertex) instead of computing")
     p.add_argument(
         "--separation", type=float, default=SEPARATION, help="geodesic spacing, normalised units"
     )
     p.add_argument("--render", help="PNG picture with the points marked")
     common.add_method_options(p)
+    common.add_batch_options(p)
     common.add_json(p)
     common.add_quiet(p)
     p.set_defaults(run=run)
+
+
+#: what a folder of inputs is searched for
+MESH_SUFFIXES = (".ply", ".off", ".obj", ".stl", ".glb", ".gltf", ".npy")
 
 
 def _load_values(path: Path, n_vertices: int):
@@ -48,6 +58,100 @@ def _load_values(path: Path, n_vertices: int):
 
 
 def run(args) -> int:
+    from shapemetric.batch import is_many
+
+    if is_many(args.mesh):
+        return run_many(args)
+    return run_one(args)
+
+
+def _settings(args) -> dict:
+    """The options of a batch run, JSON-ready (and part of its resume key)."""
+    import dataclasses
+
+    from shapemetric.errors import InvalidInputError
+
+    if args.values is not None:
+        raise InvalidInputError("--values: with many inputs the maps are computed; leave it out")
+    if args.render is not None:
+        raise InvalidInputError("--render: with many inputs no pictures are drawn; leave it out")
+    if not 0 < args.separation < float("inf"):
+        raise InvalidInputError(f"--separation should be a number > 0, is {args.separation}")
+    model = None
+    common.learned_model(args.method, args.model, args.up)  # fails now, before any work
+    if args.method == "learned":
+        model = str(common.model_folder(args.model, "learned", "--model").resolve())
+    return {
+        "method": args.method,
+        "parameters": dataclasses.asdict(common.saliency_parameters(args)),
+        "model": model,
+        "points": args.samples,
+        "separation": args.separation,
+        "up": args.up,
+    }
+
+
+def run_many(args) -> int:
+    from shapemetric.batch import Task
+
+    settings = _settings(args)
+    out = common.batch_out_folder(args.output, args.force)
+    inputs = common.batch_inputs(args.mesh, MESH_SUFFIXES, "meshes", out)
+    tasks = [
+        Task(
+            item.relative.as_posix(),
+            (str(item.path),),
+            {"points": str(out / item.relative.with_suffix(".json"))},
+            settings,
+        )
+        for item in inputs
+    ]
+    return common.run_many(args, tasks, features_job, "mesh")
+
+
+_MODELS: dict = {}
+
+
+def features_job(inputs, outputs, settings) -> dict:
+    """One input of a batch: its feature points as JSON; the summary back."""
+    from shapemetric.files import atomic_path
+    from shapemetric.mesh import load_shape
+    from shapemetric.saliency.features import feature_points
+    from shapemetric.saliency.methods import saliency_map
+    from shapemetric.saliency.sparse_metric import SaliencyParameters
+
+    model = None
+    if settings["model"] is not None:
+        if settings["model"] not in _MODELS:
+            _MODELS[settings["model"]] = common.learned_model("learned", settings["model"])
+        model = _MODELS[settings["model"]].with_up(settings.get("up"))
+    shape = load_shape(inputs[0])
+    result = saliency_map(
+        shape,
+        settings["method"],
+        SaliencyParameters(**settings["parameters"]),
+        model=model,
+        points=settings["points"],
+    )
+    points = feature_points(shape, result.values, settings["separation"])
+    document = {
+        "input": str(inputs[0]),
+        "method": settings["method"],
+        "separation": settings["separation"],
+        "warnings": result.details["warnings"],
+        **points.to_json(),
+    }
+    with atomic_path(outputs["points"]) as temporary:
+        temporary.write_text(json.dumps(document, indent=1) + "\n")
+    return {
+        "method": settings["method"],
+        "n_vertices": len(shape.vertices),
+        "n_points": int(points.vertices.size),
+        "warnings": result.details["warnings"],
+    }
+
+
+def run_one(args) -> int:
     from shapemetric.errors import InvalidInputError
     from shapemetric.files import atomic_path
     from shapemetric.mesh import load_shape
@@ -64,19 +168,21 @@ def run(args) -> int:
     shape = load_shape(source)
     if args.values:
         values = _load_values(Path(args.values), len(shape.vertices))
-        method = "values file"
+        method, warnings = "values file", []
     else:
-        model = common.learned_model(args.method, args.model)
+        model = common.learned_model(args.method, args.model, args.up)
         parameters = common.saliency_parameters(args)
-        values = saliency_map(
+        result = saliency_map(
             shape, args.method, parameters, common.progress(args), model, args.samples
-        ).values
+        )
+        values, warnings = result.values, result.details["warnings"]
         method = args.method
     points = feature_points(shape, values, args.separation)
     document = {
         "input": str(source),
         "method": method,
         "separation": args.separation,
+        "warnings": warnings,
         **points.to_json(),
     }
     with atomic_path(out) as temporary:
@@ -87,5 +193,6 @@ def run(args) -> int:
         render_saliency(picture, shape.vertices, shape.faces, values, markers=points.positions)
     if args.json:
         common.emit(json.dumps({**document, "output": str(out)}))
+    common.warn(args, warnings)
     common.note(args, f"{source.name}: {points.vertices.size} feature points -> {out}")
     return 0

@@ -19,51 +19,166 @@ def configure(verb: str, p) -> None:
         "Laplacian eigenvectors), sign-searched, told from mirror images by the surfaces' "
         "orientation and refined by ZoomOut; with --model, then refined in the spectral and the "
         "learned metric's saliency-induced embeddings together. Existing output files are "
-        "overwritten."
+        "overwritten. With --pairs PAIRS.txt, every pair it lists is matched into -o OUT_DIR "
+        "(OUT_DIR/<target's folder>/<source>--<target>.txt, OUT_DIR/results.csv with a row per "
+        "pair; a rerun skips pairs done with the same content and settings)."
     )
-    p.add_argument("source", help="source mesh")
-    p.add_argument("target", help="target mesh")
+    p.add_argument("source", nargs="?", help="source mesh")
+    p.add_argument("target", nargs="?", help="target mesh")
     p.add_argument(
         "-o",
         "--output",
         required=True,
-        help="text file: one 0-based source vertex id per target vertex, in order",
+        help="text file: one 0-based source vertex id per target vertex, in order; with "
+        "--pairs, OUT_DIR",
+    )
+    p.add_argument(
+        "--pairs",
+        metavar="PAIRS.txt",
+        help="text file of pairs to match, one 'SOURCE TARGET' a line (paths relative to the "
+        "file's folder; # starts a comment)",
     )
     common.add_matching_options(p)
     p.add_argument("--render", help="PNG: the map as colour transfer, source beside target")
+    common.add_batch_options(p)
     common.add_json(p)
     common.add_quiet(p)
     p.set_defaults(run=run)
 
 
 def run(args) -> int:
-    import time
+    from shapemetric.errors import InvalidInputError
+
+    if args.pairs is not None:
+        return run_pairs(args)
+    if args.source is None or args.target is None:
+        raise InvalidInputError("give SOURCE and TARGET, or --pairs PAIRS.txt")
+    return run_one(args)
+
+
+#: the options of a pair that travel to the workers
+_SETTINGS = ("m", "model", "theta", "weight", "learned_only", "intrinsic", "up")
+
+
+def _read_pairs(path: Path) -> list[tuple[Path, Path]]:
+    import shlex
+
+    from shapemetric.errors import InvalidInputError
+
+    if not path.is_file():
+        raise InvalidInputError(f"--pairs {path}: no such file")
+    try:
+        lines = path.read_text().splitlines()
+    except (OSError, UnicodeDecodeError) as error:
+        raise InvalidInputError(f"--pairs {path}: not a readable text file ({error})") from None
+    pairs, missing = [], []
+    for number, line in enumerate(lines, 1):
+        if not line.strip() or line.lstrip().startswith("#"):
+            continue
+        try:
+            names = shlex.split(line)
+        except ValueError:
+            names = []
+        if len(names) != 2:
+            raise InvalidInputError(f"--pairs {path}:{number}: expected 'SOURCE TARGET'")
+        files = tuple(Path(n) if Path(n).is_absolute() else path.parent / n for n in names)
+        missing += [str(f) for f in files if not f.is_file()]
+        pairs.append(files)
+    if missing:
+        raise InvalidInputError(
+            f"--pairs {path}: {len(missing)} listed file(s) not found: " + ", ".join(missing[:5])
+        )
+    if not pairs:
+        raise InvalidInputError(f"--pairs {path}: no pairs listed")
+    return pairs
+
+
+def run_pairs(args) -> int:
+    import os
+
+    from shapemetric.batch import Task
+    from shapemetric.errors import InvalidInputError
+
+    if args.source is not None or args.render is not None:
+        raise InvalidInputError("--pairs takes no SOURCE TARGET and no --render")
+    common.learned_embedder(args)  # checks the learned options now, before any work
+    pairs = _read_pairs(Path(args.pairs))
+    out = common.batch_out_folder(args.output, args.force)
+    files = [f.resolve() for pair in pairs for f in pair]
+    if any(out.resolve() in f.parents for f in files):
+        raise InvalidInputError(f"-o {out}: holds an input; choose another folder")
+    root = Path(os.path.commonpath([str(f.parent) for f in files]))
+    settings = {name: getattr(args, name) for name in _SETTINGS}
+    if settings["model"] is not None:
+        settings["model"] = str(common.model_folder(args.model, "learned", "--model").resolve())
+    tasks = []
+    for source, target in pairs:
+        a, b = (Path(os.path.relpath(f.resolve(), root)) for f in (source, target))
+        name = b.parent / f"{a.stem}--{b.stem}.txt"
+        tasks.append(
+            Task(
+                f"{a.as_posix()} -> {b.as_posix()}",
+                (str(source), str(target)),
+                {"map": str(out / name)},
+                settings,
+            )
+        )
+    return common.run_many(args, tasks, match_job, "pair")
+
+
+def match_job(inputs, outputs, settings) -> dict:
+    """One pair of a batch: the map file; the summary back."""
+    import argparse
 
     import numpy as np
 
-    from shapemetric.errors import InvalidInputError
     from shapemetric.files import atomic_path
+
+    options = argparse.Namespace(**settings)
+    learned = common.learned_embedder(options)
+    shapes, correspondence, _ = _correspond(options, inputs, learned)
+    with atomic_path(outputs["map"]) as tmp:
+        np.savetxt(tmp, correspondence, fmt="%d")
+    return {
+        "n_source_vertices": len(shapes[0].vertices),
+        "n_target_vertices": len(shapes[1].vertices),
+        "embedding": "learned" if options.learned_only else "spectral",
+        "learned_beside": learned is not None and not options.learned_only,
+        "m": options.m,
+    }
+
+
+def _correspond(args, inputs, learned):
+    """The shapes of two files, the map between them, and the spectral matcher's
+    ``MeshMatch`` (None with a learned model)."""
+    from shapemetric.errors import InvalidInputError
     from shapemetric.matching.correspond import match
     from shapemetric.matching.embedding import mesh_embedding
     from shapemetric.mesh import load_shape
 
-    started = time.perf_counter()
-    inputs = [Path(args.source), Path(args.target)]
-    out = common.output(args.output, ".txt", "-o", inputs)
-    picture = common.output(args.render, ".png", "--render", inputs)
-    common.check_renderer(picture)
-    learned = common.learned_embedder(args)
     shapes = [load_shape(path) for path in inputs]
     for path, shape in zip(inputs, shapes, strict=True):
         if shape.faces is None:
             raise InvalidInputError(f"{path}: matching needs a triangle mesh, not a point cloud")
         common.check_dimension(args.m, path, len(shape.vertices))
+    if learned is None:
+        from shapemetric.matching.meshes import match_meshes
+
+        found = match_meshes(
+            shapes[0].vertices,
+            shapes[0].faces,
+            shapes[1].vertices,
+            shapes[1].faces,
+            oriented=not args.intrinsic,
+            progress=common.progress(args),
+        )
+        return shapes, found.map, found
     if args.learned_only:
         source, target = (learned(s, alone=True) for s in shapes)
     else:
         source, target = (mesh_embedding(s.vertices, s.faces, m=args.m) for s in shapes)
     options = {}
-    if learned is not None and not args.learned_only:
+    if not args.learned_only:
         options.update(
             source_extra=learned(shapes[0], alone=False),
             target_extra=learned(shapes[1], alone=False),
@@ -79,7 +194,23 @@ def run(args) -> int:
                 options[key] = surface(shape.vertices, shape.faces)
             except InvalidInputError as error:
                 raise InvalidInputError(f"{path}: {error} (match with --intrinsic)") from None
-    correspondence = match(source, target, **options)
+    return shapes, match(source, target, **options), None
+
+
+def run_one(args) -> int:
+    import time
+
+    import numpy as np
+
+    from shapemetric.files import atomic_path
+
+    started = time.perf_counter()
+    inputs = [Path(args.source), Path(args.target)]
+    out = common.output(args.output, ".txt", "-o", inputs)
+    picture = common.output(args.render, ".png", "--render", inputs)
+    common.check_renderer(picture)
+    learned = common.learned_embedder(args)
+    shapes, correspondence, found = _correspond(args, inputs, learned)
     with atomic_path(out) as tmp:
         np.savetxt(tmp, correspondence, fmt="%d")
     if picture is not None:
@@ -104,6 +235,16 @@ def run(args) -> int:
             "seconds": round(seconds, 3),
             "outputs": {k: str(v) for k, v in (("map", out), ("render", picture)) if v},
         }
+        if found is not None:
+            summary.update(
+                orientation=found.orientation,
+                orientation_agreement=found.agreement,
+                reduced_basis=found.reduced,
+                notes=list(found.notes),
+                timings={k: round(v, 3) for k, v in found.seconds.items()},
+            )
         common.emit(json.dumps(summary))
+    for line in found.notes if found is not None else ():
+        common.note(args, line)
     common.note(args, f"wrote {len(correspondence)} correspondences to {out} ({seconds:.1f} s)")
     return 0

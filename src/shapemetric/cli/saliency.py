@@ -14,10 +14,19 @@ def configure(verb: str, p) -> None:
     p.description = (
         "Compute per-vertex saliency (thesis chapter 3, the learned metric of chapter 4, or a "
         "baseline) and write a coloured PLY, the values, a picture and/or a JSON summary. "
-        "Existing output files are overwritten."
+        "Existing output files are overwritten. " + common.BATCH_RULE + " Each input then "
+        "gives OUT_DIR/<its path>.ply (coloured) and .npy (values)."
     )
-    p.add_argument("mesh", help="triangle mesh or point cloud (PLY, OFF, OBJ, STL, GLB, .npy, ...)")
-    p.add_argument("-o", "--output", help="coloured PLY with a per-vertex 'quality' property")
+    p.add_argument(
+        "mesh",
+        help="triangle mesh or point cloud (PLY, OFF, OBJ, STL, GLB, .npy, ...); or a folder, "
+        "a glob or a .txt list of them",
+    )
+    p.add_argument(
+        "-o",
+        "--output",
+        help="coloured PLY with a per-vertex 'quality' property; for many inputs, OUT_DIR",
+    )
     p.add_argument("--values", help="float32 .npy, one value per input vertex, input order")
     p.add_argument("--render", help="PNG picture of the coloured shape from four sides")
     p.add_argument(
@@ -29,12 +38,112 @@ def configure(verb: str, p) -> None:
         "few peaks",
     )
     common.add_method_options(p)
+    common.add_batch_options(p)
     common.add_json(p)
     common.add_quiet(p)
     p.set_defaults(run=run)
 
 
+#: what a folder of inputs is searched for
+MESH_SUFFIXES = (".ply", ".off", ".obj", ".stl", ".glb", ".gltf", ".npy")
+
+
 def run(args) -> int:
+    from shapemetric.batch import is_many
+
+    if is_many(args.mesh):
+        return run_many(args)
+    return run_one(args)
+
+
+def method_settings(args) -> dict:
+    """The method options of a batch run, JSON-ready (and part of its resume key)."""
+    import dataclasses
+
+    parameters = common.saliency_parameters(args)
+    model = None
+    if args.method == "learned":
+        common.learned_model(args.method, args.model)  # fails now, before any work
+        model = str(common.model_folder(args.model, "learned", "--model").resolve())
+    elif args.model is not None or args.up is not None:
+        common.learned_model(args.method, args.model, args.up)  # the one-line refusal
+    return {
+        "method": args.method,
+        "parameters": dataclasses.asdict(parameters),
+        "model": model,
+        "points": args.samples,
+        "up": args.up,
+    }
+
+
+def run_many(args) -> int:
+    from shapemetric.batch import Task
+    from shapemetric.errors import InvalidInputError
+
+    for given, option in ((args.values, "--values"), (args.render, "--render")):
+        if given is not None:
+            raise InvalidInputError(
+                f"{option}: with many inputs each one gives OUT_DIR/<its path>.ply and .npy; "
+                f"leave {option} out"
+            )
+    out = common.batch_out_folder(args.output, args.force)
+    inputs = common.batch_inputs(args.mesh, MESH_SUFFIXES, "meshes", out)
+    settings = {**method_settings(args), "colour_scale": args.colour_scale}
+    tasks = [
+        Task(
+            item.relative.as_posix(),
+            (str(item.path),),
+            {
+                "ply": str(out / item.relative.with_suffix(".ply")),
+                "values": str(out / item.relative.with_suffix(".npy")),
+            },
+            settings,
+        )
+        for item in inputs
+    ]
+    return common.run_many(args, tasks, saliency_job, "mesh")
+
+
+def saliency_job(inputs, outputs, settings) -> dict:
+    """One input of a batch: the map, its coloured PLY and values; the JSON summary back."""
+    import numpy as np
+
+    from shapemetric.files import atomic_path
+    from shapemetric.mesh import load_shape
+    from shapemetric.saliency.methods import saliency_map
+    from shapemetric.saliency.sparse_metric import SaliencyParameters
+    from shapemetric.viz.ply import write_saliency_ply
+
+    shape = load_shape(inputs[0])
+    result = saliency_map(
+        shape,
+        settings["method"],
+        SaliencyParameters(**settings["parameters"]),
+        model=_model(settings["model"], settings.get("up")),
+        points=settings["points"],
+    )
+    write_saliency_ply(
+        outputs["ply"], shape.vertices, shape.faces, result.values, scale=settings["colour_scale"]
+    )
+    with atomic_path(outputs["values"]) as temporary:
+        np.save(temporary, result.values.astype(np.float32))
+    return {"method": settings["method"], **result.details}
+
+
+_MODELS: dict = {}
+
+
+def _model(folder: str | None, up: str | None = None):
+    """The learned model of a batch, loaded once per worker process, reading shapes as
+    ``up``-up."""
+    if folder is None:
+        return None
+    if folder not in _MODELS:
+        _MODELS[folder] = common.learned_model("learned", folder)
+    return _MODELS[folder].with_up(up)
+
+
+def run_one(args) -> int:
     import numpy as np
 
     from shapemetric.errors import InvalidInputError
@@ -50,7 +159,7 @@ def run(args) -> int:
         raise InvalidInputError("nothing to write: give -o, --values, --render or --json")
     common.check_renderer(picture)
     parameters = common.saliency_parameters(args)
-    model = common.learned_model(args.method, args.model)
+    model = common.learned_model(args.method, args.model, args.up)
     shape = load_shape(source)
     result = saliency_map(
         shape,
@@ -81,6 +190,7 @@ def run(args) -> int:
             if path is not None
         }
         common.emit(json.dumps(summary))
+    common.warn(args, result.details.get("warnings", ()))
     common.note(
         args,
         f"{source.name}: {len(shape.vertices)} vertices, method {args.method}, "

@@ -69,3 +69,18 @@ def load_shape(path: str | os.PathLike) -> Shape:
         return validate_shape(vertices, faces)
     except InvalidInputError as exc:
         raise InvalidInputError(f"{path}: {exc}") from None
+
+
+def position_dtype(vertices) -> np.dtype:
+    """The narrowest float type that stores every coordinate exactly: float32 when the
+    positions survive a round trip through it (a float32 file, small coordinates), else
+    float64 (survey offsets, positions read from a float64 file).
+
+    Parameters
+    ----------
+    vertices : (V, 3) array_like of float, input units.
+    """
+    v = np.asarray(vertices, dtype=np.float64)
+    with np.errstate(over="ignore", invalid="ignore"):
+        exact = np.array_equal(v.astype(np.float32).astype(np.float64), v)
+    return np.dtype(np.float32) if exact else np.dtype(np.float64)

@@ -6,7 +6,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from shapemetric.mesh.fragments import main_surface
 from shapemetric.mesh.validate import Shape
+
+#: a shape farther from the origin than this many times its size is measured about its mean
+FAR_FROM_ORIGIN = 100.0
 
 
 @dataclass(frozen=True)
@@ -50,7 +54,12 @@ def normalising_frame(shape: Shape) -> Frame:
     The thesis scales "the half diagonal of the tight bounding box" to 1. An axis-aligned
     box changes with the shape's orientation, so the box is taken in the principal-axes
     frame of the surface; for a shape already aligned with its principal axes the two agree.
+
+    Stray far fragments of a scan (``mesh.fragments.main_surface``) are left out of the
+    centroid, the axes and the box, so that one triangle far away cannot shrink the real
+    shape to a dot; a clean shape's frame is unchanged by this.
     """
+    shape = main_surface(shape).shape
     if shape.is_point_cloud:
         points = shape.vertices
         center = points.mean(axis=0)
@@ -59,8 +68,14 @@ def normalising_frame(shape: Shape) -> Frame:
         anchors, weights = points, np.ones(len(points))
     else:
         points = shape.surface_vertices
-        weights, anchors, center, second = _surface_moments(shape.vertices, shape.faces)
+        # moments about a near point when the shape lies far from the origin (survey
+        # coordinates): E[xx'] - cc' would cancel away the shape's own spread
+        extent = float(np.ptp(points, axis=0).max())
+        mean = points.mean(axis=0)
+        near = mean if np.linalg.norm(mean) > FAR_FROM_ORIGIN * extent else np.zeros(3)
+        weights, anchors, center, second = _surface_moments(shape.vertices - near, shape.faces)
         cov = second - np.outer(center, center)
+        anchors, center = anchors + near, center + near
     _, vectors = np.linalg.eigh(cov)
     axes = vectors[:, ::-1].T.copy()
     # fix each axis' sign by the skew of the shape along it, so that a rotated copy of

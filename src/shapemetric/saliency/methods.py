@@ -9,6 +9,7 @@ import numpy as np
 
 from shapemetric.errors import InvalidInputError
 from shapemetric.measures.gini import gini_index
+from shapemetric.mesh.fragments import main_surface
 from shapemetric.mesh.validate import Shape
 from shapemetric.saliency.sparse_metric import SaliencyParameters, compute_saliency
 
@@ -66,12 +67,67 @@ def saliency_map(
     parameters : SaliencyParameters, used by ``ours`` only (the baselines take their
         papers' settings).
     progress : bool, a progress bar on a terminal (``ours`` and ``learned``).
+
+    Stray far fragments and outlier points are left out of the computation and take the value
+    of their nearest kept vertex (``mesh.fragments``); ``details["warnings"]`` says what was
+    found (fragments and their area share, dropped faces, a near-constant map).
     model : ``learned.store.LearnedMetric``, needed by ``learned`` (``load_model(dir)``); its
         metric is built on draws of ``points`` vertices each (None: the model's
         ``draw_points``) in the model's number of sweeps, seeded by ``parameters.seed``.
     points : int or None, ``learned`` only (``ours`` takes ``parameters.n_samples``).
     """
     check_method(method)
+    main = main_surface(shape)
+    found = _compute(main.shape, method, parameters, progress, model, points)
+    values = main.extend(found.values, shape.vertices)
+    details = dict(found.details)
+    details["n_vertices"] = int(values.size)
+    details["warnings"] = map_warnings(shape, values) + main.warnings()
+    details["stray_fragments"] = main.stray_parts
+    details["stray_area_share"] = main.stray_share
+    return SaliencyMap(values, method, found.seconds, details)
+
+
+#: a map whose standard deviation is below this share of its largest value is near-constant
+NEAR_CONSTANT = 0.01
+
+
+def map_warnings(shape: Shape, values: np.ndarray) -> list[str]:
+    """What is degenerate about an input or its map, in words (the JSON's ``warnings``).
+
+    Raises
+    ------
+    InvalidInputError
+        A map with no meaning at all: NaN values, or zero everywhere.
+    """
+    if not np.all(np.isfinite(values)):
+        raise InvalidInputError("the saliency map is not finite: nothing meaningful computed")
+    top = float(np.max(np.abs(values))) if values.size else 0.0
+    if top == 0.0:
+        raise InvalidInputError("the saliency map is zero everywhere: nothing meaningful computed")
+    found = []
+    if float(np.std(values)) < NEAR_CONSTANT * top:
+        found.append(
+            f"near-constant map (standard deviation {np.std(values) / top:.2g} of its maximum): "
+            "check the input for far outliers or a flat shape"
+        )
+    if shape.dropped_faces:
+        found.append(
+            f"{shape.dropped_faces} degenerate face(s) dropped (zero area or a repeated vertex)"
+        )
+    if shape.unreferenced.any():
+        found.append(f"{int(shape.unreferenced.sum())} vertices used by no face")
+    return found
+
+
+def _compute(
+    shape: Shape,
+    method: str,
+    parameters: SaliencyParameters | None,
+    progress: bool,
+    model,
+    points: int | None,
+) -> SaliencyMap:
     start = time.perf_counter()
     if method == "learned":
         return _learned(shape, parameters or SaliencyParameters(), model, points, start, progress)

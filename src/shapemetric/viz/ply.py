@@ -8,6 +8,7 @@ import numpy as np
 import plyfile
 
 from shapemetric.files import atomic_path
+from shapemetric.mesh.io import position_dtype
 from shapemetric.viz.colormap import DEFAULT_COLORMAP, saliency_colors
 
 
@@ -19,7 +20,10 @@ def write_saliency_ply(
     colormap: str = DEFAULT_COLORMAP,
     scale: str = "linear",
 ) -> None:
-    """Write a binary PLY: x, y, z (float32), quality (float32), red, green, blue, alpha.
+    """Write a binary PLY: x, y, z, quality (float32), red, green, blue, alpha.
+
+    Positions are float32 when that stores them exactly, else float64
+    (``mesh.io.position_dtype``): survey-style coordinates come back unchanged.
 
     Parameters
     ----------
@@ -34,12 +38,13 @@ def write_saliency_ply(
     if values.shape != (len(vertices),):
         raise ValueError(f"values should have shape ({len(vertices)},), shape is {values.shape}")
     rgba = saliency_colors(values, colormap, scale)
+    position = position_dtype(vertices).str
     vertex = np.empty(
         len(vertices),
         dtype=[
-            ("x", "f4"),
-            ("y", "f4"),
-            ("z", "f4"),
+            ("x", position),
+            ("y", position),
+            ("z", position),
             ("quality", "f4"),
             ("red", "u1"),
             ("green", "u1"),

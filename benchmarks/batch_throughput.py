@@ -1,0 +1,174 @@
+"""Meshes a minute over the shared CGAL meshes: 1 and 2 local workers and a local Dask
+cluster (2 worker processes, 1 thread each), plus the per-task overhead of each way.
+
+Run from the repository root (``make batch-bench``)::
+
+    python benchmarks/batch_throughput.py
+    python benchmarks/batch_throughput.py --quick --results /tmp/benchout
+
+Every run is ``shapemetric.batch.run_batch`` with the saliency verb's job at the thesis'
+settings (N = 5000, grid 256) into a fresh folder, so nothing is skipped. The overhead is
+measured with a job that does nothing, over ``--empty`` tasks. The machine's load average is
+recorded before and after each run: other work on the machine slows every number here.
+Results go to ``docs/results/batch-throughput.json`` and ``.md`` (``benchmarks/pages.py``;
+``--page-only`` re-renders the page from the JSON).
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import shutil
+import sys
+from pathlib import Path
+
+import pages
+from shapemetric.batch import Task, run_batch
+from shapemetric.batch.execute import nothing_job
+
+PAGE = pages.PAGES["batch-throughput"]
+REPO = Path(__file__).resolve().parent.parent
+CGAL = REPO.parent / "shared" / "data" / "meshes" / "cgal"
+
+
+def _tasks(meshes, out: Path, parameters: dict) -> list[Task]:
+    settings = {
+        "method": "ours",
+        "parameters": parameters,
+        "model": None,
+        "points": None,
+        "colour_scale": "linear",
+    }
+    return [
+        Task(
+            m.name,
+            (str(m),),
+            {"ply": str(out / m.with_suffix(".ply").name), "values": str(out / (m.stem + ".npy"))},
+            settings,
+        )
+        for m in meshes
+    ]
+
+
+def _timed(label, tasks, job, out, **options) -> dict:
+    shutil.rmtree(out, ignore_errors=True)
+    load = os.getloadavg()[0]
+    report = run_batch(tasks, job, out, **options)
+    seconds = report.seconds
+    row = {
+        "run": label,
+        "tasks": len(tasks),
+        "done": report.counts["done"],
+        "failed": report.counts["failed"],
+        "seconds": round(seconds, 2),
+        "per_minute": round(60.0 * len(tasks) / seconds, 2),
+        "task_seconds": round(sum(r["seconds"] for r in report.rows) / len(tasks), 3),
+        "load_before": round(load, 2),
+        "load_after": round(os.getloadavg()[0], 2),
+    }
+    print(row, file=sys.stderr, flush=True)
+    return row
+
+
+def measure(quick: bool, empty: int, folder: Path) -> dict:
+    from distributed import LocalCluster
+
+    from shapemetric.cli.saliency import saliency_job
+
+    meshes = sorted(CGAL.glob("*.off"))
+    if quick:
+        meshes = meshes[:4]
+    parameters = {"n_samples": 2000, "grid": 128} if quick else {"n_samples": 5000, "grid": 256}
+    out = PAGE.out_for(folder)
+    runs, overhead = [], []
+    for label, options in (("1 local worker", {"workers": 1}), ("2 local workers", {"workers": 2})):
+        target = out / label.replace(" ", "-")
+        runs.append(
+            _timed(label, _tasks(meshes, target, parameters), saliency_job, target, **options)
+        )
+        nothing = _tasks([meshes[0]] * 1, out / "nothing", {})
+        nothing = [Task(f"{i}", t.inputs, {}, t.settings) for i in range(empty) for t in nothing]
+        overhead.append(_timed(label, nothing, nothing_job, out / "nothing", **options))
+    with LocalCluster(
+        n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None
+    ) as cluster:
+        address = cluster.scheduler_address
+        target = out / "cluster"
+        label = "local Dask cluster (2 workers x 1 thread)"
+        runs.append(
+            _timed(
+                label, _tasks(meshes, target, parameters), saliency_job, target, scheduler=address
+            )
+        )
+        nothing = [Task(f"{i}", (str(meshes[0]),), {}, {}) for i in range(empty)]
+        overhead.append(_timed(label, nothing, nothing_job, out / "nothing", scheduler=address))
+        sent = [Task(f"{i}", (str(meshes[0]),), {}, {}) for i in range(empty)]
+        overhead.append(
+            _timed(
+                label + ", bytes sent",
+                sent,
+                nothing_job,
+                out / "nothing",
+                scheduler=address,
+                send_bytes=True,
+            )  # fmt: skip
+        )
+    for row in overhead:
+        row["per_task_ms"] = round(1000.0 * row["seconds"] / row["tasks"], 2)
+    return {
+        "meshes": len(meshes),
+        "settings": parameters,
+        "cores": os.cpu_count(),
+        "runs": runs,
+        "overhead": overhead,
+    }
+
+
+def body(report: dict) -> str:
+    s = report["settings"]
+    lines = [
+        f"Saliency (`ours`, N = {s['n_samples']}, grid {s['grid']}) over the {report['meshes']} "
+        f"CGAL meshes of the shared data, each run into a new folder, on {report['cores']} "
+        "cores. Every worker runs one mesh at a time on one thread. Load is the 1-minute load "
+        "average before and after the run: other work on the machine slows every number.",
+        "",
+        "| run | meshes/min | wall s | mean s per mesh (in the worker) | failed "
+        "| load before/after |",
+        "|---|---:|---:|---:|---:|---|",
+    ]
+    for r in report["runs"]:
+        lines.append(
+            f"| {r['run']} | {r['per_minute']:.1f} | {r['seconds']:.1f} | {r['task_seconds']:.2f}"
+            f" | {r['failed']} | {r['load_before']:.1f} / {r['load_after']:.1f} |"
+        )
+    lines += [
+        "",
+        "Per-task overhead: tasks that do nothing, so all the time is scheduling, pickling and "
+        "the results table.",
+        "",
+        "| run | tasks | per task ms |",
+        "|---|---:|---:|",
+    ]
+    for r in report["overhead"]:
+        lines.append(f"| {r['run']} | {r['tasks']} | {r['per_task_ms']:.1f} |")
+    return "\n".join(lines)
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--quick", action="store_true", help="4 meshes at N = 2000, grid 128")
+    parser.add_argument("--empty", type=int, default=200, help="do-nothing tasks per overhead run")
+    parser.add_argument("--results", type=Path, default=pages.RESULTS, help="results folder")
+    parser.add_argument("--page-only", action="store_true", help="re-render the page from JSON")
+    args = parser.parse_args(argv)
+    if args.page_only:
+        report = pages.read(PAGE, args.results)
+    else:
+        record = pages.provenance(PAGE, sys.argv[1:] if argv is None else argv)
+        report = {"provenance": record, **measure(args.quick, args.empty, args.results)}
+    print(pages.write(PAGE, report, body(report), args.results))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
