@@ -150,6 +150,8 @@ nav:
           - decisions/human-training.md
           - decisions/pose-representation.md
           - decisions/human-measures.md
+          - decisions/human-retargeting.md
+          - decisions/human-motion.md
   - Results:
       - Saliency timing: results/saliency-timing.md
       - Face timing: results/face-timing.md

@@ -34,7 +34,7 @@ import torch
 import pages
 from shapemetric.human.bodies import load_bodies, sample_bodies, save_bodies
 from shapemetric.human.evaluation import evaluate_bodies, evaluate_poses, markdown_table
-from shapemetric.human.export import render_samples
+from shapemetric.human.export import pose_bodies, render_samples
 from shapemetric.human.kinematics import forward_kinematics
 from shapemetric.human.poses import REPRESENTATIONS, load_poses, split_poses
 from shapemetric.human.prior import load_prior
@@ -167,6 +167,9 @@ def main(argv=None) -> int:
             "poses": evaluate_poses(prior, train_poses, heldout_poses, args.samples, seed=1),
         }
         render_samples(IMAGES / f"human_{name}.png", prior, 12, seed=2)
+    ours = models["ours"]
+    posed = pose_bodies(ours, ours.sample_bodies(12, seed=2), ours.sample_poses(12, seed=2))
+    render_bodies(IMAGES / "human_posed.png", posed.posed, bodies.faces, up=2)
     real = heldout_bodies.vertices[:12]
     render_bodies(IMAGES / "human_real.png", real, bodies.faces, up=2)
     skeleton = heldout_poses.skeleton

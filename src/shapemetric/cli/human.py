@@ -9,13 +9,14 @@ from shapemetric.cli import _common as common
 
 
 def configure(verb: str, p) -> None:
-    tasks = p.add_subparsers(dest="task", required=True, parser_class=common.Parser)
+    tasks = p.add_subparsers(dest="task", required=True, parser_class=common.Parser, metavar="TASK")
 
     b = tasks.add_parser(
         "bodies",
         help="sample realistic adult bodies from the anny model",
-        description="Sample bodies from anny's realistic sampler into a body set (.npz; an "
-        "existing file is overwritten).",
+        description="Sample realistic adult bodies (ages 18-80, WHO-calibrated heights and "
+        "weights) from the anny body model, in its rest A-pose, into a body set .npz for "
+        "`human train` and `human evaluate`. " + common.FILE_RULE,
     )
     b.add_argument("--n", type=common.positive, required=True, help="number of bodies")
     b.add_argument("-o", "--output", required=True, help="output .npz")
@@ -67,9 +68,11 @@ def configure(verb: str, p) -> None:
 
     s = tasks.add_parser(
         "sample",
-        help="draw bodies (PLY/OBJ) and poses (BVH) from a model",
-        description="Draw samples from a trained model into a new (or empty) folder; with "
-        "--force, a non-empty folder is replaced as a whole.",
+        help="draw bodies (PLY/OBJ), poses (BVH) and posed, rigged bodies (glb) from a model",
+        description="Draw samples from a trained model into a new (or empty) folder: "
+        "bodies/ (rest-pose meshes), poses.bvh (one pose a frame), samples.npz; with --posed "
+        "also posed/ (each body in a sampled pose, skinned by anny: a mesh and a rigged .glb "
+        "for Blender). With --force, a non-empty folder is written into.",
     )
     s.add_argument(
         "--model",
@@ -79,7 +82,14 @@ def configure(verb: str, p) -> None:
     common.add_out_folder(s, "output folder", flags=("-o", "--output"))
     s.add_argument("--seed", type=common.non_negative, default=0, help="random seed")
     s.add_argument("--format", choices=("ply", "obj"), default="ply", help="body mesh format")
-    s.add_argument("--render", help="picture grid of (up to 12) samples, .png")
+    s.add_argument(
+        "--render", help="picture grid of (up to 12) samples, .png (posed bodies with --posed)"
+    )
+    s.add_argument(
+        "--posed",
+        action="store_true",
+        help="also pose each body (needs a model with body and pose priors, and anny)",
+    )
     common.add_force(s)
     common.add_json(s)
     common.add_quiet(s)
@@ -87,9 +97,11 @@ def configure(verb: str, p) -> None:
 
     e = tasks.add_parser(
         "evaluate",
-        help="Table 6.1 distances, coverage and plausibility",
-        description="Measure priors against training and held-out data; writes "
-        "OUT/human_priors.json and OUT/human_priors.md. " + common.OVERWRITE_RULE,
+        help="Table 6.1 distances, coverage, precision/recall, APD, FID and plausibility",
+        description="Measure priors against training and held-out data (Table 6.1 distances, "
+        "precision/recall, pose diversity (APD) and a Fréchet distance on joint positions, "
+        "with the real held-out poses as a reference row); writes OUT/human_priors.json and "
+        "OUT/human_priors.md. " + common.OVERWRITE_RULE,
     )
     e.add_argument(
         "--model",
@@ -113,6 +125,34 @@ def configure(verb: str, p) -> None:
     common.add_quiet(e)
     e.set_defaults(run=run_evaluate)
 
+    a = tasks.add_parser(
+        "animate",
+        help="a smooth motion through the pose latent space (.glb or .bvh)",
+        description="Decode a path through the pose prior's latent space between key poses "
+        "(sampled, or the frames of --poses) into a motion of --frames frames: .bvh on the "
+        "model's skeleton, or .glb with a sampled body rigged, skinned and animated. No frame "
+        "changes any joint by more than real motion capture does at the same frame rate (its "
+        "99th percentile). " + common.FILE_RULE,
+    )
+    a.add_argument(
+        "--model", help="model folder from `human train`; the bundled human-priors when not given"
+    )
+    a.add_argument("--frames", type=_frames, required=True, help="number of frames (>= 2)")
+    a.add_argument("-o", "--output", required=True, help="output .glb or .bvh")
+    a.add_argument("--fps", type=_fps, default=30.0, help="frames a second")
+    a.add_argument(
+        "--keys",
+        type=_keys,
+        help="number of sampled key poses (default: one a second of motion, at least 2)",
+    )
+    a.add_argument(
+        "--poses", help="a .bvh on the model's skeleton whose frames are the key poses, in order"
+    )
+    a.add_argument("--seed", type=common.non_negative, default=0, help="seed of key poses and body")
+    common.add_json(a)
+    common.add_quiet(a)
+    a.set_defaults(run=run_animate)
+
 
 def run_bodies(args) -> int:
     from shapemetric.human.bodies import sample_bodies, save_bodies
@@ -133,6 +173,30 @@ def run_bodies(args) -> int:
         )
     common.note(args, f"wrote {len(bodies)} bodies ({bodies.n_vertices} vertices each) to {out}")
     return 0
+
+
+def _frames(text: str) -> int:
+    import argparse
+
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") from None
+    if value < 2:
+        raise argparse.ArgumentTypeError(f"a motion needs at least 2 frames, got {value}")
+    return value
+
+
+def _keys(text: str) -> int:
+    import argparse
+
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") from None
+    if value < 2:
+        raise argparse.ArgumentTypeError(f"a motion needs at least 2 key poses, got {value}")
+    return value
 
 
 def _fps(text: str) -> float:
@@ -217,8 +281,11 @@ def run_train(args) -> int:
         checkpoint_every=args.checkpoint_every,
         device=device,
     )
+    import time
+
+    started = time.perf_counter()
     prior = train(out, bodies, poses, settings, resume=args.resume, progress=common.progress(args))
-    seconds = prior.info.get("train_seconds", 0.0)
+    seconds = time.perf_counter() - started  # this run's, data loading excluded
     if args.json:
         common.emit(
             json.dumps(
@@ -231,9 +298,17 @@ def run_train(args) -> int:
             )
         )
     common.note(
-        args, f"trained {prior.method} priors for {settings.steps} steps ({seconds:.0f} s) in {out}"
+        args,
+        f"trained {prior.method} priors to step {settings.steps} ({_duration(seconds)}) in {out}",
     )
     return 0
+
+
+def _duration(seconds: float) -> str:
+    """``0.42 s``, ``12.3 s``, ``95 s``: enough digits that a short run does not read 0."""
+    if seconds < 1:
+        return f"{seconds:.2f} s"
+    return f"{seconds:.1f} s" if seconds < 10 else f"{seconds:.0f} s"
 
 
 def run_sample(args) -> int:
@@ -253,13 +328,14 @@ def run_sample(args) -> int:
         mesh_format=args.format,
         render=render,
         merge=args.force,
+        posed=args.posed,
     )
     if args.json:
         common.emit(json.dumps({"output": str(out), "n": args.n, **summary}))
     common.note(
         args,
         f"wrote {args.n} samples to {out}: "
-        + ", ".join(summary[k] for k in ("bodies", "poses") if k in summary),
+        + ", ".join(summary[k] for k in ("bodies", "poses", "posed") if k in summary),
     )
     return 0
 
@@ -320,3 +396,68 @@ def run_evaluate(args) -> int:
     elif not args.quiet:
         print(table, end="")
     return 0
+
+
+def run_animate(args) -> int:
+    from pathlib import Path
+
+    from shapemetric.errors import InvalidInputError
+
+    out = Path(args.output)
+    if out.suffix.lower() not in (".glb", ".bvh"):
+        raise InvalidInputError(f"-o {out}: a motion is written as .glb or .bvh")
+    common.output(args.output, out.suffix.lower(), "-o", [])
+    if args.poses and args.keys:
+        raise InvalidInputError("give --poses or --keys, not both")
+    _torch("animate")
+    from shapemetric.human.export import check_posable, write_motion
+    from shapemetric.human.motion import animate
+    from shapemetric.human.prior import load_prior
+
+    prior, _ = load_prior(common.model_folder(args.model, "human", "--model"))
+    if prior.pose is None:
+        raise InvalidInputError(
+            "--model: this model has no pose prior (it was trained without one)"
+        )
+    if out.suffix.lower() == ".glb":
+        check_posable(prior)
+    key_poses = None
+    if args.poses:
+        key_poses = _key_poses(args.poses, prior, retarget=out.suffix.lower() == ".glb")
+    motion = animate(
+        prior, args.frames, fps=args.fps, seed=args.seed, keys=args.keys, key_poses=key_poses
+    )
+    summary = write_motion(out, prior, motion, seed=args.seed)
+    if args.json:
+        common.emit(json.dumps(summary))
+    common.note(
+        args,
+        f"wrote {args.frames} frames at {args.fps:g} fps to {out} through {len(motion.keys)} key "
+        f"poses; largest joint change per frame {motion.max_step_deg:.1f} deg (real motion "
+        f"capture's 99th percentile: {motion.bound_deg:.1f})",
+    )
+    return 0
+
+
+def _key_poses(path: str, prior, retarget: bool):
+    """The frames of a .bvh as key poses on the model's skeleton (root rotation dropped)."""
+    import numpy as np
+
+    from shapemetric.errors import InvalidInputError
+    from shapemetric.human.bvh import read_bvh
+    from shapemetric.human.retarget import check_retargetable
+
+    clip = read_bvh(path)
+    if retarget:
+        check_retargetable(clip.skeleton, f"--poses {path}: its skeleton")
+    if not clip.skeleton.same_hierarchy(prior.skeleton):
+        raise InvalidInputError(
+            f"--poses {path}: its poses are on another skeleton than the model's "
+            f"({clip.skeleton.n_joints} joints, {clip.skeleton.names[0]}...; the model's: "
+            f"{prior.skeleton.n_joints}, {prior.skeleton.names[0]}...)"
+        )
+    if clip.n_frames < 2:
+        raise InvalidInputError(f"--poses {path}: a motion needs at least 2 key poses, it has 1")
+    rotations = clip.local_rotations()
+    rotations[:, 0] = np.eye(3)
+    return rotations

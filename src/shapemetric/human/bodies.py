@@ -298,18 +298,50 @@ def _anny():
     try:
         import torch
 
-        try:  # anny's warp prints a banner on stdout when it starts: keep stdout for results
-            import warp
-
-            warp.config.quiet = True
-        except ImportError:
-            pass
+        _quiet_warp()
         import anny
     except ImportError as exc:
         raise ImportError(
             f"sampling bodies needs torch and anny ({exc.name} is missing): {PIP_LINE}"
         ) from None
     return torch, anny
+
+
+def _quiet_warp() -> None:
+    """Start NVIDIA Warp (anny's skinning kernels) without its banners.
+
+    Warp prints a greeting on stdout when it starts, its C library a "CUDA driver not found"
+    warning on stderr on a machine without a GPU, and a line per kernel module it loads:
+    none is ours to show. Its log level is raised to warnings, and both file descriptors are
+    pointed at the null device while it initialises (Python errors still propagate).
+    """
+    try:
+        import warp
+    except ImportError:
+        return
+    warp.config.log_level = warp.LOG_WARNING
+    global _WARP_STARTED
+    if _WARP_STARTED:
+        return
+    import sys
+
+    sys.stdout.flush()
+    sys.stderr.flush()
+    saved = [os.dup(1), os.dup(2)]
+    null = os.open(os.devnull, os.O_WRONLY)
+    try:
+        os.dup2(null, 1)
+        os.dup2(null, 2)
+        warp.init()
+    finally:
+        os.dup2(saved[0], 1)
+        os.dup2(saved[1], 2)
+        for fd in (*saved, null):
+            os.close(fd)
+    _WARP_STARTED = True
+
+
+_WARP_STARTED = False
 
 
 def anny_model():

@@ -14,7 +14,13 @@ import numpy as np
 
 from ..errors import InvalidInputError
 from .bodies import BodySet
-from .measures import generative_report
+from .kinematics import forward_kinematics
+from .measures import (
+    average_pairwise_distance,
+    frechet_distance,
+    generative_report,
+    precision_recall,
+)
 from .plausibility import (
     body_height,
     body_landmarks,
@@ -30,6 +36,12 @@ def pose_vectors(rotations: np.ndarray, poses: PoseSet) -> np.ndarray:
     """(n, J, 3, 3) rotations -> (n, 3 M) Euler angles (radians) of the moving joints: the
     space in which the thesis measures pose distances."""
     return encode(rotations[:, poses.joint_mask], "euler", poses.skeleton, poses.joint_mask)
+
+
+def joint_positions(rotations: np.ndarray, poses: PoseSet) -> np.ndarray:
+    """(n, J, 3) rotations -> (n, J, 3) joint positions on the pose set's skeleton, root at the
+    origin, in the skeleton's units (the CMU exp-map skeleton's: 1/0.45 inch)."""
+    return forward_kinematics(poses.skeleton.offsets, poses.skeleton.parents, rotations)
 
 
 def evaluate_bodies(
@@ -99,8 +111,36 @@ def evaluate_poses(
             (angles_within(ranges, heldout.rotations, per_pose=True) == 1.0).mean()
         ),
     }
+    generated_joints = joint_positions(generated, train)
+    train_joints = joint_positions(train.rotations, train)
+    heldout_joints = joint_positions(heldout.rotations, train)
+    flat = lambda j: j.reshape(len(j), -1)  # noqa: E731
+    report["apd"] = average_pairwise_distance(generated_joints)
+    report["fid"] = frechet_distance(flat(generated_joints), flat(heldout_joints))
+    report["joint_unit"] = "skeleton units (CMU: 1/0.45 inch)"
+    report["reference"] = real_reference(train, heldout, train_joints, heldout_joints, ranges)
     report["sampling_seconds"] = sampling
     return report
+
+
+def real_reference(train: PoseSet, heldout: PoseSet, train_joints, heldout_joints, ranges):
+    """The same measures for real poses, the row a generator is read against: the held-out
+    poses' own APD and plausibility, and the training poses taken as the 'generated' set
+    (precision/recall against the held-out poses, Fréchet distance to them)."""
+    flat = lambda j: j.reshape(len(j), -1)  # noqa: E731
+    pr_real = pose_vectors(heldout.rotations, train)[:2000]
+    picks = np.linspace(0, len(train) - 1, min(len(train), len(pr_real))).astype(int)
+    pr = precision_recall(pr_real, pose_vectors(train.rotations[picks], train))
+    return {
+        "samples": int(len(heldout)),
+        "apd": average_pairwise_distance(heldout_joints),
+        "fid": frechet_distance(flat(train_joints), flat(heldout_joints)),
+        "precision": pr["precision"],
+        "recall": pr["recall"],
+        "poses_all_angles_within": float(
+            (angles_within(ranges, heldout.rotations, per_pose=True) == 1.0).mean()
+        ),
+    }
 
 
 def markdown_table(results: dict[str, dict]) -> str:
@@ -120,7 +160,31 @@ def markdown_table(results: dict[str, dict]) -> str:
                 f"{_ms(r['nearest_heldout'])} | {_ms(r['coverage_heldout'])} | "
                 f"{r['precision']:.3f} | {r['recall']:.3f} | {_plausible(kind, r)} |"
             )
-    return "\n".join(lines) + "\n"
+    table = "\n".join(lines) + "\n"
+    poses = {name: r["poses"] for name, r in results.items() if "apd" in r.get("poses", {})}
+    if not poses:
+        return table
+    rows = [
+        "",
+        "Poses against real motion capture (APD: mean joint distance between pairs of poses, "
+        "diversity; FID: Fréchet distance of joint positions to the held-out poses, squared "
+        "skeleton units; the real row takes the training poses as the generated set):",
+        "",
+        "| model | APD | FID | precision | recall | poses with all angles in range |",
+        "|---|---|---|---|---|---|",
+    ]
+    for name, r in poses.items():
+        p = r["plausibility"]["poses_all_angles_within"]
+        rows.append(
+            f"| {name} | {r['apd']:.3f} | {r['fid']:.3f} | {r['precision']:.3f} | "
+            f"{r['recall']:.3f} | {p:.3f} |"
+        )
+    ref = next(iter(poses.values()))["reference"]
+    rows.append(
+        f"| real held-out | {ref['apd']:.3f} | {ref['fid']:.3f} | {ref['precision']:.3f} | "
+        f"{ref['recall']:.3f} | {ref['poses_all_angles_within']:.3f} |"
+    )
+    return table + "\n".join(rows) + "\n"
 
 
 def _ms(s: dict) -> str:

@@ -1,8 +1,10 @@
-"""Writing sampled humans as files Blender opens: bodies as PLY/OBJ, poses as one BVH."""
+"""Writing sampled humans as files Blender opens: bodies as PLY/OBJ, poses as one BVH, and
+posed bodies (each body in a sampled pose, skinned by anny) as meshes and rigged ``.glb``."""
 
 from __future__ import annotations
 
 import json
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -26,26 +28,117 @@ def write_samples(
     render: Path | None = None,
     render_count: int = 12,
     merge: bool = False,
+    posed: bool = False,
 ) -> dict:
     """Sample ``n`` bodies and/or poses from ``prior`` into a new folder ``out``.
 
     Bodies go to ``bodies/body_00000.ply`` (or .obj) on the model's topology, poses to
     ``poses.bvh`` (one sample a frame, on the training skeleton, root at the origin), arrays
-    to ``samples.npz``. The folder appears complete or not at all; a non-empty ``out`` is an
-    error unless ``merge``, which writes into it (same-named entries replaced, others kept).
-    Returns a summary dict.
+    to ``samples.npz``. With ``posed`` (a model with both priors), body i is also put in
+    pose i (`pose_bodies`): ``posed/body_00000.ply`` (or .obj) and ``posed/body_00000.glb``
+    (rigged and skinned, see `gltf`), and the picture shows the posed bodies. The folder
+    appears complete or not at all; a non-empty ``out`` is an error unless ``merge``, which
+    writes into it (same-named entries replaced, others kept). Returns a summary dict.
     """
     if mesh_format not in MESH_FORMATS:
         raise InvalidInputError(f"unknown mesh format {mesh_format!r}: ply or obj")
     if n <= 0:
         raise InvalidInputError(f"the sample count must be positive, not {n}")
+    if posed:
+        check_posable(prior)
     with atomic_folder(out, merge=merge) as staging:
         summary = _write(staging, prior, n, seed, mesh_format)
+        posed_bodies = None
+        if posed:
+            posed_bodies = _write_posed(staging, prior, n, seed, mesh_format)
+            summary["posed"] = f"posed/body_*.{mesh_format} and posed/body_*.glb"
         if render is not None:
-            render_samples(render, prior, min(n, render_count), seed)
+            if posed_bodies is not None:
+                from ..viz.human import render_bodies
+
+                render_bodies(render, posed_bodies[:render_count], prior.faces, up=UP_AXIS)
+            else:
+                render_samples(render, prior, min(n, render_count), seed)
         with open(staging / "summary.json", "w") as handle:
             json.dump(summary, handle, indent=2)
     return summary
+
+
+def check_posable(prior: HumanPrior) -> None:
+    """Raise InvalidInputError unless ``prior`` has a body prior on anny's topology and a pose
+    prior on a skeleton `retarget` maps onto anny's."""
+    from .retarget import check_retargetable
+
+    if prior.shape is None or prior.pose is None:
+        missing = "body" if prior.shape is None else "pose"
+        raise InvalidInputError(
+            f"posed bodies need a model with both priors; this one has no {missing} prior"
+        )
+    check_retargetable(prior.skeleton, "the model's pose skeleton")
+
+
+@dataclass(frozen=True)
+class PosedBodies:
+    """Bodies put in poses by anny's skinning.
+
+    Attributes
+    ----------
+    rest : (n, V, 3) float32 bodies in the rest pose, metres (z up, facing -y).
+    posed : (n, V, 3) float32 the same bodies posed, metres.
+    rigs : n `retarget.AnnyRig`, each body's skeleton.
+    bone_poses : (n, B, 4, 4) float64 posed bone poses (`retarget.posed_bone_poses`).
+    rotations : (n, J, 3, 3) the poses on the model's skeleton.
+    """
+
+    rest: np.ndarray
+    posed: np.ndarray
+    rigs: list
+    bone_poses: np.ndarray
+    rotations: np.ndarray
+
+
+def pose_bodies(
+    prior: HumanPrior, vertices: np.ndarray, rotations: np.ndarray, model=None
+) -> PosedBodies:
+    """Put bodies (n, V, 3) (anny's topology, metres) in poses (n, J, 3, 3) on the model's
+    skeleton: each pose is retargeted onto the body's own anny skeleton and the body skinned
+    with anny's weights. ``model`` is an `bodies.anny_model()` to reuse (built when None)."""
+    from .bodies import anny_model
+    from .retarget import AnnyRig, Retargeter, skin, skinning_transforms
+
+    check_posable(prior)
+    vertices = np.asarray(vertices)
+    rotations = np.asarray(rotations)
+    if len(vertices) != len(rotations):
+        raise InvalidInputError(f"{len(vertices)} bodies but {len(rotations)} poses")
+    model = anny_model() if model is None else model
+    rigs = AnnyRig.from_vertices(model, vertices)
+    poses = np.empty((len(rigs), rigs[0].n_bones, 4, 4))
+    posed = np.empty(vertices.shape, dtype=np.float32)
+    for i, rig in enumerate(rigs):
+        poses[i] = Retargeter(prior.skeleton, rig).bone_poses(rotations[i : i + 1])[0]
+        posed[i] = skin(model, vertices[i], skinning_transforms(rig, poses[i : i + 1]))[0]
+    return PosedBodies(vertices.astype(np.float32), posed, rigs, poses, rotations)
+
+
+def _write_posed(folder: Path, prior: HumanPrior, n: int, seed: int, mesh_format: str):
+    import trimesh
+
+    from .gltf import write_glb
+
+    result = pose_bodies(prior, prior.sample_bodies(n, seed=seed), prior.sample_poses(n, seed))
+    (folder / "posed").mkdir()
+    for i in range(n):
+        mesh = trimesh.Trimesh(result.posed[i], prior.faces, process=False)
+        mesh.export(folder / "posed" / f"body_{i:05d}.{mesh_format}")
+        write_glb(
+            folder / "posed" / f"body_{i:05d}.glb",
+            result.rigs[i],
+            result.rest[i],
+            prior.faces,
+            result.bone_poses[i],
+        )
+    return result.posed
 
 
 def _write(folder: Path, prior: HumanPrior, n: int, seed: int, mesh_format: str) -> dict:
@@ -95,3 +188,41 @@ def render_samples(path: Path, prior: HumanPrior, n: int, seed: int = 0) -> list
 def skeleton_positions(prior: HumanPrior, rotations: np.ndarray) -> np.ndarray:
     """(n, J, 3) joint positions of poses on the model's skeleton, root at the origin."""
     return forward_kinematics(prior.skeleton.offsets, prior.skeleton.parents, rotations)
+
+
+MOTION_FORMATS = (".glb", ".bvh")
+
+
+def write_motion(path: Path, prior: HumanPrior, motion, seed: int = 0, model=None) -> dict:
+    """Write a `motion.MotionPath` as ``.bvh`` (on the model's skeleton, root at the origin)
+    or ``.glb`` (body ``seed`` of the body prior, rigged and skinned, animated by the motion
+    retargeted onto its skeleton). Returns a summary dict."""
+    path = Path(path)
+    suffix = path.suffix.lower()
+    if suffix not in MOTION_FORMATS:
+        raise InvalidInputError(f"{path}: a motion is written as .glb or .bvh, not {suffix!r}")
+    summary = {
+        "output": str(path),
+        "frames": int(len(motion.rotations)),
+        "fps": motion.fps,
+        "keys": int(len(motion.keys)),
+        "max_step_deg": round(motion.max_step_deg, 3),
+        "bound_deg": round(motion.bound_deg, 3),
+    }
+    if suffix == ".bvh":
+        clip = motion_from_rotations(
+            prior.skeleton, motion.rotations, None, frame_time=1.0 / motion.fps, project=True
+        )
+        write_bvh(path, clip)
+        return summary
+    from .bodies import anny_model
+    from .gltf import write_glb
+    from .retarget import AnnyRig, Retargeter
+
+    check_posable(prior)
+    body = prior.sample_bodies(1, seed=seed)
+    model = anny_model() if model is None else model
+    rig = AnnyRig.from_vertices(model, body)[0]
+    poses = Retargeter(prior.skeleton, rig).bone_poses(motion.rotations)
+    write_glb(path, rig, body[0], prior.faces, poses, fps=motion.fps)
+    return {**summary, "body_seed": seed}

@@ -108,3 +108,38 @@ def generative_report(
         "train_to_heldout": summary(nearest_distances(heldout, train)),
         **precision_recall(pr_real, pr_generated, k=k),
     }
+
+
+def average_pairwise_distance(joints: np.ndarray, max_n: int = 2000) -> float:
+    """APD, the diversity measure of pose priors (e.g. DPoser, NRDF): the mean over pairs of
+    poses of the mean Euclidean distance between their corresponding joints.
+
+    joints : (n, J, 3) joint positions (any unit; the result is in it), n >= 2; the first
+    ``max_n`` poses are used (the cost is quadratic).
+    """
+    joints = np.asarray(joints, dtype=np.float64)[:max_n]
+    n = len(joints)
+    if joints.ndim != 3 or joints.shape[2] != 3 or n < 2:
+        raise InvalidInputError(f"APD needs (n >= 2, J, 3) joint positions, got {joints.shape}")
+    total = 0.0
+    for i in range(n - 1):
+        total += np.linalg.norm(joints[i + 1 :] - joints[i], axis=-1).mean(axis=1).sum()
+    return float(total / (n * (n - 1) / 2))
+
+
+def frechet_distance(a: np.ndarray, b: np.ndarray) -> float:
+    """FID-style Fréchet distance between Gaussians fitted to the rows of a (n, D) and b (m, D):
+    ``|mu_a - mu_b|^2 + tr(S_a + S_b - 2 (S_a S_b)^(1/2))``, in squared units of the data."""
+    from scipy.linalg import sqrtm
+
+    a = np.asarray(a, dtype=np.float64)
+    b = np.asarray(b, dtype=np.float64)
+    if a.ndim != 2 or b.ndim != 2 or a.shape[1] != b.shape[1] or min(len(a), len(b)) < 2:
+        raise InvalidInputError(
+            f"a Fréchet distance needs two (n >= 2, D) sets, got {a.shape} and {b.shape}"
+        )
+    mu = a.mean(0) - b.mean(0)
+    sa, sb = np.cov(a, rowvar=False), np.cov(b, rowvar=False)
+    root = sqrtm(sa @ sb)
+    root = np.real(root)
+    return float(max(mu @ mu + np.trace(sa + sb - 2.0 * root), 0.0))

@@ -1,0 +1,89 @@
+"""Motion through the pose latent space: smooth, deterministic, through its keys."""
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from shapemetric.errors import InvalidInputError
+
+torch = pytest.importorskip("torch")
+
+from shapemetric.human import motion as M  # noqa: E402
+
+EXPMAP = Path(__file__).resolve().parents[2].parent / "shared/data/human/cmu_expmap"
+
+
+@pytest.fixture(scope="module")
+def prior():
+    import shapemetric.models
+    from shapemetric.human.prior import load_prior
+
+    return load_prior(shapemetric.models.default("human"))[0]
+
+
+def test_frame_steps_measure_the_largest_joint_change():
+    from scipy.spatial.transform import Rotation
+
+    poses = np.tile(np.eye(3), (3, 4, 1, 1))
+    poses[1, 2] = Rotation.from_euler("x", 10, degrees=True).as_matrix()
+    poses[2, 2] = Rotation.from_euler("x", 25, degrees=True).as_matrix()
+    poses[2, 1] = Rotation.from_euler("y", 5, degrees=True).as_matrix()
+    assert np.allclose(M.frame_steps(poses), [10, 15])
+    assert np.allclose(M.frame_steps(poses, [0, 1]), [0, 5])
+
+
+def test_step_bound_interpolates_the_measured_rates():
+    assert M.step_bound(30) == pytest.approx(M.MOCAP_STEP_P99_DEG[30.0])
+    assert M.step_bound(120) < M.step_bound(45) < M.step_bound(30)
+    assert M.step_bound(1000) == pytest.approx(M.MOCAP_STEP_P99_DEG[120.0])
+
+
+def test_motion_has_no_jumps_and_independent_samples_do(prior):
+    motion = M.animate(prior, 60, fps=30, seed=3)
+    assert motion.rotations.shape == (60, prior.skeleton.n_joints, 3, 3)
+    steps = M.frame_steps(motion.rotations, prior.joint_mask)
+    assert steps.max() <= M.step_bound(30) and motion.max_step_deg == pytest.approx(steps.max())
+    assert np.ptp(steps) < 0.5 * steps.mean()  # frames at (nearly) equal steps of the path
+    # the same number of independent samples, one a frame, would jump
+    jumpy = M.frame_steps(prior.sample_poses(60, seed=3), prior.joint_mask)
+    assert jumpy.max() > M.step_bound(30)
+
+
+def test_motion_is_deterministic_and_seeded(prior):
+    a, b = M.animate(prior, 20, seed=1), M.animate(prior, 20, seed=1)
+    assert np.array_equal(a.rotations, b.rotations)
+    assert not np.allclose(a.rotations, M.animate(prior, 20, seed=2).rotations)
+
+
+def test_short_motions_are_shortened_not_sped_up(prior):
+    motion = M.animate(prior, 4, fps=30, keys=5, seed=0)
+    assert motion.max_step_deg <= M.step_bound(30)
+    assert motion.key_frames[0] == 0 and motion.key_frames[-1] > 3  # not every key reached
+
+
+def test_given_key_poses_are_passed_in_order(prior):
+    keys = prior.sample_poses(3, seed=4)
+    motion = M.animate(prior, 120, key_poses=keys)
+    decoded = M.decode_latents(prior, M.encode_poses(prior, keys))
+    assert np.allclose(motion.rotations[0], decoded[0], atol=1e-5)
+    assert np.allclose(motion.rotations[-1], decoded[-1], atol=1e-5)
+    assert np.all(np.diff(motion.key_frames) > 0) and motion.key_frames[-1] == pytest.approx(119)
+    with pytest.raises(InvalidInputError, match="too few to pass through the 3 given poses"):
+        M.animate(prior, 3, key_poses=keys)
+    with pytest.raises(InvalidInputError, match="on the model's skeleton"):
+        M.animate(prior, 30, key_poses=np.tile(np.eye(3), (2, 5, 1, 1)))
+
+
+@pytest.mark.parametrize("frames", [0, 1, -4, 2.5])
+def test_a_motion_needs_two_frames(prior, frames):
+    with pytest.raises(InvalidInputError, match="at least 2 frames"):
+        M.animate(prior, frames)
+
+
+@pytest.mark.skipif(not EXPMAP.is_dir(), reason="the shared CMU exp-map data is not here")
+def test_the_bound_is_the_mocap_percentile():
+    from shapemetric.human.poses import load_poses, split_poses
+
+    poses = split_poses(load_poses(EXPMAP / "cmu_expmap_38clips.npz", fps=30), "train")
+    assert M.mocap_step_percentile(poses) == pytest.approx(M.MOCAP_STEP_P99_DEG[30.0], abs=0.01)
