@@ -3,6 +3,7 @@
 Run from the repository root (``make app-bench``)::
 
     python benchmarks/app_load.py [--users 1 10 50] [--photos N] [--moves N] [--page-only]
+    python benchmarks/app_load.py --camera-only [--camera-seconds S]   # camera fps, no page
 
 For each number of users, a fresh ``shapemetric serve`` (the real command, with its default
 limits and the bundled prior) is started as a subprocess and warmed up with one upload, then
@@ -10,14 +11,28 @@ every simulated user starts at the same moment and behaves like the app's page, 
 HTTP client of its own (httpx): upload a Helen test photo (research-only, read from
 ``../shared/data``, never copied; a photo without a face is answered 422 and the user tries
 the next one), fetch the original and the first render, then ``--moves`` slider moves, each
-one part set to a new value after a pause of 0.3-1 s, one request at a time. A last run
-repeats the largest number of users with a small ``--session-memory`` so that the server is
-full: there the only extra answers allowed are 503s with a ``Retry-After``.
+one part set to a new value after a pause of 0.3-1 s and asked for as the page does: a preview
+while the slider moves (``preview=1``, the photo at 1024 pixels), then the full render when it
+is let go, one request at a time. A last run repeats the largest number of users with a small
+``--session-memory`` so that the server is full: there the only extra answers allowed are
+503s with a ``Retry-After``.
 
-Reported per run: p50 / p95 latency (seconds, as the client measures it) of uploads and of
-renders, split by the server's ``Server-Timing`` into queueing and work; the answers by
-status; the sessions lost (a 404 for a session its user holds); the server's peak resident
-memory (``VmHWM``). Raw per-request records go to ``benchmarks/out/app-load/``; the summary to
+Reported per run: p50 / p95 latency (seconds, as the client measures it) of uploads, previews
+and full renders, split by the server's ``Server-Timing`` into queueing and work; the answers
+by status; the sessions lost (a 404 for a session its user holds); the server's peak resident
+memory (``VmHWM``).
+
+Camera mode: a fresh server, one WebSocket client (``websockets``) sending 640 x 480 JPEG
+frames of the bundled astronaut photo (public domain; swaying slowly, with sensor-like noise,
+as ``video_timing.py`` makes its clip) for ``--camera-seconds``, at most two frames unanswered
+(one being beautified, one waiting, as the page does), a slider change every second; alone,
+and then while 10 photo users (as above) use the same server. Reported: frames a second,
+per-frame round trip and the server's queue and work times; the photo users' latencies beside
+it; and the answer to a second camera connection while the first is open (refused with 1013 at
+the default limit of one). ``--camera-only`` runs the camera alone and writes
+``benchmarks/out/app-load/camera.json`` without touching the page.
+
+Raw per-request records go to ``benchmarks/out/app-load/``; the summary to
 ``docs/results/app-load.json`` and ``.md`` (``benchmarks/pages.py``).
 """
 
@@ -26,6 +41,7 @@ from __future__ import annotations
 import argparse
 import asyncio
 import json
+import os
 import random
 import socket
 import statistics
@@ -56,6 +72,13 @@ FULL_MEMORY_MB = 150
 """``--session-memory`` of the run that fills the server (about a dozen Helen photos)."""
 TARGET_RENDER_P95 = 0.5
 """Render p95 target with 10 users, seconds."""
+TARGET_PREVIEW_WORK = 0.020
+"""Target of a slider change's work on the server (the preview's render), seconds."""
+TARGET_CAMERA_FPS = 15.0
+"""Camera frames a second at 640 x 480, target."""
+CAMERA_SIZE = (640, 480)
+CAMERA_USERS = 10
+"""Photo users beside the camera in the second camera run."""
 
 
 def _free_port() -> int:
@@ -163,6 +186,9 @@ async def _user(index: int, url: str, photos: list[Path], moves: int, log: list,
             await asyncio.sleep(rng.uniform(0.3, 1.0))
             weights[rng.choice(PARTS)] = round(rng.randrange(21) * 0.05, 2)
             params = {"weights": json.dumps(weights)}
+            # the page: a preview while the slider moves, the full photo when it is let go
+            preview = {**params, "preview": "1"}
+            answers.append(await request("preview", "GET", f"{base}/image", params=preview))
             answers.append(await request("render", "GET", f"{base}/image", params=params))
         user["lost"] = any(a.status_code == 404 for a in answers)
     return user
@@ -210,6 +236,14 @@ def _unexpected(log: list[dict]) -> list[dict]:
     return bad
 
 
+def _warm_up(httpx, server: Server, photos: list[Path]) -> None:
+    """One upload: loads the detector's models (its session stays)."""
+    warm = photos[1 % len(photos)]
+    httpx.post(
+        f"{server.url}/api/sessions", files={"photo": (warm.name, warm.read_bytes())}, timeout=120
+    )
+
+
 def run_load(users: int, photos: list[Path], moves: int, extra: list[str], out: Path) -> dict:
     """One fresh server, ``users`` people at once; the run's summary."""
     import httpx
@@ -217,13 +251,9 @@ def run_load(users: int, photos: list[Path], moves: int, extra: list[str], out: 
     server = Server(extra)
     try:
         server.wait_ready(httpx)
-        warm = photos[1 % len(photos)]  # loads the detector's models; its session stays
-        httpx.post(
-            f"{server.url}/api/sessions",
-            files={"photo": (warm.name, warm.read_bytes())},
-            timeout=120,
-        )
+        _warm_up(httpx, server, photos)
         idle = _memory(server.process.pid)
+        load = os.getloadavg()[0]
         log: list[dict] = []
 
         async def everyone():
@@ -244,6 +274,7 @@ def run_load(users: int, photos: list[Path], moves: int, extra: list[str], out: 
     return {
         "users": users,
         "server_options": extra,
+        "load_average_at_start": load,
         "wall_seconds": wall,
         "editing": sum(p["session"] is not None for p in people),
         "lost_sessions": sum(p["lost"] for p in people),
@@ -251,11 +282,171 @@ def run_load(users: int, photos: list[Path], moves: int, extra: list[str], out: 
         "unexpected": len(unexpected),
         "unexpected_examples": unexpected[:5],
         "upload": _summary("upload", log, 201),
+        "preview": _summary("preview", log, 200),
         "render": _summary("render", log, 200),
         "original": _summary("original", log, 200),
         "rss_after_warm_up_bytes": idle["VmRSS"],
         "peak_rss_bytes": memory["VmHWM"],
     }
+
+
+def camera_frames(count: int = 50, seed: int = 0) -> list[bytes]:
+    """``count`` JPEG frames (quality 80, as the page sends) of the astronaut swaying slowly
+    with noise sigma 2, 640 x 480."""
+    import cv2
+
+    from video_timing import portrait
+
+    picture = portrait(None)
+    rng = np.random.default_rng(seed)
+    h, w = picture.shape[:2]
+    frames = []
+    for i in range(count):
+        t = i / 25
+        matrix = cv2.getRotationMatrix2D((w / 2, h / 2), 2 * np.sin(t), 1 + 0.04 * np.sin(t))
+        matrix[:, 2] += (12 * np.sin(0.9 * t), 6 * np.sin(0.7 * t))
+        moved = cv2.warpAffine(picture, matrix, (w, h), borderMode=cv2.BORDER_REFLECT)
+        noisy = np.clip(moved + rng.normal(0, 2, moved.shape), 0, 255).astype(np.uint8)
+        ok, data = cv2.imencode(".jpg", noisy[:, :, ::-1], [cv2.IMWRITE_JPEG_QUALITY, 80])
+        frames.append(data.tobytes())
+    return frames
+
+
+CAMERA_IN_FLIGHT = 2
+"""Frames sent and not yet answered, at most, as the page keeps them (one being beautified,
+one waiting)."""
+
+
+async def _camera(url: str, frames: list[bytes], stop: asyncio.Event, seconds: float) -> dict:
+    """One camera client until ``stop`` is set or ``seconds`` have passed; its records.
+
+    As the page: at most `CAMERA_IN_FLIGHT` frames unanswered, a slider change every second.
+    A record's ``seconds`` is from the frame's sending to its answer (frames are answered in
+    order; a frame the server dropped for a newer one would shift that, and is counted)."""
+    from collections import deque
+
+    from websockets.asyncio.client import connect
+
+    rng = random.Random(0)
+    records, weights = [], dict.fromkeys(PARTS, 1.0)
+    sent_at: deque[float] = deque()
+    sent = dropped = 0
+    async with connect(url.replace("http://", "ws://") + "/api/camera", max_size=2**24) as ws:
+        started = changed = time.perf_counter()
+        while True:
+            running = not stop.is_set() and time.perf_counter() - started < seconds
+            while running and sent - len(records) - dropped < CAMERA_IN_FLIGHT:
+                now = time.perf_counter()
+                if now - changed >= 1.0:  # a slider moved
+                    changed = now
+                    weights[rng.choice(PARTS)] = round(rng.randrange(21) * 0.05, 2)
+                    await ws.send(json.dumps({"weights": weights}))
+                await ws.send(frames[sent % len(frames)])
+                sent_at.append(now)
+                sent += 1
+            if sent - len(records) - dropped == 0:
+                break
+            info = json.loads(await ws.recv())
+            data = await ws.recv()
+            now = time.perf_counter()
+            dropped = info["dropped"]
+            records.append(
+                {
+                    "at": now - started,
+                    "seconds": now - sent_at.popleft(),
+                    "queue": info["queue_ms"] / 1e3,
+                    "work": info["work_ms"] / 1e3,
+                    "faces": info["faces"],
+                    "reshaped": info["reshaped"],
+                    "dropped": dropped,
+                    "bytes": len(data),
+                }
+            )
+        wall = time.perf_counter() - started
+    return {"wall_seconds": wall, "frames": records, "sent": sent, "dropped": dropped}
+
+
+async def _second_camera(url: str) -> dict:
+    """What a second camera connection is answered while one is open."""
+    from websockets.asyncio.client import connect
+    from websockets.exceptions import ConnectionClosed
+
+    async with connect(url.replace("http://", "ws://") + "/api/camera") as ws:
+        try:
+            await asyncio.wait_for(ws.recv(), timeout=10)
+        except ConnectionClosed as closed:
+            rcvd = closed.rcvd
+            return {"code": rcvd.code if rcvd else None, "reason": rcvd.reason if rcvd else ""}
+    return {"code": None, "reason": "not closed"}
+
+
+def _camera_summary(camera: dict) -> dict:
+    frames = camera["frames"][1:]  # the first frame searches the whole frame for faces
+    wall = camera["wall_seconds"]
+    return {
+        "frames": len(camera["frames"]),
+        "dropped": camera["dropped"],
+        "seconds": wall,
+        "frames_per_second": len(camera["frames"]) / wall if wall > 0 else 0.0,
+        "with_faces": sum(r["faces"] > 0 for r in camera["frames"]),
+        "reshaped": sum(r["reshaped"] for r in camera["frames"]),
+        "round_trip_seconds": _percentiles([r["seconds"] for r in frames]),
+        "queue_seconds": _percentiles([r["queue"] for r in frames]),
+        "work_seconds": _percentiles([r["work"] for r in frames]),
+    }
+
+
+def run_camera(photos: list[Path], moves: int, users: int, seconds: float, out: Path) -> dict:
+    """One fresh server: a camera client, with ``users`` photo users at once when > 0 (the
+    camera then runs while they do); the run's summary."""
+    import httpx
+
+    server = Server([])
+    frames = camera_frames()
+    try:
+        server.wait_ready(httpx)
+        _warm_up(httpx, server, photos)
+        log: list[dict] = []
+
+        async def everything():
+            stop = asyncio.Event()
+            camera = asyncio.create_task(_camera(server.url, frames, stop, seconds))
+            await asyncio.sleep(0.5)  # the camera is open
+            second = await _second_camera(server.url)
+            people = []
+            if users:
+                people = await asyncio.gather(
+                    *(_user(i, server.url, photos, moves, log, httpx) for i in range(users))
+                )
+                stop.set()
+            return await camera, second, people
+
+        load = os.getloadavg()[0]
+        camera, second, people = asyncio.run(everything())
+        memory = _memory(server.process.pid)
+    finally:
+        server.stop()
+    out.mkdir(parents=True, exist_ok=True)
+    name = f"camera-users-{users}"
+    (out / f"{name}.json").write_text(
+        json.dumps({"camera": camera, "users": people, "requests": log}, indent=1)
+    )
+    result = {
+        "users": users,
+        "load_average_at_start": load,
+        "camera": _camera_summary(camera),
+        "second_camera": second,
+        "peak_rss_bytes": memory["VmHWM"],
+    }
+    if users:
+        result.update(
+            lost_sessions=sum(p["lost"] for p in people),
+            unexpected=len(_unexpected(log)),
+            upload=_summary("upload", log, 201),
+            preview=_summary("preview", log, 200),
+            render=_summary("render", log, 200),
+        )
+    return result
 
 
 def _seconds(value: float | None) -> str:
@@ -270,6 +461,93 @@ def _statuses(runs: dict) -> str:
     return ", ".join(f"{n} x {status}" for status, n in runs["statuses"].items()) or "-"
 
 
+def _load(run: dict) -> str:
+    """The 1-minute load average when the run started (other work on the machine slows it;
+    2 cores: above 2, the run shared them)."""
+    value = run.get("load_average_at_start")
+    return "-" if value is None else f"{value:.1f}"
+
+
+def _ms(value: float | None) -> str:
+    return "-" if value is None else f"{value * 1e3:.0f}"
+
+
+def _preview_lines(runs: list[dict]) -> list[str]:
+    """The table of slider changes: previews, then the full render on release."""
+    lines = [
+        "",
+        "Slider changes: while a slider moves the page asks for a preview (the photo reduced "
+        "to 1024 pixels on its longer side), and for the full photo when it is let go. "
+        "Milliseconds; work is the server's render and encoding.",
+        "",
+        "| users | preview p50 | preview p95 | preview work p50 | preview work p95 "
+        "| full render work p50 | full render work p95 |",
+        "|---:|---:|---:|---:|---:|---:|---:|",
+    ]
+    for run in runs:
+        preview, render = run.get("preview"), run["render"]
+        if not preview or not preview["requests"]:
+            continue
+        label = str(run["users"]) + (" (full)" if run["server_options"] else "")
+        lines.append(
+            f"| {label} | {_ms(preview['seconds']['p50'])} | {_ms(preview['seconds']['p95'])} "
+            f"| {_ms(preview['work_seconds']['p50'])} | {_ms(preview['work_seconds']['p95'])} "
+            f"| {_ms(render['work_seconds']['p50'])} | {_ms(render['work_seconds']['p95'])} |"
+        )
+    return lines
+
+
+def _camera_lines(cameras: list[dict]) -> list[str]:
+    """The camera mode's section."""
+    if not cameras:
+        return []
+    w, h = CAMERA_SIZE
+    lines = [
+        "",
+        "## Camera mode",
+        "",
+        f"A fresh server with its default limits; one WebSocket client sends {w} x {h} JPEG "
+        "frames (the bundled astronaut photo, swaying slowly, with noise), at most two "
+        "unanswered (one being beautified, one waiting) as the page does, and moves a slider "
+        "every second. First "
+        f"alone, then while {CAMERA_USERS} photo users (as above) use the same server. Round "
+        "trip as the client measures it; queue and work as the server reports them "
+        "(milliseconds; the first frame, which searches the whole frame, left out).",
+        "",
+        "| photo users | frames/s | frames | with a face | round trip p50 | round trip p95 "
+        "| queue p95 | work p50 | work p95 | load average at start |",
+        "|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
+    ]
+    for run in cameras:
+        cam = run["camera"]
+        lines.append(
+            f"| {run['users']} | {cam['frames_per_second']:.1f} | {cam['frames']} "
+            f"| {cam['with_faces']} | {_ms(cam['round_trip_seconds']['p50'])} "
+            f"| {_ms(cam['round_trip_seconds']['p95'])} | {_ms(cam['queue_seconds']['p95'])} "
+            f"| {_ms(cam['work_seconds']['p50'])} | {_ms(cam['work_seconds']['p95'])} "
+            f"| {_load(run)} |"
+        )
+    for run in cameras:
+        if run["users"]:
+            up, render, preview = run["upload"], run["render"], run["preview"]
+            lines += [
+                "",
+                f"Photo users beside the camera ({run['users']}): upload p50 / p95 "
+                f"{_seconds(up['seconds']['p50'])} / {_seconds(up['seconds']['p95'])} s, "
+                f"preview p50 / p95 {_seconds(preview['seconds']['p50'])} / "
+                f"{_seconds(preview['seconds']['p95'])} s, full render p50 / p95 "
+                f"{_seconds(render['seconds']['p50'])} / {_seconds(render['seconds']['p95'])} s; "
+                f"{run['lost_sessions']} sessions lost, {run['unexpected']} errors.",
+            ]
+    second = cameras[0]["second_camera"]
+    lines += [
+        "",
+        f"A second camera connection while one is open: closed with code {second['code']}, "
+        f'"{second["reason"]}".',
+    ]
+    return lines
+
+
 def markdown(result: dict) -> str:
     """The page's body from the results."""
     runs = result["runs"]
@@ -282,11 +560,13 @@ def markdown(result: dict) -> str:
         f"a slider {result['moves']} times, 0.3-1 s apart, one request at a time as the page "
         "does. Latencies in seconds as the client measures them; queue and work from the "
         "server's `Server-Timing`. The last row fills the server on purpose "
-        f"(`--session-memory {FULL_MEMORY_MB}`).",
+        f"(`--session-memory {FULL_MEMORY_MB}`). The load average (1 minute, when the row "
+        "started) says how busy the machine was with other work: above its number of cores, "
+        "every time here is longer than on an idle machine.",
         "",
         "| users | upload p50 | upload p95 | render p50 | render p95 | render queue p95 | "
-        "render work p95 | lost sessions | errors | peak memory |",
-        "|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
+        "render work p95 | lost sessions | errors | peak memory | load average at start |",
+        "|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
     ]
     for run in runs:
         label = str(run["users"]) + (" (full)" if run["server_options"] else "")
@@ -296,27 +576,34 @@ def markdown(result: dict) -> str:
             f"| {_seconds(render['seconds']['p50'])} | {_seconds(render['seconds']['p95'])} "
             f"| {_seconds(render['queue_seconds']['p95'])} "
             f"| {_seconds(render['work_seconds']['p95'])} | {run['lost_sessions']} "
-            f"| {run['unexpected']} | {run['peak_rss_bytes'] / 1e6:,.0f} MB |"
+            f"| {run['unexpected']} | {run['peak_rss_bytes'] / 1e6:,.0f} MB "
+            f"| {_load(run)} |"
         )
     lines += [
         "",
-        "Answers by status (uploads; renders; originals):",
+        "Answers by status (uploads; previews; full renders; originals):",
         "",
     ]
     for run in runs:
         label = _people(run["users"]) + (" (full)" if run["server_options"] else "")
+        previews = f"{_statuses(run['preview'])}; " if run.get("preview") else ""
         lines.append(
-            f"- {label}: {_statuses(run['upload'])}; {_statuses(run['render'])}; "
+            f"- {label}: {_statuses(run['upload'])}; {previews}{_statuses(run['render'])}; "
             f"{_statuses(run['original'])}. {_people(run['editing'])} editing, "
             f"{run['refused_full']} uploads refused as full (503 with Retry-After), "
             f"{run['wall_seconds']:.0f} s in all; memory after the warm-up "
             f"{run['rss_after_warm_up_bytes'] / 1e6:,.0f} MB."
         )
+    lines += _preview_lines(runs)
     ten = [r for r in runs if r["users"] == 10 and not r["server_options"]]
+    one = [r for r in runs if r["users"] == 1 and not r["server_options"] and r.get("preview")]
+    cameras = result.get("camera", [])
     lines += [
         "",
         "Targets: no session lost, no error but a 503 with a `Retry-After` when full, render "
-        f"p95 at most {TARGET_RENDER_P95} s with 10 users.",
+        f"p95 at most {TARGET_RENDER_P95} s with 10 users, a slider change's work (the "
+        f"preview) at most {TARGET_PREVIEW_WORK * 1e3:.0f} ms, the camera at least "
+        f"{TARGET_CAMERA_FPS:.0f} frames a second at {CAMERA_SIZE[0]} x {CAMERA_SIZE[1]}.",
         "",
         f"- lost sessions: {sum(r['lost_sessions'] for r in runs)} in all runs",
         f"- errors (other than 503 with Retry-After): {sum(r['unexpected'] for r in runs)}",
@@ -325,6 +612,15 @@ def markdown(result: dict) -> str:
         p95 = ten[0]["render"]["seconds"]["p95"]
         verdict = "met" if p95 is not None and p95 <= TARGET_RENDER_P95 else "not met"
         lines.append(f"- render p95 with 10 users: {_seconds(p95)} s ({verdict})")
+    if one:
+        work = one[0]["preview"]["work_seconds"]["p50"]
+        verdict = "met" if work is not None and work <= TARGET_PREVIEW_WORK else "not met"
+        lines.append(f"- preview work p50 with 1 user: {_ms(work)} ms ({verdict})")
+    alone = [c for c in cameras if c["users"] == 0]
+    if alone:
+        fps = alone[0]["camera"]["frames_per_second"]
+        verdict = "met" if fps >= TARGET_CAMERA_FPS else "not met"
+        lines.append(f"- camera alone: {fps:.1f} frames/s ({verdict})")
     lines += [
         "",
         "Uploads queue behind one another: face detection holds a global lock, so the "
@@ -333,6 +629,7 @@ def markdown(result: dict) -> str:
         "the detector's models, the sessions (3 bytes a pixel each) and the working memory "
         "of the jobs running.",
     ]
+    lines += _camera_lines(cameras)
     return "\n".join(lines)
 
 
@@ -344,6 +641,15 @@ def main(argv=None) -> int:
     parser.add_argument("--photos", type=int, default=50, help="Helen photos to use (50)")
     parser.add_argument("--moves", type=int, default=5, help="slider moves per user (5)")
     parser.add_argument("--no-full", action="store_true", help="skip the run that fills the server")
+    parser.add_argument(
+        "--camera-seconds", type=float, default=15.0, help="length of the camera-alone run (15)"
+    )
+    parser.add_argument("--no-camera", action="store_true", help="skip the camera runs")
+    parser.add_argument(
+        "--camera-only",
+        action="store_true",
+        help="only the camera alone; write benchmarks/out/app-load/camera.json, not the page",
+    )
     pages.add_arguments(parser)
     args = parser.parse_args(argv)
     if args.page_only:
@@ -364,6 +670,11 @@ def main(argv=None) -> int:
         with Image.open(path) as image:
             sizes.append(image.size[0] * image.size[1])
     out = PAGE.out_for(args.results)
+    if args.camera_only:
+        camera = run_camera(photos, args.moves, 0, args.camera_seconds, out)
+        (out / "camera.json").write_text(json.dumps(camera, indent=1) + "\n")
+        print(json.dumps(camera, indent=1))
+        return 0
     runs = []
     plan = [(users, []) for users in args.users]
     if not args.no_full:
@@ -371,12 +682,20 @@ def main(argv=None) -> int:
     for users, extra in plan:
         print(f"{users} users {' '.join(extra)}...", file=sys.stderr, flush=True)
         runs.append(run_load(users, photos, args.moves, extra, out))
+    cameras = []
+    if not args.no_camera:
+        for users in (0, CAMERA_USERS):
+            print(f"camera with {users} photo users...", file=sys.stderr, flush=True)
+            # beside users: as long as they take (the camera stops when they are done)
+            seconds = args.camera_seconds if users == 0 else 600.0
+            cameras.append(run_camera(photos, args.moves, users, seconds, out))
     result = {
         "provenance": record,
         "photos": len(photos),
         "median_megapixels": statistics.median(sizes) / 1e6,
         "moves": args.moves,
         "runs": runs,
+        "camera": cameras,
     }
     pages.write(PAGE, result, markdown(result), args.results)
     print(markdown(result))

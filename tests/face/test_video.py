@@ -150,6 +150,29 @@ def test_a_frame_without_a_face_passes_unchanged(prior):
     }
 
 
+def test_weights_can_change_between_frames(prior):
+    """The app's live camera: sliders change the weights; each track keeps its target."""
+    from shapemetric.face.video import VideoBeautifier
+
+    frames = noisy_frames(6, sigma=0.5)
+    steady = VideoBeautifier(prior)
+    expected = [steady.process(f, k / FPS) for k, f in enumerate(frames)]
+    live = VideoBeautifier(prior)
+    results = [live.process(f, k / FPS) for k, f in enumerate(frames[:2])]
+    live.set_weights({"all": 0})
+    results += [live.process(f, (k + 2) / FPS) for k, f in enumerate(frames[2:4])]
+    with pytest.raises(InvalidInputError, match="chin"):
+        live.set_weights({"chin": 1})
+    assert live.weights == {"all": 0}  # kept
+    live.set_weights(None)
+    results += [live.process(f, (k + 4) / FPS) for k, f in enumerate(frames[4:])]
+    for k in (2, 3):  # weight 0: the frame as it came, to within the warp's rounding
+        assert np.abs(results[k].pixels.astype(int) - frames[k]).max() <= 1
+    for k in (0, 1, 4, 5):  # back to the default: as if the weights had never changed
+        np.testing.assert_allclose(results[k].landmarks_after, expected[k].landmarks_after)
+        assert np.abs(results[k].pixels.astype(int) - frames[k]).mean() > 0.05
+
+
 def test_video_keeps_size_rate_frames_and_audio(prior, tmp_path):
     from shapemetric.face.video import beautify_video
 

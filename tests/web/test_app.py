@@ -685,3 +685,278 @@ def test_answers_of_work_carry_server_timing(client):
             part.split(";")[0].strip() for part in response.headers["server-timing"].split(",")
         ]
         assert names == ["queue", "work"]
+
+
+# ---- camera mode (WebSocket /api/camera), with a fake beautifier ----
+
+
+class FakeBeautifier:
+    """Frames scaled by the mean per-landmark weight; counts faces as 1 unless a frame is black.
+
+    ``gate``: when set, each frame of value 10 waits for it (the test's release)."""
+
+    def __init__(self, prior, gate: threading.Event | None = None) -> None:
+        self.prior = prior
+        self.weights = None
+        self.gate = gate
+        self.seen: list[int] = []  # each frame's pixel value, in the order worked on
+        self.times: list[float] = []
+
+    def set_weights(self, weights) -> None:
+        part_weights(weights)
+        self.weights = weights
+
+    def process(self, pixels, t):
+        self.seen.append(int(np.median(pixels)))
+        self.times.append(t)
+        if self.gate is not None and self.seen[-1] == 10:
+            assert self.gate.wait(10), "the test never released the frame"
+        scale = part_weights(self.weights).mean()
+        out = np.round(pixels * scale).astype(np.uint8)
+        face = bool(pixels.any())
+        return type("Result", (), {"pixels": out, "faces": (1,) if face else (), "reshaped": face})
+
+
+def frame_bytes(value: int, size=(64, 48), fmt="JPEG") -> bytes:
+    buffer = io.BytesIO()
+    Image.fromarray(np.full((size[1], size[0], 3), value, np.uint8)).save(buffer, format=fmt)
+    return buffer.getvalue()
+
+
+def camera_app(gate: threading.Event | None = None, **kwargs):
+    """An app with `FakeBeautifier` cameras; the list of those made, one per connection."""
+    made: list[FakeBeautifier] = []
+
+    def factory(prior):
+        made.append(FakeBeautifier(prior, gate))
+        return made[-1]
+
+    app = create_app(PRIOR, session_factory=FakeSession, camera_factory=factory, **kwargs)
+    return app, made
+
+
+def answer(ws) -> tuple[dict, np.ndarray]:
+    info = json.loads(ws.receive_text())
+    return info, decode(ws.receive_bytes())
+
+
+def closed(ws) -> tuple[int, str]:
+    """The code and reason the server closed the connection with."""
+    from starlette.websockets import WebSocketDisconnect
+
+    with pytest.raises(WebSocketDisconnect) as info:
+        ws.receive_text()
+    return info.value.code, info.value.reason
+
+
+def test_camera_frames_come_back_beautified_and_follow_the_sliders():
+    app, made = camera_app()
+    with TestClient(app) as client, client.websocket_connect("/api/camera") as ws:
+        ws.send_bytes(frame_bytes(200))
+        info, pixels = answer(ws)
+        assert pixels.shape == (48, 64, 3)
+        assert np.abs(pixels.astype(int) - 200).max() <= 2  # all weights 1: the frame itself
+        assert info["frame"] == 1 and info["faces"] == 1 and info["reshaped"] is True
+        assert info["weights"] is None and info["dropped"] == 0
+        ws.send_text(json.dumps({"weights": {"all": 0.5}}))
+        ws.send_bytes(frame_bytes(200, fmt="PNG"))
+        info, pixels = answer(ws)
+        assert info["frame"] == 2 and info["weights"] == {"all": 0.5}
+        assert np.abs(pixels.astype(int) - 100).max() <= 2
+        ws.send_bytes(frame_bytes(0))
+        info, _ = answer(ws)
+        assert info["faces"] == 0 and info["reshaped"] is False
+    (beautifier,) = made  # one per connection, kept from frame to frame
+    assert beautifier.seen == [200, 200, 0]
+    assert beautifier.times == sorted(beautifier.times)
+
+
+def test_camera_connections_beyond_the_limit_are_refused_with_a_reason():
+    app, _ = camera_app(max_cameras=1)
+    with TestClient(app) as client:
+        with client.websocket_connect("/api/camera") as first:
+            first.send_bytes(frame_bytes(120))
+            answer(first)
+            with client.websocket_connect("/api/camera") as second:
+                code, reason = closed(second)
+            assert code == 1013
+            assert reason == (
+                "the camera is in use: this server beautifies 1 camera stream at once; "
+                "try again later"
+            )
+            first.send_bytes(frame_bytes(120))  # the first one goes on
+            answer(first)
+        until(lambda: not app.state.cameras, "the first camera to close")
+        with client.websocket_connect("/api/camera") as again:  # its place is free again
+            again.send_bytes(frame_bytes(120))
+            assert answer(again)[0]["frame"] == 1
+
+
+def test_camera_mode_can_be_turned_off():
+    app, _ = camera_app(max_cameras=0)
+    with TestClient(app) as client, client.websocket_connect("/api/camera") as ws:
+        assert closed(ws) == (1013, "camera mode is turned off on this server")
+
+
+@pytest.mark.parametrize(
+    "message, code, fragment",
+    [
+        (b"not an image", 1003, "must be a JPEG, PNG or WebP image"),
+        (frame_bytes(9, fmt="BMP"), 1003, "not BMP"),
+        (frame_bytes(9, size=(1281, 721)), 1009, "camera frame too large (1281 x 721)"),
+        (bytes(2_000_001), 1009, "camera frame too large (2,000,001 bytes)"),
+        ("weights", 1007, 'a text message must be {"weights"'),
+        (json.dumps({"weights": {"chin": 1}}), 1007, "chin"),
+        (json.dumps({"weights": {"all": 2}}), 1007, "[0, 1]"),
+        (json.dumps({"weights": {}, "more": 1}), 1007, 'a text message must be {"weights"'),
+    ],
+)
+def test_bad_camera_messages_close_with_a_code_and_one_line(message, code, fragment):
+    app, _ = camera_app()
+    with TestClient(app) as client, client.websocket_connect("/api/camera") as ws:
+        if isinstance(message, bytes):
+            ws.send_bytes(message)
+        else:
+            ws.send_text(message)
+        got, reason = closed(ws)
+    assert got == code
+    assert fragment in reason and "\n" not in reason and len(reason.encode()) <= 123
+    assert not app.state.cameras  # its place is given back
+
+
+def test_the_camera_keeps_only_the_newest_frame_while_it_is_busy():
+    gate = threading.Event()
+    app, made = camera_app(gate=gate)
+    with TestClient(app) as client, client.websocket_connect("/api/camera") as ws:
+        try:
+            ws.send_bytes(frame_bytes(10))  # held in the beautifier
+            until(lambda: made and made[0].seen == [10], "the first frame to be worked on")
+            (stream,) = app.state.cameras
+            for value in (20, 30, 40):
+                ws.send_bytes(frame_bytes(value))
+            until(lambda: stream.dropped == 2, "the server to drop the older frames")
+            gate.set()
+            first, second = answer(ws), answer(ws)
+        finally:
+            gate.set()
+    assert made[0].seen == [10, 40]
+    assert [first[0]["frame"], second[0]["frame"]] == [1, 2]
+    assert second[0]["dropped"] == 2
+
+
+def test_camera_frames_leave_a_worker_for_photos():
+    """Two workers: camera frames run one at a time, so renders and uploads still run."""
+    gate = threading.Event()
+    app, made = camera_app(gate=gate, workers=2, max_cameras=2)
+    work = app.state.work
+    with TestClient(app) as client:
+        try:
+            with (
+                client.websocket_connect("/api/camera") as one,
+                client.websocket_connect("/api/camera") as two,
+            ):
+                one.send_bytes(frame_bytes(10))  # held
+                until(lambda: len(made) == 1 and made[0].seen == [10], "one camera frame")
+                two.send_bytes(frame_bytes(10))
+                until(lambda: work.waiting == 1, "the second camera's frame to wait")
+                assert work.running == 1
+                info = new_session(client)  # the other worker: an upload, then a render
+                assert client.get(f"/api/sessions/{info['id']}/image").status_code == 200
+                assert work.waiting == 1 and len(made) == 1  # the second camera still waits
+                gate.set()
+                assert answer(one)[0]["frame"] == answer(two)[0]["frame"] == 1
+        finally:
+            gate.set()
+
+
+def test_create_app_validates_max_cameras():
+    for bad in (-1, 1.5, True):
+        with pytest.raises(InvalidInputError, match="max_cameras"):
+            create_app(PRIOR, session_factory=FakeSession, max_cameras=bad)
+
+
+# ---- previews (a slider being moved) ----
+
+
+class PreviewSession(FakeSession):
+    """A fake session whose preview is a quarter-size copy."""
+
+    def preview(self, weights, side=1024):
+        self.calls.append(("preview", side, weights))
+        full = self.render(weights)
+        self.calls.pop()
+        return full[::4, ::4]
+
+
+def test_preview_is_the_sessions_preview_and_full_is_the_render():
+    app = create_app(PRIOR, session_factory=PreviewSession)
+    with TestClient(app) as client:
+        response = upload(client, image_bytes(size=(64, 48)))
+        info = response.json()
+        session = app.state.sessions.get(info["id"]).session
+        url = f"/api/sessions/{info['id']}/image"
+        weights = json.dumps({"all": 0.5})
+        small = client.get(url, params={"weights": weights, "preview": "1"})
+        full = client.get(url, params={"weights": weights, "preview": "0"})
+        default = client.get(url, params={"weights": weights})
+        bad = client.get(url, params={"preview": "yes"})
+    assert small.status_code == full.status_code == default.status_code == 200
+    assert small.headers["content-type"] == "image/jpeg"  # shown only: quick to encode
+    assert full.headers["content-type"] == default.headers["content-type"] == "image/png"
+    assert decode(small.content).shape == (12, 16, 3)
+    assert decode(full.content).shape == decode(default.content).shape == (48, 64, 3)
+    assert session.calls == [("preview", 1024, {"all": 0.5}), {"all": 0.5}, {"all": 0.5}]
+    assert bad.status_code == 400 and bad.json()["error"] == "preview must be 0 or 1, got 'yes'"
+
+
+def test_a_session_without_preview_renders_in_full():
+    app = create_app(PRIOR, session_factory=FakeSession)
+    with TestClient(app) as client:
+        info = new_session(client)
+        response = client.get(f"/api/sessions/{info['id']}/image", params={"preview": "1"})
+    assert response.status_code == 200 and decode(response.content).shape == (12, 16, 3)
+    assert response.headers["content-type"] == "image/jpeg"
+
+
+def test_session_memory_counts_the_previews_copy():
+    from shapemetric.face.session import PREVIEW_SIDE
+    from shapemetric.web.limits import PREVIEW_SIDE as APP_PREVIEW_SIDE
+    from shapemetric.web.limits import SESSION_OVERHEAD_BYTES, preview_bytes
+
+    assert APP_PREVIEW_SIDE == PREVIEW_SIDE
+    assert preview_bytes(1024, 600) == 0  # rendered at its own size: no copy
+    assert preview_bytes(4000, 3000) == 3 * 1024 * 768
+    assert preview_bytes(3000, 4000) == 3 * 768 * 1024
+    assert preview_bytes(10_000, 10) == 3 * 1024 * 1
+    assert session_bytes(4000, 3000) == 3 * 4000 * 3000 + 3 * 1024 * 768 + SESSION_OVERHEAD_BYTES
+
+
+def test_serve_without_a_websocket_library_turns_camera_mode_off(monkeypatch, capsys):
+    import uvicorn
+
+    from shapemetric.web import app as app_module
+
+    calls = []
+    monkeypatch.setattr(app_module, "_websocket_support", lambda: False)
+    monkeypatch.setattr(uvicorn, "run", lambda app, **kwargs: calls.append(app))
+    app_module.serve(PRIOR, port=8124, quiet=True, max_cameras=2)
+    (app,) = calls
+    assert capsys.readouterr().err == (
+        "shapemetric: camera mode is off: it needs websockets (pip install 'shapemetric[web]')\n"
+    )
+    with TestClient(app) as client, client.websocket_connect("/api/camera") as ws:
+        assert closed(ws) == (1013, "camera mode is turned off on this server")
+
+
+def test_a_camera_without_the_face_extra_says_so():
+    def factory(prior):
+        raise ImportError("face detection needs dlib: pip install 'shapemetric[face]'")
+
+    app = create_app(PRIOR, session_factory=FakeSession, camera_factory=factory)
+    with TestClient(app) as client, client.websocket_connect("/api/camera") as ws:
+        ws.send_bytes(frame_bytes(100))
+        assert closed(ws) == (
+            1011,
+            "camera mode is not available: face detection needs dlib: "
+            "pip install 'shapemetric[face]'",
+        )

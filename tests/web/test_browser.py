@@ -25,7 +25,7 @@ sync_api = pytest.importorskip("playwright.sync_api")
 Image = pytest.importorskip("PIL.Image")
 
 from shapemetric.errors import InvalidInputError  # noqa: E402
-from shapemetric.face.parts import part_weights  # noqa: E402
+from shapemetric.face.parts import PARTS, part_weights  # noqa: E402
 from shapemetric.web import create_app  # noqa: E402
 from shapemetric.web.limits import session_bytes  # noqa: E402
 
@@ -102,23 +102,30 @@ def running(app) -> Iterator[str]:
 
 
 @pytest.fixture(scope="module")
-def browser_context(tmp_path_factory):
+def chromium():
+    """Playwright (one per module: its sync API runs one at a time) and the system Chromium."""
     executable = shutil.which("chromium")
     if executable is None:
         pytest.skip("no system Chromium (`chromium` not on PATH; apt-get install chromium)")
     with sync_api.sync_playwright() as playwright:
-        context = playwright.chromium.launch_persistent_context(
-            str(tmp_path_factory.mktemp("chromium-profile")),
-            executable_path=executable,
-            args=CHROMIUM_ARGS,
-            headless=True,
-            accept_downloads=True,
-        )
-        context.set_default_timeout(TIMEOUT_MS)
-        try:
-            yield context
-        finally:
-            context.close()
+        yield playwright, executable
+
+
+@pytest.fixture(scope="module")
+def browser_context(chromium, tmp_path_factory):
+    playwright, executable = chromium
+    context = playwright.chromium.launch_persistent_context(
+        str(tmp_path_factory.mktemp("chromium-profile")),
+        executable_path=executable,
+        args=CHROMIUM_ARGS,
+        headless=True,
+        accept_downloads=True,
+    )
+    context.set_default_timeout(TIMEOUT_MS)
+    try:
+        yield context
+    finally:
+        context.close()
 
 
 @pytest.fixture
@@ -128,12 +135,14 @@ def page(browser_context):
     page.close()
 
 
-def wait_for_render(page, part: str, value: float) -> None:
-    """Wait until the displayed result was rendered with this weight for this part."""
+def wait_for_render(page, part: str, value: float, size: str = "full") -> None:
+    """Wait until the displayed result was rendered with this weight for this part, at full
+    resolution (or as a "preview")."""
     page.wait_for_function(
-        "([part, value]) => { const w = document.getElementById('result').dataset.weights;"
-        " return w !== undefined && JSON.parse(w)[part] === value; }",
-        arg=[part, value],
+        "([part, value, size]) => { const img = document.getElementById('result');"
+        " const w = img.dataset.weights;"
+        " return w !== undefined && JSON.parse(w)[part] === value && img.dataset.size === size; }",
+        arg=[part, value, size],
     )
 
 
@@ -297,3 +306,253 @@ def download(page) -> np.ndarray:
     with page.expect_download() as info:
         page.get_by_role("link", name="Download result").click()
     return np.asarray(Image.open(info.value.path()).convert("RGB"), dtype=np.float64)
+
+
+class PreviewSession(BrightnessSession):
+    """Its preview is the render at a quarter of the size; counts previews and renders."""
+
+    calls: list[str] = []
+
+    def preview(self, weights, side=1024):
+        self.calls.append("preview")
+        return super().render(weights)[::4, ::4]
+
+    def render(self, weights):
+        self.calls.append("render")
+        return super().render(weights)
+
+
+# Move a slider without letting it go: 'input' events only ('change' comes on release).
+MOVE_SLIDER = """([id, value]) => {
+    const input = document.getElementById(id);
+    input.value = value;
+    input.dispatchEvent(new Event("input", { bubbles: true }));
+}"""
+RELEASE_SLIDER = """(id) => document.getElementById(id).dispatchEvent(new Event("change",
+    { bubbles: true }))"""
+
+
+def test_a_moving_slider_shows_previews_and_its_release_the_full_photo(page):
+    pixels = np.full((96, 128, 3), 200, np.uint8)
+    app = create_app(object(), session_factory=PreviewSession)
+    PreviewSession.calls.clear()
+    with running(app) as url:
+        page.goto(url)
+        page.get_by_label("Photo").set_input_files(
+            {"name": "face.png", "mimeType": "image/png", "buffer": png(pixels)}
+        )
+        wait_for_render(page, "jawline", 1)
+        assert PreviewSession.calls == ["render"]  # an upload shows the full photo
+        link = page.get_by_role("link", name="Download result")
+        sync_api.expect(link).to_have_attribute("aria-disabled", "false")
+
+        page.evaluate(MOVE_SLIDER, ["weight-jawline", "0.5"])
+        wait_for_render(page, "jawline", 0.5, size="preview")
+        assert page.evaluate("document.getElementById('result').naturalWidth") == 32
+        box = page.locator("#result").bounding_box()
+        assert box["width"] == pytest.approx(128, abs=1)  # shown at the photo's size
+        sync_api.expect(link).to_have_attribute("aria-disabled", "true")  # not the download
+        assert PreviewSession.calls[1:] == ["preview"]
+
+        page.evaluate(RELEASE_SLIDER, "weight-jawline")
+        wait_for_render(page, "jawline", 0.5)
+        assert page.evaluate("document.getElementById('result').naturalWidth") == 128
+        sync_api.expect(link).to_have_attribute("aria-disabled", "false")
+        assert PreviewSession.calls[1:] == ["preview", "render"]
+        expected = np.round(pixels * ((68 - 17 * 0.5) / 68)).astype(np.uint8)
+        np.testing.assert_array_equal(download(page), expected)
+
+
+# ---- camera mode: Chromium's fake camera plays a Y4M file made from the astronaut ----
+
+CAMERA_SIZE = (640, 480)
+
+
+def astronaut_frame() -> np.ndarray:
+    """The bundled astronaut photo letterboxed into 640 x 480, (480, 640, 3) uint8 RGB."""
+    from importlib.resources import files
+
+    photo = np.asarray(
+        Image.open(files("shapemetric.data") / "astronaut.jpg").convert("RGB").resize((480, 480))
+    )
+    frame = np.zeros((480, 640, 3), np.uint8)
+    frame[:, 80:560] = photo
+    return frame
+
+
+def write_y4m(path: Path, rgb: np.ndarray, frames: int = 30, rate: int = 30) -> None:
+    """A YUV4MPEG2 file (4:2:0, BT.601 limited range, as Chromium reads it) of one picture
+    repeated."""
+    rgb = rgb.astype(np.float64) / 255
+    r, g, b = rgb[..., 0], rgb[..., 1], rgb[..., 2]
+    luma = 0.299 * r + 0.587 * g + 0.114 * b
+    y = 16 + 219 * luma
+    u = 128 + 224 * (b - luma) / 1.772
+    v = 128 + 224 * (r - luma) / 1.402
+
+    def plane(values, step=1):
+        if step == 2:  # 2 x 2 averages
+            values = values.reshape(values.shape[0] // 2, 2, values.shape[1] // 2, 2).mean((1, 3))
+        return np.clip(np.round(values), 0, 255).astype(np.uint8).tobytes()
+
+    height, width = rgb.shape[:2]
+    body = b"FRAME\n" + plane(y) + plane(u, 2) + plane(v, 2)
+    header = f"YUV4MPEG2 W{width} H{height} F{rate}:1 Ip A1:1 C420jpeg\n".encode()
+    path.write_bytes(header + body * frames)
+
+
+@pytest.fixture(scope="module")
+def camera_context(chromium, tmp_path_factory):
+    """Chromium with a fake camera showing the astronaut, the camera allowed."""
+    playwright, executable = chromium
+    pytest.importorskip("websockets", reason="uvicorn serves WebSockets with websockets")
+    folder = tmp_path_factory.mktemp("camera")
+    video = folder / "astronaut.y4m"
+    write_y4m(video, astronaut_frame())
+    args = [
+        *CHROMIUM_ARGS,
+        "--use-fake-device-for-media-stream",
+        "--use-fake-ui-for-media-stream",
+        f"--use-file-for-fake-video-capture={video}",
+    ]
+    context = playwright.chromium.launch_persistent_context(
+        str(folder / "profile"), executable_path=executable, args=args, headless=True
+    )
+    context.set_default_timeout(TIMEOUT_MS)
+    try:
+        yield context
+    finally:
+        context.close()
+
+
+@pytest.fixture
+def camera_page(camera_context):
+    page = camera_context.new_page()
+    yield page
+    page.close()
+
+
+# The <img> with this id as PNG bytes (base64), drawn on a canvas.
+PNG_OF_IMAGE = """(id) => {
+    const img = document.getElementById(id);
+    const canvas = document.createElement("canvas");
+    canvas.width = img.naturalWidth;
+    canvas.height = img.naturalHeight;
+    canvas.getContext("2d").drawImage(img, 0, 0);
+    return canvas.toDataURL("image/png").split(",")[1];
+}"""
+
+
+def camera_frame_with(page, weights: dict) -> np.ndarray:
+    """The next camera frame shown that was beautified with these weights."""
+    page.wait_for_function(
+        "([weights, after]) => { const img = document.getElementById('camera-result');"
+        " return Number(img.dataset.frames) > after"
+        " && img.dataset.weights === JSON.stringify(weights); }",
+        arg=[weights, int(page.locator("#camera-result").get_attribute("data-frames") or 0)],
+    )
+    import base64
+
+    data = base64.b64decode(page.evaluate(PNG_OF_IMAGE, "camera-result"))
+    return np.asarray(Image.open(io.BytesIO(data)).convert("RGB"), dtype=np.float64)
+
+
+@pytest.fixture(scope="module")
+def bundled_prior():
+    for module in ("dlib", "face_recognition_models", "cv2"):
+        pytest.importorskip(module, reason=f"the camera's face tracker needs {module}")
+    from shapemetric import models
+    from shapemetric.face.prior import FacePrior
+
+    return FacePrior.load(models.bundled(models.DEFAULTS["face"]) / "prior.npz")
+
+
+def test_camera_mode_beautifies_the_live_camera(camera_page, bundled_prior):
+    from shapemetric.face.landmarks import DlibDetector
+
+    page = camera_page
+    frame = astronaut_frame()
+    # dlib also takes the mission patch and the name tag for faces: the largest is the face
+    boxes = [np.round(f.box).astype(int) for f in DlibDetector().detect(frame)]
+    x0, y0, x1, y1 = max(boxes, key=lambda b: (b[2] - b[0]) * (b[3] - b[1]))
+    app = create_app(bundled_prior, session_factory=BrightnessSession)
+    with running(app) as url:
+        page.goto(url)
+        page.get_by_role("button", name="Use the camera").click()
+        sync_api.expect(page.get_by_role("button", name="Stop the camera")).to_have_attribute(
+            "aria-pressed", "true"
+        )
+        sync_api.expect(page.get_by_label("Jawline")).to_be_enabled()
+        # the page sends its sliders' weights when the connection opens
+        beautified = camera_frame_with(page, dict.fromkeys(PARTS, 1))
+        sync_api.expect(page.locator("#camera-result")).to_be_visible()
+        sync_api.expect(page.locator("#status")).to_contain_text("frames/s, 1 face")
+        page.get_by_label("All parts").fill("0")  # the sliders apply live
+        untouched = camera_frame_with(page, dict.fromkeys(PARTS, 0))
+        page.get_by_label("All parts").fill("1")
+        again = camera_frame_with(page, dict.fromkeys(PARTS, 1))  # the same face's target
+
+        page.get_by_role("button", name="Stop the camera").click()
+        sync_api.expect(page.locator("#camera-result")).to_be_hidden()
+        sync_api.expect(page.locator("#status")).to_contain_text("Camera stopped")
+        until_closed = time.monotonic() + 10
+        while app.state.cameras and time.monotonic() < until_closed:
+            time.sleep(0.02)
+        assert not app.state.cameras  # its place is given back
+
+    assert beautified.shape == untouched.shape == frame.shape
+    # weights 0: the camera's frame (after the fake camera's YUV and two JPEG encodings)
+    assert np.abs(untouched - frame).mean() < 4.0
+    inside = (slice(y0, y1), slice(x0, x1))
+    change = np.abs(beautified - untouched)
+    assert change[inside].mean() > 1.0  # the face is reshaped
+    outside = np.ones(frame.shape[:2], bool)
+    for bx0, by0, bx1, by1 in boxes:  # away from every face found
+        w, h = bx1 - bx0, by1 - by0
+        outside[max(0, by0 - h) : by1 + h, max(0, bx0 - w) : bx1 + w] = False
+    assert outside.mean() > 0.3
+    assert change[outside].mean() < 0.5  # nothing changes far from them
+    assert np.abs(again - beautified)[inside].mean() < change[inside].mean() / 2
+
+
+def test_a_refused_camera_says_why_on_the_page(camera_page):
+    app = create_app(object(), session_factory=BrightnessSession, max_cameras=0)
+    with running(app) as url:
+        camera_page.goto(url)
+        camera_page.get_by_role("button", name="Use the camera").click()
+        status = camera_page.locator("#status")
+        sync_api.expect(status).to_have_text(
+            "Camera stopped: camera mode is turned off on this server"
+        )
+        sync_api.expect(status).to_have_class("error")
+        sync_api.expect(camera_page.get_by_role("button", name="Use the camera")).to_be_visible()
+        sync_api.expect(camera_page.get_by_label("Jawline")).to_be_disabled()
+
+
+class Identity:
+    """A camera beautifier that changes nothing."""
+
+    def __init__(self, prior) -> None:
+        self.weights = None
+
+    def set_weights(self, weights) -> None:
+        self.weights = weights
+
+    def process(self, pixels, t):
+        return type("Result", (), {"pixels": pixels, "faces": (), "reshaped": False})
+
+
+def test_camera_frames_flow_when_the_browser_does_not_report_new_ones(camera_page):
+    # a browser may give no new-frame callbacks for a video that is not shown
+    camera_page.add_init_script(
+        "HTMLVideoElement.prototype.requestVideoFrameCallback = function () { return 0; };"
+    )
+    app = create_app(object(), session_factory=BrightnessSession, camera_factory=Identity)
+    with running(app) as url:
+        camera_page.goto(url)
+        camera_page.get_by_role("button", name="Use the camera").click()
+        camera_page.wait_for_function(
+            "() => Number(document.getElementById('camera-result').dataset.frames) >= 3"
+        )
+        sync_api.expect(camera_page.locator("#status")).to_contain_text("no face in view")
+        camera_page.get_by_role("button", name="Stop the camera").click()

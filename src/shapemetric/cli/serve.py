@@ -35,14 +35,28 @@ def _number(low: float, high: float | None = None, integer: bool = False):
     return parse
 
 
+def _count(text: str) -> int:
+    """An argparse type: a whole number >= 0."""
+    import argparse
+
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"must be 0 or more, got {value}")
+    return value
+
+
 def configure(verb: str, p) -> None:
     from shapemetric.web import limits
 
     p.description = (
         "Serve the beautification app: upload a photo, move the part sliders, download the "
-        "result. Stop with Ctrl-C. Photos stay in memory only; a photo is forgotten after "
-        "--idle-minutes without use, never sooner, and when --session-memory is full new "
-        "uploads are asked to come back later (503)."
+        "result; or beautify the camera live. Stop with Ctrl-C. Photos stay in memory only; a "
+        "photo is forgotten after --idle-minutes without use, never sooner, and when "
+        "--session-memory is full new uploads are asked to come back later (503). The camera "
+        "needs the page opened at localhost or over HTTPS (browsers allow cameras only there)."
     )
     p.add_argument(
         "--prior",
@@ -85,6 +99,14 @@ def configure(verb: str, p) -> None:
         default=limits.WORKERS,
         help="detections and renders at once; renders of photos being edited go first",
     )
+    p.add_argument(
+        "--max-cameras",
+        type=_count,
+        default=limits.MAX_CAMERAS,
+        metavar="N",
+        help="camera streams beautified at once (0 turns camera mode off); one more is "
+        "refused until one stops. Camera frames use at most workers - 1 workers (at least 1)",
+    )
     common.add_quiet(p)
     p.set_defaults(run=run)
 
@@ -111,6 +133,7 @@ def run(args) -> int:
             max_session_bytes=round(args.session_memory * 1e6),
             idle_seconds=args.idle_minutes * 60,
             workers=args.workers,
+            max_cameras=args.max_cameras,
         )
     except InvalidInputError as error:
         if str(error).startswith("cannot listen"):

@@ -60,9 +60,10 @@ _VIDEO_OPTIONS = {
 """Encoder settings: near-transparent quality at a speed that keeps up with the warp."""
 
 VIDEO_DETECT_SIDE = 640
-"""Longer side (pixels) of the copy a video frame's faces are searched on (with one
-upsampling: faces of about 40 px at that size, 120 px in a 1920 px frame), so that a search
-costs the same at any resolution."""
+"""Longer side (pixels) of the copy a video frame's faces are searched on, first without
+upsampling (faces from about 80 px at that size), then, only when that finds none, with one
+(about 40 px; 120 px in a 1920 px frame), so that a search costs the same at any resolution
+and the common case a fifth of the thorough one."""
 
 
 def _av():
@@ -116,7 +117,9 @@ class VideoBeautifier:
 
     Notes
     -----
-    Frames must come in order, one video per instance; not for several threads at once.
+    Frames must come in order, one video (or camera stream) per instance; not for several
+    threads at once. `set_weights` changes the part weights between two frames (the app's
+    live camera sliders).
     """
 
     def __init__(
@@ -149,9 +152,12 @@ class VideoBeautifier:
             ]
             self._source_tail = np.mean(tails, axis=0)
         if tracker is None:
-            tracker = FaceTracker(DlibDetector(detect_side=VIDEO_DETECT_SIDE))
+            tracker = FaceTracker(
+                DlibDetector(detect_side=VIDEO_DETECT_SIDE, quick_side=VIDEO_DETECT_SIDE)
+            )
         self.tracker = tracker
-        self._changes: dict[int, np.ndarray] = {}
+        self._targets: dict[int, np.ndarray] = {}  # each track's dM, from its first frame
+        self._changes: dict[int, np.ndarray] = {}  # dM as used: scaled where the render backed off
         self.counts = {"frames": 0, "with_faces": 0, "without_faces": 0, "not_reshaped": 0}
         """Frames processed, frames with a face reshaped, frames without a tracked face, and
         frames with a face whose reshaping was refused (passed through unchanged)."""
@@ -162,10 +168,36 @@ class VideoBeautifier:
         """The track's metric change dM, (68, 68), computed at its first frame."""
         change = self._changes.get(face.track_id)
         if change is None:
-            result, _, _ = target_metric(face.landmarks, self.prior, self._source_tail)
-            change = result.metric_star - result.metric
+            change = self._targets.get(face.track_id)
+            if change is None:
+                result, _, _ = target_metric(face.landmarks, self.prior, self._source_tail)
+                change = result.metric_star - result.metric
+                self._targets[face.track_id] = change
             self._changes[face.track_id] = change
         return change
+
+    def set_weights(self, weights: Mapping[str, float] | None) -> None:
+        """Use other part weights from the next frame on.
+
+        Each track keeps its target (no new mean-shift); a track whose moves were scaled back
+        for the old weights (a render that would have squeezed or folded the frame) gets its
+        full move again, and the next render scales it back if the new weights need it.
+
+        Parameters
+        ----------
+        weights : mapping of part or alias name to a weight in [0, 1], or None
+            As `shapemetric.face.parts.part_weights` (all parts 1 when None).
+
+        Raises
+        ------
+        InvalidInputError
+            An unknown part or a weight outside [0, 1]; the weights in use are kept.
+        """
+        part_weights(weights)
+        weights = dict(weights or {})
+        if weights != self.weights:
+            self.weights = weights
+            self._changes = dict(self._targets)
 
     def process(self, pixels: np.ndarray, t: float) -> FrameResult:
         """Beautify the next frame.
@@ -189,6 +221,7 @@ class VideoBeautifier:
         self.timings["track"] += t1 - t0
         alive = {f.track_id for f in faces}
         self._changes = {k: v for k, v in self._changes.items() if k in alive}
+        self._targets = {k: v for k, v in self._targets.items() if k in alive}
         if not faces:
             self.counts["without_faces"] += 1
             return FrameResult(pixels, faces, (), False)

@@ -18,15 +18,36 @@ Routes
     decoded), or for a photo that needs more memory than the server keeps for all sessions;
     415 for a file that is not a readable image; 422 when no face is found; 503 with a
     ``Retry-After`` (seconds) when the memory for sessions is full.
-``GET /api/sessions/{id}/image?weights={"jawline": 0.5, ...}``
+``GET /api/sessions/{id}/image?weights={"jawline": 0.5, ...}&preview=1``
     The beautified photo in the upload's format (JPEG, PNG or WebP; other formats as PNG).
     ``weights`` is a JSON object of part (or alias) names to weights in [0, 1], every part 1
-    when omitted. 204 (no body) when a newer request for the same session arrived while this
-    one was still waiting: this one is skipped and the newer one answered. 400 for bad weights,
-    404 for an unknown or expired session, 422 when the session cannot render these weights
-    (its `InvalidInputError`).
+    when omitted. ``preview=1``: a copy reduced to a longer side of `PREVIEW_SIDE` pixels
+    (the session's ``preview``, several times cheaper), for a slider being moved, always as a
+    JPEG (`PREVIEW_JPEG_QUALITY`; it is shown, not downloaded, and PNG or WebP would take
+    longer to encode than to render); ``preview=0`` or omitted: the full-resolution photo.
+    204 (no body) when a newer request for the same session arrived while this one was still
+    waiting: this one is skipped and the newer one answered. 400 for bad weights or a bad
+    ``preview``, 404 for an unknown or expired session, 422 when the session cannot render
+    these weights (its `InvalidInputError`).
 ``GET /api/sessions/{id}/original``
     The uploaded photo, decoded and re-encoded like the result (EXIF orientation applied).
+``WebSocket /api/camera``
+    Live camera mode: the client sends frames as binary messages (each a JPEG, PNG or WebP
+    image of at most `CAMERA_MAX_PIXELS` pixels and `CAMERA_MAX_FRAME_BYTES` bytes) and, at any
+    time, the part weights as a text message ``{"weights": {...}}`` (as the ``weights``
+    parameter above). For each frame it beautifies, the server answers with a text message
+    ``{"frame", "faces", "reshaped", "weights", "dropped", "queue_ms", "work_ms"}`` (``weights``:
+    those the frame was beautified with, null for the default) followed by a binary message,
+    the beautified frame as a JPEG. Frames are followed from one to the next by a
+    `shapemetric.face.video.VideoBeautifier` (one per connection: its faces are tracked and
+    smoothed, each face's target is computed once). The server works on one frame of a
+    connection at a time and keeps only the newest one that arrived meanwhile (``dropped``
+    counts the others); a client should send its next frame when it has the last answer.
+    At most ``max_cameras`` connections at once: one more is accepted and closed at once with
+    code 1013 (try again later) and the reason. A bad message closes the connection with a
+    code and a one-line reason: 1003 (not an image), 1007 (bad weights), 1009 (frame too
+    large); no frame for `CAMERA_IDLE_SECONDS` closes it with 1000; 1011 when the server
+    cannot beautify frames (the face extra is missing).
 
 Errors are JSON ``{"error": "<one line>"}``. Session ids are unguessable
 (`secrets.token_urlsafe`).
@@ -43,9 +64,11 @@ The expensive work (decoding an upload, finding its faces and running the mean-s
 building the session; rendering and encoding) runs at most ``workers`` jobs at once, of which
 at most ``workers - 1`` (at least 1) build sessions: renders of existing sessions go ahead of
 new uploads, and with two workers or more one is always left for them. A session renders one
-request at a time, and of those waiting behind it only the newest is kept. Work that runs
-answers with a ``Server-Timing`` header: ``queue`` (waiting for a worker) and ``work``, in
-milliseconds.
+request at a time, and of those waiting behind it only the newest is kept. Camera frames run
+after the renders waiting and before uploads, at most ``max(1, workers - 1)`` of them at once
+(so with two workers or more, one is never taken by cameras), one per connection at a time.
+Work that runs answers with a ``Server-Timing`` header: ``queue`` (waiting for a worker) and
+``work``, in milliseconds.
 """
 
 from __future__ import annotations
@@ -56,6 +79,7 @@ import json
 import math
 import re
 import secrets
+import sys
 import threading
 import time
 import warnings
@@ -75,11 +99,15 @@ from shapemetric.face import image_io
 from shapemetric.face.image_io import Photo, encode_image, read_image
 from shapemetric.face.parts import PARTS, part_weights
 from shapemetric.web.limits import (
+    CAMERA_IDLE_SECONDS,
+    CAMERA_MAX_FRAME_BYTES,
+    CAMERA_MAX_PIXELS,
     IDLE_SECONDS,
+    MAX_CAMERAS,
     MAX_PIXELS,
     MAX_SESSION_BYTES,
     MAX_UPLOAD_BYTES,
-    SESSION_OVERHEAD_BYTES,
+    PREVIEW_SIDE,
     WORKERS,
     session_bytes,
 )
@@ -95,9 +123,10 @@ try:
     from starlette.formparsers import MultiPartException, MultiPartParser
     from starlette.requests import Request
     from starlette.responses import FileResponse, JSONResponse, Response
-    from starlette.routing import Mount, Route
+    from starlette.routing import Mount, Route, WebSocketRoute
     from starlette.staticfiles import StaticFiles
     from starlette.types import ASGIApp, Message, Receive, Scope, Send
+    from starlette.websockets import WebSocket, WebSocketDisconnect
 except ImportError:
     raise ImportError(f"the web app needs Starlette and python-multipart: {PIP_LINE}") from None
 
@@ -119,7 +148,20 @@ SECURITY_HEADERS = {
 
 SessionFactory = Callable[[Photo, Any], Any]
 """``factory(photo, prior) -> session`` with ``.render(weights) -> (H, W, 3) uint8`` and
-``.faces`` (each with a ``box``); raises `InvalidInputError` when no face is found."""
+``.faces`` (each with a ``box``); raises `InvalidInputError` when no face is found. A session
+with ``.preview(weights, side=...)`` answers ``preview=1`` with it (``render`` otherwise)."""
+
+CameraFactory = Callable[[Any], Any]
+"""``factory(prior) -> beautifier`` for one camera connection, with
+``.process(pixels, t) -> result`` (``result.pixels`` (H, W, 3) uint8, ``result.faces``,
+``result.reshaped``) and ``.set_weights(weights)``, as `shapemetric.face.video.VideoBeautifier`;
+called in a worker thread at the connection's first frame."""
+
+CAMERA_JPEG_QUALITY = 85
+"""JPEG quality of the beautified camera frames sent back."""
+
+PREVIEW_JPEG_QUALITY = 90
+"""JPEG quality of previews (``preview=1``)."""
 
 
 def _megabytes(nbytes: float) -> str:
@@ -164,6 +206,7 @@ class _Ticket:
     future: asyncio.Future
     loop: asyncio.AbstractEventLoop
     upload: bool = False
+    camera: bool = False
     queued_at: float = field(default_factory=time.perf_counter)
     granted: bool = False
     dropped: bool = False
@@ -294,18 +337,22 @@ class _Work:
     """The bounded pool of expensive work: at most ``workers`` jobs at once, renders first.
 
     Jobs run in a pool of ``workers`` threads once admitted here. Renders (and encoding originals)
-    are admitted before uploads; at most ``max(1, workers - 1)`` uploads run at once. A session
-    renders one request at a time; a newer request for it replaces the one waiting (which is
-    answered `SKIPPED`), and sessions with a render waiting take turns.
+    are admitted first, then camera frames, then uploads; at most ``max(1, workers - 1)``
+    uploads run at once, and as many camera frames. A session renders one request at a time;
+    a newer request for it replaces the one waiting (which is answered `SKIPPED`), and sessions
+    with a render waiting take turns.
     """
 
     def __init__(self, workers: int) -> None:
         self.workers = workers
         self.max_uploads = max(1, workers - 1)
+        self.max_camera_frames = max(1, workers - 1)
         self.skipped = 0
         self._running = 0
         self._running_uploads = 0
+        self._running_cameras = 0
         self._first: deque[_Entry | _Ticket] = deque()
+        self._cameras: deque[_Ticket] = deque()
         self._uploads: deque[_Ticket] = deque()
         self._queued: set[_Ticket] = set()
         self._lock = threading.Lock()
@@ -325,9 +372,9 @@ class _Work:
         with self._lock:
             return self._running
 
-    def _ticket(self, upload: bool = False) -> _Ticket:
+    def _ticket(self, upload: bool = False, camera: bool = False) -> _Ticket:
         loop = asyncio.get_running_loop()
-        ticket = _Ticket(future=loop.create_future(), loop=loop, upload=upload)
+        ticket = _Ticket(future=loop.create_future(), loop=loop, upload=upload, camera=camera)
         self._queued.add(ticket)
         return ticket
 
@@ -344,6 +391,12 @@ class _Work:
                     ticket = None if item.dropped else item
                 elif item.waiting is not None and not item.rendering:
                     ticket, item.waiting, item.rendering = item.waiting, None, True
+            if ticket is None and self._running_cameras < self.max_camera_frames:
+                while self._cameras and ticket is None:
+                    item = self._cameras.popleft()
+                    ticket = None if item.dropped else item
+                if ticket is not None:
+                    self._running_cameras += 1
             if ticket is None and self._running_uploads < self.max_uploads:
                 while self._uploads and ticket is None:
                     item = self._uploads.popleft()
@@ -362,6 +415,8 @@ class _Work:
         self._running -= 1
         if ticket.upload:
             self._running_uploads -= 1
+        if ticket.camera:
+            self._running_cameras -= 1
         if entry is not None:
             entry.rendering = False
             if entry.waiting is not None:
@@ -410,6 +465,14 @@ class _Work:
             self._dispatch()
         return await self._run(ticket, None, fn, *args)
 
+    async def camera(self, fn, *args) -> tuple[Any, float, float]:
+        """Run ``fn(*args)`` as a camera frame (after renders, before uploads)."""
+        with self._lock:
+            ticket = self._ticket(camera=True)
+            self._cameras.append(ticket)
+            self._dispatch()
+        return await self._run(ticket, None, fn, *args)
+
     async def first(self, fn, *args) -> tuple[Any, float, float]:
         """Run ``fn(*args)`` ahead of uploads (short work for an existing session)."""
         with self._lock:
@@ -434,10 +497,10 @@ class _Work:
         return await self._run(ticket, entry, fn, *args)
 
 
-def _header_pixels(data: bytes) -> tuple[int, str] | None:
-    """Pixels of an image from its header alone, and how to say them ("W x H = N
-    megapixels"); None when Pillow cannot read a header (`read_image` then names the
-    problem)."""
+def _header_pixels(data: bytes) -> tuple[int, str, tuple[int, int]] | None:
+    """Pixels of an image from its header alone, how to say them ("W x H = N megapixels")
+    and (W, H) ((0, 0) for an image past twice Pillow's pixel limit, whose size it does not
+    give); None when Pillow cannot read a header (`read_image` then names the problem)."""
     from PIL import Image, UnidentifiedImageError
 
     try:
@@ -448,11 +511,11 @@ def _header_pixels(data: bytes) -> tuple[int, str] | None:
     except Image.DecompressionBombError as exc:  # above twice Pillow's own limit
         found = re.search(r"\((\d+) pixels\)", str(exc))
         pixels = int(found.group(1)) if found else 2 * (Image.MAX_IMAGE_PIXELS or 0) + 1
-        return pixels, f"{pixels / 1e6:,.0f} megapixels"
+        return pixels, f"{pixels / 1e6:,.0f} megapixels", (0, 0)
     except (UnidentifiedImageError, OSError, ValueError, SyntaxError):
         return None
     pixels = width * height
-    return pixels, f"{width} x {height} = {pixels / 1e6:,.0f} megapixels"
+    return pixels, f"{width} x {height} = {pixels / 1e6:,.0f} megapixels", (width, height)
 
 
 class _SecurityHeaders:
@@ -522,12 +585,252 @@ def parse_weights(text: str | None) -> dict[str, float] | None:
         weights = json.loads(text)
     except ValueError:
         raise InvalidInputError("weights must be a JSON object of part names to numbers") from None
+    return _checked_weights(weights)
+
+
+def _checked_weights(weights: Any) -> dict[str, float] | None:
+    """`parse_weights` of a parsed JSON value (None: the default)."""
+    if weights is None:
+        return None
     if not isinstance(weights, dict):
         raise InvalidInputError(
             f"weights must be a JSON object of part names to numbers, got {type(weights).__name__}"
         )
     part_weights(weights)
     return {name: float(value) for name, value in weights.items()}
+
+
+class _CameraClosed(Exception):
+    """Close a camera connection with this code and one-line reason."""
+
+    def __init__(self, code: int, reason: str) -> None:
+        super().__init__(reason)
+        self.code = code
+        # a close frame holds at most 123 bytes of reason
+        self.reason = reason.encode()[:123].decode(errors="ignore")
+
+
+def _camera_weights(text: str) -> dict[str, float] | None:
+    """The weights of a camera connection's text message ``{"weights": {...}}``."""
+    try:
+        message = json.loads(text)
+    except ValueError:
+        message = None
+    if not isinstance(message, dict) or set(message) != {"weights"}:
+        raise _CameraClosed(1007, 'a text message must be {"weights": {part: weight, ...}}')
+    try:
+        return _checked_weights(message["weights"])
+    except InvalidInputError as exc:
+        raise _CameraClosed(1007, str(exc)) from None
+
+
+class _FrameTooLarge(ValueError):
+    """A camera frame over `CAMERA_MAX_PIXELS`."""
+
+
+def _decode_frame(data: bytes) -> np.ndarray:
+    """Decode one camera frame.
+
+    Parameters
+    ----------
+    data : bytes
+        A JPEG, PNG or WebP image of at most `CAMERA_MAX_PIXELS` pixels.
+
+    Returns
+    -------
+    (H, W, 3) uint8, RGB.
+
+    Raises
+    ------
+    ValueError
+        Not such an image, or too large; the message says which.
+    """
+    from PIL import Image, UnidentifiedImageError
+
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", Image.DecompressionBombWarning)
+            with Image.open(io.BytesIO(data)) as image:
+                if image.format not in MEDIA_TYPES:
+                    raise ValueError(
+                        f"a camera frame must be a JPEG, PNG or WebP image, not {image.format}"
+                    )
+                width, height = image.size
+                if width * height > CAMERA_MAX_PIXELS:
+                    raise _FrameTooLarge(
+                        f"camera frame too large ({width} x {height}); the limit is "
+                        f"{CAMERA_MAX_PIXELS:,} pixels (1280 x 720)"
+                    )
+                return np.asarray(image.convert("RGB"))
+    except (UnidentifiedImageError, Image.DecompressionBombError, OSError, SyntaxError):
+        raise ValueError("a camera frame must be a JPEG, PNG or WebP image") from None
+
+
+def _jpeg(pixels: np.ndarray, quality: int) -> bytes:
+    """Pixels as a JPEG (a camera frame, a preview): faster than `encode_image`'s quality."""
+    from PIL import Image
+
+    buffer = io.BytesIO()
+    Image.fromarray(np.ascontiguousarray(pixels)).save(buffer, format="JPEG", quality=quality)
+    return buffer.getvalue()
+
+
+class _CameraStream:
+    """One camera connection: frames in, beautified frames out, the newest frame only.
+
+    A task receives the messages as they come; `run` works on one frame at a time in the pool.
+    Frames kept: the one being worked on (or about to be) and the newest that came after it; a
+    frame that arrives when one is already waiting replaces it (`dropped` counts those).
+    Weights apply from the next frame worked on.
+    """
+
+    def __init__(self, websocket: WebSocket, work: _Work, prior: Any, factory) -> None:
+        self.websocket = websocket
+        self.work = work
+        self.prior = prior
+        self.factory = factory
+        self.beautifier = None
+        self.pending: deque[tuple[bytes, float]] = deque()  # frames kept, oldest first
+        self.busy = False  # a frame is being worked on (or was taken to be)
+        self.weights: dict[str, float] | None = None
+        self.applied: dict[str, float] | None = None
+        self.frames = 0
+        self.dropped = 0
+        self.closing: _CameraClosed | None = None
+        self.gone = False
+        self.wake = asyncio.Event()
+
+    async def _receive(self) -> None:
+        try:
+            while True:
+                message = await self.websocket.receive()
+                if message["type"] == "websocket.disconnect":
+                    self.gone = True
+                    return
+                data, text = message.get("bytes"), message.get("text")
+                if data is not None:
+                    if len(data) > CAMERA_MAX_FRAME_BYTES:
+                        raise _CameraClosed(
+                            1009,
+                            f"camera frame too large ({len(data):,} bytes); the limit is "
+                            f"{CAMERA_MAX_FRAME_BYTES:,} bytes",
+                        )
+                    if len(self.pending) >= (1 if self.busy else 2):
+                        self.pending.pop()
+                        self.dropped += 1
+                    self.pending.append((data, time.monotonic()))
+                    self.wake.set()
+                elif text is not None:
+                    self.weights = _camera_weights(text)
+        except _CameraClosed as closed:
+            self.closing = closed
+        except (WebSocketDisconnect, RuntimeError, OSError):  # the connection broke
+            self.gone = True
+        finally:
+            self.wake.set()
+
+    def _process(self, data: bytes, t: float, weights) -> tuple[bytes, int, bool]:
+        """Decode, beautify and encode one frame (in a worker thread)."""
+        try:
+            pixels = _decode_frame(data)
+        except ValueError as exc:
+            code = 1009 if isinstance(exc, _FrameTooLarge) else 1003
+            raise _CameraClosed(code, str(exc)) from None
+        try:
+            if self.beautifier is None:
+                self.beautifier = self.factory(self.prior)
+            if weights != self.applied:
+                self.beautifier.set_weights(weights)
+                self.applied = weights
+            result = self.beautifier.process(pixels, t)
+        except ImportError as exc:  # the face extra is missing (dlib loads at the first frame)
+            raise _CameraClosed(1011, f"camera mode is not available: {exc}") from None
+        return _jpeg(result.pixels, CAMERA_JPEG_QUALITY), len(result.faces), bool(result.reshaped)
+
+    async def _send(self, info: dict, data: bytes) -> bool:
+        """Send one answer; False when the client has gone."""
+        try:
+            await self.websocket.send_text(json.dumps(info))
+            await self.websocket.send_bytes(data)
+        except (WebSocketDisconnect, RuntimeError, OSError):
+            self.gone = True
+            return False
+        return True
+
+    async def run(self) -> None:
+        """Serve the connection until the client leaves or a bad message closes it."""
+        receiver = asyncio.create_task(self._receive())
+        try:
+            await self._serve()
+        except _CameraClosed as closed:
+            if not self.gone:
+                with _quiet_close():
+                    await self.websocket.close(closed.code, closed.reason)
+        finally:
+            receiver.cancel()
+
+    async def _next_frame(self) -> tuple[bytes, float] | None:
+        """The frame waiting, or the next to come; None when the client has gone."""
+        self.busy = False
+        while not self.pending:
+            try:
+                await asyncio.wait_for(self.wake.wait(), timeout=CAMERA_IDLE_SECONDS)
+            except TimeoutError:
+                raise _CameraClosed(
+                    1000, f"no camera frame for {CAMERA_IDLE_SECONDS:g} seconds: camera stopped"
+                ) from None
+            self.wake.clear()
+            if self.closing is not None:
+                raise self.closing
+            if self.gone:
+                return None
+        self.busy = True
+        return self.pending.popleft()
+
+    async def _serve(self) -> None:
+        frame = await self._next_frame()
+        while frame is not None:
+            data, t = frame
+            weights = self.weights
+            try:
+                (out, faces, reshaped), queued, worked = await self.work.camera(
+                    self._process, data, t, weights
+                )
+            except _CameraClosed:
+                raise
+            except Exception as exc:
+                raise _CameraClosed(1011, f"internal error ({type(exc).__name__})") from None
+            if self.closing is not None:
+                raise self.closing
+            if self.gone:
+                return
+            # the frame waiting now is taken before the answer goes out: one that the client
+            # sends on this answer waits behind it, instead of replacing it
+            frame = self.pending.popleft() if self.pending else None
+            self.busy = frame is not None
+            self.frames += 1
+            info = {
+                "frame": self.frames,
+                "faces": faces,
+                "reshaped": reshaped,
+                "weights": weights,
+                "dropped": self.dropped,
+                "queue_ms": round(queued * 1e3, 1),
+                "work_ms": round(worked * 1e3, 1),
+            }
+            if not await self._send(info, out):
+                return
+            if frame is None:
+                frame = await self._next_frame()
+
+
+@contextmanager
+def _quiet_close() -> Iterator[None]:
+    """Closing a connection the client may have closed meanwhile."""
+    try:
+        yield
+    except (WebSocketDisconnect, RuntimeError, OSError):
+        pass
 
 
 def _box(face: Any) -> list[float]:
@@ -546,6 +849,8 @@ def create_app(
     max_session_bytes: int = MAX_SESSION_BYTES,
     idle_seconds: float = IDLE_SECONDS,
     workers: int = WORKERS,
+    max_cameras: int = MAX_CAMERAS,
+    camera_factory: CameraFactory | None = None,
     clock: Callable[[], float] = time.monotonic,
 ) -> Starlette:
     """Build the web app.
@@ -573,13 +878,22 @@ def create_app(
         Jobs of expensive work at once (building a session, rendering, encoding); at most
         ``workers - 1`` of them (at least 1) build sessions. Each running job takes about 24
         bytes a pixel of its photo, on top of the sessions' memory.
+    max_cameras : int
+        Camera connections at once (``WebSocket /api/camera``), >= 0; 0 turns camera mode
+        off. Camera frames run at most ``max(1, workers - 1)`` at once whatever this is.
+    camera_factory : callable, optional
+        ``camera_factory(prior) -> beautifier`` (see `CameraFactory`), one per connection;
+        `shapemetric.face.video.VideoBeautifier` by default.
     clock : callable
         ``clock() -> seconds``, monotonic; the session expiry's time (tests inject a fake).
 
     Returns
     -------
     starlette.applications.Starlette
-        With ``app.state.sessions`` the session store and ``app.state.work`` the pool.
+        With ``app.state.sessions`` the session store, ``app.state.work`` the pool and
+        ``app.state.cameras`` the camera connections open now (a set; each with ``frames``,
+        the frames answered, and ``dropped``, those replaced by a newer one before their
+        turn).
 
     Raises
     ------
@@ -599,10 +913,19 @@ def create_app(
         raise InvalidInputError(f"idle_seconds must be > 0, got {idle_seconds}")
     if workers < 1:
         raise InvalidInputError(f"workers must be >= 1, got {workers}")
+    if isinstance(max_cameras, bool) or int(max_cameras) != max_cameras or max_cameras < 0:
+        raise InvalidInputError(f"max_cameras must be a whole number >= 0, got {max_cameras}")
     if session_factory is None:
         from shapemetric.face.session import FaceSession
 
         session_factory = FaceSession
+    if camera_factory is None:
+
+        def camera_factory(prior: Any) -> Any:
+            from shapemetric.face.video import VideoBeautifier
+
+            return VideoBeautifier(prior)
+
     sessions = _Sessions(max_session_bytes, idle_seconds, clock)
     work = _Work(workers)
     too_large = f"upload too large; the limit is {max_upload_bytes:,} bytes"
@@ -666,15 +989,16 @@ def create_app(
                 photo = await run_in_threadpool(read_image, data)
             except InvalidInputError as exc:
                 return _error(415, str(exc))
-            header = (photo.pixels.shape[0] * photo.pixels.shape[1], "")
-        pixels, size = header
+            height, width = photo.pixels.shape[:2]
+            header = (width * height, "", (width, height))
+        pixels, size, (width, height) = header
         if pixels > max_pixels:
             return _error(
                 413,
                 f"photo too large for the app ({size}); the limit is "
                 f"{max_pixels / 1e6:g} megapixels",
             )
-        needed = 3 * pixels + SESSION_OVERHEAD_BYTES + len(data)  # decoded, plus the upload
+        needed = session_bytes(width, height) + len(data)  # the session, plus the upload
         if needed > max_session_bytes:
             return _error(
                 413,
@@ -729,9 +1053,18 @@ def create_app(
                 weights = parse_weights(request.query_params.get("weights"))
             except InvalidInputError as exc:
                 return _error(400, str(exc))
+            small = request.query_params.get("preview", "0")
+            if small not in ("0", "1"):
+                return _error(400, f"preview must be 0 or 1, got {small!r}")
+            preview = getattr(entry.session, "preview", None) if small == "1" else None
+            fmt = "JPEG" if small == "1" else entry.format
 
             def render() -> bytes:
-                return encode_image(entry.session.render(weights), entry.format)
+                if small == "0":
+                    return encode_image(entry.session.render(weights), fmt)
+                if preview is None:  # a session without previews: its render, as a preview
+                    return _jpeg(entry.session.render(weights), PREVIEW_JPEG_QUALITY)
+                return _jpeg(preview(weights, side=PREVIEW_SIDE), PREVIEW_JPEG_QUALITY)
 
             try:
                 data, queued, worked = await work.render(entry, render)
@@ -739,7 +1072,7 @@ def create_app(
                 return _error(422, str(exc))
         if data is SKIPPED:
             return Response(status_code=204, headers=_server_timing(queued, worked))
-        return _image_response(data, entry.format, _server_timing(queued, worked))
+        return _image_response(data, fmt, _server_timing(queued, worked))
 
     async def original(request: Request) -> Response:
         with sessions.use(request.path_params["session_id"]) as entry:
@@ -748,12 +1081,34 @@ def create_app(
             data, queued, worked = await work.first(encode_image, entry.photo.pixels, entry.format)
         return _image_response(data, entry.format, _server_timing(queued, worked))
 
+    cameras: set[_CameraStream] = set()  # connections open now (changed on the event loop only)
+    camera_busy = (
+        "camera mode is turned off on this server"
+        if max_cameras == 0
+        else f"the camera is in use: this server beautifies {max_cameras} camera "
+        f"stream{'s' if max_cameras != 1 else ''} at once; try again later"
+    )
+
+    async def camera(websocket: WebSocket) -> None:
+        await websocket.accept()
+        if len(cameras) >= max_cameras:
+            with _quiet_close():
+                await websocket.close(1013, camera_busy)
+            return
+        stream = _CameraStream(websocket, work, prior, camera_factory)
+        cameras.add(stream)
+        try:
+            await stream.run()
+        finally:
+            cameras.discard(stream)
+
     app = Starlette(
         routes=[
             Route("/", page, methods=["GET"]),
             Route("/api/sessions", create_session, methods=["POST"]),
             Route("/api/sessions/{session_id}/image", image, methods=["GET"]),
             Route("/api/sessions/{session_id}/original", original, methods=["GET"]),
+            WebSocketRoute("/api/camera", camera),
             Mount("/static", StaticFiles(directory=STATIC_DIR), name="static"),
         ],
         exception_handlers={HTTPException: _http_error, Exception: _server_error},
@@ -761,7 +1116,15 @@ def create_app(
     app.add_middleware(_SecurityHeaders)
     app.state.sessions = sessions
     app.state.work = work
+    app.state.cameras = cameras
     return app
+
+
+def _websocket_support() -> bool:
+    """Whether uvicorn can serve WebSockets here (websockets or wsproto installed)."""
+    import importlib.util
+
+    return any(importlib.util.find_spec(name) for name in ("websockets", "wsproto"))
 
 
 def serve(
@@ -780,7 +1143,9 @@ def serve(
         Log warnings only, not each request.
     **limits
         `create_app`'s ``max_upload_bytes``, ``max_pixels``, ``max_session_bytes``,
-        ``idle_seconds`` and ``workers``; checked before anything starts.
+        ``idle_seconds``, ``workers`` and ``max_cameras``; checked before anything starts.
+        Without a WebSocket library for uvicorn (websockets or wsproto) camera mode is turned
+        off, with a line on stderr saying so.
     """
     import errno
     import socket
@@ -792,6 +1157,13 @@ def serve(
 
     if not 0 < int(port) < 65536:
         raise InvalidInputError(f"port {port}: a port lies in 1-65535")
+    if limits.get("max_cameras", MAX_CAMERAS) > 0 and not _websocket_support():
+        print(
+            f"shapemetric: camera mode is off: it needs websockets ({PIP_LINE})",
+            file=sys.stderr,
+            flush=True,
+        )
+        limits = {**limits, "max_cameras": 0}
     app = create_app(prior, **limits)
     # bind once here, so that a port in use is one line before uvicorn starts (and logs)
     family = socket.AF_INET6 if ":" in host else socket.AF_INET

@@ -11,7 +11,7 @@ MAX_PIXELS = 25_000_000
 `shapemetric.face.image_io.MAX_PIXELS`, the limit of every photo the library reads."""
 
 MAX_SESSION_BYTES = 1_000_000_000
-"""Default memory for all sessions together, bytes (1,000 MB: about a hundred 3-megapixel
+"""Default memory for all sessions together, bytes (1,000 MB: about eighty 3-megapixel
 photos)."""
 
 IDLE_SECONDS = 600.0
@@ -21,10 +21,52 @@ WORKERS = 2
 """Default number of jobs of expensive work at once (one per core of a 2-core machine; face
 detection holds a global lock, so building sessions cannot use more than one anyway)."""
 
+MAX_CAMERAS = 1
+"""Default number of camera connections at once. A camera stream takes about one core at
+15-30 frames a second (640 x 480); at most ``workers - 1`` camera frames are worked on at once,
+so one worker is always left for the photos being edited and uploaded."""
+
+CAMERA_MAX_PIXELS = 1280 * 720
+"""Largest camera frame, width x height (1280 x 720); the page sends 640 x 480."""
+
+CAMERA_MAX_FRAME_BYTES = 2_000_000
+"""Largest camera frame message (an encoded JPEG, PNG or WebP image), bytes."""
+
+CAMERA_IDLE_SECONDS = 30.0
+"""A camera connection that sends no frame for this long is closed, seconds."""
+
+PREVIEW_SIDE = 1024
+"""Longer side of the preview a moving slider asks for, pixels (the app's default; the same as
+`shapemetric.face.session.PREVIEW_SIDE`)."""
+
 SESSION_OVERHEAD_BYTES = 1_000_000
 """Memory counted for a session besides its decoded photo, bytes. A `FaceSession` keeps the
 photo's pixels and, measured with tracemalloc, about 0.08 MB per face (landmarks, metrics,
 PCA coefficients); 1 MB covers a dozen faces."""
+
+
+def preview_bytes(width: int, height: int, side: int = PREVIEW_SIDE) -> int:
+    """The memory of a session's reduced copy for previews, bytes.
+
+    Parameters
+    ----------
+    width, height : int
+        The photo's size, pixels.
+    side : int
+        The preview's longer side, pixels.
+
+    Returns
+    -------
+    int
+        ``3 * w * h`` of the copy reduced to a longer side of ``side`` (at most
+        ``3 * side * side``); 0 for a photo no larger than that (its preview is a render).
+    """
+    width, height = int(width), int(height)
+    longer = max(width, height)
+    if longer <= side:
+        return 0
+    scale = side / longer
+    return 3 * max(1, round(width * scale)) * max(1, round(height * scale))
 
 
 def session_bytes(width: int, height: int) -> int:
@@ -38,20 +80,27 @@ def session_bytes(width: int, height: int) -> int:
     Returns
     -------
     int
-        ``3 * width * height`` (the decoded RGB photo, which the session keeps) plus
-        `SESSION_OVERHEAD_BYTES`. Not included: the working memory of a job while it runs
-        (about 24 bytes a pixel to build or render a session, freed when it ends), which the
-        number of workers bounds.
+        ``3 * width * height`` (the decoded RGB photo, which the session keeps), plus its
+        reduced copy for previews (`preview_bytes`, up to 1024 x 1024 x 3 bytes, kept once a
+        slider has moved), plus `SESSION_OVERHEAD_BYTES`. Not included: the working memory of
+        a job while it runs (about 24 bytes a pixel to build or render a session, freed when
+        it ends), which the number of workers bounds.
     """
-    return 3 * int(width) * int(height) + SESSION_OVERHEAD_BYTES
+    return 3 * int(width) * int(height) + preview_bytes(width, height) + SESSION_OVERHEAD_BYTES
 
 
 __all__ = [
+    "CAMERA_IDLE_SECONDS",
+    "CAMERA_MAX_FRAME_BYTES",
+    "CAMERA_MAX_PIXELS",
     "IDLE_SECONDS",
+    "MAX_CAMERAS",
     "MAX_PIXELS",
     "MAX_SESSION_BYTES",
     "MAX_UPLOAD_BYTES",
+    "PREVIEW_SIDE",
     "SESSION_OVERHEAD_BYTES",
     "WORKERS",
+    "preview_bytes",
     "session_bytes",
 ]

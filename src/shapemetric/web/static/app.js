@@ -1,4 +1,5 @@
-// Face beautification page: upload, per-part sliders, before/after, download. No build step.
+// Face beautification page: upload, per-part sliders, before/after, download; or the camera,
+// beautified live over a WebSocket. No build step.
 "use strict";
 
 const PARTS = [
@@ -16,6 +17,16 @@ const EXTENSIONS = { JPEG: "jpg", PNG: "png", WEBP: "webp" };
 const DEBOUNCE_MS = 60;
 const WAIT_NOTICE_MS = 500; // a render slower than this says that it is waiting
 const UPLOAD_NOTICE_MS = 3000; // likewise an upload, which takes a second or more anyway
+const CAMERA_WIDTH = 640; // frames are sent at most this size (the server allows 1280 x 720)
+const CAMERA_HEIGHT = 480;
+const CAMERA_QUALITY = 0.8; // JPEG quality of the frames sent
+// Frames sent and not yet answered, at most: one being beautified and one waiting, so that the
+// server starts the next frame as soon as it has sent a result (it keeps only the newest
+// frame waiting, and says how many it dropped).
+const CAMERA_IN_FLIGHT = 2;
+// Without word of a new camera frame by then (browsers may not report the frames of a video
+// that is not shown), the frame the camera shows is sent anyway.
+const CAMERA_FRAME_WAIT_MS = 100;
 
 const $ = (id) => document.getElementById(id);
 const state = {
@@ -24,9 +35,29 @@ const state = {
   resultUrl: null, // object URL of the displayed result
   timer: null,
   busy: false, // a render request is in flight
-  pending: false, // sliders moved while it was
+  pending: null, // "preview" or "full": what to render next (sliders moved meanwhile)
   waiting: 0, // requests showing the waiting bar
   showOriginal: false,
+  resultFull: false, // the displayed result is at full resolution (not a preview)
+};
+const camera = {
+  on: false,
+  stream: null,
+  socket: null,
+  canvas: document.createElement("canvas"),
+  url: null, // object URL of the displayed frame
+  info: null, // the server's message about the frame that comes next
+  sent: 0, // frames sent on this connection
+  answered: 0, // frames answered
+  dropped: 0, // frames the server dropped for a newer one (its count)
+  encoding: false, // a frame is being encoded
+  wantFrame: false, // room for a frame before the camera had a new one: send it at once
+  frameTimer: null,
+  sentTime: -1, // media time of the camera frame last sent
+  latestTime: 0, // media time of the newest camera frame
+  shown: [], // times (ms) at which the last frames were shown, for the frame rate
+  faces: 0,
+  statusTimer: null,
 };
 
 function setStatus(message, isError = false) {
@@ -95,43 +126,59 @@ function currentWeights() {
   return weights;
 }
 
+// While a slider moves: a preview (the photo at a browser's size, several times cheaper).
 function schedule() {
-  clearTimeout(state.timer);
-  state.timer = setTimeout(requestRender, DEBOUNCE_MS);
-}
-
-// One request at a time; slider moves during a request are coalesced into one more request.
-async function requestRender() {
-  if (state.busy) {
-    state.pending = true;
+  if (camera.on) {
+    sendWeights();
     return;
   }
+  clearTimeout(state.timer);
+  state.timer = setTimeout(() => requestRender("preview"), DEBOUNCE_MS);
+}
+
+// When it is let go: the full-resolution photo (the one the download link gives).
+function settle() {
+  if (camera.on) return;
+  clearTimeout(state.timer);
+  requestRender("full");
+}
+
+// One request at a time; slider moves during a request are coalesced into one more request,
+// at full resolution if any of them asked for it.
+async function requestRender(kind) {
+  state.pending = state.pending === "full" || kind === "full" ? "full" : "preview";
+  if (state.busy) return;
   state.busy = true;
   try {
-    do {
-      state.pending = false;
-      await renderOnce();
-    } while (state.pending);
+    while (state.pending !== null) {
+      const next = state.pending;
+      state.pending = null;
+      await renderOnce(next);
+    }
   } finally {
     state.busy = false;
   }
 }
 
-async function renderOnce() {
+async function renderOnce(kind) {
   const id = state.id;
   if (id === null) return;
   const weights = currentWeights();
   const query = encodeURIComponent(JSON.stringify(weights));
+  const preview = kind === "preview" ? "&preview=1" : "";
   const started = performance.now();
   const done = waitNotice(WAIT_NOTICE_MS, "Waiting for the server…");
   try {
-    const response = await fetch(`/api/sessions/${encodeURIComponent(id)}/image?weights=${query}`);
+    const response = await fetch(
+      `/api/sessions/${encodeURIComponent(id)}/image?weights=${query}${preview}`,
+    );
     if (!response.ok) throw new Error(await errorMessage(response));
     if (response.status === 204) return; // superseded by a newer request, answered instead
     const blob = await response.blob();
     if (id !== state.id) return; // a new photo was uploaded meanwhile
-    await showResult(blob, weights);
-    setStatus(`Updated in ${Math.round(performance.now() - started)} ms.`);
+    await showResult(blob, weights, kind === "full");
+    const what = kind === "full" ? "Updated" : "Preview";
+    setStatus(`${what} in ${Math.round(performance.now() - started)} ms.`);
   } catch (err) {
     setStatus(err.message, true);
   } finally {
@@ -139,18 +186,23 @@ async function renderOnce() {
   }
 }
 
-function showResult(blob, weights) {
+function showResult(blob, weights, full) {
   const url = URL.createObjectURL(blob);
   const img = $("result");
   return new Promise((resolve) => {
     img.onload = () => {
       if (state.resultUrl) URL.revokeObjectURL(state.resultUrl);
       state.resultUrl = url;
+      state.resultFull = full;
       img.dataset.weights = JSON.stringify(weights);
+      img.dataset.size = full ? "full" : "preview";
       const link = $("download");
-      link.href = url;
-      link.download = `beautified.${EXTENSIONS[state.format] || "png"}`;
-      link.setAttribute("aria-disabled", "false");
+      if (full) {
+        link.href = url;
+        link.download = `beautified.${EXTENSIONS[state.format] || "png"}`;
+      }
+      // a preview is not what the download gives: the link waits for the full render
+      link.setAttribute("aria-disabled", String(!full));
       updateView();
       resolve();
     };
@@ -164,15 +216,19 @@ function showResult(blob, weights) {
 }
 
 function updateView() {
-  const hasResult = state.resultUrl !== null;
+  const hasResult = state.resultUrl !== null && !camera.on;
   $("result").hidden = !hasResult || state.showOriginal;
   $("original").hidden = !hasResult || !state.showOriginal;
+  const hasFrame = camera.on && camera.url !== null;
+  $("camera-result").hidden = !hasFrame || state.showOriginal;
+  $("camera-video").hidden = !camera.on || !state.showOriginal;
   const toggle = $("toggle");
   toggle.setAttribute("aria-pressed", String(state.showOriginal));
   toggle.textContent = state.showOriginal ? "Show after" : "Show before";
 }
 
 async function upload(file) {
+  if (camera.on) stopCamera();
   state.id = null;
   $("weights").disabled = true;
   $("toggle").disabled = true;
@@ -197,14 +253,232 @@ async function upload(file) {
   }
   state.id = info.id;
   state.format = info.format;
+  for (const id of ["result", "original"]) {
+    // the photo's own size, so that a preview is shown as large as the full render
+    $(id).width = info.width;
+    $(id).height = info.height;
+  }
   $("original").src = `/api/sessions/${encodeURIComponent(info.id)}/original`;
   $("weights").disabled = false;
   $("toggle").disabled = false;
-  await requestRender();
+  await requestRender("full");
   const faces = info.faces.length === 1 ? "1 face" : `${info.faces.length} faces`;
   if (!$("status").classList.contains("error")) {
     setStatus(`${faces} found in a ${info.width} × ${info.height} photo.`);
   }
+}
+
+// ---- camera mode: frames from getUserMedia, beautified by the server over a WebSocket ----
+
+function sendWeights() {
+  const socket = camera.socket;
+  if (socket && socket.readyState === WebSocket.OPEN) {
+    socket.send(JSON.stringify({ weights: currentWeights() }));
+  }
+}
+
+function inFlight() {
+  return camera.sent - camera.answered - camera.dropped;
+}
+
+// The newest camera frame, as a JPEG, to the server, when fewer than CAMERA_IN_FLIGHT frames
+// wait for their answer.
+function sendFrame() {
+  const video = $("camera-video");
+  const socket = camera.socket;
+  if (!camera.on || !socket || socket.readyState !== WebSocket.OPEN) return;
+  if (camera.encoding || inFlight() >= CAMERA_IN_FLIGHT) return; // sent after an answer
+  if (video.videoWidth === 0 || camera.latestTime === camera.sentTime) {
+    waitForFrame();
+    return;
+  }
+  camera.wantFrame = false;
+  clearTimeout(camera.frameTimer);
+  camera.encoding = true;
+  camera.sentTime = camera.latestTime;
+  const scale = Math.min(1, CAMERA_WIDTH / video.videoWidth, CAMERA_HEIGHT / video.videoHeight);
+  const canvas = camera.canvas;
+  canvas.width = Math.round(video.videoWidth * scale);
+  canvas.height = Math.round(video.videoHeight * scale);
+  canvas.getContext("2d").drawImage(video, 0, 0, canvas.width, canvas.height);
+  canvas.toBlob(
+    (blob) => {
+      camera.encoding = false;
+      if (blob && camera.socket === socket && socket.readyState === WebSocket.OPEN) {
+        socket.send(blob);
+        camera.sent += 1;
+        sendFrame(); // room for one more?
+      }
+    },
+    "image/jpeg",
+    CAMERA_QUALITY,
+  );
+}
+
+// Send when the camera gives a new frame, or after CAMERA_FRAME_WAIT_MS.
+function waitForFrame() {
+  camera.wantFrame = true;
+  clearTimeout(camera.frameTimer);
+  camera.frameTimer = setTimeout(() => {
+    if (!camera.on || !camera.wantFrame) return;
+    camera.latestTime = performance.now();
+    sendFrame();
+  }, CAMERA_FRAME_WAIT_MS);
+}
+
+// Called for every new frame of the camera (or as often as the browser can, without
+// requestVideoFrameCallback).
+function onCameraFrame(now, metadata) {
+  if (!camera.on) return;
+  const video = $("camera-video");
+  camera.latestTime = metadata ? metadata.mediaTime : performance.now();
+  if (camera.wantFrame) sendFrame();
+  if (video.requestVideoFrameCallback) video.requestVideoFrameCallback(onCameraFrame);
+  else setTimeout(() => onCameraFrame(performance.now()), 15);
+}
+
+function showCameraFrame(blob) {
+  const info = camera.info || {};
+  camera.info = null;
+  camera.answered += 1;
+  camera.dropped = info.dropped || 0;
+  const url = URL.createObjectURL(blob);
+  const img = $("camera-result");
+  img.onload = () => {
+    if (camera.url) URL.revokeObjectURL(camera.url);
+    if (!camera.on) {
+      URL.revokeObjectURL(url);
+      return;
+    }
+    camera.url = url;
+    img.dataset.frames = String(Number(img.dataset.frames || 0) + 1);
+    img.dataset.weights = JSON.stringify(info.weights || null);
+    camera.faces = info.faces || 0;
+    camera.shown.push(performance.now());
+    if (camera.shown.length > 30) camera.shown.shift();
+    updateView();
+  };
+  img.onerror = () => URL.revokeObjectURL(url);
+  img.src = url;
+  sendFrame();
+}
+
+function cameraStatus() {
+  const times = camera.shown;
+  const fps =
+    times.length > 1 ? ((times.length - 1) * 1000) / (times[times.length - 1] - times[0]) : 0;
+  const faces = camera.faces === 0 ? "no face in view" : camera.faces === 1 ? "1 face" : `${camera.faces} faces`;
+  setStatus(`Camera: ${fps.toFixed(0)} frames/s, ${faces}.`);
+}
+
+function cameraError(err) {
+  if (err && err.name === "NotAllowedError") {
+    return "The camera was not allowed: let this page use the camera (the browser asks, or see its site settings).";
+  }
+  if (err && (err.name === "NotFoundError" || err.name === "OverconstrainedError")) {
+    return "No camera was found.";
+  }
+  if (err && err.name === "NotReadableError") {
+    return "The camera is in use by another program.";
+  }
+  return `The camera could not be opened${err && err.message ? `: ${err.message}` : ""}.`;
+}
+
+async function startCamera() {
+  if (!window.isSecureContext || !navigator.mediaDevices || !navigator.mediaDevices.getUserMedia) {
+    setStatus(
+      "Camera mode needs a secure page: open the app at http://localhost or 127.0.0.1, or over HTTPS.",
+      true,
+    );
+    return;
+  }
+  const button = $("camera");
+  button.disabled = true;
+  setStatus("Opening the camera…");
+  let stream;
+  try {
+    stream = await navigator.mediaDevices.getUserMedia({
+      video: { width: { ideal: CAMERA_WIDTH }, height: { ideal: CAMERA_HEIGHT } },
+      audio: false,
+    });
+  } catch (err) {
+    button.disabled = false;
+    setStatus(cameraError(err), true);
+    return;
+  }
+  const video = $("camera-video");
+  video.srcObject = stream;
+  camera.stream = stream;
+  camera.on = true;
+  camera.shown = [];
+  camera.sentTime = -1;
+  camera.sent = camera.answered = camera.dropped = 0;
+  camera.encoding = false;
+  camera.wantFrame = false;
+  $("camera-result").dataset.frames = "0";
+  button.disabled = false;
+  button.textContent = "Stop the camera";
+  button.setAttribute("aria-pressed", "true");
+  $("weights").disabled = false;
+  $("toggle").disabled = false;
+  $("download").setAttribute("aria-disabled", "true");
+  updateView();
+  try {
+    await video.play();
+  } catch (err) {
+    stopCamera();
+    setStatus(cameraError(err), true);
+    return;
+  }
+  const scheme = location.protocol === "https:" ? "wss:" : "ws:";
+  const socket = new WebSocket(`${scheme}//${location.host}/api/camera`);
+  camera.socket = socket;
+  socket.binaryType = "blob";
+  socket.onopen = () => {
+    setStatus("Camera on: waiting for the first frame…");
+    sendWeights();
+    sendFrame();
+  };
+  socket.onmessage = (event) => {
+    if (typeof event.data === "string") camera.info = JSON.parse(event.data);
+    else showCameraFrame(event.data);
+  };
+  socket.onclose = (event) => {
+    if (camera.socket !== socket) return; // stopped on purpose
+    stopCamera();
+    const reason = event.reason || `the connection to the server was lost (code ${event.code})`;
+    setStatus(`Camera stopped: ${reason}`, true);
+  };
+  camera.statusTimer = setInterval(() => {
+    if (camera.shown.length > 0) cameraStatus();
+  }, 1000);
+  onCameraFrame(performance.now());
+}
+
+function stopCamera() {
+  if (!camera.on) return;
+  camera.on = false;
+  const socket = camera.socket;
+  camera.socket = null;
+  if (socket) socket.close(1000, "camera stopped");
+  if (camera.stream) for (const track of camera.stream.getTracks()) track.stop();
+  camera.stream = null;
+  $("camera-video").srcObject = null;
+  clearInterval(camera.statusTimer);
+  clearTimeout(camera.frameTimer);
+  camera.wantFrame = false;
+  if (camera.url) URL.revokeObjectURL(camera.url);
+  camera.url = null;
+  const button = $("camera");
+  button.textContent = "Use the camera";
+  button.setAttribute("aria-pressed", "false");
+  const photo = state.id !== null;
+  $("weights").disabled = !photo;
+  $("toggle").disabled = !photo;
+  $("download").setAttribute("aria-disabled", String(!(photo && state.resultFull)));
+  updateView();
+  setStatus(photo ? "Camera stopped." : "Camera stopped. Choose a photo or use the camera.");
+  if (photo) requestRender("full");
 }
 
 function init() {
@@ -214,6 +488,7 @@ function init() {
       showValue(input);
       schedule();
     });
+    input.addEventListener("change", settle);
   }
   const all = $("weight-all");
   all.addEventListener("input", () => {
@@ -223,6 +498,18 @@ function init() {
       showValue(input);
     }
     schedule();
+  });
+  all.addEventListener("change", settle);
+  $("camera").addEventListener("click", () => {
+    if (camera.on) stopCamera();
+    else startCamera();
+  });
+  document.addEventListener("visibilitychange", () => {
+    // a hidden page gives its camera slot back to other people
+    if (document.hidden && camera.on) {
+      stopCamera();
+      setStatus("Camera stopped: the page was hidden.");
+    }
   });
   $("photo").addEventListener("change", (event) => {
     const file = event.target.files[0];
