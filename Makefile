@@ -5,7 +5,7 @@ PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
 DEMO   ?= demo-output
 
-.PHONY: demo test docs models bench batch-bench app-bench face-quality report human-report learned-report learned-bench pages browser \
+.PHONY: demo test docs models bench batch-bench app-bench face-quality report human-report learned-report learned-bench learned-bounded matching-peers pages browser \
 	fixtures clean
 
 # the environment takes about 3.2 GB (torch 754 MB, VTK 566 MB, warp 401 MB for anny); pip's
@@ -30,6 +30,11 @@ demo: $(STAMP)
 		-o $(DEMO)/astronaut_beautified.jpg
 	$(VENV)/bin/shapemetric human sample --n 12 -o $(DEMO)/human --force \
 		--render $(DEMO)/human_samples.png --quiet
+	$(VENV)/bin/shapemetric human sample --n 2 --posed --seed 3 -o $(DEMO)/posed --force \
+		--render $(DEMO)/human_posed.png --quiet
+	$(VENV)/bin/shapemetric match $(DEMO)/posed/posed/body_00000.ply \
+		$(DEMO)/posed/posed/body_00001.ply -o $(DEMO)/posed_match.txt \
+		--render $(DEMO)/posed_match.png --quiet
 	$(PY) -m shapemetric.viz.demo_page $(DEMO)
 
 # headless Chromium for the web app's end-to-end tests: Debian's package, installed when
@@ -93,6 +98,15 @@ learned-report: $(STAMP)
 learned-bench: $(STAMP)
 	$(PY) benchmarks/learned_timing.py
 	$(PY) benchmarks/matching_faust.py
+
+# learned saliency (spread draws) beside chapter 3 on the armadillo and the dragon, same run
+learned-bounded: $(STAMP)
+	$(PY) benchmarks/learned_bounded.py
+
+# our matcher against pyFM (pyfmaps, in the bench extra) on 12 pairs of held-out FAUST people
+matching-peers: $(STAMP)
+	$(PY) -m pip install --quiet --disable-pip-version-check --no-cache-dir -e '.[bench]'
+	$(PY) benchmarks/matching_peers.py
 
 # re-creates every bundled model (src/shapemetric/models/) from ../shared/data with the commands
 # in their cards, and rewrites the cards (scores, sizes, SHA-256)

@@ -22,6 +22,15 @@ PICTURES = (
         "face prior.",
     ),
     ("human_samples.png", "Bodies drawn from the bundled shape prior."),
+    (
+        "human_posed.png",
+        "Two of those bodies posed with poses drawn from the bundled pose prior (anny's skinning).",
+    ),
+    (
+        "posed_match.png",
+        "A dense match between the two posed bodies (spectral embeddings), shown as colour "
+        "transfer: each target vertex takes the colour of the source vertex it is matched to.",
+    ),
 )
 
 
