@@ -164,3 +164,4 @@ nav:
       - Per-point baseline: results/per-point-baseline.md
       - Learned timing: results/learned-timing.md
       - Matching on FAUST: results/matching-faust.md
+      - Matching against pyFM: results/matching-peers.md

@@ -157,11 +157,23 @@ PAGES = {
             "benchmarks/learned_timing.py",
         ),
         Page(
+            "learned-bounded",
+            "Bounded learned inference beside chapter 3",
+            "learned-bounded",
+            "benchmarks/learned_bounded.py",
+        ),
+        Page(
             "matching-faust",
             "Matching: the spectral baseline on FAUST",
             "learned-bench",
             "benchmarks/matching_faust.py",
             ("matching-faust/curves.png",),
+        ),
+        Page(
+            "matching-peers",
+            "Matching against pyFM on held-out FAUST people",
+            "matching-peers",
+            "benchmarks/matching_peers.py",
         ),
     )
 }

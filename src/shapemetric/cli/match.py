@@ -162,6 +162,7 @@ def _correspond(args, inputs, learned):
             raise InvalidInputError(f"{path}: matching needs a triangle mesh, not a point cloud")
         common.check_dimension(args.m, path, len(shape.vertices))
     if learned is None:
+        from shapemetric.matching.embedding import DEFAULT_DIMENSION, ZOOMOUT_DIMENSION
         from shapemetric.matching.meshes import match_meshes
 
         found = match_meshes(
@@ -169,6 +170,7 @@ def _correspond(args, inputs, learned):
             shapes[0].faces,
             shapes[1].vertices,
             shapes[1].faces,
+            m=ZOOMOUT_DIMENSION if args.m == DEFAULT_DIMENSION else args.m,  # --m as given
             oriented=not args.intrinsic,
             progress=common.progress(args),
         )
@@ -237,6 +239,7 @@ def run_one(args) -> int:
         }
         if found is not None:
             summary.update(
+                m=found.m,
                 orientation=found.orientation,
                 orientation_agreement=found.agreement,
                 reduced_basis=found.reduced,

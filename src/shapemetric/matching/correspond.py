@@ -4,7 +4,9 @@
 defined only up to sign (and up to a rotation inside repeated eigenvalues), and two shapes may
 order close eigenvalues differently, so no vertex is matched by comparing raw eigenvector
 values. Instead, with a functional map ``C`` (k x k, source coefficients to target
-coefficients; Ovsjanikov et al. 2012):
+coefficients; Ovsjanikov et al. 2012), on embeddings rescaled to unit area (so the shapes'
+sizes do not matter) and on a **sample**: ``samples`` (1,000) source vertices in
+farthest-point order and half as many target vertices (``embedding.spread_sample``):
 
 1. **Hypotheses.** Each of the ``2^k0`` sign patterns of the first ``k0`` eigenvectors
    (``C = diag(+-1)``; default ``k0 = 4``: 16 hypotheses); a map from paired descriptors
@@ -12,55 +14,57 @@ coefficients; Ovsjanikov et al. 2012):
    and an initial point map where one is given. Sign patterns cannot express eigenvectors
    that mix inside a repeated eigenvalue; the descriptor map can.
 2. **ZoomOut** (Melzi et al. 2019) from each hypothesis: point map from ``C`` (each target
-   vertex to the source vertex whose embedding, mapped by ``C^T``, is nearest;
-   ``scipy.spatial.cKDTree``), then ``C = Phi_t^T B_t Phi_s[map]`` one size larger, up to
-   ``k_select`` (12), on a fixed subsample of target vertices (1,000) for speed.
+   vertex to the source vertex whose embedding, mapped by ``C^T``, is nearest), then
+   ``C = Phi_t^T B_t Phi_s[map]`` one step larger, up to ``k_select`` (12).
 3. **Selection.** The hypothesis whose refined map is closest to an isometry: align the
    embeddings by the nearest orthogonal matrix to the map's functional map (the thesis'
    view: a non-rigid deformation becomes a rigid motion in embedding space) and take the
-   smallest area-weighted mean squared nearest-neighbour distance. A wrong sign pattern
-   folds the shape onto itself; without the orthogonal projection a folded map's shrunken
-   functional map can score better than a right map that has not yet converged.
-4. **ZoomOut** of the winner up to the full embedding dimension ``m``, on the subsample, then
-   one step on all vertices.
-5. **Orientation** (when both surfaces are given). An intrinsic map may be the mirror image
+   smallest area-weighted mean squared nearest-neighbour distance (the *rigid residual*).
+4. **Orientation** (when both surfaces are given). An intrinsic map may be the mirror image
    of the truth, or, on FAUST, reflected front to back in parts: both reverse the surfaces'
    orientation (``orientation.orientation_agreement`` < 0) and can fit the embeddings as
-   well as the truth. So more maps are finished: the ``ORIENTATION_TRIES`` best hypotheses,
-   the best one with each of its first ``k_select`` source eigenvectors negated in turn, and
-   every clear mirror image composed with the source's own reflection (a self-map found the
-   same way). Of those that keep the orientation (agreement > ``KEEPS_ORIENTATION``), the
-   one that distorts the vertex areas least is returned; the intrinsic choice if none does.
-   The residual of step 3 does not separate the truth from a front-to-back reflection of its
-   mirror image; the area distortion did, on every FAUST pair of training people tried.
+   well as the truth. So more candidates are finished by ZoomOut to ``k_orient`` (30) on the
+   sample: the ``ORIENTATION_TRIES`` best hypotheses, the best one with each of its first
+   ``k_select`` source eigenvectors negated in turn, and every clear mirror image composed
+   with the source's own reflection (a self-map found the same way, accepted only when its
+   rigid residual is below ``REFLECTION_RESIDUAL``). Each is carried to every target vertex
+   through its functional map for the test. Of those that keep the orientation (agreement >
+   ``KEEPS_ORIENTATION``) and whose rigid residual is at most ``RESIDUAL_RATIO`` times the
+   smallest, the one that distorts the areas of the sample's cells least is chosen; the
+   intrinsic choice if none qualifies (verdict "not found").
+5. **Completion.** ZoomOut of the chosen map to ``k_final`` (all the eigenfunctions given,
+   120 from ``meshes.match_meshes``) on a sample twice as large; the functional map then
+   carries it to every vertex, followed by ``FULL_ROUNDS`` ZoomOut steps on all vertices
+   (none above ``functional_maps.EXACT_PAIRS`` vertex pairs, where one carrying step is
+   already the largest cost).
 6. **Second embeddings** (when given): the final map is refined in the stacked space of both
    pairs of embeddings (``joint.joint_refine``), as the thesis adds its saliency-induced
    embeddings to the spectral ones (§4.4.5).
 
-Measured on 8 FAUST pairs outside the test list: the two best sign patterns were always the
-true map and its left-right mirror image, which no intrinsic quantity can tell apart; so on
-bilaterally symmetric shapes about half the maps come out mirrored without step 5. The WKS
-map alone did much worse there (m = 30) and was never selected. Step 5 costs 5.3 s a FAUST
-pair (5,000 vertices) with one BLAS thread, against 0.4 s without
-(``benchmarks/matching_faust.py``).
-
-The matcher sees only arrays (``Embedding``: eigenvectors, eigenvalues, inner product; and
-optionally the two triangle meshes, for step 5), so the spectral baseline and a learned
-metric's embeddings go through the same code.
+On FAUST pairs of different training people the orientation stage costs about twice the
+hypotheses (module ``benchmarks/matching_peers.py`` for the times); all stages run with one
+BLAS thread (small products). The matcher sees only arrays (``Embedding``: eigenvectors,
+eigenvalues, inner product; and optionally the two triangle meshes, for step 4), so the
+spectral baseline and a learned metric's embeddings go through the same code.
 """
 
 from __future__ import annotations
 
 import itertools
+import time
+from dataclasses import dataclass
 
 import numpy as np
+from threadpoolctl import threadpool_limits
 
 from shapemetric.errors import InvalidInputError
-from shapemetric.matching.embedding import Embedding
+from shapemetric.matching.embedding import Embedding, spread_sample
 from shapemetric.matching.functional_maps import (
     DEFAULT_COMMUTATIVITY,
+    EXACT_PAIRS,
     functional_map,
     map_from_functional,
+    nearest,
     nearest_rows,
 )
 from shapemetric.matching.joint import DEFAULT_WEIGHT, check_second, joint_refine
@@ -70,10 +74,25 @@ from shapemetric.matching.orientation import Surface, orientation_agreement, sur
 DEFAULT_SIGN_SEARCH = 4
 #: embedding size at which the hypotheses are compared
 DEFAULT_SELECT_SIZE = 12
+#: size at which candidate maps are finished and their orientation tested
+DEFAULT_ORIENT_SIZE = 30
 #: ZoomOut's size increment
 DEFAULT_STEP = 2
 #: source vertices ZoomOut matches onto before its last step (half as many target vertices)
 SAMPLE = 1000
+#: rigid residual (unit-area embeddings, size ``k_orient``) below which a self-map counts as
+#: the shape's own reflection: 0.40 to 0.46 for three FAUST people, 1.7 for a bumpy
+#: ellipsoid that has no mirror symmetry (``tests/matching/test_meshes.py``)
+REFLECTION_RESIDUAL = 1.0
+#: a candidate that keeps the orientation is chosen only if its rigid residual is at most this
+#: times the smallest of all candidates (on FAUST the truth and its mirror image differ by up
+#: to 2.2 times either way; other candidates of a shape without symmetry, far more)
+RESIDUAL_RATIO = 3.0
+#: residual below which two maps count as equally good (an exact isometry and its mirror
+#: image score 0 to rounding; FAUST pairs 1 and more)
+RESIDUAL_FLOOR = 0.01
+#: ZoomOut steps at the final size on every vertex
+FULL_ROUNDS = 2
 #: functional map size of a descriptor-based hypothesis
 DEFAULT_DESCRIPTOR_SIZE = 10
 #: energies of the wave kernel signature
@@ -155,8 +174,8 @@ def _weights(target: Embedding, rows: np.ndarray) -> np.ndarray:
 def _fit(source, target, p2p, rows, k) -> np.ndarray:
     """(k, k) ``C`` with ``Phi_t[rows] C ~ Phi_s[p2p]``: the projection on all vertices,
     weighted least squares on a subsample (exact for an exact map on any subsample)."""
-    if len(rows) == target.n:
-        return target.basis[:, :k].T @ (target.mass[:, None] * source.basis[p2p, :k])
+    if len(rows) == target.n:  # every vertex, in any order
+        return target.basis[rows, :k].T @ (target.mass[rows, None] * source.basis[p2p, :k])
     phi = target.basis[rows, :k]
     weighted = _weights(target, rows)[:, None] * phi
     # normal equations: the weighted sample Gram matrix is close to I, well conditioned
@@ -243,32 +262,78 @@ def _check_size(value, low: int, high: int, name: str) -> int:
     return int(value)
 
 
-def match(
-    source,
-    target,
-    *,
-    initial_map=None,
-    source_descriptors=None,
-    target_descriptors=None,
-    sign_search: int = DEFAULT_SIGN_SEARCH,
-    k_select: int = DEFAULT_SELECT_SIZE,
-    k_final: int | None = None,
-    step: int = DEFAULT_STEP,
-    wks: bool = True,
-    commutativity: float = DEFAULT_COMMUTATIVITY,
-    source_surface=None,
-    target_surface=None,
-    source_extra=None,
-    target_extra=None,
-    extra_weight: float = DEFAULT_WEIGHT,
-) -> np.ndarray:
-    """For each target vertex, the source vertex it corresponds to.
+@dataclass(frozen=True)
+class Correspondence:
+    """A map and what the matcher knows about it.
+
+    Attributes
+    ----------
+    map : (n_target,) int64
+        Source vertex of every target vertex.
+    orientation : str
+        ``"kept"`` (the map keeps the surfaces' orientation), ``"kept, mirror image undone"``
+        (the intrinsic choice was a mirror image, composed with the source's own reflection),
+        ``"not found"`` (no candidate kept it: the intrinsic choice is returned) or
+        ``"not tested"`` (no surfaces given).
+    agreement : float or None
+        ``orientation_agreement`` of the returned map (+1 keeps, -1 reflects); None untested.
+    candidates : int
+        Distinct maps finished and compared at the orientation stage (1 when untested).
+    seconds : dict
+        Wall seconds of the stages: ``hypotheses``, ``orientation``, ``refinement``.
+    """
+
+    map: np.ndarray
+    orientation: str
+    agreement: float | None
+    candidates: int
+    seconds: dict
+
+
+def _unit_area(embedding: Embedding) -> Embedding:
+    """The same eigenfunctions for the shape scaled to unit total mass (area): rows of two
+    shapes of any sizes are then on one scale."""
+    total = float(embedding.mass.sum())
+    return Embedding(
+        embedding.basis * np.sqrt(total), embedding.eigenvalues * total, embedding.mass / total
+    )
+
+
+def _spread_points(embedding: Embedding, shape: Surface | None) -> np.ndarray:
+    """Where the sample is spread: the surface's vertices, else the embedding's first 8
+    eigenfunctions over the square roots of their eigenvalues (Rustamov's GPS)."""
+    if shape is not None:
+        return shape.vertices
+    k = min(8, embedding.m)
+    scale = np.sqrt(embedding.eigenvalues[:k]) if _has_spectrum(embedding) else np.ones(k)
+    return embedding.basis[:, :k] / scale
+
+
+def match(source, target, **options) -> np.ndarray:
+    """For each target vertex, the source vertex it corresponds to: ``match_details(...).map``.
+
+    Takes the arguments of ``match_details``.
+
+    Returns
+    -------
+    (n_target,) int64
+        Source vertex ids.
+    """
+    return match_details(source, target, **options).map
+
+
+def match_details(source, target, **options) -> Correspondence:
+    """For each target vertex, the source vertex it corresponds to, with the verdicts.
+
+    Runs with one BLAS thread: its matrix products are small, and more threads only spin
+    (ten times slower on two busy cores).
 
     Parameters
     ----------
     source, target : Embedding or (n, m) array
-        The shapes' embeddings (``spectral_embedding``, ``metric_embedding``); a plain array
-        is taken as Euclidean-orthonormal columns.
+        The shapes' embeddings (``mesh_embedding``, ``reduced_mesh_embedding``,
+        ``metric_embedding``); a plain array is taken as Euclidean-orthonormal columns. The
+        shapes' sizes do not matter (each is rescaled to unit area first).
     initial_map : (n_target,) int, optional
         A first guess (source vertex per target vertex): one more hypothesis.
     source_descriptors, target_descriptors : (n, p) float, optional
@@ -279,11 +344,17 @@ def match(
         hypotheses); 0 for none (then give an initial map or descriptors). At most
         ``k_select``.
     k_select : int
-        Embedding size at which hypotheses are compared; at most ``k_final``.
+        Embedding size at which hypotheses are compared; at most ``k_orient``.
+    k_orient : int
+        Size at which candidate maps are finished and their orientation tested; at most
+        ``k_final``.
     k_final : int, optional
         Final ZoomOut size, default the smaller embedding dimension.
     step : int
-        ZoomOut's size increment (both stages).
+        ZoomOut's size increment (every stage).
+    samples : int >= 8
+        Source vertices (farthest-point order) the stages before the last match onto;
+        half as many target vertices are matched. All vertices when fewer.
     wks : bool
         Without descriptors, use each shape's ``wave_kernel_signature`` for the descriptor
         hypothesis (when both embeddings have positive, distinct eigenvalues).
@@ -291,28 +362,55 @@ def match(
         Weight of the Laplacian term of the descriptor hypothesis (``functional_map``).
     source_surface, target_surface : (vertices, faces) or orientation.Surface, optional
         Both or neither: the shapes' triangle meshes, whose orientation decides between a map
-        and its mirror image (module notes, step 5). Vertex i of a mesh is row i of its
+        and its mirror image (module notes, step 4). Vertex i of a mesh is row i of its
         embedding. Without them the choice is intrinsic only, and a bilaterally symmetric
         shape may come out mirrored.
     source_extra, target_extra : Embedding or (n, q) array, optional
         Both or neither: a second pair of embeddings of the same vertices, orthonormal in the
         same inner product as the first (a learned metric's, beside the spectral ones; plain
         arrays only beside plain arrays), in which the final map is refined jointly with the
-        first ``k_final`` eigenvectors, with weight ``extra_weight`` (module notes, step 6;
-        ``joint.joint_refine``).
+        first ``min(k_final, q)`` eigenvectors, with weight ``extra_weight`` (module notes,
+        step 6; ``joint.joint_refine``).
 
     Returns
     -------
-    (n_target,) int64
-        Source vertex ids.
+    Correspondence
     """
+    with threadpool_limits(limits=1, user_api="blas"):
+        return _match_details(source, target, **options)
+
+
+def _match_details(
+    source,
+    target,
+    *,
+    initial_map=None,
+    source_descriptors=None,
+    target_descriptors=None,
+    sign_search: int = DEFAULT_SIGN_SEARCH,
+    k_select: int = DEFAULT_SELECT_SIZE,
+    k_orient: int = DEFAULT_ORIENT_SIZE,
+    k_final: int | None = None,
+    step: int = DEFAULT_STEP,
+    samples: int = SAMPLE,
+    wks: bool = True,
+    commutativity: float = DEFAULT_COMMUTATIVITY,
+    source_surface=None,
+    target_surface=None,
+    source_extra=None,
+    target_extra=None,
+    extra_weight: float = DEFAULT_WEIGHT,
+) -> Correspondence:
+    """``match_details`` without the thread limit."""
     source = _embedding(source, "source")
     target = _embedding(target, "target")
     m = min(source.m, target.m)
     k_final = m if k_final is None else _check_size(k_final, 1, m, "k_final")
-    k_select = min(_check_size(k_select, 1, 10**6, "k_select"), k_final)
+    k_orient = min(_check_size(k_orient, 1, 10**6, "k_orient"), k_final)
+    k_select = min(_check_size(k_select, 1, 10**6, "k_select"), k_orient)
     sign_search = min(_check_size(sign_search, 0, 8, "sign_search"), k_select)
     step = _check_size(step, 1, 10**6, "step")
+    samples = _check_size(samples, 8, 10**9, "samples")
     if (source_descriptors is None) != (target_descriptors is None):
         raise InvalidInputError("give descriptors for both shapes or for neither")
     if (source_surface is None) != (target_surface is None):
@@ -326,7 +424,7 @@ def match(
         source_extra = _embedding(source_extra, "second source")
         target_extra = _embedding(target_extra, "second target")
         check_second(source, target, source_extra, target_extra, extra_weight)
-        best = match(
+        found = _match_details(
             source,
             target,
             initial_map=initial_map,
@@ -334,16 +432,34 @@ def match(
             target_descriptors=target_descriptors,
             sign_search=sign_search,
             k_select=k_select,
+            k_orient=k_orient,
             k_final=k_final,
             step=step,
+            samples=samples,
             wks=wks,
             commutativity=commutativity,
             source_surface=source_surface,
             target_surface=target_surface,
         )
-        source, target = source.truncated(k_final), target.truncated(k_final)
-        return joint_refine(source, target, best, source_extra, target_extra, extra_weight)
+        k = min(k_final, source_extra.m, target_extra.m)
+        start = time.perf_counter()
+        refined = joint_refine(
+            source.truncated(k),
+            target.truncated(k),
+            found.map,
+            source_extra,
+            target_extra,
+            extra_weight,
+        )
+        seconds = {**found.seconds, "joint": time.perf_counter() - start}
+        agreement = (
+            None if source_surface is None else _agreement(refined, source_surface, target_surface)
+        )
+        return Correspondence(refined, found.orientation, agreement, found.candidates, seconds)
 
+    started = time.perf_counter()
+    source_input, target_input = source, target
+    source, target = _unit_area(source), _unit_area(target)
     # hypotheses: (starting size, functional map or None, point map or None)
     hypotheses = [
         (sign_search, np.diag(signs), None)
@@ -353,8 +469,8 @@ def match(
     if initial_map is not None:
         hypotheses.append((1, None, _check_map(initial_map, target.n, source.n)))
     if source_descriptors is None and wks and _has_spectrum(source) and _has_spectrum(target):
-        source_descriptors = wave_kernel_signature(source)
-        target_descriptors = wave_kernel_signature(target)
+        source_descriptors = wave_kernel_signature(source_input)
+        target_descriptors = wave_kernel_signature(target_input)
     if source_descriptors is not None:
         fs = _check_descriptors(source_descriptors, source.n, "source")
         ft = _check_descriptors(target_descriptors, target.n, "target")
@@ -367,12 +483,20 @@ def match(
     if not hypotheses:
         raise InvalidInputError("sign_search = 0 needs an initial map or descriptors")
 
-    # sampled stage: target vertices ``rows`` onto source vertices ``columns``; rows are
-    # every other column id, so that a shape matched to itself stays exactly itself
-    columns = _sample(source.n, SAMPLE)
-    rows = _sample(target.n, SAMPLE)[::2]
-    if len(rows) < 4 * k_final:  # too few samples to fit C: use every vertex
+    # sampled stages: target vertices ``rows`` onto source vertices ``columns``; the rows are
+    # the first half of the target's own spread order, so that a shape matched to itself
+    # stays exactly itself
+    big = 2 * samples
+    order_s = spread_sample(_spread_points(source, source_surface), big)
+    order_t = spread_sample(_spread_points(target, target_surface), big)
+    columns, rows = order_s[:samples], order_t[: max(samples // 2, 1)]
+    if len(rows) < 4 * k_orient:  # too few samples to fit C: use every vertex
         columns, rows = np.arange(source.n), np.arange(target.n)
+    wide_columns, wide_rows = order_s, order_t[: max(big // 2, 1)]
+    if len(wide_rows) < 4 * k_final:
+        wide_columns, wide_rows = np.arange(source.n), np.arange(target.n)
+    stages = _Stages(source, target, rows, columns, k_select, k_orient, k_final, step)
+    stages.wide = (wide_rows, wide_columns)  # twice the sample, for the last stage
 
     def point_map(C, p2p):
         if p2p is not None:
@@ -380,43 +504,83 @@ def match(
         return nearest_rows(source, C, target.basis[rows, : C.shape[0]], columns)[1]
 
     starts = [(min(k + step, k_select), point_map(C, p2p)) for k, C, p2p in hypotheses]
-    stages = _Stages(source, target, rows, columns, k_select, k_final, step)
     refined, order = stages.refine(starts)
     best = stages.finish(refined[order[0]])
-    if source_surface is None:
-        return best
+    seconds = {"hypotheses": time.perf_counter() - started}
+    started = time.perf_counter()
+    verdict, candidates = "not tested", 1
+    if source_surface is not None:
+        best, verdict, candidates = _oriented(
+            stages, refined, order, best, source_surface, target_surface, sign_search
+        )
+    seconds["orientation"] = time.perf_counter() - started
+    started = time.perf_counter()
+    final = stages.complete(best)
+    seconds["refinement"] = time.perf_counter() - started
+    agreement = (
+        None if source_surface is None else _agreement(final, source_surface, target_surface)
+    )
+    return Correspondence(final, verdict, agreement, candidates, seconds)
 
-    def agreement(p2p: np.ndarray) -> float:
-        return orientation_agreement(p2p, source_surface, target_surface)
 
+def _agreement(p2p: np.ndarray, source_surface: Surface, target_surface: Surface) -> float:
+    return orientation_agreement(p2p, source_surface, target_surface)
+
+
+def _oriented(stages, refined, order, best, source_surface, target_surface, sign_search):
+    """(sampled map, verdict, candidates): of the finished candidates (module notes, step 4),
+    the one that keeps the orientation with the least area distortion."""
+
+    def agreement(sampled: np.ndarray) -> float:
+        return _agreement(stages.upsampled(sampled), source_surface, target_surface)
+
+    source, target, rows, columns = stages.source, stages.target, stages.rows, stages.columns
     finals = [best, *(stages.finish(refined[i]) for i in order[1:ORIENTATION_TRIES])]
-    C = _fit(source, target, best[rows], rows, k_select)
-    for j in range(k_select):  # the best map with one source eigenvector's sign flipped
+    C = _fit(source, target, best, rows, stages.k_select)
+    for j in range(stages.k_select):  # the best map with one source eigenvector's sign flipped
         flipped = C.copy()
         flipped[:, j] *= -1
-        start = nearest_rows(source, flipped, target.basis[rows, :k_select], columns)[1]
+        start = nearest_rows(source, flipped, target.basis[rows, : stages.k_select], columns)[1]
         finals.append(stages.finish(start))
     finals = list({p2p.tobytes(): p2p for p2p in finals}.values())  # many candidates agree
     scores = [agreement(p2p) for p2p in finals]
+    undone = len(finals)
     mirrored = [p2p for p2p, a in zip(finals, scores, strict=True) if a < -KEEPS_ORIENTATION]
     if mirrored:  # undo mirror images by the source's own reflection
-        reflection = _self_reflection(source, source_surface, sign_search, k_select, k_final, step)
+        reflection = _self_reflection(stages, source_surface, sign_search)
         if reflection is not None:
             for p2p in mirrored:
-                finals.append(_zoomout(source, target, reflection[p2p], k_final, k_final))
+                k = stages.k_orient
+                finals.append(
+                    _zoomout(source, target, reflection[p2p], k, k, 1, rows, stages.columns)
+                )
                 scores.append(agreement(finals[-1]))
-    kept = [p2p for p2p, a in zip(finals, scores, strict=True) if a > KEEPS_ORIENTATION]
-    return min(kept, key=stages.area_distortion) if kept else best  # else: the intrinsic choice
+    residuals = [
+        _rigid_residual(source, target, p2p, rows, stages.k_orient, columns) for p2p in finals
+    ]
+    plausible = RESIDUAL_RATIO * max(min(residuals), RESIDUAL_FLOOR)
+    kept = [
+        (stages.area_distortion(p2p), i)
+        for i, (p2p, a, r) in enumerate(zip(finals, scores, residuals, strict=True))
+        if a > KEEPS_ORIENTATION and r <= plausible
+    ]
+    if not kept:
+        return best, "not found", len(finals)
+    chosen = min(kept)[1]
+    verdict = "kept" if chosen < undone else "kept, mirror image undone"
+    return finals[chosen], verdict, len(finals)
 
 
 class _Stages:
     """The matcher's stages for one pair: hypotheses refined at ``k_select`` on the sampled
-    target ``rows`` (onto source ``columns``), then refined maps finished on every vertex."""
+    target ``rows`` (onto source ``columns``), candidates finished at ``k_orient`` on the
+    sample, the chosen one completed to ``k_final`` and carried to every vertex."""
 
-    def __init__(self, source, target, rows, columns, k_select, k_final, step):
+    def __init__(self, source, target, rows, columns, k_select, k_orient, k_final, step):
         self.source, self.target = source, target
         self.rows, self.columns = rows, columns
-        self.k_select, self.k_final, self.step = k_select, k_final, step
+        self.k_select, self.k_orient, self.k_final, self.step = k_select, k_orient, k_final, step
+        self._cells = None
 
     def refine(self, starts) -> tuple[list[np.ndarray], list[int]]:
         """ZoomOut of each ``(size, sampled map)`` to ``k_select``; the maps, and their order
@@ -436,51 +600,101 @@ class _Stages:
         return refined, [int(i) for i in np.argsort(residuals, kind="stable")]
 
     def finish(self, sampled: np.ndarray) -> np.ndarray:
-        """(n_target,) map: ZoomOut of a sampled map to ``k_final``, then on all vertices."""
-        source, target = self.source, self.target
-        sampled = _zoomout(
-            source,
-            target,
+        """(rows,) sampled map: ZoomOut from ``k_select`` to ``k_orient`` on the sample."""
+        return _zoomout(
+            self.source,
+            self.target,
             sampled,
             self.k_select + self.step,
-            self.k_final,
+            self.k_orient,
             self.step,
             self.rows,
             self.columns,
         )
-        p2p = map_from_functional(
-            source, target, _fit(source, target, sampled, self.rows, self.k_final)
-        )
-        return _zoomout(source, target, p2p, self.k_final, self.k_final)
 
-    def area_distortion(self, p2p: np.ndarray) -> float:
-        """In [0, 2]: L1 distance between the source's vertex areas and the target's carried
-        over by a full map (both as fractions of their totals); 0 if it preserves area."""
+    def upsampled(self, sampled: np.ndarray) -> np.ndarray:
+        """(n_target,) every target vertex onto the source sample, through the sampled map's
+        functional map of size ``k_orient``."""
+        k = self.k_orient
+        C = _fit(self.source, self.target, sampled, self.rows, k)
+        return nearest_rows(self.source, C, self.target.basis[:, :k], self.columns)[1]
+
+    def complete(self, sampled: np.ndarray) -> np.ndarray:
+        """(n_target,) map: the sampled map carried to the wider sample at ``k_orient``,
+        ZoomOut from ``k_orient`` to ``k_final`` there, then the functional map carried to
+        every vertex and ``FULL_ROUNDS`` ZoomOut steps on all of them."""
         source, target = self.source, self.target
-        carried = np.bincount(p2p, weights=target.mass, minlength=source.n) / target.mass.sum()
-        return float(np.abs(carried - source.mass / source.mass.sum()).sum())
+        rows, columns = self.wide
+        k = self.k_orient
+        C = _fit(source, target, sampled, self.rows, k)
+        wide = nearest_rows(source, C, target.basis[rows, :k], columns)[1]
+        wide = _zoomout(source, target, wide, k + self.step, self.k_final, self.step, rows, columns)
+        p2p = map_from_functional(source, target, _fit(source, target, wide, rows, self.k_final))
+        rounds = FULL_ROUNDS if source.n * target.n <= EXACT_PAIRS else 0  # large: too costly
+        for _ in range(rounds):
+            p2p = _zoomout(source, target, p2p, self.k_final, self.k_final)
+        return p2p
+
+    def area_distortion(self, sampled: np.ndarray) -> float:
+        """In [0, 2]: L1 distance between the areas of the source sample's cells (each source
+        vertex joins its nearest sample vertex in the embedding) and the target's areas
+        carried over by the upsampled map (both as fractions of their totals); 0 if the map
+        preserves area."""
+        source, target = self.source, self.target
+        if self._cells is None:
+            k = self.k_orient
+            home = nearest(source.basis[self.columns, :k], source.basis[:, :k])[1]
+            self._cells = np.bincount(home, weights=source.mass, minlength=len(self.columns))
+            self._cells /= self._cells.sum()
+            self._index = np.full(source.n, -1)
+            self._index[self.columns] = np.arange(len(self.columns))
+        carried = np.bincount(
+            self._index[self.upsampled(sampled)],
+            weights=target.mass,
+            minlength=len(self.columns),
+        )
+        return float(np.abs(carried / carried.sum() - self._cells).sum())
 
 
-def _self_reflection(source, surface, sign_search, k_select, k_final, step):
-    """(n,) the source's own mirror map (a self-map that reverses its orientation, closest to
-    an isometry), or None when none of the best sign patterns gives one."""
+def _self_reflection(stages: _Stages, surface: Surface, sign_search: int):
+    """(n_source,) the source's own mirror map on its sample (a self-map that reverses its
+    orientation, closest to an isometry; defined on the sample vertices ``stages.columns``),
+    or None when none of the best sign patterns gives one."""
+    source, columns = stages.source, stages.columns
     sign_search = max(sign_search, 1)
-    columns = _sample(source.n, SAMPLE)
-    rows = columns[::2]
-    if len(rows) < 4 * k_final:
-        columns = rows = np.arange(source.n)
-    stages = _Stages(source, source, rows, columns, k_select, k_final, step)
+    own = _Stages(
+        source,
+        source,
+        columns,
+        columns,
+        stages.k_select,
+        stages.k_orient,
+        stages.k_final,
+        stages.step,
+    )
     starts = [
         (
-            min(sign_search + step, k_select),
-            nearest_rows(source, np.diag(signs), source.basis[rows, :sign_search], columns)[1],
+            min(sign_search + stages.step, stages.k_select),
+            nearest_rows(source, np.diag(signs), source.basis[columns, :sign_search], columns)[1],
         )
         for signs in itertools.product((1.0, -1.0), repeat=sign_search)
         if min(signs) < 0  # all + is the identity
     ]
-    refined, order = stages.refine(starts)
-    finals = [stages.finish(refined[i]) for i in order[:ORIENTATION_TRIES]]
-    reflections = [
-        p2p for p2p in finals if orientation_agreement(p2p, surface, surface) < -KEEPS_ORIENTATION
+    refined, order = own.refine(starts)
+    found = []
+    for i in order[:ORIENTATION_TRIES]:
+        sampled = own.finish(refined[i])
+        if orientation_agreement(own.upsampled(sampled), surface, surface) < -KEEPS_ORIENTATION:
+            found.append(sampled)
+    found = [
+        p2p
+        for p2p in found
+        if _rigid_residual(source, source, p2p, columns, stages.k_orient, columns)
+        < REFLECTION_RESIDUAL
     ]
-    return min(reflections, key=stages.area_distortion) if reflections else None
+    if not found:
+        return None
+    best = min(found, key=own.area_distortion)
+    reflection = np.arange(source.n)
+    reflection[columns] = best
+    return reflection

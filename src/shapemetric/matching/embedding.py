@@ -35,6 +35,15 @@ from shapemetric.errors import InvalidInputError
 DEFAULT_DIMENSION = 30
 #: weight of the salient affinity in A = (1 - theta) C + theta S (§4.2.3)
 DEFAULT_THETA = 0.1
+#: spectral embedding size for matching: the final size of ZoomOut (Melzi et al. 2019 refine
+#: to 100-120 on FAUST)
+ZOOMOUT_DIMENSION = 120
+#: vertices above which a mesh is embedded through a reduced basis (``reduced_mesh_embedding``)
+LARGE_MESH = 20_000
+#: size of the reduced basis
+REDUCED_SAMPLES = 5_000
+#: nearest samples each vertex blends in the reduced basis
+REDUCED_NEIGHBOURS = 6
 
 
 @dataclass(frozen=True)
@@ -315,3 +324,113 @@ def metric_embedding(
                 K_s.toarray() if sp.issparse(K_s) else K_s
             )
     return _laplacian_embedding(K, mass, m)
+
+
+def spread_sample(points, size: int, pool: int = 20) -> np.ndarray:
+    """(min(size, n),) ids of points spread over a shape: farthest-point order from point 0.
+
+    Every prefix of the order is itself spread out, and the same points give the same ids.
+    Above ``pool * size`` points the farthest points are taken among an evenly spaced subset
+    of that many.
+
+    Parameters
+    ----------
+    points : (n, d) float
+        Vertex positions (any units) or embedding rows.
+    size : int
+    pool : int
+        Candidates per sample point.
+    """
+    points = np.asarray(points, dtype=np.float64)
+    n = len(points)
+    ids = np.arange(n)
+    if n > pool * size:
+        ids = np.unique(np.linspace(0, n - 1, pool * size).astype(np.int64))
+    candidates = points[ids]
+    size = min(size, len(ids))
+    out = np.empty(size, dtype=np.int64)
+    out[0] = 0
+    distance = np.einsum("ij,ij->i", candidates - candidates[0], candidates - candidates[0])
+    for i in range(1, size):
+        out[i] = int(np.argmax(distance))
+        step = candidates - candidates[out[i]]
+        np.minimum(distance, np.einsum("ij,ij->i", step, step), out=distance)
+    return ids[out]
+
+
+def reduced_mesh_embedding(
+    vertices,
+    faces,
+    m: int = DEFAULT_DIMENSION,
+    samples: int = REDUCED_SAMPLES,
+) -> Embedding:
+    """``mesh_embedding`` of a large mesh, from a reduced basis (Rayleigh-Ritz).
+
+    ``samples`` vertices are spread over the mesh (``spread_sample``); every vertex blends
+    its ``REDUCED_NEIGHBOURS`` nearest samples (weights ``(1 - d / d_next)^2``, normalised to
+    sum 1, so constants stay in the span): an (n, s) sparse ``P``. The eigenproblem of
+    ``P^T L P`` with the lumped mass ``P^T B 1`` gives ``m + 1`` reduced eigenvectors; their
+    span ``P Phi_r`` is then solved exactly against the full mesh's cotangent Laplacian ``L``
+    and vertex areas ``B`` (an (m + 1)-square problem), the constant dropped. The result has
+    one row per vertex, like ``mesh_embedding``; its low eigenfunctions match the full ones
+    closely (the approach of Nasikun et al. 2018). The cost is about that of the full
+    Laplacian plus an ``s``-vertex eigenproblem.
+
+    Parameters
+    ----------
+    vertices : (n, 3) float
+    faces : (F, 3) int
+    m : int
+        Eigenvectors kept, after dropping the constant.
+    samples : int
+        Size ``s`` of the reduced basis (all vertices when n is not larger: then this is
+        ``mesh_embedding``).
+    """
+    from scipy.spatial import cKDTree
+
+    from shapemetric.mesh.curvature import surface_laplacian
+    from shapemetric.mesh.validate import validate_shape
+
+    shape = validate_shape(vertices, faces)
+    if shape.faces is None:
+        raise InvalidInputError("a reduced mesh embedding needs (F, 3) triangle faces")
+    if shape.unreferenced.any():
+        raise InvalidInputError(
+            f"{int(shape.unreferenced.sum())} vertices are used by no face; remove them first"
+        )
+    n = len(shape.vertices)
+    if n <= samples:
+        return mesh_embedding(shape.vertices, shape.faces, m=m)
+    _check_dimension(m, samples)
+    laplacian, mass = surface_laplacian(shape.vertices, shape.faces)
+    if np.any(mass <= 0):
+        raise InvalidInputError("the mesh has vertices of zero area")
+    chosen = spread_sample(shape.vertices, samples, pool=4)
+    distance, nearest = cKDTree(shape.vertices[chosen]).query(
+        shape.vertices, k=REDUCED_NEIGHBOURS + 1
+    )
+    reach = np.maximum(distance[:, -1:], 1e-300)
+    weights = (1.0 - distance[:, :-1] / reach) ** 2
+    weights /= weights.sum(axis=1, keepdims=True)
+    P = sp.csr_matrix(
+        (
+            weights.ravel(),
+            nearest[:, :-1].ravel(),
+            np.arange(0, n * REDUCED_NEIGHBOURS + 1, REDUCED_NEIGHBOURS),
+        ),
+        shape=(n, len(chosen)),
+    )
+    reduced_mass = P.T @ mass
+    _, reduced = _smallest_eigenpairs(sp.csr_matrix(P.T @ laplacian @ P), reduced_mass, m + 1)
+    span = P @ reduced  # (n, m + 1)
+    stiffness = span.T @ (laplacian @ span)
+    gram = span.T @ (mass[:, None] * span)
+    values, coefficients = scipy.linalg.eigh((stiffness + stiffness.T) / 2, (gram + gram.T) / 2)
+    basis = span @ coefficients[:, 1:]  # the smallest Ritz value is the constant's
+    constant = np.ones(n) / np.sqrt(mass.sum())
+    basis -= np.outer(constant, constant @ (mass[:, None] * basis))
+    gram = basis.T @ (mass[:, None] * basis)
+    basis = scipy.linalg.solve_triangular(np.linalg.cholesky(gram), basis.T, lower=True).T
+    largest = np.argmax(np.abs(basis), axis=0)
+    basis *= np.sign(basis[largest, np.arange(m)])
+    return Embedding(np.ascontiguousarray(basis), np.clip(values[1:], 0.0, None), mass)

@@ -8,12 +8,16 @@ target vertex. A leaf of ``matching``: the matcher and the joint refinement both
 from __future__ import annotations
 
 import numpy as np
-from scipy.spatial import cKDTree
 
 from shapemetric.matching.embedding import Embedding
 
-#: nearest-neighbour queries above which cKDTree uses all cores
-PARALLEL_QUERIES = 2000
+#: query x point pairs above which ``nearest`` searches in two levels (about 0.1 s of BLAS
+#: work each way on 2 cores)
+EXACT_PAIRS = 10**8
+#: distance entries per block of the brute-force search (32 MB of float64)
+BLOCK = 4 * 10**6
+#: nearest coarse centres whose members a query of the two-level search compares against
+NEIGHBOUR_CENTRES = 4
 #: weight of the Laplacian commutativity term (dimensionless, see ``functional_map``)
 DEFAULT_COMMUTATIVITY = 1e-1
 
@@ -49,16 +53,89 @@ def functional_map(
     return C
 
 
+def _brute(points: np.ndarray, queries: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(squared distances, ids) of each query's nearest point: one single-precision matrix
+    product per block (ids from float32 dot products; distances recomputed in float64)."""
+    p32 = points.astype(np.float32)
+    squares = np.einsum("ij,ij->i", p32, p32)
+    ids = np.empty(len(queries), dtype=np.int64)
+    block = max(1, BLOCK // max(len(points), 1))
+    for start in range(0, len(queries), block):
+        q = queries[start : start + block].astype(np.float32)
+        d = q @ p32.T
+        d *= -2.0
+        d += squares[None, :]
+        ids[start : start + block] = np.argmin(d, axis=1)
+    step = points[ids] - queries
+    return np.einsum("ij,ij->i", step, step), ids
+
+
+def _two_level(points: np.ndarray, queries: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Nearest points through about ``4 sqrt(P)`` evenly spaced centres: every point joins
+    its nearest centre; a query compares against the members of its nearest centre and of
+    that centre's ``NEIGHBOUR_CENTRES`` nearest centres. Exact unless a query's nearest point
+    lies beyond all of them (rare for the smooth embeddings matched here)."""
+    n = len(points)
+    centres = np.unique(np.linspace(0, n - 1, min(n, int(4 * np.sqrt(n)))).astype(np.int64))
+    home = _brute(points[centres], points)[1]
+    members = np.split(
+        np.argsort(home, kind="stable"), np.cumsum(np.bincount(home, minlength=len(centres)))[:-1]
+    )
+    around = np.argsort(_pairwise(points[centres], points[centres]), axis=1)[
+        :, : NEIGHBOUR_CENTRES + 1
+    ]
+    nearest_centre = _brute(points[centres], queries)[1]
+    d2 = np.empty(len(queries))
+    ids = np.empty(len(queries), dtype=np.int64)
+    for c in np.unique(nearest_centre):
+        asking = np.flatnonzero(nearest_centre == c)
+        candidates = np.concatenate([members[a] for a in around[c]])
+        d2[asking], j = _brute(points[candidates], queries[asking])
+        ids[asking] = candidates[j]
+    return d2, ids
+
+
+def _pairwise(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """(len(a), len(b)) squared distances."""
+    return np.einsum("ij,ij->i", a, a)[:, None] - 2.0 * (a @ b.T) + np.einsum("ij,ij->i", b, b)
+
+
+def nearest(points: np.ndarray, queries: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(distances, ids): each query's nearest point, Euclidean.
+
+    Parameters
+    ----------
+    points : (P, d) float
+    queries : (Q, d) float
+
+    Returns
+    -------
+    distances : (Q,) float, in the points' units
+    ids : (Q,) int64 rows of ``points``
+
+    Notes
+    -----
+    Brute force by matrix products (BLAS; in the 12 to 100 dimensions of spectral embeddings a
+    k-d tree visits most of its leaves anyway); above ``EXACT_PAIRS`` query-point pairs, a
+    two-level search (``_two_level``) that keeps large meshes near linear time.
+    """
+    points = np.ascontiguousarray(points, dtype=np.float64)
+    queries = np.ascontiguousarray(queries, dtype=np.float64)
+    if len(points) * len(queries) > EXACT_PAIRS and len(points) > 16 * NEIGHBOUR_CENTRES**2:
+        d2, ids = _two_level(points, queries)
+    else:
+        d2, ids = _brute(points, queries)
+    return np.sqrt(d2), ids
+
+
 def nearest_rows(source: Embedding, C: np.ndarray, target_rows: np.ndarray, columns=None):
     """(distances, source ids) of ``target_rows`` (p, k_t) among the rows of ``Phi_s C^T``
     (only source vertices ``columns`` when given)."""
     basis = (
         source.basis[:, : C.shape[1]] if columns is None else source.basis[columns, : C.shape[1]]
     )
-    workers = -1 if len(target_rows) > PARALLEL_QUERIES else 1  # threads cost ~1 ms to start
-    distances, ids = cKDTree(basis @ C.T).query(target_rows, workers=workers)
-    ids = ids.astype(np.int64)
-    return distances, (ids if columns is None else columns[ids])
+    distances, ids = nearest(basis @ C.T, target_rows)
+    return distances, (ids if columns is None else np.asarray(columns)[ids])
 
 
 def map_from_functional(source: Embedding, target: Embedding, C: np.ndarray) -> np.ndarray:

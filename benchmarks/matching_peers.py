@@ -1,0 +1,209 @@
+"""Our matcher against pyFM (``pyfmaps``) on held-out FAUST people, side by side.
+
+Run from the repository root (``make matching-peers`` runs it)::
+
+    python benchmarks/matching_peers.py [--data DIR] [--pairs 12] [--page-only]
+
+Pairs: the ``test_pairs.txt`` pairs of two different people, both held out of the learned
+metric's training (people 7-9, ``learned.data.faust_split``), in file order, the first
+``--pairs`` (12). Each pair is matched by
+
+* **ours**: ``matching.meshes.match_meshes`` with its defaults (exact cotangent spectrum of
+  120 eigenfunctions, sign and WKS hypotheses, the orientation test, ZoomOut to 120 on a
+  spread sample, the map carried to every vertex), one BLAS thread;
+* **pyFM**: its README recipe (``TriMesh(area_normalize=True, center=True)``,
+  ``preprocess(descr_type="WKS", subsample_step=2)`` with its default 200 eigenpairs,
+  ``fit(K=35, w_descr=1, w_lap=0.1, w_dcomm=1, w_orient=1)``, ``zoomout_refine(nit=16,
+  step=5)`` to 115, ``get_p2p``), with its default threads;
+
+one pair after the other in one process, each timed from the loaded arrays to the map (the
+embeddings included). Both maps are scored by the same code: the Princeton protocol
+(``evaluate.matching.evaluate_case``: heat-method geodesic error on the source over
+sqrt(source area)), also against the mirror-image truth (a pair counts as *flipped* when the
+map is closer to the mirror image). Nothing here was tuned on these pairs: the matcher's
+settings were chosen on FAUST pairs of people 0-6.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import platform
+import time
+from pathlib import Path
+
+import numpy as np
+
+import pages
+from shapemetric.datasets.faust import ground_truth_points, read_faust_shape, read_pairs
+from shapemetric.evaluate.matching import (
+    GeodesicDistances,
+    MatchingCase,
+    evaluate_case,
+    surface_area,
+)
+from shapemetric.learned.data import faust_split
+from shapemetric.matching.meshes import match_meshes
+
+REPO = Path(__file__).resolve().parent.parent
+DATA = REPO / ".." / "shared" / "data" / "correspondence" / "bcicp" / "Dataset" / "FAUST"
+PAGE = pages.PAGES["matching-peers"]
+METHODS = ("ours", "pyFM")
+
+
+def held_out_pairs(data: Path, count: int) -> list[tuple[str, str]]:
+    """The first ``count`` test pairs of two different held-out people, in file order."""
+    pairs = read_pairs(data)
+    _, held_out = faust_split(sorted({n for pair in pairs for n in pair}))
+    group = set(held_out)
+
+    def person(name: str) -> int:
+        return int(name.rsplit("_", 1)[-1]) // 10
+
+    chosen = [p for p in pairs if p[0] in group and p[1] in group and person(p[0]) != person(p[1])]
+    return chosen[:count]
+
+
+def ours(source, target) -> tuple[np.ndarray, dict]:
+    found = match_meshes(source.vertices, source.faces, target.vertices, target.faces)
+    return found.map, {"orientation": found.orientation, "stages": found.seconds}
+
+
+def pyfm(source, target) -> tuple[np.ndarray, dict]:
+    from pyFM.functional import FunctionalMapping
+    from pyFM.mesh import TriMesh
+
+    mesh1 = TriMesh(source.vertices, source.faces, area_normalize=True, center=True)
+    mesh2 = TriMesh(target.vertices, target.faces, area_normalize=True, center=True)
+    model = FunctionalMapping(mesh1, mesh2)
+    model.preprocess(descr_type="WKS", subsample_step=2)
+    model.fit(K=35, w_descr=1e0, w_lap=1e-1, w_dcomm=1e0, w_orient=1e0)
+    refined = model.zoomout_refine(nit=16, step=5)
+    return np.asarray(model.get_p2p(refined), dtype=np.int64), {}  # mesh2 -> mesh1
+
+
+def _summary(rows: list[dict]) -> dict:
+    errors = np.array([r["mean_error"] for r in rows])
+    flipped = np.array([r["symmetric"]["flipped"] for r in rows])
+    seconds = np.array([r["seconds"] for r in rows])
+    return {
+        "pairs": len(rows),
+        "mean_error": float(errors.mean()),
+        "median_pair_error": float(np.median(errors)),
+        "worst_pair_error": float(errors.max()),
+        "flipped_pairs": int(flipped.sum()),
+        "mean_error_not_flipped": float(errors[~flipped].mean()) if (~flipped).any() else None,
+        "within_0.05": float(np.mean([r["curve"][20] for r in rows])),
+        "median_seconds": float(np.median(seconds)),
+        "mean_seconds": float(seconds.mean()),
+    }
+
+
+def markdown(report: dict) -> str:
+    s = report["summary"]
+    lines = [
+        f"{report['platform']}.",
+        "",
+        f"Pairs: the first {report['pairs_run']} `test_pairs.txt` pairs of two different "
+        "held-out people (7-9), first name the source. Methods and protocol: the module notes "
+        "of `benchmarks/matching_peers.py`; the peer is pyFM (`pyfmaps` "
+        f"{report['pyfm_version']}) with its README recipe. Seconds: from the loaded meshes to "
+        "the map, embeddings included, one pair at a time.",
+        "",
+        "| method | pairs | mean error | median pair | worst pair | flipped | mean, not flipped "
+        "| within 0.05 | median s / pair |",
+        "|---|---:|---:|---:|---:|---:|---:|---:|---:|",
+    ]
+    for name in METHODS:
+        r = s[name]
+        lines.append(
+            f"| {name} | {r['pairs']} | {r['mean_error']:.4f} | {r['median_pair_error']:.4f} | "
+            f"{r['worst_pair_error']:.4f} | {r['flipped_pairs']} | "
+            f"{r['mean_error_not_flipped']:.4f} | {r['within_0.05']:.3f} | "
+            f"{r['median_seconds']:.2f} |"
+        )
+    better = sum(
+        a["mean_error"] < b["mean_error"]
+        for a, b in zip(report["pairs"]["ours"], report["pairs"]["pyFM"], strict=True)
+    )
+    lines += [
+        "",
+        f"Ours is more accurate on {better} of {report['pairs_run']} pairs. Load average "
+        f"{report['load_start']} at the start, {report['load_end']} at the end (other work "
+        "shared the two cores).",
+        "",
+        "| source | target | ours | orientation | s | pyFM | s |",
+        "|---|---|---:|---|---:|---:|---:|",
+    ]
+    for a, b in zip(report["pairs"]["ours"], report["pairs"]["pyFM"], strict=True):
+        flip = " (flipped)"
+        lines.append(
+            f"| {a['source']} | {a['target']} | {a['mean_error']:.4f}"
+            f"{flip if a['symmetric']['flipped'] else ''} | {a['orientation']} | "
+            f"{a['seconds']:.2f} | {b['mean_error']:.4f}"
+            f"{flip if b['symmetric']['flipped'] else ''} | {b['seconds']:.2f} |"
+        )
+    return "\n".join(lines) + "\n"
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--data", type=Path, default=DATA, help="the FAUST folder")
+    parser.add_argument("--pairs", type=int, default=12, help="pairs (default 12)")
+    pages.add_arguments(parser)
+    args = parser.parse_args(argv)
+    if args.page_only:
+        pages.rerender(PAGE, markdown, args.results)
+        return 0
+    import importlib.metadata
+
+    record = pages.provenance(PAGE, argv)
+    load_start = ", ".join(f"{x:.2f}" for x in os.getloadavg())
+    data = args.data.resolve()
+    pairs = held_out_pairs(data, args.pairs)
+    results = {name: [] for name in METHODS}
+    for source_name, target_name in pairs:
+        source = read_faust_shape(data, source_name)
+        target = read_faust_shape(data, target_name)
+        distances = GeodesicDistances(source.vertices, source.faces, "heat")
+        area = surface_area(source.vertices, source.faces)
+        target_points, source_points = ground_truth_points(source, target)
+        mirror = ground_truth_points(source, target, symmetric=True)[1]
+        for name, method in zip(METHODS, (ours, pyfm), strict=True):
+            start = time.perf_counter()
+            predicted, extra = method(source, target)
+            seconds = time.perf_counter() - start
+            case = MatchingCase(
+                source_name, target_name, predicted, target_points, source_points, mirror, seconds
+            )
+            result = evaluate_case(case, distances, area)
+            result.update(extra)
+            results[name].append(result)
+            print(
+                f"{source_name} {target_name} {name}: {result['mean_error']:.4f} ({seconds:.2f} s)",
+                flush=True,
+            )
+    report = {
+        "provenance": record,
+        "dataset": "FAUST, BCICP 5k re-meshing (Ren et al. 2018)",
+        "platform": f"{platform.platform()}; Python {platform.python_version()}, numpy "
+        f"{np.__version__}",
+        "pyfm_version": importlib.metadata.version("pyfmaps"),
+        "pairs_run": len(pairs),
+        "load_start": load_start,
+        "load_end": ", ".join(f"{x:.2f}" for x in os.getloadavg()),
+        "summary": {name: _summary(rows) for name, rows in results.items()},
+        "pairs": results,
+    }
+    pages.write(PAGE, report, markdown(report), args.results)
+    for name in METHODS:
+        r = report["summary"][name]
+        print(
+            f"{name}: mean {r['mean_error']:.4f}, {r['flipped_pairs']} flipped, "
+            f"median {r['median_seconds']:.2f} s"
+        )
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

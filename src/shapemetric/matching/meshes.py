@@ -1,0 +1,207 @@
+"""Matching two triangle meshes as a user gives them: any size, several pieces, any scale.
+
+``match_meshes`` is the one call behind ``shapemetric match``:
+
+1. **Pieces.** Each mesh is split into connected components (by shared vertices); the largest
+   by area is matched and the result says so. Target vertices outside it (and vertices no
+   face uses) take the map of the nearest matched vertex in space.
+2. **Scale.** Each piece is scaled to unit area before its Laplacian is built, so two meshes
+   of very different sizes match as well as two of one size.
+3. **Size.** Up to ``LARGE_MESH`` vertices the embedding is the exact cotangent spectrum
+   (``mesh_embedding``); above, a reduced basis of ``REDUCED_SAMPLES`` spread vertices
+   (``reduced_mesh_embedding``), one row per vertex either way. The matcher then works on a
+   spread sample and carries the map to every vertex through its functional map (the last
+   step of ``correspond.match_details``).
+4. **Orientation.** With ``oriented`` (the default) the meshes' orientation tells a map from
+   its mirror image; a surface whose orientation is undefined (open and flat, or
+   inconsistently wound) is one clear error, naming ``--intrinsic``.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.sparse as sp
+from scipy.sparse.csgraph import connected_components
+from threadpoolctl import threadpool_limits
+
+from shapemetric.errors import InvalidInputError
+from shapemetric.matching.correspond import match_details
+from shapemetric.matching.embedding import (
+    LARGE_MESH,
+    REDUCED_SAMPLES,
+    ZOOMOUT_DIMENSION,
+    mesh_embedding,
+    reduced_mesh_embedding,
+)
+
+
+@dataclass(frozen=True)
+class MeshMatch:
+    """A map between two meshes and how it was found.
+
+    Attributes
+    ----------
+    map : (n_target,) int64
+        Source vertex (0-based, of the input source mesh) of every input target vertex.
+    orientation : str
+        ``correspond.Correspondence.orientation``: "kept", "kept, mirror image undone",
+        "not found" or "not tested".
+    agreement : float or None
+        Orientation agreement of the map on the matched pieces (+1 keeps, -1 reflects).
+    m : int
+        The spectral embedding size used.
+    reduced : bool
+        Whether either mesh was embedded through the reduced basis (more than
+        ``LARGE_MESH`` vertices).
+    notes : tuple of str
+        What the user should know: a piece dropped, vertices no face uses.
+    seconds : dict
+        Wall seconds: ``embedding``, the matcher's stages, ``total``.
+    """
+
+    map: np.ndarray
+    orientation: str
+    agreement: float | None
+    m: int
+    reduced: bool
+    notes: tuple[str, ...]
+    seconds: dict
+
+
+def _largest_piece(vertices: np.ndarray, faces: np.ndarray):
+    """(kept vertex ids, faces renumbered onto them, pieces) of the largest component by area."""
+    n = len(vertices)
+    edges = np.r_[faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]]
+    graph = sp.coo_matrix((np.ones(len(edges)), (edges[:, 0], edges[:, 1])), shape=(n, n))
+    count, label = connected_components(graph, directed=False)
+    used = np.zeros(n, dtype=bool)
+    used[faces.ravel()] = True
+    corners = vertices[faces]
+    areas = 0.5 * np.linalg.norm(
+        np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0]), axis=1
+    )
+    face_label = label[faces[:, 0]]
+    piece_area = np.bincount(face_label, weights=areas, minlength=count)
+    best = int(np.argmax(piece_area))
+    keep = np.flatnonzero((label == best) & used)
+    index = np.full(n, -1)
+    index[keep] = np.arange(len(keep))
+    pieces = len(np.unique(face_label))
+    return keep, index[faces[face_label == best]], pieces, piece_area[best] / piece_area.sum()
+
+
+def _prepare(vertices, faces, name: str):
+    from shapemetric.mesh.validate import validate_shape
+
+    shape = validate_shape(vertices, faces)
+    if shape.faces is None or len(shape.faces) == 0:
+        raise InvalidInputError(f"the {name} mesh has no triangle faces to match")
+    keep, piece_faces, pieces, fraction = _largest_piece(shape.vertices, shape.faces)
+    notes = []
+    if pieces > 1:
+        notes.append(
+            f"{name}: {pieces} separate pieces; matched the largest ({len(keep)} of "
+            f"{len(shape.vertices)} vertices, {100 * fraction:.0f} % of the area)"
+        )
+    elif len(keep) < len(shape.vertices):
+        notes.append(f"{name}: {len(shape.vertices) - len(keep)} vertices are used by no face")
+    points = shape.vertices[keep]
+    corners = points[piece_faces]
+    area = (
+        0.5
+        * np.linalg.norm(
+            np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0]), axis=1
+        ).sum()
+    )
+    points = (points - points.mean(axis=0)) / np.sqrt(area)  # unit area
+    return shape.vertices, keep, points, piece_faces, notes
+
+
+def match_meshes(
+    source_vertices,
+    source_faces,
+    target_vertices,
+    target_faces,
+    *,
+    m: int = ZOOMOUT_DIMENSION,
+    oriented: bool = True,
+    large: int = LARGE_MESH,
+    progress: bool = False,
+) -> MeshMatch:
+    """For each target vertex, the source vertex it corresponds to (module notes).
+
+    Parameters
+    ----------
+    source_vertices, target_vertices : (n, 3) float
+        Any units; the two meshes need not share a scale.
+    source_faces, target_faces : (F, 3) int
+    m : int
+        Spectral embedding size (ZoomOut's final size).
+    oriented : bool
+        Tell maps from their mirror images by the surfaces' orientation.
+    large : int
+        Vertices above which a mesh is embedded through the reduced basis.
+    progress : bool
+        Show the stages on stderr (a bar on a terminal).
+
+    Returns
+    -------
+    MeshMatch
+    """
+    from shapemetric.matching.orientation import surface
+    from shapemetric.progress import progress_bar
+
+    started = time.perf_counter()
+    prepared = [
+        _prepare(source_vertices, source_faces, "source"),
+        _prepare(target_vertices, target_faces, "target"),
+    ]
+    notes = [note for p in prepared for note in p[4]]
+    reduced = any(len(p[1]) > large for p in prepared)
+    with (
+        threadpool_limits(limits=1, user_api="blas"),  # small products: threads only spin
+        progress_bar(4, "matching", progress, unit="stage") as bar,
+    ):
+        embeddings = []
+        for _, keep, points, faces, _ in prepared:
+            if len(keep) < m + 2:
+                raise InvalidInputError(
+                    f"a mesh of {len(keep)} vertices is too small for {m} eigenvectors"
+                )
+            if len(keep) > large:
+                embeddings.append(reduced_mesh_embedding(points, faces, m, REDUCED_SAMPLES))
+            else:
+                embeddings.append(mesh_embedding(points, faces, m=m))
+            bar.update(1)
+        embedded = time.perf_counter()
+        options = {}
+        if oriented:
+            for key, (_, _, points, faces, _), name in zip(
+                ("source_surface", "target_surface"), prepared, ("source", "target"), strict=True
+            ):
+                try:
+                    options[key] = surface(points, faces)
+                except InvalidInputError as error:
+                    raise InvalidInputError(
+                        f"the {name} mesh: {error} (match with --intrinsic)"
+                    ) from None
+        found = match_details(*embeddings, **options)
+        bar.update(2)
+    (source_all, source_keep, *_), (target_all, target_keep, *_) = prepared
+    full = np.empty(len(target_all), dtype=np.int64)
+    full[target_keep] = source_keep[found.map]
+    rest = np.setdiff1d(np.arange(len(target_all)), target_keep)
+    if rest.size:
+        from scipy.spatial import cKDTree
+
+        nearest = cKDTree(target_all[target_keep]).query(target_all[rest])[1]
+        full[rest] = full[target_keep[nearest]]
+    seconds = {
+        "embedding": embedded - started,
+        **found.seconds,
+        "total": time.perf_counter() - started,
+    }
+    return MeshMatch(full, found.orientation, found.agreement, m, reduced, tuple(notes), seconds)

@@ -1,0 +1,111 @@
+"""Matching meshes as users give them: upsampling, large meshes, mirror images, bad input."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import trimesh
+
+from shapemetric.errors import InvalidInputError
+from shapemetric.matching.correspond import match, zoomout
+from shapemetric.matching.embedding import mesh_embedding, reduced_mesh_embedding
+from shapemetric.matching.meshes import match_meshes
+from tests.shapes import make_bumpy_sphere, random_rotation
+
+
+@pytest.fixture(scope="module")
+def sphere():
+    """A bumpy ellipsoid, 642 vertices: no symmetry, not even approximately."""
+    vertices, faces, _ = make_bumpy_sphere(subdivisions=3)
+    return vertices * [1.3, 1.0, 0.8], faces
+
+
+def test_a_mesh_matched_to_a_subdivided_copy_recovers_the_identity(sphere):
+    """The map is carried from the sample to every vertex through the functional map; the
+    copy is also 50 times larger (subdivision keeps the old vertices first)."""
+    vertices, faces = sphere
+    fine, fine_faces = trimesh.remesh.subdivide(vertices, faces)  # 2,562 vertices
+    found = match_meshes(fine * 50.0, fine_faces, vertices, faces, m=60)
+    assert (found.map == np.arange(len(vertices))).mean() > 0.99
+    assert found.orientation == "kept" and found.agreement > 0.9 and not found.reduced
+    back = match_meshes(vertices, faces, fine, fine_faces, m=60).map
+    assert (back[: len(vertices)] == np.arange(len(vertices))).mean() > 0.99
+
+
+def test_large_meshes_take_the_reduced_basis_and_still_match(sphere):
+    vertices, faces = sphere
+    fine, fine_faces = trimesh.remesh.subdivide(*trimesh.remesh.subdivide(vertices, faces))
+    found = match_meshes(fine, fine_faces, vertices, faces, m=40, large=5000)
+    assert found.reduced
+    # within one coarse edge of the truth: the reduced basis is an approximation
+    distance = np.linalg.norm(fine[found.map] - vertices, axis=1)
+    edge = np.linalg.norm(vertices[faces[:, 0]] - vertices[faces[:, 1]], axis=1).mean()
+    assert np.median(distance) < 0.5 * edge and np.mean(distance < edge) > 0.95
+
+
+def test_the_reduced_basis_spans_the_low_eigenfunctions(sphere):
+    vertices, faces = sphere
+    fine, fine_faces = trimesh.remesh.subdivide(vertices, faces)
+    exact = mesh_embedding(fine, fine_faces, m=10)
+    reduced = reduced_mesh_embedding(fine, fine_faces, m=10, samples=800)
+    overlap = exact.basis.T @ (exact.mass[:, None] * reduced.basis)  # (10, 10), orthogonal
+    assert np.linalg.svd(overlap[:6, :8], compute_uv=False).min() > 0.95
+    np.testing.assert_allclose(reduced.eigenvalues[:6], exact.eigenvalues[:6], rtol=0.2)
+
+
+def test_zoomout_keeps_a_true_map_and_improves_a_noisy_one(sphere):
+    vertices, faces = sphere
+    rng = np.random.default_rng(3)
+    perm = rng.permutation(len(vertices))
+    moved = (vertices @ random_rotation(1).T)[perm]
+    source = mesh_embedding(vertices, faces, m=30)
+    target = mesh_embedding(moved, np.argsort(perm)[faces], m=30)
+    np.testing.assert_array_equal(zoomout(source, target, perm, 4), perm)
+    noisy = perm.copy()
+    wrong = rng.random(len(perm)) < 0.3
+    noisy[wrong] = rng.integers(0, len(perm), wrong.sum())
+    assert (zoomout(source, target, noisy, 4) == perm).mean() > 0.95 > (noisy == perm).mean()
+
+
+def test_a_mirrored_copy_is_detected(sphere):
+    """The only intrinsic map onto a mirror image of a shape without symmetry reverses the
+    orientation: the matcher finds no map that keeps it, says so and returns that map."""
+    vertices, faces = sphere
+    found = match_meshes(vertices, faces, vertices * [-1.0, 1.0, 1.0], faces, m=40)
+    assert found.orientation == "not found" and found.agreement < -0.9
+    assert (found.map == np.arange(len(vertices))).mean() > 0.99
+
+
+def test_holes_and_extra_pieces_still_match_and_say_so(sphere):
+    vertices, faces = sphere
+    holed = faces[np.linalg.norm(vertices[faces].mean(axis=1) - vertices[0], axis=1) > 0.15]
+    found = match_meshes(vertices, faces, vertices, holed, m=40)
+    kept = np.unique(holed)
+    assert (found.map[kept] == kept).mean() > 0.95
+    extra = np.r_[vertices, vertices[:3] + 5.0]
+    found = match_meshes(vertices, faces, extra, np.r_[faces, [[642, 643, 644]]], m=40)
+    assert found.notes and "largest" in found.notes[0] and "2 separate pieces" in found.notes[0]
+    assert (found.map[:642] == np.arange(642)).mean() > 0.99
+    assert found.map[642:].max() < len(vertices)
+
+
+def test_non_manifold_input_matches_or_says_why_in_one_line(sphere):
+    vertices, faces = sphere
+    a, b = faces[0, :2]  # a fin on an existing edge: three faces share it
+    fin = np.r_[vertices, [vertices[a] + 0.3 * (vertices[a] - vertices[faces[0, 2]])]]
+    finned = np.r_[faces, [[a, b, len(vertices)]]]
+    found = match_meshes(vertices, faces, fin, finned, m=40)
+    assert (found.map[: len(vertices)] == np.arange(len(vertices))).mean() > 0.95
+    flat = np.c_[vertices[:, :2], np.zeros(len(vertices))][:3]
+    with pytest.raises(InvalidInputError) as info:
+        match_meshes(vertices, faces, flat, [[0, 1, 2]], m=40)
+    assert "\n" not in str(info.value)
+
+
+def test_matching_is_deterministic(sphere):
+    vertices, faces = sphere
+    moved = vertices @ random_rotation(4).T * [1.1, 0.9, 1.0]
+    first = match_meshes(vertices, faces, moved, faces, m=40).map
+    np.testing.assert_array_equal(first, match_meshes(vertices, faces, moved, faces, m=40).map)
+    e = mesh_embedding(vertices, faces, m=30)
+    np.testing.assert_array_equal(match(e, e), np.arange(len(vertices)))
