@@ -60,10 +60,11 @@ _VIDEO_OPTIONS = {
 """Encoder settings: near-transparent quality at a speed that keeps up with the warp."""
 
 VIDEO_DETECT_SIDE = 640
-"""Longer side (pixels) of the copy a video frame's faces are searched on, first without
-upsampling (faces from about 80 px at that size), then, only when that finds none, with one
-(about 40 px; 120 px in a 1920 px frame), so that a search costs the same at any resolution
-and the common case a fifth of the thorough one."""
+"""Longer side (pixels) of the copy a video frame's faces are searched on when the quick pass
+(`shapemetric.face.landmarks.QUICK_SIDE`) finds none (with one upsampling: faces of about
+40 px at that size, 120 px in a 1920 px frame), so that a search costs the same at any
+resolution. (A quick pass at 640 px was tried: it scores a false face on the astronaut's
+suit high enough to be tracked.)"""
 
 
 def _av():
@@ -152,9 +153,7 @@ class VideoBeautifier:
             ]
             self._source_tail = np.mean(tails, axis=0)
         if tracker is None:
-            tracker = FaceTracker(
-                DlibDetector(detect_side=VIDEO_DETECT_SIDE, quick_side=VIDEO_DETECT_SIDE)
-            )
+            tracker = FaceTracker(DlibDetector(detect_side=VIDEO_DETECT_SIDE))
         self.tracker = tracker
         self._targets: dict[int, np.ndarray] = {}  # each track's dM, from its first frame
         self._changes: dict[int, np.ndarray] = {}  # dM as used: scaled where the render backed off
