@@ -128,6 +128,8 @@ nav:
           - decisions/draw-points.md
           - decisions/scale-as-training.md
           - decisions/interpolation-width.md
+          - decisions/spread-draws.md
+          - decisions/up-axis.md
           - decisions/affinity-balance.md
           - decisions/joint-embeddings.md
           - decisions/untrained-control.md
@@ -163,5 +165,6 @@ nav:
       - Learned metric: results/learned-metric.md
       - Per-point baseline: results/per-point-baseline.md
       - Learned timing: results/learned-timing.md
+      - Bounded learned inference: results/learned-bounded.md
       - Matching on FAUST: results/matching-faust.md
       - Matching against pyFM: results/matching-peers.md

@@ -60,7 +60,7 @@ def score_shape(learned, record, specs: list[str]) -> dict:
     salient = np.asarray(record.salient, dtype=bool)
     for spec in specs:
         size = int(spec.rstrip("c"))
-        chosen = learned.draws(shape, size, 2, 0)
+        chosen = learned.draws(shape, size, 2, 0, layout="cover")
         started = time.perf_counter()
         vectors = []
         for ids in chosen:

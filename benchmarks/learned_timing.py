@@ -108,8 +108,11 @@ def _worker(model: str, mesh: str, path: str, points: int, repeats: int) -> None
     m.pooled_distances_in_place = _paths()[path]
     learned.saliency(load_shape(BUNDLED), points=1000)  # warm-up: first-use compilation
     shape = load_shape(mesh)
-    seconds = _median_seconds(lambda: learned.saliency(shape, points=points), repeats - 1)
-    draws = len(learned.draws(shape, points, learned.inference_sweeps))
+    # the draws that cover every vertex, which this page measures (``store.LAYOUTS``)
+    seconds = _median_seconds(
+        lambda: learned.saliency(shape, points=points, layout="cover"), repeats - 1
+    )
+    draws = len(learned.draws(shape, points, learned.inference_sweeps, layout="cover"))
     peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     print(json.dumps({"seconds": seconds, "peak_mib": peak, "draws": draws}))
 

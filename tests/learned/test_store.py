@@ -300,7 +300,8 @@ def test_saliency_draws_average_the_single_draw_maps_computed_one_by_one():
     shape = _sphere()
     n = len(shape.vertices)
     learned = LearnedMetric(TINY_FEATURES, TINY_NETWORK, _tiny_net().float())
-    result = learned.saliency(shape, points=90, seed=3, sweeps=2)
+    result = learned.saliency(shape, points=90, seed=3, sweeps=2, layout="cover")
+    assert result.layout == "cover"
     per_sweep = -(-n // 90)
     assert len(result.ids) == 2 * per_sweep
     normalised = normalising_frame(shape).apply(shape.vertices)
@@ -325,12 +326,12 @@ def test_saliency_draws_average_the_single_draw_maps_computed_one_by_one():
         assert (counts == 2).sum() == per_sweep * 90 - n
         assert set(np.flatnonzero(counts == 2)) <= set(draws[-1])
     assert len({tuple(ids) for ids in result.ids}) == len(result.ids)  # the draws differ
-    again = learned.saliency(shape, points=90, seed=3, sweeps=2)
+    again = learned.saliency(shape, points=90, seed=3, sweeps=2, layout="cover")
     np.testing.assert_array_equal(result.values, again.values)
-    other = learned.saliency(shape, points=90, seed=4, sweeps=2)
+    other = learned.saliency(shape, points=90, seed=4, sweeps=2, layout="cover")
     assert not np.array_equal(result.ids[0], other.ids[0])
     # the first sweep of two is the sweep of one
-    single = learned.saliency(shape, points=90, seed=3, sweeps=1)
+    single = learned.saliency(shape, points=90, seed=3, sweeps=1, layout="cover")
     assert len(single.ids) == per_sweep and single.sweeps == 1
     for a, b in zip(single.ids, result.ids[:per_sweep], strict=True):
         np.testing.assert_array_equal(a, b)
@@ -353,7 +354,7 @@ def test_draws_cover_the_used_vertices_at_any_count(extra):
     points = n // 2 - extra if extra != 1 else n - 1
     vertices = np.vstack([shape.vertices, [[5.0, 5.0, 5.0], [6.0, 6.0, 6.0]]])  # unused
     loose = validate_shape(vertices, shape.faces)
-    draws = learned.draws(loose, points, sweeps=1, seed=0)
+    draws = learned.draws(loose, points, sweeps=1, seed=0, layout="cover")
     assert len(draws) == -(-n // points) and all(len(d) == points for d in draws)
     counts = np.bincount(np.concatenate(draws), minlength=n + 2)
     assert counts[n:].sum() == 0 and counts[:n].min() == 1
@@ -509,7 +510,7 @@ def test_same_seed_same_model_and_refusals(tmp_path):
 
 def test_model_records_its_channel_constants_and_interpolation_width(tmp_path):
     from shapemetric.learned import features as feature_module
-    from shapemetric.learned.store import INFERENCE_POINTS, INFERENCE_SWEEPS
+    from shapemetric.learned.store import INFERENCE_LAYOUT, INFERENCE_POINTS, INFERENCE_SWEEPS
     from shapemetric.saliency.methods import saliency_map
 
     settings = FeatureSettings(shells=4, bands=4, outer_radius=0.5, grid=40, extra=("openness",))
@@ -518,6 +519,8 @@ def test_model_records_its_channel_constants_and_interpolation_width(tmp_path):
     config = json.loads((tmp_path / "m" / "config.json").read_text())
     assert config["channels"]["openness_directions"] == feature_module.OPENNESS_DIRECTIONS
     assert config["inference"] == {
+        "layout": INFERENCE_LAYOUT,
+        "up": "y",
         "points": INFERENCE_POINTS,
         "sweeps": INFERENCE_SWEEPS,
         "interpolation_width": SIGMA,
@@ -532,9 +535,17 @@ def test_model_records_its_channel_constants_and_interpolation_width(tmp_path):
     narrow_map = learned.saliency(shape, points=60).values
     wide_map = wide.saliency(shape, points=60).values
     assert not np.allclose(narrow_map, wide_map)
-    # a recorded number of sweeps and points is the one used
-    config["inference"].update(sweeps=2, points=50)
+    # a recorded number of sweeps and points is the one used: spread, one draw a sweep
+    config["inference"].update(sweeps=3, points=50)
     (tmp_path / "m" / "config.json").write_text(json.dumps(config))
+    recorded = load_model(tmp_path / "m").saliency(shape)
+    assert len(recorded.ids) == 3 and all(len(ids) == 50 for ids in recorded.ids)
+    # a model that records points and sweeps but no layout (saved before the spread draws)
+    # keeps its draws that cover every vertex
+    del config["inference"]["layout"]
+    config["inference"].update(sweeps=2)
+    (tmp_path / "m" / "config.json").write_text(json.dumps(config))
+    assert load_model(tmp_path / "m").layout == "cover"
     recorded = load_model(tmp_path / "m").saliency(shape)
     draws = 2 * -(-len(shape.vertices) // 50)
     assert len(recorded.ids) == draws and all(len(ids) == 50 for ids in recorded.ids)
@@ -550,6 +561,7 @@ def test_model_records_its_channel_constants_and_interpolation_width(tmp_path):
     assert before.interpolation_width == SIGMA and before.net.scale == "largest"
     assert before.scale_as_training is True
     assert (before.draw_points, before.inference_sweeps) == (INFERENCE_POINTS, INFERENCE_SWEEPS)
+    assert before.layout == INFERENCE_LAYOUT and before.shape_up == "y"
     # so does one that recorded random draws, whose width went with them
     legacy = {**old, "inference": {"points": 50, "draws": 4, "interpolation_width": 0.3}}
     (tmp_path / "m" / "config.json").write_text(json.dumps(legacy))
@@ -611,3 +623,62 @@ def test_balanced_salient_affinity_matches_the_cotangent_total():
     S = balanced_salient_affinity(M, C)
     assert np.isclose(S.sum(), C.sum()) and np.all(np.diag(S) == 0)
     assert np.isclose(S[0, 1] / S[1, 2], 0.5 / 0.8)  # proportional to 1 - M
+
+
+# -- spread draws: bounded inference ----------------------------------------------------------
+
+
+def test_spread_vertices_are_distinct_spread_and_seeded():
+    from shapemetric.learned.store import spread_vertices
+
+    shape = load_shape(BUNNY)
+    points = normalising_frame(shape).apply(shape.vertices)
+    candidates = np.arange(len(points))
+    chosen = spread_vertices(points, candidates, 300, (0, 0))
+    assert len(chosen) == 300 and np.all(np.diff(chosen) > 0)
+    np.testing.assert_array_equal(chosen, spread_vertices(points, candidates, 300, (0, 0)))
+    assert not np.array_equal(chosen, spread_vertices(points, candidates, 300, (0, 1)))
+    # spread: the farthest vertex from the drawn ones is nearer than from random ones
+    from scipy.spatial import cKDTree
+
+    random = np.sort(np.random.default_rng(0).choice(candidates, 300, replace=False))
+    reach = [cKDTree(points[ids]).query(points)[0].max() for ids in (chosen, random)]
+    assert reach[0] < reach[1]
+
+
+def test_spread_draws_approximate_the_exact_map_of_a_small_shape():
+    """The bundled model on the bundled bunny: 2 spread draws of half its vertices against one
+    draw of all of them (the exact map); draws of a sixth are farther from it."""
+    from shapemetric import models
+    from shapemetric.measures.maps import lcc
+
+    learned = load_model(models.bundled("learned-metric"))
+    shape = load_shape(BUNNY)
+    n = len(shape.vertices)
+    exact = learned.saliency(shape, points=n)
+    assert len(exact.ids) == 1 and len(exact.ids[0]) == n
+    approximate = learned.saliency(shape, points=n // 2, sweeps=2, layout="spread")
+    assert approximate.layout == "spread" and len(approximate.ids) == 2
+    assert all(len(ids) == n // 2 for ids in approximate.ids)
+    close = lcc(approximate.values, exact.values)
+    assert close > 0.8
+    coarse = learned.saliency(shape, points=n // 6, sweeps=2, layout="spread")
+    assert lcc(coarse.values, exact.values) < close
+
+
+def test_training_records_the_training_shapes_up_axis(tmp_path):
+    from shapemetric.learned.recipe import Recipe
+
+    assert Recipe().up == "y" and Recipe(up="+Z").up == "z"
+    with pytest.raises(InvalidInputError, match="up axis should be one of"):
+        Recipe(up="auto")
+    shape = _sphere()
+    pools = _pools(shape, 3, 0)
+    settings = TrainSettings(steps=1, points=40, validate_every=1, checkpoint_every=1, threads=1)
+    trainer = Trainer(TINY_FEATURES, TINY_NETWORK, settings, pools[:2], pools[2:], pools, "-z")
+    train(trainer, tmp_path / "m", {"fingerprint": "f"})
+    loaded = load_model(tmp_path / "m")
+    assert loaded.shape_up == "-z" and loaded.model_up == "y"
+    # a z-down shape is read as the model's y-up training shapes were
+    turned = loaded.turned(shape)[0]
+    np.testing.assert_array_equal(turned.vertices[:, 1], -shape.vertices[:, 2])

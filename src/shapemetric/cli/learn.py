@@ -88,6 +88,14 @@ def configure(verb: str, p) -> None:
         help="times the rates are divided by 10, evenly spaced",
     )
     t.add_argument("--cache", help="folder to keep the computed inputs in, for later runs")
+    t.add_argument(
+        "--up",
+        type=common.up_axis,
+        default=d.up,
+        help="the training shapes' up axis (x, y, z, -x, -y, -z): they are turned to the "
+        "model's before their inputs are computed, and the model assumes it of a shape given "
+        "without --up; y is the gaze and FAUST data's",
+    )
     t.add_argument("--resume", action="store_true", help="continue the model in --out")
     common.add_json(t)
     common.add_quiet(t)
@@ -163,6 +171,7 @@ def run_train(args) -> int:
         learning_rate=args.learning_rate,
         threshold_learning_rate=args.threshold_learning_rate,
         decays=args.decays,
+        up=args.up,
     )
     if recipe.uses_matching and "faust" not in found:
         raise InvalidInputError("--beta or --gamma > 0 needs --dataset faust DIR")

@@ -27,6 +27,7 @@ import numpy as np
 from shapemetric.errors import InvalidInputError
 from shapemetric.learned.features import FeatureSettings, channel_parameters, raw_features
 from shapemetric.learned.recipe import TARGETS
+from shapemetric.learned.up import axis_name, reoriented
 from shapemetric.mesh.normalise import normalising_frame
 from shapemetric.mesh.validate import validate_shape
 from shapemetric.progress import progress_bar
@@ -38,7 +39,6 @@ VALIDATION_OFFSET = 2
 FAUST_TRAIN_SHAPES = 70
 #: width of the Gaussian of the ``smoothed`` target, normalised units
 TARGET_SIGMA = 0.03
-
 
 
 @dataclass(frozen=True)
@@ -123,9 +123,10 @@ def gaze_pools(
     names=None,
     progress=False,
     target: str = TARGETS[0],
+    up: str = "y",
 ) -> list[PointPool]:
     """Pools of ``pool`` random gaze points per shape (all points when fewer), with targets
-    of kind ``target``."""
+    of kind ``target``; the shapes, ``up``-up, turned to the model's up first."""
     from shapemetric.datasets.vr_gaze import read_vr_gaze
 
     shapes = read_vr_gaze(directory)
@@ -134,7 +135,7 @@ def gaze_pools(
     pools = []
     with progress_bar(len(shapes), "gaze shapes", progress, unit="shape") as bar:
         for k, s in enumerate(shapes):
-            shape = validate_shape(s.points, s.faces)
+            shape = reoriented(validate_shape(s.points, s.faces), up, axis_name(settings.up_axis))
             rng = np.random.default_rng([seed, k])
             ids = np.sort(rng.choice(len(s.points), min(pool, len(s.points)), replace=False))
             raw = raw_features(shape, ids, settings)
@@ -144,9 +145,16 @@ def gaze_pools(
 
 
 def faust_pools(
-    directory, settings: FeatureSettings, pool: int, seed: int, names=None, progress=False
+    directory,
+    settings: FeatureSettings,
+    pool: int,
+    seed: int,
+    names=None,
+    progress=False,
+    up: str = "y",
 ) -> list[PointPool]:
-    """Pools at the same ``pool`` template points on every FAUST shape named."""
+    """Pools at the same ``pool`` template points on every FAUST shape named (``up``-up,
+    turned to the model's up first)."""
     from shapemetric.datasets.faust import faust_shapes, read_faust_shape
 
     names = sorted(names) if names is not None else faust_shapes(directory)
@@ -159,18 +167,21 @@ def faust_pools(
                 count = min(pool, len(s.points))
                 template = np.sort(rng.choice(len(s.points), count, replace=False))
             ids = s.points[template]
-            raw = raw_features(validate_shape(s.vertices, s.faces), ids, settings)
+            shape = validate_shape(s.vertices, s.faces)
+            raw = raw_features(reoriented(shape, up, axis_name(settings.up_axis)), ids, settings)
             pools.append(PointPool(name, ids, raw))
             bar.update(1)
     return pools
 
 
-def _cache_key(kind, directory, settings: FeatureSettings, pool, seed, names) -> str:
+def _cache_key(kind, directory, settings: FeatureSettings, pool, seed, names, up="y") -> str:
     import hashlib
     import json
 
+    turned = [] if up == "y" else [up]  # (keys of y-up data as before the up axis was given)
     text = json.dumps(
-        [
+        turned
+        + [
             kind,
             str(Path(directory).resolve()),
             settings.to_json(),
@@ -184,33 +195,43 @@ def _cache_key(kind, directory, settings: FeatureSettings, pool, seed, names) ->
 
 
 def cached_pools(
-    kind, directory, settings, pool, seed, names=None, cache=None, progress=False, target=None
+    kind,
+    directory,
+    settings,
+    pool,
+    seed,
+    names=None,
+    cache=None,
+    progress=False,
+    target=None,
+    up="y",
 ):
     """``gaze_pools`` (with targets of kind ``target``, default ``TARGETS[0]``) or
     ``faust_pools`` (kind ``vr-gaze`` / ``faust``), their inputs kept as an npz under
     ``cache`` (a folder) when given, so that later runs with the same settings skip the SH
-    projections."""
+    projections. ``up``: the data's up axis (``learned.up``)."""
     if kind == "vr-gaze":
         target = target or TARGETS[0]
         if target not in TARGETS:
             raise InvalidInputError(f"unknown target {target!r}; choose from {', '.join(TARGETS)}")
         if cache is None:
-            return gaze_pools(directory, settings, pool, seed, names, progress, target)
+            return gaze_pools(directory, settings, pool, seed, names, progress, target, up)
         return with_targets(
-            _cached(kind, directory, settings, pool, seed, names, cache, progress),
+            _cached(kind, directory, settings, pool, seed, names, cache, progress, up),
             directory,
             target,
         )
     if cache is None:
-        return faust_pools(directory, settings, pool, seed, names, progress)
-    return _cached(kind, directory, settings, pool, seed, names, cache, progress)
+        return faust_pools(directory, settings, pool, seed, names, progress, up=up)
+    return _cached(kind, directory, settings, pool, seed, names, cache, progress, up)
 
 
-def _cached(kind, directory, settings, pool, seed, names, cache, progress):
+def _cached(kind, directory, settings, pool, seed, names, cache, progress, up="y"):
     """The pools of kind ``kind`` from (or built into) the cache; targets as stored."""
     build = {"vr-gaze": gaze_pools, "faust": faust_pools}[kind]
     path = (
-        Path(cache) / f"pools_{kind}_{_cache_key(kind, directory, settings, pool, seed, names)}.npz"
+        Path(cache)
+        / f"pools_{kind}_{_cache_key(kind, directory, settings, pool, seed, names, up)}.npz"
     )
     if path.is_file():
         data = np.load(path, allow_pickle=False)
@@ -219,7 +240,7 @@ def _cached(kind, directory, settings, pool, seed, names, cache, progress):
             target = data[f"target_{k}"] if f"target_{k}" in data else None
             pools.append(PointPool(str(name), data[f"vertices_{k}"], data[f"raw_{k}"], target))
         return pools
-    pools = build(directory, settings, pool, seed, names, progress)
+    pools = build(directory, settings, pool, seed, names, progress, up=up)
     arrays = {"names": np.array([p.name for p in pools])}
     for k, p in enumerate(pools):
         arrays[f"vertices_{k}"], arrays[f"raw_{k}"] = p.vertices, p.raw

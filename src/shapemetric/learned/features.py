@@ -75,7 +75,9 @@ class FeatureSettings:
     extra : tuple of str
         Optional channels from ``EXTRA_CHANNELS``, in this order.
     up_axis : int
-        Input axis that ``height`` is measured along (1: y, as in the gaze and FAUST data).
+        The input axis pointing up in the model's inputs (1: +y, as in the gaze and FAUST
+        data): ``height`` is measured along it, and a shape with another up axis is turned
+        onto it before its inputs are computed (``learned.up``, ``--up``).
     """
 
     shells: int = 16
@@ -124,23 +126,28 @@ def _unit(rows: np.ndarray) -> np.ndarray:
     return rows / np.where(length > 0, length, 1.0)
 
 
-def point_normals(shape: Shape) -> np.ndarray:
-    """(V, 3) unit normals: area-weighted face normals of a mesh; for a cloud, the least
-    principal axis of each point's neighbourhood, pointing away from the centroid."""
+def point_normals(shape: Shape, ids: np.ndarray | None = None) -> np.ndarray:
+    """(V, 3) unit normals, or (len(ids), 3) at vertices ``ids``: area-weighted face normals
+    of a mesh; for a cloud, the least principal axis of each point's neighbourhood, pointing
+    away from the centroid (computed at ``ids`` only)."""
     v = shape.vertices
     if shape.faces is not None:
         f = shape.faces
         face_normals = np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]])
-        normals = np.zeros_like(v)
-        for corner in range(3):
-            np.add.at(normals, f[:, corner], face_normals)
-        return _unit(normals)
+        corners, weights = f.ravel(), np.repeat(face_normals, 3, axis=0)
+        normals = _unit(
+            np.stack(
+                [np.bincount(corners, weights[:, i], minlength=len(v)) for i in range(3)], axis=1
+            )
+        )
+        return normals if ids is None else normals[ids]
+    at = v if ids is None else v[ids]
     k = min(NORMAL_NEIGHBOURS, len(v))
-    _, neighbours = cKDTree(v).query(v, k=k)
+    _, neighbours = cKDTree(v).query(at, k=k)
     local = v[neighbours] - v[neighbours].mean(axis=1, keepdims=True)
     _, vectors = np.linalg.eigh(np.einsum("nki,nkj->nij", local, local))
     normals = vectors[:, :, 0]
-    outward = np.einsum("ni,ni->n", normals, v - v.mean(axis=0)) < 0
+    outward = np.einsum("ni,ni->n", normals, at - v.mean(axis=0)) < 0
     normals[outward] *= -1.0
     return _unit(normals)
 
@@ -182,7 +189,7 @@ def raw_features(shape: Shape, points: np.ndarray, settings: FeatureSettings) ->
             span = max(float(np.ptp(up)), 1e-12)
             column = ((up[ids] - up.min()) / span)[:, None]
         elif name == "normal":
-            column = point_normals(shape)[ids]
+            column = point_normals(shape, ids)
         elif name == "visibility":
             # input-axis directions, turned into the normalising frame the field lives in
             column = _seen(field, normalised[ids], view_directions() @ frame.axes.T)

@@ -66,6 +66,10 @@ class Recipe:
         ``metric_scale="mean"``), 1e-4 for sgd.
     decays : int
         Times the rates are divided by 10, evenly spaced.
+    up : str
+        The training shapes' up axis (``learned.up.AXES``; y for the gaze and FAUST data):
+        they are turned to the model's up (+y) before their inputs are computed, and the
+        model records it as the up axis of a shape given without one.
     """
 
     alpha: float = 1.0
@@ -85,11 +89,18 @@ class Recipe:
     learning_rate: float | None = None
     threshold_learning_rate: float | None = None
     decays: int = 1
+    up: str = "y"
 
     def __post_init__(self):
         from shapemetric.errors import InvalidInputError
+        from shapemetric.learned.up import AUTO, AXES, check_up
 
         object.__setattr__(self, "extra", tuple(self.extra))
+        if check_up(self.up) == AUTO:
+            raise InvalidInputError(
+                f"the training shapes' up axis should be one of {', '.join(AXES)}, is {AUTO!r}"
+            )
+        object.__setattr__(self, "up", check_up(self.up))
         checks = [
             (self.hidden >= 2, f"hidden should be >= 2, is {self.hidden}"),
             (self.pool >= self.points, f"pool ({self.pool}) should be >= points ({self.points})"),

@@ -6,20 +6,31 @@ interpolation width), the training settings and data provenance), ``model.pt`` (
 network's weights), and, from training, ``checkpoint.pt`` (weights, optimiser, step, RNG
 states) and ``losses.csv``.
 
-At inference the metric is built on draws of ``points`` vertices each (20,000 by default; all
-vertices when fewer). A sweep is a seeded permutation of the vertices cut into consecutive
-draws, so that every vertex is in at least one draw (the last draw wraps round to the start
-of the permutation to fill up to ``points``). Each draw's principal eigenvector is carried to every
-vertex by Gaussian interpolation in the normalising frame, as in chapter 3, and the saliency
-is the mean of these maps over the draws of ``sweeps`` sweeps (2 by default). A draw larger
-than the training draws has its pooled metric scaled as theirs would be (``scale_as_training``),
-so that the learned threshold cuts as it did in training.
+At inference the metric is built on draws of ``points`` vertices each (all vertices when
+fewer), in one of two ``LAYOUTS``:
+
+* ``spread`` (the default): each of ``sweeps`` sweeps is one draw of ``points`` vertices spread
+  over the surface (``spread_vertices``: one random vertex per occupied cell of a grid in the
+  normalising frame), so the work is bounded by the points, not the vertices; the raw inputs
+  are computed at the drawn vertices only;
+* ``cover`` (models that record points and sweeps but no layout, saved before 2026-12-18): a
+  sweep is a seeded permutation of the vertices cut into consecutive draws, so that every
+  vertex is in at least one draw (the last draw wraps round to the start of the permutation
+  to fill up to ``points``); the work grows with vertices times points.
+
+Each draw's principal eigenvector is carried to every vertex by Gaussian interpolation in the
+normalising frame, as in chapter 3, and the saliency is the mean of these maps over the draws.
+A draw larger than the training draws has its pooled metric scaled as theirs would be
+(``scale_as_training``), so that the learned threshold cuts as it did in training. A shape
+whose up axis differs from the model's is turned first (``learned.up``; ``with_up``).
 """
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
+import time
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -33,6 +44,7 @@ from shapemetric.learned.features import (
     raw_features,
     scale_steps,
 )
+from shapemetric.learned.up import axis_name, check_up, reoriented, resolve_up
 from shapemetric.mesh.interpolate import gaussian_interpolate
 from shapemetric.mesh.normalise import normalising_frame
 from shapemetric.mesh.validate import Shape
@@ -43,11 +55,18 @@ VERSION = 1
 CONFIG = "config.json"
 WEIGHTS = "model.pt"
 
-#: points of each draw the metric is built on at inference, and sweeps over every vertex;
-#: chosen on the training gaze shapes (docs/decisions.md, "Inference points and sweeps");
-#: models saved before 2026-12-17 record 4,000
-INFERENCE_POINTS = 20000
+#: how the draws are laid out at inference (``LAYOUTS``), the points of each draw the metric
+#: is built on, and the sweeps (draws, in the ``spread`` layout); chosen on the training gaze
+#: shapes (docs/decisions/spread-draws.md); models saved before 2026-12-18 record ``cover``
+#: draws of 20,000 points (4,000 before 2026-12-17) in 2 sweeps, and no layout
+INFERENCE_LAYOUT = "spread"
+INFERENCE_POINTS = 4000
 INFERENCE_SWEEPS = 2
+#: ``spread``: draws of spread vertices, one a sweep; ``cover``: sweeps of draws that cover
+#: every vertex
+LAYOUTS = ("spread", "cover")
+#: the layout of models that record points and sweeps but no layout
+RECORDED_LAYOUT = "cover"
 #: whether saliency scales each draw's pooled metric as a training draw's would be (the
 #: ``largest`` scale only, ``model.block_scale``): the learned threshold is a fraction of the
 #: largest entry of a training draw, which grows with the points of a draw; chosen on the
@@ -58,8 +77,17 @@ TRAINING_POINTS = 500
 #: relative accuracy of each draw's principal eigenvalue (the metric is float32)
 DRAW_TOL = 1e-6
 #: width of the Gaussian that carries point saliency to vertices, normalised units; chosen on
-#: the training gaze shapes (docs/decisions.md, "Interpolation width")
-SIGMA = 0.005
+#: the training gaze shapes (docs/decisions/spread-draws.md; 0.005 for the ``cover`` draws of
+#: 20,000 points, docs/decisions/interpolation-width.md)
+SIGMA = 0.01
+#: torch threads while ``saliency`` builds the draws' metrics (restored afterwards): on two
+#: shared cores the embedding of a 4,000-point draw took 1.4 s with one thread and 1.0-7.1 s
+#: with two (docs/decisions/spread-draws.md); None leaves torch's setting
+INFERENCE_THREADS = 1
+#: grid refinements ``spread_vertices`` tries to occupy between ``points`` and
+#: ``SPREAD_SLACK`` times as many cells
+SPREAD_ROUNDS = 8
+SPREAD_SLACK = 1.05
 
 
 @dataclass(frozen=True)
@@ -96,12 +124,18 @@ def build_network(features: FeatureSettings, network: NetworkSettings):
 class LearnedSaliency:
     """values: (V,) float64 in [0, 1], peak 1; ids[k]: (n,) the vertices of draw k;
     point_values[k]: (n,) the principal eigenvector of draw k's metric (unit length); sweeps:
-    the sweeps drawn (1 where one draw took every vertex), each of len(ids) / sweeps draws."""
+    the sweeps drawn (1 where one draw took every vertex), each of len(ids) / sweeps draws;
+    up: the shape's up axis the inputs were computed with (``learned.up.AXES``); layout: the
+    draws' layout (``LAYOUTS``); timings: seconds of each stage (choosing the draws, raw
+    inputs, every draw's metric, eigenvector, carrying to the vertices)."""
 
     values: np.ndarray
     ids: list
     point_values: list
     sweeps: int
+    up: str = "y"
+    layout: str = INFERENCE_LAYOUT
+    timings: dict | None = None
 
 
 def draw_vector(metric: np.ndarray) -> np.ndarray:
@@ -130,6 +164,68 @@ def carry_draws(points: np.ndarray, ids: list, point_values: list, width: float)
     return total / peak if peak > 0 else total
 
 
+def spread_vertices(points: np.ndarray, candidates: np.ndarray, count: int, seed) -> np.ndarray:
+    """``count`` of the ``candidates`` spread over the surface, sorted.
+
+    A cubic grid (its origin shifted at random) is refined until between ``count`` and
+    ``SPREAD_SLACK`` times as many cells hold a candidate; each such cell gives the candidate
+    nearest its centre, ``count`` of those are kept at random (or all, filled up with other random
+    candidates where fewer cells were reached). Each point so stands for about the same
+    surface area, whatever the tessellation. O(V log V).
+
+    Parameters
+    ----------
+    points : (V, 3) float, normalised units (radius 1).
+    candidates : (n,) int, the vertex ids to choose from.
+    count : int, at most n.
+    seed : int or tuple, seeds ``numpy.random.default_rng``.
+
+    Returns
+    -------
+    (count,) int64, sorted vertex ids.
+    """
+    candidates = np.asarray(candidates, dtype=np.int64)
+    rng = np.random.default_rng(seed)
+    where = points[candidates]
+    low = where.min(axis=0)
+    span = float(np.ptp(where, axis=0).max()) or 1.0
+    shift = rng.random(3)
+    cell = span / np.sqrt(count)  # a surface of area about span^2 fills about count cells
+    for _ in range(SPREAD_ROUNDS):
+        scaled = (where - low) / cell + shift
+        index = np.floor(scaled).astype(np.int64)
+        sizes = index.max(axis=0) + 1
+        keys = (index[:, 0] * sizes[1] + index[:, 1]) * sizes[2] + index[:, 2]
+        # the candidate nearest its cell's centre stands for the cell
+        offset = np.square(scaled - index - 0.5).sum(axis=1)
+        order = np.lexsort((offset, keys))
+        _, first = np.unique(keys[order], return_index=True)
+        if count <= len(first) <= SPREAD_SLACK * count:
+            break
+        cell *= np.sqrt(len(first) / (0.5 * (1.0 + SPREAD_SLACK) * count))
+    chosen = order[first]
+    if len(chosen) >= count:
+        chosen = rng.choice(chosen, size=count, replace=False)
+    else:
+        rest = np.setdiff1d(np.arange(len(candidates)), chosen)
+        chosen = np.concatenate([chosen, rng.choice(rest, size=count - len(chosen), replace=False)])
+    return np.sort(candidates[chosen])
+
+
+@contextlib.contextmanager
+def _torch_threads(threads: int | None):
+    """torch limited to ``threads`` threads inside the block (None: unchanged)."""
+    import torch
+
+    before = torch.get_num_threads()
+    if threads is not None:
+        torch.set_num_threads(threads)
+    try:
+        yield
+    finally:
+        torch.set_num_threads(before)
+
+
 def _candidates(shape: Shape) -> np.ndarray:
     """The vertices a metric may be built on: those used by a face (any point of a cloud)."""
     if shape.faces is not None:
@@ -140,11 +236,45 @@ def _candidates(shape: Shape) -> np.ndarray:
 class LearnedMetric:
     """A metric network with the settings of its inputs."""
 
-    def __init__(self, features: FeatureSettings, network: NetworkSettings, net, config=None):
+    def __init__(
+        self,
+        features: FeatureSettings,
+        network: NetworkSettings,
+        net,
+        config=None,
+        up: str | None = None,
+    ):
         self.features = features
         self.network = network
         self.net = net
         self.config = config or {}
+        self._up = None if up is None else check_up(up)
+
+    def with_up(self, up: str | None) -> LearnedMetric:
+        """This model, reading every shape as ``up``-up (one of ``learned.up.AXES``, or
+        ``auto`` to guess it a shape at a time); None: ``self`` (``shape_up``)."""
+        if up is None:
+            return self
+        return LearnedMetric(self.features, self.network, self.net, self.config, up)
+
+    @property
+    def model_up(self) -> str:
+        """The up direction of the model's inputs: the positive ``features.up_axis``."""
+        return axis_name(self.features.up_axis)
+
+    @property
+    def shape_up(self) -> str:
+        """The up axis a shape is read with: ``with_up``'s, else the model's recorded one
+        (its training data's), else ``model_up``."""
+        if self._up is not None:
+            return self._up
+        return check_up(self._inference.get("up", self.model_up))
+
+    def turned(self, shape: Shape, up: str | None = None) -> tuple[Shape, str]:
+        """(``shape`` turned so that its up axis is the model's, that up axis): ``up``, else
+        ``shape_up``; ``auto`` is resolved by ``learned.up.auto_up``."""
+        name = resolve_up(shape, self.shape_up if up is None else up)
+        return reoriented(shape, name, self.model_up), name
 
     @property
     def _inference(self) -> dict:
@@ -162,6 +292,17 @@ class LearnedMetric:
         """Width of the Gaussian that carries point saliency to vertices (normalised units):
         the model's recorded one, else ``SIGMA``."""
         return self._recorded("interpolation_width", float(SIGMA))
+
+    @property
+    def layout(self) -> str:
+        """How ``saliency`` lays out its draws (``LAYOUTS``): the model's recorded layout;
+        ``RECORDED_LAYOUT`` for a model that records inference settings but no layout; else
+        ``INFERENCE_LAYOUT``."""
+        default = RECORDED_LAYOUT if "points" in self._inference else INFERENCE_LAYOUT
+        layout = str(self._inference.get("layout", default))
+        if layout not in LAYOUTS:
+            raise InvalidInputError(f"inference layout should be one of {LAYOUTS}, is {layout!r}")
+        return layout
 
     @property
     def draw_points(self) -> int:
@@ -186,9 +327,10 @@ class LearnedMetric:
         """Points of the training draws (``TRAINING_POINTS`` where not recorded)."""
         return int(self.config.get("training", {}).get("points", TRAINING_POINTS))
 
-    def metric_at(self, shape: Shape, ids: np.ndarray) -> np.ndarray:
-        """(n, n) float64 learned metric M among vertices ``ids`` of ``shape``."""
-        return self.metric_of(raw_features(shape, ids, self.features))
+    def metric_at(self, shape: Shape, ids: np.ndarray, up: str | None = None) -> np.ndarray:
+        """(n, n) float64 learned metric M among vertices ``ids`` of ``shape``, read as
+        ``up``-up (None: ``shape_up``)."""
+        return self.metric_of(raw_features(self.turned(shape, up)[0], ids, self.features))
 
     def metric_of(self, raw: np.ndarray, scale_as: int | None = None) -> np.ndarray:
         """(n, n) float64 learned metric M of n points' ``raw_features``; ``scale_as``: see
@@ -204,24 +346,38 @@ class LearnedMetric:
             # float32 rounding can leave the largest entry a hair above 1
             return self.net(steps, scale_as).clamp_(0.0, 1.0).numpy()
 
-    def draws(self, shape: Shape, points: int, sweeps: int, seed: int = 0) -> list[np.ndarray]:
-        """The vertex ids (sorted, (points,) each) of every draw the metric is built on.
+    def draws(
+        self, shape: Shape, points: int, sweeps: int, seed: int = 0, layout: str | None = None
+    ) -> list[np.ndarray]:
+        """The vertex ids (sorted, (points,) each) of every draw the metric is built on, in
+        ``layout`` (None: ``self.layout``).
 
-        Sweep s permutes the vertices used by a face (any point of a cloud), seeded by
-        (seed, s), and cuts the permutation into ceil(n / points) consecutive draws, the last
-        one filled up from the permutation's start: every vertex is in at least one draw of
-        each sweep, and the fill-up in two. (So n just above ``points`` costs two nearly
-        equal draws: every draw has ``points`` vertices, the size the metric was chosen at.)
+        ``spread``: sweep s is one draw, ``spread_vertices`` seeded by (seed, s), among the
+        vertices used by a face (any point of a cloud), in the normalising frame (so a
+        turned copy of a shape gets the same draws). ``cover``: sweep s permutes those
+        vertices, seeded by (seed, s), and cuts the permutation into ceil(n / points)
+        consecutive draws, the last one filled up from the permutation's start: every vertex
+        is in at least one draw of each sweep, and the fill-up in two. (So n just above
+        ``points`` costs two nearly equal draws: every draw has ``points`` vertices, the size
+        the metric was chosen at.)
         A shape with ``points`` such vertices or fewer has one draw, of all of them.
         """
         if points < 4:
             raise InvalidInputError(f"points should be >= 4, is {points}")
         if sweeps < 1:
             raise InvalidInputError(f"sweeps should be >= 1, is {sweeps}")
+        layout = self.layout if layout is None else layout
+        if layout not in LAYOUTS:
+            raise InvalidInputError(f"layout should be one of {LAYOUTS}, is {layout!r}")
         candidates = _candidates(shape)
         n = len(candidates)
         if points >= n:
             return [candidates]
+        if layout == "spread":
+            normalised = normalising_frame(shape).apply(shape.vertices)
+            return [
+                spread_vertices(normalised, candidates, points, (seed, s)) for s in range(sweeps)
+            ]
         chosen = []
         for sweep in range(sweeps):
             order = np.random.default_rng((seed, sweep)).permutation(candidates)
@@ -236,30 +392,53 @@ class LearnedMetric:
         seed: int = 0,
         sweeps: int | None = None,
         progress: bool = False,
+        up: str | None = None,
+        layout: str | None = None,
     ) -> LearnedSaliency:
         """Per-vertex saliency: the mean over the ``draws`` of ``points`` vertices in
-        ``sweeps`` sweeps (None: ``draw_points``, ``inference_sweeps``) of each draw's
-        principal metric eigenvector, carried to every vertex and scaled to peak 1. The raw
-        inputs are computed once, on the union of the draws. ``progress``: a bar over the
-        draws on a terminal."""
+        ``sweeps`` sweeps laid out as ``layout`` (None: ``draw_points``,
+        ``inference_sweeps``, ``layout``) of each draw's principal metric eigenvector,
+        carried to every vertex and scaled to peak 1. The raw inputs are computed once, on
+        the union of the draws, with the shape turned from ``up`` (None: ``shape_up``) to
+        the model's up. ``progress``: a bar over the draws on a terminal."""
         points = self.draw_points if points is None else points
         sweeps = self.inference_sweeps if sweeps is None else sweeps
-        chosen = self.draws(shape, points, sweeps, seed)
+        layout = self.layout if layout is None else layout
+        clock = {"started": time.perf_counter()}
+        timings = dict.fromkeys(("draws", "raw_inputs", "metric", "eigenvector", "carry"), 0.0)
+
+        def lap(stage: str) -> None:
+            now = time.perf_counter()
+            timings[stage] += now - clock["started"]
+            clock["started"] = now
+
+        chosen = self.draws(shape, points, sweeps, seed, layout)
         union = np.unique(np.concatenate(chosen))
-        raw = raw_features(shape, union, self.features)
+        turned, up = self.turned(shape, up)
+        lap("draws")
+        raw = raw_features(turned, union, self.features)
+        lap("raw_inputs")
         vectors = []
         scale_as = self.training_points if self.scale_as_training else None
-        with progress_bar(len(chosen), "draws", progress, unit="draw") as bar:
+        with (
+            progress_bar(len(chosen), "draws", progress, unit="draw") as bar,
+            _torch_threads(INFERENCE_THREADS),
+        ):
             for ids in chosen:
                 # the Perron vector: non-negative up to rounding; sign fixed by the solver;
                 # the metric is freed before the next draw's is built
                 metric = self._metric32(raw[np.searchsorted(union, ids)], scale_as)
+                lap("metric")
                 vectors.append(np.clip(draw_vector(metric), 0.0, None))
                 del metric
+                lap("eigenvector")
                 bar.update(1)
         normalised = normalising_frame(shape).apply(shape.vertices)
         values = carry_draws(normalised, chosen, vectors, self.interpolation_width)
-        return LearnedSaliency(values, chosen, vectors, sweeps if len(chosen) > 1 else 1)
+        lap("carry")
+        return LearnedSaliency(
+            values, chosen, vectors, sweeps if len(chosen) > 1 else 1, up, layout, timings
+        )
 
     def save(self, folder: str | os.PathLike, extra_config: dict | None = None) -> Path:
 
@@ -271,6 +450,8 @@ class LearnedMetric:
             "features": self.features.to_json(),
             "network": self.network.to_json(),
             "inference": {
+                "layout": self.layout,
+                "up": self.shape_up,
                 "points": self.draw_points,
                 "sweeps": self.inference_sweeps,
                 "interpolation_width": self.interpolation_width,

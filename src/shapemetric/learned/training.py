@@ -103,7 +103,9 @@ class Trainer:
         saliency: list[PointPool],
         validation: list[PointPool],
         matching: list[PointPool],
+        up: str = "y",
     ):
+        """``up``: the training shapes' up axis, recorded in the model (``Recipe.up``)."""
         import torch
 
         if settings.alpha > 0 and not saliency:
@@ -124,6 +126,7 @@ class Trainer:
             self.optimiser = torch.optim.SGD(groups, momentum=settings.momentum)
         else:
             self.optimiser = torch.optim.Adam(groups, betas=(settings.momentum, 0.999))
+        self.up = up
         self.step = 0
         self.rng = np.random.default_rng(settings.seed)
         self.rows = []
@@ -213,7 +216,7 @@ class Trainer:
 
     def learned(self) -> LearnedMetric:
         self.net.eval()
-        return LearnedMetric(self.features, self.network, self.net)
+        return LearnedMetric(self.features, self.network, self.net, up=self.up)
 
 
 def data_fingerprint(pools: list[PointPool]) -> str:
@@ -403,6 +406,7 @@ def train_model(
         cache=cache,
         progress=progress,
         target=recipe.target,
+        up=recipe.up,
     )
     saliency = [p for p in pools if p.name in train_names]
     validation = [p for p in pools if p.name in validation_names]
@@ -418,6 +422,7 @@ def train_model(
             names=matching_names,
             cache=cache,
             progress=progress,
+            up=recipe.up,
         )
     provenance = {
         "saliency": {
@@ -433,5 +438,5 @@ def train_model(
         "pool": recipe.pool,
         "fingerprint": data_fingerprint(pools + matching),
     }
-    trainer = Trainer(features, network, settings, saliency, validation, matching)
+    trainer = Trainer(features, network, settings, saliency, validation, matching, recipe.up)
     return train(trainer, folder, provenance, resume=resume, progress=progress)

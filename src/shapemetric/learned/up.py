@@ -42,9 +42,7 @@ def check_up(up: str) -> str:
     if text.startswith("+"):
         text = text[1:]
     if text not in AXES and text != AUTO:
-        raise InvalidInputError(
-            f"up axis should be one of {', '.join(AXES)} or {AUTO}, is {up!r}"
-        )
+        raise InvalidInputError(f"up axis should be one of {', '.join(AXES)} or {AUTO}, is {up!r}")
     return text
 
 

@@ -181,6 +181,7 @@ def _learned(
         "n_samples": int(result.ids[0].size),
         "draws": len(result.ids),
         "sweeps": result.sweeps,
+        "up": result.up,  # the up axis the inputs were computed with (--up auto: its pick)
         "gini": gini_index(values) if values.max() > 0 else 0.0,
         # over the principal eigenvectors of all draws together
         "point_gini": gini_index(point_values) if point_values.max() > 0 else 0.0,
