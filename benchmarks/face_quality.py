@@ -89,14 +89,6 @@ def _hull_mask(shape, landmark_sets) -> np.ndarray:
     return mask.astype(bool)
 
 
-def _full_maps(warp, shape):
-    h, w = shape
-    mx = np.broadcast_to(np.arange(w, dtype=np.float32)[None], (h, w)).copy()
-    my = np.broadcast_to(np.arange(h, dtype=np.float32)[:, None], (h, w)).copy()
-    mx[warp.window], my[warp.window] = warp.map_x, warp.map_y
-    return mx, my
-
-
 def _bending(mx, my, mask, iod) -> float:
     h, w = mx.shape
     dx = mx - np.arange(w)[None]
@@ -198,7 +190,7 @@ def _measure(path, prior, models, detector) -> dict | None:
         [f.landmarks for f in faces],
         [f.landmarks_after for f in faces],
     )
-    mx, my = _full_maps(warp, shape)
+    mx, my = warp.full(shape)
     gy_x, gx_x = np.gradient(mx)
     gy_y, gx_y = np.gradient(my)
     det = gx_x * gy_y - gy_x * gx_y  # backward map; the area ratio is its reciprocal

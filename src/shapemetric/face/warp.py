@@ -338,6 +338,16 @@ class WarpMap:
         h, w = self.map_x.shape
         return slice(self.y0, self.y0 + h), slice(self.x0, self.x0 + w)
 
+    def full(self, shape: tuple[int, int]) -> tuple[np.ndarray, np.ndarray]:
+        """The map over a whole (H, W) image: the window's, and the identity outside it;
+        (H, W) float32 each."""
+        h, w = int(shape[0]), int(shape[1])
+        map_x = np.broadcast_to(np.arange(w, dtype=np.float32)[None, :], (h, w)).copy()
+        map_y = np.broadcast_to(np.arange(h, dtype=np.float32)[:, None], (h, w)).copy()
+        map_x[self.window] = self.map_x
+        map_y[self.window] = self.map_y
+        return map_x, map_y
+
     def jacobian_determinant(self, step: int = 1) -> np.ndarray:
         """det of the backward map's Jacobian by central differences, every ``step`` pixels.
 
@@ -463,13 +473,7 @@ def dense_map(
     map_x, map_y : (H, W) float32
         Input pixel (x, y) that each output pixel samples.
     """
-    h, w = int(shape[0]), int(shape[1])
-    warp = warp_map((h, w), source_points, target_points, kind, grid, support)
-    map_x = np.broadcast_to(np.arange(w, dtype=np.float32)[None, :], (h, w)).copy()
-    map_y = np.broadcast_to(np.arange(h, dtype=np.float32)[:, None], (h, w)).copy()
-    map_x[warp.window] = warp.map_x
-    map_y[warp.window] = warp.map_y
-    return map_x, map_y
+    return warp_map(shape, source_points, target_points, kind, grid, support).full(shape)
 
 
 def mls_warp(
