@@ -141,5 +141,18 @@ def test_a_worker_process_that_dies_fails_its_input_not_the_run(inputs, tmp_path
     report = run_batch(_tasks(inputs, out, "abefgh"), count_job, out, workers=2)
     status = {r["input"]: r["status"] for r in report.rows}
     assert status["b"] == "failed" and "died" in report.rows[1]["error"]
-    assert status["h"] == "done"  # inputs submitted after the crash run on a new pool
+    # the inputs that shared the broken pool with it run again and are not blamed
+    assert {k: v for k, v in status.items() if k != "b"} == dict.fromkeys("aefgh", "done")
     assert len(report.rows) == 6
+    assert [r["input"] for r in report.rows] == list("abefgh")
+
+
+def test_two_inputs_that_kill_workers_both_fail_alone(inputs, tmp_path):
+    for name in "efgh":
+        (inputs / name).write_bytes(name.encode() * 3)
+    (inputs / "b").write_bytes(b"crash")
+    (inputs / "f").write_bytes(b"crash too")
+    out = tmp_path / "out"
+    report = run_batch(_tasks(inputs, out, "abefgh"), count_job, out, workers=2)
+    status = {r["input"]: r["status"] for r in report.rows}
+    assert status == {**dict.fromkeys("aegh", "done"), "b": "failed", "f": "failed"}

@@ -6,6 +6,7 @@ from __future__ import annotations
 import concurrent.futures as cf
 import sys
 import time
+from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -165,9 +166,15 @@ def _run(
     todo, job, pool, renew, limit, send_bytes, settings, rows, journal, progress, unit, skipped
 ):
     """Submit with at most ``limit`` in flight; record each outcome as it comes. Returns
-    whether the run was interrupted."""
+    whether the run was interrupted.
+
+    When a local worker process dies, every input in flight on that pool is a suspect: the
+    suspects run again one at a time on a new pool, and only an input that kills a pool on
+    its own is recorded as failed."""
     pending = iter(todo)
     inflight: dict[cf.Future, Task] = {}
+    suspects: deque[Task] = deque()
+    alone: set[str] = set()
     count = 0
     begun = time.perf_counter()
     with progress_bar(len(todo) + skipped, plural(unit), progress, unit=unit) as bar:
@@ -179,7 +186,12 @@ def _run(
                 outcome = future.result()
             except cf.CancelledError:
                 return
-            except Exception as error:  # a worker process died, or the cluster lost it
+            except cf.BrokenExecutor as error:  # a local worker process died
+                if task.key not in alone:
+                    suspects.append(task)
+                    return
+                outcome = Outcome(task.key, "failed", f"the worker running it died ({error})")
+            except Exception as error:  # the cluster lost it
                 outcome = Outcome(task.key, "failed", f"the worker running it died ({error})")
             if outcome.status == "done" and outcome.files is not None:
                 try:
@@ -207,25 +219,53 @@ def _run(
             rate = 60.0 * count / max(time.perf_counter() - begun, 1e-9)
             bar.desc = f"{plural(unit)} ({rate:.1f}/min)"
 
+        def send(task):
+            return pool.submit(execute, job, _with_payload(task) if send_bytes else task)
+
+        def recover():
+            """After a pool broke: collect what was in flight, then run the suspects one
+            at a time, each on a live pool."""
+            nonlocal pool
+            for future in cf.as_completed(list(inflight)):
+                finish(future, inflight.pop(future))
+            pool = renew()
+            while suspects:
+                task = suspects.popleft()
+                alone.add(task.key)
+                try:
+                    future = send(task)
+                except cf.BrokenExecutor:
+                    pool = renew()
+                    future = send(task)
+                cf.wait([future])
+                broke = isinstance(future.exception(), cf.BrokenExecutor)
+                finish(future, task)
+                if broke:
+                    pool = renew()
+
         try:
             for task in pending:
                 while len(inflight) >= limit:
                     done, _ = cf.wait(inflight, return_when=cf.FIRST_COMPLETED)
                     for future in done:
                         finish(future, inflight.pop(future))
-                sent = _with_payload(task) if send_bytes else task
+                    if suspects:
+                        recover()
                 try:
-                    future = pool.submit(execute, job, sent)
-                except cf.BrokenExecutor:  # a worker process died: its inputs fail, go on
-                    for other in list(inflight):
-                        finish(other, inflight.pop(other))
-                    pool = renew()
-                    future = pool.submit(execute, job, sent)
+                    future = send(task)
+                except cf.BrokenExecutor:  # the pool broke since the last look
+                    recover()
+                    future = send(task)
                 inflight[future] = task
                 for future in [f for f in inflight if f.done()]:
                     finish(future, inflight.pop(future))
-            for future in cf.as_completed(list(inflight)):
-                finish(future, inflight.pop(future))
+                if suspects:
+                    recover()
+            while inflight:
+                for future in cf.as_completed(list(inflight)):
+                    finish(future, inflight.pop(future))
+                if suspects:
+                    recover()
         except KeyboardInterrupt:
             for future in inflight:
                 future.cancel()
