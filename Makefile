@@ -5,7 +5,7 @@ PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
 DEMO   ?= demo-output
 
-.PHONY: demo test docs models bench batch-bench app-bench face-quality report human-report learned-report learned-bench learned-bounded matching-peers pages browser \
+.PHONY: demo test docs models bench batch-bench app-bench face-quality report human-report learned-report learned-cv learned-bench learned-bounded matching-peers pages browser \
 	fixtures clean
 
 # the environment takes about 3.2 GB (torch 754 MB, VTK 566 MB, warp 401 MB for anny); pip's
@@ -15,7 +15,7 @@ $(STAMP): pyproject.toml
 		echo "warning: $$((free / 1024)) MB free here; the environment needs about 3.5 GB"
 	$(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --disable-pip-version-check --no-cache-dir \
-		-e '.[render,face,web,dev,docs,human,cluster]'
+		-e '.[render,face,web,dev,docs,human,cluster,tables]'
 	touch $(STAMP)
 
 # every job on bundled, freely licensed inputs with the bundled models -> demo-output/index.html
@@ -92,6 +92,12 @@ learned-report: $(STAMP)
 	$(PY) -m pip install --quiet --disable-pip-version-check --no-cache-dir -e '.[bench]'
 	$(PY) benchmarks/learned_metric.py
 	$(PY) benchmarks/per_point_baseline.py
+
+# 5-fold cross-validation by shape of learned saliency over the 42 gaze shapes, beside chapter 3,
+# the baselines and the per-point learner on the same folds (one thread; about 75 minutes)
+learned-cv: $(STAMP)
+	$(PY) -m pip install --quiet --disable-pip-version-check --no-cache-dir -e '.[bench]'
+	$(PY) benchmarks/learned_cv.py
 
 # the chapter-4 benchmarks that need no trained model: the learned metric's inference time
 # (random weights of the recommended architecture) and the spectral matching baseline on FAUST

@@ -156,3 +156,16 @@ def test_two_inputs_that_kill_workers_both_fail_alone(inputs, tmp_path):
     report = run_batch(_tasks(inputs, out, "abefgh"), count_job, out, workers=2)
     status = {r["input"]: r["status"] for r in report.rows}
     assert status == {**dict.fromkeys("aegh", "done"), "b": "failed", "f": "failed"}
+
+
+def test_the_parquet_table_holds_the_csv_rows_with_numbers_as_numbers(inputs, tmp_path):
+    pq = pytest.importorskip("pyarrow.parquet")
+    out = tmp_path / "out"
+    run_batch(_tasks(inputs, out, "abc"), count_job, out)  # c is a bad input
+    table = pq.read_table(out / "results.parquet").to_pylist()
+    csv_rows = read_results(out / "results.csv")
+    assert [r["input"] for r in table] == [r["input"] for r in csv_rows] == list("abc")
+    assert [r["status"] for r in table] == ["done", "done", "failed"]
+    assert [r["size"] for r in table] == [4, 2, None]  # an int column, null where it failed
+    assert all(isinstance(r["seconds"], float) for r in table)
+    assert [str(r["size"] or "") for r in table] == [r["size"] for r in csv_rows]

@@ -1,6 +1,7 @@
 """``shapemetric evaluate`` and ``shapemetric features`` as a user runs them."""
 
 import json
+import shutil
 
 import numpy as np
 import pytest
@@ -199,3 +200,94 @@ def test_height_reference_uses_the_data_sets_up_axis(tmp_path):
     results = evaluate_dataset([shape], ["mc"], "test")
     assert results["methods"]["height"]["mean"]["auc"] > 0.95
     assert results["human"]["mean"]["top_height"] > 0.85
+
+
+def _evaluate(folder, out, *extra):
+    result = run(
+        "evaluate", "saliency", "--dataset", "vr-gaze", folder, "--methods", "mc,ms",
+        "--out", out, "--quiet", "--json", *extra,
+    )  # fmt: skip
+    return result, (json.loads(result.stdout)["results"] if result.stdout.strip() else None)
+
+
+def _scores(results):
+    return {m: v["per_shape"] for m, v in results["methods"].items()}
+
+
+def test_a_rerun_reuses_every_score_and_gives_the_same_results(gaze_folder, tmp_path):
+    out = tmp_path / "eval"
+    first, results = _evaluate(gaze_folder, out)
+    assert first.returncode == 0, first.stderr
+    assert results["reused"] == 0
+    again, rerun = _evaluate(gaze_folder, out)
+    assert again.returncode == 0, again.stderr
+    assert rerun["reused"] == 2 * 4  # two shapes, two methods and two references
+    assert _scores(rerun) == _scores(results)
+    forced, fresh = _evaluate(gaze_folder, out, "--force")
+    assert forced.returncode == 0 and fresh["reused"] == 0
+    assert _scores(fresh) == _scores(results)
+
+
+def test_a_changed_setting_or_shape_is_scored_again(gaze_folder, tmp_path):
+    copy = tmp_path / "gaze"
+    shutil.copytree(gaze_folder, copy)
+    out = tmp_path / "eval"
+    _evaluate(copy, out)
+    _, reseeded = _evaluate(copy, out, "--seed", "1")
+    assert reseeded["reused"] == 0
+    data = dict(np.load(copy / "gaze_train_cloud.npz"))
+    data["fixation_time"] = data["fixation_time"][::-1].copy()
+    np.savez(copy / "gaze_train_cloud.npz", **data)
+    _, changed = _evaluate(copy, out, "--seed", "1")
+    assert changed["reused"] == 4  # the unchanged shape only
+
+
+def test_a_broken_shape_is_listed_and_the_others_are_scored(gaze_folder, tmp_path):
+    copy = tmp_path / "gaze"
+    shutil.copytree(gaze_folder, copy)
+    vertices, faces, height = make_bumpy_sphere(2)
+    vertices[0] = np.nan
+    np.savez(
+        copy / "gaze_train_broken.npz",
+        xyz=vertices.astype(np.float32),
+        normal=vertices.astype(np.float32),
+        fixation_time=height.astype(np.float32),
+        salient_binary=(height > 0.1).astype(np.uint8),
+    )
+    out = tmp_path / "eval"
+    result, _ = _evaluate(copy, out)
+    assert result.returncode == 2
+    assert "failed: broken:" in result.stderr and "Traceback" not in result.stderr
+    written = json.loads((out / "results.json").read_text())
+    assert set(written["failed"]) == {"broken"}
+    assert set(written["methods"]["mc"]["per_shape"]) == {"bumps", "cloud"}
+    assert "broken" in (out / "report.md").read_text()
+
+
+def test_an_interrupt_keeps_the_shapes_scored(gaze_folder, tmp_path, monkeypatch):
+    from shapemetric.batch.record import KeyedJournal
+    from shapemetric.evaluate import saliency_benchmark as bench
+    from shapemetric.evaluate.saliency_benchmark import DATASETS, evaluate_dataset
+
+    shapes = DATASETS["vr-gaze"](gaze_folder)
+    whole = evaluate_dataset(shapes, ["mc"], "vr-gaze")
+    real = bench.saliency_map
+    seen = []
+
+    def stop_at_the_second_shape(shape, *args, **kwargs):
+        seen.append(shape)
+        if len(seen) > 1:
+            raise KeyboardInterrupt
+        return real(shape, *args, **kwargs)
+
+    monkeypatch.setattr(bench, "saliency_map", stop_at_the_second_shape)
+    journal = KeyedJournal(tmp_path)
+    with pytest.raises(KeyboardInterrupt):
+        evaluate_dataset(shapes, ["mc"], "vr-gaze", journal=journal)
+    journal.close()
+    monkeypatch.setattr(bench, "saliency_map", real)
+    journal = KeyedJournal(tmp_path)
+    resumed = evaluate_dataset(shapes, ["mc"], "vr-gaze", journal=journal)
+    journal.close()
+    assert resumed["reused"] == 3  # the first shape's map and its two references
+    assert _scores(resumed) == _scores(whole)

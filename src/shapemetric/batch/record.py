@@ -125,15 +125,51 @@ def write_results(folder: Path, rows: list[dict]) -> Path:
         import pyarrow.parquet as pq
     except ImportError:
         return target
-    table = pa.Table.from_pylist(
-        [{c: (str(r[c]) if c in r else None) for c in columns} for r in flat]
-    )
+    table = pa.table({c: pa.array(_typed_column([r.get(c, "") for r in flat])) for c in columns})
     with atomic_path(folder / PARQUET) as tmp:
         pq.write_table(table, os.fspath(tmp))
     return target
+
+
+def _typed_column(values: list) -> list:
+    """A column for parquet: numbers stay numbers (an empty cell is null) when every filled
+    cell is one; otherwise all text."""
+    filled = [v for v in values if v != ""]
+    if filled and all(isinstance(v, bool) for v in filled):
+        return [None if v == "" else v for v in values]
+    if filled and all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in filled):
+        as_float = any(isinstance(v, float) for v in filled)
+        return [None if v == "" else (float(v) if as_float else v) for v in values]
+    return [str(v) for v in values]
 
 
 def read_results(path: str | os.PathLike) -> list[dict]:
     """The rows of a ``results.csv`` as dicts of text."""
     with open(path, newline="", encoding="utf-8") as handle:
         return list(csv.DictReader(handle))
+
+
+class KeyedJournal:
+    """Results already made in a folder, one flushed journal line per entry, each reused only
+    under the same key (a digest of its input and settings): what lets a long evaluation
+    resume where it stopped. ``fresh`` forgets the folder's earlier lines."""
+
+    def __init__(self, folder: Path, fresh: bool = False):
+        folder = Path(folder)
+        if fresh and (folder / JOURNAL).exists():
+            (folder / JOURNAL).unlink()
+        self.earlier = read_journal(folder)
+        self._journal = Journal(folder)
+
+    def get(self, entry: str, key: str) -> dict | None:
+        """The record of ``entry`` made under ``key``, or None."""
+        found = self.earlier.get(entry)
+        return found if found is not None and found.get("key") == key else None
+
+    def add(self, entry: str, key: str, **payload) -> None:
+        record = {"input": entry, "key": key, **payload}
+        self._journal.add(record)
+        self.earlier[entry] = record
+
+    def close(self) -> None:
+        self._journal.close()

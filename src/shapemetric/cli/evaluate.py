@@ -19,7 +19,10 @@ def configure(verb: str, p) -> None:
         "saliency",
         help="AUC (over blur scales), LCC and NSS of methods on a saliency data set",
         description="Run each method on every shape of a data set and compare with the human "
-        "data. Writes OUT/results.json, OUT/report.md and PNG plots. " + common.OVERWRITE_RULE,
+        "data. Writes OUT/results.json, OUT/report.md and PNG plots. Each shape's scores are "
+        "kept as they are made: a rerun into the same folder reuses those made from the same "
+        "shape and settings (an interrupted run resumes), --force starts over. A shape that "
+        "fails is listed and the others go on (exit status 2).",
     )
     common.add_dataset(s, ("vr-gaze",))
     _add_methods(s)
@@ -111,6 +114,7 @@ def _emit(args, out: Path, names, **result) -> None:
 
 
 def run_saliency(args) -> int:
+    from shapemetric.batch.record import KeyedJournal, is_batch_folder
     from shapemetric.errors import InvalidInputError
     from shapemetric.evaluate.saliency_benchmark import DATASETS, evaluate_dataset, write_report
 
@@ -119,33 +123,60 @@ def run_saliency(args) -> int:
     methods = common.checked_methods(args.methods)
     folder = common.datasets(args.dataset, tuple(DATASETS))
     ((name, directory),) = folder.items()
-    out = common.out_folder(args.out, force=args.force)
+    earlier = Path(args.out).is_dir() and is_batch_folder(Path(args.out))
+    out = common.out_folder(args.out, force=args.force or earlier)
     model = common.learned_model(methods, args.model)
-    shapes = DATASETS[name](directory)
+    unreadable: dict[str, str] = {}
+    shapes = DATASETS[name](directory, on_error=unreadable.__setitem__)
+    names = sorted([s.name for s in shapes] + list(unreadable))
     if args.split != "all":
         from shapemetric.learned.data import gaze_split
 
-        keep = set(gaze_split([s.name for s in shapes])[args.split == "validation"])
-        shapes = [s for s in shapes if s.name in keep]
+        keep = set(gaze_split(names)[args.split == "validation"])
+        names = [n for n in names if n in keep]
     if args.limit is not None:
-        shapes = shapes[: args.limit]
-    results = evaluate_dataset(
-        shapes,
-        methods,
-        name,
-        seed=args.seed,
-        progress=common.progress(args),
-        model=model,
-        samples=args.samples,
-    )
-    results["split"] = args.split
+        names = names[: args.limit]
+    shapes = [s for s in shapes if s.name in set(names)]
+    unreadable = {n: e for n, e in unreadable.items() if n in set(names)}
+    if not shapes:
+        reasons = "; ".join(f"{n}: {e}" for n, e in unreadable.items())
+        raise InvalidInputError(f"no shape of {directory} could be read ({reasons})")
     out.mkdir(exist_ok=True)
+    journal = KeyedJournal(out, fresh=args.force)
+    try:
+        results = evaluate_dataset(
+            shapes,
+            methods,
+            name,
+            seed=args.seed,
+            progress=common.progress(args),
+            model=model,
+            samples=args.samples,
+            journal=journal,
+        )
+    except KeyboardInterrupt:
+        print(
+            f"shapemetric: interrupted; the shapes scored are kept in {out} (rerun to resume)",
+            file=sys.stderr,
+        )
+        return common.EXIT_INTERRUPTED
+    finally:
+        journal.close()
+    results["failed"] = dict(sorted({**unreadable, **results["failed"]}.items()))
+    results["split"] = args.split
     write_report(results, out)
     if args.json:
         names = ["results.json", "report.md"] + sorted(p.name for p in out.glob("*.png"))
         _emit(args, out, names, results=results)
-    common.note(args, f"wrote {out / 'results.json'} and {out / 'report.md'}")
-    return 0
+    scored = len(names) - len(results["failed"])
+    common.note(
+        args,
+        f"scored {scored} of {len(names)} shapes ({results['reused']} maps reused); "
+        f"wrote {out / 'results.json'} and {out / 'report.md'}",
+    )
+    for shape, error in results["failed"].items():
+        print(f"shapemetric: failed: {shape}: {error}", file=sys.stderr)
+    return common.EXIT_BAD_INPUT if results["failed"] else 0
 
 
 def run_robustness(args) -> int:

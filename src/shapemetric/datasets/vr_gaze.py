@@ -164,7 +164,7 @@ def _align(points: np.ndarray, vertices: np.ndarray, faces: np.ndarray):
     return f.astype(np.int64), int(moved.sum()), error
 
 
-def read_vr_gaze(directory: str | os.PathLike) -> list[GazeShape]:
+def read_vr_gaze(directory: str | os.PathLike, on_error=None) -> list[GazeShape]:
     """Read every shape of the VR gaze set in ``directory``, sorted by name (then split).
 
     Parameters
@@ -172,6 +172,9 @@ def read_vr_gaze(directory: str | os.PathLike) -> list[GazeShape]:
     directory : str or path-like
         The folder of ``gaze_<split>_<name>.npz`` and ``mesh_<name>.npz`` files; mesh files
         without a gaze file are ignored.
+    on_error : callable(name, message), optional
+        Called for each shape whose files are broken, which is then left out; without it
+        the first broken file raises.
 
     Returns
     -------
@@ -195,12 +198,18 @@ def read_vr_gaze(directory: str | os.PathLike) -> list[GazeShape]:
         raise InvalidInputError(f"{folder}: no gaze_<split>_<name>.npz files")
     shapes = []
     for name, split, path in sorted(found):
-        points, normals, fixation, salient = _read_gaze(path)
-        faces, snapped, error = None, 0, None
-        mesh_path = folder / f"mesh_{name}.npz"
-        if mesh_path.is_file():
-            vertices, mesh_faces = _read_mesh(mesh_path)
-            faces, snapped, error = _align(points, vertices, mesh_faces)
+        try:
+            points, normals, fixation, salient = _read_gaze(path)
+            faces, snapped, error = None, 0, None
+            mesh_path = folder / f"mesh_{name}.npz"
+            if mesh_path.is_file():
+                vertices, mesh_faces = _read_mesh(mesh_path)
+                faces, snapped, error = _align(points, vertices, mesh_faces)
+        except InvalidInputError as problem:
+            if on_error is None:
+                raise
+            on_error(name, str(problem))
+            continue
         shapes.append(
             GazeShape(name, split, points, normals, fixation, salient, faces, snapped, error)
         )

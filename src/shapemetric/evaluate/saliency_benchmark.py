@@ -13,12 +13,14 @@ seeded random map), to show what chance and a trivial cue achieve on the same da
 
 from __future__ import annotations
 
+import hashlib
 import json
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
+from shapemetric.errors import InvalidInputError
 from shapemetric.files import atomic_path
 from shapemetric.measures.gini import gini_index, lorenz_curve
 from shapemetric.measures.maps import auc_blur_curves, lcc, nss
@@ -38,13 +40,14 @@ REFERENCES = ("height", "uniform-random")
 LORENZ_POINTS = 101
 
 
-def _read_vr_gaze(directory: Path):
+def _read_vr_gaze(directory: Path, on_error=None):
     from shapemetric.datasets.vr_gaze import read_vr_gaze
 
-    return read_vr_gaze(directory)
+    return read_vr_gaze(directory, on_error)
 
 
-#: data set kind -> reader(directory) -> list of shapes with points, faces, fixation maps
+#: data set kind -> reader(directory, on_error=None) -> list of shapes with points, faces,
+#: fixation maps; ``on_error(name, message)`` hears of each broken shape left out
 DATASETS = {"vr-gaze": _read_vr_gaze}
 
 
@@ -102,6 +105,35 @@ def _scores(values, curve, points, fixation_time, salient, mode) -> ShapeScores:
     )
 
 
+def _shape_digest(shape_data) -> str:
+    """SHA-256 of what a shape's scores depend on: its points, faces and human data."""
+    h = hashlib.sha256()
+    for part in (shape_data.points, shape_data.faces, shape_data.fixation_time,
+                 shape_data.salient):  # fmt: skip
+        if part is not None:
+            array = np.ascontiguousarray(part)
+            h.update(f"{array.dtype}{array.shape}".encode())
+            h.update(array.tobytes())
+    return h.hexdigest()
+
+
+def _key(settings: dict) -> str:
+    text = json.dumps(settings, sort_keys=True, separators=(",", ":"), default=str)
+    return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
+def model_digest(model) -> str | None:
+    """A digest of a learned model's settings and weights (None without a model)."""
+    if model is None:
+        return None
+    h = hashlib.sha256(json.dumps(model.config, sort_keys=True, default=str).encode())
+    h.update(str(model.shape_up).encode())
+    for name, tensor in sorted(model.net.state_dict().items()):
+        h.update(name.encode())
+        h.update(tensor.detach().cpu().numpy().tobytes())
+    return h.hexdigest()[:16]
+
+
 def evaluate_dataset(
     shapes,
     methods: list[str],
@@ -110,49 +142,75 @@ def evaluate_dataset(
     progress: bool = False,
     model=None,
     samples: int | None = None,
+    journal=None,
 ) -> dict:
     """Scores of each method (and of the references) on each shape.
 
     Returns the JSON-ready ``{"dataset", "scales", "methods": {NAME: {"mean": {"auc",
-    "lcc", "nss"}, "per_shape": {SHAPE: {...}}, "auc_curve": [...], "lorenz": [...]}}}``,
-    with ``auc`` the peak of the blur curve. ``model`` is the trained model that method
-    ``learned`` needs; ``samples`` overrides the methods' default sample count (for
-    ``learned``, the points of each draw).
+    "lcc", "nss"}, "per_shape": {SHAPE: {...}}, "auc_curve": [...], "lorenz": [...]}},
+    "failed": {SHAPE: error}, "reused": count}``, with ``auc`` the peak of the blur curve.
+    ``model`` is the trained model that method ``learned`` needs; ``samples`` overrides the
+    methods' default sample count (for ``learned``, the points of each draw). A shape whose
+    maps fail is listed in ``failed`` and the others go on; with a ``journal``, each shape's
+    scores are kept as they are made and earlier ones with the same key are reused
+    (``journal.get(entry, key) -> {"scores", "lorenz"} or None`` and ``journal.add(entry,
+    key, scores=..., lorenz=...)``, as ``batch.record.KeyedJournal``).
     """
+    from shapemetric import __version__
+
     names = list(methods) + list(REFERENCES)
     per_shape = {name: {} for name in names}
     human = {}
     lorenz = {name: [] for name in names + ["human"]}
+    failed: dict[str, str] = {}
+    reused = 0
     parameters = SaliencyParameters(
         seed=seed, **({"n_samples": samples} if samples is not None else {})
     )
+    learned_key = model_digest(model) if "learned" in names else None
     with progress_bar(len(shapes), "shapes", progress, unit="shape") as bar:
         for shape_data in shapes:
-            shape = validate_shape(shape_data.points, shape_data.faces)
-            mode = "points" if shape.is_point_cloud else "mesh"
-            normalised = normalising_frame(shape).apply(shape.vertices)
-            fixation = np.asarray(shape_data.fixation_time, dtype=np.float64)
-            salient = np.asarray(shape_data.salient, dtype=bool)
+            digest = _shape_digest(shape_data)
+            keys = {
+                name: _key({
+                    "shape": digest, "map": name, "seed": seed, "samples": samples,
+                    "model": learned_key if name == "learned" else None,
+                    "scales": list(BLUR_SCALES), "version": __version__,
+                })
+                for name in names
+            }  # fmt: skip
+            entry = {name: f"{shape_data.name}/{name}" for name in names}
+            kept = {}
+            if journal is not None:
+                kept = {n: journal.get(entry[n], keys[n]) for n in names}
+                kept = {n: r for n, r in kept.items() if r is not None}
+            try:
+                shape = validate_shape(shape_data.points, shape_data.faces)
+                fixation = np.asarray(shape_data.fixation_time, dtype=np.float64)
+                salient = np.asarray(shape_data.salient, dtype=bool)
+                todo = [n for n in names if n not in kept]
+                made = _score_maps(shape, todo, parameters, model, samples, seed, fixation,
+                                   salient)  # fmt: skip
+            except Exception as error:  # one broken shape never stops the others
+                failed[shape_data.name] = f"{type(error).__name__}: {error}"
+                bar.update(1)
+                continue
+            for name, (scores, curve) in made.items():
+                if journal is not None:
+                    journal.add(entry[name], keys[name], scores=scores, lorenz=curve)
+                kept[name] = {"scores": scores, "lorenz": curve}
+            reused += len(names) - len(made)
+            for name in names:
+                per_shape[name][shape_data.name] = kept[name]["scores"]
+                lorenz[name].append(np.asarray(kept[name]["lorenz"]))
             lorenz["human"].append(_resampled_lorenz(fixation))
             # heights are along the data set's own up axis (y), not the normalising frame's
             height, extremity = where_it_looks(shape.vertices, np.flatnonzero(salient))
             human[shape_data.name] = {"top_height": height, "top_extremity": extremity}
-            maps = np.stack(
-                [
-                    saliency_map(shape, name, parameters, model=model, points=samples).values
-                    if name in METHODS
-                    else _reference_map(name, shape.vertices, seed)
-                    for name in names
-                ],
-                axis=1,
-            )
-            # one blur per scale serves every map of the shape
-            curves = auc_blur_curves(normalised, maps, salient, np.asarray(BLUR_SCALES))
-            for name, values, curve in zip(names, maps.T, curves, strict=True):
-                scores = _scores(values, curve, shape.vertices, fixation, salient, mode)
-                per_shape[name][shape_data.name] = scores.__dict__
-                lorenz[name].append(_resampled_lorenz(values))
             bar.update(1)
+    if not human:
+        reasons = "; ".join(f"{k}: {v}" for k, v in failed.items())
+        raise InvalidInputError(f"no shape of the data set could be scored ({reasons})")
     result = {"dataset": dataset, "scales": list(BLUR_SCALES), "methods": {}}
     for name in names:
         rows = per_shape[name].values()
@@ -174,7 +232,33 @@ def evaluate_dataset(
         },
         "per_shape": human,
     }
+    result["failed"] = failed
+    result["reused"] = reused
     return result
+
+
+def _score_maps(shape, names, parameters, model, samples, seed, fixation, salient) -> dict:
+    """name -> (scores as a dict, resampled Lorenz curve as a list) of each named map."""
+    if not names:
+        return {}
+    mode = "points" if shape.is_point_cloud else "mesh"
+    normalised = normalising_frame(shape).apply(shape.vertices)
+    maps = np.stack(
+        [
+            saliency_map(shape, name, parameters, model=model, points=samples).values
+            if name in METHODS
+            else _reference_map(name, shape.vertices, seed)
+            for name in names
+        ],
+        axis=1,
+    )
+    # one blur per scale serves every map of the shape
+    curves = auc_blur_curves(normalised, maps, salient, np.asarray(BLUR_SCALES))
+    made = {}
+    for name, values, curve in zip(names, maps.T, curves, strict=True):
+        scores = _scores(values, curve, shape.vertices, fixation, salient, mode)
+        made[name] = (scores.__dict__, [float(v) for v in _resampled_lorenz(values)])
+    return made
 
 
 def _resampled_lorenz(values) -> np.ndarray:
@@ -240,6 +324,9 @@ def report_markdown(results: dict) -> str:
         lines.append(
             f"| {name} | {m['top_height']:.2f} | {m['top_extremity']:.2f} | {m['gini']:.2f} |"
         )
+    if results.get("failed"):
+        lines += ["", "## Shapes that could not be scored", ""]
+        lines += [f"- {shape}: {error}" for shape, error in results["failed"].items()]
     return "\n".join(lines) + "\n"
 
 
