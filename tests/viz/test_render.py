@@ -86,3 +86,20 @@ def test_rank_scale_render_differs_from_linear(tmp_path):
         return np.mean(np.abs(shape_pixels - low).sum(axis=1) < 80)
 
     assert near_low(linear) > near_low(rank) + 0.2
+
+
+@pytest.mark.parametrize(
+    ("extent", "up", "toward"),
+    [
+        ((0.6, 0.3, 1.8), 2, -2),  # a z-up body facing -y: z up, the camera on -y
+        ((0.7, 1.7, 0.3), 1, 3),  # a y-up body facing +z (FAUST): the camera on +z
+        ((1.0, 0.9, 0.8), 1, 3),  # no clear long axis: y up, the camera on +z
+    ],
+)
+def test_view_axes_put_a_long_axis_up_and_look_along_the_thinnest(extent, up, toward):
+    from shapemetric.viz.render import view_axes
+
+    box = np.random.default_rng(0).uniform(-0.5, 0.5, (200, 3)) * np.asarray(extent)
+    got_up, got_toward = view_axes(box)
+    assert np.array_equal(got_up, np.eye(3)[up])
+    assert np.array_equal(got_toward, np.sign(toward) * np.eye(3)[abs(toward) - 1])

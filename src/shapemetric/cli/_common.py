@@ -311,12 +311,22 @@ def learned_model(methods, folder, up: str | None = None):
     try:
         import torch  # noqa: F401  (the store imports it only when a model is loaded)
 
-        from shapemetric.learned.store import load_model
+        from shapemetric.learned.store import WEIGHTS, load_model
     except ImportError:
         raise InvalidInputError(
             "method 'learned' needs torch: pip install 'shapemetric[torch]'"
         ) from None
-    return load_model(model_folder(folder, "learned", "--model")).with_up(up)
+    found = Path(model_folder(folder, "learned", "--model")).resolve()
+    weights = found / WEIGHTS
+    key = (str(found), weights.stat().st_mtime_ns if weights.is_file() else None)
+    if key not in _LOADED:  # a batch worker reads each model once, not once per input
+        _LOADED.clear()
+        _LOADED[key] = load_model(found)
+    return _LOADED[key].with_up(up)
+
+
+#: the last learned model read, by (folder, weights' modification time)
+_LOADED: dict = {}
 
 
 def model_folder(given: str | None, job: str, option: str) -> Path:

@@ -125,6 +125,26 @@ def correspondence_colours(vertices: np.ndarray) -> np.ndarray:
     return (vertices - low) / np.where(span > 0, span, 1.0)
 
 
+#: an extent this many times the next one makes its axis the picture's up (else y is up)
+ELONGATED = 1.3
+
+
+def view_axes(vertices: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(up, toward the camera) unit axes for a picture of a mesh whose up axis is not known:
+    y up and the camera on +z, unless one coordinate axis is clearly the longest (a standing
+    body, z-up or y-up); then that axis is up and the camera looks along the thinnest one
+    (on the side that makes the remaining axis point right: +z for y up, -y for z up, the
+    front views of the OpenGL and Blender conventions)."""
+    extent = np.ptp(np.asarray(vertices, dtype=np.float64), axis=0)
+    order = np.argsort(-extent, kind="stable")
+    up, toward = 1, 2
+    if extent[order[0]] >= ELONGATED * max(extent[order[1]], 1e-12):
+        up, toward = int(order[0]), int(order[2])
+    right = 3 - up - toward
+    axes = np.eye(3)
+    return axes[up], np.cross(axes[right], axes[up])
+
+
 def render_correspondence(
     path: str | os.PathLike,
     source: tuple[np.ndarray, np.ndarray],
@@ -133,7 +153,8 @@ def render_correspondence(
     panel_size: int = 480,
 ) -> np.ndarray:
     """A map as colour transfer (thesis Fig. 4.2): the source coloured by position, each
-    target vertex with the colour of its source vertex; front views side by side, one PNG.
+    target vertex with the colour of its source vertex; the same view of both side by side
+    (``view_axes`` of the source), one PNG.
 
     Parameters
     ----------
@@ -146,6 +167,7 @@ def render_correspondence(
     """
     pv = _import_pyvista()
     colours = correspondence_colours(source[0])
+    up, toward = view_axes(np.asarray(source[0]))
     plotter = pv.Plotter(
         off_screen=True, shape=(1, 2), window_size=(2 * panel_size, panel_size), border=False
     )
@@ -161,8 +183,8 @@ def render_correspondence(
         center = vertices.mean(axis=0)
         radius = np.linalg.norm(vertices - center, axis=1).max()
         plotter.camera.focal_point = center
-        plotter.camera.position = center + 3.2 * radius * np.array([0.0, 0.1, 1.0])
-        plotter.camera.up = (0.0, 1.0, 0.0)
+        plotter.camera.position = center + 3.2 * radius * (toward + 0.1 * up)
+        plotter.camera.up = tuple(up)
         plotter.reset_camera()
-        plotter.camera.zoom(1.2)
+        plotter.camera.zoom(1.1)
     return write_screenshot(plotter, path)
