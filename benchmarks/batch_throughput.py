@@ -124,7 +124,7 @@ def measure(quick: bool, empty: int, folder: Path) -> dict:
     }
 
 
-def body(report: dict) -> str:
+def markdown(report: dict) -> str:
     s = report["settings"]
     lines = [
         f"Saliency (`ours`, N = {s['n_samples']}, grid {s['grid']}) over the {report['meshes']} "
@@ -166,7 +166,7 @@ def main(argv=None) -> int:
     else:
         record = pages.provenance(PAGE, sys.argv[1:] if argv is None else argv)
         report = {"provenance": record, **measure(args.quick, args.empty, args.results)}
-    print(pages.write(PAGE, report, body(report), args.results))
+    print(pages.write(PAGE, report, markdown(report), args.results))
     return 0
 
 

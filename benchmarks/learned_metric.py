@@ -614,22 +614,21 @@ def _carried(report: dict, key: str) -> list[str]:
     date = report.get("carried_over", {}).get(key)
     if date is None and isinstance(report.get(key), dict):
         date = report[key].get("date")  # ablations of reports before "carried_over"
-    return [f"From the run of {date}: this run did not repeat it.", ""] if date else []
+    return ["From an earlier run: this run did not repeat it.", ""] if date else []
 
 
 def _provenance(report: dict) -> list[str]:
-    """Lines naming, for each section, the run, commit and command that measured it."""
+    """Lines naming, for each section, the command that measured it (the JSON also keeps
+    the date and commit of each)."""
     commands = report.get("section_commands")
     if not commands:
         return []
-    commits = report.get("section_commits", {})
     lines = ["Sections and the runs that measured them:", ""]
     for key, command in commands.items():
         if key not in report:  # a stage that had nothing to do (alone at the joint theta)
             continue
-        date = report.get("carried_over", {}).get(key, report["date"])
-        commit = commits.get(key) or pages.NOT_RECORDED
-        lines.append(f"- `{key}`: {date}, commit {commit}, `{command}`")
+        earlier = " (an earlier run)" if key in report.get("carried_over", {}) else ""
+        lines.append(f"- `{key}`: `{command}`{earlier}")
     unknown = sorted(set(report.get("carried_over", {})) - set(commands))
     if unknown:
         lines.append(
@@ -642,8 +641,7 @@ def markdown(report: dict) -> str:
     """The page's body from the report."""
     lines = [
         f"Model: {report['training']['steps']} steps, trained in "
-        f"{report['training']['seconds']:.0f} s; settings in `config.json` of the model"
-        + (f", weights' digest `{report['model']['fingerprint']}`." if "model" in report else "."),
+        f"{report['training']['seconds']:.0f} s; settings in `config.json` of the model.",
         "",
         *_provenance(report),
         "## Saliency on the VR gaze validation shapes (8 shapes, never trained on)",

@@ -6,9 +6,10 @@ the few pictures it shows (under ``docs/results/<page>/``). Everything else a be
 writes (raw outputs, per-run folders, model folders) goes to ``benchmarks/out/<page>/``,
 which git ignores. ``tests/test_results_pages.py`` checks the tree against ``PAGES``.
 
-Every page opens with its title and four lines: the command (the make target), the commit
-(``git rev-parse --short HEAD`` when the run started, "+ local changes" when the tree was
-dirty), the machine (``machine.describe``) and the date. The scripts call ``provenance`` when
+Every page opens with its title and two lines: the command (the make target, and the command
+line it ran) and the machine (``machine.describe``). The JSON also records the commit (``git
+rev-parse --short HEAD`` when the run started, "+ local changes" when the tree was dirty) and
+the date, which a reader's page leaves out. The scripts call ``provenance`` when
 they start and ``write`` when they are done; ``write`` writes the JSON, then the page, each
 atomically. Each script's ``--page-only`` re-renders its page from its JSON, as does::
 
@@ -40,8 +41,9 @@ RESULTS = REPO / "docs" / "results"
 OUT = REPO / "benchmarks" / "out"
 #: what a header says for a field the run did not record
 NOT_RECORDED = "not recorded"
-#: the header's fields, in order; each is a line "- field: value"
-FIELDS = ("command", "commit", "machine", "date")
+#: the header's fields, in order; each is a line "- field: value" (the JSON's provenance also
+#: has the commit and the date)
+FIELDS = ("command", "machine")
 #: outputs of the make targets: a run that rewrites them does not make the tree "dirty"
 OUTPUT_FOLDERS = ("docs/results", "docs/images")
 
@@ -211,7 +213,7 @@ def provenance(page: Page, argv: list[str] | None = None) -> dict:
 
 
 def header(record: dict) -> list[str]:
-    """The four header lines of a page (and a note, where the record has one)."""
+    """The header lines of a page (and a note, where the record has one)."""
     command = f"`{record['command']}`"
     ran = record.get("ran")
     if ran:

@@ -122,10 +122,9 @@ def markdown(report: dict) -> str:
     minutes = report.get("minutes") or {}
     timing = ", ".join(f"{value:.1f} min for {key}" for key, value in minutes.items())
     carried = [
-        f"The {'gaze' if key == 'results' else key} results are carried over from the run "
-        f"of {record.get('date') or pages.NOT_RECORDED}; commit: "
-        f"{record.get('commit') or pages.NOT_RECORDED}."
-        for key, record in report.get("carried_over", {}).items()
+        f"The {'gaze' if key == 'results' else key} results are carried over from an "
+        "earlier run."
+        for key in report.get("carried_over", {})
     ]
     text = [
         (f"The run took {timing} " if timing else "")

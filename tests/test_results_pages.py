@@ -135,3 +135,13 @@ def test_mkdocs_nav_names_every_page():
     nav = (REPO / "mkdocs.yml").read_text()
     for page in pages.PAGES.values():
         assert f"results/{page.name}.md" in nav, f"{page.name}: not in the nav of mkdocs.yml"
+
+
+def test_every_page_can_be_rendered_again_from_its_json():
+    """``make pages`` calls each page script's ``markdown(report)``."""
+    import ast
+
+    for page in pages.PAGES.values():
+        tree = ast.parse((REPO / page.script).read_text())
+        names = {n.name for n in tree.body if isinstance(n, ast.FunctionDef)}
+        assert "markdown" in names, f"{page.script} has no markdown(report) for make pages"
