@@ -145,7 +145,7 @@ def add_force(p, what: str = "the output folder") -> None:
     )
 
 
-def add_out_folder(p, what: str, flags=("--out",)) -> None:
+def add_out_folder(p, what: str, flags=("-o", "--out")) -> None:
     """The output folder option, which must be new or empty unless ``--force``."""
     p.add_argument(
         *flags, required=True, help=f"{what} (created if missing; new or empty unless --force)"

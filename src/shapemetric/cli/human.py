@@ -41,7 +41,9 @@ def configure(verb: str, p) -> None:
         "test/ clips, and every clip otherwise",
     )
     t.add_argument("--fps", type=_fps, default=4.0, help="poses a second taken from each clip")
-    t.add_argument("--out", required=True, help="model folder (new or empty, or with --resume)")
+    t.add_argument(
+        "-o", "--out", required=True, help="model folder (new or empty, or with --resume)"
+    )
     t.add_argument("--steps", type=common.positive, default=20000, help="training cycles")
     t.add_argument("--seed", type=common.non_negative, default=0, help="random seed")
     t.add_argument(

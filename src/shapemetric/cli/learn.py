@@ -20,7 +20,9 @@ def configure(verb: str, p) -> None:
         "The defaults are the recommended recipe. " + common.TRAIN_RULE,
     )
     common.add_dataset(t, ("vr-gaze", "faust"), repeat=True)
-    t.add_argument("--out", required=True, help="model folder (new or empty, or with --resume)")
+    t.add_argument(
+        "-o", "--out", required=True, help="model folder (new or empty, or with --resume)"
+    )
     t.add_argument("--alpha", type=float, default=d.alpha, help="saliency fitting weight")
     t.add_argument("--beta", type=float, default=d.beta, help="saliency consistency weight")
     t.add_argument("--gamma", type=float, default=d.gamma, help="metric consistency weight")
