@@ -20,6 +20,7 @@ class _Lines:
         self._clock = clock
         self._start = self._last = clock()
         self._closed = False
+        self._shown = None  # the count of the last line printed
 
     def update(self, n=1) -> None:
         self.n += n
@@ -35,13 +36,14 @@ class _Lines:
         else:
             done += f" {self.unit}"
         print(f"{self.desc}: {done}, {now - self._start:.0f} s", file=sys.stderr, flush=True)
+        self._shown = self.n
 
     def set_postfix_str(self, *args, **kwargs) -> None:
         pass
 
     def close(self) -> None:
         """A last line for work long enough to have printed one, so a log ends at 100 %."""
-        if self._last > self._start and not self._closed:
+        if self._last > self._start and not self._closed and self._shown != self.n:
             self._write(self._clock())
         self._closed = True
 

@@ -459,6 +459,8 @@ def test_plain_progress_lines_come_about_every_interval_in_whole_units(capsys):
         "descriptors: 3750/5000 pt (75 %), 30 s",
         "descriptors: 5000/5000 pt (100 %), 40 s",
     ]
+    lines.close()  # the last line already says 100 %: no second one
+    assert capsys.readouterr().err == ""
 
 
 def test_progress_off_a_terminal_is_plain_lines_and_on_one_a_bar_of_whole_units(monkeypatch):

@@ -175,17 +175,21 @@ def _correspond(args, inputs, learned):
             progress=common.progress(args),
         )
         return shapes, found.map, found
+    from shapemetric.progress import progress_bar
+
+    # the learned metric's embeddings are the long part (a minute for two 5k-vertex meshes)
+    steps = [(s, alone) for alone in ([True] if args.learned_only else [False]) for s in shapes]
+    embedded = []
+    with progress_bar(len(steps), "learned embeddings", common.progress(args), "shape") as bar:
+        for shape, alone in steps:
+            embedded.append(learned(shape, alone=alone))
+            bar.update(1)
+    options = {}
     if args.learned_only:
-        source, target = (learned(s, alone=True) for s in shapes)
+        source, target = embedded
     else:
         source, target = (mesh_embedding(s.vertices, s.faces, m=args.m) for s in shapes)
-    options = {}
-    if not args.learned_only:
-        options.update(
-            source_extra=learned(shapes[0], alone=False),
-            target_extra=learned(shapes[1], alone=False),
-            extra_weight=args.weight,
-        )
+        options.update(source_extra=embedded[0], target_extra=embedded[1], extra_weight=args.weight)
     if not args.intrinsic:
         from shapemetric.matching.orientation import surface
 
