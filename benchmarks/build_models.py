@@ -26,6 +26,11 @@ from pathlib import Path
 REPO = Path(__file__).resolve().parent.parent
 SHARED = REPO.parent / "shared" / "data"
 MODELS = REPO / "src" / "shapemetric" / "models"
+# the human pose prior's training rate and length: the library's defaults, named once there
+from shapemetric.human.poses import TRAINING_FPS as _TRAINING_FPS  # noqa: E402
+from shapemetric.human.training import TrainSettings as _TrainSettings  # noqa: E402
+
+_TRAINING_STEPS = _TrainSettings.steps
 #: the command line of the environment the make targets build
 SHAPEMETRIC = Path(sys.executable).parent / "shapemetric"
 
@@ -35,6 +40,11 @@ LANDMARKS = "../shared/data/faces/300w_prior"
 POSES = "../shared/data/human/cmu_expmap/cmu_expmap_38clips.npz"
 #: bodies drawn from the human prior for the card's mean height
 HEIGHT_SAMPLES = 1000
+#: held-out anny bodies (and as many sampled ones) of the human card's body precision/recall,
+#: the report's held-out set (benchmarks/human_priors.py): seed 1
+HELDOUT_BODIES, HELDOUT_SEED = 1000, 1
+#: poses sampled for the human card's pose measures (as benchmarks/human_priors.py: seed 1)
+POSE_SAMPLES = 10000
 #: the gaze validation shape whose learned AUC the card records (the first by name)
 CHECK_SHAPE_INDEX = 0
 
@@ -75,18 +85,21 @@ RECIPES = {
         "each latent space, for realistic adult bodies (13,718 vertices, rest pose) and mocap "
         "poses (BVH on the CMU skeleton).",
         "data": "4,000 adult bodies sampled from the anny body model (seed 0) and the poses of "
-        "the training clips of the CMU motion-capture exp-map set (4 frames a second); the "
-        "bundled checkpoint keeps the networks only (no optimiser state: it is not resumable)",
+        f"the training clips of the CMU motion-capture exp-map set ({_TRAINING_FPS:g} frames a "
+        "second, 8,453 poses; the pose prior keeps each Euler angle inside the range of these "
+        "poses); the bundled checkpoint keeps the networks only (no optimiser state: it is not "
+        "resumable)",
         "licence": "bodies: anny (Apache-2.0 code, CC0 assets); poses: CMU motion capture, free "
         "for research and commercial use",
         "commands": [
             "shapemetric human bodies --n 4000 --seed 0 -o {work}/bodies.npz",
             f"shapemetric human train --bodies {{work}}/bodies.npz --poses {POSES} "
-            "--out {out} --steps 10000",
+            f"--fps {_TRAINING_FPS:g} --out {{out}} --steps {_TRAINING_STEPS}",
         ],
         "files": None,  # every file of the trained folder
-        "score_command": "make human-report (precision, recall, plausibility against held-out "
-        "data); the mean height below: python benchmarks/build_models.py human-priors",
+        "score_command": "python benchmarks/build_models.py human-priors (bodies: against "
+        f"{HELDOUT_BODIES:,} held-out anny bodies, seed {HELDOUT_SEED}; poses: {POSE_SAMPLES:,} "
+        "samples against the held-out test/ clips at 4 fps, as make human-report measures them)",
     },
 }
 
@@ -186,9 +199,54 @@ def human_mean_height(folder: Path) -> float:
     return float(body_height(prior.sample_bodies(HEIGHT_SAMPLES, seed=0)).mean())
 
 
+def human_scores(folder: Path) -> dict:
+    """The human card's headline measures of the priors in ``folder``, as the report takes
+    them (`shapemetric.human.evaluation`): body precision/recall against held-out anny bodies,
+    and the pose measures against the held-out CMU clips with their real reference values."""
+    from shapemetric.human.bodies import sample_bodies
+    from shapemetric.human.evaluation import evaluate_poses
+    from shapemetric.human.measures import precision_recall
+    from shapemetric.human.poses import SAMPLING_FPS, load_poses, split_poses
+    from shapemetric.human.prior import load_prior
+
+    prior = load_prior(folder)[0]
+    heldout = sample_bodies(HELDOUT_BODIES, seed=HELDOUT_SEED, progress=False).vertices
+    generated = prior.sample_bodies(HELDOUT_BODIES, seed=HELDOUT_SEED)
+    flat = lambda v: v.reshape(len(v), -1)  # noqa: E731
+    bodies = precision_recall(flat(heldout), flat(generated))
+    poses = load_poses(REPO / POSES, fps=SAMPLING_FPS)
+    measured = evaluate_poses(
+        prior, split_poses(poses, "train"), split_poses(poses, "test"), POSE_SAMPLES, seed=1
+    )
+    real = measured["reference"]
+    return {
+        "body precision": round(bodies["precision"], 3),
+        "body recall": round(bodies["recall"], 3),
+        "pose precision (held-out clips; real training poses)": _pair(measured, real, "precision"),
+        "pose recall (held-out clips; real training poses)": _pair(measured, real, "recall"),
+        "pose precision against the training poses (real held-out poses)": _pair(
+            measured, real, "train_precision"
+        ),
+        "pose recall against the training poses (real held-out poses)": _pair(
+            measured, real, "train_recall"
+        ),
+        "pose APD, skeleton units (real held-out)": _pair(measured, real, "apd"),
+        "pose FID to the held-out clips (real training poses)": _pair(measured, real, "fid", 1),
+        "poses with every angle in the mocap ranges (real held-out)": (
+            f"{measured['plausibility']['poses_all_angles_within']:.3f} "
+            f"({real['poses_all_angles_within']:.3f})"
+        ),
+    }
+
+
+def _pair(measured: dict, real: dict, key: str, digits: int = 3) -> str:
+    return f"{measured[key]:.{digits}f} ({real[key]:.{digits}f})"
+
+
 def _human_numbers(folder: Path) -> tuple[dict, dict]:
     height = human_mean_height(folder)
     scores = {f"mean height of {HEIGHT_SAMPLES} sampled bodies (m)": round(height, 4)}
+    scores.update(human_scores(folder))
     reproduce = {
         "what": f"mean height of {HEIGHT_SAMPLES} bodies sampled with seed 0",
         "value": height,
@@ -215,8 +273,23 @@ def _strip_optimisers(folder: Path) -> None:
     save_torch({k: state[k] for k in ("shape", "pose") if k in state}, folder / "checkpoint.pt")
 
 
+def _finish_human(folder: Path) -> None:
+    """Strip the optimisers, and write the data paths of ``config.json``'s provenance relative
+    to the repository root (as the recipe's commands give them), not as the training
+    machine's absolute paths."""
+    import os
+
+    _strip_optimisers(folder)
+    config = json.loads((folder / "config.json").read_text())
+    for record in config.get("info", {}).get("provenance", {}).values():
+        path = record.get("path")
+        if isinstance(path, str) and os.path.isabs(path):
+            record["path"] = os.path.relpath(os.path.normpath(path), REPO)
+    (folder / "config.json").write_text(json.dumps(config, indent=2) + "\n")
+
+
 #: model -> what is done to the trained folder before it is bundled
-FINISH = {"human-priors": _strip_optimisers}
+FINISH = {"human-priors": _finish_human}
 
 
 def _files(name: str, folder: Path) -> list[str]:

@@ -2,15 +2,18 @@
 
 Run from the repository root (``make human-report`` runs it)::
 
-    python benchmarks/human_priors.py [--steps 10000] [--samples 10000] [--page-only]
+    python benchmarks/human_priors.py [--steps 20000] [--baseline-steps N] [--samples 10000]
+                                      [--page-only]
 
 1. Bodies: 4,000 training and 1,000 held-out adults from anny (seeds 0 and 1), generated once
    into ``--cache`` (default ``~/.cache/shapemetric``; never the repository).
-   Poses: the shared CMU exp-map set (``../shared/data/human/cmu_expmap``) at 4 fps; its
-   ``train/`` clips train, its ``test/`` clips are held out.
+   Poses: the shared CMU exp-map set (``../shared/data/human/cmu_expmap``); its ``train/``
+   clips train (at ``TRAINING_FPS``), its ``test/`` clips are held out; both are measured at
+   4 fps (``SAMPLING_FPS``), as ``shapemetric human evaluate`` does by default.
 2. Pose representation study: a pose auto-encoder trained for each of euler, expmap and rot6d;
    held-out reconstruction error as the mean rotation angle (degrees) between joints.
-3. Ours (``latent``) and the geometry-space baseline trained for ``--steps`` cycles each.
+3. Ours (``latent``, the bundled model's settings) and the geometry-space baseline trained for
+   ``--steps`` and ``--baseline-steps`` cycles.
 4. Sampling speed (bodies decoded per second, batch of 10,000; median of 5).
 5. ``shapemetric human evaluate``'s measures for both, and picture grids of their samples.
 
@@ -23,6 +26,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import shutil
 import statistics
 import time
@@ -36,7 +40,13 @@ from shapemetric.human.bodies import load_bodies, sample_bodies, save_bodies
 from shapemetric.human.evaluation import evaluate_bodies, evaluate_poses, markdown_table
 from shapemetric.human.export import pose_bodies, render_samples
 from shapemetric.human.kinematics import forward_kinematics
-from shapemetric.human.poses import REPRESENTATIONS, load_poses, split_poses
+from shapemetric.human.poses import (
+    REPRESENTATIONS,
+    SAMPLING_FPS,
+    TRAINING_FPS,
+    load_poses,
+    split_poses,
+)
 from shapemetric.human.prior import load_prior
 from shapemetric.human.training import TrainSettings, train
 from shapemetric.viz.human import render_bodies, render_skeletons
@@ -77,7 +87,11 @@ def representation_study(train_poses, heldout_poses, steps: int, work: Path) -> 
             folder,
             None,
             train_poses,
-            TrainSettings(steps=steps, representation=kind, checkpoint_every=steps),
+            # the auto-encoder alone is measured: no joint-position discriminator (it does
+            # not touch the auto-encoder's updates and would double the time)
+            TrainSettings(
+                steps=steps, representation=kind, checkpoint_every=steps, pose_joint_weight=0.0
+            ),
             progress=False,
         )
         seconds = time.perf_counter() - started
@@ -111,7 +125,8 @@ def sampling_speed(prior, n: int = 10000, repeats: int = 5) -> dict:
 
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--steps", type=int, default=10000)
+    parser.add_argument("--steps", type=int, default=TrainSettings.steps)
+    parser.add_argument("--baseline-steps", type=int, help="baseline cycles (default --steps)")
     parser.add_argument("--study-steps", type=int, default=3000)
     parser.add_argument("--samples", type=int, default=10000)
     parser.add_argument(
@@ -131,8 +146,10 @@ def main(argv=None) -> int:
     work.mkdir(parents=True, exist_ok=True)
 
     bodies, heldout_bodies = body_sets(args.cache)
-    poses = load_poses(POSES)
+    source = os.path.relpath(POSES)  # the models' provenance: no absolute machine path
+    poses = load_poses(source, fps=SAMPLING_FPS)
     train_poses, heldout_poses = split_poses(poses, "train"), split_poses(poses, "test")
+    fit_poses = split_poses(load_poses(source, fps=TRAINING_FPS), "train")
     report: dict = {
         "provenance": record,
         "torch": f"{torch.get_num_threads()} torch threads, "
@@ -140,22 +157,27 @@ def main(argv=None) -> int:
         "data": {
             "train_bodies": len(bodies),
             "heldout_bodies": len(heldout_bodies),
-            "train_poses": len(train_poses),
+            "train_poses": len(fit_poses),
+            "train_fps": TRAINING_FPS,
+            "measured_train_poses": len(train_poses),
             "heldout_poses": len(heldout_poses),
+            "measured_fps": SAMPLING_FPS,
         },
         "steps": args.steps,
+        "baseline_steps": args.baseline_steps or args.steps,
     }
     print("pose representation study", flush=True)
     report["representations"] = representation_study(
-        train_poses, heldout_poses, args.study_steps, work
+        fit_poses, heldout_poses, args.study_steps, work
     )
     models = {}
     for method, name in (("latent", "ours"), ("geometry", "baseline")):
         folder = work / name
         shutil.rmtree(folder, ignore_errors=True)
-        print(f"training {name} ({method}) for {args.steps} steps", flush=True)
+        steps = args.steps if method == "latent" else report["baseline_steps"]
+        print(f"training {name} ({method}) for {steps} steps", flush=True)
         started = time.perf_counter()
-        train(folder, bodies, train_poses, TrainSettings(steps=args.steps, method=method))
+        train(folder, bodies, fit_poses, TrainSettings(steps=steps, method=method))
         report.setdefault("train_seconds", {})[name] = time.perf_counter() - started
         models[name] = load_prior(folder)[0]
     report["sampling"] = {name: sampling_speed(p) for name, p in models.items()}
@@ -190,7 +212,10 @@ def markdown(report: dict) -> str:
     """The page's body from the results."""
     lines = [
         f"Torch: {report.get('torch') or pages.NOT_RECORDED}. "
-        f"Data: {json.dumps(report['data'])}; {report['steps']} training steps a model.",
+        f"Data: {json.dumps(report['data'])}; {report['steps']} training steps for ours, "
+        f"{report.get('baseline_steps', report['steps'])} for the baseline. Poses train at "
+        f"{report['data'].get('train_fps', 4):g} fps and are measured at "
+        f"{report['data'].get('measured_fps', 4):g} fps.",
         "",
         "## Table 6.1 and coverage (bodies: metres, Frobenius over all vertices; poses: "
         "radians, Frobenius over Euler angles)",

@@ -4,7 +4,12 @@ import numpy as np
 import pytest
 
 from shapemetric.errors import InvalidInputError
-from shapemetric.human.measures import average_pairwise_distance, frechet_distance
+from shapemetric.human.measures import (
+    average_pairwise_distance,
+    frechet_distance,
+    generative_report,
+    precision_recall,
+)
 
 
 def test_apd_is_the_mean_joint_distance_over_pairs():
@@ -30,3 +35,27 @@ def test_frechet_distance_of_gaussians():
     assert frechet_distance(a, 2 * a) == pytest.approx(3 * np.var(a, ddof=1), rel=0.05)
     with pytest.raises(InvalidInputError):
         frechet_distance(a, a[:, :2])
+
+
+def test_precision_and_recall_separate_a_collapsed_generator_from_a_spread_one():
+    rng = np.random.default_rng(2)
+    real = rng.normal(size=(400, 4))
+    same = rng.normal(size=(400, 4))
+    collapsed = 0.05 * rng.normal(size=(400, 4))
+    far = rng.normal(size=(400, 4)) + 10
+    good = precision_recall(real, same)
+    assert good["precision"] > 0.8 and good["recall"] > 0.8
+    narrow = precision_recall(real, collapsed)
+    assert narrow["precision"] == 1.0 and narrow["recall"] < 0.2
+    assert precision_recall(real, far)["precision"] == 0.0
+
+
+def test_generative_report_takes_precision_and_recall_in_the_space_asked():
+    rng = np.random.default_rng(3)
+    real, generated = rng.normal(size=(50, 3)), rng.normal(size=(60, 3))
+    other = (generated + 10, real + 10)  # the same samples elsewhere: all in
+    plain = generative_report(generated, real, real)
+    spaced = generative_report(generated, real, real, pr_space=(other[0] - 10, other[1]))
+    assert plain["precision"] == precision_recall(real, generated[:50])["precision"]
+    assert spaced["precision"] == 0.0  # measured in pr_space, where the sets are 10 apart
+    assert spaced["nearest_heldout"] == plain["nearest_heldout"]  # distances unchanged

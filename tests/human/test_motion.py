@@ -59,7 +59,8 @@ def test_motion_is_deterministic_and_seeded(prior):
 def test_short_motions_are_shortened_not_sped_up(prior):
     motion = M.animate(prior, 4, fps=30, keys=5, seed=0)
     assert motion.max_step_deg <= M.step_bound(30)
-    assert motion.key_frames[0] == 0 and motion.key_frames[-1] > 3  # not every key reached
+    assert motion.key_frames[0] == 0
+    assert (motion.key_frames <= 3 + 1e-9).sum() < 5  # not every key reached in the 4 frames
 
 
 def test_given_key_poses_are_passed_in_order(prior):

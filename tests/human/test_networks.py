@@ -147,3 +147,54 @@ def test_distances_equal_the_obvious_computation():
     assert np.allclose(pairwise_distances(a, b), slow, atol=1e-4)
     assert np.allclose(nearest_distances(a, b), slow.min(1), atol=1e-4)
     assert np.allclose(nearest_distances(b, b), 0, atol=1e-3)
+
+
+@pytest.mark.parametrize("kind", ["expmap", "rot6d", "euler"])
+def test_joint_positions_are_the_numpy_forward_kinematics_of_decoded_features(kind):
+    from scipy.spatial.transform import Rotation
+
+    from shapemetric.human.kinematics import forward_kinematics
+    from shapemetric.human.networks import JointPositions
+    from shapemetric.human.poses import cmu_expmap_skeleton, decode, encode, joint_orders
+
+    skeleton = cmu_expmap_skeleton()
+    mask = np.zeros(skeleton.n_joints, bool)
+    mask[[1, 2, 3, 7, 8, 18, 19]] = True
+    moving = np.flatnonzero(mask)
+    rotations = Rotation.random(5 * len(moving), random_state=1).as_matrix()
+    features = encode(rotations.reshape(5, -1, 3, 3), kind, skeleton, mask)
+    orders = joint_orders(skeleton, mask)
+    module = JointPositions(skeleton.parents, moving, kind, orders)
+    module.offsets.copy_(torch.as_tensor(skeleton.offsets))
+    module.scale.fill_(2.0)
+    got = module(torch.as_tensor(features, dtype=torch.float32))
+    full = np.tile(np.eye(3), (5, skeleton.n_joints, 1, 1))
+    full[:, mask] = decode(features, kind, skeleton, mask)
+    want = forward_kinematics(skeleton.offsets, skeleton.parents, full) / 2.0
+    np.testing.assert_allclose(got.detach().numpy().reshape(want.shape), want, atol=1e-4)
+
+
+def test_a_joint_discriminator_branch_trains_saves_and_loads(tmp_path):
+    from shapemetric.human.bvh import write_bvh
+    from shapemetric.human.poses import load_poses
+    from shapemetric.human.prior import load_prior
+    from shapemetric.human.training import TrainSettings, train
+    from tests.human.test_poses import toy_motion
+
+    write_bvh(tmp_path / "clip.bvh", toy_motion(600))
+    poses = load_poses(tmp_path / "clip.bvh")
+    settings = TrainSettings(steps=6, checkpoint_every=3, log_every=1, pose_latent=3)
+    settings.pose_joint_weight = 1.0
+    prior = train(tmp_path / "m", None, poses, settings, progress=False)
+    assert prior.pose.config.joint_weight == 1.0
+    assert prior.pose.joints.scale > 0
+    rows = (tmp_path / "m" / "losses.csv").read_text().splitlines()
+    assert "pose_joint_discriminator" in rows[0]
+    loaded, _ = load_prior(tmp_path / "m")
+    assert np.array_equal(prior.sample_poses(4, seed=1), loaded.sample_poses(4, seed=1))
+    # resuming continues the same run
+    first = TrainSettings(**{**vars(settings), "steps": 3})
+    train(tmp_path / "r", None, poses, first, progress=False)
+    train(tmp_path / "r", None, poses, settings, progress=False, resume=True)
+    again, _ = load_prior(tmp_path / "r")
+    assert np.allclose(again.sample_poses(4, seed=1), loaded.sample_poses(4, seed=1), atol=1e-6)

@@ -16,6 +16,7 @@ from shapemetric.human.poses import (
     FEATURE_SIZE,
     REPRESENTATIONS,
     angles_within,
+    clamp_to_ranges,
     cmu_expmap_skeleton,
     decode,
     encode,
@@ -353,3 +354,47 @@ def test_angle_ranges_hold_the_data_and_catch_outliers(tmp_path):
     np.testing.assert_allclose(angles_within(ranges, outlier, per_pose=True), [1, 2 / 3])
     assert angles_within(ranges, outlier[:, [1]]) == pytest.approx(5 / 6)  # moving joints only
     assert angles_within(ranges, outlier, margin=np.pi) == 1.0
+
+
+def test_clamping_to_joint_limits_keeps_every_angle_in_range_and_real_poses_as_they_are(
+    tmp_path,
+):
+    write_bvh(tmp_path / "toy.bvh", toy_motion(1201))
+    poses = load_poses(tmp_path / "toy.bvh")
+    ranges = joint_angle_ranges(poses)
+    np.testing.assert_allclose(clamp_to_ranges(ranges, poses.rotations), poses.rotations, atol=1e-9)
+    wild = Rotation.random(50, random_state=0).as_matrix()
+    full = np.tile(np.eye(3), (50, poses.skeleton.n_joints, 1, 1))
+    full[:, 1] = wild
+    full[:, 3] = wild  # a joint the ranges do not hold: left as it is
+    clamped = clamp_to_ranges(ranges, full)
+    assert angles_within(ranges, full) < 0.9
+    assert angles_within(ranges, clamped) == 1.0
+    np.testing.assert_array_equal(clamped[:, 3], wild)
+    np.testing.assert_array_equal(clamped[:, 0], full[:, 0])
+    assert np.allclose(np.linalg.det(clamped), 1.0)
+    # moving joints only: the same clamp
+    np.testing.assert_allclose(clamp_to_ranges(ranges, full[:, [1]])[:, 0], clamped[:, 1])
+    # an angle inside its range is untouched, one outside goes to the nearest bound
+    euler = encode(clamped[:, [1]], "euler", orders=ranges.orders).reshape(50, 3)
+    inside = (euler > ranges.low + 1e-6) & (euler < ranges.high - 1e-6)
+    original = encode(wild[:, None], "euler", orders="ZYX").reshape(50, 3)
+    np.testing.assert_allclose(euler[inside], original[inside], atol=1e-9)
+
+
+def test_a_hinge_and_a_held_joint_stay_exact_under_the_limits():
+    from shapemetric.human.poses import AngleRanges
+
+    ranges = AngleRanges(
+        np.array([0, 1]),
+        ["ZYX", "ZYX"],
+        np.array([[0.0, 0.0, -1.0], [-0.124, 0.0, 0.0]]),
+        np.array([[0.0, 0.0, 1.0], [-0.124, 0.0, 0.0]]),
+    )
+    noisy = Rotation.from_euler("ZYX", [[0.01, -0.02, 0.5], [-0.1, 0.003, 0.01]]).as_matrix()
+    clamped = clamp_to_ranges(ranges, noisy[None])[0]
+    np.testing.assert_allclose(Rotation.from_matrix(clamped[0]).as_euler("ZYX"), [0, 0, 0.5])
+    np.testing.assert_allclose(
+        Rotation.from_matrix(clamped[1]).as_euler("ZYX"), [-0.124, 0, 0], atol=1e-12
+    )
+    assert angles_within(ranges, clamped[None]) == 1.0

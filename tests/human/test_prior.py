@@ -251,3 +251,29 @@ def test_a_pose_only_model_has_no_body_prior(tmp_path, data):
     with pytest.raises(InvalidInputError, match="no body prior"):
         prior.sample_bodies(2)
     assert not Path(tmp_path / "m" / "topology.npz").exists()
+
+
+def test_sampled_poses_stay_inside_the_joint_limits_the_model_keeps(tmp_path, data):
+    from shapemetric.human.poses import angles_within, joint_angle_ranges
+
+    bodies, poses = data
+    prior = train(tmp_path / "m", None, poses, TrainSettings(steps=10, **SMALL), progress=False)
+    loaded, _ = load_prior(tmp_path / "m")
+    ranges = joint_angle_ranges(poses)
+    np.testing.assert_array_equal(loaded.limits.low, ranges.low)
+    np.testing.assert_array_equal(loaded.limits.high, ranges.high)
+    limited = loaded.sample_poses(200, seed=1)
+    raw = loaded.sample_poses(200, seed=1, limits=False)
+    assert angles_within(ranges, limited) == 1.0
+    wild = np.random.default_rng(0).uniform(-3, 3, size=(200, poses.joint_mask.sum() * 3))
+    assert angles_within(ranges, loaded.rotations_from_features(wild, limits=False)) < 0.9
+    assert angles_within(ranges, loaded.rotations_from_features(wild)) == 1.0
+    assert np.array_equal(prior.sample_poses(5, seed=2), loaded.sample_poses(5, seed=2))
+    # a model saved without limits (older models) samples as before, unclamped
+    np.savez(tmp_path / "m" / "skeleton.npz", joint_mask=poses.joint_mask)
+    old, _ = load_prior(tmp_path / "m")
+    assert old.limits is None
+    assert np.allclose(old.sample_poses(200, seed=1), raw)
+    assert np.allclose(
+        old.rotations_from_features(wild), loaded.rotations_from_features(wild, False)
+    )

@@ -13,7 +13,14 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from .networks import AutoEncoder, Basis, Discriminator, Generator, PointDiscriminator
+from .networks import (
+    AutoEncoder,
+    Basis,
+    Discriminator,
+    Generator,
+    JointPositions,
+    PointDiscriminator,
+)
 
 KINDS = ("shape", "pose")
 METHODS = ("latent", "geometry")
@@ -38,6 +45,13 @@ class BranchConfig:
     points_per_step: int = 512
     batch: int = 64
     learning_rate: float = 1e-4
+    # pose branches (latent method): a second discriminator on the joint positions of decoded
+    # samples, its generator loss weighted by joint_weight (0: none), on this skeleton
+    joint_weight: float = 0.0
+    parents: tuple[int, ...] = ()  # the skeleton's joint tree
+    moving: tuple[int, ...] = ()  # the joints the features hold, in order
+    representation: str = ""  # the features' rotation representation
+    orders: tuple[str, ...] = ()  # Euler orders of the moving joints (euler features)
 
     def __post_init__(self):
         if self.kind not in KINDS:
@@ -46,6 +60,13 @@ class BranchConfig:
             raise ValueError(f"branch method must be one of {METHODS}, not {self.method!r}")
         for name in ("hidden", "generator_hidden", "discriminator_hidden", "point_hidden"):
             setattr(self, name, tuple(int(w) for w in getattr(self, name)))
+        self.parents = tuple(int(p) for p in self.parents)
+        self.moving = tuple(int(j) for j in self.moving)
+        self.orders = tuple(str(o) for o in self.orders)
+        if self.joint_weight and (self.kind != "pose" or self.method != "latent"):
+            raise ValueError("a joint-position discriminator is for latent pose branches")
+        if self.joint_weight and not (self.parents and self.moving and self.representation):
+            raise ValueError("a joint-position discriminator needs the skeleton and features")
         self.rank = min(self.rank, self.dim)
 
 
@@ -63,6 +84,11 @@ class Branch(nn.Module):
             self.autoencoder = AutoEncoder(c.rank, list(c.hidden), c.latent)
             self.generator = Generator(c.noise, list(c.generator_hidden), c.latent)
             self.discriminator = Discriminator(c.latent, list(c.discriminator_hidden))
+            if c.joint_weight:
+                self.joints = JointPositions(c.parents, c.moving, c.representation, c.orders)
+                self.joint_discriminator = Discriminator(
+                    3 * len(c.parents), list(c.discriminator_hidden)
+                )
         else:
             self.autoencoder = None
             self.generator = Generator(c.noise, list(c.generator_hidden), c.rank)
@@ -117,6 +143,10 @@ class Branch(nn.Module):
         bias = self.offset + self.scale * self.basis.mean
         return torch.addmm(bias, self.sample_coordinates(noise), weight, out=out)
 
+    def joint_positions(self, latent: torch.Tensor) -> torch.Tensor:
+        """(B, latent) codes -> (B, J*3) scaled joint positions of their decoded poses."""
+        return self.joints(self.denormalise(self.basis.lift(self.autoencoder.decode(latent))))
+
     def reconstruct(self, data: torch.Tensor) -> torch.Tensor:
         """(B, D) -> (B, D) auto-encoder round trip in data units (latent method only)."""
         return self.denormalise(self.basis.lift(self.autoencoder(self.coordinates(data))))
@@ -143,7 +173,9 @@ class BranchTrainer:
 
     One cycle: an auto-encoder step on a real batch (latent method), then a discriminator
     step on the updated embeddings of real data against generated samples, then a generator
-    step against the updated discriminator (non-saturating loss, eq. 6.3-6.4).
+    step against the updated discriminator (non-saturating loss, eq. 6.3-6.4). A pose branch
+    with ``joint_weight`` also trains a discriminator on joint positions (real poses against
+    decoded samples), and the generator is also scored by it, through the decoder.
     """
 
     def __init__(self, branch: Branch, data: torch.Tensor):
@@ -164,6 +196,17 @@ class BranchTrainer:
         if branch.autoencoder is not None:
             self.optimisers["autoencoder"] = torch.optim.Adam(
                 branch.autoencoder.parameters(), lr=1e-3
+            )
+        self.real_joints = None
+        if branch.config.joint_weight:
+            with torch.no_grad():
+                joints = branch.joints
+                joints.scale.fill_(1.0)
+                real = joints(data)
+                joints.scale.fill_(float(real.std()))
+                self.real_joints = real / joints.scale
+            self.optimisers["joint_discriminator"] = torch.optim.Adam(
+                branch.joint_discriminator.parameters(), lr=lr, betas=betas
             )
 
     def state_dict(self) -> dict:
@@ -204,9 +247,23 @@ class BranchTrainer:
             real_logits, torch.ones_like(real_logits)
         ) + F.binary_cross_entropy_with_logits(fake_logits, torch.zeros_like(fake_logits))
         self._update("discriminator", d_loss)
+        if self.real_joints is not None:
+            with torch.no_grad():
+                fake_joints = b.joint_positions(fake)
+            real_logits = b.joint_discriminator(self.real_joints[index.to(device)])
+            fake_logits = b.joint_discriminator(fake_joints)
+            j_loss = _critic_loss(real_logits, fake_logits)
+            self._update("joint_discriminator", j_loss)
+            losses["joint_discriminator"] = float(j_loss.detach())
         noise = torch.randn(len(real), c.noise, generator=generator).to(device)
-        fake_logits = b.discriminator(b._critic_input(b.generator(noise), points))
+        out = b.generator(noise)
+        fake_logits = b.discriminator(b._critic_input(out, points))
         g_loss = F.binary_cross_entropy_with_logits(fake_logits, torch.ones_like(fake_logits))
+        if self.real_joints is not None:
+            joint_logits = b.joint_discriminator(b.joint_positions(out))
+            g_loss = g_loss + c.joint_weight * F.binary_cross_entropy_with_logits(
+                joint_logits, torch.ones_like(joint_logits)
+            )
         self._update("generator", g_loss)
         losses["discriminator"] = float(d_loss.detach())
         losses["generator"] = float(g_loss.detach())
@@ -217,3 +274,9 @@ class BranchTrainer:
         optimiser.zero_grad(set_to_none=True)
         loss.backward()
         optimiser.step()
+
+
+def _critic_loss(real_logits: torch.Tensor, fake_logits: torch.Tensor) -> torch.Tensor:
+    return F.binary_cross_entropy_with_logits(
+        real_logits, torch.ones_like(real_logits)
+    ) + F.binary_cross_entropy_with_logits(fake_logits, torch.zeros_like(fake_logits))

@@ -85,7 +85,15 @@ def body_plausibility(generated: np.ndarray, train: BodySet, heldout: BodySet) -
 def evaluate_poses(
     prior: HumanPrior, train: PoseSet, heldout: PoseSet, samples: int, seed: int = 0
 ) -> dict:
-    """Distances (radians, Frobenius over Euler angles) and joint-angle plausibility of poses."""
+    """Distances (radians, Frobenius over Euler angles), precision/recall (joint positions)
+    and joint-angle plausibility of sampled poses.
+
+    Precision and recall are taken on joint positions, not Euler angles: CMU's shoulder and
+    thumb angles span the whole circle, and Euler angles jump by 2 pi there, so two nearly
+    equal poses can lie far apart. They are measured against the held-out poses and, as
+    Kynkäänniemi et al. do, against the training poses the prior learns (as many, evenly
+    spaced), since held-out clips may hold other activities than the training clips.
+    """
     if (
         prior.skeleton is None
         or not prior.skeleton.same_hierarchy(train.skeleton)
@@ -95,26 +103,31 @@ def evaluate_poses(
     started = time.perf_counter()
     generated = prior.sample_poses(samples, seed=seed)
     sampling = time.perf_counter() - started
+    raw = prior.sample_poses(min(samples, 2000), seed=seed, limits=False)
+    flat = lambda j: j.reshape(len(j), -1)  # noqa: E731
+    generated_joints = joint_positions(generated, train)
+    train_joints = joint_positions(train.rotations, train)
+    heldout_joints = joint_positions(heldout.rotations, train)
     report = generative_report(
         pose_vectors(generated, train),
         pose_vectors(train.rotations, train),
         pose_vectors(heldout.rotations, train),
+        pr_space=(flat(generated_joints), flat(heldout_joints)),
     )
+    report["pr_space"] = "joint positions"
+    picks = train_picks(train, heldout)
+    to_train = precision_recall(flat(train_joints[picks]), flat(generated_joints[: len(picks)]))
+    report["train_precision"], report["train_recall"] = to_train["precision"], to_train["recall"]
     ranges = joint_angle_ranges(train)
+    all_within = lambda r: float((angles_within(ranges, r, per_pose=True) == 1.0).mean())  # noqa: E731
     report["plausibility"] = {
         "angles_within_mocap_ranges": angles_within(ranges, generated),
         "heldout_angles_within": angles_within(ranges, heldout.rotations),
-        "poses_all_angles_within": float(
-            (angles_within(ranges, generated, per_pose=True) == 1.0).mean()
-        ),
-        "heldout_poses_all_angles_within": float(
-            (angles_within(ranges, heldout.rotations, per_pose=True) == 1.0).mean()
-        ),
+        "poses_all_angles_within": all_within(generated),
+        "heldout_poses_all_angles_within": all_within(heldout.rotations),
+        "before_limits_angles_within": angles_within(ranges, raw),
+        "before_limits_poses_all_angles_within": all_within(raw),
     }
-    generated_joints = joint_positions(generated, train)
-    train_joints = joint_positions(train.rotations, train)
-    heldout_joints = joint_positions(heldout.rotations, train)
-    flat = lambda j: j.reshape(len(j), -1)  # noqa: E731
     report["apd"] = average_pairwise_distance(generated_joints)
     report["fid"] = frechet_distance(flat(generated_joints), flat(heldout_joints))
     report["joint_unit"] = "skeleton units (CMU: 1/0.45 inch)"
@@ -123,20 +136,31 @@ def evaluate_poses(
     return report
 
 
+def train_picks(train: PoseSet, heldout: PoseSet, max_pr: int = 2000) -> np.ndarray:
+    """Indices of evenly spaced training poses, as many as the held-out poses precision and
+    recall use: the real set of the measures taken against the training poses."""
+    n = min(len(train), len(heldout), max_pr)
+    return np.linspace(0, len(train) - 1, n).astype(int)
+
+
 def real_reference(train: PoseSet, heldout: PoseSet, train_joints, heldout_joints, ranges):
     """The same measures for real poses, the row a generator is read against: the held-out
-    poses' own APD and plausibility, and the training poses taken as the 'generated' set
-    (precision/recall against the held-out poses, Fréchet distance to them)."""
+    poses' own APD and plausibility; against the held-out poses, the training poses taken as
+    the 'generated' set (precision/recall, Fréchet distance), and against the training poses,
+    the held-out poses."""
     flat = lambda j: j.reshape(len(j), -1)  # noqa: E731
-    pr_real = pose_vectors(heldout.rotations, train)[:2000]
-    picks = np.linspace(0, len(train) - 1, min(len(train), len(pr_real))).astype(int)
-    pr = precision_recall(pr_real, pose_vectors(train.rotations[picks], train))
+    picks = train_picks(train, heldout)
+    pr_real = flat(heldout_joints)[: len(picks)]
+    pr = precision_recall(pr_real, flat(train_joints[picks]))
+    to_train = precision_recall(flat(train_joints[picks]), pr_real)
     return {
         "samples": int(len(heldout)),
         "apd": average_pairwise_distance(heldout_joints),
         "fid": frechet_distance(flat(train_joints), flat(heldout_joints)),
         "precision": pr["precision"],
         "recall": pr["recall"],
+        "train_precision": to_train["precision"],
+        "train_recall": to_train["recall"],
         "poses_all_angles_within": float(
             (angles_within(ranges, heldout.rotations, per_pose=True) == 1.0).mean()
         ),
@@ -168,23 +192,36 @@ def markdown_table(results: dict[str, dict]) -> str:
         "",
         "Poses against real motion capture (APD: mean joint distance between pairs of poses, "
         "diversity; FID: Fréchet distance of joint positions to the held-out poses, squared "
-        "skeleton units; the real row takes the training poses as the generated set):",
+        "skeleton units; precision and recall on joint positions, against the held-out poses "
+        "and against as many training poses; the real row: the held-out poses' APD and angles, "
+        "the training poses as the generated set against the held-out ones, and the held-out "
+        "poses as the generated set against the training ones; angles in range: every Euler "
+        "angle inside the training poses' range, after the model's joint limits and before):",
         "",
-        "| model | APD | FID | precision | recall | poses with all angles in range |",
-        "|---|---|---|---|---|---|",
+        "| model | APD | FID | precision | recall | precision (train) | recall (train) | "
+        "poses with all angles in range (before limits) |",
+        "|---|---|---|---|---|---|---|---|",
     ]
     for name, r in poses.items():
-        p = r["plausibility"]["poses_all_angles_within"]
+        p = r["plausibility"]
+        before = p.get("before_limits_poses_all_angles_within")
+        before = "" if before is None else f" ({before:.3f})"
         rows.append(
             f"| {name} | {r['apd']:.3f} | {r['fid']:.3f} | {r['precision']:.3f} | "
-            f"{r['recall']:.3f} | {p:.3f} |"
+            f"{r['recall']:.3f} | {_value(r, 'train_precision')} | "
+            f"{_value(r, 'train_recall')} | {p['poses_all_angles_within']:.3f}{before} |"
         )
     ref = next(iter(poses.values()))["reference"]
     rows.append(
-        f"| real held-out | {ref['apd']:.3f} | {ref['fid']:.3f} | {ref['precision']:.3f} | "
-        f"{ref['recall']:.3f} | {ref['poses_all_angles_within']:.3f} |"
+        f"| real | {ref['apd']:.3f} | {ref['fid']:.3f} | {ref['precision']:.3f} | "
+        f"{ref['recall']:.3f} | {_value(ref, 'train_precision')} | "
+        f"{_value(ref, 'train_recall')} | {ref['poses_all_angles_within']:.3f} |"
     )
     return table + "\n".join(rows) + "\n"
+
+
+def _value(r: dict, key: str) -> str:
+    return f"{r[key]:.3f}" if key in r else "not measured"
 
 
 def _ms(s: dict) -> str:

@@ -92,14 +92,18 @@ def generative_report(
     heldout: np.ndarray,
     k: int = 3,
     max_pr: int = 2000,
+    pr_space: tuple[np.ndarray, np.ndarray] | None = None,
 ) -> dict:
     """All distance measures of one generator on one kind of data, as a JSON-able dict.
 
-    Precision/recall uses at most ``max_pr`` samples of each set (its cost is quadratic).
+    Precision/recall uses at most ``max_pr`` samples of each set (its cost is quadratic),
+    taken in ``pr_space`` = (generated, heldout) features when given (the same samples in
+    another space), else in the space of the distances.
     """
     to_heldout = pairwise_distances(generated, heldout)
-    pr_real = heldout[:max_pr]
-    pr_generated = generated[: len(pr_real)]
+    pr_generated, pr_heldout = pr_space if pr_space is not None else (generated, heldout)
+    pr_real = pr_heldout[:max_pr]
+    pr_generated = pr_generated[: len(pr_real)]
     return {
         "samples": int(len(generated)),
         "nearest_train": summary(nearest_distances(generated, train)),

@@ -16,6 +16,7 @@ looks, as in Fig. 6.4.
 from __future__ import annotations
 
 import torch
+import torch.nn.functional as F
 from torch import nn
 from torch.nn.utils.parametrizations import spectral_norm
 
@@ -158,3 +159,81 @@ def spectral_norms(module: nn.Module) -> list[float]:
         if isinstance(layer, nn.Linear) and hasattr(layer, "parametrizations"):
             norms.append(float(torch.linalg.matrix_norm(layer.weight.detach(), ord=2)))
     return norms
+
+
+# -- joint positions of pose features, differentiable (the joint-position discriminator) -----
+def _elementary(axis: str, angle: torch.Tensor) -> torch.Tensor:
+    """(...,) angles -> (..., 3, 3) rotations about the x, y or z axis."""
+    c, s = torch.cos(angle), torch.sin(angle)
+    one, zero = torch.ones_like(angle), torch.zeros_like(angle)
+    rows = {
+        "X": ((one, zero, zero), (zero, c, -s), (zero, s, c)),
+        "Y": ((c, zero, s), (zero, one, zero), (-s, zero, c)),
+        "Z": ((c, -s, zero), (s, c, zero), (zero, zero, one)),
+    }[axis]
+    return torch.stack([torch.stack(r, dim=-1) for r in rows], dim=-2)
+
+
+def feature_rotations(features: torch.Tensor, representation: str, orders=()) -> torch.Tensor:
+    """(B, M*d) pose features -> (B, M, 3, 3) rotations, as `poses.decode` does in numpy:
+    expmap by the matrix exponential, rot6d by Gram-Schmidt, euler as intrinsic rotations in
+    each joint's order (``orders``, M of them)."""
+    if representation == "expmap":
+        v = features.reshape(len(features), -1, 3)
+        zero = torch.zeros_like(v[..., 0])
+        hat = torch.stack(
+            [
+                torch.stack([zero, -v[..., 2], v[..., 1]], -1),
+                torch.stack([v[..., 2], zero, -v[..., 0]], -1),
+                torch.stack([-v[..., 1], v[..., 0], zero], -1),
+            ],
+            dim=-2,
+        )
+        return torch.linalg.matrix_exp(hat)
+    if representation == "rot6d":
+        f = features.reshape(len(features), -1, 6)
+        b1 = F.normalize(f[..., :3], dim=-1, eps=1e-12)
+        b2 = f[..., 3:] - (b1 * f[..., 3:]).sum(-1, keepdim=True) * b1
+        b2 = F.normalize(b2, dim=-1, eps=1e-12)
+        return torch.stack([b1, b2, torch.cross(b1, b2, dim=-1)], dim=-1)
+    if representation == "euler":
+        a = features.reshape(len(features), -1, 3)
+        out = []
+        for j, order in enumerate(orders):
+            r = _elementary(order[0], a[:, j, 0])
+            r = r @ _elementary(order[1], a[:, j, 1]) @ _elementary(order[2], a[:, j, 2])
+            out.append(r)
+        return torch.stack(out, dim=1)
+    raise ValueError(f"unknown pose representation {representation!r}")
+
+
+class JointPositions(nn.Module):
+    """Pose features (B, M*d) -> (B, J*3) joint positions on a skeleton, root at the origin,
+    divided by ``scale`` (the real poses' spread, set by the trainer): forward kinematics in
+    the column-vector convention of `kinematics.global_transforms`, differentiable.
+
+    ``moving`` (M,) are the joints the features hold; the others keep the identity.
+    """
+
+    def __init__(self, parents, moving, representation: str, orders=()):
+        super().__init__()
+        self.parents = [int(p) for p in parents]
+        self.moving = [int(j) for j in moving]
+        self.representation = representation
+        self.orders = tuple(orders)
+        self.register_buffer("offsets", torch.zeros(len(self.parents), 3))
+        self.register_buffer("scale", torch.ones(()))
+
+    def forward(self, features: torch.Tensor) -> torch.Tensor:
+        local = feature_rotations(features, self.representation, self.orders)
+        eye = torch.eye(3, dtype=features.dtype, device=features.device)
+        rotations = [eye.expand(len(features), 3, 3)] * len(self.parents)
+        for i, j in enumerate(self.moving):
+            rotations[j] = local[:, i]
+        glob = [rotations[0]]
+        position = [torch.zeros(len(features), 3, dtype=features.dtype, device=features.device)]
+        for j in range(1, len(self.parents)):
+            p = self.parents[j]
+            glob.append(glob[p] @ rotations[j])
+            position.append(position[p] + glob[p] @ self.offsets[j])
+        return torch.stack(position, dim=1).reshape(len(features), -1) / self.scale

@@ -40,6 +40,11 @@ from shapemetric.human.bvh import (
 SAMPLING_FPS = 4.0
 """Poses a second taken from each clip (§6.2.3: "a regular sampling rate of 4 frames/second")."""
 
+TRAINING_FPS = 30.0
+"""Poses a second the bundled pose prior trains on: every 4th frame of the 120 fps CMU clips,
+7.4 times the poses of 4 fps (see docs/decisions/human-poses.md). Measures still compare at
+`SAMPLING_FPS`, where neighbouring poses of a clip are a quarter of a second apart."""
+
 REPRESENTATIONS = ("euler", "expmap", "rot6d")
 FEATURE_SIZE = {"euler": 3, "expmap": 3, "rot6d": 6}
 """Numbers a joint in each representation."""
@@ -548,7 +553,15 @@ def joint_angle_ranges(pose_set: PoseSet) -> AngleRanges:
     return AngleRanges(pose_set.joints, orders, angles.min(axis=0), angles.max(axis=0))
 
 
-def angles_within(ranges: AngleRanges, rotations, margin: float = 0.0, per_pose: bool = False):
+ANGLE_ROUNDOFF = 1e-9
+"""Radians an Euler angle read back from a rotation matrix may differ from the one it was built
+from (double precision gives about 1e-15): the default margin of `angles_within`, so a pose
+clamped onto a range's bound, or onto a joint the data hold at one angle, counts as inside."""
+
+
+def angles_within(
+    ranges: AngleRanges, rotations, margin: float = ANGLE_ROUNDOFF, per_pose: bool = False
+):
     """Fraction of Euler angles of poses (n,J,3,3) (or (n,M,3,3): the moving joints only)
     inside ``ranges`` widened by ``margin`` radians: a float, or (n,) with ``per_pose``."""
     rotations = np.asarray(rotations, dtype=np.float64)
@@ -563,6 +576,29 @@ def angles_within(ranges: AngleRanges, rotations, margin: float = 0.0, per_pose:
     inside = (angles >= ranges.low - margin) & (angles <= ranges.high + margin)
     inside = inside.reshape(len(inside), -1)
     return inside.mean(axis=1) if per_pose else float(inside.mean())
+
+
+def clamp_to_ranges(ranges: AngleRanges, rotations) -> np.ndarray:
+    """Joint-limit-aware decoding: poses (n,J,3,3) (or (n,M,3,3), the moving joints only)
+    with every Euler angle of the ranges' joints clipped into ``ranges``; other joints as given.
+
+    A joint the data never turn about an axis (a hinge's other two axes, a joint held at one
+    rotation) then stays exactly as in the data, and no angle leaves the range seen in mocap.
+    """
+    rotations = np.array(rotations, dtype=np.float64)
+    moving = rotations.shape[-3] == len(ranges.joints)  # as in `angles_within`
+    if not moving and rotations.shape[-3] <= int(ranges.joints.max(initial=-1)):
+        raise InvalidInputError(
+            f"poses have {rotations.shape[-3]} joints; the ranges are of {len(ranges.joints)} "
+            "moving joints of a larger skeleton"
+        )
+    part = rotations if moving else rotations[..., ranges.joints, :, :]
+    angles = np.clip(_euler(part, ranges.orders), ranges.low, ranges.high)
+    clamped = decode(angles.reshape(len(part), -1), "euler", orders=ranges.orders)
+    if moving:
+        return clamped
+    rotations[..., ranges.joints, :, :] = clamped
+    return rotations
 
 
 def _euler(rotations, orders) -> np.ndarray:

@@ -8,7 +8,9 @@ A model directory holds
   atomically; ``--resume`` continues from it);
 - ``losses.csv``: one row per logged step;
 - ``topology.npz``: the body faces (bodies are written on this topology);
-- ``skeleton.bvh``: the pose skeleton in its rest pose (poses are written on it).
+- ``skeleton.bvh``: the pose skeleton in its rest pose (poses are written on it);
+- ``skeleton.npz``: the joints the pose branch models and their joint limits (the range of
+  each Euler angle in the training poses), which decoding keeps every sample inside.
 """
 
 from __future__ import annotations
@@ -25,7 +27,7 @@ from ..errors import InvalidInputError
 from ..files import atomic_path, read_model_config, save_torch
 from .branch import Branch, BranchConfig
 from .bvh import Skeleton, motion_from_rotations, read_bvh, write_bvh
-from .poses import decode
+from .poses import AngleRanges, clamp_to_ranges, decode, joint_orders
 
 FORMAT = "shapemetric-human-prior"
 VERSION = 1
@@ -42,6 +44,7 @@ class HumanPrior:
     skeleton: Skeleton | None  # pose skeleton
     joint_mask: np.ndarray | None  # (J,) bool: joints the pose branch models
     info: dict = dataclasses.field(default_factory=dict)  # steps, provenance, settings
+    limits: AngleRanges | None = None  # joint limits of the moving joints (None: unlimited)
 
     @property
     def method(self) -> str:
@@ -61,13 +64,17 @@ class HumanPrior:
         """(n, D) pose feature vectors in the branch's representation."""
         return _sample(_require(self.pose, "pose"), n, seed, batch)
 
-    def sample_poses(self, n: int, seed: int = 0) -> np.ndarray:
-        """(n, J, 3, 3) local joint rotations on the skeleton (root and fixed joints: I)."""
-        return self.rotations_from_features(self.sample_pose_features(n, seed))
+    def sample_poses(self, n: int, seed: int = 0, limits: bool = True) -> np.ndarray:
+        """(n, J, 3, 3) local joint rotations on the skeleton (root and fixed joints: I);
+        ``limits`` False gives the network's poses before the joint limits are applied."""
+        return self.rotations_from_features(self.sample_pose_features(n, seed), limits)
 
-    def rotations_from_features(self, features: np.ndarray) -> np.ndarray:
-        """(n, D) pose features -> (n, J, 3, 3) rotations on the whole skeleton."""
+    def rotations_from_features(self, features: np.ndarray, limits: bool = True) -> np.ndarray:
+        """(n, D) pose features -> (n, J, 3, 3) rotations on the whole skeleton, each Euler
+        angle clipped into the model's joint limits (when it has them and ``limits``)."""
         moving = decode(features, self.representation, self.skeleton, self.joint_mask)
+        if limits and self.limits is not None:
+            moving = clamp_to_ranges(self.limits, moving)
         full = np.tile(np.eye(3), (len(features), len(self.joint_mask), 1, 1))
         full[:, self.joint_mask] = moving
         return full
@@ -130,8 +137,11 @@ def save_prior(
         with atomic_path(directory / "topology.npz") as tmp:
             np.savez(tmp, faces=prior.faces.astype(np.int32))
     if prior.skeleton is not None:
+        limits = {}
+        if prior.limits is not None:
+            limits = {"limit_low": prior.limits.low, "limit_high": prior.limits.high}
         with atomic_path(directory / "skeleton.npz") as tmp:
-            np.savez(tmp, joint_mask=prior.joint_mask)
+            np.savez(tmp, joint_mask=prior.joint_mask, **limits)
         write_bvh(directory / "skeleton.bvh", _rest_motion(prior.skeleton))
     if losses is not None:
         with atomic_path(directory / "losses.csv") as tmp:
@@ -156,12 +166,13 @@ def load_prior(directory: Path, device: str = "cpu") -> tuple[HumanPrior, dict]:
     except (OSError, KeyError, TypeError, RuntimeError, ValueError) as error:
         message = str(error).splitlines()[0] if str(error) else type(error).__name__
         raise InvalidInputError(f"{directory}: damaged model checkpoint ({message})") from None
-    faces = skeleton = joint_mask = None
+    faces = skeleton = joint_mask = limits = None
     if "shape" in branches:
         faces = _load_array(directory / "topology.npz", "faces")
     if "pose" in branches:
         skeleton = read_bvh(directory / "skeleton.bvh").skeleton
         joint_mask = _load_array(directory / "skeleton.npz", "joint_mask").astype(bool)
+        limits = _load_limits(directory / "skeleton.npz", skeleton, joint_mask)
     prior = HumanPrior(
         shape=branches.get("shape"),
         pose=branches.get("pose"),
@@ -170,8 +181,21 @@ def load_prior(directory: Path, device: str = "cpu") -> tuple[HumanPrior, dict]:
         skeleton=skeleton,
         joint_mask=joint_mask,
         info=config.get("info", {}),
+        limits=limits,
     )
     return prior, state
+
+
+def _load_limits(path: Path, skeleton: Skeleton, joint_mask: np.ndarray) -> AngleRanges | None:
+    """The joint limits of a model's ``skeleton.npz`` (None for a model saved without them)."""
+    with np.load(path) as data:
+        if "limit_low" not in data:
+            return None
+        low, high = data["limit_low"], data["limit_high"]
+    joints = np.flatnonzero(joint_mask)
+    if low.shape != (len(joints), 3) or high.shape != low.shape:
+        raise InvalidInputError(f"{path}: joint limits of {low.shape}, not ({len(joints)}, 3)")
+    return AngleRanges(joints, joint_orders(skeleton, joint_mask), low, high)
 
 
 def read_losses(directory: Path) -> list[dict]:

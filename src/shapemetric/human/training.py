@@ -14,7 +14,7 @@ from ..errors import InvalidInputError
 from ..progress import progress_bar
 from .bodies import BodySet
 from .branch import Branch, BranchConfig, BranchTrainer
-from .poses import REPRESENTATIONS, PoseSet
+from .poses import REPRESENTATIONS, PoseSet, joint_angle_ranges, joint_orders
 from .prior import HumanPrior, load_prior, read_losses, save_prior
 
 
@@ -33,6 +33,10 @@ class TrainSettings:
     #                   to a busy machine (measured 20x faster than two under contention)
     shape_latent: int = 16
     pose_latent: int = 32
+    # weight of the pose generator's loss from a discriminator on joint positions (latent
+    # method; 0: the latent discriminator alone, as in the thesis); measured to help, see
+    # docs/decisions/human-training.md
+    pose_joint_weight: float = 1.0
 
     def __post_init__(self):
         if self.steps <= 0:
@@ -168,6 +172,15 @@ def _new_prior(bodies, poses, data, settings: TrainSettings) -> HumanPrior:
     variance = {}
     for name, tensor in data.items():
         latent = settings.shape_latent if name == "shape" else settings.pose_latent
+        joints = {}
+        if name == "pose" and settings.method == "latent" and settings.pose_joint_weight:
+            joints = dict(
+                joint_weight=settings.pose_joint_weight,
+                parents=tuple(poses.skeleton.parents),
+                moving=tuple(poses.joints),
+                representation=settings.representation,
+                orders=tuple(joint_orders(poses.skeleton, poses.joint_mask)),
+            )
         config = BranchConfig(
             kind=name,
             method=settings.method,
@@ -175,8 +188,12 @@ def _new_prior(bodies, poses, data, settings: TrainSettings) -> HumanPrior:
             rank=64 if name == "shape" else tensor.shape[1],
             latent=latent,
             noise=latent,
+            **joints,
         )
         branches[name] = Branch(config)
+        if joints:
+            offsets = torch.as_tensor(poses.skeleton.offsets, dtype=torch.float32)
+            branches[name].joints.offsets.copy_(offsets)
         variance[name] = branches[name].fit_normalisation(tensor)
     return HumanPrior(
         shape=branches.get("shape"),
@@ -186,6 +203,7 @@ def _new_prior(bodies, poses, data, settings: TrainSettings) -> HumanPrior:
         skeleton=poses.skeleton if poses is not None else None,
         joint_mask=poses.joint_mask if poses is not None else None,
         info={"basis_variance_kept": variance},
+        limits=joint_angle_ranges(poses) if poses is not None else None,
     )
 
 
