@@ -120,6 +120,7 @@ nav:
           - decisions/metric-scale.md
           - decisions/metric-consistency.md
           - decisions/splits.md
+          - decisions/cross-validation.md
           - decisions/network-width.md
           - decisions/training-points.md
           - decisions/model-averaging.md
@@ -162,6 +163,7 @@ nav:
       - Batch throughput: results/batch-throughput.md
       - Saliency on VR gaze: results/saliency-vr-gaze.md
       - Human priors: results/human-priors.md
+      - Learned saliency, cross-validated: results/learned-cv.md
       - Learned metric: results/learned-metric.md
       - Per-point baseline: results/per-point-baseline.md
       - Learned timing: results/learned-timing.md

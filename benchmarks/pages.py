@@ -153,6 +153,12 @@ PAGES = {
             "benchmarks/per_point_baseline.py",
         ),
         Page(
+            "learned-cv",
+            "Cross-validation of learned saliency by shape",
+            "learned-cv",
+            "benchmarks/learned_cv.py",
+        ),
+        Page(
             "learned-timing",
             "Learned metric inference time",
             "learned-bench",

@@ -106,6 +106,21 @@ def gaze_split(names: list[str]) -> tuple[list[str], list[str]]:
     return [n for n in ordered if n not in validation], validation
 
 
+def gaze_folds(names: list[str], k: int = VALIDATION_EVERY) -> list[list[str]]:
+    """``k`` folds of the gaze shapes for cross-validation by shape, fixed by sorted name.
+
+    Fold j holds the shapes at positions j, j + k, j + 2k, ... of the sorted names, so that
+    the folds depend on the names alone (not on their order, nor on any seed), their sizes
+    differ by at most 1, and with the default ``k`` fold ``VALIDATION_OFFSET`` is exactly the
+    validation split of ``gaze_split``."""
+    ordered = sorted(names)
+    if len(set(ordered)) != len(ordered):
+        raise InvalidInputError("gaze folds: the shape names should be distinct")
+    if not 2 <= k <= len(ordered):
+        raise InvalidInputError(f"gaze folds: k should be 2 to {len(ordered)} (the shapes), is {k}")
+    return [ordered[j::k] for j in range(k)]
+
+
 def faust_split(names: list[str]) -> tuple[list[str], list[str]]:
     """(training, held-out) FAUST shape names: people 0-6 train, 7-9 held out."""
     index = {n: int(n.rsplit("_", 1)[-1]) for n in names}

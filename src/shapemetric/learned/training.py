@@ -314,6 +314,34 @@ def _folder(path, what: str) -> Path:
     return folder
 
 
+def recipe_settings(recipe: Recipe, **train) -> tuple:
+    """(FeatureSettings, NetworkSettings, TrainSettings) of ``recipe``: its training grid and
+    inputs, its network, and its losses and schedule (``train`` overrides fields of the last,
+    e.g. ``threads``)."""
+    features = FeatureSettings(grid=TRAINING_GRID, extra=recipe.extra)
+    network = NetworkSettings(
+        hidden=recipe.hidden,
+        embedding=recipe.embedding,
+        threshold=recipe.threshold,
+        scale=recipe.metric_scale,
+    )
+    rate, threshold_rate = recipe.rates
+    settings = TrainSettings(
+        alpha=recipe.alpha,
+        beta=recipe.beta,
+        gamma=recipe.gamma,
+        steps=recipe.steps,
+        points=recipe.points,
+        seed=recipe.seed,
+        optimiser=recipe.optimiser,
+        learning_rate=rate,
+        threshold_learning_rate=threshold_rate,
+        decays=recipe.decays,
+        **train,
+    )
+    return features, network, settings
+
+
 def train_model(
     out: str | os.PathLike,
     gaze: str | os.PathLike,
@@ -351,7 +379,6 @@ def train_model(
     from shapemetric.datasets.faust import faust_shapes
     from shapemetric.datasets.vr_gaze import read_vr_gaze
     from shapemetric.learned.data import cached_pools, faust_split, gaze_split
-    from shapemetric.learned.store import NetworkSettings
 
     recipe = Recipe() if recipe is None else recipe
     try:
@@ -359,26 +386,7 @@ def train_model(
     except ImportError:
         raise InvalidInputError("training needs torch: pip install 'shapemetric[torch]'") from None
     gaze = _folder(gaze, "the gaze data set")
-    features = FeatureSettings(grid=TRAINING_GRID, extra=recipe.extra)
-    network = NetworkSettings(
-        hidden=recipe.hidden,
-        embedding=recipe.embedding,
-        threshold=recipe.threshold,
-        scale=recipe.metric_scale,
-    )
-    rate, threshold_rate = recipe.rates
-    settings = TrainSettings(
-        alpha=recipe.alpha,
-        beta=recipe.beta,
-        gamma=recipe.gamma,
-        steps=recipe.steps,
-        points=recipe.points,
-        seed=recipe.seed,
-        optimiser=recipe.optimiser,
-        learning_rate=rate,
-        threshold_learning_rate=threshold_rate,
-        decays=recipe.decays,
-    )
+    features, network, settings = recipe_settings(recipe)
     folder = Path(out)
     if folder.exists() and not folder.is_dir():
         raise InvalidInputError(f"{folder}: exists and is not a folder")
