@@ -191,7 +191,8 @@ def test_a_bad_photo_in_a_folder_is_named_and_the_rest_is_done(prior, tmp_path):
         assert 0.0 <= face["fraction"] <= 1.0
         assert (face["fraction"] == 0.0) == np.array_equal(before, after)
     # the photo, and the batch's results table (a row per photo) and journal (resume)
-    assert sorted(p.name for p in out.iterdir()) == [
+    tables = {"results.parquet"}  # written too where pyarrow is installed
+    assert sorted(p.name for p in out.iterdir() if p.name not in tables) == [
         ".shapemetric-batch.jsonl",
         "a.jpg",
         "results.csv",
