@@ -128,58 +128,17 @@ def _recipe(steps: int) -> Recipe:
 
 def _train_fold(model: Path, held_out: list[str], recipe: Recipe) -> float:
     """Train ``recipe`` on every gaze shape not in ``held_out`` and FAUST people 0-6 into
-    ``model`` (continued from its checkpoint where one is there); the seconds it took."""
-    from shapemetric.datasets.faust import faust_shapes
-    from shapemetric.datasets.vr_gaze import read_vr_gaze
-    from shapemetric.learned.data import cached_pools, faust_split
-    from shapemetric.learned.training import CHECKPOINT, Trainer, data_fingerprint, recipe_settings
-    from shapemetric.learned.training import train as run
+    ``model`` (continued from its checkpoint where one is there); the seconds it took. No
+    shape validates: the held-out fold is not looked at until it is scored."""
+    from shapemetric.learned.training import CHECKPOINT, train_model
 
-    features, network, settings = recipe_settings(recipe, threads=THREADS)
-    names = [s.name for s in read_vr_gaze(GAZE)]
-    train_names = sorted(n for n in names if n not in set(held_out))
-    cache = CACHE / "learned"
-    pools = cached_pools(
-        "vr-gaze",
-        GAZE,
-        features,
-        recipe.pool,
-        recipe.seed,
-        cache=cache,
-        target=recipe.target,
-        up=recipe.up,
-    )
-    saliency = [p for p in pools if p.name in set(train_names)]
-    matching_names = faust_split(faust_shapes(FAUST))[0]
-    matching = cached_pools(
-        "faust",
-        FAUST,
-        features,
-        recipe.pool,
-        recipe.seed,
-        names=matching_names,
-        cache=cache,
-        up=recipe.up,
-    )
-    provenance = {
-        "saliency": {
-            "dataset": "vr-gaze",
-            "folder": str(GAZE.resolve()),
-            "train": train_names,
-            "validation": [],
-            "held_out": sorted(held_out),
-            "target": recipe.target,
-        },
-        "matching": {"dataset": "faust", "folder": str(FAUST.resolve()), "train": matching_names},
-        "pool": recipe.pool,
-        "fingerprint": data_fingerprint(saliency + matching),
-    }
-    # no validation pools: the held-out fold is not looked at until it is scored
-    trainer = Trainer(features, network, settings, saliency, [], matching, recipe.up)
     resume = (model / CHECKPOINT).is_file()
     print(f"training {model} ({'resumed' if resume else 'new'}): {recipe}", file=sys.stderr)
     started = time.perf_counter()
-    run(trainer, model, provenance, resume=resume)
+    train_model(
+        model, GAZE, FAUST, recipe, cache=CACHE / "learned", resume=resume,
+        held_out=held_out, threads=THREADS,
+    )  # fmt: skip
     return time.perf_counter() - started
 
 

@@ -369,3 +369,17 @@ def test_targets_are_the_stored_data_and_share_one_cache(data, tmp_path):
         np.array_equal(a.target, b.target) and np.array_equal(a.raw, b.raw)
         for a, b in zip(uncached, by_target["salient"], strict=True)
     )
+
+
+def test_a_held_out_fold_is_neither_trained_on_nor_measured(data, tmp_path):
+    from shapemetric.learned.recipe import Recipe
+    from shapemetric.learned.training import train_model
+
+    recipe = Recipe(steps=2, points=40, pool=120, hidden=8, beta=0.0, gamma=0.0)
+    out = tmp_path / "fold"
+    train_model(out, data["gaze"], None, recipe, held_out=["s1", "s3"], threads=1)
+    saliency = json.loads((out / "config.json").read_text())["data"]["saliency"]
+    assert saliency["train"] == ["s0", "s2", "s4"]
+    assert saliency["validation"] == [] and saliency["held_out"] == ["s1", "s3"]
+    fixed = json.loads((data["model"] / "config.json").read_text())["data"]["saliency"]
+    assert "held_out" not in fixed and fixed["validation"]  # the fixed split as before

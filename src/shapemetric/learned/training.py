@@ -351,6 +351,8 @@ def train_model(
     cache: str | os.PathLike | None = None,
     resume: bool = False,
     progress: bool = False,
+    held_out: list[str] | None = None,
+    threads: int | None = None,
 ) -> LearnedMetric:
     """Train the learned metric with ``recipe`` on the training splits and write ``out``.
 
@@ -368,6 +370,11 @@ def train_model(
         Sizes, network and schedule; None: the recommended recipe, ``Recipe()``.
     cache : path or None
         Folder to keep the computed inputs in, for later runs.
+    held_out : list of str or None
+        Gaze shapes neither trained on nor measured (a cross-validation fold): every other
+        shape trains and none validates. None: the fixed split.
+    threads : int or None
+        Torch threads of the training (None: ``TrainSettings``' own).
 
     Returns
     -------
@@ -386,7 +393,9 @@ def train_model(
     except ImportError:
         raise InvalidInputError("training needs torch: pip install 'shapemetric[torch]'") from None
     gaze = _folder(gaze, "the gaze data set")
-    features, network, settings = recipe_settings(recipe)
+    features, network, settings = recipe_settings(
+        recipe, **({} if threads is None else {"threads": threads})
+    )
     folder = Path(out)
     if folder.exists() and not folder.is_dir():
         raise InvalidInputError(f"{folder}: exists and is not a folder")
@@ -404,7 +413,10 @@ def train_model(
     if cache is not None and Path(cache).exists() and not Path(cache).is_dir():
         raise InvalidInputError(f"{cache}: exists and is not a folder (the input cache)")
     names = [s.name for s in read_vr_gaze(gaze)]
-    train_names, validation_names = gaze_split(names)
+    if held_out is None:
+        train_names, validation_names = gaze_split(names)
+    else:
+        train_names, validation_names = sorted(set(names) - set(held_out)), []
     pools = cached_pools(
         "vr-gaze",
         gaze,
@@ -438,6 +450,7 @@ def train_model(
             "folder": str(gaze.resolve()),
             "train": train_names,
             "validation": validation_names,
+            **({} if held_out is None else {"held_out": sorted(held_out)}),
             "target": recipe.target,
         },
         "matching": None
