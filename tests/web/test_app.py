@@ -444,15 +444,21 @@ def room_for(n: int, data: bytes, width: int = 16, height: int = 12) -> int:
     return n * session_bytes(width, height) + len(data)
 
 
-def test_sessions_used_within_the_idle_time_are_never_dropped():
+def clocked_app(sessions: int, idle_seconds: float):
+    """(app, its fake clock, a photo's bytes): room for ``sessions`` sessions of the photo."""
     clock, data = FakeClock(), image_bytes()
     app = create_app(
         PRIOR,
         session_factory=FakeSession,
-        max_session_bytes=room_for(2, data),
-        idle_seconds=100,
+        max_session_bytes=room_for(sessions, data),
+        idle_seconds=idle_seconds,
         clock=clock,
     )
+    return app, clock, data
+
+
+def test_sessions_used_within_the_idle_time_are_never_dropped():
+    app, clock, data = clocked_app(sessions=2, idle_seconds=100)
     with TestClient(app) as client:
         first = upload(client, data).json()["id"]
         second = upload(client, data).json()["id"]
@@ -468,14 +474,7 @@ def test_sessions_used_within_the_idle_time_are_never_dropped():
 
 
 def test_a_full_server_answers_503_until_an_idle_session_expires():
-    clock, data = FakeClock(), image_bytes()
-    app = create_app(
-        PRIOR,
-        session_factory=FakeSession,
-        max_session_bytes=room_for(2, data),
-        idle_seconds=100,
-        clock=clock,
-    )
+    app, clock, data = clocked_app(sessions=2, idle_seconds=100)
     with TestClient(app) as client:
         first = upload(client, data).json()["id"]  # used at 1000
         clock.now = 1010.0
@@ -504,14 +503,7 @@ def test_a_full_server_answers_503_until_an_idle_session_expires():
 
 
 def test_a_full_server_waits_a_whole_idle_time_when_every_session_is_in_use():
-    clock, data = FakeClock(), image_bytes()
-    app = create_app(
-        PRIOR,
-        session_factory=FakeSession,
-        max_session_bytes=room_for(1, data),
-        idle_seconds=600,
-        clock=clock,
-    )
+    app, clock, data = clocked_app(sessions=1, idle_seconds=600)
     with TestClient(app) as client:
         first = upload(client, data).json()["id"]
         with app.state.sessions.use(first):  # a request of first is being answered
