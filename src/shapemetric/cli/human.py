@@ -177,28 +177,24 @@ def run_bodies(args) -> int:
     return 0
 
 
-def _frames(text: str) -> int:
-    import argparse
+def _at_least_two(what: str):
+    """An argparse type: a whole number of ``what`` (frames, key poses), at least 2."""
 
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") from None
-    if value < 2:
-        raise argparse.ArgumentTypeError(f"a motion needs at least 2 frames, got {value}")
-    return value
+    def parse(text: str) -> int:
+        import argparse
+
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") from None
+        if value < 2:
+            raise argparse.ArgumentTypeError(f"a motion needs at least 2 {what}, got {value}")
+        return value
+
+    return parse
 
 
-def _keys(text: str) -> int:
-    import argparse
-
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") from None
-    if value < 2:
-        raise argparse.ArgumentTypeError(f"a motion needs at least 2 key poses, got {value}")
-    return value
+_frames, _keys = _at_least_two("frames"), _at_least_two("key poses")
 
 
 def _fps(text: str) -> float:
