@@ -31,9 +31,16 @@ def combined_digest(digests: list[str]) -> str:
     return hashlib.sha256("\n".join(digests).encode()).hexdigest()
 
 
+#: settings that bound how a run goes, not what it writes: left out of the digest, so that
+#: a rerun under another memory limit keeps the outputs already made
+RUN_ONLY = ("memory_limit",)
+
+
 def settings_digest(settings: dict) -> str:
-    """A short digest of JSON-ready settings, independent of key order."""
-    text = json.dumps(settings, sort_keys=True, separators=(",", ":"), default=str)
+    """A short digest of JSON-ready settings, independent of key order (``RUN_ONLY`` left
+    out)."""
+    kept = {k: v for k, v in settings.items() if k not in RUN_ONLY}
+    text = json.dumps(kept, sort_keys=True, separators=(",", ":"), default=str)
     return hashlib.sha256(text.encode()).hexdigest()[:16]
 
 

@@ -125,6 +125,39 @@ def non_negative(text: str) -> int:
     return value
 
 
+def megabytes(text: str) -> float:
+    """A memory size in megabytes, > 0 (--memory-limit)."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number of megabytes, got {text!r}") from None
+    if not 0 < value < float("inf"):
+        raise argparse.ArgumentTypeError(f"must be a number of megabytes > 0, got {text}")
+    return value
+
+
+def add_memory_limit(p, work: str) -> None:
+    """--memory-limit MB: ``work`` (the learned steps) that would need more is refused."""
+    p.add_argument(
+        "--memory-limit",
+        type=megabytes,
+        metavar="MB",
+        default=None,
+        help=f"megabytes this command may hold in memory: {work} that would need more is "
+        "refused before it starts, in one line (default: no limit)",
+    )
+
+
+def check_memory_option(args, uses: bool, needs: str) -> None:
+    """--memory-limit given where nothing it bounds runs: one line naming what it needs."""
+    from shapemetric.errors import InvalidInputError
+
+    if getattr(args, "memory_limit", None) is not None and not uses:
+        raise InvalidInputError(
+            f"--memory-limit bounds the learned metric's work; it needs {needs}"
+        )
+
+
 def add_quiet(p) -> None:
     p.add_argument("--quiet", action="store_true", help="no progress and no summary on stderr")
 
@@ -392,6 +425,7 @@ def add_method_options(p) -> None:
     p.add_argument("--sigma", type=float, default=d.sigma, help="vertex interpolation width")
     p.add_argument("--grid", type=int, default=d.grid, help="distance-field resolution")
     add_up(p)
+    add_memory_limit(p, "method 'learned' on draws of --samples points")
     p.add_argument(
         "--continuation",
         type=float,
@@ -492,6 +526,7 @@ def add_matching_options(p) -> None:
         "matched to its mirror image",
     )
     add_up(p)
+    add_memory_limit(p, "a learned embedding (its dense metric grows with the vertices squared)")
 
 
 def theta(args, alone: bool) -> float:
@@ -520,6 +555,7 @@ def learned_embedder(args):
             (args.theta is not None, "--theta"),
             (args.weight != DEFAULT_WEIGHT, "--weight"),
             (getattr(args, "up", None) is not None, "--up"),
+            (getattr(args, "memory_limit", None) is not None, "--memory-limit"),
         ):
             if given:
                 raise InvalidInputError(f"{option} needs --model (the learned embeddings)")
@@ -533,7 +569,13 @@ def learned_embedder(args):
         value = theta(args, alone)
         key = (shape.vertices.tobytes(), shape.faces.tobytes(), value)
         if key not in computed:
-            computed[key] = learned_embedding(shape, model, theta=value, m=args.m)
+            computed[key] = learned_embedding(
+                shape,
+                model,
+                theta=value,
+                m=args.m,
+                memory_limit=getattr(args, "memory_limit", None),
+            )
         return computed[key]
 
     return embed

@@ -47,6 +47,7 @@ def configure(verb: str, p) -> None:
         default="all",
         help="for vr-gaze, only the learned metric's training or validation shapes",
     )
+    common.add_memory_limit(s, "method 'learned' on draws of --samples points")
     common.add_force(s)
     common.add_json(s)
     common.add_quiet(s)
@@ -126,6 +127,17 @@ def run_saliency(args) -> int:
     earlier = Path(args.out).is_dir() and is_batch_folder(Path(args.out))
     out = common.out_folder(args.out, force=args.force or earlier)
     model = common.learned_model(methods, args.model)
+    common.check_memory_option(args, model is not None, "method 'learned' in --methods")
+    if model is not None:
+        from shapemetric.learned import budget
+
+        points = model.draw_points if args.samples is None else args.samples
+        budget.check_limit(
+            budget.saliency_bytes(points),
+            args.memory_limit,
+            f"learned saliency on draws of {points:,} points",
+            "give fewer --samples",
+        )
     unreadable: dict[str, str] = {}
     shapes = DATASETS[name](directory, on_error=unreadable.__setitem__)
     names = sorted([s.name for s in shapes] + list(unreadable))

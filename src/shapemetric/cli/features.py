@@ -78,6 +78,7 @@ def _settings(args) -> dict:
     if not 0 < args.separation < float("inf"):
         raise InvalidInputError(f"--separation should be a number > 0, is {args.separation}")
     model = None
+    common.check_memory_option(args, args.method == "learned", "--method learned")
     common.learned_model(args.method, args.model, args.up)  # fails now, before any work
     if args.method == "learned":
         model = str(common.model_folder(args.model, "learned", "--model").resolve())
@@ -88,6 +89,7 @@ def _settings(args) -> dict:
         "points": args.samples,
         "separation": args.separation,
         "up": args.up,
+        "memory_limit": args.memory_limit,
     }
 
 
@@ -132,6 +134,7 @@ def features_job(inputs, outputs, settings) -> dict:
         SaliencyParameters(**settings["parameters"]),
         model=model,
         points=settings["points"],
+        memory_limit=settings.get("memory_limit"),
     )
     points = feature_points(shape, result.values, settings["separation"])
     document = {
@@ -165,6 +168,9 @@ def run_one(args) -> int:
     if not 0 < args.separation < float("inf"):
         raise InvalidInputError(f"--separation should be a number > 0, is {args.separation}")
     common.check_renderer(picture)
+    common.check_memory_option(
+        args, args.method == "learned" and not args.values, "--method learned"
+    )
     shape = load_shape(source)
     if args.values:
         values = _load_values(Path(args.values), len(shape.vertices))
@@ -173,7 +179,13 @@ def run_one(args) -> int:
         model = common.learned_model(args.method, args.model, args.up)
         parameters = common.saliency_parameters(args)
         result = saliency_map(
-            shape, args.method, parameters, common.progress(args), model, args.samples
+            shape,
+            args.method,
+            parameters,
+            common.progress(args),
+            model,
+            args.samples,
+            memory_limit=args.memory_limit,
         )
         values, warnings = result.values, result.details["warnings"]
         method = args.method

@@ -57,7 +57,7 @@ def run(args) -> int:
 
 
 #: the options of a pair that travel to the workers
-_SETTINGS = ("m", "model", "theta", "weight", "learned_only", "intrinsic", "up")
+_SETTINGS = ("m", "model", "theta", "weight", "learned_only", "intrinsic", "up", "memory_limit")
 
 
 def _read_pairs(path: Path) -> list[tuple[Path, Path]]:

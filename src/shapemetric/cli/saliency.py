@@ -61,6 +61,7 @@ def method_settings(args) -> dict:
     import dataclasses
 
     parameters = common.saliency_parameters(args)
+    common.check_memory_option(args, args.method == "learned", "--method learned")
     model = None
     if args.method == "learned":
         common.learned_model(args.method, args.model)  # fails now, before any work
@@ -73,6 +74,7 @@ def method_settings(args) -> dict:
         "model": model,
         "points": args.samples,
         "up": args.up,
+        "memory_limit": args.memory_limit,
     }
 
 
@@ -121,6 +123,7 @@ def saliency_job(inputs, outputs, settings) -> dict:
         SaliencyParameters(**settings["parameters"]),
         model=_model(settings["model"], settings.get("up")),
         points=settings["points"],
+        memory_limit=settings.get("memory_limit"),
     )
     write_saliency_ply(
         outputs["ply"], shape.vertices, shape.faces, result.values, scale=settings["colour_scale"]
@@ -159,6 +162,7 @@ def run_one(args) -> int:
         raise InvalidInputError("nothing to write: give -o, --values, --render or --json")
     common.check_renderer(picture)
     parameters = common.saliency_parameters(args)
+    common.check_memory_option(args, args.method == "learned", "--method learned")
     model = common.learned_model(args.method, args.model, args.up)
     shape = load_shape(source)
     result = saliency_map(
@@ -168,6 +172,7 @@ def run_one(args) -> int:
         progress=common.progress(args),
         model=model,
         points=args.samples,
+        memory_limit=args.memory_limit,
     )
     values = result.values
 

@@ -13,6 +13,7 @@ from __future__ import annotations
 import numpy as np
 
 from shapemetric.errors import InvalidInputError
+from shapemetric.learned import budget
 from shapemetric.matching.embedding import (
     DEFAULT_DIMENSION,
     Embedding,
@@ -48,11 +49,13 @@ def learned_embedding(
     theta: float = LEARNED_THETA,
     m: int = DEFAULT_DIMENSION,
     metric: np.ndarray | None = None,
+    memory_limit: float | None = None,
 ) -> Embedding:
     """The m-dimensional embedding of a triangle mesh from ``model``'s metric (eq. 4.2).
 
     ``metric``: the (n, n) ``model.metric_at(shape, every vertex)`` when already computed
-    (several theta on one shape); None to compute it.
+    (several theta on one shape); None to compute it. ``memory_limit``: megabytes the process
+    may hold; more is refused before any work (``learned.budget``).
     """
     if shape.faces is None:
         raise InvalidInputError("matching needs a triangle mesh, not a point cloud")
@@ -65,6 +68,13 @@ def learned_embedding(
         raise InvalidInputError(
             f"the learned embedding builds a dense {n} x {n} metric; simplify the mesh to at "
             f"most {MAX_VERTICES} vertices first"
+        )
+    if theta > 0:
+        budget.check_limit(
+            budget.embedding_bytes(n),
+            memory_limit,
+            f"the learned embedding of {n:,} vertices",
+            "simplify the mesh first",
         )
     laplacian, mass = surface_laplacian(shape.vertices, shape.faces)
     C = cotangent_affinity(laplacian)

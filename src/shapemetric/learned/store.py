@@ -38,6 +38,7 @@ import numpy as np
 
 from shapemetric.errors import InvalidInputError
 from shapemetric.files import atomic_path, read_model_config, save_torch
+from shapemetric.learned import budget
 from shapemetric.learned.features import (
     FeatureSettings,
     channel_parameters,
@@ -394,13 +395,16 @@ class LearnedMetric:
         progress: bool = False,
         up: str | None = None,
         layout: str | None = None,
+        memory_limit: float | None = None,
     ) -> LearnedSaliency:
         """Per-vertex saliency: the mean over the ``draws`` of ``points`` vertices in
         ``sweeps`` sweeps laid out as ``layout`` (None: ``draw_points``,
         ``inference_sweeps``, ``layout``) of each draw's principal metric eigenvector,
         carried to every vertex and scaled to peak 1. The raw inputs are computed once, on
         the union of the draws, with the shape turned from ``up`` (None: ``shape_up``) to
-        the model's up. ``progress``: a bar over the draws on a terminal."""
+        the model's up. ``progress``: a bar over the draws on a terminal. ``memory_limit``:
+        megabytes the process may hold; more is refused before any work
+        (``learned.budget``)."""
         points = self.draw_points if points is None else points
         sweeps = self.inference_sweeps if sweeps is None else sweeps
         layout = self.layout if layout is None else layout
@@ -413,6 +417,13 @@ class LearnedMetric:
             clock["started"] = now
 
         chosen = self.draws(shape, points, sweeps, seed, layout)
+        largest = max(len(ids) for ids in chosen)
+        budget.check_limit(
+            budget.saliency_bytes(largest),
+            memory_limit,
+            f"learned saliency on draws of {largest:,} points",
+            "build the metric on fewer points a draw",
+        )
         union = np.unique(np.concatenate(chosen))
         turned, up = self.turned(shape, up)
         lap("draws")

@@ -57,6 +57,7 @@ def saliency_map(
     progress: bool = False,
     model=None,
     points: int | None = None,
+    memory_limit: float | None = None,
 ) -> SaliencyMap:
     """Compute the saliency of a validated shape with the named method.
 
@@ -75,10 +76,12 @@ def saliency_map(
         metric is built on draws of ``points`` vertices each (None: the model's
         ``draw_points``) in the model's number of sweeps, seeded by ``parameters.seed``.
     points : int or None, ``learned`` only (``ours`` takes ``parameters.n_samples``).
+    memory_limit : float or None, ``learned`` only: megabytes the process may hold; work that
+        would need more is refused before it starts (``learned.budget``).
     """
     check_method(method)
     main = main_surface(shape)
-    found = _compute(main.shape, method, parameters, progress, model, points)
+    found = _compute(main.shape, method, parameters, progress, model, points, memory_limit)
     values = main.extend(found.values, shape.vertices)
     details = dict(found.details)
     details["n_vertices"] = int(values.size)
@@ -127,10 +130,13 @@ def _compute(
     progress: bool,
     model,
     points: int | None,
+    memory_limit: float | None = None,
 ) -> SaliencyMap:
     start = time.perf_counter()
     if method == "learned":
-        return _learned(shape, parameters or SaliencyParameters(), model, points, start, progress)
+        return _learned(
+            shape, parameters or SaliencyParameters(), model, points, start, progress, memory_limit
+        )
     if method == "ours":
         result = compute_saliency(
             shape, parameters=parameters or SaliencyParameters(), progress=progress
@@ -169,10 +175,13 @@ def _learned(
     points: int | None,
     start: float,
     progress: bool,
+    memory_limit: float | None = None,
 ) -> SaliencyMap:
     if model is None:
         raise InvalidInputError("method 'learned' needs a trained model (--model MODEL_DIR)")
-    result = model.saliency(shape, points, parameters.seed, progress=progress)
+    result = model.saliency(
+        shape, points, parameters.seed, progress=progress, memory_limit=memory_limit
+    )
     values = result.values
     point_values = np.concatenate(result.point_values)
     seconds = time.perf_counter() - start
