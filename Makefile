@@ -105,9 +105,11 @@ learned-bench: $(STAMP)
 	$(PY) benchmarks/learned_timing.py
 	$(PY) benchmarks/matching_faust.py
 
-# learned saliency (spread draws) beside chapter 3 on the armadillo and the dragon, same run
+# learned saliency (spread draws) beside chapter 3 on the armadillo and the dragon, same run;
+# then the memory estimates behind --memory-limit against measured peaks
 learned-bounded: $(STAMP)
 	$(PY) benchmarks/learned_bounded.py
+	$(PY) benchmarks/learned_memory.py
 
 # our matcher against pyFM (pyfmaps, in the bench extra) on 12 pairs of held-out FAUST people
 matching-peers: $(STAMP)

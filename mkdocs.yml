@@ -168,5 +168,6 @@ nav:
       - Per-point baseline: results/per-point-baseline.md
       - Learned timing: results/learned-timing.md
       - Bounded learned inference: results/learned-bounded.md
+      - Memory of learned work: results/learned-memory.md
       - Matching on FAUST: results/matching-faust.md
       - Matching against pyFM: results/matching-peers.md

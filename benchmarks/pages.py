@@ -171,6 +171,12 @@ PAGES = {
             "benchmarks/learned_bounded.py",
         ),
         Page(
+            "learned-memory",
+            "Memory of learned work: estimated against measured",
+            "learned-bounded",
+            "benchmarks/learned_memory.py",
+        ),
+        Page(
             "matching-faust",
             "Matching: the spectral baseline on FAUST",
             "learned-bench",

@@ -613,6 +613,32 @@ def test_learned_embedding_is_orthonormal_and_orthogonal_to_constants():
         learned_embedding(shape, learned, theta=0.1, m=12, metric=metric[:5, :5])
 
 
+@pytest.mark.parametrize("theta", [0.001, 0.01])
+def test_the_reduced_learned_embedding_spans_the_exact_one(theta):
+    """The metric on 800 of 2,562 vertices, blended through the reduced basis, gives the low
+    eigenfunctions of the metric on every vertex, at the theta that matching uses."""
+    import trimesh
+
+    from shapemetric.learned.embedding import learned_embedding, reduced_learned_embedding
+
+    coarse = _sphere()
+    fine = validate_shape(
+        *trimesh.remesh.subdivide(coarse.vertices * [1.3, 1.0, 0.8], coarse.faces)
+    )
+    learned = LearnedMetric(TINY_FEATURES, TINY_NETWORK, _tiny_net().float())
+    exact = learned_embedding(fine, learned, theta=theta, m=10)
+    reduced = reduced_learned_embedding(fine, learned, theta=theta, m=10, samples=800)
+    B = reduced.mass[:, None] * reduced.basis
+    assert np.allclose(reduced.basis.T @ B, np.eye(10), atol=1e-8)
+    assert np.allclose(B.sum(axis=0), 0.0, atol=1e-8)
+    overlap = exact.basis.T @ (exact.mass[:, None] * reduced.basis)
+    assert np.linalg.svd(overlap[:6, :8], compute_uv=False).min() > 0.99
+    np.testing.assert_allclose(reduced.eigenvalues[:6], exact.eigenvalues[:6], rtol=0.05)
+    # with as many samples as vertices it is the exact embedding
+    whole = reduced_learned_embedding(fine, learned, theta=theta, m=10, samples=len(fine.vertices))
+    np.testing.assert_array_equal(whole.basis, exact.basis)
+
+
 def test_balanced_salient_affinity_matches_the_cotangent_total():
     import scipy.sparse as sp
 

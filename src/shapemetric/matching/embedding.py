@@ -358,6 +358,59 @@ def spread_sample(points, size: int, pool: int = 20) -> np.ndarray:
     return ids[out]
 
 
+def reduced_basis(vertices: np.ndarray, samples: int) -> tuple[np.ndarray, sp.csr_matrix]:
+    """(chosen, P): ``samples`` vertex ids spread over a mesh (``spread_sample``) and the
+    (n, samples) sparse blend ``P`` in which every vertex mixes its ``REDUCED_NEIGHBOURS``
+    nearest samples (weights ``(1 - d / d_next)^2``, rows summing to 1, so constants stay in
+    the span)."""
+    from scipy.spatial import cKDTree
+
+    n = len(vertices)
+    chosen = spread_sample(vertices, samples, pool=4)
+    distance, nearest = cKDTree(vertices[chosen]).query(vertices, k=REDUCED_NEIGHBOURS + 1)
+    reach = np.maximum(distance[:, -1:], 1e-300)
+    weights = (1.0 - distance[:, :-1] / reach) ** 2
+    weights /= weights.sum(axis=1, keepdims=True)
+    P = sp.csr_matrix(
+        (
+            weights.ravel(),
+            nearest[:, :-1].ravel(),
+            np.arange(0, n * REDUCED_NEIGHBOURS + 1, REDUCED_NEIGHBOURS),
+        ),
+        shape=(n, len(chosen)),
+    )
+    return chosen, P
+
+
+def ritz_embedding(apply_K, reduced_K, P: sp.csr_matrix, mass: np.ndarray, m: int) -> Embedding:
+    """The m-eigenvector ``Embedding`` of an (n, n) operator K (PSD, constants in its null
+    space) with the lumped ``mass``, through the reduced basis ``P`` (``reduced_basis``).
+
+    ``reduced_K``: ``P^T K P``, (s, s) sparse or dense; ``apply_K``: X (n, k) -> K X. The
+    reduced problem with mass ``P^T mass`` gives m + 1 eigenvectors; their span ``P Phi_r``
+    is then solved exactly against K and the full mass (an (m + 1)-square problem), the
+    constant dropped, mass-orthonormal, each column's largest entry positive."""
+    n = P.shape[0]
+    reduced_mass = P.T @ mass
+    if sp.issparse(reduced_K):
+        reduced_K = sp.csr_matrix(reduced_K)
+    else:
+        reduced_K = (np.asarray(reduced_K) + np.asarray(reduced_K).T) / 2
+    _, reduced = _smallest_eigenpairs(reduced_K, reduced_mass, m + 1)
+    span = P @ reduced  # (n, m + 1)
+    stiffness = span.T @ apply_K(span)
+    gram = span.T @ (mass[:, None] * span)
+    values, coefficients = scipy.linalg.eigh((stiffness + stiffness.T) / 2, (gram + gram.T) / 2)
+    basis = span @ coefficients[:, 1:]  # the smallest Ritz value is the constant's
+    constant = np.ones(n) / np.sqrt(mass.sum())
+    basis -= np.outer(constant, constant @ (mass[:, None] * basis))
+    gram = basis.T @ (mass[:, None] * basis)
+    basis = scipy.linalg.solve_triangular(np.linalg.cholesky(gram), basis.T, lower=True).T
+    largest = np.argmax(np.abs(basis), axis=0)
+    basis *= np.sign(basis[largest, np.arange(m)])
+    return Embedding(np.ascontiguousarray(basis), np.clip(values[1:], 0.0, None), mass)
+
+
 def reduced_mesh_embedding(
     vertices,
     faces,
@@ -366,15 +419,13 @@ def reduced_mesh_embedding(
 ) -> Embedding:
     """``mesh_embedding`` of a large mesh, from a reduced basis (Rayleigh-Ritz).
 
-    ``samples`` vertices are spread over the mesh (``spread_sample``); every vertex blends
-    its ``REDUCED_NEIGHBOURS`` nearest samples (weights ``(1 - d / d_next)^2``, normalised to
-    sum 1, so constants stay in the span): an (n, s) sparse ``P``. The eigenproblem of
-    ``P^T L P`` with the lumped mass ``P^T B 1`` gives ``m + 1`` reduced eigenvectors; their
-    span ``P Phi_r`` is then solved exactly against the full mesh's cotangent Laplacian ``L``
-    and vertex areas ``B`` (an (m + 1)-square problem), the constant dropped. The result has
-    one row per vertex, like ``mesh_embedding``; its low eigenfunctions match the full ones
-    closely (the approach of Nasikun et al. 2018). The cost is about that of the full
-    Laplacian plus an ``s``-vertex eigenproblem.
+    ``samples`` vertices spread over the mesh blend into an (n, s) sparse ``P``
+    (``reduced_basis``). The eigenproblem of ``P^T L P`` with the lumped mass ``P^T B 1``
+    gives ``m + 1`` reduced eigenvectors; their span ``P Phi_r`` is then solved exactly
+    against the full mesh's cotangent Laplacian ``L`` and vertex areas ``B``
+    (``ritz_embedding``). The result has one row per vertex, like ``mesh_embedding``; its low
+    eigenfunctions match the full ones closely (the approach of Nasikun et al. 2018). The
+    cost is about that of the full Laplacian plus an ``s``-vertex eigenproblem.
 
     Parameters
     ----------
@@ -386,8 +437,6 @@ def reduced_mesh_embedding(
         Size ``s`` of the reduced basis (all vertices when n is not larger: then this is
         ``mesh_embedding``).
     """
-    from scipy.spatial import cKDTree
-
     from shapemetric.mesh.curvature import surface_laplacian
     from shapemetric.mesh.validate import validate_shape
 
@@ -405,32 +454,5 @@ def reduced_mesh_embedding(
     laplacian, mass = surface_laplacian(shape.vertices, shape.faces)
     if np.any(mass <= 0):
         raise InvalidInputError("the mesh has vertices of zero area")
-    chosen = spread_sample(shape.vertices, samples, pool=4)
-    distance, nearest = cKDTree(shape.vertices[chosen]).query(
-        shape.vertices, k=REDUCED_NEIGHBOURS + 1
-    )
-    reach = np.maximum(distance[:, -1:], 1e-300)
-    weights = (1.0 - distance[:, :-1] / reach) ** 2
-    weights /= weights.sum(axis=1, keepdims=True)
-    P = sp.csr_matrix(
-        (
-            weights.ravel(),
-            nearest[:, :-1].ravel(),
-            np.arange(0, n * REDUCED_NEIGHBOURS + 1, REDUCED_NEIGHBOURS),
-        ),
-        shape=(n, len(chosen)),
-    )
-    reduced_mass = P.T @ mass
-    _, reduced = _smallest_eigenpairs(sp.csr_matrix(P.T @ laplacian @ P), reduced_mass, m + 1)
-    span = P @ reduced  # (n, m + 1)
-    stiffness = span.T @ (laplacian @ span)
-    gram = span.T @ (mass[:, None] * span)
-    values, coefficients = scipy.linalg.eigh((stiffness + stiffness.T) / 2, (gram + gram.T) / 2)
-    basis = span @ coefficients[:, 1:]  # the smallest Ritz value is the constant's
-    constant = np.ones(n) / np.sqrt(mass.sum())
-    basis -= np.outer(constant, constant @ (mass[:, None] * basis))
-    gram = basis.T @ (mass[:, None] * basis)
-    basis = scipy.linalg.solve_triangular(np.linalg.cholesky(gram), basis.T, lower=True).T
-    largest = np.argmax(np.abs(basis), axis=0)
-    basis *= np.sign(basis[largest, np.arange(m)])
-    return Embedding(np.ascontiguousarray(basis), np.clip(values[1:], 0.0, None), mass)
+    _, P = reduced_basis(shape.vertices, samples)
+    return ritz_embedding(lambda X: laplacian @ X, P.T @ laplacian @ P, P, mass, m)
