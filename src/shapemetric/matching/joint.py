@@ -17,11 +17,10 @@ their own inner products, so that their rows are on one scale (true of ``mesh_em
 from __future__ import annotations
 
 import numpy as np
-from scipy.spatial import cKDTree
 
 from shapemetric.errors import InvalidInputError
 from shapemetric.matching.embedding import Embedding
-from shapemetric.matching.functional_maps import functional_from_map
+from shapemetric.matching.functional_maps import functional_from_map, nearest
 
 #: weight ``w`` of the second pair of embeddings (chosen on FAUST pairs of training people,
 #: ``benchmarks/learned_metric.py``)
@@ -87,7 +86,7 @@ def joint_refine(
         C = functional_from_map(source, target, p2p, k)
         D = functional_from_map(source_extra, target_extra, p2p, q)
         points = np.hstack([source.basis[:, :k] @ C.T, weight * source_extra.basis[:, :q] @ D.T])
-        mapped = cKDTree(points).query(query, workers=-1)[1].astype(np.int64)
+        mapped = nearest(points, query)[1].astype(np.int64)  # 60 dimensions: no k-d tree
         if np.array_equal(mapped, p2p):
             break
         p2p = mapped
