@@ -166,6 +166,26 @@ def learned_validation_aucs(folder: Path, gaze: Path) -> dict[str, float]:
     return out
 
 
+def _recipe_cross_validation() -> dict:
+    """The recipe's cross-validated AUC (``make learned-cv``'s page), when it has been run:
+    the estimate for new shapes of this data set, which no single split gives."""
+    import json
+
+    path = REPO / "docs" / "results" / "learned-cv.json"
+    if not path.is_file():
+        return {}
+    report = json.loads(path.read_text())
+    learned = report["rows"]["learned"]
+    label = (
+        f"cross-validated AUC of the recipe ({len(learned['per_fold'])} folds by shape, "
+        f"{report['steps']} steps a fold): mean"
+    )
+    return {
+        label: round(learned["mean"]["auc"], 4),
+        "its spread over folds (sd)": round(learned["sd"]["auc"], 4),
+    }
+
+
 def _learned_numbers(folder: Path) -> tuple[dict, dict]:
     import csv
 
@@ -180,6 +200,7 @@ def _learned_numbers(folder: Path) -> tuple[dict, dict]:
         ),
         "lowest validation AUC": round(min(aucs.values()), 4),
         "validation fitting loss at the last step": round(float(rows[-1]["validation_fitting"]), 4),
+        **_recipe_cross_validation(),
     }
     reproduce = {
         "what": f"AUC against the salient points of the validation gaze shape {name}",
