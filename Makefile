@@ -111,10 +111,12 @@ learned-bounded: $(STAMP)
 	$(PY) benchmarks/learned_bounded.py
 	$(PY) benchmarks/learned_memory.py
 
-# our matcher against pyFM (pyfmaps, in the bench extra) on 12 pairs of held-out FAUST people
+# our matcher against pyFM (pyfmaps, in the bench extra) on 12 pairs of held-out FAUST people,
+# then on 12 pairs of re-meshed anny bodies of different builds (whole, and a hand cut off)
 matching-peers: $(STAMP)
 	$(PY) -m pip install --quiet --disable-pip-version-check --no-cache-dir -e '.[bench]'
 	$(PY) benchmarks/matching_peers.py
+	OMP_NUM_THREADS=1 MKL_NUM_THREADS=1 OPENBLAS_NUM_THREADS=1 $(PY) benchmarks/matching_bodies.py
 
 # re-creates every bundled model (src/shapemetric/models/) from ../shared/data with the commands
 # in their cards, and rewrites the cards (scores, sizes, SHA-256)

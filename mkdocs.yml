@@ -171,3 +171,4 @@ nav:
       - Memory of learned work: results/learned-memory.md
       - Matching on FAUST: results/matching-faust.md
       - Matching against pyFM: results/matching-peers.md
+      - Matching anny bodies against pyFM: results/matching-bodies.md

@@ -189,6 +189,12 @@ PAGES = {
             "matching-peers",
             "benchmarks/matching_peers.py",
         ),
+        Page(
+            "matching-bodies",
+            "Matching against pyFM on non-isometric, re-meshed anny bodies",
+            "matching-peers",
+            "benchmarks/matching_bodies.py",
+        ),
     )
 }
 
@@ -307,11 +313,22 @@ def links(text: str) -> list[str]:
 
 
 def _render(names: list[str]) -> int:
-    for name in names or list(PAGES):
+    """Re-render the named pages (all by default); a page with no JSON yet is reported at the
+    end and the others are still rendered (exit status 1 then)."""
+    names = names or list(PAGES)
+    for name in names:
         if name not in PAGES:
             raise SystemExit(f"unknown page {name!r}; choose from {', '.join(PAGES)}")
+    missing = []
+    for name in names:
         page = PAGES[name]
+        if not page.json_path(RESULTS).is_file():
+            missing.append(f"{name} (make {page.target})")
+            continue
         rerender(page, importlib.import_module(page.module).markdown)
+    if missing:
+        print(f"no results yet, not rendered: {', '.join(missing)}", file=sys.stderr)
+        return 1
     return 0
 
 

@@ -1,0 +1,525 @@
+"""Our matcher against pyFM on non-isometric bodies: anny builds, posed and re-meshed.
+
+Run from the repository root (``make matching-peers`` runs it, after the FAUST page)::
+
+    python benchmarks/matching_bodies.py [--pairs 12] [--seed 26] [--page-only]
+
+The second matching set beside FAUST (``benchmarks/matching_peers.py``), measured the same
+way. The protocol was fixed, and written here, before any result was seen:
+
+* **Bodies.** ``human.bodies.sample_bodies(2 * pairs, seed)`` (anny's WHO-calibrated
+  ``SimpleShapeDistribution``, adults 18-80, either sex): pair k is body 2k (source) and body
+  2k + 1 (target), so the two sides are different builds (height, weight, muscle,
+  proportions) and the pair is not isometric. Body i is put in pose i of
+  ``prior.sample_poses(2 * pairs, seed)`` of the bundled human prior, retargeted and skinned
+  by ``human.export.pose_bodies``, so the two sides are also in different poses. 12 pairs,
+  seed 26.
+* **Surface.** The largest connected piece of anny's topology by area (the body; its eyes
+  and tongue are separate pieces and are dropped from both sides for both methods).
+* **Re-meshing.** Each posed body is simplified on its own by quadric decimation
+  (``fast_simplification.simplify``, ``agg=7``) to about ``VERTICES`` (5,000) vertices, as
+  FAUST's re-meshed shapes: the source and the target share no triangulation, and neither
+  is anny's.
+* **Ground truth** (``datasets.remeshed``): every re-meshed vertex is located on its own
+  posed original (closest surface point: a triangle of anny's topology and barycentric
+  coordinates); the true source vertex of a target vertex is the re-meshed source vertex
+  nearest the same material point, judged on the source body in its rest pose (the A-pose,
+  where no parts touch). Every target vertex is a ground-truth point.
+* **Mirror truth.** The same with the material point reflected by the mirror map of anny's
+  template (``datasets.remeshed.mirror_map``: each vertex paired with the one nearest its
+  reflection through x = 0, checked to be an involution). A pair is *flipped* when a map is
+  closer to the mirror truth; the mirror-aware error keeps the better truth, pair by pair.
+* **Partial variant.** The same 12 pairs, the target with its left hand cut off before the
+  decimation: every anny vertex whose largest skinning weight is on a bone below the left
+  wrist (the hand and fingers, ``PARTIAL_BONE`` and its descendants) is removed with its
+  faces. The target is the partial side; each of its vertices has a source vertex, so the
+  truth covers every target vertex as above.
+* **Side checks** (ours only, pair 0): the target with anny's eyes and tongue kept as
+  separate pieces (``match_meshes`` must match the body, say so, and still score on the
+  body's vertices); the target in centimetres (x100), which must give the same map.
+* **Methods and scores**: exactly those of ``benchmarks/matching_peers.py`` (its ``ours``,
+  ``pyfm`` and ``_summary``, imported): ours with ``match_meshes`` defaults, pyFM with its
+  README recipe; the Princeton error (heat-method geodesic on the re-meshed source over
+  sqrt(its area)), flipped pairs, the fraction within 0.05 and seconds a pair, one pair
+  after the other, one thread for everything (the make target sets the thread variables).
+  Nothing was tuned on these bodies.
+
+Added after the first run, outside the protocol above: the **area-weighted** mean error
+(each target vertex weighted by a third of its triangles' area). The decimation keeps detail
+where the surface bends, so about a quarter of each body's vertices lie on the hands (about
+5 % of its area) and a third on the head, and the per-vertex mean weights those parts far
+more than FAUST's evenly spread points do; the first run's errors of ours sat in the hands.
+
+Generated meshes are cached under ``benchmarks/out/matching-bodies/`` (keyed by seed,
+pairs and vertex count) and rebuilt from the seed when missing. The page also restates
+FAUST's mirror-aware scores from ``docs/results/matching-peers.json`` (not rerun here).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+import matching_peers as peers
+import pages
+from shapemetric.datasets.remeshed import corresponding_vertices, locate, mirror_map
+from shapemetric.evaluate.matching import (
+    GeodesicDistances,
+    MatchingCase,
+    evaluate_case,
+    geodesic_errors,
+    surface_area,
+)
+from shapemetric.matching.meshes import match_meshes
+
+PAGE = pages.PAGES["matching-bodies"]
+METHODS = peers.METHODS
+SEED = 26
+PAIRS = 12
+#: vertices of each re-meshed body, about (FAUST's re-meshed shapes have 5,000)
+VERTICES = 5000
+#: the bone whose subtree (the left hand and fingers) the partial targets lose
+PARTIAL_BONE = "wrist.L"
+#: the centimetre side check's scale
+SCALE = 100.0
+VARIANTS = ("full", "partial")
+
+
+@dataclass(frozen=True)
+class Mesh:
+    vertices: np.ndarray
+    faces: np.ndarray
+
+
+def _pieces(faces: np.ndarray, n: int) -> np.ndarray:
+    """(n,) connected-piece label of every vertex (by shared vertices)."""
+    import scipy.sparse as sp
+    from scipy.sparse.csgraph import connected_components
+
+    edges = np.r_[faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]]
+    graph = sp.coo_matrix((np.ones(len(edges)), (edges[:, 0], edges[:, 1])), shape=(n, n))
+    return connected_components(graph, directed=False)[1]
+
+
+def _subset(faces: np.ndarray, keep: np.ndarray, n: int) -> np.ndarray:
+    """Faces whose three corners are all in ``keep`` (sorted ids), renumbered onto it."""
+    index = np.full(n, -1)
+    index[keep] = np.arange(len(keep))
+    inside = np.all(index[faces] >= 0, axis=1)
+    return index[faces[inside]]
+
+
+def _decimate(vertices: np.ndarray, faces: np.ndarray, count: int) -> Mesh:
+    import fast_simplification
+
+    reduction = 1.0 - count / len(vertices)
+    points, triangles = fast_simplification.simplify(
+        np.asarray(vertices, dtype=np.float64), faces.astype(np.int64), reduction, agg=7
+    )
+    used = np.unique(triangles)
+    index = np.full(len(points), -1)
+    index[used] = np.arange(len(used))
+    return Mesh(np.asarray(points, dtype=np.float64)[used], index[triangles].astype(np.int64))
+
+
+def _hand_vertices(model, bone: str) -> np.ndarray:
+    """(V,) bool: vertices whose largest skinning weight is on ``bone`` or below it."""
+    labels = list(model.bone_labels)
+    parents = np.asarray(model.bone_parents)
+    below = {labels.index(bone)}
+    changed = True
+    while changed:
+        changed = False
+        for b, p in enumerate(parents):
+            if p in below and b not in below:
+                below.add(b)
+                changed = True
+    weights = model.vertex_bone_weights.detach().cpu().numpy()
+    bones = model.vertex_bone_indices.detach().cpu().numpy()
+    strongest = bones[np.arange(len(bones)), np.argmax(weights, axis=1)]
+    return np.isin(strongest, sorted(below))
+
+
+def build_set(out: Path, pairs: int, seed: int, count: int = VERTICES) -> dict:
+    """The bodies of the protocol (module notes), cached as one ``.npz`` in ``out``."""
+    path = out / f"bodies-seed{seed}-pairs{pairs}-v{count}.npz"
+    if path.is_file():
+        with np.load(path) as data:
+            return {k: data[k] for k in data.files}
+    import torch
+
+    from shapemetric import models
+    from shapemetric.human.bodies import anny_model, sample_bodies
+    from shapemetric.human.export import pose_bodies
+    from shapemetric.human.prior import load_prior
+
+    torch.set_num_threads(1)
+    model = anny_model()
+    n = 2 * pairs
+    bodies = sample_bodies(n, seed=seed, model=model)
+    prior, _ = load_prior(models.bundled(models.DEFAULTS["human"]))
+    posed = pose_bodies(prior, bodies.vertices, prior.sample_poses(n, seed=seed), model=model)
+    template = model.template_vertices.detach().cpu().numpy().astype(np.float64)
+    faces = bodies.faces
+    nv = len(template)
+    label = _pieces(faces, nv)
+    corners = template[faces]
+    areas = 0.5 * np.linalg.norm(
+        np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0]), axis=1
+    )
+    body_label = np.argmax(np.bincount(label[faces[:, 0]], weights=areas))
+    keep = np.flatnonzero(label == body_label)
+    body_faces = _subset(faces, keep, nv)
+    other = np.flatnonzero(label != body_label)
+    other_faces = _subset(faces, other, nv)
+    mirror = mirror_map(template[keep])
+    hand = _hand_vertices(model, PARTIAL_BONE)[keep]
+    partial_keep = np.flatnonzero(~hand)
+    partial_faces = _subset(body_faces, partial_keep, len(keep))
+    arrays = {
+        "seed": np.int64(seed),
+        "body_faces": body_faces,
+        "mirror": mirror,
+        "phenotypes": bodies.phenotypes,
+        "phenotype_labels": np.array(bodies.phenotype_labels),
+        "other_faces": other_faces,
+    }
+    for i in range(n):
+        original = posed.posed[i][keep].astype(np.float64)
+        rest = bodies.vertices[i][keep].astype(np.float64)
+        mesh = _decimate(original, body_faces, count)
+        found = locate(mesh.vertices, original, body_faces)
+        arrays.update(
+            {
+                f"original_{i}": original,
+                f"rest_{i}": rest,
+                f"vertices_{i}": mesh.vertices,
+                f"faces_{i}": mesh.faces,
+                f"triangles_{i}": found.triangles,
+                f"barycentric_{i}": found.barycentric,
+                f"gap_{i}": found.distances,
+                f"others_{i}": posed.posed[i][other].astype(np.float64),
+            }
+        )
+        if i % 2 == 1:
+            cut = original[partial_keep]
+            piece = _decimate(cut, partial_faces, int(round(count * len(cut) / len(original))))
+            where = locate(piece.vertices, original, body_faces)
+            arrays.update(
+                {
+                    f"partial_vertices_{i}": piece.vertices,
+                    f"partial_faces_{i}": piece.faces,
+                    f"partial_triangles_{i}": where.triangles,
+                    f"partial_barycentric_{i}": where.barycentric,
+                    f"partial_gap_{i}": where.distances,
+                }
+            )
+    out.mkdir(parents=True, exist_ok=True)
+    np.savez_compressed(path, **arrays)
+    return arrays
+
+
+def _located(data: dict, i: int, prefix: str = ""):
+    from shapemetric.datasets.remeshed import SurfacePoints
+
+    return SurfacePoints(
+        data[f"{prefix}triangles_{i}"],
+        data[f"{prefix}barycentric_{i}"],
+        data[f"{prefix}gap_{i}"],
+    )
+
+
+def vertex_areas(mesh: Mesh) -> np.ndarray:
+    """(V,) a third of the area of each vertex's triangles (the area-weighted score)."""
+    corners = mesh.vertices[mesh.faces]
+    areas = 0.5 * np.linalg.norm(
+        np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0]), axis=1
+    )
+    return np.bincount(mesh.faces.ravel(), np.repeat(areas / 3, 3), len(mesh.vertices))
+
+
+def _height(vertices: np.ndarray) -> float:
+    return float(np.ptp(vertices[:, 2]))
+
+
+def run_pairs(data: dict, pairs: int, variant: str) -> dict:
+    """Both methods on every pair of one variant; {method: [per-pair results]}."""
+    faces = data["body_faces"]
+    results = {name: [] for name in METHODS}
+    for k in range(pairs):
+        s, t = 2 * k, 2 * k + 1
+        prefix = "partial_" if variant == "partial" else ""
+        source = Mesh(data[f"vertices_{s}"], data[f"faces_{s}"])
+        target = Mesh(data[f"{prefix}vertices_{t}"], data[f"{prefix}faces_{t}"])
+        reference = data[f"rest_{s}"]
+        truth = corresponding_vertices(
+            _located(data, t, prefix), _located(data, s), faces, reference
+        )
+        mirror = corresponding_vertices(
+            _located(data, t, prefix), _located(data, s), faces, reference, data["mirror"]
+        )
+        distances = GeodesicDistances(source.vertices, source.faces, "heat")
+        area = surface_area(source.vertices, source.faces)
+        points = np.arange(len(target.vertices))
+        weights = vertex_areas(target)
+        about = {
+            "source_vertices": len(source.vertices),
+            "target_vertices": len(target.vertices),
+            "source_height": _height(data[f"rest_{s}"]),
+            "target_height": _height(data[f"rest_{t}"]),
+            "area_ratio": surface_area(data[f"original_{t}"], faces)
+            / surface_area(data[f"original_{s}"], faces),
+        }
+        for name, method in zip(METHODS, (peers.ours, peers.pyfm), strict=True):
+            start = time.perf_counter()
+            predicted, extra = method(source, target)
+            seconds = time.perf_counter() - start
+            case = MatchingCase(
+                f"body_{s:02d}", f"body_{t:02d}", predicted, points, truth, mirror, seconds
+            )
+            result = evaluate_case(case, distances, area)
+            errors = geodesic_errors(predicted, points, truth, distances, area)
+            result["area_weighted_error"] = float(errors @ weights / weights.sum())
+            result.update(extra)
+            result.update(about)
+            results[name].append(result)
+            print(
+                f"{variant} {case.source} {case.target} {name}: {result['mean_error']:.4f}"
+                f"{' (flipped)' if result['symmetric']['flipped'] else ''} ({seconds:.1f} s)",
+                flush=True,
+            )
+    return results
+
+
+def side_checks(data: dict) -> dict:
+    """Ours on pair 0 with the target's eyes and tongue kept, and in centimetres."""
+    faces = data["body_faces"]
+    source = Mesh(data["vertices_0"], data["faces_0"])
+    target = Mesh(data["vertices_1"], data["faces_1"])
+    truth = corresponding_vertices(_located(data, 1), _located(data, 0), faces, data["rest_0"])
+    mirror = corresponding_vertices(
+        _located(data, 1), _located(data, 0), faces, data["rest_0"], data["mirror"]
+    )
+    distances = GeodesicDistances(source.vertices, source.faces, "heat")
+    area = surface_area(source.vertices, source.faces)
+    points = np.arange(len(target.vertices))
+    checks = {}
+    plain = match_meshes(source.vertices, source.faces, target.vertices, target.faces)
+    others = data["others_1"]
+    pieces = Mesh(
+        np.r_[target.vertices, others],
+        np.r_[target.faces, data["other_faces"] + len(target.vertices)],
+    )
+    scaled = Mesh(target.vertices * SCALE, target.faces)
+    for label, mesh in (("several pieces", pieces), ("centimetres", scaled)):
+        start = time.perf_counter()
+        found = match_meshes(source.vertices, source.faces, mesh.vertices, mesh.faces)
+        seconds = time.perf_counter() - start
+        predicted = found.map[: len(target.vertices)]
+        case = MatchingCase("body_00", "body_01", predicted, points, truth, mirror, seconds)
+        result = evaluate_case(case, distances, area)
+        checks[label] = {
+            "target_vertices": len(mesh.vertices),
+            "mean_error": result["mean_error"],
+            "flipped": result["symmetric"]["flipped"],
+            "notes": list(found.notes),
+            "same_map_as_plain": float(np.mean(predicted == plain.map)),
+            "seconds": seconds,
+        }
+        print(f"side check {label}: {checks[label]}", flush=True)
+    return checks
+
+
+def summary(rows: list[dict]) -> dict:
+    """``matching_peers._summary`` and the mirror-aware scores."""
+    s = peers._summary(rows)
+    s["mirror_aware_mean_error"] = float(np.mean([r["symmetric"]["mean_error"] for r in rows]))
+    s["mirror_aware_within_0.05"] = float(np.mean([r["symmetric"]["curve"][20] for r in rows]))
+    if all("area_weighted_error" in r for r in rows):
+        s["area_weighted_mean_error"] = float(np.mean([r["area_weighted_error"] for r in rows]))
+    return s
+
+
+def faust_mirror_aware(folder: Path) -> dict | None:
+    """FAUST's mirror-aware scores from the matching-peers page's JSON, where it exists."""
+    path = pages.PAGES["matching-peers"].json_path(folder)
+    if not path.is_file():
+        return None
+    report = json.loads(path.read_text())
+    out = {"from": "docs/results/matching-peers.json", "commit": report["provenance"]["commit"]}
+    for name in METHODS:
+        rows = report["pairs"][name]
+        out[name] = {
+            **summary(rows),
+            "median_seconds": report["summary"][name]["median_seconds"],
+        }
+    return out
+
+
+def _table(block: dict) -> list[str]:
+    lines = [
+        "| method | pairs | mean error | median pair | worst pair | flipped | mirror-aware mean "
+        "| within 0.05 | within 0.05, mirror-aware | area-weighted mean | median s / pair |",
+        "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
+    ]
+    for name in METHODS:
+        r = block[name]
+        weighted = r.get("area_weighted_mean_error")
+        lines.append(
+            f"| {name} | {r['pairs']} | {r['mean_error']:.4f} | {r['median_pair_error']:.4f} | "
+            f"{r['worst_pair_error']:.4f} | {r['flipped_pairs']} | "
+            f"{r['mirror_aware_mean_error']:.4f} | {r['within_0.05']:.3f} | "
+            f"{r['mirror_aware_within_0.05']:.3f} | "
+            f"{'-' if weighted is None else f'{weighted:.4f}'} | {r['median_seconds']:.2f} |"
+        )
+    return lines
+
+
+def markdown(report: dict) -> str:
+    lines = [
+        f"{report['platform']}.",
+        "",
+        f"Pairs: {report['pairs_run']} pairs of different anny builds in different poses "
+        f"(seed {report['seed']}), each side re-meshed on its own to about "
+        f"{report['vertices']} vertices; first name the source. Protocol, fixed before the "
+        "results: the module notes of `benchmarks/matching_bodies.py`. Methods and scores as "
+        "[FAUST against pyFM](matching-peers.md): ours with `match_meshes` defaults, pyFM "
+        f"(`pyfmaps` {report['pyfm_version']}) with its README recipe; error = geodesic "
+        "error on the source / sqrt(source area), every target vertex a ground-truth point. "
+        "Seconds: from the meshes to the map, one pair at a time, one thread. The "
+        "decimation leaves about a quarter of the vertices on the hands (about 5 % of the "
+        "area): the area-weighted mean (added after the first run) weights each target "
+        "vertex by a third of its triangles' area. A mirror-aware score keeps, pair by pair, "
+        "the truth with the lower mean error, so its fraction within 0.05 can be lower.",
+    ]
+    titles = {
+        "full": "Whole bodies",
+        "partial": "Partial targets: the left hand cut off",
+    }
+    for variant in report["variants"]:
+        block = report["summary"][variant]
+        rows = report["pairs"][variant]
+        better = sum(
+            a["mean_error"] < b["mean_error"]
+            for a, b in zip(rows["ours"], rows["pyFM"], strict=True)
+        )
+        lines += ["", f"## {titles[variant]}", "", *_table(block), ""]
+        lines.append(f"Ours is more accurate on {better} of {len(rows['ours'])} pairs.")
+        lines += [
+            "",
+            "| source | target | heights (m) | area ratio | target vertices | ours | "
+            "orientation | s | pyFM | s |",
+            "|---|---|---|---:|---:|---:|---|---:|---:|---:|",
+        ]
+        for a, b in zip(rows["ours"], rows["pyFM"], strict=True):
+            flip = " (flipped)"
+            lines.append(
+                f"| {a['source']} | {a['target']} | {a['source_height']:.2f} / "
+                f"{a['target_height']:.2f} | {a['area_ratio']:.2f} | {a['target_vertices']} | "
+                f"{a['mean_error']:.4f}{flip if a['symmetric']['flipped'] else ''} | "
+                f"{a['orientation']} | {a['seconds']:.2f} | {b['mean_error']:.4f}"
+                f"{flip if b['symmetric']['flipped'] else ''} | {b['seconds']:.2f} |"
+            )
+    checks = report.get("side_checks")
+    if checks:
+        lines += [
+            "",
+            "## Awkward input (ours, the first pair)",
+            "",
+            "| target | vertices | mean error | flipped | same map as plain | s | notes |",
+            "|---|---:|---:|---|---:|---:|---|",
+        ]
+        for label, c in checks.items():
+            lines.append(
+                f"| {label} | {c['target_vertices']} | {c['mean_error']:.4f} | "
+                f"{'yes' if c['flipped'] else 'no'} | {c['same_map_as_plain']:.3f} | "
+                f"{c['seconds']:.2f} | {'; '.join(c['notes']) or '-'} |"
+            )
+    faust = report.get("faust_mirror_aware")
+    if faust:
+        lines += [
+            "",
+            "## FAUST, mirror-aware",
+            "",
+            f"The pairs of [FAUST against pyFM](matching-peers.md), rescored from its JSON "
+            f"(`{faust['from']}`, not rerun here) with the better of the truth and its "
+            "mirror image kept pair by pair.",
+            "",
+            *_table(faust),
+        ]
+    lines += [
+        "",
+        f"Load average {report['load_start']} at the start, {report['load_end']} at the end "
+        "(other work shared the two cores).",
+    ]
+    return "\n".join(lines) + "\n"
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--pairs", type=int, default=PAIRS, help=f"pairs (default {PAIRS})")
+    parser.add_argument("--seed", type=int, default=SEED, help=f"bodies and poses ({SEED})")
+    parser.add_argument(
+        "--variants",
+        default=",".join(VARIANTS),
+        help=f"comma-separated, of {', '.join(VARIANTS)} (default both)",
+    )
+    pages.add_arguments(parser)
+    args = parser.parse_args(argv)
+    if args.page_only:
+        pages.rerender(PAGE, markdown, args.results)
+        return 0
+    import importlib.metadata
+
+    variants = [v for v in args.variants.split(",") if v]
+    unknown = sorted(set(variants) - set(VARIANTS))
+    if unknown:
+        raise SystemExit(f"unknown variants {unknown}; choose from {', '.join(VARIANTS)}")
+    record = pages.provenance(PAGE, argv)
+    load_start = ", ".join(f"{x:.2f}" for x in os.getloadavg())
+    started = time.perf_counter()
+    data = build_set(PAGE.out_for(args.results), args.pairs, args.seed)
+    print(f"bodies ready ({time.perf_counter() - started:.0f} s)", flush=True)
+    gaps = np.concatenate([data[f"gap_{i}"] for i in range(2 * args.pairs)])
+    results = {variant: run_pairs(data, args.pairs, variant) for variant in variants}
+    report = {
+        "provenance": record,
+        "dataset": "anny bodies (anny SimpleShapeDistribution, bundled pose prior), "
+        "each re-meshed by quadric decimation",
+        "platform": f"{platform.platform()}; Python {platform.python_version()}, numpy "
+        f"{np.__version__}",
+        "pyfm_version": importlib.metadata.version("pyfmaps"),
+        "anny_version": importlib.metadata.version("anny"),
+        "seed": args.seed,
+        "vertices": VERTICES,
+        "pairs_run": args.pairs,
+        "variants": variants,
+        "remeshed_gap_m": {"median": float(np.median(gaps)), "max": float(gaps.max())},
+        "summary": {v: {n: summary(rows) for n, rows in r.items()} for v, r in results.items()},
+        "pairs": results,
+        "side_checks": side_checks(data),
+        "faust_mirror_aware": faust_mirror_aware(args.results),
+        "load_start": load_start,
+        "load_end": ", ".join(f"{x:.2f}" for x in os.getloadavg()),
+    }
+    pages.write(PAGE, report, markdown(report), args.results)
+    for variant in variants:
+        for name in METHODS:
+            r = report["summary"][variant][name]
+            print(
+                f"{variant} {name}: mean {r['mean_error']:.4f}, {r['flipped_pairs']} flipped, "
+                f"mirror-aware {r['mirror_aware_mean_error']:.4f}, "
+                f"median {r['median_seconds']:.2f} s"
+            )
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
