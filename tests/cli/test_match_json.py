@@ -32,3 +32,25 @@ def test_match_json_reports_timings_orientation_and_pieces(tmp_path, capsys):
     assert (found[:642] == np.arange(642)).mean() > 0.99
     assert main([*args, str(tmp_path / "again.txt")]) == 0
     assert "2 separate pieces" in capsys.readouterr().err
+
+
+def test_match_with_a_model_reports_timings_and_the_orientation_too(tmp_path, capsys):
+    import pytest
+
+    pytest.importorskip("torch")
+    vertices, faces, _ = make_bumpy_sphere(subdivisions=3)
+    vertices = vertices * [1.3, 1.0, 0.8]
+    rng = np.random.default_rng(0)
+    order = rng.permutation(len(vertices))
+    trimesh.Trimesh(vertices, faces, process=False).export(tmp_path / "a.ply")
+    trimesh.Trimesh(vertices[order], np.argsort(order)[faces], process=False).export(
+        tmp_path / "b.ply"
+    )
+    args = ["match", str(tmp_path / "a.ply"), str(tmp_path / "b.ply"), "-o"]
+    assert main([*args, str(tmp_path / "map.txt"), "--model", "default", "--json"]) == 0
+    summary = json.loads(capsys.readouterr().out)
+    assert summary["learned_beside"] and summary["orientation"] == "kept"
+    assert summary["orientation_agreement"] > 0.9 and not summary["reduced_basis"]
+    assert {"embedding", "hypotheses", "joint", "total"} <= set(summary["timings"])
+    found = np.loadtxt(tmp_path / "map.txt", dtype=int)
+    assert (found == order).mean() > 0.95  # target vertex i is source vertex order[i]

@@ -149,10 +149,9 @@ def match_job(inputs, outputs, settings) -> dict:
 
 
 def _correspond(args, inputs, learned):
-    """The shapes of two files, the map between them, and the spectral matcher's
-    ``MeshMatch`` (None with a learned model)."""
+    """The shapes of two files, the map between them, and how it was found (a
+    ``matching.meshes.MeshMatch``: orientation verdict, timings, notes)."""
     from shapemetric.errors import InvalidInputError
-    from shapemetric.matching.correspond import match
     from shapemetric.matching.embedding import mesh_embedding
     from shapemetric.mesh import load_shape
 
@@ -175,8 +174,15 @@ def _correspond(args, inputs, learned):
             progress=common.progress(args),
         )
         return shapes, found.map, found
+    import time
+
+    from shapemetric.learned.embedding import MAX_VERTICES
+    from shapemetric.matching.correspond import match_details
+    from shapemetric.matching.embedding import REDUCED_SAMPLES
+    from shapemetric.matching.meshes import MeshMatch
     from shapemetric.progress import progress_bar
 
+    started = time.perf_counter()
     # the learned metric's embeddings are the long part (a minute for two 5k-vertex meshes)
     steps = [(s, alone) for alone in ([True] if args.learned_only else [False]) for s in shapes]
     embedded = []
@@ -190,6 +196,7 @@ def _correspond(args, inputs, learned):
     else:
         source, target = (mesh_embedding(s.vertices, s.faces, m=args.m) for s in shapes)
         options.update(source_extra=embedded[0], target_extra=embedded[1], extra_weight=args.weight)
+    embedding_seconds = time.perf_counter() - started
     if not args.intrinsic:
         from shapemetric.matching.orientation import surface
 
@@ -200,7 +207,22 @@ def _correspond(args, inputs, learned):
                 options[key] = surface(shape.vertices, shape.faces)
             except InvalidInputError as error:
                 raise InvalidInputError(f"{path}: {error} (match with --intrinsic)") from None
-    return shapes, match(source, target, **options), None
+    found = match_details(source, target, **options)
+    notes = tuple(
+        f"{name}: {len(shape.vertices):,} vertices; the learned metric was built on "
+        f"{REDUCED_SAMPLES:,} of them and blended to the others"
+        for name, shape in zip(("source", "target"), shapes, strict=True)
+        if len(shape.vertices) > MAX_VERTICES
+    )
+    seconds = {"embedding": embedding_seconds, **found.seconds}
+    seconds["total"] = time.perf_counter() - started
+    return (
+        shapes,
+        found.map,
+        MeshMatch(
+            found.map, found.orientation, found.agreement, args.m, bool(notes), notes, seconds
+        ),
+    )
 
 
 def run_one(args) -> int:
@@ -241,17 +263,16 @@ def run_one(args) -> int:
             "seconds": round(seconds, 3),
             "outputs": {k: str(v) for k, v in (("map", out), ("render", picture)) if v},
         }
-        if found is not None:
-            summary.update(
-                m=found.m,
-                orientation=found.orientation,
-                orientation_agreement=found.agreement,
-                reduced_basis=found.reduced,
-                notes=list(found.notes),
-                timings={k: round(v, 3) for k, v in found.seconds.items()},
-            )
+        summary.update(
+            m=found.m,
+            orientation=found.orientation,
+            orientation_agreement=found.agreement,
+            reduced_basis=found.reduced,
+            notes=list(found.notes),
+            timings={k: round(v, 3) for k, v in found.seconds.items()},
+        )
         common.emit(json.dumps(summary))
-    for line in found.notes if found is not None else ():
+    for line in found.notes:
         common.note(args, line)
     common.note(args, f"wrote {len(correspondence)} correspondences to {out} ({seconds:.1f} s)")
     return 0
