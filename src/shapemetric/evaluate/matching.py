@@ -29,20 +29,13 @@ import numpy as np
 
 from shapemetric.errors import InvalidInputError
 from shapemetric.files import atomic_path
+from shapemetric.mesh.area import surface_area
 
 #: largest normalised error on the cumulative curve (Kim et al. 2011 plot up to 0.25)
 MAX_THRESHOLD = 0.25
 #: thresholds of the cumulative curve: 0, 0.0025, ..., 0.25
 THRESHOLDS = np.linspace(0.0, MAX_THRESHOLD, 101)
 GEODESIC_METHODS = ("heat", "exact")
-
-
-def surface_area(vertices: np.ndarray, faces: np.ndarray) -> float:
-    """Total triangle area, in squared units of ``vertices``."""
-    tri = np.asarray(vertices, dtype=np.float64)[np.asarray(faces)]
-    return float(
-        0.5 * np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1).sum()
-    )
 
 
 class GeodesicDistances:

@@ -16,6 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from shapemetric.mesh.area import face_areas
 from shapemetric.mesh.validate import Shape
 
 #: a part holding less than this share of the area (of the points, for a cloud) may be stray
@@ -105,11 +106,6 @@ class MainSurface:
         return found
 
 
-def _face_areas(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
-    a, b, c = (vertices[faces[:, i]] for i in range(3))
-    return 0.5 * np.linalg.norm(np.cross(b - a, c - a), axis=1)
-
-
 def _box_gap(lo, hi, core_lo, core_hi) -> float:
     """Distance between two axis-aligned boxes (0 when they overlap)."""
     gap = np.maximum(0.0, np.maximum(core_lo - hi, lo - core_hi))
@@ -140,7 +136,7 @@ def main_surface(shape: Shape) -> MainSurface:
     parts, label = connected_components(graph, directed=False)
     face_label = label[faces[:, 0]]
     used_labels, face_part = np.unique(face_label, return_inverse=True)
-    area = np.bincount(face_part, weights=_face_areas(vertices, faces))
+    area = np.bincount(face_part, weights=face_areas(vertices, faces))
     share = area / area.sum()
     count = len(used_labels)
     none = np.zeros(n, dtype=bool)
