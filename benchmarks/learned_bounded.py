@@ -149,7 +149,7 @@ def markdown(report: dict) -> str:
             f"| {row['mesh']} | {s['draws_built']} | {s['draws']:.1f} | {s['raw_inputs']:.1f} | "
             f"{s['metric']:.1f} | {s['eigenvector']:.1f} | {s['carry']:.1f} |"
         )
-    lines += ["", "## Targets (issue 24)", ""]
+    lines += ["", "## Targets", ""]
     rows = report["rows"]
     if rows:
         first, last = rows[0], rows[-1]
