@@ -5,7 +5,7 @@ PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
 DEMO   ?= demo-output
 
-.PHONY: demo test docs models bench batch-bench app-bench face-quality report human-report learned-report learned-cv learned-bench learned-bounded matching-peers pages browser \
+.PHONY: demo test docs models bench batch-bench app-bench face-quality report human-report learned-report learned-cv learned-bench learned-bounded learned-matching matching-peers pages browser \
 	fixtures clean
 
 # the environment takes about 3.2 GB (torch 754 MB, VTK 566 MB, warp 401 MB for anny); pip's
@@ -117,6 +117,11 @@ matching-peers: $(STAMP)
 	$(PY) -m pip install --quiet --disable-pip-version-check --no-cache-dir -e '.[bench]'
 	$(PY) benchmarks/matching_peers.py
 	OMP_NUM_THREADS=1 MKL_NUM_THREADS=1 OPENBLAS_NUM_THREADS=1 $(PY) benchmarks/matching_bodies.py
+
+# the bundled learned metric fine-tuned with the matching term, against the untrained control
+# on 12 pairs of held-out FAUST people, and its saliency (one thread; about 1.5 hours)
+learned-matching: $(STAMP)
+	OMP_NUM_THREADS=1 MKL_NUM_THREADS=1 OPENBLAS_NUM_THREADS=1 $(PY) benchmarks/learned_matching.py
 
 # re-creates every bundled model (src/shapemetric/models/) from ../shared/data with the commands
 # in their cards, and rewrites the cards (scores, sizes, SHA-256)

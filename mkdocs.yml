@@ -135,6 +135,9 @@ nav:
           - decisions/joint-embeddings.md
           - decisions/untrained-control.md
           - decisions/mirror-images.md
+          - decisions/zoomout-matching.md
+          - decisions/second-matching-set.md
+          - decisions/matching-loss.md
       - Faces (ch. 5):
           - decisions/face-metric.md
           - decisions/face-prior-vectors.md
@@ -172,3 +175,4 @@ nav:
       - Matching on FAUST: results/matching-faust.md
       - Matching against pyFM: results/matching-peers.md
       - Matching anny bodies against pyFM: results/matching-bodies.md
+      - A metric trained to match: results/learned-matching.md

@@ -195,6 +195,12 @@ PAGES = {
             "matching-peers",
             "benchmarks/matching_bodies.py",
         ),
+        Page(
+            "learned-matching",
+            "A learned metric trained to match (thesis §4.3-4.4)",
+            "learned-matching",
+            "benchmarks/learned_matching.py",
+        ),
     )
 }
 

@@ -305,6 +305,16 @@ def test_evaluate_matching_learned_against_spectral(data, tmp_path):
             ],
             "--threshold-learning-rate",
         ),
+        (
+            ["learn", "train", "--dataset", "vr-gaze", "{gaze}", "--delta", "-1"]
+            + ["--out", "{root}/y"],
+            "--delta should be >= 0",
+        ),
+        (
+            ["learn", "train", "--dataset", "vr-gaze", "{gaze}", "--beta", "0", "--gamma", "0"]
+            + ["--delta", "1", "--out", "{root}/y"],
+            "needs --dataset faust",
+        ),
     ],
 )
 def test_bad_input_is_one_line_and_exit_2(data, capsys, args, message):
@@ -383,3 +393,43 @@ def test_a_held_out_fold_is_neither_trained_on_nor_measured(data, tmp_path):
     assert saliency["validation"] == [] and saliency["held_out"] == ["s1", "s3"]
     fixed = json.loads((data["model"] / "config.json").read_text())["data"]["saliency"]
     assert "held_out" not in fixed and fixed["validation"]  # the fixed split as before
+
+
+def test_fine_tuning_with_the_matching_term_starts_from_the_given_model(data, tmp_path):
+    import csv
+
+    import torch
+
+    from shapemetric.errors import InvalidInputError
+    from shapemetric.learned.recipe import Recipe
+    from shapemetric.learned.store import load_model
+    from shapemetric.learned.training import train_model
+
+    recipe = Recipe(steps=1, points=40, pool=120, hidden=8, delta=1.0, learning_rate=1e-12)
+    tuned = train_model(
+        tmp_path / "tuned",
+        data["gaze"],
+        data["faust"],
+        recipe,
+        cache=data["root"] / "cache",
+        threads=1,
+        initial=data["model"],
+    )
+    start = load_model(data["model"]).net.state_dict()
+    for name, value in tuned.net.state_dict().items():  # one step at a rate of 1e-12
+        assert torch.allclose(value, start[name], atol=1e-6), name
+    config = json.loads((tmp_path / "tuned" / "config.json").read_text())
+    assert config["training"]["delta"] == 1.0
+    assert config["data"]["initial"] == str(data["model"].resolve())
+    with open(tmp_path / "tuned" / "losses.csv") as handle:
+        (row,) = list(csv.DictReader(handle))
+    assert float(row["matching"]) > 0
+    with pytest.raises(InvalidInputError, match="not the recipe's"):
+        train_model(
+            tmp_path / "other",
+            data["gaze"],
+            data["faust"],
+            recipe.with_(hidden=6),
+            cache=data["root"] / "cache",
+            initial=data["model"],
+        )

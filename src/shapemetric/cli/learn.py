@@ -16,8 +16,8 @@ def configure(verb: str, p) -> None:
         "train",
         help="train a metric model folder",
         description="Train the learned metric on the training split of a saliency set (and of "
-        "a matching set when beta or gamma > 0). The validation shapes are never trained on. "
-        "The defaults are the recommended recipe. " + common.TRAIN_RULE,
+        "a matching set when beta, gamma or delta > 0). The validation shapes are never trained "
+        "on. The defaults are the recommended recipe. " + common.TRAIN_RULE,
     )
     common.add_dataset(t, ("vr-gaze", "faust"), repeat=True)
     t.add_argument(
@@ -26,6 +26,13 @@ def configure(verb: str, p) -> None:
     t.add_argument("--alpha", type=float, default=d.alpha, help="saliency fitting weight")
     t.add_argument("--beta", type=float, default=d.beta, help="saliency consistency weight")
     t.add_argument("--gamma", type=float, default=d.gamma, help="metric consistency weight")
+    t.add_argument(
+        "--delta",
+        type=float,
+        default=d.delta,
+        help="matching weight: the expected geodesic error of the soft map between the "
+        "eigenvectors of S = 1 - M on FAUST pairs (0: off)",
+    )
     t.add_argument("--steps", type=common.positive, default=d.steps, help="optimiser steps")
     t.add_argument(
         "--points", type=common.positive, default=d.points, help="points per shape and step"
@@ -118,6 +125,7 @@ def _check_options(args) -> None:
         (number(args.alpha) and args.alpha >= 0, f"--alpha should be >= 0, is {args.alpha}"),
         (number(args.beta) and args.beta >= 0, f"--beta should be >= 0, is {args.beta}"),
         (number(args.gamma) and args.gamma >= 0, f"--gamma should be >= 0, is {args.gamma}"),
+        (number(args.delta) and args.delta >= 0, f"--delta should be >= 0, is {args.delta}"),
         (args.hidden >= 2, f"--hidden should be >= 2, is {args.hidden}"),
         (
             args.pool >= args.points,
@@ -159,6 +167,7 @@ def run_train(args) -> int:
         alpha=args.alpha,
         beta=args.beta,
         gamma=args.gamma,
+        delta=args.delta,
         steps=args.steps,
         points=args.points,
         pool=args.pool,
@@ -176,7 +185,7 @@ def run_train(args) -> int:
         up=args.up,
     )
     if recipe.uses_matching and "faust" not in found:
-        raise InvalidInputError("--beta or --gamma > 0 needs --dataset faust DIR")
+        raise InvalidInputError("--beta, --gamma or --delta > 0 needs --dataset faust DIR")
     try:
         from shapemetric.learned.training import train_model
     except ImportError:

@@ -17,6 +17,10 @@ Shapes: N points of one shape, T scale steps, d input width per step, h hidden w
   that inference on many points can be scaled as training on few was.
 * ``principal_vector`` (no gradient) and ``reparameterised_saliency`` (eq. 4.7).
 * ``loss_terms``: the three terms of eq. 4.6, the metric-consistency term made scale-free.
+* ``affinity_basis``, ``correspondence_loss``, ``matching_loss``: a fourth term, for matching
+  (§4.4): the eigenvectors of S = 1 - M on the shared points of a pair, the functional map the
+  ground truth fits between them, and the expected ground distance of the soft point-to-point
+  map it gives (docs/decisions/matching-loss.md).
 """
 
 from __future__ import annotations
@@ -304,3 +308,112 @@ def metric_consistency(metric: torch.Tensor, metric_other: torch.Tensor) -> torc
     """Eq. 4.6d made scale-free: 1 - tr[M M'] / (|M|_F |M'|_F), 0 when M' is a multiple of M."""
     inner = (metric * metric_other).sum()
     return 1.0 - inner / (metric.norm() * metric_other.norm()).clamp_min(1e-30)
+
+
+#: eigenvectors per shape of the matching loss (the functional map is this square)
+MATCHING_BASIS = 20
+#: temperature of the matching loss's soft map, in units of the mean squared row norm of the
+#: embedding (1 after ``correspondence_loss``'s scaling)
+MATCHING_TEMPERATURE = 0.05
+
+
+def affinity_basis(metric: torch.Tensor, q: int = MATCHING_BASIS) -> torch.Tensor:
+    """(k, k) metric M -> (k, q) eigenvectors of the largest eigenvalues of the normalised
+    affinity W = D^-1/2 S D^-1/2, S = 1 - M off the diagonal, D its row sums.
+
+    Reparameterised as eq. 4.7 does the principal vector: V from ``torch.linalg.eigh``
+    without gradient, then the columns of (W + I) V scaled to unit length, which equal V in
+    value (up to the eigensolver's rounding) with gradients through W only: no division by
+    eigenvalue gaps, so that the near-equal eigenvalues of a nearly constant metric do not
+    blow the gradient up. (W's eigenvalues lie in [-1, 1]; the shift keeps the top ones
+    positive.) Orthonormal columns; their signs are the solver's."""
+    k = metric.shape[-1]
+    if not 1 <= q < k:
+        raise ValueError(f"q should be in [1, {k - 1}], is {q}")
+    eye = torch.eye(k, dtype=torch.bool, device=metric.device)
+    affinity = (1.0 - metric).masked_fill(eye, 0.0)
+    scale = affinity.sum(dim=-1).clamp_min(1e-12).rsqrt()
+    w = scale[:, None] * affinity * scale[None, :]
+    with torch.no_grad():
+        vectors = torch.linalg.eigh(w.double())[1][:, -q:].flip(-1).to(w.dtype)
+    shifted = w @ vectors + vectors
+    return shifted / shifted.norm(dim=0, keepdim=True).clamp_min(1e-30)
+
+
+def _soft_error(x: torch.Tensor, y: torch.Tensor, distances, temperature) -> torch.Tensor:
+    """Mean over rows i of x of sum_j P_ij D_ij, P_i. = softmax_j(-|x_i - y_j|^2 / t)."""
+    logits = -squared_distances_between(x, y) / temperature
+    return (torch.softmax(logits, dim=-1) * distances).sum(dim=-1).mean()
+
+
+def squared_distances_between(x: torch.Tensor, y: torch.Tensor) -> torch.Tensor:
+    """(k, q) and (l, q) -> (k, l) squared Euclidean distances, clamped at 0."""
+    d = (x * x).sum(-1)[:, None] + (y * y).sum(-1)[None, :] - 2.0 * x @ y.T
+    return d.clamp_min(0.0)
+
+
+def correspondence_loss(
+    basis_a: torch.Tensor,
+    basis_b: torch.Tensor,
+    distances: torch.Tensor | None = None,
+    temperature: float = MATCHING_TEMPERATURE,
+) -> torch.Tensor:
+    """The expected ground distance of the soft point-to-point map between two bases whose
+    row i is the same point (the ground truth is the identity), both ways, averaged.
+
+    Parameters
+    ----------
+    basis_a, basis_b : (k, q) orthonormal columns (``affinity_basis``), row i of both the
+        same body point.
+    distances : (k, k) or None
+        Ground distances between the points (zero diagonal, non-negative; geodesic over
+        sqrt(area) in training); None: 1 off the diagonal, the loss is then the soft
+        fraction of points mapped elsewhere.
+    temperature : float > 0
+        Of the soft map, in units of the embedding's mean squared row norm.
+
+    The functional map from b to a is the least-squares one for the ground truth,
+    C = argmin |Phi_b C - Phi_a| = Phi_b' Phi_a; each point x_i = Phi_a[i] is softly assigned
+    to the transported rows y_j = (Phi_b C)[j] (both scaled by sqrt(k / q), so that the rows'
+    mean squared norm is 1) with weights P_ij = softmax_j(-|x_i - y_j|^2 / temperature), and
+    the loss is mean_i sum_j P_ij D_ij; then b to a likewise. It is >= 0, and 0 exactly when
+    every soft assignment falls on its own point: the same basis on both sides in the limit of
+    a small temperature (at any temperature the identity is what the loss rewards). Unchanged by the
+    signs (any rotation) of either basis' columns and by one permutation of the points of
+    both sides (with ``distances`` permuted alike).
+    """
+    k, q = basis_a.shape
+    if basis_b.shape != (k, q):
+        raise ValueError(f"the bases should both be {(k, q)}, basis_b is {tuple(basis_b.shape)}")
+    if distances is None:
+        distances = 1.0 - torch.eye(k, dtype=basis_a.dtype, device=basis_a.device)
+    scale = (k / q) ** 0.5
+    a, b = basis_a * scale, basis_b * scale
+    a_from_b = b @ (basis_b.T @ basis_a)  # Phi_b C, C = Phi_b' Phi_a
+    b_from_a = a @ (basis_a.T @ basis_b)
+    forward = _soft_error(a, a_from_b, distances, temperature)
+    backward = _soft_error(b, b_from_a, distances.T, temperature)
+    return 0.5 * (forward + backward)
+
+
+def matching_loss(
+    metric_a: torch.Tensor,
+    metric_b: torch.Tensor,
+    distances: torch.Tensor | None = None,
+    q: int = MATCHING_BASIS,
+    temperature: float = MATCHING_TEMPERATURE,
+    order: torch.Tensor | None = None,
+) -> torch.Tensor:
+    """The matching term: ``correspondence_loss`` of the ``affinity_basis`` of two (k, k)
+    metrics on the same k points of two shapes (row i of both the same point).
+
+    ``order``: (k,) a permutation of the points in which shape b's basis is computed (its
+    rows then put back): the loss is the same for any order unless eigenvalues are equal,
+    where the solver's arbitrary basis of the equal eigenvalues' space would otherwise be
+    the same on both sides whenever the two metrics are, as for a constant metric, and
+    match perfectly without telling one point from another. Training passes a random
+    order each step; None keeps the points' order."""
+    basis_b = affinity_basis(metric_b if order is None else metric_b[order][:, order], q)
+    if order is not None:
+        basis_b = basis_b[torch.argsort(order)]
+    return correspondence_loss(affinity_basis(metric_a, q), basis_b, distances, temperature)

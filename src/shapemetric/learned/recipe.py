@@ -36,6 +36,9 @@ class Recipe:
     ----------
     alpha, beta, gamma : float >= 0
         Weights of saliency fitting, saliency consistency and metric consistency (eq. 4.6).
+    delta : float >= 0
+        Weight of the matching term (``learned.model.matching_loss``) on FAUST pairs; 0 (the
+        recommended recipe) leaves it out.
     steps : int
         Optimiser steps.
     points : int
@@ -75,6 +78,7 @@ class Recipe:
     alpha: float = 1.0
     beta: float = 0.02
     gamma: float = 0.02
+    delta: float = 0.0
     steps: int = 1500
     points: int = 500
     pool: int = 3000
@@ -127,8 +131,8 @@ class Recipe:
 
     @property
     def uses_matching(self) -> bool:
-        """Whether the recipe needs a matching data set (beta or gamma > 0)."""
-        return self.beta > 0 or self.gamma > 0
+        """Whether the recipe needs a matching data set (beta, gamma or delta > 0)."""
+        return self.beta > 0 or self.gamma > 0 or self.delta > 0
 
     @property
     def rates(self) -> tuple[float, float]:

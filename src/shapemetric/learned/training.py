@@ -1,11 +1,13 @@
 """Training of the learned metric (thesis §4.3.3, §4.4.1): SGD on eq. 4.6.
 
 Each step draws one training gaze shape and ``points`` of its pool (saliency fitting, alpha)
-and, when beta or gamma is non-zero, a pair of training FAUST shapes with the same ``points``
-pool rows on both (saliency and metric consistency). The thesis' optimiser is SGD with momentum 0.9,
-learning rates 0.1 (weights) and 1e-4 (threshold), divided by 10 every 5,000 of 20,000 steps
-(``optimiser="sgd", decays=3``); in the few thousand steps a 2-core CPU affords, Adam (1e-3,
-once divided by 10 halfway: ``decays=1``) reduced the validation loss where SGD stalled.
+and, when beta, gamma or delta is non-zero, a pair of training FAUST shapes with the same
+``points`` pool rows on both (saliency and metric consistency, and delta's matching term,
+``model.matching_loss``, against the geodesic distances between the pool's points). The
+thesis' optimiser is SGD with momentum 0.9, learning rates 0.1 (weights) and 1e-4
+(threshold), divided by 10 every 5,000 of 20,000 steps (``optimiser="sgd", decays=3``); in
+the few thousand steps a 2-core CPU affords, Adam (1e-3, once divided by 10 halfway:
+``decays=1``) reduced the validation loss where SGD stalled.
 Every ``validate_every`` steps the saliency-fitting loss and the Gini index of the maps are
 measured on fixed point sets of the validation shapes.
 """
@@ -42,6 +44,7 @@ LOSS_COLUMNS = (
     "validation_fitting",
     "validation_gini",
     "seconds",
+    "matching",
 )
 
 
@@ -54,6 +57,7 @@ class TrainSettings:
     alpha: float = Recipe.alpha
     beta: float = Recipe.beta
     gamma: float = Recipe.gamma
+    delta: float = Recipe.delta
     steps: int = Recipe.steps
     points: int = Recipe.points
     seed: int = Recipe.seed
@@ -68,8 +72,14 @@ class TrainSettings:
 
     def __post_init__(self):
         checks = [
-            (self.alpha >= 0 and self.beta >= 0 and self.gamma >= 0, "alpha, beta, gamma >= 0"),
-            (self.alpha + self.beta + self.gamma > 0, "one of alpha, beta, gamma > 0"),
+            (
+                min(self.alpha, self.beta, self.gamma, self.delta) >= 0,
+                "alpha, beta, gamma, delta >= 0",
+            ),
+            (
+                self.alpha + self.beta + self.gamma + self.delta > 0,
+                "one of alpha, beta, gamma, delta > 0",
+            ),
             (self.steps >= 1, "steps >= 1"),
             (self.points >= 8, "points >= 8"),
             (self.seed >= 0, "seed >= 0"),
@@ -82,7 +92,7 @@ class TrainSettings:
 
     @property
     def uses_matching(self) -> bool:
-        return self.beta > 0 or self.gamma > 0
+        return self.beta > 0 or self.gamma > 0 or self.delta > 0
 
 
 def _gini(values: np.ndarray) -> float:
@@ -104,17 +114,27 @@ class Trainer:
         validation: list[PointPool],
         matching: list[PointPool],
         up: str = "y",
+        distances: np.ndarray | None = None,
     ):
-        """``up``: the training shapes' up axis, recorded in the model (``Recipe.up``)."""
+        """``up``: the training shapes' up axis, recorded in the model (``Recipe.up``).
+        ``distances``: (P, P) ground distances between the matching pools' P points (the
+        same body points on every shape; ``pool_geodesics``) for delta's matching term;
+        None: 1 between any two points."""
         import torch
 
         if settings.alpha > 0 and not saliency:
             raise InvalidInputError("alpha > 0 needs saliency training shapes")
         if settings.uses_matching and len(matching) < 2:
-            raise InvalidInputError("beta or gamma > 0 needs at least 2 matching shapes")
+            raise InvalidInputError("beta, gamma or delta > 0 needs at least 2 matching shapes")
+        size = min((len(p.vertices) for p in matching), default=0)
+        if distances is not None and np.shape(distances) != (size, size):
+            raise InvalidInputError(
+                f"the pool distances should be ({size}, {size}), are {np.shape(distances)}"
+            )
         self.torch = torch
         self.features, self.network, self.settings = features, network, settings
         self.saliency, self.validation, self.matching = saliency, validation, matching
+        self.distances = None if distances is None else np.asarray(distances, dtype=np.float32)
         with torch.random.fork_rng():
             torch.manual_seed(settings.seed)
             self.net = build_network(features, network)
@@ -151,7 +171,7 @@ class Trainer:
         s = self.settings
         self._learning_rates()
         self.optimiser.zero_grad()
-        terms = {"fitting": 0.0, "consistency": 0.0, "metric_consistency": 0.0}
+        terms = {"fitting": 0.0, "consistency": 0.0, "metric_consistency": 0.0, "matching": 0.0}
         loss = 0.0
         if s.alpha > 0:
             pool = self.saliency[self.rng.integers(len(self.saliency))]
@@ -173,6 +193,14 @@ class Trainer:
             loss = loss + s.beta * consistency + s.gamma * metric_consistency
             terms["consistency"] = consistency.item()
             terms["metric_consistency"] = metric_consistency.item()
+            if s.delta > 0:
+                distances = None
+                if self.distances is not None:
+                    distances = self.torch.from_numpy(self.distances[rows[:, None], rows])
+                order = self.torch.from_numpy(self.rng.permutation(len(rows)))
+                matching = m.matching_loss(metric_a, metric_b, distances, order=order)
+                loss = loss + s.delta * matching
+                terms["matching"] = matching.item()
         loss.backward()
         self.optimiser.step()
         self.step += 1
@@ -265,6 +293,9 @@ def train(
             if previous.get(key) != mine:
                 raise InvalidInputError(f"{folder}: --resume with different {key} settings")
         before = {k: v for k, v in previous["training"].items() if k != "steps"}
+        for key, field in TrainSettings.__dataclass_fields__.items():  # older folders
+            if key != "steps":
+                before.setdefault(key, field.default)
         now = {k: v for k, v in config["training"].items() if k != "steps"}
         if before != now or previous["data"].get("fingerprint") != provenance.get("fingerprint"):
             raise InvalidInputError(f"{folder}: --resume with different training settings or data")
@@ -307,6 +338,26 @@ def train(
     return learned
 
 
+def pool_geodesics(directory, name: str, vertices: np.ndarray) -> np.ndarray:
+    """(P, P) float32 geodesic distances between vertices ``vertices`` (P,) of FAUST shape
+    ``name`` (heat method, symmetrised, zero diagonal), over the square root of its area:
+    the ground distances of the matching term, the same for every shape since a pool's row i
+    is the same body point on all (FAUST's shapes are nearly isometric)."""
+    import potpourri3d as pp3d
+
+    from shapemetric.datasets.faust import read_faust_shape
+    from shapemetric.mesh.area import surface_area
+
+    shape = read_faust_shape(directory, name)
+    points = np.ascontiguousarray(shape.vertices, dtype=np.float64)
+    faces = np.ascontiguousarray(shape.faces, dtype=np.int64)
+    solver = pp3d.MeshHeatMethodDistanceSolver(points, faces)
+    rows = np.stack([np.asarray(solver.compute_distance(int(v)))[vertices] for v in vertices])
+    rows = 0.5 * (rows + rows.T) / np.sqrt(surface_area(points, faces))
+    np.fill_diagonal(rows, 0.0)
+    return rows.clip(min=0.0).astype(np.float32)
+
+
 def _folder(path, what: str) -> Path:
     folder = Path(path)
     if not folder.is_dir():
@@ -330,6 +381,7 @@ def recipe_settings(recipe: Recipe, **train) -> tuple:
         alpha=recipe.alpha,
         beta=recipe.beta,
         gamma=recipe.gamma,
+        delta=recipe.delta,
         steps=recipe.steps,
         points=recipe.points,
         seed=recipe.seed,
@@ -353,6 +405,7 @@ def train_model(
     progress: bool = False,
     held_out: list[str] | None = None,
     threads: int | None = None,
+    initial: str | os.PathLike | None = None,
 ) -> LearnedMetric:
     """Train the learned metric with ``recipe`` on the training splits and write ``out``.
 
@@ -375,6 +428,9 @@ def train_model(
         shape trains and none validates. None: the fixed split.
     threads : int or None
         Torch threads of the training (None: ``TrainSettings``' own).
+    initial : path or None
+        A model folder to start from (fine-tuning): its weights replace the seeded initial
+        ones; its input and network settings must be the recipe's. None: from scratch.
 
     Returns
     -------
@@ -403,7 +459,7 @@ def train_model(
         raise InvalidInputError(f"{folder}: exists and is not empty (resume, or a new folder)")
     if recipe.uses_matching:
         if faust is None:
-            raise InvalidInputError("beta or gamma > 0 needs the FAUST data set")
+            raise InvalidInputError("beta, gamma or delta > 0 needs the FAUST data set")
         faust = _folder(faust, "the FAUST data set")
     else:
         faust = None
@@ -459,5 +515,21 @@ def train_model(
         "pool": recipe.pool,
         "fingerprint": data_fingerprint(pools + matching),
     }
-    trainer = Trainer(features, network, settings, saliency, validation, matching, recipe.up)
+    distances = None
+    if recipe.delta > 0:
+        distances = pool_geodesics(faust, matching_names[0], matching[0].vertices)
+    trainer = Trainer(
+        features, network, settings, saliency, validation, matching, recipe.up, distances
+    )
+    if initial is not None and not (resume and (folder / CHECKPOINT).is_file()):
+        from shapemetric.learned.store import load_model
+
+        start = load_model(initial)
+        if start.features != features or start.network != network:
+            raise InvalidInputError(
+                f"{initial}: its input or network settings are not the recipe's (fine-tuning "
+                "keeps both)"
+            )
+        trainer.net.load_state_dict(start.net.state_dict())
+        provenance["initial"] = str(Path(initial).resolve())
     return train(trainer, folder, provenance, resume=resume, progress=progress)
