@@ -112,11 +112,13 @@ learned-bounded: $(STAMP)
 	$(PY) benchmarks/learned_memory.py
 
 # our matcher against pyFM (pyfmaps, in the bench extra) on 12 pairs of held-out FAUST people,
-# then on 12 pairs of re-meshed anny bodies of different builds (whole, and a hand cut off)
+# then on 12 pairs of re-meshed anny bodies of different builds (whole, and a hand cut off),
+# then with the source subdivided to about 80,000 vertices
 matching-peers: $(STAMP)
 	$(PY) -m pip install --quiet --disable-pip-version-check --no-cache-dir -e '.[bench]'
 	$(PY) benchmarks/matching_peers.py
 	OMP_NUM_THREADS=1 MKL_NUM_THREADS=1 OPENBLAS_NUM_THREADS=1 $(PY) benchmarks/matching_bodies.py
+	$(PY) benchmarks/matching_large.py
 
 # the bundled learned metric fine-tuned with the matching term, against the untrained control
 # on 12 pairs of held-out FAUST people, and its saliency (one thread; about 1.5 hours)

@@ -190,6 +190,12 @@ PAGES = {
             "benchmarks/matching_peers.py",
         ),
         Page(
+            "matching-large",
+            "Matching a large mesh",
+            "matching-peers",
+            "benchmarks/matching_large.py",
+        ),
+        Page(
             "matching-bodies",
             "Matching against pyFM on non-isometric, re-meshed anny bodies",
             "matching-peers",
