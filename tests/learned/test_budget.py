@@ -1,10 +1,10 @@
 """The memory estimates of learned work and the refusal of work over a user's limit."""
 
 import json
+import os
 import subprocess
 import sys
 
-import numpy as np
 import pytest
 
 from shapemetric.batch.digest import settings_digest
@@ -35,11 +35,18 @@ def test_the_embedding_estimate_holds_six_dense_float64_matrices():
 
 
 def test_resident_memory_rises_with_an_allocation():
-    before = budget.resident_bytes()
-    block = np.ones(50_000_000 // 8)  # 50 MB, every page touched
-    after = budget.resident_bytes()
-    assert block.sum() > 0
-    assert after - before > 40_000_000
+    # in a fresh process: in this one, other tests' threads may free memory meanwhile
+    probe = (
+        "import numpy as np\n"
+        "from shapemetric.learned.budget import resident_bytes\n"
+        "before = resident_bytes()\n"
+        "block = np.ones(50_000_000 // 8)  # 50 MB, every page touched\n"
+        "print(resident_bytes() - before, block.sum() > 0)\n"
+    )
+    done = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr
+    rise, touched = done.stdout.split()
+    assert touched == "True" and int(rise) > 40_000_000
 
 
 def test_no_limit_never_refuses_and_a_limit_refuses_in_user_terms():
@@ -63,7 +70,7 @@ def test_the_memory_limit_is_not_part_of_a_batch_resume_key():
 
 
 PROBE = """
-import json, resource, sys
+import json, sys
 import torch
 torch.set_num_threads(1)
 from shapemetric.learned.budget import resident_bytes
@@ -72,15 +79,23 @@ from shapemetric.mesh import load_shape
 from shapemetric.models import bundled
 model = load_model(bundled("learned-metric"))
 shape = load_shape(sys.argv[1])
-before = max(resident_bytes(), resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024)
+model.saliency(shape, points=300)  # first calls compile and cache: their peak is not the step's
+def peak():
+    for line in open("/proc/self/status"):
+        if line.startswith("VmHWM:"):
+            return int(line.split()[1]) * 1024
+with open("/proc/self/clear_refs", "w") as reset:  # the peak (VmHWM) restarts from here
+    reset.write("5")
+before = resident_bytes()
 result = model.saliency(shape, points=int(sys.argv[2]))
-peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
-print(json.dumps({"extra": peak - before, "points": int(result.ids[0].size)}))
+print(json.dumps({"extra": peak() - before, "points": int(result.ids[0].size)}))
 """
 
 
 def test_the_saliency_estimate_bounds_the_measured_peak():
     pytest.importorskip("torch")
+    if not os.access("/proc/self/clear_refs", os.W_OK):
+        pytest.skip("needs Linux's /proc/self/clear_refs to restart the peak memory count")
     done = subprocess.run(
         [sys.executable, "-c", PROBE, str(BUNNY), "1500"],
         capture_output=True,
