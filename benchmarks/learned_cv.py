@@ -453,10 +453,7 @@ def main(argv=None) -> int:
     if args.page_only:
         pages.rerender(PAGE, markdown, args.results)
         return 0
-    stages = [s for s in STAGES if s in {x.strip() for x in args.stages.split(",")}]
-    unknown = {x.strip() for x in args.stages.split(",") if x.strip()} - set(STAGES)
-    if unknown:
-        parser.error(f"--stages: unknown {', '.join(sorted(unknown))}")
+    stages = pages.chosen_stages(parser, args.stages, STAGES)
     if args.steps < 1:
         parser.error("--steps should be >= 1")
     for folder in (GAZE, FAUST):

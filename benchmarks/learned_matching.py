@@ -443,9 +443,7 @@ def main(argv=None) -> int:
     if args.page_only:
         pages.rerender(PAGE, markdown, args.results)
         return 0
-    chosen = {x.strip() for x in args.stages.split(",") if x.strip()}
-    if chosen - set(STAGES):
-        parser.error(f"--stages: unknown {', '.join(sorted(chosen - set(STAGES)))}")
+    chosen = pages.chosen_stages(parser, args.stages, STAGES)
     if args.steps < 1 or args.delta < 0 or args.pairs < 1:
         parser.error("--steps and --pairs should be >= 1, --delta >= 0")
     import torch
@@ -458,7 +456,7 @@ def main(argv=None) -> int:
         for stage in STAGES:
             if stage not in MODEL_FREE:
                 _stage_path(out, stage).unlink(missing_ok=True)
-    run(out, [s for s in STAGES if s in chosen], args.steps, args.delta, args.pairs)
+    run(out, chosen, args.steps, args.delta, args.pairs)
     results = {stage: _load_stage(out, stage) for stage in STAGES}
     missing = [stage for stage, result in results.items() if result is None]
     if missing:

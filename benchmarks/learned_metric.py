@@ -851,12 +851,7 @@ def main_(argv=None) -> int:
     if args.page_only:
         pages.rerender(PAGE, markdown, args.results)
         return 0
-    stages = {s.strip() for s in args.stages.split(",") if s.strip()}
-    unknown = stages - set(STAGES)
-    if unknown:
-        parser.error(
-            f"--stages: unknown {', '.join(sorted(unknown))}; choose from {', '.join(STAGES)}"
-        )
+    stages = set(pages.chosen_stages(parser, args.stages, STAGES))
     if args.no_ablations:
         stages.discard("ablations")
     # the control and the ablations do not depend on the model: they may be carried over

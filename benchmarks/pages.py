@@ -299,6 +299,18 @@ def rerender(page: Page, markdown: Callable[[dict], str], folder: Path = RESULTS
     return path
 
 
+def chosen_stages(parser: argparse.ArgumentParser, text: str, stages) -> list[str]:
+    """The stages a comma-separated ``--stages`` names, in ``stages``' order; an unknown
+    one is the parser's usage error."""
+    named = {x.strip() for x in text.split(",") if x.strip()}
+    unknown = named - set(stages)
+    if unknown:
+        parser.error(
+            f"--stages: unknown {', '.join(sorted(unknown))}; choose from {', '.join(stages)}"
+        )
+    return [stage for stage in stages if stage in named]
+
+
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """The options every page's script has: --page-only and --results."""
     parser.add_argument(
