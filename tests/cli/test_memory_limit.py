@@ -2,31 +2,10 @@
 
 from __future__ import annotations
 
-import subprocess
-import sys
-
 import pytest
 
 from shapemetric.data import BUNNY
-
-
-def run(*args, cwd=None):
-    return subprocess.run(
-        [sys.executable, "-m", "shapemetric", *map(str, args)],
-        capture_output=True,
-        text=True,
-        cwd=cwd,
-        timeout=600,
-    )
-
-
-def refused(result, *needles):
-    assert result.returncode == 2, result.stderr
-    lines = result.stderr.strip().splitlines()
-    assert len(lines) == 1, result.stderr
-    assert "Traceback" not in result.stderr
-    for needle in needles:
-        assert needle in lines[0], result.stderr
+from tests.cli.test_contract import one_line, run
 
 
 @pytest.mark.parametrize(
@@ -48,7 +27,8 @@ def refused(result, *needles):
 )
 def test_learned_work_over_the_limit_is_refused_and_writes_nothing(tmp_path, args, needles):
     pytest.importorskip("torch")
-    refused(run(*args, cwd=tmp_path), *needles)
+    result = run(*args, cwd=tmp_path)
+    one_line(result.returncode, result.stderr, *needles)
     assert list(tmp_path.iterdir()) == []
 
 
@@ -65,7 +45,8 @@ def test_learned_work_over_the_limit_is_refused_and_writes_nothing(tmp_path, arg
     ],
 )
 def test_a_memory_limit_where_it_bounds_nothing_or_not_a_size_is_refused(tmp_path, args, message):
-    refused(run(*args, cwd=tmp_path), message)
+    result = run(*args, cwd=tmp_path)
+    one_line(result.returncode, result.stderr, message)
     assert list(tmp_path.iterdir()) == []
 
 
