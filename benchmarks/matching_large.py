@@ -137,6 +137,8 @@ def markdown(report: dict) -> str:
             f"| {row['error']:.4f} | {row['within_005']:.3f} | {row['orientation']} | "
             f"{row['seconds']:.1f} | {row['peak_bytes'] / 1e6:,.0f} |"
         )
+    start, end = (load[0] for load in report["load"])
+    lines += ["", f"Load average (1 min): {start:.2f} at the start, {end:.2f} at the end."]
     notes = sorted({note for row in report["rows"] for note in row["notes"]})
     if notes:
         lines += ["", "What the command said: " + "; ".join(notes) + "."]
