@@ -19,6 +19,7 @@ LAYERS = {
     "_lazy": 0,
     "files": 1,
     "progress": 1,
+    "cores": 1,  # the caller's share of the machine: BLAS threads, a forked process
     "models": 2,  # bundled model folders and their cards
     "metric": 2,
     "mesh": 2,

@@ -2,10 +2,14 @@
 
 from __future__ import annotations
 
+import os
+
 import numpy as np
 import pytest
 import trimesh
+from threadpoolctl import threadpool_limits
 
+from shapemetric import cores
 from shapemetric.errors import InvalidInputError
 from shapemetric.matching.correspond import match, zoomout
 from shapemetric.matching.embedding import mesh_embedding, reduced_mesh_embedding
@@ -109,3 +113,26 @@ def test_matching_is_deterministic(sphere):
     np.testing.assert_array_equal(first, match_meshes(vertices, faces, moved, faces, m=40).map)
     e = mesh_embedding(vertices, faces, m=30)
     np.testing.assert_array_equal(match(e, e), np.arange(len(vertices)))
+
+
+def test_two_cores_and_one_give_the_same_map(sphere, monkeypatch):
+    """The embeddings and the source's own reflection run in a forked process when two cores
+    are allowed (``cores``); the map, verdict and agreement are those of one core."""
+    vertices, faces = sphere
+    mirrored = vertices * [-1.0, 1.0, 1.0]  # a mirror image: the reflection is asked for
+    forks = []
+    real = cores.Later.__init__
+
+    def counting(self, function, fork):
+        forks.append(fork)
+        real(self, function, fork)
+
+    monkeypatch.setattr(cores.Later, "__init__", counting)
+    with threadpool_limits(limits=2, user_api="blas"):
+        two = match_meshes(vertices, faces, mirrored, faces[:, ::-1], m=40)
+    with threadpool_limits(limits=1, user_api="blas"):
+        one = match_meshes(vertices, faces, mirrored, faces[:, ::-1], m=40)
+    if cores._fork_is_safe() and len(os.sched_getaffinity(0)) >= 2:
+        assert forks == [True, True, False, False]  # embeddings, reflection; then one core
+    np.testing.assert_array_equal(two.map, one.map)
+    assert (two.orientation, two.agreement) == (one.orientation, one.agreement)

@@ -50,13 +50,14 @@ spectral baseline and a learned metric's embeddings go through the same code.
 
 from __future__ import annotations
 
+import contextlib
 import itertools
 import time
 from dataclasses import dataclass
 
 import numpy as np
-from threadpoolctl import threadpool_limits
 
+from shapemetric import cores
 from shapemetric.errors import InvalidInputError
 from shapemetric.matching.embedding import Embedding, spread_sample
 from shapemetric.matching.functional_maps import (
@@ -376,7 +377,7 @@ def match_details(source, target, **options) -> Correspondence:
     -------
     Correspondence
     """
-    with threadpool_limits(limits=1, user_api="blas"):
+    with cores.small_products():
         return _match_details(source, target, **options)
 
 
@@ -504,15 +505,23 @@ def _match_details(
         return nearest_rows(source, C, target.basis[rows, : C.shape[0]], columns)[1]
 
     starts = [(min(k + step, k_select), point_map(C, p2p)) for k, C, p2p in hypotheses]
-    refined, order = stages.refine(starts)
-    best = stages.finish(refined[order[0]])
-    seconds = {"hypotheses": time.perf_counter() - started}
-    started = time.perf_counter()
-    verdict, candidates = "not tested", 1
-    if source_surface is not None:
-        best, verdict, candidates = _oriented(
-            stages, refined, order, best, source_surface, target_surface, sign_search
-        )
+    # the source's own reflection, which undoes mirror images at the orientation stage: begun
+    # now on the second core when there is one, else found only if a mirror image turns up
+    own_reflection = (
+        cores.started(lambda: _self_reflection(stages, source_surface, sign_search))
+        if source_surface is not None
+        else contextlib.nullcontext()
+    )
+    with own_reflection as reflection:
+        refined, order = stages.refine(starts)
+        best = stages.finish(refined[order[0]])
+        seconds = {"hypotheses": time.perf_counter() - started}
+        started = time.perf_counter()
+        verdict, candidates = "not tested", 1
+        if source_surface is not None:
+            best, verdict, candidates = _oriented(
+                stages, refined, order, best, source_surface, target_surface, reflection.result
+            )
     seconds["orientation"] = time.perf_counter() - started
     started = time.perf_counter()
     final = stages.complete(best)
@@ -527,9 +536,10 @@ def _agreement(p2p: np.ndarray, source_surface: Surface, target_surface: Surface
     return orientation_agreement(p2p, source_surface, target_surface)
 
 
-def _oriented(stages, refined, order, best, source_surface, target_surface, sign_search):
+def _oriented(stages, refined, order, best, source_surface, target_surface, reflection):
     """(sampled map, verdict, candidates): of the finished candidates (module notes, step 4),
-    the one that keeps the orientation with the least area distortion."""
+    the one that keeps the orientation with the least area distortion. ``reflection()``
+    gives ``_self_reflection``'s map, asked for only when a candidate is a mirror image."""
 
     def agreement(sampled: np.ndarray) -> float:
         return _agreement(stages.upsampled(sampled), source_surface, target_surface)
@@ -547,13 +557,11 @@ def _oriented(stages, refined, order, best, source_surface, target_surface, sign
     undone = len(finals)
     mirrored = [p2p for p2p, a in zip(finals, scores, strict=True) if a < -KEEPS_ORIENTATION]
     if mirrored:  # undo mirror images by the source's own reflection
-        reflection = _self_reflection(stages, source_surface, sign_search)
-        if reflection is not None:
+        own = reflection()
+        if own is not None:
             for p2p in mirrored:
                 k = stages.k_orient
-                finals.append(
-                    _zoomout(source, target, reflection[p2p], k, k, 1, rows, stages.columns)
-                )
+                finals.append(_zoomout(source, target, own[p2p], k, k, 1, rows, stages.columns))
                 scores.append(agreement(finals[-1]))
     residuals = [
         _rigid_residual(source, target, p2p, rows, stages.k_orient, columns) for p2p in finals

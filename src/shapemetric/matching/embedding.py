@@ -346,15 +346,26 @@ def spread_sample(points, size: int, pool: int = 20) -> np.ndarray:
     ids = np.arange(n)
     if n > pool * size:
         ids = np.unique(np.linspace(0, n - 1, pool * size).astype(np.int64))
-    candidates = points[ids]
+    # one coordinate at a time into preallocated buffers: a third of the time of a
+    # (n, d) difference per step, and the same sums in the same order
+    columns = [np.ascontiguousarray(column) for column in points[ids].T]
     size = min(size, len(ids))
     out = np.empty(size, dtype=np.int64)
     out[0] = 0
-    distance = np.einsum("ij,ij->i", candidates - candidates[0], candidates - candidates[0])
+    distance, square, step = (np.empty(len(ids)) for _ in range(3))
+
+    def squared_distances_to(i: int, into: np.ndarray) -> None:
+        into[:] = 0.0
+        for column in columns:
+            np.subtract(column, column[i], out=step)
+            np.multiply(step, step, out=step)
+            np.add(into, step, out=into)
+
+    squared_distances_to(0, distance)
     for i in range(1, size):
         out[i] = int(np.argmax(distance))
-        step = candidates - candidates[out[i]]
-        np.minimum(distance, np.einsum("ij,ij->i", step, step), out=distance)
+        squared_distances_to(out[i], square)
+        np.minimum(distance, square, out=distance)
     return ids[out]
 
 

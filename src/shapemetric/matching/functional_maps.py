@@ -7,8 +7,11 @@ target vertex. A leaf of ``matching``: the matcher and the joint refinement both
 
 from __future__ import annotations
 
+from contextlib import nullcontext
+
 import numpy as np
 
+from shapemetric import cores
 from shapemetric.matching.embedding import Embedding
 
 #: query x point pairs above which ``nearest`` searches in two levels (about 0.1 s of BLAS
@@ -18,6 +21,10 @@ EXACT_PAIRS = 10**8
 BLOCK = 4 * 10**6
 #: nearest coarse centres whose members a query of the two-level search compares against
 NEIGHBOUR_CENTRES = 4
+#: multiply-adds (points x queries x dimension) above which a search uses the caller's BLAS
+#: threads (``cores.large_product``): the matcher's searches over every vertex at its final
+#: size. Smaller ones, between single-threaded steps, were slower on two threads
+LARGE_SEARCH = 5 * 10**8
 #: weight of the Laplacian commutativity term (dimensionless, see ``functional_map``)
 DEFAULT_COMMUTATIVITY = 1e-1
 
@@ -60,12 +67,14 @@ def _brute(points: np.ndarray, queries: np.ndarray) -> tuple[np.ndarray, np.ndar
     squares = np.einsum("ij,ij->i", p32, p32)
     ids = np.empty(len(queries), dtype=np.int64)
     block = max(1, BLOCK // max(len(points), 1))
-    for start in range(0, len(queries), block):
-        q = queries[start : start + block].astype(np.float32)
-        d = q @ p32.T
-        d *= -2.0
-        d += squares[None, :]
-        ids[start : start + block] = np.argmin(d, axis=1)
+    large = points.size * len(queries) > LARGE_SEARCH
+    with cores.large_product() if large else nullcontext():
+        for start in range(0, len(queries), block):
+            q = queries[start : start + block].astype(np.float32)
+            d = q @ p32.T
+            d *= -2.0
+            d += squares[None, :]
+            ids[start : start + block] = np.argmin(d, axis=1)
     step = points[ids] - queries
     return np.einsum("ij,ij->i", step, step), ids
 

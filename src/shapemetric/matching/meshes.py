@@ -25,14 +25,15 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components
-from threadpoolctl import threadpool_limits
 
+from shapemetric import cores
 from shapemetric.errors import InvalidInputError
 from shapemetric.matching.correspond import match_details
 from shapemetric.matching.embedding import (
     LARGE_MESH,
     REDUCED_SAMPLES,
     ZOOMOUT_DIMENSION,
+    Embedding,
     mesh_embedding,
     reduced_mesh_embedding,
 )
@@ -161,21 +162,25 @@ def match_meshes(
     ]
     notes = [note for p in prepared for note in p[4]]
     reduced = any(len(p[1]) > large for p in prepared)
+    for _, keep, _, _, _ in prepared:
+        if len(keep) < m + 2:
+            raise InvalidInputError(
+                f"a mesh of {len(keep)} vertices is too small for {m} eigenvectors"
+            )
+
+    def embed(piece) -> Embedding:
+        _, keep, points, faces, _ = piece
+        if len(keep) > large:
+            return reduced_mesh_embedding(points, faces, m, REDUCED_SAMPLES)
+        return mesh_embedding(points, faces, m=m)
+
     with (
-        threadpool_limits(limits=1, user_api="blas"),  # small products: threads only spin
+        cores.small_products(),  # small products: threads only spin
         progress_bar(4, "matching", progress, unit="stage") as bar,
     ):
-        embeddings = []
-        for _, keep, points, faces, _ in prepared:
-            if len(keep) < m + 2:
-                raise InvalidInputError(
-                    f"a mesh of {len(keep)} vertices is too small for {m} eigenvectors"
-                )
-            if len(keep) > large:
-                embeddings.append(reduced_mesh_embedding(points, faces, m, REDUCED_SAMPLES))
-            else:
-                embeddings.append(mesh_embedding(points, faces, m=m))
-            bar.update(1)
+        # the two meshes at once, on two cores when the caller allows them
+        embeddings = list(cores.both(lambda: embed(prepared[0]), lambda: embed(prepared[1])))
+        bar.update(2)
         embedded = time.perf_counter()
         options = {}
         if oriented:
