@@ -136,6 +136,7 @@ nav:
           - decisions/untrained-control.md
           - decisions/mirror-images.md
           - decisions/zoomout-matching.md
+          - decisions/oriented-maps.md
           - decisions/second-matching-set.md
           - decisions/matching-loss.md
       - Faces (ch. 5):

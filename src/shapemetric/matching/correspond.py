@@ -12,7 +12,10 @@ farthest-point order and half as many target vertices (``embedding.spread_sample
    (``C = diag(+-1)``; default ``k0 = 4``: 16 hypotheses); a map from paired descriptors
    (``functional_map``; by default each shape's wave kernel signature, Aubry et al. 2011);
    and an initial point map where one is given. Sign patterns cannot express eigenvectors
-   that mix inside a repeated eigenvalue; the descriptor map can.
+   that mix inside a repeated eigenvalue; the descriptor map can. When both surfaces are
+   given, two more descriptor maps (sizes ``ORIENTED_SIZES``) are fitted with the
+   orientation term of Ren et al. 2018 (``orientation.orientation_operators``): they keep
+   the orientation from the start.
 2. **ZoomOut** (Melzi et al. 2019) from each hypothesis: point map from ``C`` (each target
    vertex to the source vertex whose embedding, mapped by ``C^T``, is nearest), then
    ``C = Phi_t^T B_t Phi_s[map]`` one step larger, up to ``k_select`` (12).
@@ -24,14 +27,18 @@ farthest-point order and half as many target vertices (``embedding.spread_sample
    of the truth, or, on FAUST, reflected front to back in parts: both reverse the surfaces'
    orientation (``orientation.orientation_agreement`` < 0) and can fit the embeddings as
    well as the truth. So more candidates are finished by ZoomOut to ``k_orient`` (30) on the
-   sample: the ``ORIENTATION_TRIES`` best hypotheses, the best one with each of its first
+   sample: the ``ORIENTATION_TRIES`` best hypotheses, the oriented descriptor maps, the best
+   one with each of its first
    ``k_select`` source eigenvectors negated in turn, and every clear mirror image composed
    with the source's own reflection (a self-map found the same way, accepted only when its
    rigid residual is below ``REFLECTION_RESIDUAL``). Each is carried to every target vertex
    through its functional map for the test. Of those that keep the orientation (agreement >
    ``KEEPS_ORIENTATION``) and whose rigid residual is at most ``RESIDUAL_RATIO`` times the
-   smallest, the one that distorts the areas of the sample's cells least is chosen; the
-   intrinsic choice if none qualifies (verdict "not found").
+   smallest, the one chosen has the least product of two failures: to keep the areas of the
+   sample's cells, and to commute with the orientation operators (``_Stages.commutator``).
+   The second tells the truth from a map turned front to back, which keeps the orientation
+   and fits the embeddings as well. The intrinsic choice is returned if none qualifies
+   (verdict "not found").
 5. **Completion.** ZoomOut of the chosen map to ``k_final`` (all the eigenfunctions given,
    120 from ``meshes.match_meshes``) on a sample twice as large; the functional map then
    carries it to every vertex, followed by ``FULL_ROUNDS`` ZoomOut steps on all vertices
@@ -41,11 +48,13 @@ farthest-point order and half as many target vertices (``embedding.spread_sample
    pairs of embeddings (``joint.joint_refine``), as the thesis adds its saliency-induced
    embeddings to the spectral ones (§4.4.5).
 
-On FAUST pairs of different training people the orientation stage costs about twice the
-hypotheses (module ``benchmarks/matching_peers.py`` for the times); all stages run with one
-BLAS thread (small products). The matcher sees only arrays (``Embedding``: eigenvectors,
-eigenvalues, inner product; and optionally the two triangle meshes, for step 4), so the
-spectral baseline and a learned metric's embeddings go through the same code.
+All stages run with one BLAS thread (small products), but for the searches over every
+vertex at the final size, which take the caller's threads (``cores``); the source's own
+reflection is sought in a second process while the hypotheses are refined, when the caller
+allows two cores (``benchmarks/matching_peers.py`` for the times). The matcher sees only
+arrays (``Embedding``: eigenvectors, eigenvalues, inner product; and optionally the two
+triangle meshes, for step 4), so the spectral baseline and a learned metric's embeddings go
+through the same code.
 """
 
 from __future__ import annotations
@@ -69,7 +78,12 @@ from shapemetric.matching.functional_maps import (
     nearest_rows,
 )
 from shapemetric.matching.joint import DEFAULT_WEIGHT, check_second, joint_refine
-from shapemetric.matching.orientation import Surface, orientation_agreement, surface
+from shapemetric.matching.orientation import (
+    Surface,
+    orientation_agreement,
+    orientation_operators,
+    surface,
+)
 
 #: eigenvectors whose signs are searched (2^k hypotheses)
 DEFAULT_SIGN_SEARCH = 4
@@ -94,6 +108,15 @@ RESIDUAL_RATIO = 3.0
 RESIDUAL_FLOOR = 0.01
 #: ZoomOut steps at the final size on every vertex
 FULL_ROUNDS = 2
+#: sizes of the descriptor maps fitted with the orientation term (Ren et al. 2018), and its
+#: weight (``functional_map``): chosen on 6 FAUST training pairs, where of sizes 10 and 20
+#: and weights 0, 1, 10 and 100 no one setting found every pair, and these two together did
+#: (``docs/decisions/oriented-maps.md``)
+ORIENTED_SIZES = (10, 20)
+ORIENTED_WEIGHT = 10.0
+#: descriptors (evenly spaced WKS energies) in the oriented maps: 20 match 40 training pairs
+#: as all 100 do, in a fifth of the time
+ORIENTED_DESCRIPTORS = 20
 #: functional map size of a descriptor-based hypothesis
 DEFAULT_DESCRIPTOR_SIZE = 10
 #: energies of the wave kernel signature
@@ -461,29 +484,6 @@ def _match_details(
     started = time.perf_counter()
     source_input, target_input = source, target
     source, target = _unit_area(source), _unit_area(target)
-    # hypotheses: (starting size, functional map or None, point map or None)
-    hypotheses = [
-        (sign_search, np.diag(signs), None)
-        for signs in itertools.product((1.0, -1.0), repeat=sign_search)
-        if sign_search > 0
-    ]
-    if initial_map is not None:
-        hypotheses.append((1, None, _check_map(initial_map, target.n, source.n)))
-    if source_descriptors is None and wks and _has_spectrum(source) and _has_spectrum(target):
-        source_descriptors = wave_kernel_signature(source_input)
-        target_descriptors = wave_kernel_signature(target_input)
-    if source_descriptors is not None:
-        fs = _check_descriptors(source_descriptors, source.n, "source")
-        ft = _check_descriptors(target_descriptors, target.n, "target")
-        if fs.shape[1] != ft.shape[1]:
-            raise InvalidInputError(
-                f"the shapes have {fs.shape[1]} and {ft.shape[1]} descriptors; they should pair"
-            )
-        k = min(DEFAULT_DESCRIPTOR_SIZE, k_select)
-        hypotheses.append((k, functional_map(source, target, fs, ft, k, commutativity), None))
-    if not hypotheses:
-        raise InvalidInputError("sign_search = 0 needs an initial map or descriptors")
-
     # sampled stages: target vertices ``rows`` onto source vertices ``columns``; the rows are
     # the first half of the target's own spread order, so that a shape matched to itself
     # stays exactly itself
@@ -498,13 +498,6 @@ def _match_details(
         wide_columns, wide_rows = np.arange(source.n), np.arange(target.n)
     stages = _Stages(source, target, rows, columns, k_select, k_orient, k_final, step)
     stages.wide = (wide_rows, wide_columns)  # twice the sample, for the last stage
-
-    def point_map(C, p2p):
-        if p2p is not None:
-            return p2p[rows]
-        return nearest_rows(source, C, target.basis[rows, : C.shape[0]], columns)[1]
-
-    starts = [(min(k + step, k_select), point_map(C, p2p)) for k, C, p2p in hypotheses]
     # the source's own reflection, which undoes mirror images at the orientation stage: begun
     # now on the second core when there is one, else found only if a mirror image turns up
     own_reflection = (
@@ -513,6 +506,29 @@ def _match_details(
         else contextlib.nullcontext()
     )
     with own_reflection as reflection:
+        hypotheses, oriented_hypotheses, operators = _hypotheses(
+            source,
+            target,
+            source_input,
+            target_input,
+            initial_map,
+            source_descriptors,
+            target_descriptors,
+            sign_search,
+            k_select,
+            wks,
+            commutativity,
+            source_surface,
+            target_surface,
+        )
+        stages.operators = operators
+
+        def point_map(C, p2p):
+            if p2p is not None:
+                return p2p[rows]
+            return nearest_rows(source, C, target.basis[rows, : C.shape[0]], columns)[1]
+
+        starts = [(min(k + step, k_select), point_map(C, p2p)) for k, C, p2p in hypotheses]
         refined, order = stages.refine(starts)
         best = stages.finish(refined[order[0]])
         seconds = {"hypotheses": time.perf_counter() - started}
@@ -520,7 +536,14 @@ def _match_details(
         verdict, candidates = "not tested", 1
         if source_surface is not None:
             best, verdict, candidates = _oriented(
-                stages, refined, order, best, source_surface, target_surface, reflection.result
+                stages,
+                refined,
+                order,
+                oriented_hypotheses,
+                best,
+                source_surface,
+                target_surface,
+                reflection.result,
             )
     seconds["orientation"] = time.perf_counter() - started
     started = time.perf_counter()
@@ -532,20 +555,92 @@ def _match_details(
     return Correspondence(final, verdict, agreement, candidates, seconds)
 
 
+def _hypotheses(
+    source,
+    target,
+    source_input,
+    target_input,
+    initial_map,
+    source_descriptors,
+    target_descriptors,
+    sign_search,
+    k_select,
+    wks,
+    commutativity,
+    source_surface,
+    target_surface,
+):
+    """(hypotheses, indices of the oriented ones, orientation operators or None) of the
+    module notes' step 1; a hypothesis is (starting size, functional map or None, point map
+    or None), on the unit-area embeddings ``source``, ``target``."""
+    m = min(source.m, target.m)
+    hypotheses = [
+        (sign_search, np.diag(signs), None)
+        for signs in itertools.product((1.0, -1.0), repeat=sign_search)
+        if sign_search > 0
+    ]
+    oriented_hypotheses = []  # their indices
+    operators = None
+    if initial_map is not None:
+        hypotheses.append((1, None, _check_map(initial_map, target.n, source.n)))
+    if source_descriptors is None and wks and _has_spectrum(source) and _has_spectrum(target):
+        source_descriptors = wave_kernel_signature(source_input)
+        target_descriptors = wave_kernel_signature(target_input)
+    if source_descriptors is not None:
+        fs = _check_descriptors(source_descriptors, source.n, "source")
+        ft = _check_descriptors(target_descriptors, target.n, "target")
+        if fs.shape[1] != ft.shape[1]:
+            raise InvalidInputError(
+                f"the shapes have {fs.shape[1]} and {ft.shape[1]} descriptors; they should pair"
+            )
+        k = min(DEFAULT_DESCRIPTOR_SIZE, k_select)
+        hypotheses.append((k, functional_map(source, target, fs, ft, k, commutativity), None))
+        if source_surface is not None:  # maps that keep the orientation, finished always
+            size = max(ORIENTED_SIZES)
+            chosen = _sample(fs.shape[1], ORIENTED_DESCRIPTORS)  # evenly spaced columns
+            operators = (
+                orientation_operators(source_surface, source.basis[:, :size], fs[:, chosen]),
+                orientation_operators(target_surface, target.basis[:, :size], ft[:, chosen]),
+            )
+            for k in (k for k in ORIENTED_SIZES if k <= m):
+                C = functional_map(
+                    source,
+                    target,
+                    fs[:, chosen],
+                    ft[:, chosen],
+                    k,
+                    commutativity,
+                    operators,
+                    ORIENTED_WEIGHT,
+                )
+                oriented_hypotheses.append(len(hypotheses))
+                hypotheses.append((k, C, None))
+    if not hypotheses:
+        raise InvalidInputError("sign_search = 0 needs an initial map or descriptors")
+
+    return hypotheses, oriented_hypotheses, operators
+
+
 def _agreement(p2p: np.ndarray, source_surface: Surface, target_surface: Surface) -> float:
     return orientation_agreement(p2p, source_surface, target_surface)
 
 
-def _oriented(stages, refined, order, best, source_surface, target_surface, reflection):
+def _oriented(stages, refined, order, oriented, best, source_surface, target_surface, reflection):
     """(sampled map, verdict, candidates): of the finished candidates (module notes, step 4),
-    the one that keeps the orientation with the least area distortion. ``reflection()``
+    the one that keeps the orientation with the least area distortion times commutator
+    (``oriented``: the indices of the oriented descriptor maps in ``refined``, finished
+    whatever their rank). ``reflection()``
     gives ``_self_reflection``'s map, asked for only when a candidate is a mirror image."""
 
     def agreement(sampled: np.ndarray) -> float:
         return _agreement(stages.upsampled(sampled), source_surface, target_surface)
 
     source, target, rows, columns = stages.source, stages.target, stages.rows, stages.columns
-    finals = [best, *(stages.finish(refined[i]) for i in order[1:ORIENTATION_TRIES])]
+    tried = [
+        *order[1:ORIENTATION_TRIES],
+        *(i for i in oriented if i not in order[:ORIENTATION_TRIES]),
+    ]
+    finals = [best, *(stages.finish(refined[i]) for i in tried)]
     C = _fit(source, target, best, rows, stages.k_select)
     for j in range(stages.k_select):  # the best map with one source eigenvector's sign flipped
         flipped = C.copy()
@@ -568,7 +663,7 @@ def _oriented(stages, refined, order, best, source_surface, target_surface, refl
     ]
     plausible = RESIDUAL_RATIO * max(min(residuals), RESIDUAL_FLOOR)
     kept = [
-        (stages.area_distortion(p2p), i)
+        (stages.area_distortion(p2p) * stages.commutator(p2p), i)
         for i, (p2p, a, r) in enumerate(zip(finals, scores, residuals, strict=True))
         if a > KEEPS_ORIENTATION and r <= plausible
     ]
@@ -589,6 +684,7 @@ class _Stages:
         self.rows, self.columns = rows, columns
         self.k_select, self.k_orient, self.k_final, self.step = k_select, k_orient, k_final, step
         self._cells = None
+        self.operators = None  # (source, target) orientation operators, when the surfaces are
 
     def refine(self, starts) -> tuple[list[np.ndarray], list[int]]:
         """ZoomOut of each ``(size, sampled map)`` to ``k_select``; the maps, and their order
@@ -642,6 +738,16 @@ class _Stages:
         for _ in range(rounds):
             p2p = _zoomout(source, target, p2p, self.k_final, self.k_final)
         return p2p
+
+    def commutator(self, sampled: np.ndarray) -> float:
+        """The sampled map's functional map's failure to commute with the orientation
+        operators, ``sum_f ||C O_s,f - O_t,f C||^2 / sum_f ||O_t,f||^2``; 1 without them."""
+        if self.operators is None:
+            return 1.0
+        source_ops, target_ops = self.operators
+        k = source_ops.shape[1]
+        C = _fit(self.source, self.target, sampled, self.rows, k)
+        return float(np.sum((C @ source_ops - target_ops @ C) ** 2) / np.sum(target_ops**2))
 
     def area_distortion(self, sampled: np.ndarray) -> float:
         """In [0, 2]: L1 distance between the areas of the source sample's cells (each source

@@ -27,6 +27,8 @@ NEIGHBOUR_CENTRES = 4
 LARGE_SEARCH = 5 * 10**8
 #: weight of the Laplacian commutativity term (dimensionless, see ``functional_map``)
 DEFAULT_COMMUTATIVITY = 1e-1
+#: weight of the orientation term (dimensionless, see ``functional_map``)
+DEFAULT_ORIENTATION = 1.0
 
 
 def functional_map(
@@ -36,6 +38,8 @@ def functional_map(
     target_descriptors: np.ndarray,
     k: int,
     commutativity: float = DEFAULT_COMMUTATIVITY,
+    operators: tuple[np.ndarray, np.ndarray] | None = None,
+    orientation: float = DEFAULT_ORIENTATION,
 ) -> np.ndarray:
     """(k, k) map of source coefficients to target coefficients from paired descriptors.
 
@@ -43,6 +47,12 @@ def functional_map(
     descriptors' coefficients, ``lt``, ``ls`` the eigenvalues over each shape's k-th, and
     ``w = commutativity * trace(A A^T) / k`` (so ``commutativity`` is dimensionless); solved
     exactly row by row. Without eigenvalues (plain arrays) the second term is left out.
+
+    With ``operators`` (the source's and the target's ``(p, k, k)``
+    ``orientation.orientation_operators``), the term ``v sum_f ||C O_s,f - O_t,f C||^2`` is
+    added, which only a map that keeps the orientation makes small (Ren et al. 2018), with
+    ``v = orientation * trace(A A^T) / sum_f ||O_s,f||^2``; the k^2 unknowns are then solved
+    together.
     """
     a = source.truncated(k).project(source_descriptors)  # (k, p)
     b = target.truncated(k).project(target_descriptors)
@@ -54,10 +64,31 @@ def functional_map(
     gram = a @ a.T
     weight = commutativity * np.trace(gram) / k
     rhs = b @ a.T  # row i: A b_i
-    C = np.empty((k, k))
-    for i in range(k):
-        C[i] = np.linalg.lstsq(gram + weight * np.diag(penalty[i]), rhs[i], rcond=None)[0]
-    return C
+    if operators is None:
+        C = np.empty((k, k))
+        for i in range(k):
+            C[i] = np.linalg.lstsq(gram + weight * np.diag(penalty[i]), rhs[i], rcond=None)[0]
+        return C
+    # vec(C) row-major, x[i * k + j] = C_ij: vec(C A) = (I kron A^T) x, and the commutator
+    # x -> vec(C O_s - O_t C) is M = I kron S - T kron I (S = O_s^T, T = O_t), so that
+    # M^T M = I kron S^T S + T^T T kron I - (K + K^T), K = T kron S^T
+    source_ops, target_ops = (np.asarray(o, dtype=np.float64)[:, :k, :k] for o in operators)
+    eye = np.eye(k)
+    normal = np.kron(eye, gram) + weight * np.diag(penalty.ravel())
+    scale = float(np.sum(source_ops**2))
+    strength = orientation * np.trace(gram) / scale if scale > 0 else 0.0
+    s_ops = source_ops.transpose(0, 2, 1)
+    p = len(source_ops)
+    # sum over descriptors of T kron S^T: [(i, j), (m, l)] = sum_f T[i, m] S[l, j]
+    cross = (target_ops.reshape(p, k * k).T @ s_ops.reshape(p, k * k)).reshape(k, k, k, k)
+    cross = cross.transpose(0, 3, 1, 2).reshape(k * k, k * k)
+    normal += strength * (
+        np.kron(eye, np.einsum("fml,fmj->lj", s_ops, s_ops))
+        + np.kron(np.einsum("fmi,fml->il", target_ops, target_ops), eye)
+        - cross
+        - cross.T
+    )
+    return np.linalg.lstsq(normal, rhs.ravel(), rcond=None)[0].reshape(k, k)
 
 
 def _brute(points: np.ndarray, queries: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

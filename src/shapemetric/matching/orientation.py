@@ -99,3 +99,53 @@ def orientation_agreement(p2p: np.ndarray, source: Surface, target: Surface) -> 
         raise InvalidInputError(f"the map's source ids should lie in [0, {source.n})")
     mapped = signed_volume(source.vertices[p2p], target.faces)
     return float(mapped / source.volume * np.sign(target.volume))
+
+
+def orientation_operators(shape: Surface, basis: np.ndarray, descriptors: np.ndarray):
+    """(p, k, k) the orientation operators of ``p`` descriptors in a ``k``-function basis
+    (Ren et al. 2018): operator ``f`` takes a function ``g`` to ``<n x grad f, grad g>``, the
+    rate of change of ``g`` across the level lines of ``f``, turning one way round.
+
+    A map that keeps the orientation commutes with these operators (``C O_s = O_t C``); its
+    mirror image anti-commutes. Entry ``[f, i, j]`` is ``sum_F a_F phi_i(F) <n x grad f,
+    grad phi_j>_F`` over faces ``F`` of area ``a_F``, with ``phi_i(F)`` the mean of
+    ``phi_i`` at ``F``'s corners: areas and the two gradients cancel each other's units, so
+    it does not change with the shape's scale; ``n`` points outward (the sign of the volume
+    is taken out).
+
+    Parameters
+    ----------
+    shape : Surface
+    basis : (n, k) float
+        Functions on the vertices (a unit-area embedding's eigenvectors).
+    descriptors : (n, p) float
+    """
+    corners = shape.vertices[shape.faces]  # (F, 3, 3)
+    normal = np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0])
+    double_area = np.linalg.norm(normal, axis=1)
+    keep = double_area > 0
+    faces, corners, normal, double_area = (
+        shape.faces[keep],
+        corners[keep],
+        normal[keep],
+        double_area[keep],
+    )
+    unit = normal / double_area[:, None]
+    # grad g on a face = sum over corners c of g_c (n x e_c) / (2 a), e_c the edge opposite c
+    edges = np.stack([corners[:, (c + 2) % 3] - corners[:, (c + 1) % 3] for c in range(3)], 1)
+    spokes = np.cross(unit[:, None, :], edges) / double_area[:, None, None]  # (F, 3, 3)
+
+    def gradient(values: np.ndarray) -> list[np.ndarray]:  # (n, q) -> 3 x (F, q)
+        at = [values[faces[:, c]] for c in range(3)]
+        return [sum(spokes[:, c, d, None] * at[c] for c in range(3)) for d in range(3)]
+
+    gx, gy, gz = gradient(descriptors)
+    nx, ny, nz = (unit[:, d, None] for d in range(3))
+    turned = (ny * gz - nz * gy, nz * gx - nx * gz, nx * gy - ny * gx)  # n x grad f
+    weights = (double_area / 2)[:, None] * basis[faces].mean(axis=1)  # (F, k)
+    k = basis.shape[1]
+    operators = np.zeros((descriptors.shape[1], k * k))
+    for along, basis_gradient in zip(turned, gradient(basis), strict=True):
+        pairs = (weights[:, :, None] * basis_gradient[:, None, :]).reshape(len(faces), k * k)
+        operators += along.T @ pairs  # sum over faces of turned_f * phi_i(F) * d phi_j
+    return np.sign(shape.volume) * operators.reshape(-1, k, k)
