@@ -457,7 +457,7 @@ def markdown(report: dict) -> str:
     lines += [
         "",
         f"Load average {report['load_start']} at the start, {report['load_end']} at the end "
-        "(other work shared the two cores).",
+        "(the run's own work counts in it).",
     ]
     return "\n".join(lines) + "\n"
 

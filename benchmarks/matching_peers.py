@@ -9,8 +9,9 @@ metric's training (people 7-9, ``learned.data.faust_split``), in file order, the
 ``--pairs`` (12). Each pair is matched by
 
 * **ours**: ``matching.meshes.match_meshes`` with its defaults (exact cotangent spectrum of
-  120 eigenfunctions, sign and WKS hypotheses, the orientation test, ZoomOut to 120 on a
-  spread sample, the map carried to every vertex), one BLAS thread;
+  120 eigenfunctions, sign, WKS and oriented WKS hypotheses, the orientation test, ZoomOut to
+  120 on a spread sample, the map carried to every vertex), on the machine's two cores
+  (``cores``: small products on one BLAS thread);
 * **pyFM**: its README recipe (``TriMesh(area_normalize=True, center=True)``,
   ``preprocess(descr_type="WKS", subsample_step=2)`` with its default 200 eigenpairs,
   ``fit(K=35, w_descr=1, w_lap=0.1, w_dcomm=1, w_orient=1)``, ``zoomout_refine(nit=16,
@@ -129,8 +130,8 @@ def markdown(report: dict) -> str:
     lines += [
         "",
         f"Ours is more accurate on {better} of {report['pairs_run']} pairs. Load average "
-        f"{report['load_start']} at the start, {report['load_end']} at the end (other work "
-        "shared the two cores).",
+        f"{report['load_start']} at the start, {report['load_end']} at the end (both methods "
+        "use the two cores, so the run's own work counts in it).",
         "",
         "| source | target | ours | orientation | s | pyFM | s |",
         "|---|---|---:|---|---:|---:|---:|",

@@ -127,3 +127,13 @@ def test_a_shape_matched_to_itself_gets_the_identity_and_to_its_mirror_image_not
 
     np.testing.assert_allclose(plain, np.eye(8), atol=1e-6)  # blind to the mirror
     assert commutator(oriented) < 0.5 * commutator(plain)
+
+
+def test_the_operators_in_blocks_of_faces_equal_the_operators_at_once(shape, monkeypatch):
+    from shapemetric.matching import orientation
+
+    vertices, faces, embedding, functions = shape
+    whole = orientation_operators(surface(vertices, faces), embedding.basis, functions)
+    monkeypatch.setattr(orientation, "FACE_BLOCK", 97)
+    blocks = orientation_operators(surface(vertices, faces), embedding.basis, functions)
+    np.testing.assert_allclose(blocks, whole, rtol=1e-10, atol=1e-14)

@@ -135,6 +135,23 @@ def orientation_operators(shape: Surface, basis: np.ndarray, descriptors: np.nda
     edges = np.stack([corners[:, (c + 2) % 3] - corners[:, (c + 1) % 3] for c in range(3)], 1)
     spokes = np.cross(unit[:, None, :], edges) / double_area[:, None, None]  # (F, 3, 3)
 
+    k = basis.shape[1]
+    operators = np.zeros((descriptors.shape[1], k * k))
+    for start in range(0, len(faces), FACE_BLOCK):  # bounded memory on large meshes
+        block = slice(start, start + FACE_BLOCK)
+        operators += _operator_block(
+            faces[block], spokes[block], unit[block], double_area[block], basis, descriptors
+        )
+    return np.sign(shape.volume) * operators.reshape(-1, k, k)
+
+
+#: faces per block of ``orientation_operators`` (its temporaries are about 3 k^2 floats a face)
+FACE_BLOCK = 32_768
+
+
+def _operator_block(faces, spokes, unit, double_area, basis, descriptors) -> np.ndarray:
+    """(p, k^2) the sums of ``orientation_operators`` over some of the faces."""
+
     def gradient(values: np.ndarray) -> list[np.ndarray]:  # (n, q) -> 3 x (F, q)
         at = [values[faces[:, c]] for c in range(3)]
         return [sum(spokes[:, c, d, None] * at[c] for c in range(3)) for d in range(3)]
@@ -148,4 +165,4 @@ def orientation_operators(shape: Surface, basis: np.ndarray, descriptors: np.nda
     for along, basis_gradient in zip(turned, gradient(basis), strict=True):
         pairs = (weights[:, :, None] * basis_gradient[:, None, :]).reshape(len(faces), k * k)
         operators += along.T @ pairs  # sum over faces of turned_f * phi_i(F) * d phi_j
-    return np.sign(shape.volume) * operators.reshape(-1, k, k)
+    return operators
