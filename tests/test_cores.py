@@ -18,8 +18,26 @@ def _blas_threads() -> int:
 
 
 def _two_cores_or_skip():
+    """The fork tests run in a fresh interpreter (``_in_a_fresh_process``): a long test run
+    leaves threads behind (a Dask cluster's, a web client's), and then no fork is safe."""
     if len(os.sched_getaffinity(0)) < 2 or not cores._fork_is_safe():
         pytest.skip("needs two cores and a process that may fork")
+
+
+def _in_a_fresh_process(test) -> None:
+    """Run this module's ``test`` in a new interpreter with two BLAS threads; fail with its
+    output unless it passes."""
+    import subprocess
+    import sys
+
+    if len(os.sched_getaffinity(0)) < 2:
+        pytest.skip("needs two cores")
+    script = f"import tests.test_cores as t; t.{test.__name__}()"
+    environment = {**os.environ, "OPENBLAS_NUM_THREADS": "2", "OMP_NUM_THREADS": "2"}
+    done = subprocess.run(
+        [sys.executable, "-c", script], capture_output=True, text=True, env=environment
+    )
+    assert done.returncode == 0, done.stdout + done.stderr
 
 
 def test_small_products_hold_one_thread_and_remember_the_callers():
@@ -41,7 +59,7 @@ def test_a_caller_with_one_thread_gets_no_second_process():
     assert parent == other == os.getpid()
 
 
-def test_both_runs_the_first_call_in_a_child_and_gives_the_same_results():
+def _both_runs_the_first_call_in_a_child_and_gives_the_same_results():
     _two_cores_or_skip()
     rng = np.random.default_rng(3)
     matrix = rng.standard_normal((200, 200))
@@ -54,7 +72,7 @@ def test_both_runs_the_first_call_in_a_child_and_gives_the_same_results():
     assert np.array_equal(values, np.linalg.eigvalsh(matrix + matrix.T))
 
 
-def test_an_error_in_the_child_is_raised_in_the_parent_as_it_was():
+def _an_error_in_the_child_is_raised_in_the_parent_as_it_was():
     _two_cores_or_skip()
 
     def fails():
@@ -64,13 +82,13 @@ def test_an_error_in_the_child_is_raised_in_the_parent_as_it_was():
         cores.both(fails, lambda: 1)
 
 
-def test_a_child_that_dies_is_one_clear_error():
+def _a_child_that_dies_is_one_clear_error():
     _two_cores_or_skip()
     with pytest.raises(RuntimeError, match="worker process died"):
         cores.both(lambda: os._exit(3), lambda: 1)
 
 
-def test_a_result_never_asked_for_stops_its_child_and_counts_no_core():
+def _a_result_never_asked_for_stops_its_child_and_counts_no_core():
     _two_cores_or_skip()
     with threadpool_limits(limits=2, user_api="blas"):
         with cores.started(lambda: time.sleep(60)) as later:
@@ -88,3 +106,19 @@ def test_without_a_fork_a_result_never_asked_for_is_never_computed():
         with cores.started(lambda: calls.append(1)) as later:
             assert not later.forked
     assert calls == []
+
+
+def test_both_runs_the_first_call_in_a_child_and_gives_the_same_results():
+    _in_a_fresh_process(_both_runs_the_first_call_in_a_child_and_gives_the_same_results)
+
+
+def test_an_error_in_the_child_is_raised_in_the_parent_as_it_was():
+    _in_a_fresh_process(_an_error_in_the_child_is_raised_in_the_parent_as_it_was)
+
+
+def test_a_child_that_dies_is_one_clear_error():
+    _in_a_fresh_process(_a_child_that_dies_is_one_clear_error)
+
+
+def test_a_result_never_asked_for_stops_its_child_and_counts_no_core():
+    _in_a_fresh_process(_a_result_never_asked_for_stops_its_child_and_counts_no_core)
