@@ -88,10 +88,6 @@ def _fork_is_safe() -> bool:
     )
 
 
-def _raise(error: BaseException):
-    raise error
-
-
 class Later:
     """A call's result, computed in a forked child started at once, or here when first asked
     (``started``)."""
@@ -99,8 +95,9 @@ class Later:
     def __init__(self, function: Callable[[], object], fork: bool):
         self._function = function
         self._child = self._receive = None
-        self._done = False
+        self._done = False  # the result (or the child's error) is in
         self._value: object = None
+        self._error: BaseException | None = None
         self.forked = fork  # whether the call runs in a child process
         if not fork:
             return
@@ -122,27 +119,23 @@ class Later:
 
     def result(self) -> object:
         """The call's return value (its exception, raised here)."""
-        if self._done:
-            return self._value
-        if self._child is None:
-            self._value = self._function()
+        if not self._done:
+            if self._child is None:
+                self._value = self._function()
+            else:
+                try:
+                    succeeded, outcome = self._receive.recv()
+                except EOFError:
+                    self._child.join()
+                    status = self._child.exitcode
+                    self.close()
+                    raise RuntimeError(f"a worker process died (exit status {status})") from None
+                self._value, self._error = (outcome, None) if succeeded else (None, outcome)
             self._done = True
-            return self._value
-        try:
-            succeeded, value = self._receive.recv()
-        except EOFError:
-            self._child.join()
-            status = self._child.exitcode
             self.close()
-            raise RuntimeError(f"a worker process died (exit status {status})") from None
-        self._done = True
-        self.close()
-        if not succeeded:
-            self._function = lambda: _raise(value)  # the same error if asked again
-            self._done = False
-            raise value
-        self._value = value
-        return value
+        if self._error is not None:
+            raise self._error
+        return self._value
 
     def close(self) -> None:
         """Stop the child if it still runs (its result was not asked for)."""

@@ -684,7 +684,7 @@ class _Stages:
         self.rows, self.columns = rows, columns
         self.k_select, self.k_orient, self.k_final, self.step = k_select, k_orient, k_final, step
         self._cells = None
-        self.operators = None  # (source, target) orientation operators, when the surfaces are
+        self.operators = None  # (source, target) orientation operators, with surfaces
 
     def refine(self, starts) -> tuple[list[np.ndarray], list[int]]:
         """ZoomOut of each ``(size, sampled map)`` to ``k_select``; the maps, and their order
