@@ -11,6 +11,8 @@ it; a command on its own has them all (OpenBLAS' default, or ``OMP_NUM_THREADS``
   monitor, not inside a daemon process); otherwise run here only if its result is asked for.
   Either way the result is the same.
 * ``both(first, second)``: two independent calls, the first through ``started``.
+* ``mapped(function, items)``: ``[function(x) for x in items]``, the later half through
+  ``started``.
 """
 
 from __future__ import annotations
@@ -30,6 +32,8 @@ _controller: ThreadpoolController | None = None
 _outer: contextvars.ContextVar[int | None] = contextvars.ContextVar("outer_threads", default=None)
 #: children of ``started`` still running (each holds one of the allowed cores)
 _children = 0
+#: whether this process is such a child (which has one core)
+_in_child = False
 
 
 def _blas() -> ThreadpoolController:
@@ -42,7 +46,9 @@ def _blas() -> ThreadpoolController:
 def allowed() -> int:
     """Cores the current call may use: its BLAS threads (the caller's, inside
     ``small_products``), at most the cores this process may run on, less one for each child
-    of ``started`` still running; at least 1."""
+    of ``started`` still running; at least 1. In such a child, 1."""
+    if _in_child:
+        return 1
     outer = _outer.get()
     if outer is None:
         counts = [info["num_threads"] for info in _blas().select(user_api="blas").info()]
@@ -105,6 +111,8 @@ class Later:
         self._receive, send = context.Pipe(duplex=False)
 
         def run() -> None:
+            global _in_child
+            _in_child = True
             try:
                 outcome = (True, function())
             except BaseException as error:  # noqa: BLE001 - carried to the parent as it was
@@ -122,20 +130,32 @@ class Later:
         if not self._done:
             if self._child is None:
                 self._value = self._function()
+                self._done = True
             else:
-                try:
-                    succeeded, outcome = self._receive.recv()
-                except EOFError:
-                    self._child.join()
-                    status = self._child.exitcode
-                    self.close()
-                    raise RuntimeError(f"a worker process died (exit status {status})") from None
-                self._value, self._error = (outcome, None) if succeeded else (None, outcome)
-            self._done = True
-            self.close()
+                self._collect()
         if self._error is not None:
             raise self._error
         return self._value
+
+    def ready(self) -> bool:
+        """Whether the result is in, without waiting: a child that has finished is collected
+        here, which frees its core (``allowed``). A call not forked is ready once asked for."""
+        if not self._done and self._child is not None and self._receive.poll():
+            self._collect()
+        return self._done
+
+    def _collect(self) -> None:
+        """Wait for the child's outcome (value or error), then stop it."""
+        try:
+            succeeded, outcome = self._receive.recv()
+        except EOFError:
+            self._child.join()
+            status = self._child.exitcode
+            self.close()
+            raise RuntimeError(f"a worker process died (exit status {status})") from None
+        self._value, self._error = (outcome, None) if succeeded else (None, outcome)
+        self._done = True
+        self.close()
 
     def close(self) -> None:
         """Stop the child if it still runs (its result was not asked for)."""
@@ -171,3 +191,16 @@ def both(first: Callable[[], object], second: Callable[[], object]) -> tuple[obj
             later.result()
         second_result = second()
         return later.result(), second_result
+
+
+def mapped(function: Callable[[object], object], items) -> list:
+    """``[function(x) for x in items]``, the later half in a forked process when two cores
+    are allowed (``started``; the earlier half, one more when odd, here). Each item's result
+    does not depend on where it was computed, so the list is the same either way."""
+    items = list(items)
+    half = (len(items) + 1) // 2
+    if len(items) < 2:
+        return [function(x) for x in items]
+    with started(lambda: [function(x) for x in items[half:]]) as later:
+        here = [function(x) for x in items[:half]]
+        return here + later.result()

@@ -116,8 +116,9 @@ def test_matching_is_deterministic(sphere):
 
 
 def test_two_cores_and_one_give_the_same_map(sphere, monkeypatch):
-    """The embeddings and the source's own reflection run in a forked process when two cores
-    are allowed (``cores``); the map, verdict and agreement are those of one core."""
+    """The embeddings, each shape's parts, the source's own reflection and half the
+    orientation candidates run in forked processes when two cores are allowed (``cores``);
+    the map, verdict and agreement are those of one core."""
     vertices, faces = sphere
     mirrored = vertices * [-1.0, 1.0, 1.0]  # a mirror image: the reflection is asked for
     forks = []
@@ -133,6 +134,7 @@ def test_two_cores_and_one_give_the_same_map(sphere, monkeypatch):
     with threadpool_limits(limits=1, user_api="blas"):
         one = match_meshes(vertices, faces, mirrored, faces[:, ::-1], m=40)
     if cores._fork_is_safe() and len(os.sched_getaffinity(0)) >= 2:
-        assert forks == [True, True, False, False]  # embeddings, reflection; then one core
+        # embeddings, each shape's parts, the reflection, the candidates; then one core
+        assert forks == [True] * 4 + [False] * 4
     np.testing.assert_array_equal(two.map, one.map)
     assert (two.orientation, two.agreement) == (one.orientation, one.agreement)

@@ -49,9 +49,11 @@ farthest-point order and half as many target vertices (``embedding.spread_sample
    embeddings to the spectral ones (§4.4.5).
 
 All stages run with one BLAS thread (small products), but for the searches over every
-vertex at the final size, which take the caller's threads (``cores``); the source's own
-reflection is sought in a second process while the hypotheses are refined, when the caller
-allows two cores (``benchmarks/matching_peers.py`` for the times). The matcher sees only
+vertex at the final size, which take the caller's threads (``cores``). When the caller allows
+two cores, a second process takes one shape's own parts (spread sample, descriptors,
+orientation operators), then the source's own reflection while the hypotheses are refined,
+then half the orientation candidates (``benchmarks/matching_peers.py`` for the times); the
+result is the same on one core. The matcher sees only
 arrays (``Embedding``: eigenvectors, eigenvalues, inner product; and optionally the two
 triangle meshes, for step 4), so the spectral baseline and a learned metric's embeddings go
 through the same code.
@@ -488,8 +490,21 @@ def _match_details(
     # the first half of the target's own spread order, so that a shape matched to itself
     # stays exactly itself
     big = 2 * samples
-    order_s = spread_sample(_spread_points(source, source_surface), big)
-    order_t = spread_sample(_spread_points(target, target_surface), big)
+    use_wks = source_descriptors is None and wks and _has_spectrum(source) and _has_spectrum(target)
+    fs = ft = None
+    if source_descriptors is not None:
+        fs = _check_descriptors(source_descriptors, source.n, "source")
+        ft = _check_descriptors(target_descriptors, target.n, "target")
+        if fs.shape[1] != ft.shape[1]:
+            raise InvalidInputError(
+                f"the shapes have {fs.shape[1]} and {ft.shape[1]} descriptors; they should pair"
+            )
+    # each shape's own parts, the two shapes at once on two cores when the caller allows them
+    (order_s, fs, source_ops), (order_t, ft, target_ops) = cores.both(
+        lambda: _shape_parts(source_input, source, source_surface, fs, use_wks, big),
+        lambda: _shape_parts(target_input, target, target_surface, ft, use_wks, big),
+    )
+    operators = None if source_ops is None else (source_ops, target_ops)
     columns, rows = order_s[:samples], order_t[: max(samples // 2, 1)]
     if len(rows) < 4 * k_orient:  # too few samples to fit C: use every vertex
         columns, rows = np.arange(source.n), np.arange(target.n)
@@ -506,20 +521,8 @@ def _match_details(
         else contextlib.nullcontext()
     )
     with own_reflection as reflection:
-        hypotheses, oriented_hypotheses, operators = _hypotheses(
-            source,
-            target,
-            source_input,
-            target_input,
-            initial_map,
-            source_descriptors,
-            target_descriptors,
-            sign_search,
-            k_select,
-            wks,
-            commutativity,
-            source_surface,
-            target_surface,
+        hypotheses, oriented_hypotheses = _hypotheses(
+            source, target, initial_map, fs, ft, operators, sign_search, k_select, commutativity
         )
         stages.operators = operators
 
@@ -543,7 +546,7 @@ def _match_details(
                 best,
                 source_surface,
                 target_surface,
-                reflection.result,
+                reflection,
             )
     seconds["orientation"] = time.perf_counter() - started
     started = time.perf_counter()
@@ -555,24 +558,27 @@ def _match_details(
     return Correspondence(final, verdict, agreement, candidates, seconds)
 
 
-def _hypotheses(
-    source,
-    target,
-    source_input,
-    target_input,
-    initial_map,
-    source_descriptors,
-    target_descriptors,
-    sign_search,
-    k_select,
-    wks,
-    commutativity,
-    source_surface,
-    target_surface,
-):
-    """(hypotheses, indices of the oriented ones, orientation operators or None) of the
-    module notes' step 1; a hypothesis is (starting size, functional map or None, point map
-    or None), on the unit-area embeddings ``source``, ``target``."""
+def _shape_parts(embedding, unit, shape, descriptors, use_wks, big):
+    """One shape's own parts of the matcher: (its first ``big`` vertices in spread order,
+    its descriptors, or None, and its orientation operators, or None without a surface or
+    descriptors). ``unit``: the embedding at unit area; ``use_wks``: descriptors are the
+    ``wave_kernel_signature`` of ``embedding``."""
+    order = spread_sample(_spread_points(unit, shape), big)
+    if use_wks:
+        descriptors = wave_kernel_signature(embedding)
+    operators = None
+    if descriptors is not None and shape is not None:
+        chosen = _sample(descriptors.shape[1], ORIENTED_DESCRIPTORS)  # evenly spaced columns
+        size = max(ORIENTED_SIZES)
+        operators = orientation_operators(shape, unit.basis[:, :size], descriptors[:, chosen])
+    return order, descriptors, operators
+
+
+def _hypotheses(source, target, initial_map, fs, ft, operators, sign_search, k_select, comm):
+    """(hypotheses, indices of the oriented ones) of the module notes' step 1; a hypothesis is
+    (starting size, functional map or None, point map or None), on the unit-area embeddings
+    ``source``, ``target``; ``fs``, ``ft``: paired descriptors or None; ``operators``: the
+    shapes' orientation operators or None; ``comm``: the commutativity weight."""
     m = min(source.m, target.m)
     hypotheses = [
         (sign_search, np.diag(signs), None)
@@ -580,45 +586,21 @@ def _hypotheses(
         if sign_search > 0
     ]
     oriented_hypotheses = []  # their indices
-    operators = None
     if initial_map is not None:
         hypotheses.append((1, None, _check_map(initial_map, target.n, source.n)))
-    if source_descriptors is None and wks and _has_spectrum(source) and _has_spectrum(target):
-        source_descriptors = wave_kernel_signature(source_input)
-        target_descriptors = wave_kernel_signature(target_input)
-    if source_descriptors is not None:
-        fs = _check_descriptors(source_descriptors, source.n, "source")
-        ft = _check_descriptors(target_descriptors, target.n, "target")
-        if fs.shape[1] != ft.shape[1]:
-            raise InvalidInputError(
-                f"the shapes have {fs.shape[1]} and {ft.shape[1]} descriptors; they should pair"
-            )
+    if fs is not None:
         k = min(DEFAULT_DESCRIPTOR_SIZE, k_select)
-        hypotheses.append((k, functional_map(source, target, fs, ft, k, commutativity), None))
-        if source_surface is not None:  # maps that keep the orientation, finished always
-            size = max(ORIENTED_SIZES)
-            chosen = _sample(fs.shape[1], ORIENTED_DESCRIPTORS)  # evenly spaced columns
-            operators = (
-                orientation_operators(source_surface, source.basis[:, :size], fs[:, chosen]),
-                orientation_operators(target_surface, target.basis[:, :size], ft[:, chosen]),
-            )
+        hypotheses.append((k, functional_map(source, target, fs, ft, k, comm), None))
+        if operators is not None:  # maps that keep the orientation, finished always
+            chosen = _sample(fs.shape[1], ORIENTED_DESCRIPTORS)
+            gs, gt = fs[:, chosen], ft[:, chosen]
             for k in (k for k in ORIENTED_SIZES if k <= m):
-                C = functional_map(
-                    source,
-                    target,
-                    fs[:, chosen],
-                    ft[:, chosen],
-                    k,
-                    commutativity,
-                    operators,
-                    ORIENTED_WEIGHT,
-                )
+                C = functional_map(source, target, gs, gt, k, comm, operators, ORIENTED_WEIGHT)
                 oriented_hypotheses.append(len(hypotheses))
                 hypotheses.append((k, C, None))
     if not hypotheses:
         raise InvalidInputError("sign_search = 0 needs an initial map or descriptors")
-
-    return hypotheses, oriented_hypotheses, operators
+    return hypotheses, oriented_hypotheses
 
 
 def _agreement(p2p: np.ndarray, source_surface: Surface, target_surface: Surface) -> float:
@@ -629,8 +611,9 @@ def _oriented(stages, refined, order, oriented, best, source_surface, target_sur
     """(sampled map, verdict, candidates): of the finished candidates (module notes, step 4),
     the one that keeps the orientation with the least area distortion times commutator
     (``oriented``: the indices of the oriented descriptor maps in ``refined``, finished
-    whatever their rank). ``reflection()``
-    gives ``_self_reflection``'s map, asked for only when a candidate is a mirror image."""
+    whatever their rank). ``reflection`` (a ``cores.Later``) gives ``_self_reflection``'s
+    map, asked for only when a candidate is a mirror image. The candidates are finished on
+    two cores when the caller allows them and the reflection is already found."""
 
     def agreement(sampled: np.ndarray) -> float:
         return _agreement(stages.upsampled(sampled), source_surface, target_surface)
@@ -640,19 +623,32 @@ def _oriented(stages, refined, order, oriented, best, source_surface, target_sur
         *order[1:ORIENTATION_TRIES],
         *(i for i in oriented if i not in order[:ORIENTATION_TRIES]),
     ]
-    finals = [best, *(stages.finish(refined[i]) for i in tried)]
+    starts = [refined[i] for i in tried]
     C = _fit(source, target, best, rows, stages.k_select)
     for j in range(stages.k_select):  # the best map with one source eigenvector's sign flipped
         flipped = C.copy()
         flipped[:, j] *= -1
-        start = nearest_rows(source, flipped, target.basis[rows, : stages.k_select], columns)[1]
-        finals.append(stages.finish(start))
+        starts.append(
+            nearest_rows(source, flipped, target.basis[rows, : stages.k_select], columns)[1]
+        )
+
+    def finished(start: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        sampled = stages.finish(start)
+        return sampled, stages.upsampled(sampled)
+
+    if reflection.forked:  # its end frees the second core for the candidates
+        with contextlib.suppress(Exception):  # its error, if any, is raised where it is used
+            reflection.result()
+    done = cores.mapped(finished, starts)  # on two cores when there are two
+    for sampled, full in done:
+        stages.remember(sampled, full)
+    finals = [best, *(sampled for sampled, _ in done)]
     finals = list({p2p.tobytes(): p2p for p2p in finals}.values())  # many candidates agree
     scores = [agreement(p2p) for p2p in finals]
     undone = len(finals)
     mirrored = [p2p for p2p, a in zip(finals, scores, strict=True) if a < -KEEPS_ORIENTATION]
     if mirrored:  # undo mirror images by the source's own reflection
-        own = reflection()
+        own = reflection.result()
         if own is not None:
             for p2p in mirrored:
                 k = stages.k_orient
@@ -684,6 +680,7 @@ class _Stages:
         self.rows, self.columns = rows, columns
         self.k_select, self.k_orient, self.k_final, self.step = k_select, k_orient, k_final, step
         self._cells = None
+        self._upsampled: dict[bytes, np.ndarray] = {}  # sampled map's bytes -> ``upsampled``
         self.operators = None  # (source, target) orientation operators, with surfaces
 
     def refine(self, starts) -> tuple[list[np.ndarray], list[int]]:
@@ -718,10 +715,18 @@ class _Stages:
 
     def upsampled(self, sampled: np.ndarray) -> np.ndarray:
         """(n_target,) every target vertex onto the source sample, through the sampled map's
-        functional map of size ``k_orient``."""
-        k = self.k_orient
-        C = _fit(self.source, self.target, sampled, self.rows, k)
-        return nearest_rows(self.source, C, self.target.basis[:, :k], self.columns)[1]
+        functional map of size ``k_orient`` (kept: each candidate is asked for twice)."""
+        key = sampled.tobytes()
+        if key not in self._upsampled:
+            k = self.k_orient
+            C = _fit(self.source, self.target, sampled, self.rows, k)
+            full = nearest_rows(self.source, C, self.target.basis[:, :k], self.columns)[1]
+            self._upsampled[key] = full
+        return self._upsampled[key]
+
+    def remember(self, sampled: np.ndarray, full: np.ndarray) -> None:
+        """Keep ``upsampled(sampled)``, computed in another process."""
+        self._upsampled[sampled.tobytes()] = full
 
     def complete(self, sampled: np.ndarray) -> np.ndarray:
         """(n_target,) map: the sampled map carried to the wider sample at ``k_orient``,

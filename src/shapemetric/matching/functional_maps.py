@@ -93,18 +93,24 @@ def functional_map(
 
 def _brute(points: np.ndarray, queries: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """(squared distances, ids) of each query's nearest point: one single-precision matrix
-    product per block (ids from float32 dot products; distances recomputed in float64)."""
+    product per block (ids from float32 dot products; distances recomputed in float64).
+
+    A block's ``|p|^2 - 2 q.p`` is written into one reused buffer, the factor -2 taken into
+    the queries (exact: a power of two), so that a block costs the product, one addition and
+    the argmin."""
     p32 = points.astype(np.float32)
     squares = np.einsum("ij,ij->i", p32, p32)
     ids = np.empty(len(queries), dtype=np.int64)
     block = max(1, BLOCK // max(len(points), 1))
+    buffer = np.empty((min(block, len(queries)), len(points)), dtype=np.float32)
     large = points.size * len(queries) > LARGE_SEARCH
     with cores.large_product() if large else nullcontext():
         for start in range(0, len(queries), block):
             q = queries[start : start + block].astype(np.float32)
-            d = q @ p32.T
-            d *= -2.0
-            d += squares[None, :]
+            q *= -2.0
+            d = buffer[: len(q)]
+            np.matmul(q, p32.T, out=d)
+            d += squares
             ids[start : start + block] = np.argmin(d, axis=1)
     step = points[ids] - queries
     return np.einsum("ij,ij->i", step, step), ids
