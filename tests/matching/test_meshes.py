@@ -138,3 +138,40 @@ def test_two_cores_and_one_give_the_same_map(sphere, monkeypatch):
         assert forks == [True] * 4 + [False] * 4
     np.testing.assert_array_equal(two.map, one.map)
     assert (two.orientation, two.agreement) == (one.orientation, one.agreement)
+
+
+def test_a_second_embedding_is_taken_on_the_matched_piece_in_the_units_given(sphere):
+    """``second`` gets each matched piece (an extra piece dropped, the target 50 times larger)
+    in the units given; its embedding, orthonormal in those units' areas, is rescaled to the
+    unit-area piece (else the joint refinement refuses it) and the map stays exact."""
+    vertices, faces = sphere
+    rng = np.random.default_rng(2)
+    perm = rng.permutation(len(vertices))
+    moved = 50.0 * (vertices @ random_rotation(5).T)[perm]
+    moved_faces = np.argsort(perm)[faces]
+    extra = np.r_[moved, moved[:3] + 500.0]  # a second, small piece
+    calls = []
+
+    def second(piece_vertices, piece_faces):
+        calls.append(len(piece_vertices))
+        return mesh_embedding(piece_vertices, piece_faces, m=12)
+
+    found = match_meshes(
+        vertices, faces, extra, np.r_[moved_faces, [[642, 643, 644]]], m=40, second=second
+    )
+    assert calls == [len(vertices), len(vertices)]  # the largest pieces only
+    assert "joint" in found.seconds
+    assert (found.map[:642] == perm).mean() > 0.99
+    plain = match_meshes(vertices, faces, extra, np.r_[moved_faces, [[642, 643, 644]]], m=40)
+    assert (found.map == plain.map).mean() > 0.99
+
+
+def test_a_second_embedding_of_the_wrong_size_is_one_clear_line(sphere):
+    vertices, faces = sphere
+
+    def finer(piece_vertices, piece_faces):  # an embedding of another mesh: more rows
+        return mesh_embedding(*trimesh.remesh.subdivide(piece_vertices, piece_faces), m=5)
+
+    with pytest.raises(InvalidInputError, match="second source embedding") as info:
+        match_meshes(vertices, faces, vertices, faces, m=40, second=finer)
+    assert "\n" not in str(info.value)

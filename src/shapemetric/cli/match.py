@@ -7,6 +7,7 @@ the thesis' §4.4.5 (``--learned-only``: alone).
 
 from __future__ import annotations
 
+import dataclasses
 import json
 from pathlib import Path
 
@@ -148,11 +149,23 @@ def match_job(inputs, outputs, settings) -> dict:
     }
 
 
+def _reduced_learned(shapes) -> tuple[str, ...]:
+    """A note for each shape whose learned metric is built on a reduced basis."""
+    from shapemetric.learned.embedding import MAX_VERTICES
+    from shapemetric.matching.embedding import REDUCED_SAMPLES
+
+    return tuple(
+        f"{name}: {len(shape.vertices):,} vertices; the learned metric was built on "
+        f"{REDUCED_SAMPLES:,} of them and blended to the others"
+        for name, shape in zip(("source", "target"), shapes, strict=True)
+        if len(shape.vertices) > MAX_VERTICES
+    )
+
+
 def _correspond(args, inputs, learned):
     """The shapes of two files, the map between them, and how it was found (a
     ``matching.meshes.MeshMatch``: orientation verdict, timings, notes)."""
     from shapemetric.errors import InvalidInputError
-    from shapemetric.matching.embedding import mesh_embedding
     from shapemetric.mesh import load_shape
 
     shapes = [load_shape(path) for path in inputs]
@@ -160,9 +173,16 @@ def _correspond(args, inputs, learned):
         if shape.faces is None:
             raise InvalidInputError(f"{path}: matching needs a triangle mesh, not a point cloud")
         common.check_dimension(args.m, path, len(shape.vertices))
-    if learned is None:
+    if not args.learned_only:
         from shapemetric.matching.embedding import DEFAULT_DIMENSION, ZOOMOUT_DIMENSION
         from shapemetric.matching.meshes import match_meshes
+
+        second = None
+        if learned is not None:  # beside the spectral embeddings, on the pieces matched
+            from shapemetric.mesh.validate import validate_shape
+
+            def second(vertices, faces):
+                return learned(validate_shape(vertices, faces), alone=False)
 
         found = match_meshes(
             shapes[0].vertices,
@@ -172,30 +192,28 @@ def _correspond(args, inputs, learned):
             m=ZOOMOUT_DIMENSION if args.m == DEFAULT_DIMENSION else args.m,  # --m as given
             oriented=not args.intrinsic,
             progress=common.progress(args),
+            second=second,
+            second_weight=args.weight,
         )
-        return shapes, found.map, found
+        if learned is None:
+            return shapes, found.map, found
+        notes = found.notes + _reduced_learned(shapes)
+        return shapes, found.map, dataclasses.replace(found, notes=notes, reduced=bool(notes))
     import time
 
-    from shapemetric.learned.embedding import MAX_VERTICES
     from shapemetric.matching.correspond import match_details
-    from shapemetric.matching.embedding import REDUCED_SAMPLES
     from shapemetric.matching.meshes import MeshMatch
     from shapemetric.progress import progress_bar
 
     started = time.perf_counter()
     # the learned metric's embeddings are the long part (a minute for two 5k-vertex meshes)
-    steps = [(s, alone) for alone in ([True] if args.learned_only else [False]) for s in shapes]
     embedded = []
-    with progress_bar(len(steps), "learned embeddings", common.progress(args), "shape") as bar:
-        for shape, alone in steps:
-            embedded.append(learned(shape, alone=alone))
+    with progress_bar(2, "learned embeddings", common.progress(args), "shape") as bar:
+        for shape in shapes:
+            embedded.append(learned(shape, alone=True))
             bar.update(1)
     options = {}
-    if args.learned_only:
-        source, target = embedded
-    else:
-        source, target = (mesh_embedding(s.vertices, s.faces, m=args.m) for s in shapes)
-        options.update(source_extra=embedded[0], target_extra=embedded[1], extra_weight=args.weight)
+    source, target = embedded
     embedding_seconds = time.perf_counter() - started
     if not args.intrinsic:
         from shapemetric.matching.orientation import surface
@@ -208,12 +226,7 @@ def _correspond(args, inputs, learned):
             except InvalidInputError as error:
                 raise InvalidInputError(f"{path}: {error} (match with --intrinsic)") from None
     found = match_details(source, target, **options)
-    notes = tuple(
-        f"{name}: {len(shape.vertices):,} vertices; the learned metric was built on "
-        f"{REDUCED_SAMPLES:,} of them and blended to the others"
-        for name, shape in zip(("source", "target"), shapes, strict=True)
-        if len(shape.vertices) > MAX_VERTICES
-    )
+    notes = _reduced_learned(shapes)
     seconds = {"embedding": embedding_seconds, **found.seconds}
     seconds["total"] = time.perf_counter() - started
     return (

@@ -395,8 +395,8 @@ def match_details(source, target, **options) -> Correspondence:
         Both or neither: a second pair of embeddings of the same vertices, orthonormal in the
         same inner product as the first (a learned metric's, beside the spectral ones; plain
         arrays only beside plain arrays), in which the final map is refined jointly with the
-        first ``min(k_final, q)`` eigenvectors, with weight ``extra_weight`` (module notes,
-        step 6; ``joint.joint_refine``).
+        first ``k_final`` eigenvectors, with weight ``extra_weight`` (module notes, step 6;
+        ``joint.joint_refine``).
 
     Returns
     -------
@@ -467,11 +467,10 @@ def _match_details(
             source_surface=source_surface,
             target_surface=target_surface,
         )
-        k = min(k_final, source_extra.m, target_extra.m)
         start = time.perf_counter()
         refined = joint_refine(
-            source.truncated(k),
-            target.truncated(k),
+            source.truncated(k_final),
+            target.truncated(k_final),
             found.map,
             source_extra,
             target_extra,

@@ -15,6 +15,9 @@
 4. **Orientation.** With ``oriented`` (the default) the meshes' orientation tells a map from
    its mirror image; a surface whose orientation is undefined (open and flat, or
    inconsistently wound) is one clear error, naming ``--intrinsic``.
+5. **Second embeddings.** With ``second`` (a learned metric's embeddings, ``match --model``),
+   each matched piece's second embedding, rescaled to the piece's unit area, refines the
+   final map beside the spectral one (``correspond.match_details``' step 6).
 """
 
 from __future__ import annotations
@@ -37,6 +40,7 @@ from shapemetric.matching.embedding import (
     mesh_embedding,
     reduced_mesh_embedding,
 )
+from shapemetric.matching.joint import DEFAULT_WEIGHT
 
 
 @dataclass(frozen=True)
@@ -118,7 +122,17 @@ def _prepare(vertices, faces, name: str):
         ).sum()
     )
     points = (points - points.mean(axis=0)) / np.sqrt(area)  # unit area
-    return shape.vertices, keep, points, piece_faces, notes
+    return shape.vertices, keep, points, piece_faces, notes, area
+
+
+def _at_unit_area(embedding: Embedding, area: float, n: int, name: str) -> Embedding:
+    """A piece's second embedding (orthonormal in its vertex areas, in the units given) for
+    the piece scaled to unit area, where the spectral embedding lives."""
+    if not isinstance(embedding, Embedding) or embedding.n != n:
+        raise InvalidInputError(f"the second {name} embedding should be an Embedding of {n} rows")
+    return Embedding(
+        embedding.basis * np.sqrt(area), embedding.eigenvalues * area, embedding.mass / area
+    )
 
 
 def match_meshes(
@@ -131,6 +145,8 @@ def match_meshes(
     oriented: bool = True,
     large: int = LARGE_MESH,
     progress: bool = False,
+    second=None,
+    second_weight: float = DEFAULT_WEIGHT,
 ) -> MeshMatch:
     """For each target vertex, the source vertex it corresponds to (module notes).
 
@@ -147,6 +163,13 @@ def match_meshes(
         Vertices above which a mesh is embedded through the reduced basis.
     progress : bool
         Show the stages on stderr (a bar on a terminal).
+    second : callable, optional
+        ``second(vertices, faces) -> Embedding``: a second embedding of a matched piece (its
+        vertices in the units given, its faces renumbered onto them), orthonormal in the
+        piece's vertex areas (``learned.embedding.learned_embedding``'s). The final map is
+        refined in both (module notes, step 5).
+    second_weight : float >= 0
+        The second embedding's weight (``joint.joint_refine``).
 
     Returns
     -------
@@ -162,18 +185,27 @@ def match_meshes(
     ]
     notes = [note for p in prepared for note in p[4]]
     reduced = any(len(p[1]) > large for p in prepared)
-    for _, keep, _, _, _ in prepared:
+    for _, keep, _, _, _, _ in prepared:
         if len(keep) < m + 2:
             raise InvalidInputError(
                 f"a mesh of {len(keep)} vertices is too small for {m} eigenvectors"
             )
 
     def embed(piece) -> Embedding:
-        _, keep, points, faces, _ = piece
+        _, keep, points, faces, _, _ = piece
         if len(keep) > large:
             return reduced_mesh_embedding(points, faces, m, REDUCED_SAMPLES)
         return mesh_embedding(points, faces, m=m)
 
+    options = {}
+    if second is not None:  # the long part when learned (minutes for large meshes): first
+        with progress_bar(2, "second embeddings", progress, unit="shape") as bar:
+            for key, (vertices, keep, _, faces, _, area), name in zip(
+                ("source_extra", "target_extra"), prepared, ("source", "target"), strict=True
+            ):
+                options[key] = _at_unit_area(second(vertices[keep], faces), area, len(keep), name)
+                bar.update(1)
+        options["extra_weight"] = second_weight
     with (
         cores.small_products(),  # small products: threads only spin
         progress_bar(4, "matching", progress, unit="stage") as bar,
@@ -182,9 +214,8 @@ def match_meshes(
         embeddings = list(cores.both(lambda: embed(prepared[0]), lambda: embed(prepared[1])))
         bar.update(2)
         embedded = time.perf_counter()
-        options = {}
         if oriented:
-            for key, (_, _, points, faces, _), name in zip(
+            for key, (_, _, points, faces, _, _), name in zip(
                 ("source_surface", "target_surface"), prepared, ("source", "target"), strict=True
             ):
                 try:
