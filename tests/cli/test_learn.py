@@ -233,7 +233,7 @@ def test_evaluate_matching_learned_against_spectral(data, tmp_path):
     from shapemetric.learned.embedding import ALONE_THETA, LEARNED_THETA
 
     assert list(results) == [  # each use of the learned embeddings at its own default theta
-        "spectral, m = 30",
+        "spectral, m = 120",
         f"learned alone, theta = {ALONE_THETA:g}",
         f"spectral + learned, theta = {LEARNED_THETA:g}, weight = 1",
     ]

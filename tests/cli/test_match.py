@@ -89,7 +89,7 @@ def test_evaluate_matching_on_a_small_faust_layout(tmp_path, capsys):
     )
     assert code == 0, capsys.readouterr().err
     results = json.loads((tmp_path / "out" / "matching.json").read_text())
-    assert results["methods"]["spectral, m = 30"]["summary"]["mean_error"] == 0.0
+    assert results["methods"]["spectral, m = 120"]["summary"]["mean_error"] == 0.0
     assert (tmp_path / "out" / "matching.md").exists() and (
         tmp_path / "out" / "matching.png"
     ).exists()

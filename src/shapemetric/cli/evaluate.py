@@ -224,13 +224,16 @@ def run_matching(args) -> int:
         write_json,
         write_markdown,
     )
+    from shapemetric.matching.embedding import DEFAULT_DIMENSION, ZOOMOUT_DIMENSION
 
     directory = common.datasets(args.dataset, ("faust",))["faust"]
     out = common.out_folder(args.out, force=args.force)
     pairs = read_pairs(args.pairs or directory)[:: args.every][: args.limit]
     learned = common.learned_embedder(args)
+    # as `match` does: --m left at its default, the spectral matcher takes its own size
+    m = ZOOMOUT_DIMENSION if args.m == DEFAULT_DIMENSION else args.m
     # label: (embedding, second embedding refined beside it)
-    runs = {f"spectral, m = {args.m}": (None, None)}
+    runs = {f"spectral, m = {m}": (None, None)}
     if learned is not None:
         runs[f"learned alone, theta = {common.theta(args, True):g}"] = (
             lambda shape: learned(shape, alone=True),
@@ -247,7 +250,7 @@ def run_matching(args) -> int:
         results[label] = evaluate_faust(
             directory,
             pairs,
-            m=args.m,
+            m=m,
             progress=common.progress(args),
             embed=embed,
             orientation=not args.intrinsic,

@@ -373,36 +373,55 @@ def evaluate_faust(
     """Match every (source, target) pair of a FAUST folder and score it by the Princeton
     protocol, also against the mirror truth where the data have it; `evaluate_pairs`'s dict.
 
-    ``embed(shape) -> Embedding`` (a validated ``mesh.Shape``) gives each shape's embedding;
-    None for the spectral one (``mesh_embedding`` with ``m`` eigenvectors). ``orientation``:
-    the matcher also gets the surfaces, to tell maps from their mirror images (``match``);
-    False for intrinsic matching only. ``extra(shape) -> Embedding``: a second embedding
-    (a learned metric's), in which each map is refined beside the first with weight
-    ``extra_weight`` (``match``'s step 6; None for ``joint.DEFAULT_WEIGHT``). Each shape is
-    read and embedded once; with the spectral embedding a pair costs about 1 s on a 2-core
-    CPU, 5 s with the orientation test.
+    With ``embed`` None, each pair is matched as ``shapemetric match`` matches it
+    (``matching.meshes.match_meshes`` with ``m`` eigenfunctions; about 2 s a pair on a 2-core
+    CPU). ``embed(shape) -> Embedding`` (a validated ``mesh.Shape``) gives each shape's
+    embedding instead (a learned metric's alone), matched by ``correspond.match``.
+    ``orientation``: the matcher also gets the surfaces, to tell maps from their mirror
+    images; False for intrinsic matching only. ``extra(shape) -> Embedding``: a second
+    embedding (a learned metric's), in which each map is refined beside the first with weight
+    ``extra_weight`` (None for ``joint.DEFAULT_WEIGHT``). Each shape is read, and embedded by
+    ``embed`` and ``extra``, once.
     """
     import time
 
     from shapemetric.datasets.faust import ground_truth_points, read_faust_shape
     from shapemetric.matching.correspond import match
-    from shapemetric.matching.embedding import mesh_embedding
     from shapemetric.matching.joint import DEFAULT_WEIGHT
+    from shapemetric.matching.meshes import match_meshes
     from shapemetric.matching.orientation import surface
     from shapemetric.mesh.validate import validate_shape
     from shapemetric.progress import progress_bar
 
-    if embed is None:
-
-        def embed(shape):
-            return mesh_embedding(shape.vertices, shape.faces, m=m)
-
+    weight = DEFAULT_WEIGHT if extra_weight is None else extra_weight
     shapes, embeddings, surfaces, extras, cases = {}, {}, {}, {}, []
+    by_vertices = {}  # a matched piece's vertices -> its second embedding
+
+    def second(vertices, faces):
+        key = vertices.tobytes()
+        if key not in by_vertices:
+            by_vertices[key] = extra(validate_shape(vertices, faces))
+        return by_vertices[key]
+
+    def spectral(source, target):
+        return match_meshes(
+            shapes[source].vertices,
+            shapes[source].faces,
+            shapes[target].vertices,
+            shapes[target].faces,
+            m=m,
+            oriented=orientation,
+            second=None if extra is None else second,
+            second_weight=weight,
+        ).map
+
     with progress_bar(len(pairs), "pairs", progress, unit="pair") as bar:
         for source, target in pairs:
             for name in (source, target):
                 if name not in shapes:
                     shapes[name] = read_faust_shape(directory, name)
+                    if embed is None:
+                        continue
                     shape = validate_shape(shapes[name].vertices, shapes[name].faces)
                     embeddings[name] = embed(shape)
                     if extra is not None:
@@ -410,16 +429,20 @@ def evaluate_faust(
                     if orientation:
                         surfaces[name] = surface(shape.vertices, shape.faces)
             started = time.perf_counter()
-            options = {}
-            if orientation:
-                options = {"source_surface": surfaces[source], "target_surface": surfaces[target]}
-            if extra is not None:
-                options.update(
-                    source_extra=extras[source],
-                    target_extra=extras[target],
-                    extra_weight=DEFAULT_WEIGHT if extra_weight is None else extra_weight,
-                )
-            predicted = match(embeddings[source], embeddings[target], **options)
+            if embed is None:
+                predicted = spectral(source, target)
+            else:
+                options = {}
+                if orientation:
+                    options = {
+                        "source_surface": surfaces[source],
+                        "target_surface": surfaces[target],
+                    }
+                if extra is not None:
+                    options["source_extra"] = extras[source]
+                    options["target_extra"] = extras[target]
+                    options["extra_weight"] = weight
+                predicted = match(embeddings[source], embeddings[target], **options)
             seconds = time.perf_counter() - started
             target_points, source_points = ground_truth_points(shapes[source], shapes[target])
             mirror = None  # the mirror truth, where the data set has it (FAUST: .sym.vts)
