@@ -21,10 +21,13 @@ Run from the repository root (``make learned-matching``)::
 3. ``held_out_base`` and ``held_out``: the first ``--pairs`` test pairs of two different
    held-out people (7-9, ``matching_peers.held_out_pairs``), each method through
    ``evaluate.matching.evaluate_faust`` (Princeton protocol, orientation test on, one scorer
-   for all): spectral alone; spectral + the untrained control (all-zero metric) at its theta
-   and weight (chosen on training pairs by the learned-metric benchmark: the library
-   defaults); spectral + the bundled model at the library defaults; spectral + the
-   fine-tuned model at its chosen setting; each learned metric's embeddings alone. Run
+   for all; the spectral map is ``shapemetric match``'s, ``matching.meshes.match_meshes``
+   with its 120 eigenfunctions, and a learned metric's embeddings refine it as
+   ``match --model`` does): spectral alone; spectral + the untrained control (all-zero
+   metric) at its theta and weight (chosen on training pairs by the learned-metric
+   benchmark: the library defaults); spectral + the bundled model at the library defaults;
+   spectral + the fine-tuned model at its chosen setting; each learned metric's embeddings
+   alone. Run
    once; nothing is chosen here. ``held_out_base`` holds the methods that do not depend on
    the fine-tuned model (it is kept when ``train`` reruns), ``held_out`` the fine-tuned
    model's.
@@ -59,6 +62,7 @@ import pages  # noqa: E402
 from matching_peers import held_out_pairs  # noqa: E402
 from shapemetric.learned.embedding import ALONE_THETA, LEARNED_THETA  # noqa: E402
 from shapemetric.learned.recipe import Recipe  # noqa: E402
+from shapemetric.matching.embedding import ZOOMOUT_DIMENSION  # noqa: E402
 from shapemetric.matching.joint import DEFAULT_WEIGHT  # noqa: E402
 
 PAGE = pages.PAGES["learned-matching"]
@@ -219,7 +223,9 @@ def _held_out(pairs: list, model: Path | None, chosen: dict | None) -> dict:
     load_start, started = _load(), time.perf_counter()
     methods = {}
     for label, (first, extra, w, setting) in runs.items():
-        result = evaluate_faust(lm.FAUST, pairs, m=lm.M, embed=first, extra=extra, extra_weight=w)
+        result = evaluate_faust(
+            lm.FAUST, pairs, m=ZOOMOUT_DIMENSION, embed=first, extra=extra, extra_weight=w
+        )
         s = result["summary"]
         methods[label] = {
             **setting,
@@ -365,7 +371,8 @@ def markdown(report: dict) -> str:
         "## Settings, chosen on FAUST pairs of training people",
         "",
         f"{len(sel['pairs'])} pairs of people 0-6; mean geodesic error of the fine-tuned "
-        "model's embeddings beside the spectral ones (theta, weight) and alone (weight '-').",
+        "model's embeddings beside the spectral ones (theta, weight) and alone (weight '-'), "
+        "with the 30 eigenvectors of the thesis' matcher (`learned_metric._selection`).",
         "",
         "| theta | weight | mean geodesic error | mirror allowed |",
         "|---:|---|---:|---:|",
@@ -386,8 +393,10 @@ def markdown(report: dict) -> str:
         "## Held-out people 7-9",
         "",
         f"The first {len(held['pairs'])} test pairs of two different held-out people "
-        "(`matching_peers.held_out_pairs`), Princeton protocol, orientation test on; change "
-        "against spectral + the untrained control. The bundled model and the control at the "
+        "(`matching_peers.held_out_pairs`), Princeton protocol, orientation test on; the "
+        "spectral map is `shapemetric match`'s (120 eigenfunctions), refined beside a learned "
+        "metric's embeddings as `match --model` does; change against spectral + the untrained "
+        "control. The bundled model and the control at the "
         "library defaults (theta and weight chosen on training pairs by the learned-metric "
         f"benchmark). Load average {held['load_start']} at the start, {held['load_end']} at "
         "the end.",
