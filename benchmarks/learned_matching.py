@@ -480,7 +480,7 @@ def main(argv=None) -> int:
     base = results.pop("held_out_base")
     results["held_out"]["methods"] = {**base["methods"], **results["held_out"]["methods"]}
     results["held_out"]["base"] = {k: base[k] for k in ("seconds", "load_start", "load_end")}
-    if set(STAGES) - chosen:
+    if set(STAGES) - set(chosen):
         record["note"] = (
             "the stages ran in separate invocations of the same model; this one ran "
             f"{', '.join(s for s in STAGES if s in chosen) or 'none'}"
