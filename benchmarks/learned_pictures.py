@@ -56,23 +56,27 @@ def correspondences(source, target, learned) -> dict:
     beside the spectral ones (``--model``), alone (``--learned-only``) and spectral only."""
     from shapemetric.learned.embedding import ALONE_THETA, LEARNED_THETA, learned_embedding
     from shapemetric.matching.correspond import match
-    from shapemetric.matching.embedding import DEFAULT_DIMENSION, mesh_embedding
-    from shapemetric.matching.joint import DEFAULT_WEIGHT
+    from shapemetric.matching.embedding import DEFAULT_DIMENSION
+    from shapemetric.matching.meshes import match_meshes
     from shapemetric.matching.orientation import surface
+    from shapemetric.mesh import validate_shape
 
-    shapes = (source, target)
+    def beside(vertices, faces):
+        shape = validate_shape(vertices, faces)
+        return learned_embedding(shape, learned, LEARNED_THETA, DEFAULT_DIMENSION)
+
+    meshes = (source.vertices, source.faces, target.vertices, target.faces)
     oriented = {
         "source_surface": surface(source.vertices, source.faces),
         "target_surface": surface(target.vertices, target.faces),
     }
-    spectral = [mesh_embedding(s.vertices, s.faces, m=DEFAULT_DIMENSION) for s in shapes]
-    beside = [learned_embedding(s, learned, LEARNED_THETA, DEFAULT_DIMENSION) for s in shapes]
-    alone = [learned_embedding(s, learned, ALONE_THETA, DEFAULT_DIMENSION) for s in shapes]
-    extra = {"source_extra": beside[0], "target_extra": beside[1], "extra_weight": DEFAULT_WEIGHT}
+    alone = [
+        learned_embedding(s, learned, ALONE_THETA, DEFAULT_DIMENSION) for s in (source, target)
+    ]
     return {
-        "spectral + learned": match(*spectral, **oriented, **extra),
+        "spectral + learned": match_meshes(*meshes, second=beside).map,
         "learned alone": match(*alone, **oriented),
-        "spectral": match(*spectral, **oriented),
+        "spectral": match_meshes(*meshes).map,
     }
 
 
