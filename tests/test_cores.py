@@ -113,29 +113,6 @@ def _a_result_never_asked_for_stops_its_child_and_counts_no_core():
     assert cores._children == 0
 
 
-def _a_finished_child_is_collected_without_waiting_and_frees_its_core():
-    _two_cores_or_skip()
-    with threadpool_limits(limits=2, user_api="blas"):
-        with cores.started(os.getpid) as later:
-            assert later.forked and cores.allowed() == 1
-            deadline = time.monotonic() + 30
-            while not later.ready():
-                assert time.monotonic() < deadline, "the child never finished"
-                time.sleep(0.01)
-            assert cores.allowed() == 2  # collected: its core is free again
-            assert later.result() != os.getpid()
-
-
-def _a_slow_child_is_not_ready_and_ready_does_not_wait():
-    _two_cores_or_skip()
-    with threadpool_limits(limits=2, user_api="blas"):
-        with cores.started(lambda: time.sleep(60)) as later:
-            began = time.monotonic()
-            assert not later.ready()
-            assert time.monotonic() - began < 1
-            assert cores.allowed() == 1
-
-
 def _mapped_gives_the_list_in_order_with_the_later_half_in_a_child():
     _two_cores_or_skip()
     with threadpool_limits(limits=2, user_api="blas"):
@@ -152,14 +129,6 @@ def test_mapped_on_one_core_is_the_plain_list():
         found = cores.mapped(lambda x: (x + 1, os.getpid()), [3, 1, 2])
     assert found == [(4, os.getpid()), (2, os.getpid()), (3, os.getpid())]
     assert cores.mapped(lambda x: x, []) == []
-
-
-def test_a_call_not_forked_is_ready_only_once_asked_for():
-    with threadpool_limits(limits=1, user_api="blas"):
-        with cores.started(lambda: 5) as later:
-            assert not later.ready()
-            assert later.result() == 5
-            assert later.ready()
 
 
 def test_without_a_fork_a_result_never_asked_for_is_never_computed():
@@ -184,14 +153,6 @@ def test_a_child_that_dies_is_one_clear_error():
 
 def test_a_result_never_asked_for_stops_its_child_and_counts_no_core():
     _in_a_fresh_process(_a_result_never_asked_for_stops_its_child_and_counts_no_core)
-
-
-def test_a_finished_child_is_collected_without_waiting_and_frees_its_core():
-    _in_a_fresh_process(_a_finished_child_is_collected_without_waiting_and_frees_its_core)
-
-
-def test_a_slow_child_is_not_ready_and_ready_does_not_wait():
-    _in_a_fresh_process(_a_slow_child_is_not_ready_and_ready_does_not_wait)
 
 
 def test_mapped_gives_the_list_in_order_with_the_later_half_in_a_child():

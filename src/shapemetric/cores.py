@@ -137,13 +137,6 @@ class Later:
             raise self._error
         return self._value
 
-    def ready(self) -> bool:
-        """Whether the result is in, without waiting: a child that has finished is collected
-        here, which frees its core (``allowed``). A call not forked is ready once asked for."""
-        if not self._done and self._child is not None and self._receive.poll():
-            self._collect()
-        return self._done
-
     def _collect(self) -> None:
         """Wait for the child's outcome (value or error), then stop it."""
         try:
