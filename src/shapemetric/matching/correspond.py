@@ -53,10 +53,9 @@ vertex at the final size, which take the caller's threads (``cores``). When the 
 two cores, a second process takes one shape's own parts (spread sample, descriptors,
 orientation operators), then the source's own reflection while the hypotheses are refined,
 then half the orientation candidates (``benchmarks/matching_peers.py`` for the times); the
-result is the same on one core. The matcher sees only
-arrays (``Embedding``: eigenvectors, eigenvalues, inner product; and optionally the two
-triangle meshes, for step 4), so the spectral baseline and a learned metric's embeddings go
-through the same code.
+result is the same on one core. The matcher sees only arrays (``Embedding``: eigenvectors,
+eigenvalues, inner product; and optionally the two triangle meshes, for step 4), so the
+spectral baseline and a learned metric's embeddings go through the same code.
 """
 
 from __future__ import annotations
