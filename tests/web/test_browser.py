@@ -443,17 +443,26 @@ PNG_OF_IMAGE = """(id) => {
 }"""
 
 
+#: the camera result as PNG once a frame newer than ``after`` with these weights is shown and
+#: loaded; checked and read in one step, since the next frame may replace the image between two
+CAMERA_FRAME_WITH = (
+    "([weights, after]) => { const img = document.getElementById('camera-result');"
+    " if (!(Number(img.dataset.frames) > after"
+    " && img.dataset.weights === JSON.stringify(weights)"
+    " && img.complete && img.naturalWidth > 0)) return false;"
+    f" return ({PNG_OF_IMAGE})('camera-result'); }}"
+)
+
+
 def camera_frame_with(page, weights: dict) -> np.ndarray:
     """The next camera frame shown that was beautified with these weights."""
-    page.wait_for_function(
-        "([weights, after]) => { const img = document.getElementById('camera-result');"
-        " return Number(img.dataset.frames) > after"
-        " && img.dataset.weights === JSON.stringify(weights); }",
-        arg=[weights, int(page.locator("#camera-result").get_attribute("data-frames") or 0)],
-    )
     import base64
 
-    data = base64.b64decode(page.evaluate(PNG_OF_IMAGE, "camera-result"))
+    shown = page.wait_for_function(
+        CAMERA_FRAME_WITH,
+        arg=[weights, int(page.locator("#camera-result").get_attribute("data-frames") or 0)],
+    )
+    data = base64.b64decode(shown.json_value())
     return np.asarray(Image.open(io.BytesIO(data)).convert("RGB"), dtype=np.float64)
 
 
