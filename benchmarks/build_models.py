@@ -214,9 +214,9 @@ def _learned_numbers(folder: Path) -> tuple[dict, dict]:
 def human_mean_height(folder: Path) -> float:
     """Mean height (metres) of ``HEIGHT_SAMPLES`` bodies drawn with seed 0 from the prior."""
     from shapemetric.human.plausibility import body_height
-    from shapemetric.human.prior import load_prior
+    from shapemetric.human.prior import read_prior
 
-    prior = load_prior(folder)[0]
+    prior = read_prior(folder)[0]
     return float(body_height(prior.sample_bodies(HEIGHT_SAMPLES, seed=0)).mean())
 
 
@@ -228,9 +228,9 @@ def human_scores(folder: Path) -> dict:
     from shapemetric.human.evaluation import evaluate_poses
     from shapemetric.human.measures import precision_recall
     from shapemetric.human.poses import SAMPLING_FPS, load_poses, split_poses
-    from shapemetric.human.prior import load_prior
+    from shapemetric.human.prior import read_prior
 
-    prior = load_prior(folder)[0]
+    prior = read_prior(folder)[0]
     heldout = sample_bodies(HELDOUT_BODIES, seed=HELDOUT_SEED, progress=False).vertices
     generated = prior.sample_bodies(HELDOUT_BODIES, seed=HELDOUT_SEED)
     flat = lambda v: v.reshape(len(v), -1)  # noqa: E731

@@ -47,7 +47,7 @@ from shapemetric.human.poses import (
     load_poses,
     split_poses,
 )
-from shapemetric.human.prior import load_prior
+from shapemetric.human.prior import read_prior
 from shapemetric.human.training import TrainSettings, train
 from shapemetric.viz.human import render_bodies, render_skeletons
 
@@ -179,7 +179,7 @@ def main(argv=None) -> int:
         started = time.perf_counter()
         train(folder, bodies, fit_poses, TrainSettings(steps=steps, method=method))
         report.setdefault("train_seconds", {})[name] = time.perf_counter() - started
-        models[name] = load_prior(folder)[0]
+        models[name] = read_prior(folder)[0]
     report["sampling"] = {name: sampling_speed(p) for name, p in models.items()}
     results = {}
     for name, prior in models.items():

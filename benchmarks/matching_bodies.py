@@ -158,13 +158,13 @@ def build_set(out: Path, pairs: int, seed: int, count: int = VERTICES) -> dict:
     from shapemetric import models
     from shapemetric.human.bodies import anny_model, sample_bodies
     from shapemetric.human.export import pose_bodies
-    from shapemetric.human.prior import load_prior
+    from shapemetric.human.prior import read_prior
 
     torch.set_num_threads(1)
     model = anny_model()
     n = 2 * pairs
     bodies = sample_bodies(n, seed=seed, model=model)
-    prior, _ = load_prior(models.bundled(models.DEFAULTS["human"]))
+    prior, _ = read_prior(models.bundled(models.DEFAULTS["human"]))
     posed = pose_bodies(prior, bodies.vertices, prior.sample_poses(n, seed=seed), model=model)
     template = model.template_vertices.detach().cpu().numpy().astype(np.float64)
     faces = bodies.faces

@@ -215,7 +215,7 @@ def test_render_option_writes_a_picture(tmp_path):
 def test_samples_left_unset_keep_each_methods_default():
     import argparse
 
-    from shapemetric.cli._common import saliency_parameters
+    from shapemetric.cli._options import saliency_parameters
     from shapemetric.saliency import SaliencyParameters
 
     options = dict(

@@ -17,9 +17,9 @@ EXPMAP = Path(__file__).resolve().parents[2].parent / "shared/data/human/cmu_exp
 @pytest.fixture(scope="module")
 def prior():
     import shapemetric.models
-    from shapemetric.human.prior import load_prior
+    from shapemetric.human.prior import read_prior
 
-    return load_prior(shapemetric.models.default("human"))[0]
+    return read_prior(shapemetric.models.default("human"))[0]
 
 
 def test_frame_steps_measure_the_largest_joint_change():

@@ -177,7 +177,7 @@ def test_joint_positions_are_the_numpy_forward_kinematics_of_decoded_features(ki
 def test_a_joint_discriminator_branch_trains_saves_and_loads(tmp_path):
     from shapemetric.human.bvh import write_bvh
     from shapemetric.human.poses import load_poses
-    from shapemetric.human.prior import load_prior
+    from shapemetric.human.prior import read_prior
     from shapemetric.human.training import TrainSettings, train
     from tests.human.test_poses import toy_motion
 
@@ -190,11 +190,11 @@ def test_a_joint_discriminator_branch_trains_saves_and_loads(tmp_path):
     assert prior.pose.joints.scale > 0
     rows = (tmp_path / "m" / "losses.csv").read_text().splitlines()
     assert "pose_joint_discriminator" in rows[0]
-    loaded, _ = load_prior(tmp_path / "m")
+    loaded, _ = read_prior(tmp_path / "m")
     assert np.array_equal(prior.sample_poses(4, seed=1), loaded.sample_poses(4, seed=1))
     # resuming continues the same run
     first = TrainSettings(**{**vars(settings), "steps": 3})
     train(tmp_path / "r", None, poses, first, progress=False)
     train(tmp_path / "r", None, poses, settings, progress=False, resume=True)
-    again, _ = load_prior(tmp_path / "r")
+    again, _ = read_prior(tmp_path / "r")
     assert np.allclose(again.sample_poses(4, seed=1), loaded.sample_poses(4, seed=1), atol=1e-6)

@@ -13,7 +13,7 @@ from shapemetric.errors import InvalidInputError  # noqa: E402
 from shapemetric.human.bodies import save_bodies  # noqa: E402
 from shapemetric.human.bvh import read_bvh, write_bvh  # noqa: E402
 from shapemetric.human.poses import load_poses  # noqa: E402
-from shapemetric.human.prior import load_prior  # noqa: E402
+from shapemetric.human.prior import read_prior  # noqa: E402
 from shapemetric.human.training import TrainSettings, train  # noqa: E402
 from tests.human.test_bodies import small_set  # noqa: E402
 from tests.human.test_poses import toy_motion  # noqa: E402
@@ -33,7 +33,7 @@ def data(tmp_path):
 def test_training_writes_a_model_that_loads_and_samples_identically(tmp_path, data):
     bodies, poses = data
     prior = train(tmp_path / "m", bodies, poses, TrainSettings(steps=20, **SMALL), progress=False)
-    loaded, _ = load_prior(tmp_path / "m")
+    loaded, _ = read_prior(tmp_path / "m")
     assert np.array_equal(prior.sample_bodies(7, seed=5), loaded.sample_bodies(7, seed=5))
     assert np.array_equal(prior.sample_poses(7, seed=5), loaded.sample_poses(7, seed=5))
     # a seed fixes the output; another seed changes it
@@ -70,8 +70,8 @@ def test_resuming_gives_the_same_model_as_one_run(tmp_path, data):
         progress=False,
         resume=True,
     )
-    once, _ = load_prior(tmp_path / "once")
-    twice, _ = load_prior(tmp_path / "twice")
+    once, _ = read_prior(tmp_path / "once")
+    twice, _ = read_prior(tmp_path / "twice")
     assert np.allclose(once.sample_bodies(5), twice.sample_bodies(5), atol=1e-6)
     assert np.allclose(once.sample_poses(5), twice.sample_poses(5), atol=1e-6)
     assert (tmp_path / "once" / "losses.csv").read_text() == (
@@ -103,7 +103,7 @@ def test_a_model_of_another_format_version_is_refused(tmp_path, data):
     config["version"] = 99
     config_path.write_text(json.dumps(config))
     with pytest.raises(InvalidInputError, match="version 99"):
-        load_prior(tmp_path / "m")
+        read_prior(tmp_path / "m")
 
 
 def _cli(capsys, *args):
@@ -155,7 +155,7 @@ def test_cli_train_sample_evaluate(tmp_path, data, capsys):
     ]
     written = read_bvh(tmp_path / "s" / "poses.bvh")
     assert written.n_frames == 3
-    prior, _ = load_prior(tmp_path / "m")
+    prior, _ = read_prior(tmp_path / "m")
     # the BVH holds exactly the sampled rotations, on the training skeleton
     assert np.allclose(written.local_rotations(), prior.sample_poses(3, seed=0), atol=1e-6)
     assert written.skeleton.same_hierarchy(load_poses(clip).skeleton)
@@ -258,7 +258,7 @@ def test_sampled_poses_stay_inside_the_joint_limits_the_model_keeps(tmp_path, da
 
     bodies, poses = data
     prior = train(tmp_path / "m", None, poses, TrainSettings(steps=10, **SMALL), progress=False)
-    loaded, _ = load_prior(tmp_path / "m")
+    loaded, _ = read_prior(tmp_path / "m")
     ranges = joint_angle_ranges(poses)
     np.testing.assert_array_equal(loaded.limits.low, ranges.low)
     np.testing.assert_array_equal(loaded.limits.high, ranges.high)
@@ -271,7 +271,7 @@ def test_sampled_poses_stay_inside_the_joint_limits_the_model_keeps(tmp_path, da
     assert np.array_equal(prior.sample_poses(5, seed=2), loaded.sample_poses(5, seed=2))
     # a model saved without limits (older models) samples as before, unclamped
     np.savez(tmp_path / "m" / "skeleton.npz", joint_mask=poses.joint_mask)
-    old, _ = load_prior(tmp_path / "m")
+    old, _ = read_prior(tmp_path / "m")
     assert old.limits is None
     assert np.allclose(old.sample_poses(200, seed=1), raw)
     assert np.allclose(

@@ -106,12 +106,12 @@ def test_models_lists_the_bundled_models(capsys):
 
 
 def test_an_exported_model_is_an_ordinary_model_folder(tmp_path, capsys):
-    from shapemetric.cli._common import face_prior
+    from shapemetric.face import load_prior
 
     out = tmp_path / "prior"
     assert main(["models", "export", "face-prior-300w", str(out), "--quiet"]) == 0
     assert sorted(p.name for p in out.iterdir()) == ["MODEL.md", "card.json", "prior.npz"]
-    exported, default = face_prior(str(out)), face_prior(None)
+    exported, default = load_prior(out), load_prior()
     assert np.array_equal(exported.components, default.components)
     assert main(["models", "export", "face-prior-300w", str(out)]) == 2  # not empty
     assert "not empty" in capsys.readouterr().err

@@ -7,6 +7,7 @@ import sys
 from pathlib import Path
 
 from shapemetric.cli import _common as common
+from shapemetric.cli import _options as opts
 
 #: the methods measured unless --methods says otherwise
 METHODS = ("ours", "mc", "ms", "si")
@@ -24,13 +25,13 @@ def configure(verb: str, p) -> None:
         "shape and settings (an interrupted run resumes), --force starts over. A shape that "
         "fails is listed and the others go on (exit status 2).",
     )
-    common.add_dataset(s, ("vr-gaze",))
+    opts.add_dataset(s, ("vr-gaze",))
     _add_methods(s)
-    common.add_out_folder(s, "folder for results.json, report.md and the plots")
+    opts.add_out_folder(s, "folder for results.json, report.md and the plots")
     s.add_argument(
-        "--limit", type=common.positive, default=None, help="only the first N shapes (by name)"
+        "--limit", type=opts.positive, default=None, help="only the first N shapes (by name)"
     )
-    s.add_argument("--seed", type=common.non_negative, default=0, help="random seed of 'ours'")
+    s.add_argument("--seed", type=opts.non_negative, default=0, help="random seed of 'ours'")
     s.add_argument(
         "--model",
         help="model folder of method 'learned'; the bundled learned-metric when not given",
@@ -47,10 +48,10 @@ def configure(verb: str, p) -> None:
         default="all",
         help="for vr-gaze, only the learned metric's training or validation shapes",
     )
-    common.add_memory_limit(s, "method 'learned' on draws of --samples points")
-    common.add_force(s)
-    common.add_json(s)
-    common.add_quiet(s)
+    opts.add_memory_limit(s, "method 'learned' on draws of --samples points")
+    opts.add_force(s)
+    opts.add_json(s)
+    opts.add_quiet(s)
     s.set_defaults(run=run_saliency)
 
     r = tasks.add_parser(
@@ -62,15 +63,15 @@ def configure(verb: str, p) -> None:
     )
     r.add_argument("meshes", nargs="+", help="meshes to corrupt")
     _add_methods(r)
-    common.add_out_folder(r, "folder for robustness.json and robustness.md")
-    r.add_argument("--seed", type=common.non_negative, default=0, help="seed of the corruptions")
+    opts.add_out_folder(r, "folder for robustness.json and robustness.md")
+    r.add_argument("--seed", type=opts.non_negative, default=0, help="seed of the corruptions")
     r.add_argument(
         "--model",
         help="model folder of method 'learned'; the bundled learned-metric when not given",
     )
-    common.add_force(r)
-    common.add_json(r)
-    common.add_quiet(r)
+    opts.add_force(r)
+    opts.add_json(r)
+    opts.add_quiet(r)
     r.set_defaults(run=run_robustness)
 
     e = tasks.add_parser(
@@ -81,17 +82,17 @@ def configure(verb: str, p) -> None:
         "ones; write the geodesic errors (Kim et al. 2011): JSON, markdown, curves. "
         + common.OVERWRITE_RULE,
     )
-    common.add_dataset(e, ("faust",))
+    opts.add_dataset(e, ("faust",))
     e.add_argument(
         "--pairs", help="pairs file, 'source target' a line (default: DIR/test_pairs.txt)"
     )
-    e.add_argument("--every", type=common.positive, default=1, help="take every N-th pair")
-    e.add_argument("--limit", type=common.positive, help="at most N pairs")
-    common.add_matching_options(e)
-    common.add_out_folder(e, "folder for matching.json, matching.md and matching.png")
-    common.add_force(e)
-    common.add_json(e)
-    common.add_quiet(e)
+    e.add_argument("--every", type=opts.positive, default=1, help="take every N-th pair")
+    e.add_argument("--limit", type=opts.positive, help="at most N pairs")
+    opts.add_matching_options(e)
+    opts.add_out_folder(e, "folder for matching.json, matching.md and matching.png")
+    opts.add_force(e)
+    opts.add_json(e)
+    opts.add_quiet(e)
     e.set_defaults(run=run_matching)
 
 
@@ -100,7 +101,7 @@ def _add_methods(p) -> None:
 
     p.add_argument(
         "--methods",
-        type=common.name_list,
+        type=opts.name_list,
         default=",".join(METHODS),
         help=f"saliency methods to measure, comma-separated, from: {', '.join(ALL)}",
     )
@@ -121,13 +122,13 @@ def run_saliency(args) -> int:
 
     if args.samples is not None and args.samples < 4:
         raise InvalidInputError(f"--samples should be >= 4, is {args.samples}")
-    methods = common.checked_methods(args.methods)
-    folder = common.datasets(args.dataset, tuple(DATASETS))
+    methods = opts.checked_methods(args.methods)
+    folder = opts.datasets(args.dataset, tuple(DATASETS))
     ((name, directory),) = folder.items()
     earlier = Path(args.out).is_dir() and is_batch_folder(Path(args.out))
     out = common.out_folder(args.out, force=args.force or earlier)
-    model = common.learned_model(methods, args.model)
-    common.check_memory_option(args, model is not None, "method 'learned' in --methods")
+    model = opts.learned_for(methods, args.model)
+    opts.check_memory_option(args, model is not None, "method 'learned' in --methods")
     if model is not None:
         from shapemetric.learned import budget
 
@@ -196,9 +197,9 @@ def run_robustness(args) -> int:
     from shapemetric.evaluate.robustness import evaluate_robustness, write_robustness
     from shapemetric.mesh import load_shape
 
-    methods = common.checked_methods(args.methods)
+    methods = opts.checked_methods(args.methods)
     out = common.out_folder(args.out, force=args.force)
-    model = common.learned_model(methods, args.model)
+    model = opts.learned_for(methods, args.model)
     stems = [Path(m).stem for m in args.meshes]
     if len(set(stems)) < len(stems):
         raise InvalidInputError("two meshes share a file name; rename one (results are by name)")
@@ -226,36 +227,39 @@ def run_matching(args) -> int:
     )
     from shapemetric.matching.embedding import DEFAULT_DIMENSION, ZOOMOUT_DIMENSION
 
-    directory = common.datasets(args.dataset, ("faust",))["faust"]
+    directory = opts.datasets(args.dataset, ("faust",))["faust"]
     out = common.out_folder(args.out, force=args.force)
     pairs = read_pairs(args.pairs or directory)[:: args.every][: args.limit]
-    learned = common.learned_embedder(args)
+    settings = opts.match_settings(args)
     # as `match` does: --m left at its default, the spectral matcher takes its own size
     m = ZOOMOUT_DIMENSION if args.m == DEFAULT_DIMENSION else args.m
-    # label: (embedding, second embedding refined beside it)
-    runs = {f"spectral, m = {m}": (None, None)}
-    if learned is not None:
-        runs[f"learned alone, theta = {common.theta(args, True):g}"] = (
-            lambda shape: learned(shape, alone=True),
-            None,
-        )
+    # label: the learned options of match_meshes
+    runs = {f"spectral, m = {m}": {}}
+    if settings["model"] is not None:
+        from shapemetric.learned import load_model
+
+        learned = load_model(settings["model"], settings["up"])
+        embedder = learned.embedder(args.m, args.theta)
+        alone = dict(learned=learned, learned_only=True, learned_m=args.m, theta=args.theta)
+        runs[f"learned alone, theta = {embedder.theta_for(True):g}"] = alone
         if not args.learned_only:
             label = (
-                f"spectral + learned, theta = {common.theta(args, False):g}, "
+                f"spectral + learned, theta = {embedder.theta_for(False):g}, "
                 f"weight = {args.weight:g}"
             )
-            runs[label] = (None, lambda shape: learned(shape, alone=False))
+            runs[label] = dict(learned=learned, learned_m=args.m, theta=args.theta)
+    for options in runs.values():
+        if "learned" in options:
+            options.update(memory_limit=args.memory_limit, second_weight=args.weight)
     results = {}
-    for label, (embed, extra) in runs.items():
+    for label, options in runs.items():
         results[label] = evaluate_faust(
             directory,
             pairs,
             m=m,
             progress=common.progress(args),
-            embed=embed,
             orientation=not args.intrinsic,
-            extra=extra,
-            extra_weight=args.weight,
+            options=options,
         )
     out.mkdir(exist_ok=True)
     write_json({"methods": results}, out / "matching.json")

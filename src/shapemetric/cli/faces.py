@@ -7,7 +7,9 @@ import json
 import sys
 from pathlib import Path
 
+from shapemetric.cli import _batch as many
 from shapemetric.cli import _common as common
+from shapemetric.cli import _options as opts
 
 #: photos build-prior and beautify read, and beautify writes (shapemetric.face.image_io.SUFFIXES)
 READABLE_IMAGES = (".jpg", ".jpeg", ".png", ".webp", ".gif", ".bmp", ".tif", ".tiff")
@@ -29,8 +31,8 @@ def configure(verb: str, p) -> None:
     )
     lm.add_argument("image", help="a photo (JPEG, PNG, WEBP, ...)")
     lm.add_argument("--render", help="PNG copy of the photo with each face's box and 68 points")
-    common.add_json(lm)
-    common.add_quiet(lm)
+    opts.add_json(lm)
+    opts.add_quiet(lm)
     lm.set_defaults(run=run_landmarks)
 
     bp = tasks.add_parser(
@@ -44,8 +46,8 @@ def configure(verb: str, p) -> None:
     source.add_argument("--landmarks", help="folder of iBUG .pts files, searched recursively")
     source.add_argument("--images", help="folder of photos; landmarks are detected")
     bp.add_argument("-o", "--output", required=True, help="prior file (.npz)")
-    common.add_json(bp)
-    common.add_quiet(bp)
+    opts.add_json(bp)
+    opts.add_quiet(bp)
     bp.set_defaults(run=run_build_prior)
 
 
@@ -98,7 +100,7 @@ def _configure_beautify(p) -> None:
         default="rigid",
         help="moving-least-squares warp: rigid (as the thesis) or similarity",
     )
-    common.add_batch_options(p, force=False)
+    many.add_batch_options(p, force=False)
     p.add_argument(
         "--force",
         action="store_true",
@@ -106,8 +108,8 @@ def _configure_beautify(p) -> None:
         "and no earlier run made it, and redo the photos done before (files are always "
         "overwritten)",
     )
-    common.add_json(p)
-    common.add_quiet(p)
+    opts.add_json(p)
+    opts.add_quiet(p)
     p.set_defaults(run=run_beautify)
 
 
@@ -362,9 +364,9 @@ def _beautify_folder(args, source: Path, weights) -> int:
     out = Path(args.output)
     if out.resolve() == source.resolve() or source.resolve() in out.resolve().parents:
         raise InvalidInputError("-o: the output folder may not be inside the input folder")
-    common.batch_out_folder(args.output, args.force)
-    prior = common.model_folder(args.prior, "face", "--prior")
-    common.face_prior(args.prior)  # a wrong prior fails now, before any photo
+    many.batch_out_folder(args.output, args.force)
+    prior = common.resolve_model(args.prior, "face", "--prior")
+    _prior(args.prior)  # a wrong prior fails now, before any photo
     landmarks = _source_landmarks(args.source)
     settings = {
         "prior": str(prior.resolve()),
@@ -417,7 +419,12 @@ def _beautify_folder(args, source: Path, weights) -> int:
     return 0
 
 
-_PRIORS: dict = {}
+def _prior(given: str | None):
+    """The face prior of --prior (a file or model folder), or the bundled one; read once a
+    process."""
+    from shapemetric.face.prior import load_prior
+
+    return load_prior(common.resolve_model(given, "face", "--prior"))
 
 
 def beautify_job(inputs, outputs, settings) -> dict:
@@ -425,13 +432,11 @@ def beautify_job(inputs, outputs, settings) -> dict:
     for --json, under ``_report``)."""
     import numpy as np
 
-    if settings["prior"] not in _PRIORS:
-        _PRIORS[settings["prior"]] = common.face_prior(settings["prior"])
     landmarks = settings["source_landmarks"]
     report = _beautify_one(
         inputs[0],
         outputs["photo"],
-        _PRIORS[settings["prior"]],
+        _prior(settings["prior"]),
         settings["weights"],
         None if landmarks is None else np.asarray(landmarks),
         settings["kind"],
@@ -464,7 +469,7 @@ def run_beautify(args) -> int:
         raise InvalidInputError(f"{source}: no such file")
     elif suffix in videos:
         target = common.output(args.output, suffix, "-o", [source])
-        prior = common.face_prior(args.prior)
+        prior = _prior(args.prior)
         return _beautify_video(args, source, target, prior, weights, _source_landmarks(args.source))
     elif source.suffix.lower() in (*videos, *OTHER_VIDEO_INPUTS):
         raise InvalidInputError(
@@ -478,7 +483,7 @@ def run_beautify(args) -> int:
                 f"name ({_suffixes(videos)})"
             )
         targets = [common.output(args.output, suffix, "-o", [source])]
-    prior = common.face_prior(args.prior)
+    prior = _prior(args.prior)
     source_landmarks = _source_landmarks(args.source)
     report, failed = [], []
     show = len(inputs) > 1 and common.progress(args)

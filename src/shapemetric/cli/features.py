@@ -5,7 +5,9 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+from shapemetric.cli import _batch as many
 from shapemetric.cli import _common as common
+from shapemetric.cli import _options as opts
 
 
 def configure(verb: str, p) -> None:
@@ -14,7 +16,7 @@ def configure(verb: str, p) -> None:
     p.description = (
         "Local saliency maxima above the mean maximum, kept greedily at least SEPARATION apart "
         "(geodesic, normalised units). Writes JSON with vertex ids, coordinates (input units) "
-        "and saliency. Existing output files are overwritten. " + common.BATCH_RULE + " Each "
+        "and saliency. Existing output files are overwritten. " + many.BATCH_RULE + " Each "
         "input then gives OUT_DIR/<its path>.json."
     )
     p.add_argument(
@@ -28,10 +30,10 @@ def configure(verb: str, p) -> None:
         "--separation", type=float, default=SEPARATION, help="geodesic spacing, normalised units"
     )
     p.add_argument("--render", help="PNG picture with the points marked")
-    common.add_method_options(p)
-    common.add_batch_options(p)
-    common.add_json(p)
-    common.add_quiet(p)
+    opts.add_method_options(p)
+    many.add_batch_options(p)
+    opts.add_json(p)
+    opts.add_quiet(p)
     p.set_defaults(run=run)
 
 
@@ -78,13 +80,13 @@ def _settings(args) -> dict:
     if not 0 < args.separation < float("inf"):
         raise InvalidInputError(f"--separation should be a number > 0, is {args.separation}")
     model = None
-    common.check_memory_option(args, args.method == "learned", "--method learned")
-    common.learned_model(args.method, args.model, args.up)  # fails now, before any work
+    opts.check_memory_option(args, args.method == "learned", "--method learned")
+    opts.learned_for(args.method, args.model, args.up)  # fails now, before any work
     if args.method == "learned":
-        model = str(common.model_folder(args.model, "learned", "--model").resolve())
+        model = str(common.resolve_model(args.model, "learned").resolve())
     return {
         "method": args.method,
-        "parameters": dataclasses.asdict(common.saliency_parameters(args)),
+        "parameters": dataclasses.asdict(opts.saliency_parameters(args)),
         "model": model,
         "points": args.samples,
         "separation": args.separation,
@@ -97,8 +99,8 @@ def run_many(args) -> int:
     from shapemetric.batch import Task
 
     settings = _settings(args)
-    out = common.batch_out_folder(args.output, args.force)
-    inputs = common.batch_inputs(args.mesh, MESH_SUFFIXES, "meshes", out)
+    out = many.batch_out_folder(args.output, args.force)
+    inputs = many.batch_inputs(args.mesh, MESH_SUFFIXES, "meshes", out)
     tasks = [
         Task(
             item.relative.as_posix(),
@@ -108,10 +110,7 @@ def run_many(args) -> int:
         )
         for item in inputs
     ]
-    return common.run_many(args, tasks, features_job, "mesh")
-
-
-_MODELS: dict = {}
+    return many.run_many(args, tasks, features_job, "mesh")
 
 
 def features_job(inputs, outputs, settings) -> dict:
@@ -123,10 +122,10 @@ def features_job(inputs, outputs, settings) -> dict:
     from shapemetric.saliency.sparse_metric import SaliencyParameters
 
     model = None
-    if settings["model"] is not None:
-        if settings["model"] not in _MODELS:
-            _MODELS[settings["model"]] = common.learned_model("learned", settings["model"])
-        model = _MODELS[settings["model"]].with_up(settings.get("up"))
+    if settings["model"] is not None:  # read once per worker process
+        from shapemetric.learned import load_model
+
+        model = load_model(settings["model"], settings.get("up"))
     shape = load_shape(inputs[0])
     result = saliency_map(
         shape,
@@ -168,16 +167,14 @@ def run_one(args) -> int:
     if not 0 < args.separation < float("inf"):
         raise InvalidInputError(f"--separation should be a number > 0, is {args.separation}")
     common.check_renderer(picture)
-    common.check_memory_option(
-        args, args.method == "learned" and not args.values, "--method learned"
-    )
+    opts.check_memory_option(args, args.method == "learned" and not args.values, "--method learned")
     shape = load_shape(source)
     if args.values:
         values = _load_values(Path(args.values), len(shape.vertices))
         method, warnings = "values file", []
     else:
-        model = common.learned_model(args.method, args.model, args.up)
-        parameters = common.saliency_parameters(args)
+        model = opts.learned_for(args.method, args.model, args.up)
+        parameters = opts.saliency_parameters(args)
         result = saliency_map(
             shape,
             args.method,

@@ -6,6 +6,7 @@ from __future__ import annotations
 import json
 
 from shapemetric.cli import _common as common
+from shapemetric.cli import _options as opts
 
 
 def configure(verb: str, p) -> None:
@@ -18,11 +19,11 @@ def configure(verb: str, p) -> None:
         "weights) from the anny body model, in its rest A-pose, into a body set .npz for "
         "`human train` and `human evaluate`. " + common.FILE_RULE,
     )
-    b.add_argument("--n", type=common.positive, required=True, help="number of bodies")
+    b.add_argument("--n", type=opts.positive, required=True, help="number of bodies")
     b.add_argument("-o", "--output", required=True, help="output .npz")
-    b.add_argument("--seed", type=common.non_negative, default=0, help="random seed")
-    common.add_json(b)
-    common.add_quiet(b)
+    b.add_argument("--seed", type=opts.non_negative, default=0, help="random seed")
+    opts.add_json(b)
+    opts.add_quiet(b)
     b.set_defaults(run=run_bodies)
 
     t = tasks.add_parser(
@@ -44,8 +45,8 @@ def configure(verb: str, p) -> None:
     t.add_argument(
         "-o", "--out", required=True, help="model folder (new or empty, or with --resume)"
     )
-    t.add_argument("--steps", type=common.positive, default=20000, help="training cycles")
-    t.add_argument("--seed", type=common.non_negative, default=0, help="random seed")
+    t.add_argument("--steps", type=opts.positive, default=20000, help="training cycles")
+    t.add_argument("--seed", type=opts.non_negative, default=0, help="random seed")
     t.add_argument(
         "--method",
         choices=("latent", "geometry"),
@@ -60,12 +61,12 @@ def configure(verb: str, p) -> None:
         help="pose rotation features (expmap measured best; see the decisions)",
     )
     t.add_argument(
-        "--checkpoint-every", type=common.positive, default=2000, help="cycles between checkpoints"
+        "--checkpoint-every", type=opts.positive, default=2000, help="cycles between checkpoints"
     )
     t.add_argument("--resume", action="store_true", help="continue the model in --out")
     t.add_argument("--device", default="cpu", help="torch device, e.g. cuda")
-    common.add_json(t)
-    common.add_quiet(t)
+    opts.add_json(t)
+    opts.add_quiet(t)
     t.set_defaults(run=run_train)
 
     s = tasks.add_parser(
@@ -80,9 +81,9 @@ def configure(verb: str, p) -> None:
         "--model",
         help="model folder from `human train`; the bundled human-priors when not given",
     )
-    s.add_argument("--n", type=common.positive, required=True, help="number of samples")
-    common.add_out_folder(s, "output folder", flags=("-o", "--output"))
-    s.add_argument("--seed", type=common.non_negative, default=0, help="random seed")
+    s.add_argument("--n", type=opts.positive, required=True, help="number of samples")
+    opts.add_out_folder(s, "output folder", flags=("-o", "--output"))
+    s.add_argument("--seed", type=opts.non_negative, default=0, help="random seed")
     s.add_argument("--format", choices=("ply", "obj"), default="ply", help="body mesh format")
     s.add_argument(
         "--render", help="picture grid of (up to 12) samples, .png (posed bodies with --posed)"
@@ -92,9 +93,9 @@ def configure(verb: str, p) -> None:
         action="store_true",
         help="also pose each body (needs a model with body and pose priors, and anny)",
     )
-    common.add_force(s)
-    common.add_json(s)
-    common.add_quiet(s)
+    opts.add_force(s)
+    opts.add_json(s)
+    opts.add_quiet(s)
     s.set_defaults(run=run_sample)
 
     e = tasks.add_parser(
@@ -119,12 +120,12 @@ def configure(verb: str, p) -> None:
     )
     e.add_argument("--heldout-poses", help="held-out pose source")
     e.add_argument("--fps", type=_fps, default=4.0, help="poses a second taken from each clip")
-    e.add_argument("--samples", type=common.positive, default=10000, help="samples per prior")
-    e.add_argument("--seed", type=common.non_negative, default=1, help="random seed")
-    common.add_out_folder(e, "folder for human_priors.json and human_priors.md")
-    common.add_force(e)
-    common.add_json(e)
-    common.add_quiet(e)
+    e.add_argument("--samples", type=opts.positive, default=10000, help="samples per prior")
+    e.add_argument("--seed", type=opts.non_negative, default=1, help="random seed")
+    opts.add_out_folder(e, "folder for human_priors.json and human_priors.md")
+    opts.add_force(e)
+    opts.add_json(e)
+    opts.add_quiet(e)
     e.set_defaults(run=run_evaluate)
 
     a = tasks.add_parser(
@@ -150,9 +151,9 @@ def configure(verb: str, p) -> None:
     a.add_argument(
         "--poses", help="a .bvh on the model's skeleton whose frames are the key poses, in order"
     )
-    a.add_argument("--seed", type=common.non_negative, default=0, help="seed of key poses and body")
-    common.add_json(a)
-    common.add_quiet(a)
+    a.add_argument("--seed", type=opts.non_negative, default=0, help="seed of key poses and body")
+    opts.add_json(a)
+    opts.add_quiet(a)
     a.set_defaults(run=run_animate)
 
 
@@ -317,7 +318,7 @@ def run_sample(args) -> int:
     from shapemetric.human.export import write_samples
     from shapemetric.human.prior import load_prior
 
-    prior, _ = load_prior(common.model_folder(args.model, "human", "--model"))
+    prior = load_prior(common.resolve_model(args.model, "human"))
     summary = write_samples(
         out,
         prior,
@@ -364,13 +365,13 @@ def run_evaluate(args) -> int:
     from shapemetric.human.evaluation import evaluate_bodies, evaluate_poses, markdown_table
     from shapemetric.human.prior import load_prior
 
-    folders = [common.model_folder(m, "human", "--model") for m in args.model or [None]]
+    folders = [common.resolve_model(m, "human") for m in args.model or [None]]
     names = [folder.name for folder in folders]
     if len(set(names)) < len(names):
         raise InvalidInputError(
             "two --model folders share a name (results are by name); rename one"
         )
-    models = {folder.name: load_prior(folder)[0] for folder in folders}
+    models = {folder.name: load_prior(folder) for folder in folders}
     results = {}
     for name, prior in models.items():
         result = {}
@@ -412,7 +413,7 @@ def run_animate(args) -> int:
     from shapemetric.human.motion import animate
     from shapemetric.human.prior import load_prior
 
-    prior, _ = load_prior(common.model_folder(args.model, "human", "--model"))
+    prior = load_prior(common.resolve_model(args.model, "human"))
     if prior.pose is None:
         raise InvalidInputError(
             "--model: this model has no pose prior (it was trained without one)"

@@ -5,6 +5,7 @@ matching data (thesis §4.3-4.4). The recipe and its defaults are the library's
 from __future__ import annotations
 
 from shapemetric.cli import _common as common
+from shapemetric.cli import _options as opts
 
 
 def configure(verb: str, p) -> None:
@@ -19,7 +20,7 @@ def configure(verb: str, p) -> None:
         "a matching set when beta, gamma or delta > 0). The validation shapes are never trained "
         "on. The defaults are the recommended recipe. " + common.TRAIN_RULE,
     )
-    common.add_dataset(t, ("vr-gaze", "faust"), repeat=True)
+    opts.add_dataset(t, ("vr-gaze", "faust"), repeat=True)
     t.add_argument(
         "-o", "--out", required=True, help="model folder (new or empty, or with --resume)"
     )
@@ -33,17 +34,17 @@ def configure(verb: str, p) -> None:
         help="matching weight: the expected geodesic error of the soft map between the "
         "eigenvectors of S = 1 - M on FAUST pairs (0: off)",
     )
-    t.add_argument("--steps", type=common.positive, default=d.steps, help="optimiser steps")
+    t.add_argument("--steps", type=opts.positive, default=d.steps, help="optimiser steps")
     t.add_argument(
-        "--points", type=common.positive, default=d.points, help="points per shape and step"
+        "--points", type=opts.positive, default=d.points, help="points per shape and step"
     )
     t.add_argument(
         "--pool",
-        type=common.positive,
+        type=opts.positive,
         default=d.pool,
         help="points per shape whose inputs are computed once",
     )
-    t.add_argument("--seed", type=common.non_negative, default=d.seed, help="random seed")
+    t.add_argument("--seed", type=opts.non_negative, default=d.seed, help="random seed")
     t.add_argument(
         "--target",
         choices=TARGETS,
@@ -92,22 +93,22 @@ def configure(verb: str, p) -> None:
     )
     t.add_argument(
         "--decays",
-        type=common.non_negative,
+        type=opts.non_negative,
         default=d.decays,
         help="times the rates are divided by 10, evenly spaced",
     )
     t.add_argument("--cache", help="folder to keep the computed inputs in, for later runs")
     t.add_argument(
         "--up",
-        type=common.up_axis,
+        type=opts.up_axis,
         default=d.up,
         help="the training shapes' up axis (x, y, z, -x, -y, -z): they are turned to the "
         "model's before their inputs are computed, and the model assumes it of a shape given "
         "without --up; y is the gaze and FAUST data's",
     )
     t.add_argument("--resume", action="store_true", help="continue the model in --out")
-    common.add_json(t)
-    common.add_quiet(t)
+    opts.add_json(t)
+    opts.add_quiet(t)
     t.set_defaults(run=run_train)
 
 
@@ -159,7 +160,7 @@ def run_train(args) -> int:
     from shapemetric.learned.recipe import Recipe
 
     out = common.out_folder(args.out, force=args.resume, hint="--resume")
-    found = common.datasets(args.dataset, ("vr-gaze", "faust"))
+    found = opts.datasets(args.dataset, ("vr-gaze", "faust"))
     if "vr-gaze" not in found:
         raise InvalidInputError("learn train needs --dataset vr-gaze DIR (the saliency data)")
     _check_options(args)

@@ -7,11 +7,12 @@ the thesis' §4.4.5 (``--learned-only``: alone).
 
 from __future__ import annotations
 
-import dataclasses
 import json
 from pathlib import Path
 
+from shapemetric.cli import _batch as many
 from shapemetric.cli import _common as common
+from shapemetric.cli import _options as opts
 
 
 def configure(verb: str, p) -> None:
@@ -39,11 +40,11 @@ def configure(verb: str, p) -> None:
         help="text file of pairs to match, one 'SOURCE TARGET' a line (paths relative to the "
         "file's folder; # starts a comment)",
     )
-    common.add_matching_options(p)
+    opts.add_matching_options(p)
     p.add_argument("--render", help="PNG: the map as colour transfer, source beside target")
-    common.add_batch_options(p)
-    common.add_json(p)
-    common.add_quiet(p)
+    many.add_batch_options(p)
+    opts.add_json(p)
+    opts.add_quiet(p)
     p.set_defaults(run=run)
 
 
@@ -55,10 +56,6 @@ def run(args) -> int:
     if args.source is None or args.target is None:
         raise InvalidInputError("give SOURCE and TARGET, or --pairs PAIRS.txt")
     return run_one(args)
-
-
-#: the options of a pair that travel to the workers
-_SETTINGS = ("m", "model", "theta", "weight", "learned_only", "intrinsic", "up", "memory_limit")
 
 
 def _read_pairs(path: Path) -> list[tuple[Path, Path]]:
@@ -102,16 +99,13 @@ def run_pairs(args) -> int:
 
     if args.source is not None or args.render is not None:
         raise InvalidInputError("--pairs takes no SOURCE TARGET and no --render")
-    common.learned_embedder(args)  # checks the learned options now, before any work
+    settings = opts.match_settings(args)  # checks the options now, before any work
     pairs = _read_pairs(Path(args.pairs))
-    out = common.batch_out_folder(args.output, args.force)
+    out = many.batch_out_folder(args.output, args.force)
     files = [f.resolve() for pair in pairs for f in pair]
     if any(out.resolve() in f.parents for f in files):
         raise InvalidInputError(f"-o {out}: holds an input; choose another folder")
     root = Path(os.path.commonpath([str(f.parent) for f in files]))
-    settings = {name: getattr(args, name) for name in _SETTINGS}
-    if settings["model"] is not None:
-        settings["model"] = str(common.model_folder(args.model, "learned", "--model").resolve())
     tasks = []
     for source, target in pairs:
         a, b = (Path(os.path.relpath(f.resolve(), root)) for f in (source, target))
@@ -124,118 +118,61 @@ def run_pairs(args) -> int:
                 settings,
             )
         )
-    return common.run_many(args, tasks, match_job, "pair")
+    return many.run_many(args, tasks, match_job, "pair")
 
 
 def match_job(inputs, outputs, settings) -> dict:
     """One pair of a batch: the map file; the summary back."""
-    import argparse
-
     import numpy as np
 
     from shapemetric.files import atomic_path
 
-    options = argparse.Namespace(**settings)
-    learned = common.learned_embedder(options)
-    shapes, correspondence, _ = _correspond(options, inputs, learned)
+    shapes, found = _match(inputs, settings)
     with atomic_path(outputs["map"]) as tmp:
-        np.savetxt(tmp, correspondence, fmt="%d")
+        np.savetxt(tmp, found.map, fmt="%d")
     return {
         "n_source_vertices": len(shapes[0].vertices),
         "n_target_vertices": len(shapes[1].vertices),
-        "embedding": "learned" if options.learned_only else "spectral",
-        "learned_beside": learned is not None and not options.learned_only,
-        "m": options.m,
+        "embedding": "learned" if settings["learned_only"] else "spectral",
+        "learned_beside": settings["model"] is not None and not settings["learned_only"],
+        "m": settings["m"],
     }
 
 
-def _reduced_learned(shapes) -> tuple[str, ...]:
-    """A note for each shape whose learned metric is built on a reduced basis."""
-    from shapemetric.learned.embedding import MAX_VERTICES
-    from shapemetric.matching.embedding import REDUCED_SAMPLES
-
-    return tuple(
-        f"{name}: {len(shape.vertices):,} vertices; the learned metric was built on "
-        f"{REDUCED_SAMPLES:,} of them and blended to the others"
-        for name, shape in zip(("source", "target"), shapes, strict=True)
-        if len(shape.vertices) > MAX_VERTICES
-    )
-
-
-def _correspond(args, inputs, learned):
-    """The shapes of two files, the map between them, and how it was found (a
-    ``matching.meshes.MeshMatch``: orientation verdict, timings, notes)."""
+def _match(inputs, settings: dict, progress: bool = False):
+    """The shapes of two files and the ``matching.MeshMatch`` between them."""
     from shapemetric.errors import InvalidInputError
+    from shapemetric.matching import match_meshes
+    from shapemetric.matching.embedding import DEFAULT_DIMENSION, ZOOMOUT_DIMENSION
     from shapemetric.mesh import load_shape
 
     shapes = [load_shape(path) for path in inputs]
     for path, shape in zip(inputs, shapes, strict=True):
         if shape.faces is None:
             raise InvalidInputError(f"{path}: matching needs a triangle mesh, not a point cloud")
-        common.check_dimension(args.m, path, len(shape.vertices))
-    if not args.learned_only:
-        from shapemetric.matching.embedding import DEFAULT_DIMENSION, ZOOMOUT_DIMENSION
-        from shapemetric.matching.meshes import match_meshes
+        common.check_dimension(settings["m"], path, len(shape.vertices))
+    learned = None
+    if settings["model"] is not None:
+        from shapemetric.learned import load_model
 
-        second = None
-        if learned is not None:  # beside the spectral embeddings, on the pieces matched
-            from shapemetric.mesh.validate import validate_shape
-
-            def second(vertices, faces):
-                return learned(validate_shape(vertices, faces), alone=False)
-
-        found = match_meshes(
-            shapes[0].vertices,
-            shapes[0].faces,
-            shapes[1].vertices,
-            shapes[1].faces,
-            m=ZOOMOUT_DIMENSION if args.m == DEFAULT_DIMENSION else args.m,  # --m as given
-            oriented=not args.intrinsic,
-            progress=common.progress(args),
-            second=second,
-            second_weight=args.weight,
-        )
-        if learned is None:
-            return shapes, found.map, found
-        notes = found.notes + _reduced_learned(shapes)
-        return shapes, found.map, dataclasses.replace(found, notes=notes, reduced=bool(notes))
-    import time
-
-    from shapemetric.matching.correspond import match_details
-    from shapemetric.matching.meshes import MeshMatch
-    from shapemetric.progress import progress_bar
-
-    started = time.perf_counter()
-    # the learned metric's embeddings are the long part (a minute for two 5k-vertex meshes)
-    embedded = []
-    with progress_bar(2, "learned embeddings", common.progress(args), "shape") as bar:
-        for shape in shapes:
-            embedded.append(learned(shape, alone=True))
-            bar.update(1)
-    options = {}
-    source, target = embedded
-    embedding_seconds = time.perf_counter() - started
-    if not args.intrinsic:
-        from shapemetric.matching.orientation import surface
-
-        for key, path, shape in zip(
-            ("source_surface", "target_surface"), inputs, shapes, strict=True
-        ):
-            try:
-                options[key] = surface(shape.vertices, shape.faces)
-            except InvalidInputError as error:
-                raise InvalidInputError(f"{path}: {error} (match with --intrinsic)") from None
-    found = match_details(source, target, **options)
-    notes = _reduced_learned(shapes)
-    seconds = {"embedding": embedding_seconds, **found.seconds}
-    seconds["total"] = time.perf_counter() - started
-    return (
-        shapes,
-        found.map,
-        MeshMatch(
-            found.map, found.orientation, found.agreement, args.m, bool(notes), notes, seconds
-        ),
+        learned = load_model(settings["model"], settings["up"])
+    m = settings["m"]
+    found = match_meshes(
+        shapes[0].vertices,
+        shapes[0].faces,
+        shapes[1].vertices,
+        shapes[1].faces,
+        m=ZOOMOUT_DIMENSION if m == DEFAULT_DIMENSION else m,  # --m as given
+        oriented=not settings["intrinsic"],
+        progress=progress,
+        learned=learned,
+        learned_only=settings["learned_only"],
+        learned_m=m,
+        theta=settings["theta"],
+        memory_limit=settings["memory_limit"],
+        second_weight=settings["weight"],
     )
+    return shapes, found
 
 
 def run_one(args) -> int:
@@ -250,8 +187,9 @@ def run_one(args) -> int:
     out = common.output(args.output, ".txt", "-o", inputs)
     picture = common.output(args.render, ".png", "--render", inputs)
     common.check_renderer(picture)
-    learned = common.learned_embedder(args)
-    shapes, correspondence, found = _correspond(args, inputs, learned)
+    settings = opts.match_settings(args)
+    shapes, found = _match(inputs, settings, common.progress(args))
+    correspondence = found.map
     with atomic_path(out) as tmp:
         np.savetxt(tmp, correspondence, fmt="%d")
     if picture is not None:
@@ -271,7 +209,7 @@ def run_one(args) -> int:
             "n_source_vertices": len(shapes[0].vertices),
             "n_target_vertices": len(shapes[1].vertices),
             "embedding": "learned" if args.learned_only else "spectral",
-            "learned_beside": learned is not None and not args.learned_only,
+            "learned_beside": settings["model"] is not None and not args.learned_only,
             "m": args.m,
             "seconds": round(seconds, 3),
             "outputs": {k: str(v) for k, v in (("map", out), ("render", picture)) if v},

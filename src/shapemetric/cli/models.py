@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 
 from shapemetric.cli import _common as common
+from shapemetric.cli import _options as opts
 
 
 def configure(verb: str, p) -> None:
@@ -14,8 +15,8 @@ def configure(verb: str, p) -> None:
     )
     tasks = p.add_subparsers(dest="task", parser_class=common.Parser, metavar="TASK")
     listing = tasks.add_parser("list", help="the bundled models (the default task)")
-    common.add_json(listing)
-    common.add_quiet(listing)
+    opts.add_json(listing)
+    opts.add_quiet(listing)
     listing.set_defaults(run=run_list)
     export = tasks.add_parser(
         "export",
@@ -24,11 +25,11 @@ def configure(verb: str, p) -> None:
     )
     export.add_argument("name", help="bundled model name, from `shapemetric models`")
     export.add_argument("directory", help="new or empty folder to copy it into")
-    common.add_json(export)
-    common.add_quiet(export)
+    opts.add_json(export)
+    opts.add_quiet(export)
     export.set_defaults(run=run_export)
-    common.add_json(p)
-    common.add_quiet(p)
+    opts.add_json(p)
+    opts.add_quiet(p)
     p.set_defaults(run=run_list)
 
 

@@ -5,7 +5,9 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+from shapemetric.cli import _batch as many
 from shapemetric.cli import _common as common
+from shapemetric.cli import _options as opts
 
 
 def configure(verb: str, p) -> None:
@@ -14,7 +16,7 @@ def configure(verb: str, p) -> None:
     p.description = (
         "Compute per-vertex saliency (thesis chapter 3, the learned metric of chapter 4, or a "
         "baseline) and write a coloured PLY, the values, a picture and/or a JSON summary. "
-        "Existing output files are overwritten. " + common.BATCH_RULE + " Each input then "
+        "Existing output files are overwritten. " + many.BATCH_RULE + " Each input then "
         "gives OUT_DIR/<its path>.ply (coloured) and .npy (values)."
     )
     p.add_argument(
@@ -37,10 +39,10 @@ def configure(verb: str, p) -> None:
         "or 'rank', each vertex by its rank, which shows the order of a map dominated by a "
         "few peaks",
     )
-    common.add_method_options(p)
-    common.add_batch_options(p)
-    common.add_json(p)
-    common.add_quiet(p)
+    opts.add_method_options(p)
+    many.add_batch_options(p)
+    opts.add_json(p)
+    opts.add_quiet(p)
     p.set_defaults(run=run)
 
 
@@ -60,14 +62,14 @@ def method_settings(args) -> dict:
     """The method options of a batch run, JSON-ready (and part of its resume key)."""
     import dataclasses
 
-    parameters = common.saliency_parameters(args)
-    common.check_memory_option(args, args.method == "learned", "--method learned")
+    parameters = opts.saliency_parameters(args)
+    opts.check_memory_option(args, args.method == "learned", "--method learned")
     model = None
     if args.method == "learned":
-        common.learned_model(args.method, args.model)  # fails now, before any work
-        model = str(common.model_folder(args.model, "learned", "--model").resolve())
+        opts.learned_for(args.method, args.model)  # fails now, before any work
+        model = str(common.resolve_model(args.model, "learned").resolve())
     elif args.model is not None or args.up is not None:
-        common.learned_model(args.method, args.model, args.up)  # the one-line refusal
+        opts.learned_for(args.method, args.model, args.up)  # the one-line refusal
     return {
         "method": args.method,
         "parameters": dataclasses.asdict(parameters),
@@ -88,8 +90,8 @@ def run_many(args) -> int:
                 f"{option}: with many inputs each one gives OUT_DIR/<its path>.ply and .npy; "
                 f"leave {option} out"
             )
-    out = common.batch_out_folder(args.output, args.force)
-    inputs = common.batch_inputs(args.mesh, MESH_SUFFIXES, "meshes", out)
+    out = many.batch_out_folder(args.output, args.force)
+    inputs = many.batch_inputs(args.mesh, MESH_SUFFIXES, "meshes", out)
     settings = {**method_settings(args), "colour_scale": args.colour_scale}
     tasks = [
         Task(
@@ -103,7 +105,7 @@ def run_many(args) -> int:
         )
         for item in inputs
     ]
-    return common.run_many(args, tasks, saliency_job, "mesh")
+    return many.run_many(args, tasks, saliency_job, "mesh")
 
 
 def saliency_job(inputs, outputs, settings) -> dict:
@@ -133,17 +135,14 @@ def saliency_job(inputs, outputs, settings) -> dict:
     return {"method": settings["method"], **result.details}
 
 
-_MODELS: dict = {}
-
-
 def _model(folder: str | None, up: str | None = None):
-    """The learned model of a batch, loaded once per worker process, reading shapes as
+    """The learned model of a batch (read once per worker process), reading shapes as
     ``up``-up."""
     if folder is None:
         return None
-    if folder not in _MODELS:
-        _MODELS[folder] = common.learned_model("learned", folder)
-    return _MODELS[folder].with_up(up)
+    from shapemetric.learned import load_model
+
+    return load_model(folder, up)
 
 
 def run_one(args) -> int:
@@ -161,9 +160,9 @@ def run_one(args) -> int:
     if not (ply or values_path or picture or args.json):
         raise InvalidInputError("nothing to write: give -o, --values, --render or --json")
     common.check_renderer(picture)
-    parameters = common.saliency_parameters(args)
-    common.check_memory_option(args, args.method == "learned", "--method learned")
-    model = common.learned_model(args.method, args.model, args.up)
+    parameters = opts.saliency_parameters(args)
+    opts.check_memory_option(args, args.method == "learned", "--method learned")
+    model = opts.learned_for(args.method, args.model, args.up)
     shape = load_shape(source)
     result = saliency_map(
         shape,

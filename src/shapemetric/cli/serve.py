@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from shapemetric.cli import _common as common
+from shapemetric.cli import _options as opts
 
 
 def _port(text: str) -> int:
@@ -107,7 +108,7 @@ def configure(verb: str, p) -> None:
         help="camera streams beautified at once (0 turns camera mode off); one more is "
         "refused until one stops. Camera frames use at most workers - 1 workers (at least 1)",
     )
-    common.add_quiet(p)
+    opts.add_quiet(p)
     p.set_defaults(run=run)
 
 
@@ -121,7 +122,9 @@ def run(args) -> int:
             f"--max-megapixels {args.max_megapixels:g}: at most {MAX_PIXELS / 1e6:g}, the "
             "library's limit for any photo"
         )
-    prior = common.face_prior(args.prior)
+    from shapemetric.face.prior import load_prior
+
+    prior = load_prior(common.resolve_model(args.prior, "face", "--prior"))
     try:
         serve(
             prior,

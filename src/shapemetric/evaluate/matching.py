@@ -369,6 +369,7 @@ def evaluate_faust(
     orientation: bool = True,
     extra=None,
     extra_weight: float | None = None,
+    options: dict | None = None,
 ) -> dict:
     """Match every (source, target) pair of a FAUST folder and score it by the Princeton
     protocol, also against the mirror truth where the data have it; `evaluate_pairs`'s dict.
@@ -381,7 +382,8 @@ def evaluate_faust(
     images; False for intrinsic matching only. ``extra(shape) -> Embedding``: a second
     embedding (a learned metric's), in which each map is refined beside the first with weight
     ``extra_weight`` (None for ``joint.DEFAULT_WEIGHT``). Each shape is read, and embedded by
-    ``embed`` and ``extra``, once.
+    ``embed`` and ``extra``, once. ``options``: more keywords of ``match_meshes`` (a learned
+    metric: ``learned``, ``learned_only``, ``theta``, ...), with ``embed`` None.
     """
     import time
 
@@ -412,7 +414,7 @@ def evaluate_faust(
             m=m,
             oriented=orientation,
             second=None if extra is None else second,
-            second_weight=weight,
+            **{"second_weight": weight, **(options or {})},
         ).map
 
     with progress_bar(len(pairs), "pairs", progress, unit="pair") as bar:

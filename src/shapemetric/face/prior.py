@@ -448,3 +448,18 @@ def build_prior(
         gammas=tuple(float(g) for g in gammas),
         bandwidths=bandwidths,
     )
+
+
+def load_prior(prior: str | os.PathLike[str] | None = None) -> FacePrior:
+    """The face prior in file or model folder ``prior`` (``face prior``'s, an exported model),
+    or the bundled one when ``prior`` is None or ``"default"``; read once a process
+    (``models.cached``).
+
+    >>> prior = load_prior()                                  # doctest: +SKIP
+    """
+    from shapemetric import models
+
+    path = models.resolve(prior, "face", "a face prior (shapemetric face prior)")
+    if path.is_dir() and (path / "prior.npz").is_file():  # a model folder (bundled, exported)
+        path = path / "prior.npz"
+    return models.cached(path, FacePrior.load)

@@ -18,6 +18,7 @@ from __future__ import annotations
 import csv
 import dataclasses
 import json
+import os
 from pathlib import Path
 
 import numpy as np
@@ -150,8 +151,25 @@ def save_prior(
         tmp.write_text(json.dumps(config, indent=2) + "\n")
 
 
-def load_prior(directory: Path, device: str = "cpu") -> tuple[HumanPrior, dict]:
-    """Read a model directory; returns the prior and the raw checkpoint (for resuming)."""
+def load_prior(model: str | os.PathLike | None = None) -> HumanPrior:
+    """The human prior in folder ``model`` (``human train``'s), or the bundled one when
+    ``model`` is None or ``"default"``; read once a process (``models.cached``), on the CPU.
+
+    >>> prior = load_prior()                                  # doctest: +SKIP
+    """
+    from shapemetric import models
+
+    folder = models.resolve(model, "human", "a human prior folder (shapemetric human train)")
+    return models.cached(folder, _read_prior_only)
+
+
+def _read_prior_only(directory: Path) -> HumanPrior:
+    return read_prior(directory)[0]
+
+
+def read_prior(directory: Path, device: str = "cpu") -> tuple[HumanPrior, dict]:
+    """Read a model directory, every time (``load_prior`` reads each once); returns the prior
+    and the raw checkpoint (for resuming)."""
     directory = Path(directory)
     config = read_model_config(
         directory, FORMAT, VERSION, "shapemetric human prior", "shapemetric human train"

@@ -15,7 +15,7 @@ from ..progress import progress_bar
 from .bodies import BodySet
 from .branch import Branch, BranchConfig, BranchTrainer
 from .poses import REPRESENTATIONS, PoseSet, joint_angle_ranges, joint_orders
-from .prior import HumanPrior, load_prior, read_losses, save_prior
+from .prior import HumanPrior, read_losses, read_prior, save_prior
 
 
 @dataclasses.dataclass
@@ -102,7 +102,7 @@ def _train(directory, bodies, poses, settings, resume, progress) -> HumanPrior:
         }
 
     if resume:
-        prior, state = load_prior(directory, device=settings.device)
+        prior, state = read_prior(directory, device=settings.device)
         _check_resumable(prior, provenance, settings)
         done = int(prior.info.get("steps", 0))
         losses = read_losses(directory)

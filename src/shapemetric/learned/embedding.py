@@ -151,3 +151,69 @@ def reduced_learned_embedding(
         return (1.0 - theta) * (L @ X) + theta * (degree[:, None] * X - P @ (S @ (P.T @ X)))
 
     return ritz_embedding(apply_K, reduced_K, P, mass, m)
+
+
+#: learned embeddings kept at once (each shape of an evaluation is embedded once, not per pair)
+CACHE_SIZE = 64
+#: (model's network, its up axis, shape digest, theta, m) -> (network, Embedding)
+_EMBEDDED: dict = {}
+
+
+class LearnedEmbedder:
+    """A learned metric's embeddings for matching (eq. 4.2), each shape embedded once.
+
+    ``embedder(vertices, faces, alone)`` -> ``Embedding`` of the mesh (vertices in any units),
+    at ``theta`` (None: ``ALONE_THETA`` for embeddings matched alone, ``LEARNED_THETA`` beside
+    the spectral ones) and ``m`` eigenvectors; ``memory_limit``: megabytes, more refused before
+    any work. What ``matching.match_meshes(..., learned=model)`` calls.
+    """
+
+    def __init__(
+        self,
+        model,
+        m: int = DEFAULT_DIMENSION,
+        theta: float | None = None,
+        memory_limit: float | None = None,
+    ):
+        if theta is not None and not 0.0 <= theta <= 1.0:
+            raise InvalidInputError(f"theta should lie in [0, 1], is {theta}")
+        if m < 1:
+            raise InvalidInputError(f"m should be a positive number of eigenvectors, is {m}")
+        self.model, self.m, self.theta, self.memory_limit = model, m, theta, memory_limit
+
+    def theta_for(self, alone: bool) -> float:
+        """theta of embeddings matched alone or beside the spectral ones."""
+        if self.theta is not None:
+            return self.theta
+        return ALONE_THETA if alone else LEARNED_THETA
+
+    def __call__(self, vertices, faces, alone: bool = False) -> Embedding:
+        import hashlib
+
+        from shapemetric.mesh.validate import validate_shape
+
+        shape = validate_shape(vertices, faces)
+        theta = self.theta_for(alone)
+        digest = hashlib.sha256(shape.vertices.tobytes() + shape.faces.tobytes()).hexdigest()
+        net = getattr(self.model, "net", self.model)
+        key = (id(net), getattr(self.model, "_up", None), digest, theta, self.m)
+        hit = _EMBEDDED.get(key)
+        if hit is not None and hit[0] is net:
+            return hit[1]
+        found = learned_embedding(
+            shape, self.model, theta=theta, m=self.m, memory_limit=self.memory_limit
+        )
+        _EMBEDDED[key] = (net, found)
+        while len(_EMBEDDED) > CACHE_SIZE:
+            _EMBEDDED.pop(next(iter(_EMBEDDED)))
+        return found
+
+    @staticmethod
+    def note(name: str, n_vertices: int) -> str | None:
+        """What a user should know about the embedding of an ``n_vertices`` mesh, or None."""
+        if n_vertices <= MAX_VERTICES:
+            return None
+        return (
+            f"{name}: {n_vertices:,} vertices; the learned metric was built on "
+            f"{REDUCED_SAMPLES:,} of them and blended to the others"
+        )

@@ -258,6 +258,13 @@ class LearnedMetric:
             return self
         return LearnedMetric(self.features, self.network, self.net, self.config, up)
 
+    def embedder(self, m: int | None = None, theta: float | None = None, memory_limit=None):
+        """This metric's embeddings for matching (``learned.embedding.LearnedEmbedder``),
+        ``m`` eigenvectors each (None: ``matching.embedding.DEFAULT_DIMENSION``)."""
+        from shapemetric.learned.embedding import DEFAULT_DIMENSION, LearnedEmbedder
+
+        return LearnedEmbedder(self, m or DEFAULT_DIMENSION, theta, memory_limit)
+
     @property
     def model_up(self) -> str:
         """The up direction of the model's inputs: the positive ``features.up_axis``."""
@@ -479,8 +486,28 @@ class LearnedMetric:
         return folder
 
 
-def load_model(folder: str | os.PathLike) -> LearnedMetric:
-    """Read a model directory written by ``learn train`` (or ``LearnedMetric.save``)."""
+def load_model(model: str | os.PathLike | None = None, up: str | None = None) -> LearnedMetric:
+    """The learned metric in folder ``model`` (``learn train``'s), or the bundled one when
+    ``model`` is None or ``"default"``; read once a process (``models.cached``) and reading
+    shapes as ``up``-up (None: the model's recorded up axis; ``LearnedMetric.with_up``).
+
+    >>> learned = load_model()                                # doctest: +SKIP
+    """
+    from shapemetric import models
+
+    try:
+        import torch  # noqa: F401
+    except ImportError:
+        raise InvalidInputError(
+            "the learned metric needs torch: pip install 'shapemetric[torch]'"
+        ) from None
+    folder = models.resolve(model, "learned", "a model folder (shapemetric learn train)")
+    return models.cached(folder, read_model).with_up(up)
+
+
+def read_model(folder: str | os.PathLike) -> LearnedMetric:
+    """Read a model directory written by ``learn train`` (or ``LearnedMetric.save``), every
+    time (``load_model`` reads each once)."""
     import torch
 
     folder = Path(folder)

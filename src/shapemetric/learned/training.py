@@ -522,9 +522,9 @@ def train_model(
         features, network, settings, saliency, validation, matching, recipe.up, distances
     )
     if initial is not None and not (resume and (folder / CHECKPOINT).is_file()):
-        from shapemetric.learned.store import load_model
+        from shapemetric.learned.store import read_model
 
-        start = load_model(initial)
+        start = read_model(initial)
         if start.features != features or start.network != network:
             raise InvalidInputError(
                 f"{initial}: its input or network settings are not the recipe's (fine-tuning "

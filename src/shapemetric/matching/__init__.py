@@ -1,1 +1,24 @@
-"""Non-rigid shape matching (thesis ch. 4): embeddings, correspondences, refinement."""
+"""Non-rigid shape matching (thesis ch. 4): embeddings, correspondences, refinement.
+
+``match_meshes`` is the one call for two meshes as a user has them (any size, several pieces,
+any scale, optionally a learned metric beside the spectral embeddings):
+
+    from shapemetric.matching import match_meshes
+    found = match_meshes(source_vertices, source_faces, target_vertices, target_faces)
+    found.map                  # (n_target,) the source vertex of every target vertex
+
+Names are imported on first use.
+"""
+
+from shapemetric._lazy import lazy_names
+
+#: public name -> submodule that defines it
+_NAMES = {
+    "Embedding": "embedding",
+    "MeshMatch": "meshes",
+    "match_meshes": "meshes",
+    "mesh_embedding": "embedding",
+}
+
+__getattr__, __dir__ = lazy_names(__name__, _NAMES)
+__all__ = sorted(_NAMES)

@@ -15,9 +15,10 @@
 4. **Orientation.** With ``oriented`` (the default) the meshes' orientation tells a map from
    its mirror image; a surface whose orientation is undefined (open and flat, or
    inconsistently wound) is one clear error, naming ``--intrinsic``.
-5. **Second embeddings.** With ``second`` (a learned metric's embeddings, ``match --model``),
-   each matched piece's second embedding, rescaled to the piece's unit area, refines the
-   final map beside the spectral one (``correspond.match_details``' step 6).
+5. **A learned metric.** With ``learned`` (``shapemetric.learned.load_model()``), each
+   matched piece's learned embedding (eq. 4.2), rescaled to the piece's unit area, refines
+   the final map beside the spectral one (``correspond.match_details``' step 6), or, with
+   ``learned_only``, replaces it. ``second`` does the same for any other embedding.
 """
 
 from __future__ import annotations
@@ -33,6 +34,7 @@ from shapemetric import cores
 from shapemetric.errors import InvalidInputError
 from shapemetric.matching.correspond import match_details
 from shapemetric.matching.embedding import (
+    DEFAULT_DIMENSION,
     LARGE_MESH,
     REDUCED_SAMPLES,
     ZOOMOUT_DIMENSION,
@@ -145,6 +147,11 @@ def match_meshes(
     oriented: bool = True,
     large: int = LARGE_MESH,
     progress: bool = False,
+    learned=None,
+    learned_only: bool = False,
+    learned_m: int | None = None,
+    theta: float | None = None,
+    memory_limit: float | None = None,
     second=None,
     second_weight: float = DEFAULT_WEIGHT,
 ) -> MeshMatch:
@@ -163,6 +170,18 @@ def match_meshes(
         Vertices above which a mesh is embedded through the reduced basis.
     progress : bool
         Show the stages on stderr (a bar on a terminal).
+    learned : LearnedMetric, optional
+        A learned metric (``shapemetric.learned.load_model``; anything with its
+        ``embedder(m, theta, memory_limit)``): its embeddings refine the map beside the
+        spectral ones with weight ``second_weight``.
+    learned_only : bool
+        Match in the learned embeddings alone (needs ``learned``).
+    learned_m : int, optional
+        The learned embeddings' size (default: ``embedding.DEFAULT_DIMENSION``).
+    theta : float in [0, 1], optional
+        The learned affinity's weight (default: the learned package's, alone or beside).
+    memory_limit : float, optional
+        Megabytes the learned embeddings may hold; more is refused before any work.
     second : callable, optional
         ``second(vertices, faces) -> Embedding``: a second embedding of a matched piece (its
         vertices in the units given, its faces renumbered onto them), orthonormal in the
@@ -178,6 +197,12 @@ def match_meshes(
     from shapemetric.matching.orientation import surface
     from shapemetric.progress import progress_bar
 
+    if not 0.0 <= second_weight < float("inf"):
+        raise InvalidInputError(f"the learned weight should be a number >= 0, is {second_weight}")
+    if learned is None and (learned_only or theta is not None or memory_limit is not None):
+        raise InvalidInputError("learned_only, theta and memory_limit need a learned metric")
+    if learned is not None and second is not None:
+        raise InvalidInputError("give a learned metric or a second embedding, not both")
     started = time.perf_counter()
     prepared = [
         _prepare(source_vertices, source_faces, "source"),
@@ -185,11 +210,38 @@ def match_meshes(
     ]
     notes = [note for p in prepared for note in p[4]]
     reduced = any(len(p[1]) > large for p in prepared)
+    needed = (learned_m or DEFAULT_DIMENSION) if learned_only else m
     for _, keep, _, _, _, _ in prepared:
-        if len(keep) < m + 2:
+        if len(keep) < needed + 2:
             raise InvalidInputError(
-                f"a mesh of {len(keep)} vertices is too small for {m} eigenvectors"
+                f"a mesh of {len(keep)} vertices is too small for {needed} eigenvectors"
             )
+
+    if learned is not None:
+        embedder = learned.embedder(m=learned_m, theta=theta, memory_limit=memory_limit)
+        learned_notes = [
+            note
+            for (_, keep, *_), name in zip(prepared, ("source", "target"), strict=True)
+            if (note := embedder.note(name, len(keep))) is not None
+        ]
+        notes += learned_notes
+        reduced = reduced or bool(learned_notes)
+
+        def second(vertices, faces):
+            return embedder(vertices, faces, alone=learned_only)
+
+    learned_pieces = []
+    if second is not None:  # the long part when learned (minutes for large meshes): first
+        with progress_bar(2, "learned embeddings", progress, unit="shape") as bar:
+            for vertices, keep, _, faces, _, _ in prepared:
+                learned_pieces.append(second(vertices[keep], faces))
+                bar.update(1)
+        learned_pieces = [
+            _at_unit_area(found, area, len(keep), name)
+            for found, (_, keep, _, _, _, area), name in zip(
+                learned_pieces, prepared, ("source", "target"), strict=True
+            )
+        ]
 
     def embed(piece) -> Embedding:
         _, keep, points, faces, _, _ = piece
@@ -198,20 +250,20 @@ def match_meshes(
         return mesh_embedding(points, faces, m=m)
 
     options = {}
-    if second is not None:  # the long part when learned (minutes for large meshes): first
-        with progress_bar(2, "second embeddings", progress, unit="shape") as bar:
-            for key, (vertices, keep, _, faces, _, area), name in zip(
-                ("source_extra", "target_extra"), prepared, ("source", "target"), strict=True
-            ):
-                options[key] = _at_unit_area(second(vertices[keep], faces), area, len(keep), name)
-                bar.update(1)
-        options["extra_weight"] = second_weight
+    if learned_pieces and not learned_only:
+        options.update(
+            source_extra=learned_pieces[0],
+            target_extra=learned_pieces[1],
+            extra_weight=second_weight,
+        )
     with (
         cores.small_products(),  # small products: threads only spin
         progress_bar(4, "matching", progress, unit="stage") as bar,
     ):
-        # the two meshes at once, on two cores when the caller allows them
-        embeddings = list(cores.both(lambda: embed(prepared[0]), lambda: embed(prepared[1])))
+        if learned_only:
+            embeddings = learned_pieces
+        else:  # the two meshes at once, on two cores when the caller allows them
+            embeddings = list(cores.both(lambda: embed(prepared[0]), lambda: embed(prepared[1])))
         bar.update(2)
         embedded = time.perf_counter()
         if oriented:
@@ -240,4 +292,5 @@ def match_meshes(
         **found.seconds,
         "total": time.perf_counter() - started,
     }
-    return MeshMatch(full, found.orientation, found.agreement, m, reduced, tuple(notes), seconds)
+    size = learned_pieces[0].m if learned_only else m
+    return MeshMatch(full, found.orientation, found.agreement, size, reduced, tuple(notes), seconds)

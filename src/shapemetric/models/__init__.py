@@ -13,9 +13,12 @@ import hashlib
 import json
 import os
 import shutil
+from collections import OrderedDict
+from collections.abc import Callable
 from dataclasses import dataclass
 from functools import cache
 from pathlib import Path
+from typing import TypeVar
 
 from shapemetric.errors import InvalidInputError
 
@@ -134,4 +137,76 @@ def export(name: str, target: str | os.PathLike) -> Path:
     return Path(target)
 
 
-__all__ = ["DEFAULTS", "ModelCard", "bundled", "card", "cards", "default", "export", "sha256"]
+def resolve(given: str | os.PathLike | None, job: str, hint: str = "the path of a model") -> Path:
+    """The model folder or file of ``job`` that ``given`` names: the path itself, or the bundled
+    default model of ``job`` (``DEFAULTS``) when ``given`` is None or ``"default"``.
+
+    ``hint`` says, in the caller's terms, what to give instead when no default is bundled.
+    """
+    if job not in DEFAULTS:
+        raise InvalidInputError(f"no models for job {job!r}; jobs: {', '.join(DEFAULTS)}")
+    if given is not None and str(given) != DEFAULT_NAME:
+        return Path(given)
+    name = DEFAULTS[job]
+    if name not in {c.name for c in cards()}:
+        raise InvalidInputError(
+            f"no {name} model is bundled with this installation, so this needs {hint}"
+        )
+    return bundled(name)
+
+
+T = TypeVar("T")
+
+#: (loader, resolved path) -> (stamp of its files, loaded model); the most recent first out
+_CACHE: OrderedDict = OrderedDict()
+#: loaded models kept at once (a batch worker needs one; a comparison a few)
+CACHE_SIZE = 4
+
+
+#: files up to this size are stamped by their content, larger ones by size and time
+STAMP_BYTES = 1 << 20
+
+
+def _stamp(path: Path) -> tuple:
+    """What changes when a model's files do: for the file, or every file in the folder, its
+    name, size and modification time, and the digest of a small one (a settings file
+    rewritten within the clock's resolution)."""
+    files = sorted(p for p in path.iterdir() if p.is_file()) if path.is_dir() else [path]
+    stamp = []
+    for file in files:
+        stat = file.stat()
+        small = sha256(file) if stat.st_size <= STAMP_BYTES else None
+        stamp.append((file.name, stat.st_size, stat.st_mtime_ns, small))
+    return tuple(stamp)
+
+
+def cached(path: str | os.PathLike, load: Callable[[Path], T]) -> T:
+    """``load(path)``, read once a process while the files at ``path`` stay unchanged (the one
+    model cache of every job: a batch worker reads each model once, not once per input)."""
+    path = Path(path).resolve()
+    key = (getattr(load, "__module__", ""), getattr(load, "__qualname__", repr(load)), str(path))
+    stamp = _stamp(path) if path.exists() else None
+    if key in _CACHE and _CACHE[key][0] == stamp and stamp is not None:
+        _CACHE.move_to_end(key)
+        return _CACHE[key][1]
+    value = load(path)
+    _CACHE[key] = (stamp, value)
+    _CACHE.move_to_end(key)
+    while len(_CACHE) > CACHE_SIZE:
+        _CACHE.popitem(last=False)
+    return value
+
+
+__all__ = [
+    "DEFAULTS",
+    "DEFAULT_NAME",
+    "ModelCard",
+    "bundled",
+    "cached",
+    "card",
+    "cards",
+    "default",
+    "export",
+    "resolve",
+    "sha256",
+]

@@ -1,9 +1,28 @@
-"""Mesh saliency (thesis chapter 3)."""
+"""Mesh saliency (thesis chapter 3): the sparse-metric method, baselines and the learned one
+behind one call, and well-separated feature points.
 
-from shapemetric.saliency.sparse_metric import (
-    SaliencyParameters,
-    SaliencyResult,
-    compute_saliency,
-)
+    from shapemetric import load_shape
+    from shapemetric.saliency import saliency_map, feature_points
+    shape = load_shape("src/shapemetric/data/bunny.ply")
+    values = saliency_map(shape, "ours").values
 
-__all__ = ["SaliencyParameters", "SaliencyResult", "compute_saliency"]
+Names are imported on first use, so that one light module of this package does not pull in
+its heavy siblings.
+"""
+
+from shapemetric._lazy import lazy_names
+
+#: public name -> submodule that defines it
+_NAMES = {
+    "FeaturePoints": "features",
+    "METHODS": "methods",
+    "SaliencyMap": "methods",
+    "SaliencyParameters": "sparse_metric",
+    "SaliencyResult": "sparse_metric",
+    "compute_saliency": "sparse_metric",
+    "feature_points": "features",
+    "saliency_map": "methods",
+}
+
+__getattr__, __dir__ = lazy_names(__name__, _NAMES)
+__all__ = sorted(_NAMES)

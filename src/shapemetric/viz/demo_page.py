@@ -1,6 +1,6 @@
 """The demo's index page: every picture ``make demo`` made, each with a line on what it is.
 
-    python -m shapemetric.viz.demo_page demo-output
+python -m shapemetric.viz.demo_page demo-output
 """
 
 from __future__ import annotations
