@@ -86,7 +86,7 @@ nav:
   - Reference:
       - Command line: reference/cli.md
       - API:
-          - shapemetric: reference/api/index.md
+          - Index: reference/api/index.md
           - saliency: reference/api/saliency.md
           - mesh: reference/api/mesh.md
           - metric: reference/api/metric.md
@@ -97,6 +97,7 @@ nav:
           - matching: reference/api/matching.md
           - face: reference/api/face.md
           - human: reference/api/human.md
+          - models: reference/api/models.md
           - viz: reference/api/viz.md
           - web: reference/api/web.md
   - Decisions:
