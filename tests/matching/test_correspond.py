@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import warnings
 
 import numpy as np
 import pytest
@@ -39,6 +40,11 @@ from shapemetric.matching.functional_maps import functional_from_map
 from shapemetric.matching.orientation import orientation_agreement, surface
 from shapemetric.mesh.curvature import surface_laplacian
 from tests.shapes import make_bumpy_sphere, make_mirror_symmetric_sphere, random_rotation
+
+#: these tests exercise the matcher's intrinsic engine on purpose
+pytestmark = pytest.mark.filterwarnings(
+    "ignore::shapemetric.matching.correspond.IntrinsicMatchWarning"
+)
 
 
 @pytest.fixture(scope="module")
@@ -400,3 +406,18 @@ def test_matching_and_evaluation_end_to_end_on_a_small_mesh(sphere, permuted):
     results = evaluate_pairs([case], {"sphere": (vertices, faces)})
     assert results["summary"]["mean_error"] < 1e-3
     assert trimesh.Trimesh(vertices, faces).is_watertight
+
+
+def test_embeddings_matched_without_their_surfaces_warn_of_mirror_images():
+    from shapemetric.matching.correspond import IntrinsicMatchWarning
+
+    vertices, faces, _ = make_bumpy_sphere(subdivisions=2)
+    embedding = mesh_embedding(vertices, faces, m=10)
+    with pytest.warns(IntrinsicMatchWarning, match="mirror image"):
+        match(embedding, embedding)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        match(embedding, embedding, intrinsic=True)
+        match(
+            embedding, embedding, source_surface=(vertices, faces), target_surface=(vertices, faces)
+        )

@@ -11,6 +11,11 @@ from shapemetric.matching.embedding import Embedding, mesh_embedding
 from shapemetric.matching.joint import joint_refine
 from tests.shapes import make_bumpy_sphere, random_rotation
 
+#: these tests exercise the matcher's intrinsic engine on purpose
+pytestmark = pytest.mark.filterwarnings(
+    "ignore::shapemetric.matching.correspond.IntrinsicMatchWarning"
+)
+
 
 @pytest.fixture(scope="module")
 def pair():

@@ -16,6 +16,11 @@ from shapemetric.matching.embedding import mesh_embedding, reduced_mesh_embeddin
 from shapemetric.matching.meshes import match_meshes
 from tests.shapes import make_bumpy_sphere, random_rotation
 
+#: these tests exercise the matcher's intrinsic engine on purpose
+pytestmark = pytest.mark.filterwarnings(
+    "ignore::shapemetric.matching.correspond.IntrinsicMatchWarning"
+)
+
 
 @pytest.fixture(scope="module")
 def sphere():

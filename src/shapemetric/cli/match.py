@@ -136,7 +136,28 @@ def match_job(inputs, outputs, settings) -> dict:
         "embedding": "learned" if settings["learned_only"] else "spectral",
         "learned_beside": settings["model"] is not None and not settings["learned_only"],
         "m": settings["m"],
+        **_trust(found),
     }
+
+
+def _trust(found) -> dict:
+    """The map's trust and its measures, for --json and the batch table."""
+    parts = found.trust.to_json()
+    parts.pop("orientation_agreement")  # reported as the matcher's own
+    return parts
+
+
+def _distrust(found) -> list[str]:
+    """A warning when the map has probably failed (``matching.trust.WARN_BELOW``)."""
+    from shapemetric.matching.trust import WARN_BELOW
+
+    score = found.trust.score
+    if score >= WARN_BELOW:
+        return []
+    return [
+        f"this map is probably wrong (trust {score:.2f} < {WARN_BELOW}: its area distortion, "
+        "orthogonality or orientation is far from a good map's); check it before use"
+    ]
 
 
 def _match(inputs, settings: dict, progress: bool = False):
@@ -221,9 +242,11 @@ def run_one(args) -> int:
             reduced_basis=found.reduced,
             notes=list(found.notes),
             timings={k: round(v, 3) for k, v in found.seconds.items()},
+            **_trust(found),
         )
         common.emit(json.dumps(summary))
     for line in found.notes:
         common.note(args, line)
+    common.warn(args, _distrust(found))
     common.note(args, f"wrote {len(correspondence)} correspondences to {out} ({seconds:.1f} s)")
     return 0

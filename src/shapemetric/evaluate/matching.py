@@ -444,7 +444,9 @@ def evaluate_faust(
                     options["source_extra"] = extras[source]
                     options["target_extra"] = extras[target]
                     options["extra_weight"] = weight
-                predicted = match(embeddings[source], embeddings[target], **options)
+                predicted = match(
+                    embeddings[source], embeddings[target], intrinsic=not orientation, **options
+                )
             seconds = time.perf_counter() - started
             target_points, source_points = ground_truth_points(shapes[source], shapes[target])
             mirror = None  # the mirror truth, where the data set has it (FAUST: .sym.vts)

@@ -334,9 +334,16 @@ def _spread_points(embedding: Embedding, shape: Surface | None) -> np.ndarray:
     return embedding.basis[:, :k] / scale
 
 
+class IntrinsicMatchWarning(UserWarning):
+    """Embeddings matched without their surfaces: a bilaterally symmetric shape (a person, an
+    animal) may come out as its mirror image, with nothing to say so."""
+
+
 def match(source, target, **options) -> np.ndarray:
     """For each target vertex, the source vertex it corresponds to: ``match_details(...).map``.
 
+    The matcher's engine, on embeddings; for two meshes use ``matching.match_meshes``, which
+    also scales them, picks their pieces, tells mirror images apart and reports its trust.
     Takes the arguments of ``match_details``.
 
     Returns
@@ -344,14 +351,32 @@ def match(source, target, **options) -> np.ndarray:
     (n_target,) int64
         Source vertex ids.
     """
-    return match_details(source, target, **options).map
+    _warn_intrinsic(options, stacklevel=3)
+    return match_details(source, target, intrinsic=True, **options).map
+
+
+def _warn_intrinsic(options: dict, stacklevel: int) -> None:
+    """Take ``intrinsic`` out of ``options``; warn when no surfaces are given without it."""
+    if not options.pop("intrinsic", False) and options.get("source_surface") is None:
+        import warnings
+
+        warnings.warn(
+            "matching embeddings without their surfaces: a symmetric shape may come out as its "
+            "mirror image; give source_surface and target_surface, or use "
+            "shapemetric.matching.match_meshes (intrinsic=True silences this)",
+            IntrinsicMatchWarning,
+            stacklevel=stacklevel,
+        )
 
 
 def match_details(source, target, **options) -> Correspondence:
     """For each target vertex, the source vertex it corresponds to, with the verdicts.
 
-    Runs with one BLAS thread: its matrix products are small, and more threads only spin
-    (ten times slower on two busy cores).
+    The matcher's engine, on embeddings; for two meshes use ``matching.match_meshes``.
+    Without the surfaces (and without ``intrinsic=True``, which says the caller wants the
+    intrinsic choice) it warns (``IntrinsicMatchWarning``): a symmetric shape may then be
+    matched to its mirror image. Runs with one BLAS thread: its matrix products are small, and
+    more threads only spin (ten times slower on two busy cores).
 
     Parameters
     ----------
@@ -397,10 +422,14 @@ def match_details(source, target, **options) -> Correspondence:
         first ``k_final`` eigenvectors, with weight ``extra_weight`` (module notes, step 6;
         ``joint.joint_refine``).
 
+    intrinsic : bool
+        Match without surfaces on purpose (no warning).
+
     Returns
     -------
     Correspondence
     """
+    _warn_intrinsic(options, stacklevel=3)
     with cores.small_products():
         return _match_details(source, target, **options)
 

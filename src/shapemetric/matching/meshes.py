@@ -19,6 +19,8 @@
    matched piece's learned embedding (eq. 4.2), rescaled to the piece's unit area, refines
    the final map beside the spectral one (``correspond.match_details``' step 6), or, with
    ``learned_only``, replaces it. ``second`` does the same for any other embedding.
+6. **Trust.** The map's trust in [0, 1] (``trust.map_trust``), from the map and the two
+   pieces' embeddings alone, so that a failed map can be told without ground truth.
 """
 
 from __future__ import annotations
@@ -43,6 +45,7 @@ from shapemetric.matching.embedding import (
     reduced_mesh_embedding,
 )
 from shapemetric.matching.joint import DEFAULT_WEIGHT
+from shapemetric.matching.trust import Trust, map_trust
 
 
 @dataclass(frozen=True)
@@ -67,6 +70,10 @@ class MeshMatch:
         What the user should know: a piece dropped, vertices no face uses.
     seconds : dict
         Wall seconds: ``embedding``, the matcher's stages, ``total``.
+    trust : trust.Trust
+        How far the map can be trusted, from the map and the shapes alone
+        (``trust.map_trust``: ``trust.score`` in [0, 1], below ``trust.WARN_BELOW`` the map
+        has probably failed).
     """
 
     map: np.ndarray
@@ -76,6 +83,7 @@ class MeshMatch:
     reduced: bool
     notes: tuple[str, ...]
     seconds: dict
+    trust: Trust | None = None
 
 
 def _largest_piece(vertices: np.ndarray, faces: np.ndarray):
@@ -276,8 +284,9 @@ def match_meshes(
                     raise InvalidInputError(
                         f"the {name} mesh: {error} (match with --intrinsic)"
                     ) from None
-        found = match_details(*embeddings, **options)
+        found = match_details(*embeddings, intrinsic=not oriented, **options)
         bar.update(2)
+    trusted = map_trust(*embeddings, found.map, found.agreement)
     (source_all, source_keep, *_), (target_all, target_keep, *_) = prepared
     full = np.empty(len(target_all), dtype=np.int64)
     full[target_keep] = source_keep[found.map]
@@ -293,4 +302,6 @@ def match_meshes(
         "total": time.perf_counter() - started,
     }
     size = learned_pieces[0].m if learned_only else m
-    return MeshMatch(full, found.orientation, found.agreement, size, reduced, tuple(notes), seconds)
+    return MeshMatch(
+        full, found.orientation, found.agreement, size, reduced, tuple(notes), seconds, trusted
+    )
