@@ -87,3 +87,15 @@ def test_a_map_naming_missing_vertices_is_refused(shape):
     _, _, embedding = shape
     with pytest.raises(InvalidInputError, match="outside the source"):
         map_trust(embedding, embedding, np.full(embedding.n, embedding.n))
+
+
+def test_the_trust_of_a_map_found_elsewhere_agrees_with_the_matchers_own(shape):
+    from shapemetric.matching import mesh_map_trust
+
+    vertices, faces, _ = shape
+    moved = vertices @ random_rotation(5).T * 3.0
+    found = match_meshes(vertices, faces, moved, faces, m=40)
+    again = mesh_map_trust(vertices, faces, moved, faces, found.map)
+    assert again.score == pytest.approx(found.trust.score, abs=0.05)
+    scrambled = np.random.default_rng(1).permutation(len(vertices))
+    assert mesh_map_trust(vertices, faces, moved, faces, scrambled).score < 0.1

@@ -156,7 +156,7 @@ def _distrust(found) -> list[str]:
         return []
     return [
         f"this map is probably wrong (trust {score:.2f} < {WARN_BELOW}: its area distortion, "
-        "orthogonality or orientation is far from a good map's); check it before use"
+        "commutativity or orientation is far from a good map's); check it before use"
     ]
 
 

@@ -17,6 +17,8 @@ _NAMES = {
     "Embedding": "embedding",
     "MeshMatch": "meshes",
     "match_meshes": "meshes",
+    "mesh_map_trust": "meshes",
+    "Trust": "trust",
     "mesh_embedding": "embedding",
 }
 

@@ -305,3 +305,44 @@ def match_meshes(
     return MeshMatch(
         full, found.orientation, found.agreement, size, reduced, tuple(notes), seconds, trusted
     )
+
+
+def mesh_map_trust(source_vertices, source_faces, target_vertices, target_faces, p2p) -> Trust:
+    """The trust of any map between two meshes (``trust.map_trust``), however it was found:
+    ``p2p`` (n_target,) gives the source vertex of every target vertex, as ``MeshMatch.map``.
+
+    Measured on the largest piece of each mesh, scaled to unit area, as ``match_meshes`` does;
+    target vertices mapped outside the source's piece are taken to its nearest vertex.
+    """
+    from scipy.spatial import cKDTree
+
+    from shapemetric.matching.orientation import orientation_agreement, surface
+    from shapemetric.matching.trust import TRUST_SIZE
+
+    source = _prepare(source_vertices, source_faces, "source")
+    target = _prepare(target_vertices, target_faces, "target")
+    p2p = np.asarray(p2p)
+    n_source, n_target = len(source[0]), len(target[0])
+    if p2p.shape != (n_target,) or not np.issubdtype(p2p.dtype, np.integer):
+        raise InvalidInputError(f"the map should be {n_target} integer source vertex ids")
+    if p2p.size and (p2p.min() < 0 or p2p.max() >= n_source):
+        raise InvalidInputError(f"the map names vertices outside the source's 0-{n_source - 1}")
+    (all_s, keep_s, points_s, faces_s, _, _), (_, keep_t, points_t, faces_t, _, _) = (
+        source,
+        target,
+    )
+    index = np.full(n_source, -1)
+    index[keep_s] = np.arange(len(keep_s))
+    piece_map = index[p2p[keep_t]]
+    outside = piece_map < 0
+    if outside.any():
+        piece_map[outside] = cKDTree(all_s[keep_s]).query(all_s[p2p[keep_t][outside]])[1]
+    k = min(TRUST_SIZE, len(keep_s) - 2, len(keep_t) - 2)
+    embeddings = [mesh_embedding(points_s, faces_s, m=k), mesh_embedding(points_t, faces_t, m=k)]
+    try:
+        agreement = orientation_agreement(
+            piece_map, surface(points_s, faces_s), surface(points_t, faces_t)
+        )
+    except InvalidInputError:  # an open, flat or inconsistently wound surface
+        agreement = None
+    return map_trust(*embeddings, piece_map, agreement)

@@ -9,16 +9,20 @@ eigenfunctions, with the point map ``p2p`` (target vertex -> source vertex):
 * **area**: the target's vertex areas carried onto the source by the map, against the
   source's own, compared in the first ``k`` eigenfunctions (the area distortion at the scale
   of body parts): ``|Phi_s^T (a' - a_s)|``, 0 for a map that keeps every part's area;
-* **orthogonality**: the functional map ``C = Phi_t^T B_t Phi_s[p2p]`` (k x k) against the
-  nearest orthogonal matrix, ``|C^T C - I|_F / sqrt(k)``, 0 for an area-keeping bijection;
+* **commutativity**: the functional map ``C = Phi_t^T B_t Phi_s[p2p]`` (k x k) of an
+  isometry commutes with the Laplacians, ``C Lambda_s = Lambda_t C``: the residual
+  ``|C Lambda_s - Lambda_t C|_F / (|Lambda_t|_F |C|_F / sqrt(k))``, eigenvalues of the
+  unit-area shapes (relative to C's own size, so that a map carrying nothing fails it);
 * **orientation**: ``orientation.orientation_agreement`` of the map (+1 keeps, -1 reflects),
-  when the surfaces are given.
+  when the surfaces are given;
+* **orthogonality** (reported, not scored): ``|C^T C - I|_F / sqrt(k)``, 0 for an
+  area-keeping bijection.
 
-Each becomes a factor in [0, 1], ``exp(-(value / scale)^2)`` for the first two and
-``(agreement - floor) / (1 - floor)`` clipped for the last, and the trust is their product,
-so that one clear failure is enough to lose it. The scales are set on FAUST training pairs
-(people 0-6) and re-meshed anny bodies, never on the test shapes
-(``docs/decisions/trust.md``).
+The area and commutativity measures become factors ``exp(-(value / scale)^2)`` in [0, 1], the
+agreement ``(agreement - floor) / (1 - floor)`` clipped, and the trust is their product, so
+that one clear failure is enough to lose it. The scales were set on FAUST training pairs
+(people 0-6: whole, matched without the orientation test, and with a part cut off), never on
+the test shapes (``docs/decisions/trust.md``).
 """
 
 from __future__ import annotations
@@ -34,8 +38,8 @@ from shapemetric.matching.embedding import Embedding
 TRUST_SIZE = 20
 #: the area distortion at which the area factor is exp(-1)
 AREA_SCALE = 0.5
-#: the orthogonality residual at which the orthogonality factor is exp(-1)
-ORTHOGONALITY_SCALE = 0.6
+#: the commutativity residual at which the commutativity factor is exp(-1)
+COMMUTATIVITY_SCALE = 0.3
 #: orientation agreement at and below which the orientation factor is 0 (good maps score
 #: 0.8 to 0.9 on FAUST, mirror images as far below 0)
 AGREEMENT_FLOOR = 0.0
@@ -53,6 +57,9 @@ class Trust:
         The product of the factors; below ``WARN_BELOW`` the map has probably failed.
     area : float
         Area distortion at the scale of ``TRUST_SIZE`` eigenfunctions (0: kept).
+    commutativity : float
+        ``|C Lambda_s - Lambda_t C|_F / |Lambda_t|_F`` of the map's functional map (0: an
+        isometry's).
     orthogonality : float
         ``|C^T C - I|_F / sqrt(k)`` of the map's functional map (0: orthogonal).
     agreement : float or None
@@ -61,6 +68,7 @@ class Trust:
 
     score: float
     area: float
+    commutativity: float
     orthogonality: float
     agreement: float | None
 
@@ -68,6 +76,7 @@ class Trust:
         return {
             "trust": round(self.score, 4),
             "area_distortion": round(self.area, 4),
+            "commutativity_residual": round(self.commutativity, 4),
             "orthogonality_residual": round(self.orthogonality, 4),
             "orientation_agreement": None if self.agreement is None else round(self.agreement, 4),
         }
@@ -105,7 +114,14 @@ def map_trust(
     area = float(np.linalg.norm(np.sqrt(area_s) * (phi_s.T @ (carried - mass_s))))
     C = np.sqrt(area_s / area_t) * ((phi_t * target.mass[:, None]).T @ phi_s[p2p])
     orthogonality = float(np.linalg.norm(C.T @ C - np.eye(k)) / np.sqrt(k))
-    score = _factor(area, AREA_SCALE) * _factor(orthogonality, ORTHOGONALITY_SCALE)
+    values_s = source.eigenvalues[:k] * area_s  # as on the shapes scaled to unit area
+    values_t = target.eigenvalues[:k] * area_t
+    # relative to the map's own size (an orthogonal C has |C|_F = sqrt(k)), so that a map that
+    # carries nothing (C near 0: a scrambled map) does not pass for one that commutes
+    size = max(float(np.linalg.norm(C)) / np.sqrt(k), np.finfo(float).tiny)
+    residual = np.linalg.norm(C * values_s[None, :] - values_t[:, None] * C)
+    commutativity = float(residual / (np.linalg.norm(values_t) * size))
+    score = _factor(area, AREA_SCALE) * _factor(commutativity, COMMUTATIVITY_SCALE)
     if agreement is not None:
         score *= float(np.clip((agreement - AGREEMENT_FLOOR) / (1 - AGREEMENT_FLOOR), 0, 1))
-    return Trust(float(score), area, orthogonality, agreement)
+    return Trust(float(score), area, commutativity, orthogonality, agreement)
