@@ -160,7 +160,10 @@ def test_cli_train_sample_evaluate(tmp_path, data, capsys):
     assert np.allclose(written.local_rotations(), prior.sample_poses(3, seed=0), atol=1e-6)
     assert written.skeleton.same_hierarchy(load_poses(clip).skeleton)
     samples = np.load(tmp_path / "s" / "samples.npz")
-    assert np.allclose(samples["body_vertices"], prior.sample_bodies(3, seed=0))
+    from shapemetric.human.export import floor_offset
+
+    sampled = prior.sample_bodies(3, seed=0)  # as written: each on the floor
+    assert np.allclose(samples["body_vertices"], [b + floor_offset(b) for b in sampled], atol=1e-6)
     code, out, err = _cli(
         capsys,
         "human",

@@ -239,3 +239,53 @@ def test_glb_animation_plays_every_frame(anny_bodies, cmu, tmp_path):
     last = {node: values[-1] for (node, path), values in tracks.items() if path == "rotation"}
     skinned_last, _, _ = _gltf_skinning(document, last)
     assert np.abs(skinned_last - reference).max() > 0.05  # the knee has bent by 80 degrees
+
+
+def test_cmu_rest_pose_keeps_anny_spine_neck_and_head_at_rest(anny_bodies, cmu):
+    """The trunk's rest postures are the same posture: CMU's rest leaves anny's spine, neck
+    and head exactly at rest (matching their directions would throw the head back)."""
+    rig = anny_bodies[1][0]
+    world = R.Retargeter(cmu, rig).world_rotations(identity_poses(cmu))[0]
+    bone = {n: i for i, n in enumerate(rig.labels)}
+    for name in ("root", "spine05", "spine03", "spine01", "neck01", "neck03", "head"):
+        assert np.allclose(world[bone[name]], np.eye(3), atol=1e-12), name
+
+
+def test_cmu_rest_pose_looks_where_anny_rest_looks(anny, anny_bodies, cmu):
+    from shapemetric.human.posture import body_parts, head_tilt
+
+    bodies, rigs = anny_bodies
+    retarget = R.Retargeter(cmu, rigs[0])
+    posed = R.skin(
+        anny,
+        bodies.vertices[0],
+        R.skinning_transforms(rigs[0], retarget.bone_poses(identity_poses(cmu))),
+    )[0]
+    parts = body_parts(rigs[0], bodies.vertices[0])
+    # the trunk is at rest; only the chest's blend with the raised arms moves its axis a little
+    assert abs(head_tilt(posed, parts) - head_tilt(bodies.vertices[0], parts)) < 3.0
+    # tilting the head back by 30 degrees about the body's left axis reads as 30 degrees up
+    back = identity_poses(cmu)
+    back[0, cmu.names.index("Head")] = Rotation.from_euler("x", -30, degrees=True).as_matrix()
+    turned = R.skin(
+        anny, bodies.vertices[0], R.skinning_transforms(rigs[0], retarget.bone_poses(back))
+    )[0]
+    assert head_tilt(turned, parts) - head_tilt(posed, parts) == pytest.approx(30, abs=6)
+
+
+def test_a_posed_glb_stands_on_the_floor_as_its_mesh_does(anny, anny_bodies, cmu, tmp_path):
+    from shapemetric.human.export import floor_offset
+    from shapemetric.human.gltf import write_glb
+
+    bodies, rigs = anny_bodies
+    rig = rigs[0]
+    pose = identity_poses(cmu)
+    pose[0, cmu.names.index("LeftUpLeg")] = Rotation.from_euler("x", -40, degrees=True).as_matrix()
+    bone_poses = R.Retargeter(cmu, rig).bone_poses(pose)
+    document_path = tmp_path / "body.glb"
+    posed = R.skin(anny, bodies.vertices[0], R.skinning_transforms(rig, bone_poses))[0]
+    offset = floor_offset(posed)
+    bone_poses[..., :3, 3] += offset
+    write_glb(document_path, rig, bodies.vertices[0], bodies.faces, bone_poses[0])
+    skinned, _, _ = _gltf_skinning(pygltflib.GLTF2().load(str(document_path)))
+    assert skinned[:, 1].min() == pytest.approx(0.0, abs=1e-4)  # glTF: y up

@@ -1,5 +1,9 @@
 """Writing sampled humans as files Blender opens: bodies as PLY/OBJ, poses as one BVH, and
-posed bodies (each body in a sampled pose, skinned by anny) as meshes and rigged ``.glb``."""
+posed bodies (each body in a sampled pose, skinned by anny) as meshes and rigged ``.glb``.
+
+Every written body stands on the floor, as Blender and game engines expect: its lowest point
+at height 0 (z in the z-up PLY/OBJ, y in glTF) and its origin between its feet
+(``floor_offset``); a pose without root motion is dropped onto its lowest foot."""
 
 from __future__ import annotations
 
@@ -17,6 +21,22 @@ from .kinematics import forward_kinematics
 from .prior import HumanPrior
 
 MESH_FORMATS = ("ply", "obj")
+#: the lowest part of a body taken as its feet (metres above its lowest point)
+FEET_HEIGHT = 0.1
+
+
+def floor_offset(vertices) -> np.ndarray:
+    """(3,) translation putting a body (V, 3) or its frames (T, V, 3) (metres, z up) on the
+    floor: lowest point at z = 0, origin midway between the feet (the centroids of the
+    vertices within ``FEET_HEIGHT`` of the floor left and right of the body's middle), so the
+    body stands where it is placed."""
+    points = np.asarray(vertices, dtype=np.float64).reshape(-1, 3)
+    lowest = points[:, 2].min()
+    feet = points[points[:, 2] < lowest + FEET_HEIGHT]
+    middle = np.median(points[:, 0])
+    sides = [feet[feet[:, 0] >= middle], feet[feet[:, 0] < middle]]
+    centre = np.mean([side[:, :2].mean(0) for side in sides if len(side)], axis=0)
+    return np.array([-centre[0], -centre[1], -lowest])
 
 
 def write_samples(
@@ -128,7 +148,10 @@ def _write_posed(folder: Path, prior: HumanPrior, n: int, seed: int, mesh_format
 
     result = pose_bodies(prior, prior.sample_bodies(n, seed=seed), prior.sample_poses(n, seed))
     (folder / "posed").mkdir()
-    for i in range(n):
+    for i in range(n):  # each on the floor, the skeleton moved with it
+        offset = floor_offset(result.posed[i])
+        result.posed[i] += offset.astype(result.posed.dtype)
+        result.bone_poses[i, :, :3, 3] += offset
         mesh = trimesh.Trimesh(result.posed[i], prior.faces, process=False)
         mesh.export(folder / "posed" / f"body_{i:05d}.{mesh_format}")
         write_glb(
@@ -149,6 +172,7 @@ def _write(folder: Path, prior: HumanPrior, n: int, seed: int, mesh_format: str)
     if prior.shape is not None:
         bodies = prior.sample_bodies(n, seed=seed)
         (folder / "bodies").mkdir()
+        bodies = bodies + np.stack([floor_offset(b) for b in bodies])[:, None].astype(bodies.dtype)
         for i, body in enumerate(bodies):
             mesh = trimesh.Trimesh(body, prior.faces, process=False)
             mesh.export(folder / "bodies" / f"body_{i:05d}.{mesh_format}")
@@ -191,6 +215,20 @@ def skeleton_positions(prior: HumanPrior, rotations: np.ndarray) -> np.ndarray:
 
 
 MOTION_FORMATS = (".glb", ".bvh")
+#: frames of a motion skinned to find where its floor is
+FLOOR_FRAMES = 60
+
+
+def _motion_floor(model, rig, rest, poses) -> np.ndarray:
+    """(3,) one translation for a whole motion: its lowest point over (a spread of up to
+    ``FLOOR_FRAMES``) frames on the floor, its origin between the feet of the first frame."""
+    from .retarget import skin, skinning_transforms
+
+    frames = np.unique(np.linspace(0, len(poses) - 1, min(len(poses), FLOOR_FRAMES)).astype(int))
+    posed = skin(model, rest, skinning_transforms(rig, poses[frames]))
+    offset = floor_offset(posed[0])
+    offset[2] = -float(np.min(posed[..., 2]))
+    return offset
 
 
 def write_motion(path: Path, prior: HumanPrior, motion, seed: int = 0, model=None) -> dict:
@@ -224,5 +262,6 @@ def write_motion(path: Path, prior: HumanPrior, motion, seed: int = 0, model=Non
     model = anny_model() if model is None else model
     rig = AnnyRig.from_vertices(model, body)[0]
     poses = Retargeter(prior.skeleton, rig).bone_poses(motion.rotations)
+    poses[..., :3, 3] += _motion_floor(model, rig, body[0], poses)
     write_glb(path, rig, body[0], prior.faces, poses, fps=motion.fps)
     return {**summary, "body_seed": seed}

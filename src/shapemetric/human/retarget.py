@@ -11,8 +11,9 @@ rest head, ``x_b`` its posed head, ``x_b = x_p + A_p (h_b - h_p)``).
 Retargeting maps each CMU joint to the anny bone at the same place in the body (`JOINT_MAP`;
 by anatomy, not by name), and accounts for the two rest poses: CMU's (arms out, legs a little
 apart, y up, facing +z) and anny's A-pose (arms about 45 degrees down, z up, facing -y).
-For a mapped bone, with ``C`` the change of axes and ``O_b`` the smallest rotation taking the
-anny bone's rest direction to the CMU segment's rest direction (both in anny's axes),
+For a mapped limb bone, with ``C`` the change of axes and ``O_b`` the smallest rotation taking
+the anny bone's rest direction to the CMU segment's rest direction (both in anny's axes;
+the identity for the spine, neck and head, whose rest postures are the same),
 
     ``A_b = C G_j C^T O_b``
 
@@ -40,7 +41,10 @@ from shapemetric.human.kinematics import check_parents, global_transforms
 # (CMU joint, anny bones it drives, CMU joint (or "end:<joint>", its End Site) and anny bone
 # whose heads end the segment whose rest directions are matched; None: the bone keeps its
 # parent's rest correction). By anatomy: the CMU spine has 3 joints to anny's 5 bones,
-# CMU's limbs have no twist bones, CMU's Spine1 and Neck share a position.
+# CMU's limbs have no twist bones, CMU's Spine1 and Neck share a position. The spine, neck
+# and head have no segment ends: their rest poses are the same posture (standing, looking
+# ahead) drawn differently (CMU's straight, anny's curved as people stand), so CMU's rest
+# spine is anny's rest spine; matching their directions would throw anny's head back.
 JOINT_MAP: tuple[tuple[str, tuple[str, ...], str | None, str | None], ...] = (
     ("Hips", ("root",), None, None),
     ("LHipJoint", ("pelvis.L",), "LeftUpLeg", "upperleg01.L"),
@@ -53,11 +57,11 @@ JOINT_MAP: tuple[tuple[str, tuple[str, ...], str | None, str | None], ...] = (
     ("RightLeg", ("lowerleg01.R",), "RightFoot", "foot.R"),
     ("RightFoot", ("foot.R",), "RightToeBase", "toe3-1.R"),
     ("RightToeBase", tuple(f"toe{k}-1.R" for k in range(1, 6)), "end:RightToeBase", "toe3-2.R"),
-    ("LowerBack", ("spine05",), "Spine", "spine03"),
-    ("Spine", ("spine03",), "Spine1", "spine01"),
+    ("LowerBack", ("spine05",), None, None),
+    ("Spine", ("spine03",), None, None),
     ("Spine1", ("spine01",), None, None),
-    ("Neck", ("neck01",), "Neck1", "neck03"),
-    ("Neck1", ("neck03",), "Head", "head"),
+    ("Neck", ("neck01",), None, None),
+    ("Neck1", ("neck03",), None, None),
     ("Head", ("head",), None, None),
     ("LeftShoulder", ("clavicle.L",), "LeftArm", "upperarm01.L"),
     ("LeftArm", ("upperarm01.L",), "LeftForeArm", "lowerarm01.L"),
