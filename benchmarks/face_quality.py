@@ -25,6 +25,9 @@ copied) is beautified with the defaults (the bundled prior, every part at weight
   ``1 - |M(P_out) - M*| / |M(P) - M*|`` (Frobenius) with P_out the landmarks detected on the
   output (1: all the way, 0: not at all).
 - **move made**: the fraction of the intended move the safe warp made.
+- **detail**: fine detail kept (skin texture, eyelashes, stubble): the variance of the
+  Laplacian of the grey image inside the largest face's box, output over input (1: all kept;
+  a resampling blur lowers it). Its contact sheet shows the crops at 1:1, as an editor would.
 
 Contact sheets of the 12 worst photos by each measure (before and after crops) go to
 ``benchmarks/out/face-quality/`` (not committed: the photos are research-only data).
@@ -55,6 +58,7 @@ MEASURES = {
     "redetection": ("re-detected vs intended landmarks, NME", "max"),
     "reached": ("way to the target metric reached, 0-1", "min"),
     "move_made": ("fraction of the intended move made", "min"),
+    "detail": ("Laplacian variance in the face box, output over input", "min"),
 }
 """name -> (what it is, which end is worst)."""
 
@@ -152,13 +156,40 @@ def _crop(pixels, box, side=240):
     return cv2.resize(pixels[a[1] : b[1], a[0] : b[0]], (side, side))
 
 
+def _native_crop(pixels, box, side=240):
+    """A ``side`` x ``side`` crop at the box's centre, at 1:1 (no resampling)."""
+    x0, y0, x1, y1 = box
+    h, w = pixels.shape[:2]
+    cx = int(np.clip(round((x0 + x1) / 2) - side // 2, 0, max(w - side, 0)))
+    cy = int(np.clip(round((y0 + y1) / 2) - side // 2, 0, max(h - side, 0)))
+    crop = np.zeros((side, side, 3), dtype=np.uint8)
+    part = pixels[cy : cy + side, cx : cx + side]
+    crop[: part.shape[0], : part.shape[1]] = part
+    return crop
+
+
+def _detail(pixels, box) -> float:
+    """Variance of the Laplacian of the grey image inside ``box`` (pixels)."""
+    import cv2
+
+    x0, y0, x1, y1 = (int(round(v)) for v in box)
+    h, w = pixels.shape[:2]
+    x0, y0, x1, y1 = max(x0, 0), max(y0, 0), min(x1, w), min(y1, h)
+    grey = cv2.cvtColor(np.ascontiguousarray(pixels[y0:y1, x0:x1]), cv2.COLOR_RGB2GRAY)
+    return float(cv2.Laplacian(grey, cv2.CV_64F).var())
+
+
 def _contact_sheet(rows, measure, worst, out: Path) -> None:
     import cv2
 
     ranked = sorted(rows, key=lambda r: r[measure], reverse=worst == "max")[:12]
     tiles = []
+    native = measure == "detail"  # fine detail is judged at 1:1
     for r in ranked:
-        pair = np.hstack([r["_before"], r["_after"]]).copy()
+        before, after = (
+            (r["_before_1to1"], r["_after_1to1"]) if native else (r["_before"], r["_after"])
+        )
+        pair = np.hstack([before, after]).copy()
         label = f"{r['photo']} {measure}={r[measure]:.3g}"
         cv2.putText(pair, label, (6, 18), cv2.FONT_HERSHEY_SIMPLEX, 0.45, (255, 255, 0), 1)
         tiles.append(pair)
@@ -228,7 +259,10 @@ def _measure(path, prior, models, detector) -> dict | None:
         "redetection": float(np.linalg.norm(redetected - after, axis=1).mean() / iod),
         "reached": float(reached),
         "move_made": float(face.fraction),
+        "detail": _detail(out, face.box) / max(_detail(photo.pixels, face.box), 1e-12),
         "_before": _crop(photo.pixels, face.box),
+        "_before_1to1": _native_crop(photo.pixels, face.box),
+        "_after_1to1": _native_crop(out, face.box),
         "_after": _crop(out, face.box),
     }
 
@@ -275,13 +309,12 @@ def main(argv=None) -> int:
         pages.rerender(PAGE, markdown, args.results)
         return 0
 
+    from shapemetric.face import load_prior
     from shapemetric.face.landmarks import DlibDetector
-    from shapemetric.face.prior import FacePrior
-    from shapemetric.models import default
     from shapemetric.progress import progress_bar
 
     record = pages.provenance(PAGE, argv)
-    prior = FacePrior.load(default("face") / "prior.npz")
+    prior = load_prior()
     models, detector = _dlib_models(), DlibDetector()
     paths = sorted((FACES / "helen_test").glob("*.jpg"))[: args.photos]
     rows = []

@@ -19,6 +19,8 @@ from shapemetric.face.image_io import (
 )
 
 PIL = pytest.importorskip("PIL.Image")
+cv2 = pytest.importorskip("cv2")
+Image = PIL
 
 
 def _smooth(h=48, w=64):
@@ -122,3 +124,31 @@ def test_animations_are_checked(tmp_path, monkeypatch):
     with pytest.raises(InvalidInputError, match=".gif"):
         write_animation(tmp_path / "x.png", animation)
     assert sorted(p.name for p in tmp_path.iterdir()) == ["moving.gif"]
+
+
+@pytest.mark.parametrize("quality", [40, 75, 90, 97])
+def test_a_jpegs_quality_is_read_from_its_tables_and_written_again(tmp_path, quality):
+    rng = np.random.default_rng(quality)
+    pixels = cv2.GaussianBlur(rng.integers(0, 256, (96, 128, 3)).astype(np.uint8), (5, 5), 1.0)
+    source = tmp_path / "in.jpg"
+    Image.fromarray(pixels).save(source, quality=quality, subsampling=1)
+    photo = read_image(source)
+    assert photo.quality == quality and photo.subsampling == 1
+    write_image(tmp_path / "out.jpg", photo.pixels, like=photo)
+    again = read_image(tmp_path / "out.jpg")
+    assert again.quality == quality and again.subsampling == 1
+    # an unchanged photo written again keeps about its size (not doubled at quality 95)
+    assert (tmp_path / "out.jpg").stat().st_size < 1.2 * source.stat().st_size
+
+
+def test_a_greyscale_photo_stays_greyscale_unless_colour_was_added(tmp_path):
+    grey = np.random.default_rng(0).integers(0, 256, (40, 50), dtype=np.uint8)
+    Image.fromarray(grey).save(tmp_path / "grey.jpg", quality=90)
+    photo = read_image(tmp_path / "grey.jpg")
+    assert photo.greyscale and photo.pixels.shape == (40, 50, 3)
+    write_image(tmp_path / "out.jpg", photo.pixels, like=photo)
+    assert Image.open(tmp_path / "out.jpg").mode == "L"
+    tinted = photo.pixels.copy()
+    tinted[..., 0] = 255
+    write_image(tmp_path / "tinted.jpg", tinted, like=photo)
+    assert Image.open(tmp_path / "tinted.jpg").mode == "RGB"

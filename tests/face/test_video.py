@@ -122,7 +122,9 @@ def test_a_still_face_does_not_flicker(prior):
     region = np.r_[centre - half, centre + half]
     before = _flicker(frames, region)
     after = {name: _flicker([r.pixels for r in rs], region) for name, rs in runs.items()}
-    assert after["smoothed"] <= before
+    # a still warp resamples the input's own noise (sigma 0.5 grey levels) and rounds it to
+    # whole levels again, which adds a little; a flickering warp adds far more
+    assert after["smoothed"] <= 1.15 * before
     assert after["smoothed"] < after["unsmoothed"]  # the smoothing is what keeps it still
     # the face was changed, by a move that stays put from frame to frame
     moved = np.stack([r.landmarks_after[0] for r in results])

@@ -38,8 +38,33 @@ def test_identity_when_targets_equal_sources():
     for kind in ("similarity", "rigid"):
         out = mls_warp(image, points, points, kind=kind)
         assert out.shape == image.shape and out.dtype == np.uint8
-        assert np.max(np.abs(out.astype(int) - image)) <= 1
+        assert np.array_equal(out, image)  # an identity edit leaves every pixel alone
     assert image.flags.writeable  # input untouched and still ours
+
+
+def _detail(image) -> float:
+    grey = cv2.cvtColor(image, cv2.COLOR_RGB2GRAY)
+    return float(cv2.Laplacian(grey, cv2.CV_64F).var())
+
+
+def test_a_sub_pixel_warp_keeps_fine_detail_and_leaves_unmoved_pixels_exact():
+    """A smooth half-pixel move inside the face's support: the resampling must not blur
+    (bilinear keeps about 0.7 of this texture's detail) and the pixels outside the support
+    are bit-exact copies."""
+    rng = np.random.default_rng(3)
+    fine = cv2.GaussianBlur(rng.normal(128, 40, (240, 240, 3)), (0, 0), 0.8)
+    image = np.clip(fine, 0, 255).astype(np.uint8)
+    points = _ring(120, 120, 50)
+    box = np.array([[40.0, 40.0, 200.0, 200.0]])
+    out = mls_warp(image, points, points + [0.5, 0.5], grid=8, support=box)
+    inner = (slice(90, 150), slice(90, 150))
+    assert _detail(out[inner]) / _detail(image[inner]) > 0.9
+    mx, my = np.meshgrid(np.arange(60, dtype=np.float32) + 0.5, np.arange(60, dtype=np.float32))
+    blurred = cv2.remap(image[90:150, 90:150], mx, my, cv2.INTER_LINEAR)
+    assert _detail(out[inner]) > _detail(blurred[5:-5, 5:-5]) * 1.1  # sharper than bilinear
+    outside = np.ones(image.shape[:2], bool)
+    outside[40:200, 40:200] = False
+    assert np.array_equal(out[outside], image[outside])
 
 
 def test_translation_moves_content_and_pins_border():

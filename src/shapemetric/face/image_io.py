@@ -75,6 +75,15 @@ class Photo:
     frames : int
         Frames in the file (more than 1 for an animated GIF, whose first frame `pixels` is;
         `read_animation` reads them all).
+    quality : int or None
+        A JPEG's quality (1-100), estimated from its quantisation tables
+        (`jpeg_quality`): the result is written at the same quality, so that an unchanged
+        photo keeps its size. None for other formats.
+    subsampling : int or None
+        A JPEG's chroma subsampling as Pillow numbers it (0: 4:4:4, 1: 4:2:2, 2: 4:2:0), kept.
+    greyscale : bool
+        The file holds one grey channel; a result whose channels are still equal is written
+        grey again.
     """
 
     pixels: np.ndarray
@@ -82,6 +91,9 @@ class Photo:
     icc_profile: bytes | None = None
     exif: bytes | None = None
     frames: int = 1
+    quality: int | None = None
+    subsampling: int | None = None
+    greyscale: bool = False
 
     def __post_init__(self) -> None:
         pixels = validate_pixels(self.pixels).copy()
@@ -182,6 +194,42 @@ def _opened(source, limit: int | None = None):
         raise InvalidInputError(f"{name}: corrupted or truncated image ({exc})") from None
 
 
+#: the JPEG standard's example luminance quantisation table (ITU-T T.81, Annex K.1), which
+#: the IJG library scales by its quality setting
+_LUMINANCE = np.array(
+    [
+        [16, 11, 10, 16, 24, 40, 51, 61],
+        [12, 12, 14, 19, 26, 58, 60, 55],
+        [14, 13, 16, 24, 40, 57, 69, 56],
+        [14, 17, 22, 29, 51, 87, 80, 62],
+        [18, 22, 37, 56, 68, 109, 103, 77],
+        [24, 35, 55, 64, 81, 104, 113, 92],
+        [49, 64, 78, 87, 103, 121, 120, 101],
+        [72, 92, 95, 98, 112, 100, 103, 99],
+    ]
+)
+#: quality written for a JPEG whose tables say nothing (none, or not the standard's scaled)
+DEFAULT_QUALITY = 95
+
+
+def _ijg_table(quality: int) -> np.ndarray:
+    """The luminance table the IJG library writes at ``quality`` (1-100)."""
+    scale = 5000 / quality if quality < 50 else 200 - 2 * quality
+    return np.clip((_LUMINANCE * scale + 50) // 100, 1, 255)
+
+
+def jpeg_quality(tables) -> int | None:
+    """The quality (1-100) whose IJG luminance table is closest to a JPEG's first table (64
+    values, any order: compared sorted), or None when there are no tables."""
+    if not tables:
+        return None
+    first = np.sort(np.asarray(tables[min(tables)] if isinstance(tables, dict) else tables[0]))
+    if first.size != 64:
+        return None
+    errors = [np.abs(np.sort(_ijg_table(q).ravel()) - first).sum() for q in range(1, 101)]
+    return int(np.argmin(errors)) + 1
+
+
 def _format(image) -> str:
     fmt = image.format or "unknown"
     return "JPEG" if fmt == "MPO" else fmt  # multi-picture JPEG (many cameras)
@@ -213,6 +261,14 @@ def read_image(source: str | os.PathLike[str] | bytes) -> Photo:
         fmt = _format(image)
         frames = int(getattr(image, "n_frames", 1) or 1)
         image.load()  # full decode now, so truncated files fail here
+        quality = subsampling = None
+        if fmt == "JPEG":
+            from PIL import JpegImagePlugin
+
+            quality = jpeg_quality(getattr(image, "quantization", None))
+            sampling = JpegImagePlugin.get_sampling(image)
+            subsampling = sampling if sampling in (0, 1, 2) else None
+        greyscale = image.mode in ("L", "1", "I;16", "I;16B", "I;16L", "I;16N", "I")
         icc = image.info.get("icc_profile")
         exif = image.getexif()
         upright = image_ops.exif_transpose(image)
@@ -222,7 +278,16 @@ def read_image(source: str | os.PathLike[str] | bytes) -> Photo:
         if exif:
             exif[_ORIENTATION] = 1
         exif_bytes = exif.tobytes() if exif else None
-    return Photo(pixels=pixels, format=fmt, icc_profile=icc, exif=exif_bytes, frames=frames)
+    return Photo(
+        pixels=pixels,
+        format=fmt,
+        icc_profile=icc,
+        exif=exif_bytes,
+        frames=frames,
+        quality=quality,
+        subsampling=subsampling,
+        greyscale=greyscale,
+    )
 
 
 ANIMATED_FORMATS = ("GIF",)
@@ -384,8 +449,17 @@ def _check_format(format: str) -> str:
 
 def _save(pixels: np.ndarray, target, fmt: str, like: Photo | None = None) -> None:
     image_mod, _ = _pillow()
-    image = image_mod.fromarray(np.ascontiguousarray(validate_pixels(pixels)), mode="RGB")
-    options: dict = {"quality": 95} if fmt in ("JPEG", "WEBP") else {}
+    pixels = np.ascontiguousarray(validate_pixels(pixels))
+    image = image_mod.fromarray(pixels, mode="RGB")
+    options: dict = {"quality": DEFAULT_QUALITY} if fmt in ("JPEG", "WEBP") else {}
+    if like is not None and fmt == like.format == "JPEG":  # encoded as the input was
+        if like.quality is not None:
+            options["quality"] = like.quality
+        if like.subsampling is not None:
+            options["subsampling"] = like.subsampling
+    grey = (pixels[..., 0] == pixels[..., 1]).all() and (pixels[..., 1] == pixels[..., 2]).all()
+    if like is not None and like.greyscale and grey and fmt != "GIF":
+        image = image.convert("L")  # the channels are equal: exact
     if fmt == "TIFF":
         options["compression"] = "tiff_lzw"
     if like is not None and fmt in METADATA_FORMATS:

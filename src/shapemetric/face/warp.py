@@ -13,7 +13,9 @@ Backward mapping. An output pixel v must be filled from the input at f(v) with f
 carrying the *target* points onto the *source* points (the roles swapped), so the output has
 no holes. f is evaluated on a coarse grid (one node every ``grid`` pixels or a little less);
 its displacement ``f(v) - v`` is upsampled to every pixel with `cv2.resize` (bilinear) and the
-image is resampled with one `cv2.remap` (bilinear, border replicated). The thesis fits a
+image is resampled with one `cv2.remap` (Lanczos, border replicated: a sub-pixel shift by
+bilinear interpolation is a blur, which halves a face's fine detail; Lanczos keeps it), and
+every pixel the map does not move is copied from the input unchanged, bit for bit. The thesis fits a
 perspective map per grid quad instead; bilinear upsampling is within about a pixel of the
 per-pixel MLS (tested on a 4 px grid; the error grows with the grid spacing).
 
@@ -226,7 +228,8 @@ def backward_map(
 
 
 def remap(pixels: np.ndarray, map_x: np.ndarray, map_y: np.ndarray) -> np.ndarray:
-    """Fill an output image from the input at (map_x, map_y) (bilinear, border replicated).
+    """Fill an output image from the input at (map_x, map_y) (Lanczos over 8 x 8 pixels,
+    border replicated; `apply_map` then restores the pixels the map does not move).
 
     Parameters
     ----------
@@ -243,7 +246,7 @@ def remap(pixels: np.ndarray, map_x: np.ndarray, map_y: np.ndarray) -> np.ndarra
         np.ascontiguousarray(pixels),
         np.asarray(map_x, dtype=np.float32),
         np.asarray(map_y, dtype=np.float32),
-        interpolation=cv2.INTER_LINEAR,
+        interpolation=cv2.INTER_LANCZOS4,
         borderMode=cv2.BORDER_REPLICATE,
     )
 
@@ -447,7 +450,13 @@ def apply_map(pixels: np.ndarray, warp: WarpMap) -> np.ndarray:
     (H, W, 3) uint8.
     """
     out = np.array(pixels, copy=True)
-    out[warp.window] = remap(pixels, warp.map_x, warp.map_y)
+    region = remap(pixels, warp.map_x, warp.map_y)
+    rows, columns = warp.window
+    still = (warp.map_x == np.arange(columns.start, columns.stop, dtype=np.float32)[None, :]) & (
+        warp.map_y == np.arange(rows.start, rows.stop, dtype=np.float32)[:, None]
+    )
+    region[still] = pixels[warp.window][still]  # untouched pixels stay bit-exact
+    out[warp.window] = region
     return out
 
 
