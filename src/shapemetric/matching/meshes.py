@@ -307,6 +307,35 @@ def match_meshes(
     )
 
 
+#: shapes whose trust parts (piece, embedding, surface) are kept, by content
+_TRUST_PARTS: dict = {}
+TRUST_CACHE_SIZE = 32
+
+
+def _trust_parts(vertices, faces, name: str):
+    """(prepared piece, its embedding at ``trust.TRUST_SIZE``, its surface or None) of a mesh,
+    computed once per content (scoring many maps on the same shapes embeds each once)."""
+    import hashlib
+
+    from shapemetric.matching.orientation import surface
+    from shapemetric.matching.trust import TRUST_SIZE
+
+    vertices, faces = np.asarray(vertices), np.asarray(faces)
+    key = (name, hashlib.sha256(vertices.tobytes() + faces.tobytes()).hexdigest())
+    if key not in _TRUST_PARTS:
+        prepared = _prepare(vertices, faces, name)
+        _, keep, points, piece_faces, _, _ = prepared
+        embedding = mesh_embedding(points, piece_faces, m=min(TRUST_SIZE, len(keep) - 2))
+        try:
+            oriented = surface(points, piece_faces)
+        except InvalidInputError:  # an open, flat or inconsistently wound surface
+            oriented = None
+        _TRUST_PARTS[key] = (prepared, embedding, oriented)
+        while len(_TRUST_PARTS) > TRUST_CACHE_SIZE:
+            _TRUST_PARTS.pop(next(iter(_TRUST_PARTS)))
+    return _TRUST_PARTS[key]
+
+
 def mesh_map_trust(source_vertices, source_faces, target_vertices, target_faces, p2p) -> Trust:
     """The trust of any map between two meshes (``trust.map_trust``), however it was found:
     ``p2p`` (n_target,) gives the source vertex of every target vertex, as ``MeshMatch.map``.
@@ -316,33 +345,25 @@ def mesh_map_trust(source_vertices, source_faces, target_vertices, target_faces,
     """
     from scipy.spatial import cKDTree
 
-    from shapemetric.matching.orientation import orientation_agreement, surface
-    from shapemetric.matching.trust import TRUST_SIZE
+    from shapemetric.matching.orientation import orientation_agreement
 
-    source = _prepare(source_vertices, source_faces, "source")
-    target = _prepare(target_vertices, target_faces, "target")
+    source, source_embedding, source_surface = _trust_parts(source_vertices, source_faces, "source")
+    target, target_embedding, target_surface = _trust_parts(target_vertices, target_faces, "target")
     p2p = np.asarray(p2p)
     n_source, n_target = len(source[0]), len(target[0])
     if p2p.shape != (n_target,) or not np.issubdtype(p2p.dtype, np.integer):
         raise InvalidInputError(f"the map should be {n_target} integer source vertex ids")
     if p2p.size and (p2p.min() < 0 or p2p.max() >= n_source):
         raise InvalidInputError(f"the map names vertices outside the source's 0-{n_source - 1}")
-    (all_s, keep_s, points_s, faces_s, _, _), (_, keep_t, points_t, faces_t, _, _) = (
-        source,
-        target,
-    )
+    all_s, keep_s = source[0], source[1]
+    keep_t = target[1]
     index = np.full(n_source, -1)
     index[keep_s] = np.arange(len(keep_s))
     piece_map = index[p2p[keep_t]]
     outside = piece_map < 0
     if outside.any():
         piece_map[outside] = cKDTree(all_s[keep_s]).query(all_s[p2p[keep_t][outside]])[1]
-    k = min(TRUST_SIZE, len(keep_s) - 2, len(keep_t) - 2)
-    embeddings = [mesh_embedding(points_s, faces_s, m=k), mesh_embedding(points_t, faces_t, m=k)]
-    try:
-        agreement = orientation_agreement(
-            piece_map, surface(points_s, faces_s), surface(points_t, faces_t)
-        )
-    except InvalidInputError:  # an open, flat or inconsistently wound surface
-        agreement = None
-    return map_trust(*embeddings, piece_map, agreement)
+    agreement = None
+    if source_surface is not None and target_surface is not None:
+        agreement = orientation_agreement(piece_map, source_surface, target_surface)
+    return map_trust(source_embedding, target_embedding, piece_map, agreement)
