@@ -34,6 +34,35 @@ def _is_under(name, folder: Path) -> bool:
     return Path(name) == folder or folder in Path(name).parents
 
 
+#: separates the writing process's id from mkstemp's random part in a temporary file's name
+_OWNER = "~"
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:  # someone else's process
+        return True
+    return True
+
+
+def _remove_stale(folder: Path, target: Path) -> None:
+    """Remove the temporary files of ``target`` that a process which no longer runs left
+    behind (killed before it could clean up)."""
+    prefix = f".{target.name}."
+    with contextlib.suppress(OSError):
+        for path in folder.iterdir():
+            name = path.name
+            if not (name.startswith(prefix) and name.endswith(target.suffix)):
+                continue
+            owner = name[len(prefix) :].split(_OWNER, 1)[0]
+            if owner.isdigit() and _OWNER in name and not _alive(int(owner)):
+                with contextlib.suppress(OSError):
+                    path.unlink()
+
+
 @contextlib.contextmanager
 def atomic_path(target: str | os.PathLike) -> Iterator[Path]:
     """Yield a temporary path in the target's folder; rename it onto the target on success.
@@ -49,8 +78,11 @@ def atomic_path(target: str | os.PathLike) -> Iterator[Path]:
         raise FileNotFoundError(
             errno.ENOENT, f"the output folder {folder} does not exist", str(target)
         )
+    _remove_stale(folder, target)
     try:
-        handle, name = tempfile.mkstemp(prefix=f".{target.name}.", suffix=target.suffix, dir=folder)
+        handle, name = tempfile.mkstemp(
+            prefix=f".{target.name}.{os.getpid()}{_OWNER}", suffix=target.suffix, dir=folder
+        )
         os.close(handle)
     except OSError as error:
         raise _naming(error, target) from error
@@ -75,12 +107,16 @@ def atomic_path(target: str | os.PathLike) -> Iterator[Path]:
 
 
 @contextlib.contextmanager
-def atomic_folder(target: str | os.PathLike, merge: bool = False) -> Iterator[Path]:
+def atomic_folder(
+    target: str | os.PathLike, merge: bool = False, owned: tuple[str, ...] = ()
+) -> Iterator[Path]:
     """Yield a new temporary folder beside ``target``; it becomes ``target`` on success.
 
     ``target`` must not exist or be an empty folder, unless ``merge``: then, on success, each
-    entry of the temporary folder replaces the entry of the same name in ``target``, and the
-    other entries of ``target`` stay. On any error the temporary folder is removed and
+    entry of the temporary folder replaces the entry of the same name in ``target``, the
+    entries named in ``owned`` (what this kind of writer writes) that this run did not write
+    are removed, so that no earlier run's output is left beside this one's, and the other
+    entries of ``target`` stay. On any error the temporary folder is removed and
     ``target`` is left as it was. An OSError while creating, writing (naming a file in the
     temporary folder) or renaming names ``target`` (or the file's place in it).
     """
@@ -106,6 +142,13 @@ def atomic_folder(target: str | os.PathLike, merge: bool = False) -> Iterator[Pa
             raise
         if merge and target.is_dir() and any(target.iterdir()):
             try:
+                written = {entry.name for entry in staging.iterdir()}
+                for name in sorted(set(owned) - written):  # an earlier run's, not this one's
+                    place = target / name
+                    if place.is_dir() and not place.is_symlink():
+                        shutil.rmtree(place)
+                    elif place.exists() or place.is_symlink():
+                        place.unlink()
                 for entry in sorted(staging.iterdir()):
                     place = target / entry.name
                     if place.is_dir() and not place.is_symlink():

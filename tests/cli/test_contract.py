@@ -350,8 +350,11 @@ def test_a_bad_option_value_names_the_option(capsys, tmp_path, args, option):
     bvh = _write_bvh(tmp_path / "one.bvh")
     filled = [str(a).format(tmp=tmp_path, bvh=bvh) for a in args]
     code, out, err = cli(capsys, *filled)
-    one_line(code, err, option)
-    assert out == ""
+    line = one_line(code, err, option)
+    if "--json" in filled:  # the failure as one JSON object on stdout too
+        assert json.loads(out) == {"error": line.removeprefix("shapemetric: error: "), "status": 2}
+    else:
+        assert out == ""
     assert sorted(p.name for p in tmp_path.iterdir()) == ["one.bvh"]
 
 
@@ -650,8 +653,8 @@ def test_a_learned_option_without_a_model_is_refused(capsys, tmp_path, option):
 def test_a_values_file_of_strings_is_one_line(capsys, tmp_path):
     strings = tmp_path / "strings.npy"
     np.save(strings, np.array(["a"] * 1839))
-    code, _, err = cli(capsys, "features", BUNNY, "-o", tmp_path / "p.json", "--values", strings)
-    one_line(code, err, f"--values {strings}: not a .npy array of numbers")
+    code, _, err = cli(capsys, "features", BUNNY, "-o", tmp_path / "p.json", "--from-values", strings)
+    one_line(code, err, f"--from-values {strings}: not a .npy array of numbers")
 
 
 @pytest.mark.parametrize("flag", ["-o", "--values", "--render"])

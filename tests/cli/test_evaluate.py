@@ -137,7 +137,7 @@ def test_features_command(tmp_path):
     values = tmp_path / "height.npy"
     np.save(values, height)
     out = tmp_path / "points.json"
-    result = run("features", mesh, "-o", out, "--values", values, "--quiet")
+    result = run("features", mesh, "-o", out, "--from-values", values, "--quiet")
     assert result.returncode == 0, result.stderr
     document = json.loads(out.read_text())
     assert document["n_points"] == len(document["points"]) >= 3
@@ -155,7 +155,7 @@ def test_features_rejects_a_values_file_of_the_wrong_length(tmp_path):
     values = tmp_path / "short.npy"
     np.save(values, height[:-3])
     out = tmp_path / "points.json"
-    result = run("features", mesh, "-o", out, "--values", values)
+    result = run("features", mesh, "-o", out, "--from-values", values)
     assert result.returncode == 2
     assert "values but the mesh has" in result.stderr
     assert len(result.stderr.strip().splitlines()) == 1

@@ -109,10 +109,10 @@ def test_features_of_a_tiny_cloud(tmp_path):
     np.save(cloud, np.random.default_rng(0).normal(size=(5, 3)))
     values = tmp_path / "v.npy"
     np.save(values, np.arange(5.0))
-    result = run("features", cloud, "-o", tmp_path / "p.json", "--values", values, "--quiet")
+    result = run("features", cloud, "-o", tmp_path / "p.json", "--from-values", values, "--quiet")
     assert result.returncode == 0, result.stderr
     bad = run(
-        "features", cloud, "-o", tmp_path / "q.json", "--values", values, "--separation", "nan"
+        "features", cloud, "-o", tmp_path / "q.json", "--from-values", values, "--separation", "nan"
     )
     assert bad.returncode == 2 and "separation" in bad.stderr
 

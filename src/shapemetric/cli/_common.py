@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import signal
 import sys
 from pathlib import Path
 
@@ -46,24 +47,55 @@ class Parser(argparse.ArgumentParser):
 
 
 def run_verb(args) -> int:
-    """Run the parsed verb; report failures in one line and return the exit status."""
+    """Run the parsed verb; report failures in one line (and, with ``--json``, as one JSON
+    object on stdout) and return the exit status. SIGTERM ends a run as Ctrl-C does, so that
+    its temporary files are removed on the way out."""
     from shapemetric.errors import InvalidInputError
 
+    previous = _terminate_as_interrupt()
+    _RUN["emitted"] = False
     try:
         return args.run(args)
     except BrokenPipeError:  # e.g. piped into `head` or `true`: end quietly
         _silence_stdout()
         return 0
     except (InvalidInputError, ImportError) as exc:
-        print(f"shapemetric: error: {exc}", file=sys.stderr)
-        return EXIT_BAD_INPUT
+        return _fail(args, str(exc), EXIT_BAD_INPUT)
     except OSError as exc:  # unwritable output, full disk, permission denied
         where = f"{exc.filename}: " if exc.filename else ""
-        print(f"shapemetric: error: {where}{exc.strerror or exc}", file=sys.stderr)
-        return EXIT_BAD_INPUT
+        return _fail(args, f"{where}{exc.strerror or exc}", EXIT_BAD_INPUT)
     except KeyboardInterrupt:
-        print("shapemetric: interrupted", file=sys.stderr)
-        return EXIT_INTERRUPTED
+        return _fail(args, "interrupted", EXIT_INTERRUPTED, prefix="shapemetric: ")
+    finally:
+        if previous is not None:
+            signal.signal(signal.SIGTERM, previous)
+
+
+def _fail(args, message: str, status: int, prefix: str = "shapemetric: error: ") -> int:
+    """The failure's line on stderr, and with ``--json`` a JSON object on stdout too (unless
+    the run already printed its own, which then says what failed)."""
+    print(f"{prefix}{message}", file=sys.stderr)
+    if getattr(args, "json", False) and not _RUN["emitted"]:
+        import json
+
+        try:
+            print(json.dumps({"error": message, "status": status}), flush=True)
+        except (BrokenPipeError, ValueError):
+            _silence_stdout()
+    return status
+
+
+def _raise_interrupt(signum, frame):
+    raise KeyboardInterrupt
+
+
+def _terminate_as_interrupt():
+    """Make SIGTERM raise KeyboardInterrupt in the main thread; the previous handler (None
+    where signals cannot be set here, e.g. outside the main thread)."""
+    try:
+        return signal.signal(signal.SIGTERM, _raise_interrupt)
+    except (ValueError, OSError):
+        return None
 
 
 def _silence_stdout() -> None:
@@ -75,8 +107,13 @@ def _silence_stdout() -> None:
         pass
 
 
+#: what the running verb has done so far: "emitted", whether it printed a result line
+_RUN = {"emitted": False}
+
+
 def emit(text: str) -> None:
     """Print a result line to stdout (a closed pipe ends the run quietly)."""
+    _RUN["emitted"] = True
     print(text, flush=True)
 
 

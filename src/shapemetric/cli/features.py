@@ -25,7 +25,12 @@ def configure(verb: str, p) -> None:
     p.add_argument(
         "-o", "--output", required=True, help="JSON file of the points; for many inputs, OUT_DIR"
     )
-    p.add_argument("--values", help="use this .npy map (one value per vertex) instead of computing")
+    p.add_argument(
+        "--from-values",
+        metavar="VALUES.npy",
+        help="use this .npy map (one value per vertex, as `saliency --values` writes) instead "
+        "of computing one",
+    )
     p.add_argument(
         "--separation", type=float, default=SEPARATION, help="geodesic spacing, normalised units"
     )
@@ -47,14 +52,14 @@ def _load_values(path: Path, n_vertices: int):
     from shapemetric.errors import InvalidInputError
 
     if not path.is_file():
-        raise InvalidInputError(f"--values {path}: no such file")
+        raise InvalidInputError(f"--from-values {path}: no such file")
     try:
         values = np.asarray(np.load(path, allow_pickle=False), dtype=np.float64).ravel()
     except Exception:
-        raise InvalidInputError(f"--values {path}: not a .npy array of numbers") from None
+        raise InvalidInputError(f"--from-values {path}: not a .npy array of numbers") from None
     if values.size != n_vertices:
         raise InvalidInputError(
-            f"--values {path}: {values.size} values but the mesh has {n_vertices} vertices"
+            f"--from-values {path}: {values.size} values but the mesh has {n_vertices} vertices"
         )
     return values
 
@@ -73,8 +78,10 @@ def _settings(args) -> dict:
 
     from shapemetric.errors import InvalidInputError
 
-    if args.values is not None:
-        raise InvalidInputError("--values: with many inputs the maps are computed; leave it out")
+    if args.from_values is not None:
+        raise InvalidInputError(
+            "--from-values: with many inputs the maps are computed; leave it out"
+        )
     if args.render is not None:
         raise InvalidInputError("--render: with many inputs no pictures are drawn; leave it out")
     if not 0 < args.separation < float("inf"):
@@ -161,16 +168,18 @@ def run_one(args) -> int:
     from shapemetric.saliency.methods import saliency_map
 
     source = Path(args.mesh)
-    inputs = [source] + ([Path(args.values)] if args.values else [])
+    inputs = [source] + ([Path(args.from_values)] if args.from_values else [])
     out = common.output(args.output, ".json", "-o", inputs)
     picture = common.output(args.render, ".png", "--render", inputs)
     if not 0 < args.separation < float("inf"):
         raise InvalidInputError(f"--separation should be a number > 0, is {args.separation}")
     common.check_renderer(picture)
-    opts.check_memory_option(args, args.method == "learned" and not args.values, "--method learned")
+    opts.check_memory_option(
+        args, args.method == "learned" and not args.from_values, "--method learned"
+    )
     shape = load_shape(source)
-    if args.values:
-        values = _load_values(Path(args.values), len(shape.vertices))
+    if args.from_values:
+        values = _load_values(Path(args.from_values), len(shape.vertices))
         method, warnings = "values file", []
     else:
         model = opts.learned_for(args.method, args.model, args.up)

@@ -25,6 +25,7 @@ def configure(verb: str, p) -> None:
     )
     export.add_argument("name", help="bundled model name, from `shapemetric models`")
     export.add_argument("directory", help="new or empty folder to copy it into")
+    opts.add_force(export, "the folder")
     opts.add_json(export)
     opts.add_quiet(export)
     export.set_defaults(run=run_export)
@@ -68,8 +69,8 @@ def run_list(args) -> int:
 def run_export(args) -> int:
     from shapemetric import models
 
-    out = common.out_folder(args.directory, "DIRECTORY")
-    models.export(args.name, out)
+    out = common.out_folder(args.directory, "DIRECTORY", force=args.force)
+    models.export(args.name, out, replace=args.force)
     if args.json:
         common.emit(json.dumps({"model": args.name, "output": str(out)}))
     common.note(args, f"copied {args.name} to {out}")

@@ -21,6 +21,8 @@ from .kinematics import forward_kinematics
 from .prior import HumanPrior
 
 MESH_FORMATS = ("ply", "obj")
+#: what `write_samples` writes into its folder (a rerun into it replaces all of them)
+SAMPLE_ENTRIES = ("bodies", "posed", "poses.bvh", "samples.npz")
 #: the lowest part of a body taken as its feet (metres above its lowest point)
 FEET_HEIGHT = 0.1
 
@@ -58,7 +60,8 @@ def write_samples(
     pose i (`pose_bodies`): ``posed/body_00000.ply`` (or .obj) and ``posed/body_00000.glb``
     (rigged and skinned, see `gltf`), and the picture shows the posed bodies. The folder
     appears complete or not at all; a non-empty ``out`` is an error unless ``merge``, which
-    writes into it (same-named entries replaced, others kept). Returns a summary dict.
+    writes into it (what an earlier sample run wrote, ``SAMPLE_ENTRIES``, replaced as a whole;
+    other files kept). Returns a summary dict.
     """
     if mesh_format not in MESH_FORMATS:
         raise InvalidInputError(f"unknown mesh format {mesh_format!r}: ply or obj")
@@ -66,7 +69,7 @@ def write_samples(
         raise InvalidInputError(f"the sample count must be positive, not {n}")
     if posed:
         check_posable(prior)
-    with atomic_folder(out, merge=merge) as staging:
+    with atomic_folder(out, merge=merge, owned=SAMPLE_ENTRIES) as staging:
         summary = _write(staging, prior, n, seed, mesh_format)
         posed_bodies = None
         if posed:

@@ -120,13 +120,14 @@ def default(job: str) -> Path:
     return bundled(DEFAULTS[job])
 
 
-def export(name: str, target: str | os.PathLike) -> Path:
+def export(name: str, target: str | os.PathLike, replace: bool = False) -> Path:
     """Copy bundled model ``name`` (files and cards) into the new or empty folder ``target``,
-    an ordinary model folder from then on."""
+    an ordinary model folder from then on; ``replace``: into a non-empty folder, the model's
+    files replacing those of the same names."""
     from shapemetric.files import atomic_folder
 
     source = bundled(name)
-    with atomic_folder(target) as staging:
+    with atomic_folder(target, merge=replace) as staging:
         for path in sorted(source.iterdir()):
             if path.name.startswith(("_", ".")):
                 continue
