@@ -653,7 +653,8 @@ def test_a_learned_option_without_a_model_is_refused(capsys, tmp_path, option):
 def test_a_values_file_of_strings_is_one_line(capsys, tmp_path):
     strings = tmp_path / "strings.npy"
     np.save(strings, np.array(["a"] * 1839))
-    code, _, err = cli(capsys, "features", BUNNY, "-o", tmp_path / "p.json", "--from-values", strings)
+    out = tmp_path / "p.json"
+    code, _, err = cli(capsys, "features", BUNNY, "-o", out, "--from-values", strings)
     one_line(code, err, f"--from-values {strings}: not a .npy array of numbers")
 
 
