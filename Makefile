@@ -5,10 +5,10 @@ PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
 DEMO   ?= demo-output
 
-.PHONY: demo test docs models bench batch-bench app-bench face-quality report human-report learned-report learned-cv learned-bench learned-bounded learned-matching matching-peers pages browser \
+.PHONY: demo test docs models bench batch-bench app-bench face-quality report human-report learned-report learned-cv learned-bench learned-bounded learned-matching matching-peers matching-report pages browser \
 	fixtures clean
 
-# the environment takes about 3.2 GB (torch 754 MB, VTK 566 MB, warp 401 MB for anny); pip's
+# the environment takes about 3.5 GB (torch 754 MB, VTK 566 MB, warp 401 MB for anny); pip's
 # cache is off so that the install needs no second copy of the wheels
 $(STAMP): pyproject.toml
 	@free=$$(df -Pk . | awk 'NR==2 {print $$4}'); [ "$$free" -ge 3500000 ] || \
@@ -110,6 +110,13 @@ learned-bench: $(STAMP)
 learned-bounded: $(STAMP)
 	$(PY) benchmarks/learned_bounded.py
 	$(PY) benchmarks/learned_memory.py
+
+# the field's protocol: every ordered pair of FAUST_r's test shapes 80-99 (380), ours and pyFM
+# on the same pairs, the published figures beside them, and the trust score's AUROC (about an
+# hour on two cores; scored pairs are kept in benchmarks/out/ and a rerun continues)
+matching-report: $(STAMP)
+	$(PY) -m pip install --quiet --disable-pip-version-check --no-cache-dir -e '.[bench]'
+	$(PY) benchmarks/matching_report.py
 
 # our matcher against pyFM (pyfmaps, in the bench extra) on 12 pairs of held-out FAUST people,
 # then on 12 pairs of re-meshed anny bodies of different builds (whole, and a hand cut off),

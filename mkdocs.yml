@@ -83,6 +83,7 @@ nav:
       - Faces (ch. 5): guide/faces.md
       - Human priors (ch. 6): guide/human.md
       - Whole data sets (batch and Dask): guide/batch.md
+  - Architecture: architecture.md
   - Reference:
       - Command line: reference/cli.md
       - API:
@@ -100,82 +101,83 @@ nav:
           - models: reference/api/models.md
           - viz: reference/api/viz.md
           - web: reference/api/web.md
-  - Decisions:
-      - decisions/index.md
-      - Saliency and evaluation (ch. 3):
-          - decisions/normalisation.md
-          - decisions/distance-field.md
-          - decisions/sphere-sampling.md
-          - decisions/truncated-power-method.md
-          - decisions/blas-threads.md
-          - decisions/saliency-output.md
-          - decisions/saliency-baselines.md
-          - decisions/auc-over-blur.md
-          - decisions/blur-pooling.md
-          - decisions/vr-gaze-meshes.md
-          - decisions/robustness-corruptions.md
-      - Learned metric and matching (ch. 4):
-          - decisions/learned-inputs.md
-          - decisions/visibility-openness.md
-          - decisions/training-target.md
-          - decisions/metric-scale.md
-          - decisions/metric-consistency.md
-          - decisions/splits.md
-          - decisions/cross-validation.md
-          - decisions/network-width.md
-          - decisions/training-points.md
-          - decisions/model-averaging.md
-          - decisions/training-reproducibility.md
-          - decisions/inference-sweeps.md
-          - decisions/draw-points.md
-          - decisions/scale-as-training.md
-          - decisions/interpolation-width.md
-          - decisions/spread-draws.md
-          - decisions/up-axis.md
-          - decisions/affinity-balance.md
-          - decisions/joint-embeddings.md
-          - decisions/untrained-control.md
-          - decisions/mirror-images.md
-          - decisions/zoomout-matching.md
-          - decisions/oriented-maps.md
-          - decisions/second-matching-set.md
-          - decisions/matching-loss.md
-      - Faces (ch. 5):
-          - decisions/face-metric.md
-          - decisions/face-prior-vectors.md
-          - decisions/meanshift-bandwidth.md
-          - decisions/target-metric.md
-          - decisions/face-reshaping.md
-          - decisions/face-warp.md
-          - decisions/face-safety.md
-          - decisions/face-detection.md
-          - decisions/photo-io.md
-      - Human priors (ch. 6):
-          - decisions/human-bodies.md
-          - decisions/human-poses.md
-          - decisions/linear-chart.md
-          - decisions/baseline-discriminators.md
-          - decisions/human-training.md
-          - decisions/pose-representation.md
-          - decisions/human-measures.md
-          - decisions/human-retargeting.md
-          - decisions/human-motion.md
-  - Results:
-      - Saliency timing: results/saliency-timing.md
-      - Face timing: results/face-timing.md
-      - Does a face look right?: results/face-quality.md
-      - App under load: results/app-load.md
-      - Batch throughput: results/batch-throughput.md
-      - Saliency on VR gaze: results/saliency-vr-gaze.md
-      - Human priors: results/human-priors.md
-      - Learned saliency, cross-validated: results/learned-cv.md
-      - Learned metric: results/learned-metric.md
-      - Per-point baseline: results/per-point-baseline.md
-      - Learned timing: results/learned-timing.md
-      - Bounded learned inference: results/learned-bounded.md
-      - Memory of learned work: results/learned-memory.md
-      - Matching on FAUST: results/matching-faust.md
-      - Matching against pyFM: results/matching-peers.md
-      - Matching anny bodies against pyFM: results/matching-bodies.md
-      - Matching a large mesh: results/matching-large.md
-      - A metric trained to match: results/learned-matching.md
+  - Research notes:
+      - Decisions:
+          - decisions/index.md
+          - Saliency and evaluation (ch. 3):
+              - decisions/normalisation.md
+              - decisions/distance-field.md
+              - decisions/sphere-sampling.md
+              - decisions/truncated-power-method.md
+              - decisions/blas-threads.md
+              - decisions/saliency-output.md
+              - decisions/saliency-baselines.md
+              - decisions/auc-over-blur.md
+              - decisions/blur-pooling.md
+              - decisions/vr-gaze-meshes.md
+              - decisions/robustness-corruptions.md
+          - Learned metric and matching (ch. 4):
+              - decisions/learned-inputs.md
+              - decisions/visibility-openness.md
+              - decisions/training-target.md
+              - decisions/metric-scale.md
+              - decisions/metric-consistency.md
+              - decisions/splits.md
+              - decisions/cross-validation.md
+              - decisions/network-width.md
+              - decisions/training-points.md
+              - decisions/model-averaging.md
+              - decisions/training-reproducibility.md
+              - decisions/inference-sweeps.md
+              - decisions/draw-points.md
+              - decisions/scale-as-training.md
+              - decisions/interpolation-width.md
+              - decisions/spread-draws.md
+              - decisions/up-axis.md
+              - decisions/affinity-balance.md
+              - decisions/joint-embeddings.md
+              - decisions/untrained-control.md
+              - decisions/mirror-images.md
+              - decisions/zoomout-matching.md
+              - decisions/oriented-maps.md
+              - decisions/second-matching-set.md
+              - decisions/matching-loss.md
+          - Faces (ch. 5):
+              - decisions/face-metric.md
+              - decisions/face-prior-vectors.md
+              - decisions/meanshift-bandwidth.md
+              - decisions/target-metric.md
+              - decisions/face-reshaping.md
+              - decisions/face-warp.md
+              - decisions/face-safety.md
+              - decisions/face-detection.md
+              - decisions/photo-io.md
+          - Human priors (ch. 6):
+              - decisions/human-bodies.md
+              - decisions/human-poses.md
+              - decisions/linear-chart.md
+              - decisions/baseline-discriminators.md
+              - decisions/human-training.md
+              - decisions/pose-representation.md
+              - decisions/human-measures.md
+              - decisions/human-retargeting.md
+              - decisions/human-motion.md
+      - Results:
+          - Saliency timing: results/saliency-timing.md
+          - Face timing: results/face-timing.md
+          - Does a face look right?: results/face-quality.md
+          - App under load: results/app-load.md
+          - Batch throughput: results/batch-throughput.md
+          - Saliency on VR gaze: results/saliency-vr-gaze.md
+          - Human priors: results/human-priors.md
+          - Learned saliency, cross-validated: results/learned-cv.md
+          - Learned metric: results/learned-metric.md
+          - Per-point baseline: results/per-point-baseline.md
+          - Learned timing: results/learned-timing.md
+          - Bounded learned inference: results/learned-bounded.md
+          - Memory of learned work: results/learned-memory.md
+          - Matching on FAUST: results/matching-faust.md
+          - Matching against pyFM: results/matching-peers.md
+          - Matching anny bodies against pyFM: results/matching-bodies.md
+          - Matching a large mesh: results/matching-large.md
+          - A metric trained to match: results/learned-matching.md

@@ -11,7 +11,7 @@ model's recorded inference settings, or ``--model``'s) each run in a fresh proce
 the other, so that both see the same machine load: a warm-up on the bundled bunny, then the
 median of ``--repeats`` runs on the mesh, with the learned stages (choosing the draws, raw
 inputs, every draw's metric, eigenvector, carrying to the vertices) and the process's peak
-resident memory (ru_maxrss). The targets (issue 24): learned at most ``RATIO_TARGET`` times
+resident memory (ru_maxrss). The targets: learned at most ``RATIO_TARGET`` times
 chapter 3 and ``ARMADILLO_MIB`` on the armadillo; at most ``LARGE_SECONDS`` and
 ``LARGE_MIB`` on the largest mesh. Results go to ``docs/results/learned-bounded.json`` and
 ``.md`` (``benchmarks/pages.py``).
@@ -42,7 +42,7 @@ MESHES = (
     ("dragon 100k subdivided once", "stanford_dragon/dragon_res2.ply", 1),
 )
 METHODS = ("ours", "learned")
-#: issue 24's targets
+#: the targets
 RATIO_TARGET = 10.0
 ARMADILLO_MIB = 2048
 LARGE_SECONDS = 60.0

@@ -4,18 +4,18 @@ Run from the repository root (part of ``make learned-report``; needs the ``bench
 
     python benchmarks/per_point_baseline.py [--targets fixation,salient,smoothed] [--page-only]
 
-Issue 6 quotes a gradient-boosted per-point predictor as the bar the learned metric should
-beat. This script measures one on exactly the inputs, pools, split and scoring of the learned
-metric, so that the two can be compared: scikit-learn's ``HistGradientBoostingRegressor``
-(300 trees, learning rate 0.05, seed 0), fitted on every pool point of the 34 training gaze
-shapes, for each training target of ``learned.data.TARGETS``, with the SH amplitudes
-standardised per shape (as the network's first layer does), with the reported model's extra
-channels (``learned.recipe.RECOMMENDED_EXTRA``), with height and normal only, and with none. Its
+A gradient-boosted per-point predictor is the bar the learned metric should beat. This script
+measures one on exactly the inputs, pools, split and scoring of the learned metric, so that the
+two can be compared: scikit-learn's ``HistGradientBoostingRegressor`` (300 trees, learning rate
+0.05, seed 0), fitted on every pool point of the 34 training gaze shapes, for each training
+target of ``learned.data.TARGETS``, with the SH amplitudes standardised per shape (as the
+network's first layer does), with the reported model's extra channels
+(``learned.recipe.RECOMMENDED_EXTRA``), with height and normal only, and with none. Its
 predictions are scored twice: at the 3,000 pool points of each validation shape, carried to
-every point by a Gaussian of width ``CARRY_WIDTH`` (one draw, where the learned metric
-averages several); and at every point, which a per-point learner can do
-and a dense metric cannot, so no interpolation is involved. Both are
-scored as ``evaluate saliency`` scores every method: peak AUC over blur, LCC, NSS.
+every point by a Gaussian of width ``CARRY_WIDTH`` (one draw, where the learned metric averages
+several); and at every point, which a per-point learner can do and a dense metric cannot, so no
+interpolation is involved. Both are scored as ``evaluate saliency`` scores every method: peak
+AUC over blur, LCC, NSS.
 
 Writes ``docs/results/per-point-baseline.json`` and ``.md`` (``benchmarks/pages.py``;
 ``--page-only`` re-renders the page from the JSON).
@@ -55,8 +55,8 @@ VARIANTS = (FEATURES.extra, ("height", "normal"), ())
 #: metric's are; or at every point
 AT = ("pool points, interpolated", "every point")
 #: width (normalised units) of the Gaussian carrying pool-point predictions to every point:
-#: the learned metric's width when this baseline was reported (2026-12-14, 0.01; the learned
-#: metric has since moved to 0.005 with sweeps of draws, docs/decisions.md)
+#: the learned metric's width when this baseline was first reported (0.01; the learned
+#: metric has since moved to 0.005 with sweeps of draws, docs/decisions/interpolation-width.md)
 CARRY_WIDTH = 0.01
 
 

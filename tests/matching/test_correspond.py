@@ -1,4 +1,4 @@
-"""Embeddings, the matcher and the Princeton-protocol evaluation (issue 6, torch-free half)."""
+"""Embeddings, the matcher and the Princeton-protocol evaluation (the torch-free half)."""
 
 from __future__ import annotations
 

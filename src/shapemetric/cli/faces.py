@@ -194,9 +194,9 @@ def _landmark_table(document: dict) -> str:
 
 
 def run_build_prior(args) -> int:
+    from shapemetric.datasets.pts import read_pts
     from shapemetric.errors import InvalidInputError
     from shapemetric.face.prior import build_prior
-    from shapemetric.face.pts import read_pts
     from shapemetric.progress import progress_bar
 
     out = common.output(args.output, ".npz", "-o", [])

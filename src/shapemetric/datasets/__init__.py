@@ -1,6 +1,6 @@
 """Readers of public data set formats: human saliency and interest points (VR gaze, Schelling,
-Dutagaci) and correspondence (FAUST). A leaf: nothing here imports a job. Each module names its
-source.
+Dutagaci), correspondence (FAUST) and face landmarks (the iBUG/300-W ``.pts`` format). A leaf:
+nothing here imports a job. Each module names its source.
 
 Names are imported on first use, so that one light module of this package does not pull in
 its heavy siblings.
@@ -17,6 +17,7 @@ _NAMES = {
     "read_model": "dutagaci",
     "read_pid": "schelling",
     "read_point_ids": "dutagaci",
+    "read_pts": "pts",
     "read_schelling": "schelling",
     "read_val": "schelling",
     "read_vr_gaze": "vr_gaze",

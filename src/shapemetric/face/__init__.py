@@ -14,6 +14,7 @@ re-rendered for new part weights); they need the ``face`` extra
 """
 
 from shapemetric._lazy import lazy_names
+from shapemetric.datasets.pts import read_pts
 from shapemetric.face.meanshift import (
     Beautified,
     ModeSeek,
@@ -24,7 +25,6 @@ from shapemetric.face.meanshift import (
 from shapemetric.face.metric import projection_metric
 from shapemetric.face.parts import ALIASES, N_LANDMARKS, PARTS, part_indices, part_weights
 from shapemetric.face.prior import GAMMAS, FacePrior, build_prior, load_prior
-from shapemetric.face.pts import read_pts
 from shapemetric.face.reshape import (
     average_shape,
     beautify_landmarks,

@@ -1,6 +1,6 @@
 """Plausibility of bodies: height, limb proportions and edge-length distortion (numpy only).
 
-For generated-against-real checks (issue 5, "Measures"): each measure is computed on real and
+For generated-against-real checks: each measure is computed on real and
 on generated bodies of one topology, and `within_ranges` gives the fraction of generated
 bodies whose value lies inside the range seen in the real data. `plausibility_report` does
 all of it.

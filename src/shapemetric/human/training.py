@@ -25,7 +25,8 @@ class TrainSettings:
     steps: int = 20000  # training cycles per branch
     seed: int = 0
     method: str = "latent"  # "latent" (ours, §6.2) or "geometry" (the Fig. 6.4 baseline)
-    representation: str = "expmap"  # pose features; measured best, see docs/decisions.md
+    #: pose features; measured best (docs/decisions/pose-representation.md)
+    representation: str = "expmap"
     checkpoint_every: int = 2000
     log_every: int = 50
     device: str = "cpu"

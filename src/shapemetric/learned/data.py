@@ -1,4 +1,4 @@
-"""Training data of the learned metric (thesis §4.4.1, issue 6 item 3).
+"""Training data of the learned metric (thesis §4.4.1).
 
 * Saliency: the VR gaze set, one ``PointPool`` per shape: raw inputs at a fixed random pool of
   its gaze points, and a target per point, one of ``TARGETS``: ``fixation`` (the stored

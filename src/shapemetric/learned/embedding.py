@@ -4,8 +4,9 @@
 learned metric M over *all* the mesh's vertices. The thesis leaves the two matrices' relative
 scale open; raw, a dense S (n entries of order 1 per row) outweighs C (about 6 per row) by a
 factor of the vertex count, and theta would no longer balance anything. So S is rescaled to
-the total weight of C before mixing (docs/decisions.md). The eigenproblem keeps the lumped
-mass of the spectral baseline, so theta = 0 gives exactly ``matching.mesh_embedding``.
+the total weight of C before mixing (docs/decisions/affinity-balance.md). The eigenproblem
+keeps the lumped mass of the spectral baseline, so theta = 0 gives exactly
+``matching.mesh_embedding``.
 
 Above ``MAX_VERTICES`` the dense n x n metric would not fit, so the metric is built on
 ``REDUCED_SAMPLES`` spread vertices and blended to every vertex through the reduced basis

@@ -5,7 +5,7 @@ shells of equally increasing radii, the outermost one eighth of the shape's diam
 bands each (the pipeline's ``mesh.descriptors.shell_descriptors``). Scale step tau of the RNN
 sees the shells 1..tau (16 tau values), zero-padded to 256, so that the last step holds all
 256 amplitudes; this is our reading of "we pad the raw features of each scale with zeros to
-create a dimension of 256" (docs/decisions.md).
+create a dimension of 256" (docs/decisions/learned-inputs.md).
 
 The diameter is taken in the rotation-invariant normalising frame (radius 1, so a diameter of
 2 and an outermost shell of 0.25). Optional channels, appended to every step, are *not*

@@ -10,7 +10,7 @@ Shapes: N points of one shape, T scale steps, d input width per step, h hidden w
   the element-wise max over steps of squared feature distances divided by a scale
   (``METRIC_SCALES``: its largest entry, or its mean off-diagonal entry, which does not grow
   with N), so that M lies in [0, 1] and S = 1 - M is an affinity (§4.2.3,
-  docs/decisions.md).
+  docs/decisions/metric-scale.md).
 * ``pooled_distances``: M_dot with autograd (training); ``pooled_distances_in_place`` the
   same without it (inference), in two (N, N) buffers.
 * ``block_scale``: the largest entry a smaller draw's pooled metric would be divided by, so

@@ -13,7 +13,8 @@ fewer), in one of two ``LAYOUTS``:
   over the surface (``spread_vertices``: one random vertex per occupied cell of a grid in the
   normalising frame), so the work is bounded by the points, not the vertices; the raw inputs
   are computed at the drawn vertices only;
-* ``cover`` (models that record points and sweeps but no layout, saved before 2026-12-18): a
+* ``cover`` (models whose config records points and sweeps but no layout, the first models
+  of format 1): a
   sweep is a seeded permutation of the vertices cut into consecutive draws, so that every
   vertex is in at least one draw (the last draw wraps round to the start of the permutation
   to fill up to ``points``); the work grows with vertices times points.
@@ -58,8 +59,8 @@ WEIGHTS = "model.pt"
 
 #: how the draws are laid out at inference (``LAYOUTS``), the points of each draw the metric
 #: is built on, and the sweeps (draws, in the ``spread`` layout); chosen on the training gaze
-#: shapes (docs/decisions/spread-draws.md); models saved before 2026-12-18 record ``cover``
-#: draws of 20,000 points (4,000 before 2026-12-17) in 2 sweeps, and no layout
+#: shapes (docs/decisions/spread-draws.md); a config that records points and sweeps but no
+#: layout means ``cover`` draws (``RECORDED_LAYOUT``)
 INFERENCE_LAYOUT = "spread"
 INFERENCE_POINTS = 4000
 INFERENCE_SWEEPS = 2
@@ -71,7 +72,7 @@ RECORDED_LAYOUT = "cover"
 #: whether saliency scales each draw's pooled metric as a training draw's would be (the
 #: ``largest`` scale only, ``model.block_scale``): the learned threshold is a fraction of the
 #: largest entry of a training draw, which grows with the points of a draw; chosen on the
-#: training gaze shapes (docs/decisions.md, "Scaled as a training draw")
+#: training gaze shapes (docs/decisions/scale-as-training.md)
 SCALE_AS_TRAINING = True
 #: points of a training draw, for model folders that do not record them
 TRAINING_POINTS = 500

@@ -6,7 +6,7 @@ seed, the exact closest surface point to its centre, and each seed writes its di
 into the voxels within the band around it, keeping the smallest. This costs
 O(seeds x band^3) with seeds ~ area / voxel^2, independent of the triangle count; a full
 Euclidean distance transform or a KD-tree query per band voxel was 3-6 times slower on
-the 38k-vertex bunny at 256^3 (see docs/decisions.md).
+the 38k-vertex bunny at 256^3 (see docs/decisions/distance-field.md).
 """
 
 from __future__ import annotations

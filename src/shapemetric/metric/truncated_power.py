@@ -167,7 +167,7 @@ def truncated_power_method(
         in 80 % of cases, 20 % below at worst. With a factor f the support shrinks
         N f, N f^2, ... to k, each stage starting from the last (Yuan and Zhang 2013):
         within 5.5 % at worst, at a few times the cost. A higher objective is not a more
-        salient map: see docs/decisions.md.
+        salient map: see docs/decisions/truncated-power-method.md.
     """
     op = _as_operator(metric)
     n = op.shape[0]

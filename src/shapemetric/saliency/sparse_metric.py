@@ -52,7 +52,8 @@ class SaliencyParameters:
         Shrink factor of the support size in the truncated power method (see
         ``truncated_power_method``); None (default) truncates at once, as the thesis
         does, which stays near the principal eigenvector and so near rarity: continuation
-        reaches a higher objective but a less salient-like map (docs/decisions.md).
+        reaches a higher objective but a less salient-like map
+        (docs/decisions/truncated-power-method.md).
     """
 
     n_samples: int = 5000
