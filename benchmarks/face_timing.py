@@ -32,7 +32,7 @@ STEPS = ("detect", "metric", "optimise", "reshape", "warp", "total")
 def _nme(session, truth_path: Path) -> float | None:
     """Mean landmark error of the detected face nearest the annotated one, divided by the
     annotated outer-eye-corner distance (points 36 and 45); None without annotations."""
-    from shapemetric.face.pts import read_pts
+    from shapemetric.datasets.pts import read_pts
 
     if not truth_path.exists():
         return None
@@ -81,9 +81,9 @@ def main(argv=None) -> int:
         pages.rerender(PAGE, markdown, args.results)
         return 0
 
+    from shapemetric.datasets.pts import read_pts
     from shapemetric.face.image_io import read_image
     from shapemetric.face.prior import build_prior
-    from shapemetric.face.pts import read_pts
     from shapemetric.face.session import FaceSession
 
     record = pages.provenance(PAGE, argv)

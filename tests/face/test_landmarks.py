@@ -5,10 +5,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from shapemetric.datasets.pts import read_pts
 from shapemetric.errors import InvalidInputError
 from shapemetric.face import image_io
 from shapemetric.face.image_io import Photo, encode_image, read_image, write_image
-from shapemetric.face.pts import read_pts
 
 PIL = pytest.importorskip("PIL.Image")
 HELEN = Path(__file__).resolve().parents[3] / "shared" / "data" / "faces" / "helen_test"

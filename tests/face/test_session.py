@@ -6,12 +6,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from shapemetric.datasets.pts import read_pts
 from shapemetric.errors import InvalidInputError
 from shapemetric.face.image_io import Photo, read_image
 from shapemetric.face.landmarks import DetectedFace
 from shapemetric.face.moves import group_moves
 from shapemetric.face.prior import build_prior
-from shapemetric.face.pts import read_pts
 from shapemetric.face.render import SUPPORT_SCALE, face_extents
 from shapemetric.face.reshape import beautify_landmarks, transfer_shape
 from shapemetric.face.session import FaceSession, beautify_photo
