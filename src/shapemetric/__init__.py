@@ -14,7 +14,7 @@ __version__ = "0.1.0"
 #: public name -> submodule that defines it
 _NAMES = {
     "InvalidInputError": "errors",
-    "SaliencyParameters": "saliency.sparse_metric",
+    "SaliencyParameters": "saliency.parameters",
     "SaliencyResult": "saliency.sparse_metric",
     "compute_saliency": "saliency.sparse_metric",
     "Shape": "mesh.validate",

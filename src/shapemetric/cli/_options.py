@@ -173,8 +173,7 @@ def add_up(p) -> None:
 
 def add_method_options(p) -> None:
     """Saliency method and its settings (saliency, features); defaults from the library."""
-    from shapemetric.saliency.methods import METHODS
-    from shapemetric.saliency.sparse_metric import SaliencyParameters
+    from shapemetric.saliency.parameters import METHODS, SaliencyParameters
 
     d = SaliencyParameters()
     p.add_argument(
@@ -234,7 +233,7 @@ def saliency_parameters(args):
     """SaliencyParameters of the method options. The library checks the values; its message
     is given back naming the option (``_SALIENCY_OPTIONS``)."""
     from shapemetric.errors import InvalidInputError
-    from shapemetric.saliency.sparse_metric import SaliencyParameters
+    from shapemetric.saliency.parameters import SaliencyParameters
 
     scales = args.scales if isinstance(args.scales, tuple) else float_list(args.scales)
     if not (args.continuation == 0 or 0 < args.continuation < 1):  # 0 is the library's None
@@ -280,7 +279,7 @@ def learned_for(methods, model: str | None, up: str | None = None):
 
 
 def checked_methods(names) -> list[str]:
-    from shapemetric.saliency.methods import check_method
+    from shapemetric.saliency.parameters import check_method
 
     return [check_method(name) for name in names]
 

@@ -97,7 +97,7 @@ def configure(verb: str, p) -> None:
 
 
 def _add_methods(p) -> None:
-    from shapemetric.saliency.methods import METHODS as ALL
+    from shapemetric.saliency.parameters import METHODS as ALL
 
     p.add_argument(
         "--methods",

@@ -11,7 +11,7 @@ from shapemetric.cli import _options as opts
 
 
 def configure(verb: str, p) -> None:
-    from shapemetric.saliency.features import SEPARATION
+    from shapemetric.saliency.parameters import SEPARATION
 
     p.description = (
         "Local saliency maxima above the mean maximum, kept greedily at least SEPARATION apart "

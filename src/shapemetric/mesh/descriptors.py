@@ -18,8 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from shapemetric.mesh.distance_field import DistanceField
-
-THESIS_SCALES = (0.02, 0.04, 0.06, 0.08, 0.1)
+from shapemetric.mesh.scales import THESIS_SCALES
 
 
 @dataclass(frozen=True)

@@ -15,9 +15,9 @@ from shapemetric._lazy import lazy_names
 #: public name -> submodule that defines it
 _NAMES = {
     "FeaturePoints": "features",
-    "METHODS": "methods",
+    "METHODS": "parameters",
     "SaliencyMap": "methods",
-    "SaliencyParameters": "sparse_metric",
+    "SaliencyParameters": "parameters",
     "SaliencyResult": "sparse_metric",
     "compute_saliency": "sparse_metric",
     "feature_points": "features",

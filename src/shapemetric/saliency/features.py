@@ -18,6 +18,7 @@ from scipy.spatial import cKDTree
 from shapemetric.errors import InvalidInputError
 from shapemetric.mesh.normalise import normalising_frame
 from shapemetric.mesh.validate import Shape
+from shapemetric.saliency.parameters import SEPARATION
 
 #: neighbours that stand in for the 1-ring of a point-cloud point
 CLOUD_NEIGHBOURS = 10
@@ -26,8 +27,6 @@ CLOUD_NEIGHBOURS = 10
 SMALL_CLOUD = 40
 
 
-#: least geodesic spacing of feature points, normalised units
-SEPARATION = 0.15
 
 
 @dataclass(frozen=True)

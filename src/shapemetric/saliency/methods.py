@@ -11,16 +11,8 @@ from shapemetric.errors import InvalidInputError
 from shapemetric.measures.gini import gini_index
 from shapemetric.mesh.fragments import main_surface
 from shapemetric.mesh.validate import Shape
-from shapemetric.saliency.sparse_metric import SaliencyParameters, compute_saliency
-
-#: name -> (what it is, reference)
-METHODS = {
-    "ours": "sparse metric-based saliency (Hu 2020, ch. 3)",
-    "mc": "Gaussian-smoothed mean curvature (Meyer et al. 2002)",
-    "ms": "multi-scale centre-surround mesh saliency (Lee et al. 2005)",
-    "si": "spectral irregularity (Song et al. 2014)",
-    "learned": "learned unified metric (Hu 2020, ch. 4); needs a trained model (--model)",
-}
+from shapemetric.saliency.parameters import SaliencyParameters, check_method
+from shapemetric.saliency.sparse_metric import compute_saliency
 
 
 @dataclass(frozen=True)
@@ -41,13 +33,6 @@ class SaliencyMap:
     method: str
     seconds: float
     details: dict = field(default_factory=dict)
-
-
-def check_method(name: str) -> str:
-    """Return ``name`` if it is a known method, else raise InvalidInputError."""
-    if name not in METHODS:
-        raise InvalidInputError(f"unknown method {name!r}; choose from {', '.join(METHODS)}")
-    return name
 
 
 def saliency_map(
