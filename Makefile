@@ -5,7 +5,7 @@ PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
 DEMO   ?= demo-output
 
-.PHONY: demo test docs models bench batch-bench app-bench face-quality report human-report learned-report learned-cv learned-bench learned-bounded learned-matching matching-peers matching-report pages browser \
+.PHONY: demo test viewer docs models bench batch-bench app-bench face-quality report human-report learned-report learned-cv learned-bench learned-bounded learned-matching matching-peers matching-report pages browser \
 	fixtures clean
 
 # the environment takes about 3.5 GB (torch 754 MB, VTK 566 MB, warp 401 MB for anny); pip's
@@ -18,8 +18,21 @@ $(STAMP): pyproject.toml
 		-e '.[render,face,web,dev,docs,human,cluster,tables]'
 	touch $(STAMP)
 
+# the 3D viewer's WebGL library: three.js (MIT) from npm, at the version package-lock.json
+# pins, copied into the package with its licence (shapemetric view inlines it in each page)
+VIEWER := src/shapemetric/viz/assets/three.module.min.js
+$(VIEWER): tools/viewer/package.json tools/viewer/package-lock.json
+	npm ci --prefix tools/viewer --silent --no-audit --no-fund
+	mkdir -p src/shapemetric/viz/assets
+	cp tools/viewer/node_modules/three/build/three.module.min.js \
+		tools/viewer/node_modules/three/examples/jsm/controls/OrbitControls.js \
+		src/shapemetric/viz/assets/
+	cp tools/viewer/node_modules/three/LICENSE src/shapemetric/viz/assets/THREE-LICENSE.txt
+
+viewer: $(VIEWER)
+
 # every job on bundled, freely licensed inputs with the bundled models -> demo-output/index.html
-demo: $(STAMP)
+demo: $(STAMP) $(VIEWER)
 	mkdir -p $(DEMO)
 	$(VENV)/bin/shapemetric saliency src/shapemetric/data/bunny.ply \
 		-o $(DEMO)/bunny_saliency.ply --values $(DEMO)/bunny_saliency.npy \
@@ -51,7 +64,7 @@ fixtures:
 		DEBIAN_FRONTEND=noninteractive apt-get install -y -qq assimp-testmodels >/dev/null && apt-get clean; } || \
 		echo "assimp-testmodels is not installed: the BVH fixture tests will skip"
 
-test: $(STAMP) browser fixtures
+test: $(STAMP) $(VIEWER) browser fixtures
 	$(PY) -m ruff check src tests benchmarks
 	$(PY) -m pytest
 	NO_MKDOCS_2_WARNING=1 $(VENV)/bin/mkdocs build --strict --quiet --site-dir $$(mktemp -d)

@@ -24,6 +24,7 @@ VERBS = {
     "learn": ("learn", "learn the unified saliency + matching metric (thesis ch. 4)"),
     "human": ("human", "human body shape and pose priors (thesis ch. 6)"),
     "models": ("models", "the trained models bundled with shapemetric"),
+    "view": ("view", "turn results around in 3D in the browser, or share them as one HTML file"),
 }
 
 
