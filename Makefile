@@ -48,6 +48,9 @@ demo: $(STAMP) $(VIEWER)
 	$(VENV)/bin/shapemetric match $(DEMO)/posed/posed/body_00000.ply \
 		$(DEMO)/posed/posed/body_00001.ply -o $(DEMO)/posed_match.txt \
 		--render $(DEMO)/posed_match.png --quiet
+	$(VENV)/bin/shapemetric view $(DEMO)/bunny_saliency.ply --html $(DEMO)/bunny_saliency_view.html --quiet
+	$(VENV)/bin/shapemetric view $(DEMO)/posed/posed/body_00000.ply $(DEMO)/posed/posed/body_00001.ply \
+		--map $(DEMO)/posed_match.txt --html $(DEMO)/posed_match_view.html --quiet
 	$(PY) -m shapemetric.viz.demo_page $(DEMO)
 
 # headless Chromium for the web app's end-to-end tests: Debian's package, installed when

@@ -34,6 +34,13 @@ PICTURES = (
 )
 
 
+#: (interactive page in the demo folder, what it shows): linked from the page when present
+VIEWS = (
+    ("bunny_saliency_view.html", "Turn the bunny's saliency around in 3D (shapemetric view)."),
+    ("posed_match_view.html", "Turn the posed match around in 3D; pick a vertex on either body."),
+)
+
+
 def before_after(before: str | Path, after: str | Path, out: str | Path) -> None:
     """Write a PNG with ``before`` and ``after`` side by side (same size photos)."""
     from PIL import Image
@@ -57,6 +64,11 @@ def write_index(folder: str | Path) -> Path:
         f'<figure><img src="{html.escape(name)}" alt="{html.escape(text)}">'
         f"<figcaption>{html.escape(text)}</figcaption></figure>"
         for name, text in PICTURES
+        if (folder / name).is_file()
+    ]
+    items += [
+        f'<p><a href="{html.escape(name)}">{html.escape(text)}</a></p>'
+        for name, text in VIEWS
         if (folder / name).is_file()
     ]
     page = (
