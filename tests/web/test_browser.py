@@ -7,6 +7,7 @@ Playwright never downloads a browser here: it drives the system's Chromium (Debi
 from __future__ import annotations
 
 import io
+import re
 import shutil
 import socket
 import threading
@@ -565,3 +566,40 @@ def test_camera_frames_flow_when_the_browser_does_not_report_new_ones(camera_pag
         )
         sync_api.expect(camera_page.locator("#status")).to_contain_text("no face in view")
         camera_page.get_by_role("button", name="Stop the camera").click()
+
+
+def test_a_failed_upload_leaves_nothing_of_the_previous_photo(page):
+    """After a photo with no face, the earlier result is gone: not shown, not downloadable,
+    the sliders off; the page's icon is served; Reset puts every slider back to 1."""
+    rng = np.random.default_rng(2)
+    pixels = rng.integers(100, 240, size=(48, 64, 3), dtype=np.uint8)
+    app = create_app(object(), session_factory=BrightnessSession)
+    expect = sync_api.expect
+    with running(app) as url:
+        page.goto(url)
+        page.get_by_label("Photo").set_input_files(
+            {"name": "face.png", "mimeType": "image/png", "buffer": png(pixels)}
+        )
+        wait_for_render(page, "jawline", 1)
+        page.get_by_label("Jawline").fill("0")
+        wait_for_render(page, "jawline", 0)
+        page.get_by_role("button", name="Reset").click()
+        wait_for_render(page, "jawline", 1)
+        expect(page.locator("#weight-jawline-value")).to_have_text("1.00")
+        expect(page.get_by_role("link", name="Download result")).to_have_attribute(
+            "href", re.compile("blob:")
+        )
+        black = png(np.zeros((8, 8, 3), np.uint8))
+        page.get_by_label("Photo").set_input_files(
+            {"name": "night.png", "mimeType": "image/png", "buffer": black}
+        )
+        expect(page.locator("#status")).to_contain_text("no face found")
+        expect(page.locator("#result")).to_be_hidden()
+        expect(page.locator("#original")).to_be_hidden()
+        link = page.locator("#download")  # without an address it is no longer a link at all
+        expect(link).to_have_attribute("aria-disabled", "true")
+        assert link.get_attribute("href") is None
+        expect(page.get_by_label("Jawline")).to_be_disabled()
+        expect(page.get_by_role("button", name="Reset")).to_be_disabled()
+        icon = page.request.get(url + "/static/favicon.svg")
+        assert icon.status == 200 and b"<svg" in icon.body()

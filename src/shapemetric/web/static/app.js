@@ -227,11 +227,41 @@ function updateView() {
   toggle.textContent = state.showOriginal ? "Show after" : "Show before";
 }
 
+// Forget the shown photo and its result, so that nothing of it can be seen or downloaded once
+// another photo is on its way (or has failed).
+function clearResult() {
+  if (state.resultUrl) URL.revokeObjectURL(state.resultUrl);
+  state.resultUrl = null;
+  state.resultFull = false;
+  state.showOriginal = false;
+  const link = $("download");
+  link.removeAttribute("href");
+  link.removeAttribute("download");
+  link.setAttribute("aria-disabled", "true");
+  for (const id of ["result", "original"]) {
+    $(id).removeAttribute("src");
+    delete $(id).dataset.weights;
+    delete $(id).dataset.size;
+  }
+  updateView();
+}
+
+// Every slider back to 1 (the default: each part beautified fully), and the photo rendered so.
+function resetWeights() {
+  for (const input of [$("weight-all"), ...partInputs()]) {
+    input.value = "1";
+    showValue(input);
+  }
+  if (state.id) settle();
+}
+
 async function upload(file) {
   if (camera.on) stopCamera();
   state.id = null;
+  clearResult();
   $("weights").disabled = true;
   $("toggle").disabled = true;
+  $("reset").disabled = true;
   setStatus("Finding the faces and beautifying them…");
   const form = new FormData();
   form.append("photo", file);
@@ -261,6 +291,7 @@ async function upload(file) {
   $("original").src = `/api/sessions/${encodeURIComponent(info.id)}/original`;
   $("weights").disabled = false;
   $("toggle").disabled = false;
+  $("reset").disabled = false;
   await requestRender("full");
   const faces = info.faces.length === 1 ? "1 face" : `${info.faces.length} faces`;
   if (!$("status").classList.contains("error")) {
@@ -519,6 +550,7 @@ function init() {
     state.showOriginal = !state.showOriginal;
     updateView();
   });
+  $("reset").addEventListener("click", resetWeights);
 }
 
 init();
