@@ -38,7 +38,7 @@ demo: $(STAMP) $(VIEWER)
 		-o $(DEMO)/bunny_saliency.ply --values $(DEMO)/bunny_saliency.npy \
 		--render $(DEMO)/bunny_saliency.png
 	$(VENV)/bin/shapemetric saliency src/shapemetric/data/bunny.ply --method learned \
-		--colour-scale rank --render $(DEMO)/bunny_learned_saliency.png --quiet
+		--render $(DEMO)/bunny_learned_saliency.png --quiet
 	$(VENV)/bin/shapemetric beautify src/shapemetric/data/astronaut.jpg \
 		-o $(DEMO)/astronaut_beautified.jpg
 	$(VENV)/bin/shapemetric human sample --n 12 -o $(DEMO)/human --force \

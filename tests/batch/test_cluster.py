@@ -19,7 +19,7 @@ SETTINGS = {
     "parameters": {"n_samples": 600, "grid": 48, "seed": 0},
     "model": None,
     "points": None,
-    "colour_scale": "linear",
+    "colour_scale": "robust",
 }
 
 

@@ -5,7 +5,7 @@ import pytest
 
 from shapemetric import load_shape
 from shapemetric.data import BUNNY
-from shapemetric.viz.colormap import saliency_colors
+from shapemetric.viz.colormap import colour_positions, saliency_colors
 
 pytest.importorskip("pyvista")
 
@@ -16,9 +16,10 @@ def test_mesh_render_is_not_blank_and_shows_the_colour_map(tmp_path):
     shape = load_shape(BUNNY)
     values = (shape.vertices[:, 1] - shape.vertices[:, 1].min()) / np.ptp(shape.vertices[:, 1])
     image = render_saliency(tmp_path / "r.png", shape.vertices, shape.faces, values, panel_size=200)
-    assert image.shape == (400, 400, 3)
+    assert image.shape[1] == 400 and image.shape[0] > 400  # four panels, the colour bar below
     assert (tmp_path / "r.png").stat().st_size > 1000
-    pixels = image.reshape(-1, 3).astype(int)
+    bar = image[400:].reshape(-1, 3).astype(int)
+    pixels = image[:400].reshape(-1, 3).astype(int)
     background = np.all(pixels == 255, axis=1)
     assert 0.2 < background.mean() < 0.95  # the shape fills part of every picture
     # both ends of the colour map appear: lowest (blue-violet) and highest (yellow) values
@@ -26,7 +27,19 @@ def test_mesh_render_is_not_blank_and_shows_the_colour_map(tmp_path):
     shape_pixels = pixels[~background]
     for colour in (low, high):
         assert np.min(np.abs(shape_pixels - colour).sum(axis=1)) < 60
+        assert np.min(np.abs(bar - colour).sum(axis=1)) < 30  # the bar shows the whole map
     assert len(np.unique(shape_pixels, axis=0)) > 200  # shaded, not flat
+
+
+def test_a_map_dominated_by_a_few_peaks_still_shows_its_range_by_default():
+    """The default colour scale spans the 2nd to 98th percentile: five huge peaks do not
+    leave the rest of the surface at the bottom of the colour map (as [min, max] does)."""
+    shape = load_shape(BUNNY)
+    values = (shape.vertices[:, 1] - shape.vertices[:, 1].min()) / np.ptp(shape.vertices[:, 1])
+    values[:5] = 1000.0
+    default = colour_positions(values)
+    assert (default >= 0.5).mean() > 0.3
+    assert (colour_positions(values, "linear") >= 0.5).mean() < 0.01
 
 
 def test_point_cloud_render(tmp_path):
@@ -38,7 +51,7 @@ def test_point_cloud_render(tmp_path):
 
 
 def test_colours_are_monotone_in_lightness():
-    rgb = saliency_colors(np.linspace(0, 1, 50))[:, :3] / 255.0
+    rgb = saliency_colors(np.linspace(0, 1, 50), scale="linear")[:, :3] / 255.0
     lightness = rgb @ np.array([0.2126, 0.7152, 0.0722])
     assert np.all(np.diff(lightness) > 0)
 

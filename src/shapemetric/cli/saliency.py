@@ -34,10 +34,10 @@ def configure(verb: str, p) -> None:
     p.add_argument(
         "--colour-scale",
         choices=COLOUR_SCALES,
-        default="linear",
-        help="colours of -o and --render (the values are unchanged): 'linear' over [min, max] "
-        "or 'rank', each vertex by its rank, which shows the order of a map dominated by a "
-        "few peaks",
+        default=COLOUR_SCALES[0],
+        help="colours of -o and --render (the values are unchanged): 'robust' spans the 2nd to "
+        "98th percentile, so that a few peaks do not leave the rest dark; 'linear' [min, max]; "
+        "'rank', each vertex by its rank",
     )
     opts.add_method_options(p)
     many.add_batch_options(p)

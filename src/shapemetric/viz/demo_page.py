@@ -14,7 +14,7 @@ PICTURES = (
     ("bunny_saliency.png", "Chapter-3 saliency of the bundled bunny (four views)."),
     (
         "bunny_learned_saliency.png",
-        "Learned saliency (chapter 4) of the same bunny, coloured by rank.",
+        "Learned saliency (chapter 4) of the same bunny.",
     ),
     (
         "astronaut_before_after.png",

@@ -9,7 +9,7 @@ import plyfile
 
 from shapemetric.files import atomic_path
 from shapemetric.mesh.io import position_dtype
-from shapemetric.viz.colormap import DEFAULT_COLORMAP, saliency_colors
+from shapemetric.viz.colormap import DEFAULT_COLORMAP, DEFAULT_SCALE, saliency_colors
 
 
 def write_saliency_ply(
@@ -18,7 +18,7 @@ def write_saliency_ply(
     faces: np.ndarray | None,
     values: np.ndarray,
     colormap: str = DEFAULT_COLORMAP,
-    scale: str = "linear",
+    scale: str = DEFAULT_SCALE,
 ) -> None:
     """Write a binary PLY: x, y, z, quality (float32), red, green, blue, alpha.
 

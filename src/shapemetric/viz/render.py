@@ -7,7 +7,13 @@ import os
 import numpy as np
 
 from shapemetric.files import atomic_path
-from shapemetric.viz.colormap import DEFAULT_COLORMAP, colour_positions
+from shapemetric.viz.colormap import (
+    DEFAULT_COLORMAP,
+    DEFAULT_SCALE,
+    ROBUST_PERCENTILES,
+    colour_positions,
+    scale_range,
+)
 
 #: camera azimuths (degrees about the up axis y) of the panels, left to right, top to bottom
 VIEW_AZIMUTHS = (0.0, 90.0, 180.0, 270.0)
@@ -52,16 +58,19 @@ def render_saliency(
     colormap: str = DEFAULT_COLORMAP,
     panel_size: int = 480,
     markers: np.ndarray | None = None,
-    scale: str = "linear",
+    scale: str = DEFAULT_SCALE,
+    label: str = "saliency",
 ) -> np.ndarray:
-    """Render the coloured shape from four sides into one PNG, written atomically.
+    """Render the coloured shape from four sides into one PNG, with a colour bar that says
+    what the colours mean (``label``, the scale and its end values), written atomically.
 
     Parameters
     ----------
     path : output .png
     vertices : (V, 3) float; faces : (F, 3) int or None (points are drawn as spheres).
-    values : (V,) float, coloured with ``colormap`` by ``scale`` (``linear``: over [min, max];
-        ``rank``: by rank; ``viz.colormap.colour_positions``).
+    values : (V,) float, coloured with ``colormap`` by ``scale`` (``robust``: the 2nd to
+        98th percentile; ``linear``: [min, max]; ``rank``: by rank;
+        ``viz.colormap.colour_positions``).
     panel_size : int, pixels per panel side.
     markers : (k, 3) float, optional
         Points to mark with small green spheres (feature points), same units as vertices.
@@ -115,7 +124,41 @@ def render_saliency(
         plotter.camera.up = (0.0, 1.0, 0.0)
         plotter.reset_camera()
         plotter.camera.zoom(1.15)
-    return write_screenshot(plotter, path)
+    picture = plotter.screenshot(return_img=True)
+    plotter.close()
+    bar = colour_bar(picture.shape[1], values, scale, colormap, label)
+    image = np.vstack([picture[..., :3], bar])
+    from PIL import Image
+
+    with atomic_path(path) as temporary:
+        Image.fromarray(image).save(temporary, format="PNG")
+    return image
+
+
+def colour_bar(width: int, values, scale: str, colormap: str, label: str) -> np.ndarray:
+    """(H, width, 3) uint8: a horizontal colour bar, its end values and what they mean."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    low, high = scale_range(values, scale)
+    dpi = 100
+    figure = Figure(figsize=(width / dpi, 0.9), dpi=dpi)
+    canvas = FigureCanvasAgg(figure)
+    axes = figure.add_axes((0.2, 0.38, 0.6, 0.24))
+    axes.imshow(np.linspace(0, 1, 256)[None, :], aspect="auto", cmap=colormap)
+    axes.set_yticks([])
+    axes.set_xticks([0, 255])
+    if scale == "rank":
+        axes.set_xticklabels(["lowest", "highest"], fontsize=9)
+        what = f"{label}, by rank"
+    else:
+        axes.set_xticklabels([f"{low:.3g}", f"{high:.3g}"], fontsize=9)
+        what = f"{label}, {ROBUST_PERCENTILES[0]:g}th to {ROBUST_PERCENTILES[1]:g}th percentile"
+        if scale == "linear":
+            what = f"{label}, min to max"
+    axes.set_title(what, fontsize=9)
+    canvas.draw()
+    return np.asarray(canvas.buffer_rgba())[..., :3].copy()
 
 
 def correspondence_colours(vertices: np.ndarray) -> np.ndarray:

@@ -25,14 +25,13 @@ from pathlib import Path
 import numpy as np
 
 from shapemetric.errors import InvalidInputError
+from shapemetric.viz.colormap import COLOUR_SCALES, ROBUST_PERCENTILES
 
 ASSETS = Path(__file__).with_name("assets")
 LIBRARY = ("three.module.min.js", "OrbitControls.js")
 LICENCE = "THREE-LICENSE.txt"
-#: colour scales the page can switch between, the first the default
-VIEWER_SCALES = ("robust", "linear", "rank")
-#: the percentiles the robust scale spans
-ROBUST_PERCENTILES = (2.0, 98.0)
+#: colour scales the page can switch between, the first the default (``viz.colormap``'s)
+VIEWER_SCALES = COLOUR_SCALES
 #: colours of the colour map's look-up table
 LUT_SIZE = 256
 
