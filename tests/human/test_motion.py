@@ -88,3 +88,17 @@ def test_the_bound_is_the_mocap_percentile():
 
     poses = split_poses(load_poses(EXPMAP / "cmu_expmap_38clips.npz", fps=30), "train")
     assert M.mocap_step_percentile(poses) == pytest.approx(M.MOCAP_STEP_P99_DEG[30.0], abs=0.01)
+
+
+@pytest.mark.parametrize("frames, seed", [(1500, 0), (1500, 1), (3000, 0)])
+def test_long_motions_keep_their_own_step_bound(prior, frames, seed):
+    """A joint crossing its limit is a jump no spacing of the frames smooths: the keys beside
+    it are drawn again, so that every step stays within the bound the motion reports."""
+    from shapemetric.human.motion import animate, frame_steps
+
+    motion = animate(prior, frames, seed=seed)
+    steps = frame_steps(motion.rotations, prior.joint_mask)
+    assert len(motion.rotations) == frames
+    assert steps.max() <= motion.bound_deg and motion.max_step_deg == pytest.approx(steps.max())
+    again = animate(prior, frames, seed=seed)
+    np.testing.assert_array_equal(again.rotations, motion.rotations)  # same seed, same motion

@@ -32,6 +32,12 @@ KEYS_PER_SECOND = 1.0
 """Sampled key poses a second of motion (default)."""
 
 _DENSE = 16  # path points per frame used to measure the path's length
+#: a step between two of the path's dense points larger than this fraction of the bound is a
+#: jump of the decoded poses (a joint angle crossing a limit), which no spacing of the frames
+#: can smooth: the keys beside it are drawn again
+JUMP_FRACTION = 0.5
+#: how many times the keys beside jumps are drawn again before the motion is given up
+REPLANS = 50
 
 
 def step_bound(fps: float) -> float:
@@ -152,8 +158,11 @@ def animate(
     key_poses : (K >= 2, J, 3, 3) poses on the prior's skeleton the motion passes through, in
         order; then every key is reached, or InvalidInputError says how many frames it needs.
 
-    With sampled keys, the path through them is shortened (fewer keys, then a part of the
-    path) until no frame-to-frame change exceeds the bound.
+    With sampled keys, a key next to a jump of the decoded poses (a joint angle crossing
+    a limit: no spacing of the frames smooths it) is drawn again, up to ``REPLANS`` times,
+    and the path through the keys is shortened (fewer keys, then a part of the path) until no
+    frame-to-frame change exceeds the bound. A motion that cannot be kept within the bound
+    (or given key poses with a jump between them) is an InvalidInputError.
     """
     if isinstance(frames, bool) or not isinstance(frames, (int, np.integer)) or frames < 2:
         raise InvalidInputError(f"a motion needs at least 2 frames, not {frames!r}")
@@ -177,19 +186,54 @@ def animate(
                 f"{frames} frames at {fps:g} fps are too few to pass through the "
                 f"{len(key_poses)} given poses without jumps: give at least {needed} frames"
             )
+        if _jump(path, bound) is not None:
+            raise InvalidInputError(
+                "the given poses cannot be joined without a jump of a joint past its limits; "
+                "give poses closer to one another"
+            )
         return _frames(prior, latents, frames, fps, bound, mask, path, path[2][-1])
     count = keys if keys is not None else max(2, int(round(frames / fps * KEYS_PER_SECOND)) + 1)
     if isinstance(count, bool) or not isinstance(count, (int, np.integer)) or count < 2:
         raise InvalidInputError(f"a motion needs at least 2 key poses, not {count!r}")
     latents = sample_latents(prior, int(count), seed)
     budget = 0.9 * bound * (frames - 1)  # margin: the dense measure is a lower bound
-    while True:
-        path = _path(prior, latents, frames, mask)
-        if path[2][-1] <= budget or len(latents) == 2:
-            break
-        latents = latents[:-1]
-    length = min(path[2][-1], budget)
-    return _frames(prior, latents, frames, fps, bound, mask, path, length)
+    for attempt in range(REPLANS + 1):
+        while True:
+            path = _path(prior, latents, frames, mask)
+            if path[2][-1] <= budget or len(latents) == 2:
+                break
+            latents = latents[:-1]
+        length = min(path[2][-1], budget)
+        jump = _jump(path, bound, length)
+        if jump is None:
+            motion = _frames(prior, latents, frames, fps, bound, mask, path, length)
+            if motion.max_step_deg <= bound:
+                return motion
+            jump = int(len(latents) - 2)  # (not seen densely): the last segment
+        # draw again the key after the jump (seeded: the same seed gives the same motion)
+        latents = latents.copy()
+        redraw = min(jump + 1, len(latents) - 1)
+        latents[redraw] = sample_latents(prior, 1, seed=_replan_seed(seed, attempt))[0]
+    raise InvalidInputError(
+        f"no motion of {frames} frames at {fps:g} fps keeps every step within {bound:.1f} "
+        f"degrees after {REPLANS} tries (seed {seed}); try another seed or fewer frames"
+    )
+
+
+def _replan_seed(seed: int, attempt: int) -> int:
+    """A seed for the ``attempt``-th redrawn key, derived from the motion's seed."""
+    return int(np.random.SeedSequence([int(seed), 7919, attempt]).generate_state(1)[0])
+
+
+def _jump(path, bound: float, length: float | None = None) -> int | None:
+    """The spline segment (key index) of the first jump of the decoded poses within the first
+    ``length`` degrees of the path (all of it when None), or None."""
+    u, _, cumulative = path
+    steps = np.diff(cumulative)
+    if length is not None:
+        steps = steps[cumulative[1:] <= length + 1e-9]
+    big = np.flatnonzero(steps > JUMP_FRACTION * bound)
+    return None if big.size == 0 else int(np.floor(u[big[0]]))
 
 
 def _path(prior, latents, frames, mask):
