@@ -123,7 +123,8 @@ def test_beautify_keeps_size_and_format_and_reports_every_step(prior, tmp_path):
     result = run("beautify", PHOTO, "-o", out, "--prior", prior, "--weight", "lips=0", "--json")
     assert result.returncode == 0, result.stderr
     report = json.loads(result.stdout)
-    assert set(report["timings"]) == {"detect", "metric", "optimise", "reshape", "warp", "total"}
+    steps = {"load", "detect", "metric", "optimise", "reshape", "warp", "total"}
+    assert set(report["timings"]) == steps
     before, after = (np.array(report["faces"][0][k]) for k in ("before", "after"))
     np.testing.assert_allclose(after[48:68], before[48:68], atol=1e-6)  # lips held at weight 0
     assert np.abs(after - before).max() > 0.5  # the rest moved

@@ -89,7 +89,7 @@ def test_full_weight_changes_only_the_faces(sessions, prior):
             assert 0.2 <= face.fraction <= 1.0
             assert np.allclose(face.landmarks_after, want, atol=1e-6)
         t = session.timings
-        assert set(t) == {"detect", "metric", "optimise", "reshape", "warp", "total"}
+        assert set(t) == {"load", "detect", "metric", "optimise", "reshape", "warp", "total"}
         assert t["total"] == pytest.approx(sum(v for k, v in t.items() if k != "total"))
         print(
             f"\n{session.photo.size} {len(session.faces)} face(s): session {setup:.3f} s, "

@@ -12,6 +12,7 @@ imported only when a `DlibDetector` first detects.
 from __future__ import annotations
 
 import threading
+import time
 import warnings
 from dataclasses import dataclass
 from typing import Protocol, runtime_checkable
@@ -301,6 +302,17 @@ class DlibDetector:
             return self._detect(
                 dlib, hog, predictor, image, small, sx, sy, upsample=0, offset=(x0, y0)
             )
+
+
+def load_detector(detector: FaceDetector | None = None) -> float:
+    """Load dlib's models now, if ``detector`` (None: the default) is dlib's and they are not
+    loaded yet (once a process); the seconds it took, so that a timing of detection does not
+    count the loading."""
+    if detector is not None and not isinstance(detector, DlibDetector):
+        return 0.0
+    start = time.perf_counter()
+    DlibDetector._load()
+    return time.perf_counter() - start
 
 
 def detect_faces(pixels: np.ndarray, detector: FaceDetector | None = None) -> list[DetectedFace]:

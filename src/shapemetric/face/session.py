@@ -24,7 +24,7 @@ import numpy as np
 
 from shapemetric.errors import InvalidInputError
 from shapemetric.face.image_io import Photo
-from shapemetric.face.landmarks import DetectedFace, FaceDetector, detect_faces
+from shapemetric.face.landmarks import DetectedFace, FaceDetector, detect_faces, load_detector
 from shapemetric.face.meanshift import Beautified, beautify_coefficients
 from shapemetric.face.metric import projection_metric, validate_landmarks
 from shapemetric.face.parts import N_LANDMARKS
@@ -144,6 +144,7 @@ class FaceSession:
         self.photo = photo
         self.prior = prior
         self.grid = grid
+        t_load = load_detector(detector)  # dlib's models, once a process: not detection
         start = time.perf_counter()
         detected: list[DetectedFace] = detect_faces(photo.pixels, detector)
         t_detect = time.perf_counter() - start
@@ -156,7 +157,12 @@ class FaceSession:
             t_optimise += to
             faces.append(SessionFace(face.box, face.landmarks, None, result))
         self._faces = faces
-        self._setup = {"detect": t_detect, "metric": t_metric, "optimise": t_optimise}
+        self._setup = {
+            "load": t_load,
+            "detect": t_detect,
+            "metric": t_metric,
+            "optimise": t_optimise,
+        }
         self._render = {"reshape": 0.0, "warp": 0.0}
         self._small: tuple[int, np.ndarray] | None = None  # (side, reduced pixels) of preview
 
@@ -167,7 +173,8 @@ class FaceSession:
 
     @property
     def timings(self) -> dict[str, float]:
-        """Seconds per step: ``detect``, ``metric``, ``optimise`` (construction), ``reshape``,
+        """Seconds per step: ``load`` (dlib's models, the first session of a process only),
+        ``detect``, ``metric``, ``optimise`` (construction), ``reshape``,
         ``warp`` (the last `render`; 0 before it) and ``total``, their sum."""
         steps = {**self._setup, **self._render}
         return {**steps, "total": sum(steps.values())}
