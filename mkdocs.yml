@@ -140,6 +140,7 @@ nav:
               - decisions/mirror-images.md
               - decisions/zoomout-matching.md
               - decisions/oriented-maps.md
+              - decisions/trust.md
               - decisions/second-matching-set.md
               - decisions/matching-loss.md
           - Faces (ch. 5):
@@ -176,6 +177,7 @@ nav:
           - Learned timing: results/learned-timing.md
           - Bounded learned inference: results/learned-bounded.md
           - Memory of learned work: results/learned-memory.md
+          - Matching on FAUST_r's test protocol: results/matching-protocol.md
           - Matching on FAUST: results/matching-faust.md
           - Matching against pyFM: results/matching-peers.md
           - Matching anny bodies against pyFM: results/matching-bodies.md

@@ -190,6 +190,12 @@ PAGES = {
             "benchmarks/matching_peers.py",
         ),
         Page(
+            "matching-protocol",
+            "Matching on FAUST_r's test protocol, beside pyFM and the published figures",
+            "matching-report",
+            "benchmarks/matching_report.py",
+        ),
+        Page(
             "matching-large",
             "Matching a large mesh",
             "matching-peers",

@@ -1,0 +1,282 @@
+"""Matching on FAUST_r's test protocol: every ordered pair of test shapes 80-99, ours and pyFM.
+
+Run from the repository root (``make matching-report`` runs it)::
+
+    python benchmarks/matching_report.py [--data DIR] [--limit N] [--page-only]
+
+The field's protocol for FAUST_r (the BCICP re-meshing of FAUST to about 5,000 vertices,
+Ren et al. 2018), as the learned methods report it: train on shapes 0-79, test on **every
+ordered pair of different shapes among 80-99** (the last two people, ten poses each: 380
+pairs, same person and different people alike), the mean geodesic error over sqrt(area)
+of every target vertex with ground truth (``evaluate.matching.evaluate_case``, heat-method
+geodesics on the source), the Princeton cumulative curve, the worst pairs, flipped maps
+(closer to the mirror-image truth) and seconds a pair. No pair is left out and nothing here
+was tuned on these shapes: the matcher's settings were chosen on pairs of people 0-6 (shapes
+0-69).
+
+Both methods run on the same pairs, one pair after the other in one process, each timed from
+the loaded arrays to the map: **ours** (``matching.match_meshes`` with its defaults, on the
+machine's two cores) and **pyFM** (``pyfmaps``, its README recipe; ``peers.pyfm``). Each map
+also gets its trust (``matching.mesh_map_trust``, the same measure for both), and the page gives
+how well trust tells the failed maps (mean error > 0.1) from the others (AUROC), over the
+maps of both methods. ``--limit N`` runs the first N pairs into ``benchmarks/out/`` only: a
+page is written from the full protocol alone. Scored pairs are kept under
+``benchmarks/out/matching-protocol/`` (by a digest of the matcher's code) and a rerun of
+the same code continues from them.
+"""
+
+from __future__ import annotations
+
+import argparse
+import functools
+import json
+import os
+import platform
+import time
+from pathlib import Path
+
+import numpy as np
+
+import pages
+import peers
+from shapemetric.datasets.faust import ground_truth_points, read_faust_shape
+from shapemetric.evaluate.matching import (
+    GeodesicDistances,
+    MatchingCase,
+    evaluate_case,
+    surface_area,
+)
+
+REPO = Path(__file__).resolve().parent.parent
+DATA = REPO / ".." / "shared" / "data" / "correspondence" / "bcicp" / "Dataset" / "FAUST"
+PAGE = pages.PAGES["matching-protocol"]
+METHODS = {"ours": peers.ours, "pyFM": peers.pyfm}
+#: FAUST_r's test shapes
+TEST_SHAPES = tuple(f"tr_reg_{i:03d}" for i in range(80, 100))
+#: published mean geodesic errors (x100) on FAUST_r in this protocol, as tabulated by the
+#: learned methods' papers; (method, x100 error, kind, source)
+PUBLISHED = (
+    ("ZoomOut", 6.1, "axiomatic", "Melzi et al. 2019, as tabulated by Cao et al. 2023"),
+    ("Smooth Shells", 2.5, "axiomatic", "Eisenberger et al. 2020, as tabulated by Cao et al. 2023"),
+    ("DiffZO", 1.9, "learned", "Magnet and Ovsjanikov 2024"),
+    ("ULRSSM", 1.6, "learned (GPU)", "Cao et al. 2023"),
+    ("Hybrid ULRSSM", 1.5, "learned (GPU)", "Bastian et al. 2024"),
+)
+
+
+def protocol_pairs() -> list[tuple[str, str]]:
+    """Every ordered pair of different test shapes: (source, target), 380 of them."""
+    return [(a, b) for a in TEST_SHAPES for b in TEST_SHAPES if a != b]
+
+
+@functools.cache
+def _shape(data: Path, name: str):
+    return read_faust_shape(data, name)
+
+
+@functools.cache
+def _geodesics(data: Path, name: str) -> tuple:
+    """(heat-method distances, area) on a source shape, prefactored once."""
+    shape = _shape(data, name)
+    return GeodesicDistances(shape.vertices, shape.faces, "heat"), surface_area(
+        shape.vertices, shape.faces
+    )
+
+
+def _score(data: Path, source_name: str, target_name: str, cache: Path) -> dict:
+    """Both methods on one pair: {method: scored row with its map's trust}. Each method's map
+    and scores are kept under ``cache`` (ours by the digest of its code, the peer's once) and
+    read back when there; trust is measured again each run."""
+    source, target = _shape(data, source_name), _shape(data, target_name)
+    scored = None
+    rows = {}
+    for name, method in METHODS.items():
+        folder = cache / (f"{name}-{_code_digest()}" if name == "ours" else name)
+        path = folder / f"{source_name}--{target_name}.json"
+        kept = path.with_suffix(".npy")
+        if path.is_file() and kept.is_file():
+            result, predicted = json.loads(path.read_text()), np.load(kept)
+        else:
+            if scored is None:
+                scored = (
+                    *_geodesics(data, source_name),
+                    *ground_truth_points(source, target),
+                    ground_truth_points(source, target, symmetric=True)[1],
+                )
+            distances, area, target_points, source_points, mirror = scored
+            start = time.perf_counter()
+            predicted, extra = method(source, target)
+            seconds = time.perf_counter() - start
+            case = MatchingCase(
+                source_name, target_name, predicted, target_points, source_points, mirror, seconds
+            )
+            result = evaluate_case(case, distances, area)
+            result.update({k: v for k, v in extra.items() if k in ("orientation", "stages")})
+            folder.mkdir(parents=True, exist_ok=True)
+            np.save(kept, predicted)
+            path.write_text(json.dumps(result))
+        # every map's trust measured the same way, whoever found it
+        rows[name] = {**result, **peers.trust_of(source, target, predicted)}
+    return rows
+
+
+@functools.cache
+def _code_digest() -> str:
+    """A digest of the matcher's code, so that kept pairs are reused only for the same code."""
+    import hashlib
+
+    digest = hashlib.sha256()
+    for path in sorted((REPO / "src" / "shapemetric" / "matching").glob("*.py")):
+        if path.name != "trust.py":  # trust is measured again each run
+            digest.update(path.read_bytes())
+    return digest.hexdigest()[:12]
+
+
+def markdown(report: dict) -> str:
+    s = report["summary"]
+    lines = [
+        f"{report['platform']}.",
+        "",
+        f"FAUST_r (the BCICP re-meshing of FAUST), every ordered pair of different test shapes "
+        f"80-99: {report['pairs_run']} pairs. Protocol, methods and timing: the module notes of "
+        "`benchmarks/matching_report.py`; the peer is pyFM (`pyfmaps` "
+        f"{report['pyfm_version']}) with its README recipe. Errors: mean geodesic error over "
+        "sqrt(area) of every target vertex, x100 as the field writes it, mean ± standard "
+        "deviation over pairs.",
+        "",
+        "| method | pairs | mean error x100 | median pair | worst pair | pairs > 0.06 | failed "
+        "(> 0.1) | flipped | within 0.05 | median s / pair |",
+        "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
+    ]
+    for name in METHODS:
+        r = s[name]
+        lines.append(
+            f"| {name} | {r['pairs']} | {100 * r['mean_error']:.2f} ± {100 * r['std_error']:.2f} "
+            f"| {100 * r['median_pair_error']:.2f} | {100 * r['worst_pair_error']:.2f} | "
+            f"{r['pairs_above_bar']} | {r['failed_pairs']} | {r['flipped_pairs']} | "
+            f"{r['within_0.05']:.3f} | {r['median_seconds']:.2f} |"
+        )
+    lines += [
+        "",
+        "Published figures in the same protocol (mean error x100; not rerun here):",
+        "",
+        "| method | mean error x100 | kind | source |",
+        "|---|---:|---|---|",
+    ]
+    lines += [f"| {m} | {e:.1f} | {k} | {src} |" for m, e, k, src in PUBLISHED]
+    trust = report["trust"]
+    auroc = "not defined (no failed map)" if trust["auroc"] is None else f"{trust['auroc']:.3f}"
+    lines += [
+        "",
+        f"**Trust.** Over the {trust['maps']} maps of both methods, {trust['failed']} failed "
+        f"(mean error > 0.1); trust tells them from the others with AUROC {auroc}. "
+        f"{trust['warned']} maps have trust below 0.5 (a warning), of which "
+        f"{trust['warned_failed']} failed. By method: "
+        + ", ".join(
+            f"{name} AUROC {s[name]['trust_auroc']:.3f} ({s[name]['failed_pairs']} failed)"
+            for name in METHODS
+            if s[name]["trust_auroc"] is not None
+        )
+        + ". Without its flipped maps ours has a mean error of "
+        f"{100 * s['ours']['mean_error_not_flipped']:.2f} (x100): its failures are maps turned "
+        "around (front to back and left to right at once), which keep the orientation.",
+        "",
+        f"Load average {report['load_start']} at the start, {report['load_end']} at the end.",
+        "",
+        "The ten worst pairs of ours:",
+        "",
+        "| source | target | ours x100 | trust | orientation | pyFM x100 |",
+        "|---|---|---:|---:|---|---:|",
+    ]
+    pairs = list(zip(report["pairs"]["ours"], report["pairs"]["pyFM"], strict=True))
+    pairs.sort(key=lambda ab: -ab[0]["mean_error"])
+    for a, b in pairs[:10]:
+        flip = " (flipped)" if a["symmetric"]["flipped"] else ""
+        lines.append(
+            f"| {a['source']} | {a['target']} | {100 * a['mean_error']:.2f}{flip} | "
+            f"{a['trust']:.2f} | {a['orientation']} | {100 * b['mean_error']:.2f} |"
+        )
+    return "\n".join(lines) + "\n"
+
+
+def _trust_summary(results: dict) -> dict:
+    rows = [r for name in METHODS for r in results[name]]
+    failed = np.array([r["mean_error"] > peers.FAILED for r in rows])
+    trust = np.array([r["trust"] for r in rows])
+    auroc = None
+    if failed.any() and (~failed).any():
+        from shapemetric.measures import roc_auc
+
+        auroc = float(roc_auc(-trust, failed))
+    warned = trust < 0.5
+    return {
+        "maps": len(rows),
+        "failed": int(failed.sum()),
+        "auroc": auroc,
+        "warned": int(warned.sum()),
+        "warned_failed": int((warned & failed).sum()),
+    }
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--data", type=Path, default=DATA, help="the FAUST folder")
+    parser.add_argument(
+        "--limit", type=int, default=None, help="only the first N pairs, into benchmarks/out/"
+    )
+    pages.add_arguments(parser)
+    args = parser.parse_args(argv)
+    if args.page_only:
+        pages.rerender(PAGE, markdown, args.results)
+        return 0
+    import importlib.metadata
+
+    record = pages.provenance(PAGE, argv)
+    load_start = ", ".join(f"{x:.2f}" for x in os.getloadavg())
+    data = args.data.resolve()
+    pairs = protocol_pairs()[: args.limit]
+    cache = pages.OUT / PAGE.name / "pairs"
+    results = {name: [] for name in METHODS}
+    for number, (source_name, target_name) in enumerate(pairs, 1):
+        rows = _score(data, source_name, target_name, cache)
+        for name in METHODS:
+            results[name].append(rows[name])
+        print(
+            f"{number}/{len(pairs)} {source_name} {target_name}: "
+            + ", ".join(
+                f"{name} {rows[name]['mean_error']:.4f} ({rows[name]['seconds']:.2f} s, "
+                f"trust {rows[name]['trust']:.2f})"
+                for name in METHODS
+            ),
+            flush=True,
+        )
+    report = {
+        "provenance": record,
+        "dataset": "FAUST_r: FAUST, BCICP 5k re-meshing (Ren et al. 2018), shapes 80-99",
+        "platform": f"{platform.platform()}; Python {platform.python_version()}, numpy "
+        f"{np.__version__}",
+        "pyfm_version": importlib.metadata.version("pyfmaps"),
+        "pairs_run": len(pairs),
+        "load_start": load_start,
+        "load_end": ", ".join(f"{x:.2f}" for x in os.getloadavg()),
+        "summary": {name: peers.summary(rows) for name, rows in results.items()},
+        "trust": _trust_summary(results),
+        "published": [
+            dict(zip(("method", "x100", "kind", "source"), p, strict=True)) for p in PUBLISHED
+        ],
+        "pairs": results,
+    }
+    folder = args.results if args.limit is None else pages.OUT / PAGE.name / "partial"
+    pages.write(PAGE, report, markdown(report), folder)
+    for name in METHODS:
+        r = report["summary"][name]
+        print(
+            f"{name}: mean {r['mean_error']:.4f} ± {r['std_error']:.4f}, worst "
+            f"{r['worst_pair_error']:.4f}, {r['flipped_pairs']} flipped, median "
+            f"{r['median_seconds']:.2f} s; trust AUROC {report['trust']['auroc']}"
+        )
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

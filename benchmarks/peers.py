@@ -1,0 +1,76 @@
+"""The matchers the matching benchmarks compare, and how a set of scored pairs is summed up.
+
+A helper of the matching scripts (not a script): ``ours`` and ``pyfm`` take two shapes with
+``vertices`` and ``faces`` and return (map, details), the map giving the source vertex of
+every target vertex; ``summary`` turns rows of ``evaluate.matching.evaluate_case`` into the
+numbers a page shows.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from shapemetric.matching import match_meshes, mesh_map_trust
+from shapemetric.measures import roc_auc
+
+#: a map is a failure above this mean geodesic error (trust is judged against it)
+FAILED = 0.1
+#: the issue's bar for the worst pair
+WORST_BAR = 0.06
+
+
+def ours(source, target) -> tuple[np.ndarray, dict]:
+    """``match_meshes`` with its defaults; the orientation verdict, stage times and trust."""
+    found = match_meshes(source.vertices, source.faces, target.vertices, target.faces)
+    details = {"orientation": found.orientation, "stages": found.seconds}
+    return found.map, {**details, **found.trust.to_json()}
+
+
+def pyfm(source, target) -> tuple[np.ndarray, dict]:
+    """pyFM's README recipe (WKS, 35 x 35 map with the orientation term, ZoomOut to 115)."""
+    from pyFM.functional import FunctionalMapping
+    from pyFM.mesh import TriMesh
+
+    mesh1 = TriMesh(source.vertices, source.faces, area_normalize=True, center=True)
+    mesh2 = TriMesh(target.vertices, target.faces, area_normalize=True, center=True)
+    model = FunctionalMapping(mesh1, mesh2)
+    model.preprocess(descr_type="WKS", subsample_step=2)
+    model.fit(K=35, w_descr=1e0, w_lap=1e-1, w_dcomm=1e0, w_orient=1e0)
+    refined = model.zoomout_refine(nit=16, step=5)
+    return np.asarray(model.get_p2p(refined), dtype=np.int64), {}  # mesh2 -> mesh1
+
+
+def trust_of(source, target, p2p) -> dict:
+    """The trust of any map (``matching.mesh_map_trust``), as ``ours`` reports its own."""
+    return mesh_map_trust(
+        source.vertices, source.faces, target.vertices, target.faces, p2p
+    ).to_json()
+
+
+def summary(rows: list[dict]) -> dict:
+    """Means with their spread over pairs, the worst pairs, flips, time, and the trust AUROC
+    (trust telling maps with mean error > ``FAILED`` from the others)."""
+    errors = np.array([r["mean_error"] for r in rows])
+    flipped = np.array([r.get("symmetric", {}).get("flipped", False) for r in rows])
+    seconds = np.array([r["seconds"] for r in rows])
+    failed = errors > FAILED
+    trust = np.array([r.get("trust", np.nan) for r in rows])
+    auroc = None
+    if failed.any() and (~failed).any() and np.isfinite(trust).all():
+        auroc = float(roc_auc(-trust, failed))
+    return {
+        "pairs": len(rows),
+        "mean_error": float(errors.mean()),
+        "std_error": float(errors.std(ddof=1)) if len(errors) > 1 else 0.0,
+        "median_pair_error": float(np.median(errors)),
+        "worst_pair_error": float(errors.max()),
+        "pairs_above_bar": int((errors > WORST_BAR).sum()),
+        "failed_pairs": int(failed.sum()),
+        "flipped_pairs": int(flipped.sum()),
+        "mean_error_not_flipped": float(errors[~flipped].mean()) if (~flipped).any() else None,
+        "within_0.05": float(np.mean([r["curve"][20] for r in rows])),
+        "median_seconds": float(np.median(seconds)),
+        "mean_seconds": float(seconds.mean()),
+        "trust_auroc": auroc,
+        "trusted_below_0.5": int((trust < 0.5).sum()) if np.isfinite(trust).all() else None,
+    }
