@@ -27,7 +27,8 @@ from shapemetric.measures.maps import auc_blur_curves, lcc, nss
 from shapemetric.mesh.normalise import normalising_frame
 from shapemetric.mesh.validate import validate_shape
 from shapemetric.progress import progress_bar
-from shapemetric.saliency.methods import METHODS, saliency_map
+from shapemetric.saliency.methods import saliency_map
+from shapemetric.saliency.parameters import METHODS
 from shapemetric.saliency.sparse_metric import SaliencyParameters
 
 #: blur scales of the AUC curve, normalised units
