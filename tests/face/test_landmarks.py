@@ -177,3 +177,28 @@ def test_the_thorough_pass_runs_only_when_the_quick_one_finds_nothing():
     assert quick_only.detect(canvas) == []
     found = DlibDetector().detect(canvas)[0]
     assert 900 < found.box[0] < found.box[2] < 1260 and 800 < found.box[1] < found.box[3] < 1160
+
+
+def test_a_face_turned_past_the_detectors_reach_is_found_on_a_turned_copy(monkeypatch):
+    """The astronaut turned by 55 degrees: the upright passes find nothing; a copy turned
+    back by 20 degrees finds it, and its landmarks are turned back into the photo."""
+    import cv2
+
+    from shapemetric.data import ASTRONAUT
+    from shapemetric.face import landmarks as L
+    from shapemetric.face.image_io import read_image
+
+    pixels = read_image(ASTRONAUT).pixels
+    detector = L.DlibDetector()
+    upright = detector.detect(pixels)[0].landmarks
+    h, w = pixels.shape[:2]
+    turn = cv2.getRotationMatrix2D((w / 2, h / 2), 55, 1.0)
+    turned = cv2.warpAffine(pixels, turn, (w, h), borderMode=cv2.BORDER_REPLICATE)
+    monkeypatch.setattr(L, "TURNS", ())
+    assert detector.detect(turned) == []
+    monkeypatch.undo()
+    (found,) = detector.detect(turned)
+    expected = upright @ turn[:, :2].T + turn[:, 2]
+    assert np.linalg.norm(found.landmarks - expected, axis=1).mean() < 3.0
+    x0, y0, x1, y1 = found.box
+    assert np.all((found.landmarks[:, 0] > x0 - 20) & (found.landmarks[:, 0] < x1 + 20))

@@ -92,6 +92,10 @@ def test_view_writes_one_page_and_refuses_a_wrong_map(tmp_path, capsys):
     assert main(["view", str(out) + ".ply", "--html", str(page), "--quiet"]) == 0
     panel = _data(page.read_text())["panels"][0]
     assert "values" in panel and panel["n"] == 1839
+    plain = tmp_path / "plain.html"
+    assert main(["view", str(BUNNY), "--html", str(plain)]) == 0
+    assert "no per-vertex values; shown in one colour" in capsys.readouterr().err
+    assert "values" not in _data(plain.read_text())["panels"][0]
     bad = tmp_path / "map.txt"
     bad.write_text("0\n1\n")
     code = main(

@@ -133,6 +133,8 @@ def run(args) -> int:
                         "vertices"
                     )
             points = _points(Path(args.points), n) if args.points else None
+            if values is None:
+                common.note(args, f"{path}: no per-vertex values; shown in one colour")
             views.append(MeshView(path.name, shape.vertices, shape.faces, values, points=points))
     title = " | ".join(v.name for v in views)
     target = out

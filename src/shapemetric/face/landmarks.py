@@ -41,6 +41,9 @@ UPSAMPLE = 1
 """Times the thorough pass upsamples the image (finds faces down to about 40 px at 1000 px)."""
 
 REGION_SIDE = 240
+#: when neither pass finds a face, copies turned by these angles (degrees) are searched too
+#: (a tilted face the HOG detector, trained on upright faces, misses), on the quick pass's copy
+TURNS = (10.0, -10.0, 20.0, -20.0)
 """Longer side (pixels) of the copy `DlibDetector.detect_in` searches a region on."""
 
 
@@ -191,7 +194,36 @@ class DlibDetector:
                 )
                 if faces:
                     return faces
+            for angle in TURNS:  # harder: the photo turned a little either way
+                faces = self._turned(dlib, hog, predictor, image, passes[0][0], angle)
+                if faces:
+                    return faces
         return []
+
+    def _turned(self, dlib, hog, predictor, image, side, angle) -> list[DetectedFace]:
+        """Faces found on the image turned by ``angle`` degrees about its centre, their boxes
+        and landmarks turned back into the image (a box: the bounds of the turned one)."""
+        cv2 = _cv2()
+        h, w = image.shape[:2]
+        turn = cv2.getRotationMatrix2D(((w - 1) / 2, (h - 1) / 2), angle, 1.0)
+        turned = np.ascontiguousarray(
+            cv2.warpAffine(
+                image, turn, (w, h), flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE
+            )
+        )
+        small, sx, sy = _copy(turned, side)
+        found = self._detect(dlib, hog, predictor, turned, small, sx, sy, 0, threshold=0.0)
+        back = cv2.invertAffineTransform(turn)
+        faces = []
+        for face in found:
+            x0, y0, x1, y1 = face.box
+            corners = (
+                np.array([[x0, y0], [x1, y0], [x1, y1], [x0, y1]]) @ back[:, :2].T + back[:, 2]
+            )
+            box = np.r_[corners.min(0), corners.max(0)]
+            landmarks = face.landmarks @ back[:, :2].T + back[:, 2]
+            faces.append(DetectedFace(box=box, landmarks=landmarks, score=face.score))
+        return faces
 
     def _detect(
         self,

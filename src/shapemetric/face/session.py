@@ -149,7 +149,10 @@ class FaceSession:
         detected: list[DetectedFace] = detect_faces(photo.pixels, detector)
         t_detect = time.perf_counter() - start
         if not detected:
-            raise InvalidInputError("no face found in the photo")
+            raise InvalidInputError(
+                "no face found in the photo (turned up to 20 degrees too); what helps: a larger "
+                "face (about 80 pixels across or more), more upright, less covered"
+            )
         faces, t_metric, t_optimise = [], 0.0, 0.0
         for face in detected:
             result, tm, to = target_metric(face.landmarks, prior, source_tail)
