@@ -19,7 +19,7 @@ Run from the repository root (``make learned-matching``)::
    ``SELECTION_THETAS`` (the library's two defaults and theta = 1, the metric's own affinity
    alone, which is what the matching term trains).
 3. ``held_out_base`` and ``held_out``: the first ``--pairs`` test pairs of two different
-   held-out people (7-9, ``matching_peers.held_out_pairs``), each method through
+   held-out people (7-9, ``peers.held_out_pairs``), each method through
    ``evaluate.matching.evaluate_faust`` (Princeton protocol, orientation test on, one scorer
    for all; the spectral map is ``shapemetric match``'s, ``matching.meshes.match_meshes``
    with its 120 eigenfunctions, and a learned metric's embeddings refine it as
@@ -59,7 +59,7 @@ import numpy as np  # noqa: E402
 
 import learned_metric as lm  # noqa: E402
 import pages  # noqa: E402
-from matching_peers import held_out_pairs  # noqa: E402
+from peers import held_out_pairs  # noqa: E402
 from shapemetric.learned.embedding import ALONE_THETA, LEARNED_THETA  # noqa: E402
 from shapemetric.learned.recipe import Recipe  # noqa: E402
 from shapemetric.matching.embedding import ZOOMOUT_DIMENSION  # noqa: E402
@@ -393,7 +393,7 @@ def markdown(report: dict) -> str:
         "## Held-out people 7-9",
         "",
         f"The first {len(held['pairs'])} test pairs of two different held-out people "
-        "(`matching_peers.held_out_pairs`), Princeton protocol, orientation test on; the "
+        "(`peers.held_out_pairs`), Princeton protocol, orientation test on; the "
         "spectral map is `shapemetric match`'s (120 eigenfunctions), refined beside a learned "
         "metric's embeddings as `match --model` does; change against spectral + the untrained "
         "control. The bundled model and the control at the "

@@ -67,8 +67,8 @@ from pathlib import Path
 
 import numpy as np
 
-import matching_peers as peers
 import pages
+import peers
 from shapemetric.datasets.remeshed import corresponding_vertices, locate, mirror_map
 from shapemetric.evaluate.matching import (
     GeodesicDistances,
@@ -80,7 +80,7 @@ from shapemetric.evaluate.matching import (
 from shapemetric.matching.meshes import match_meshes
 
 PAGE = pages.PAGES["matching-bodies"]
-METHODS = peers.METHODS
+METHODS = ("ours", "pyFM")
 SEED = 26
 PAIRS = 12
 #: vertices of each re-meshed body, about (FAUST's re-meshed shapes have 5,000)
@@ -338,8 +338,8 @@ def side_checks(data: dict) -> dict:
 
 
 def summary(rows: list[dict]) -> dict:
-    """``matching_peers._summary`` and the mirror-aware scores."""
-    s = peers._summary(rows)
+    """``peers.summary`` and the mirror-aware scores."""
+    s = peers.summary(rows)
     s["mirror_aware_mean_error"] = float(np.mean([r["symmetric"]["mean_error"] for r in rows]))
     s["mirror_aware_within_0.05"] = float(np.mean([r["symmetric"]["curve"][20] for r in rows]))
     if all("area_weighted_error" in r for r in rows):

@@ -4,7 +4,7 @@ Run from the repository root (``make matching-peers`` runs it)::
 
     python benchmarks/matching_large.py [--data DIR] [--pairs 2] [--page-only]
 
-Pairs: the first ``--pairs`` of ``matching_peers.held_out_pairs`` (two different held-out
+Pairs: the first ``--pairs`` of ``peers.held_out_pairs`` (two different held-out
 people, 7-9). The source is subdivided twice by midpoints (``trimesh.remesh.subdivide``,
 which keeps the original vertices first), so the ground-truth points keep their ids; the
 target stays at 5,000 vertices. Each pair is matched by the command a user runs,
@@ -30,7 +30,7 @@ from pathlib import Path
 import numpy as np
 
 import pages
-from matching_peers import DATA, held_out_pairs
+from peers import DATA, held_out_pairs
 from shapemetric.datasets.faust import ground_truth_points, read_faust_shape
 from shapemetric.evaluate.matching import GeodesicDistances, surface_area
 

@@ -36,68 +36,18 @@ from pathlib import Path
 import numpy as np
 
 import pages
-from shapemetric.datasets.faust import ground_truth_points, read_faust_shape, read_pairs
+from peers import DATA, held_out_pairs, ours, pyfm
+from peers import summary as _summary
+from shapemetric.datasets.faust import ground_truth_points, read_faust_shape
 from shapemetric.evaluate.matching import (
     GeodesicDistances,
     MatchingCase,
     evaluate_case,
     surface_area,
 )
-from shapemetric.learned.data import faust_split
-from shapemetric.matching.meshes import match_meshes
 
-REPO = Path(__file__).resolve().parent.parent
-DATA = REPO / ".." / "shared" / "data" / "correspondence" / "bcicp" / "Dataset" / "FAUST"
 PAGE = pages.PAGES["matching-peers"]
 METHODS = ("ours", "pyFM")
-
-
-def held_out_pairs(data: Path, count: int) -> list[tuple[str, str]]:
-    """The first ``count`` test pairs of two different held-out people, in file order."""
-    pairs = read_pairs(data)
-    _, held_out = faust_split(sorted({n for pair in pairs for n in pair}))
-    group = set(held_out)
-
-    def person(name: str) -> int:
-        return int(name.rsplit("_", 1)[-1]) // 10
-
-    chosen = [p for p in pairs if p[0] in group and p[1] in group and person(p[0]) != person(p[1])]
-    return chosen[:count]
-
-
-def ours(source, target) -> tuple[np.ndarray, dict]:
-    found = match_meshes(source.vertices, source.faces, target.vertices, target.faces)
-    return found.map, {"orientation": found.orientation, "stages": found.seconds}
-
-
-def pyfm(source, target) -> tuple[np.ndarray, dict]:
-    from pyFM.functional import FunctionalMapping
-    from pyFM.mesh import TriMesh
-
-    mesh1 = TriMesh(source.vertices, source.faces, area_normalize=True, center=True)
-    mesh2 = TriMesh(target.vertices, target.faces, area_normalize=True, center=True)
-    model = FunctionalMapping(mesh1, mesh2)
-    model.preprocess(descr_type="WKS", subsample_step=2)
-    model.fit(K=35, w_descr=1e0, w_lap=1e-1, w_dcomm=1e0, w_orient=1e0)
-    refined = model.zoomout_refine(nit=16, step=5)
-    return np.asarray(model.get_p2p(refined), dtype=np.int64), {}  # mesh2 -> mesh1
-
-
-def _summary(rows: list[dict]) -> dict:
-    errors = np.array([r["mean_error"] for r in rows])
-    flipped = np.array([r["symmetric"]["flipped"] for r in rows])
-    seconds = np.array([r["seconds"] for r in rows])
-    return {
-        "pairs": len(rows),
-        "mean_error": float(errors.mean()),
-        "median_pair_error": float(np.median(errors)),
-        "worst_pair_error": float(errors.max()),
-        "flipped_pairs": int(flipped.sum()),
-        "mean_error_not_flipped": float(errors[~flipped].mean()) if (~flipped).any() else None,
-        "within_0.05": float(np.mean([r["curve"][20] for r in rows])),
-        "median_seconds": float(np.median(seconds)),
-        "mean_seconds": float(seconds.mean()),
-    }
 
 
 def markdown(report: dict) -> str:

@@ -1,6 +1,7 @@
 """The matchers the matching benchmarks compare, and how a set of scored pairs is summed up.
 
-A helper of the matching scripts (not a script): ``ours`` and ``pyfm`` take two shapes with
+A helper of the matching scripts (not a script; scripts import helpers, never each other):
+``ours`` and ``pyfm`` take two shapes with
 ``vertices`` and ``faces`` and return (map, details), the map giving the source vertex of
 every target vertex; ``summary`` turns rows of ``evaluate.matching.evaluate_case`` into the
 numbers a page shows.
@@ -8,15 +9,38 @@ numbers a page shows.
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 
+from shapemetric.datasets.faust import read_pairs
 from shapemetric.matching import match_meshes, mesh_map_trust
 from shapemetric.measures import roc_auc
+
+REPO = Path(__file__).resolve().parent.parent
+#: the shared FAUST_r data (BCICP's 5k re-meshing)
+DATA = REPO / ".." / "shared" / "data" / "correspondence" / "bcicp" / "Dataset" / "FAUST"
 
 #: a map is a failure above this mean geodesic error (trust is judged against it)
 FAILED = 0.1
 #: the issue's bar for the worst pair
 WORST_BAR = 0.06
+
+
+def held_out_pairs(data: Path, count: int) -> list[tuple[str, str]]:
+    """The first ``count`` ``test_pairs.txt`` pairs of two different people held out of the
+    learned metric's training (people 7-9), in file order."""
+    from shapemetric.learned.data import faust_split
+
+    pairs = read_pairs(data)
+    _, held_out = faust_split(sorted({n for pair in pairs for n in pair}))
+    group = set(held_out)
+
+    def person(name: str) -> int:
+        return int(name.rsplit("_", 1)[-1]) // 10
+
+    chosen = [p for p in pairs if p[0] in group and p[1] in group and person(p[0]) != person(p[1])]
+    return chosen[:count]
 
 
 def ours(source, target) -> tuple[np.ndarray, dict]:
