@@ -113,7 +113,9 @@ def test_a_forced_rerun_of_human_sample_leaves_no_earlier_samples(tmp_path):
     assert (out / "mine.txt").read_text() == "kept"
 
 
-@pytest.mark.parametrize("verb", ["saliency", "features", "beautify", "models"])
+@pytest.mark.parametrize(
+    "verb", ["saliency", "features", "match", "evaluate", "beautify", "human", "view", "models"]
+)
 def test_parsing_a_verbs_options_imports_none_of_its_heavy_modules(verb):
     """--help and argument checks cost little: the methods (numba, the distance field, torch,
     dlib) are imported only when the work starts."""
@@ -121,8 +123,9 @@ def test_parsing_a_verbs_options_imports_none_of_its_heavy_modules(verb):
         "import sys\n"
         "from shapemetric.cli import build_parser\n"
         f"build_parser([{verb!r}])\n"
-        "heavy = [m for m in ('numba', 'torch', 'dlib', 'cv2', 'shapemetric.mesh.distance_field',"
-        " 'shapemetric.saliency.sparse_metric') if m in sys.modules]\n"
+        "heavy = [m for m in ('numba', 'torch', 'dlib', 'cv2', 'scipy.sparse',"
+        " 'shapemetric.mesh.distance_field', 'shapemetric.saliency.sparse_metric')"
+        " if m in sys.modules]\n"
         "print(','.join(heavy))\n"
     )
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)

@@ -286,9 +286,12 @@ def checked_methods(names) -> list[str]:
 
 def add_matching_options(p) -> None:
     """Embedding size and learned-metric options (match, evaluate matching)."""
-    from shapemetric.learned.embedding import ALONE_THETA, LEARNED_THETA
-    from shapemetric.matching.embedding import DEFAULT_DIMENSION
-    from shapemetric.matching.joint import DEFAULT_WEIGHT
+    from shapemetric.matching.settings import (
+        ALONE_THETA,
+        DEFAULT_DIMENSION,
+        DEFAULT_WEIGHT,
+        LEARNED_THETA,
+    )
 
     p.add_argument(
         "--m", type=positive, default=DEFAULT_DIMENSION, help="embedding size (as thesis §4.4.5)"
@@ -334,7 +337,7 @@ def match_settings(args) -> dict:
     values (they travel to batch workers): the learned model as a resolved folder, or None."""
     from shapemetric.cli._common import resolve_model
     from shapemetric.errors import InvalidInputError
-    from shapemetric.matching.joint import DEFAULT_WEIGHT
+    from shapemetric.matching.settings import DEFAULT_WEIGHT
 
     if args.theta is not None and not 0.0 <= args.theta <= 1.0:
         raise InvalidInputError(f"--theta should lie in [0, 1], is {args.theta}")

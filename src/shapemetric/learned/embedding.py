@@ -33,18 +33,13 @@ from shapemetric.matching.embedding import (
     ritz_embedding,
     salient_affinity,
 )
+from shapemetric.matching.settings import ALONE_THETA, LEARNED_THETA
 from shapemetric.mesh.curvature import surface_laplacian
 from shapemetric.mesh.validate import Shape
 
 #: the metric is dense, n x n (about 5 GB of work at 9,000 vertices): above this many vertices
 #: it is built on a reduced basis of ``REDUCED_SAMPLES`` spread vertices instead
 MAX_VERTICES = 9000
-#: theta of A = (1 - theta) C + theta S for embeddings used beside the spectral ones (``match``
-#: with second embeddings): the best of 0.001-0.1 on FAUST pairs of training people
-#: (benchmarks/learned_metric.py)
-LEARNED_THETA = 0.01
-#: theta for embeddings matched alone: the best there too; the thesis' 0.1 was the worst
-ALONE_THETA = 0.001
 
 
 def balanced_salient_affinity(metric: np.ndarray, cotangent) -> np.ndarray:

@@ -30,18 +30,14 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as sla
 
 from shapemetric.errors import InvalidInputError
+from shapemetric.matching.settings import (  # noqa: F401  (re-exported: their home here)
+    DEFAULT_DIMENSION,
+    DEFAULT_THETA,
+    LARGE_MESH,
+    REDUCED_SAMPLES,
+    ZOOMOUT_DIMENSION,
+)
 
-#: embedding dimension of the thesis (§4.4.5, 30 for both the spectral and the learned ones)
-DEFAULT_DIMENSION = 30
-#: weight of the salient affinity in A = (1 - theta) C + theta S (§4.2.3)
-DEFAULT_THETA = 0.1
-#: spectral embedding size for matching: the final size of ZoomOut (Melzi et al. 2019 refine
-#: to 100-120 on FAUST)
-ZOOMOUT_DIMENSION = 120
-#: vertices above which a mesh is embedded through a reduced basis (``reduced_mesh_embedding``)
-LARGE_MESH = 20_000
-#: size of the reduced basis
-REDUCED_SAMPLES = 5_000
 #: nearest samples each vertex blends in the reduced basis
 REDUCED_NEIGHBOURS = 6
 

@@ -21,10 +21,8 @@ import numpy as np
 from shapemetric.errors import InvalidInputError
 from shapemetric.matching.embedding import Embedding
 from shapemetric.matching.functional_maps import functional_from_map, nearest
+from shapemetric.matching.settings import DEFAULT_WEIGHT  # noqa: F401  (re-exported)
 
-#: weight ``w`` of the second pair of embeddings (chosen on FAUST pairs of training people,
-#: ``benchmarks/learned_metric.py``)
-DEFAULT_WEIGHT = 1.0
 #: most rounds of fit-and-remap
 DEFAULT_ROUNDS = 5
 
