@@ -5,7 +5,7 @@ PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
 DEMO   ?= demo-output
 
-.PHONY: demo test viewer docs models bench batch-bench app-bench face-quality report human-report learned-report learned-cv learned-bench learned-bounded learned-matching matching-peers matching-report pages browser \
+.PHONY: demo test viewer docs models bench latency batch-bench app-bench face-quality report human-report learned-report learned-cv learned-bench learned-bounded learned-matching matching-peers matching-report pages browser \
 	fixtures clean
 
 # the environment takes about 3.5 GB (torch 754 MB, VTK 566 MB, warp 401 MB for anny); pip's
@@ -82,6 +82,11 @@ docs: $(STAMP)
 bench: $(STAMP)
 	$(PY) benchmarks/saliency_timing.py
 	$(PY) benchmarks/face_timing.py
+
+# each quick-start command on its bundled input, whole process, median of 5, beside the cost
+# of merely reading the same input (about 2 minutes)
+latency: $(STAMP)
+	$(PY) benchmarks/latency.py
 
 # meshes a minute over the shared CGAL meshes: 1 and 2 local workers, a local Dask cluster
 batch-bench: $(STAMP)

@@ -164,6 +164,7 @@ nav:
               - decisions/human-retargeting.md
               - decisions/human-motion.md
       - Results:
+          - Latency on small inputs: results/latency.md
           - Saliency timing: results/saliency-timing.md
           - Face timing: results/face-timing.md
           - Does a face look right?: results/face-quality.md

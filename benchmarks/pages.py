@@ -190,6 +190,12 @@ PAGES = {
             "benchmarks/matching_peers.py",
         ),
         Page(
+            "latency",
+            "Latency on small inputs: each quick-start command against the floor",
+            "latency",
+            "benchmarks/latency.py",
+        ),
+        Page(
             "matching-protocol",
             "Matching on FAUST_r's test protocol, beside pyFM and the published figures",
             "matching-report",

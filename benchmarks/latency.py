@@ -1,0 +1,170 @@
+"""Latency on small inputs: each quick-start command, whole process, against the floor.
+
+Run from the repository root (``make latency``)::
+
+    python benchmarks/latency.py [--repeats 5] [--page-only]
+
+Each command of the README's quick start runs on its bundled input as a user runs it (a new
+process, start-up, imports and loading included), ``--repeats`` times, one after the other;
+the page gives the median. Beside each, in the same run, its floor: the cost of merely reading
+the same input from Python (start Python, import numpy and trimesh, load the mesh; for the
+photo, numpy and Pillow, decode it; for the human and learned jobs also ``import torch``). The
+ratio of the two is what a user waits for beyond reading the input. (Where the time goes
+inside a command, and the first run after a fresh install, are not measured here yet.)
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+import pages
+
+REPO = Path(__file__).resolve().parent.parent
+PAGE = pages.PAGES["latency"]
+DATA = REPO / "src" / "shapemetric" / "data"
+BUNNY = DATA / "bunny.ply"
+ASTRONAUT = DATA / "astronaut.jpg"
+#: the floors: the cost of reading each kind of input from Python
+FLOORS = {
+    "mesh": f"import numpy, trimesh; trimesh.load({str(BUNNY)!r}, process=False)",
+    "mesh + torch": (f"import numpy, trimesh, torch; trimesh.load({str(BUNNY)!r}, process=False)"),
+    "photo": f"import numpy; from PIL import Image; numpy.asarray(Image.open({str(ASTRONAUT)!r}))",
+    "torch": "import numpy, torch",
+}
+
+
+def _commands(folder: Path) -> list[tuple[str, list[str], str]]:
+    """(name, shapemetric arguments, floor) of each quick-start command."""
+    bent = folder / "bent.ply"
+    return [
+        ("saliency bunny", ["saliency", str(BUNNY), "-o", str(folder / "s.ply")], "mesh"),
+        ("features bunny", ["features", str(BUNNY), "-o", str(folder / "p.json")], "mesh"),
+        (
+            "learned saliency bunny",
+            ["saliency", str(BUNNY), "--method", "learned", "-o", str(folder / "l.ply")],
+            "mesh + torch",
+        ),
+        (
+            "match bunny, bent copy",
+            ["match", str(BUNNY), str(bent), "-o", str(folder / "m.txt")],
+            "mesh",
+        ),
+        ("beautify astronaut", ["beautify", str(ASTRONAUT), "-o", str(folder / "a.jpg")], "photo"),
+        (
+            "human sample --n 8",
+            ["human", "sample", "--n", "8", "-o", str(folder / "h"), "--force"],
+            "torch",
+        ),
+    ]
+
+
+def _bent_copy(path: Path) -> None:
+    """The bunny bent about its vertical axis and its vertices shuffled (seeded)."""
+    import trimesh
+
+    mesh = trimesh.load(BUNNY, process=False)
+    v = np.asarray(mesh.vertices, dtype=np.float64)
+    angle = 0.6 * (v[:, 1] - v[:, 1].min()) / np.ptp(v[:, 1])
+    bent = v.copy()
+    bent[:, 0] = v[:, 0] * np.cos(angle) - v[:, 2] * np.sin(angle)
+    bent[:, 2] = v[:, 0] * np.sin(angle) + v[:, 2] * np.cos(angle)
+    order = np.random.default_rng(0).permutation(len(v))
+    inverse = np.argsort(order)
+    trimesh.Trimesh(bent[order], inverse[np.asarray(mesh.faces)], process=False).export(path)
+
+
+def _seconds(argv: list[str]) -> float:
+    start = time.perf_counter()
+    done = subprocess.run(argv, capture_output=True, text=True)
+    seconds = time.perf_counter() - start
+    if done.returncode != 0:
+        raise SystemExit(f"{' '.join(argv)} failed: {done.stderr.strip().splitlines()[-1:]}")
+    return seconds
+
+
+def markdown(report: dict) -> str:
+    lines = [
+        f"{report['platform']}.",
+        "",
+        f"Each command as a user runs it (a new process), median of {report['repeats']} runs, "
+        "beside its floor in the same run: the cost of reading the same input from Python "
+        "(module notes of `benchmarks/latency.py`). The ratio is the command over its floor.",
+        "",
+        "| command | median s | floor | floor s | ratio |",
+        "|---|---:|---|---:|---:|",
+    ]
+    for row in report["rows"]:
+        lines.append(
+            f"| {row['command']} | {row['seconds']:.2f} | {row['floor']} | "
+            f"{report['floors'][row['floor']]:.2f} | {row['ratio']:.1f} |"
+        )
+    lines += [
+        "",
+        f"Load average {report['load_start']} at the start, {report['load_end']} at the end.",
+    ]
+    return "\n".join(lines) + "\n"
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--repeats", type=int, default=5, help="runs of each command (5)")
+    pages.add_arguments(parser)
+    args = parser.parse_args(argv)
+    if args.page_only:
+        pages.rerender(PAGE, markdown, args.results)
+        return 0
+    import platform
+
+    record = pages.provenance(PAGE, argv)
+    load_start = ", ".join(f"{x:.2f}" for x in os.getloadavg())
+    shapemetric = [sys.executable, "-m", "shapemetric"]
+    with tempfile.TemporaryDirectory() as folder:
+        folder = Path(folder)
+        _bent_copy(folder / "bent.ply")
+        commands = _commands(folder)
+        floors = {name: [] for name in FLOORS}
+        times = {name: [] for name, _, _ in commands}
+        for _ in range(args.repeats):  # interleaved, so that both see the same machine
+            for name, code in FLOORS.items():
+                floors[name].append(_seconds([sys.executable, "-c", code]))
+            for name, arguments, _ in commands:
+                times[name].append(_seconds([*shapemetric, *arguments, "--quiet"]))
+    floor = {name: statistics.median(values) for name, values in floors.items()}
+    rows = []
+    for name, _, kind in commands:
+        seconds = statistics.median(times[name])
+        rows.append(
+            {
+                "command": name,
+                "seconds": seconds,
+                "all": times[name],
+                "floor": kind,
+                "ratio": seconds / floor[kind],
+            }
+        )
+    report = {
+        "provenance": record,
+        "platform": f"{platform.platform()}; Python {platform.python_version()}",
+        "repeats": args.repeats,
+        "floors": floor,
+        "floor_runs": floors,
+        "rows": rows,
+        "load_start": load_start,
+        "load_end": ", ".join(f"{x:.2f}" for x in os.getloadavg()),
+    }
+    pages.write(PAGE, report, markdown(report), args.results)
+    print(markdown(report))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
