@@ -48,7 +48,7 @@ from shapemetric.evaluate.matching import (
 )
 
 REPO = Path(__file__).resolve().parent.parent
-DATA = REPO / ".." / "shared" / "data" / "correspondence" / "bcicp" / "Dataset" / "FAUST"
+DATA = peers.DATA
 PAGE = pages.PAGES["matching-protocol"]
 METHODS = {"ours": peers.ours, "pyFM": peers.pyfm}
 #: FAUST_r's test shapes
@@ -199,25 +199,6 @@ def markdown(report: dict) -> str:
     return "\n".join(lines) + "\n"
 
 
-def _trust_summary(results: dict) -> dict:
-    rows = [r for name in METHODS for r in results[name]]
-    failed = np.array([r["mean_error"] > peers.FAILED for r in rows])
-    trust = np.array([r["trust"] for r in rows])
-    auroc = None
-    if failed.any() and (~failed).any():
-        from shapemetric.measures import roc_auc
-
-        auroc = float(roc_auc(-trust, failed))
-    warned = trust < 0.5
-    return {
-        "maps": len(rows),
-        "failed": int(failed.sum()),
-        "auroc": auroc,
-        "warned": int(warned.sum()),
-        "warned_failed": int((warned & failed).sum()),
-    }
-
-
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--data", type=Path, default=DATA, help="the FAUST folder")
@@ -260,7 +241,7 @@ def main(argv=None) -> int:
         "load_start": load_start,
         "load_end": ", ".join(f"{x:.2f}" for x in os.getloadavg()),
         "summary": {name: peers.summary(rows) for name, rows in results.items()},
-        "trust": _trust_summary(results),
+        "trust": peers.trust_check([r for name in METHODS for r in results[name]]),
         "published": [
             dict(zip(("method", "x100", "kind", "source"), p, strict=True)) for p in PUBLISHED
         ],

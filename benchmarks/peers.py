@@ -15,6 +15,7 @@ import numpy as np
 
 from shapemetric.datasets.faust import read_pairs
 from shapemetric.matching import match_meshes, mesh_map_trust
+from shapemetric.matching.trust import WARN_BELOW
 from shapemetric.measures import roc_auc
 
 REPO = Path(__file__).resolve().parent.parent
@@ -71,6 +72,25 @@ def trust_of(source, target, p2p) -> dict:
     ).to_json()
 
 
+def trust_check(rows: list[dict]) -> dict:
+    """How well the maps' trust tells the failed ones (mean error > ``FAILED``) from the
+    others: AUROC (None without both kinds, or without trust), and the maps warned about
+    (trust below ``trust.WARN_BELOW``) and how many of those failed."""
+    failed = np.array([r["mean_error"] > FAILED for r in rows])
+    trust = np.array([r.get("trust", np.nan) for r in rows], dtype=np.float64)
+    if not np.isfinite(trust).all():
+        return {"maps": len(rows), "failed": int(failed.sum()), "auroc": None}
+    auroc = float(roc_auc(-trust, failed)) if failed.any() and (~failed).any() else None
+    warned = trust < WARN_BELOW
+    return {
+        "maps": len(rows),
+        "failed": int(failed.sum()),
+        "auroc": auroc,
+        "warned": int(warned.sum()),
+        "warned_failed": int((warned & failed).sum()),
+    }
+
+
 def summary(rows: list[dict]) -> dict:
     """Means with their spread over pairs, the worst pairs, flips, time, and the trust AUROC
     (trust telling maps with mean error > ``FAILED`` from the others)."""
@@ -78,10 +98,7 @@ def summary(rows: list[dict]) -> dict:
     flipped = np.array([r.get("symmetric", {}).get("flipped", False) for r in rows])
     seconds = np.array([r["seconds"] for r in rows])
     failed = errors > FAILED
-    trust = np.array([r.get("trust", np.nan) for r in rows])
-    auroc = None
-    if failed.any() and (~failed).any() and np.isfinite(trust).all():
-        auroc = float(roc_auc(-trust, failed))
+    trust = trust_check(rows)
     return {
         "pairs": len(rows),
         "mean_error": float(errors.mean()),
@@ -95,6 +112,6 @@ def summary(rows: list[dict]) -> dict:
         "within_0.05": float(np.mean([r["curve"][20] for r in rows])),
         "median_seconds": float(np.median(seconds)),
         "mean_seconds": float(seconds.mean()),
-        "trust_auroc": auroc,
-        "trusted_below_0.5": int((trust < 0.5).sum()) if np.isfinite(trust).all() else None,
+        "trust_auroc": trust["auroc"],
+        "trusted_below_0.5": trust.get("warned"),
     }
