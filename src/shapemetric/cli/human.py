@@ -156,6 +156,44 @@ def configure(verb: str, p) -> None:
     opts.add_quiet(a)
     a.set_defaults(run=run_animate)
 
+    r = tasks.add_parser(
+        "retarget",
+        help="a motion-capture clip (CMU joint names) on an anny body (.glb or .bvh)",
+        description="Put a motion-capture clip whose skeleton has CMU joint names (CMU's BVH "
+        "files: Hips, LeftUpLeg, LeftArm, ...; any frame rate) on an anny body: a .glb of the "
+        "body rigged, skinned and animated for the clip's duration, or a .bvh of the animation "
+        "on the body's own skeleton (y up, metres). Root motion is kept, scaled to the body's "
+        "legs, and the motion stands on the floor: its lowest point over all frames at height "
+        "0, its origin between the first frame's feet. Clips of up to 100000 frames are read "
+        "and up to 30000 written. " + common.FILE_RULE,
+    )
+    r.add_argument("clip", help="the motion-capture clip, .bvh")
+    r.add_argument("-o", "--output", required=True, help="output .glb or .bvh")
+    body = r.add_mutually_exclusive_group()
+    body.add_argument(
+        "--body", help="a rest body on anny's topology (.ply/.obj from `human sample`)"
+    )
+    body.add_argument(
+        "--seed",
+        type=opts.non_negative,
+        help="draw the body from the body prior with this seed, as `human animate` does "
+        "(default: 0)",
+    )
+    r.add_argument(
+        "--model",
+        help="model folder whose body prior draws the --seed body; the bundled human-priors "
+        "when not given",
+    )
+    r.add_argument(
+        "--fps",
+        type=_fps,
+        help="frames a second written, the clip resampled (rotations along the shortest arc, "
+        "the root linearly); default: the clip's own",
+    )
+    opts.add_json(r)
+    opts.add_quiet(r)
+    r.set_defaults(run=run_retarget)
+
 
 def run_bodies(args) -> int:
     from shapemetric.human.bodies import sample_bodies, save_bodies
@@ -460,3 +498,48 @@ def _key_poses(path: str, prior, retarget: bool):
     rotations = clip.local_rotations()
     rotations[:, 0] = np.eye(3)
     return rotations
+
+
+def run_retarget(args) -> int:
+    from pathlib import Path
+
+    from shapemetric.errors import InvalidInputError
+
+    out = Path(args.output)
+    suffix = out.suffix.lower()
+    if suffix not in (".glb", ".bvh"):
+        raise InvalidInputError(f"-o {out}: a motion is written as .glb or .bvh")
+    inputs = [Path(p) for p in (args.clip, args.body) if p]
+    common.output(args.output, suffix, "-o", inputs)
+    if args.body and args.model:
+        raise InvalidInputError("--model draws the --seed body; give it without --body")
+    _torch("retarget")
+    from shapemetric.human.bodies import anny_model
+    from shapemetric.human.bvh import read_bvh
+    from shapemetric.human.export import MAX_CLIP_FRAMES, read_body, retarget_clip
+    from shapemetric.human.retarget import check_retargetable
+
+    clip = read_bvh(args.clip, max_frames=MAX_CLIP_FRAMES)
+    check_retargetable(clip.skeleton, f"{args.clip}: its skeleton")  # before anny is built
+    model = anny_model()
+    if args.body:
+        body, faces = read_body(args.body, model)
+    else:
+        from shapemetric.human.prior import load_prior
+
+        prior = load_prior(common.resolve_model(args.model, "human"))
+        if prior.shape is None:
+            raise InvalidInputError("--model: this model has no body prior; give --body")
+        seed = args.seed or 0
+        body, faces = prior.sample_bodies(1, seed=seed)[0], prior.faces
+    summary = retarget_clip(out, clip, body, faces, fps=args.fps, model=model, source=args.clip)
+    summary["body"] = args.body or f"seed {args.seed or 0}"
+    if args.json:
+        common.emit(json.dumps(summary))
+    common.note(
+        args,
+        f"wrote {summary['frames']} frames at {summary['fps']:g} fps ({summary['seconds']:.2f} "
+        f"s) of {args.clip} on the body to {out}; {summary['joints_mapped']} of "
+        f"{summary['clip_joints']} joints mapped",
+    )
+    return 0

@@ -324,6 +324,38 @@ def _check_small(deviation, atol, skeleton, joints, order):
         )
 
 
+def resample(motion: Motion, fps: float | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """A clip's poses at ``fps`` frames a second (None: its own rate, the frames as they are):
+    local rotations (N, J, 3, 3) and root translations (N, 3) in file units.
+
+    Frame ``k`` is at time ``k / fps`` from the clip's first frame, for every such time within
+    the clip (its last frame at ``(F - 1) * frame_time``), so the motion keeps its duration to
+    within one frame. Each joint's rotation is interpolated along the shortest arc between the
+    two neighbouring frames (slerp), the root translation linearly.
+    """
+    rotations = motion.local_rotations()
+    translation = motion.root_translation()
+    if fps is None or fps == motion.fps:
+        return rotations, translation
+    if not (math.isfinite(fps) and fps > 0):
+        raise InvalidInputError(f"the frame rate should be a number > 0, is {fps}")
+    f, j = rotations.shape[:2]
+    # output frame k sits at source frame k * step; the small slack keeps a last frame that
+    # falls on the clip's end despite rounding
+    step = motion.fps / fps
+    n = int(math.floor((f - 1) / step + 1e-9)) + 1
+    at = np.minimum(np.arange(n) * step, f - 1)
+    before = np.minimum(np.floor(at).astype(int), max(f - 2, 0))
+    after = np.minimum(before + 1, f - 1)
+    t = (at - before)[:, None]
+    r0 = Rotation.from_matrix(rotations[before].reshape(-1, 3, 3))
+    r1 = Rotation.from_matrix(rotations[after].reshape(-1, 3, 3))
+    arc = (r0.inv() * r1).as_rotvec().reshape(n, j, 3)
+    turned = r0 * Rotation.from_rotvec((arc * t[:, :, None]).reshape(-1, 3))
+    moved = translation[before] * (1 - t) + translation[after] * t
+    return turned.as_matrix().reshape(n, j, 3, 3), moved
+
+
 # ----------------------------------------------------------------------------------------
 # reading
 
@@ -477,11 +509,12 @@ def _header_value(lines, i: int, label: str, source: str):
     return value.strip(), i + 1
 
 
-def parse_bvh(text: str, source: str = "<bvh>") -> Motion:
+def parse_bvh(text: str, source: str = "<bvh>", max_frames: int | None = None) -> Motion:
     """Parse BVH text; ``source`` names it in error messages.
 
     Exactly ``Frames:`` frames are read; lines after them are ignored (some exporters write one
-    frame too many, e.g. assimp's Boxing_Toes.bvh).
+    frame too many, e.g. assimp's Boxing_Toes.bvh). A clip declaring more than ``max_frames``
+    frames is refused before its frames are read.
     """
     lines = text.splitlines()
     motion_at = next((i for i, s in enumerate(lines) if s.strip().upper() == "MOTION"), None)
@@ -496,6 +529,11 @@ def parse_bvh(text: str, source: str = "<bvh>") -> Motion:
     n_frames = int(frames_text)
     if n_frames == 0:
         raise InvalidInputError(f"{source}: line {i}: the clip has zero frames")
+    if max_frames is not None and n_frames > max_frames:
+        raise InvalidInputError(
+            f"{source}: line {i}: {n_frames} frames, more than the {max_frames} read at most "
+            "(split the clip)"
+        )
     time_text, i = _header_value(lines, i, "Frame Time", source)
     try:
         frame_time = float(time_text)
@@ -534,8 +572,9 @@ def parse_bvh(text: str, source: str = "<bvh>") -> Motion:
     return Motion(skeleton, values, frame_time)
 
 
-def read_bvh(path) -> Motion:
-    """Read a BVH file; malformed input raises InvalidInputError naming the file and the problem."""
+def read_bvh(path, max_frames: int | None = None) -> Motion:
+    """Read a BVH file; malformed input raises InvalidInputError naming the file and the problem
+    (and a clip of more than ``max_frames`` frames, when given)."""
     path = Path(path)
     try:
         text = path.read_text(encoding="utf-8", errors="replace")
@@ -543,7 +582,7 @@ def read_bvh(path) -> Motion:
         raise InvalidInputError(f"{path}: no such file") from None
     except OSError as exc:
         raise InvalidInputError(f"{path}: cannot be read ({exc.strerror or exc})") from None
-    return parse_bvh(text, str(path))
+    return parse_bvh(text, str(path), max_frames)
 
 
 # ----------------------------------------------------------------------------------------

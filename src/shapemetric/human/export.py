@@ -16,7 +16,7 @@ import numpy as np
 from ..errors import InvalidInputError
 from ..files import atomic_folder
 from .bodies import UP_AXIS
-from .bvh import motion_from_rotations, write_bvh
+from .bvh import POSITION_CHANNELS, motion_from_rotations, write_bvh
 from .kinematics import forward_kinematics
 from .prior import HumanPrior
 
@@ -222,16 +222,39 @@ MOTION_FORMATS = (".glb", ".bvh")
 FLOOR_FRAMES = 60
 
 
-def _motion_floor(model, rig, rest, poses) -> np.ndarray:
+#: frames skinned at a time when every frame of a motion is
+SKIN_CHUNK = 128
+
+
+def _motion_floor(model, rig, rest, poses, spread: int | None = FLOOR_FRAMES) -> np.ndarray:
     """(3,) one translation for a whole motion: its lowest point over (a spread of up to
-    ``FLOOR_FRAMES``) frames on the floor, its origin between the feet of the first frame."""
+    ``spread``, None: all) frames on the floor, its origin between the feet of the first
+    frame."""
     from .retarget import skin, skinning_transforms
 
-    frames = np.unique(np.linspace(0, len(poses) - 1, min(len(poses), FLOOR_FRAMES)).astype(int))
-    posed = skin(model, rest, skinning_transforms(rig, poses[frames]))
-    offset = floor_offset(posed[0])
-    offset[2] = -float(np.min(posed[..., 2]))
+    n = len(poses) if spread is None else min(len(poses), spread)
+    frames = np.unique(np.linspace(0, len(poses) - 1, n).astype(int))
+    offset = floor_offset(skin(model, rest, skinning_transforms(rig, poses[:1]))[0])
+    lowest = np.inf
+    for start in range(0, len(frames), SKIN_CHUNK):
+        chunk = poses[frames[start : start + SKIN_CHUNK]]
+        posed = skin(model, rest, skinning_transforms(rig, chunk))
+        lowest = min(lowest, float(posed[..., 2].min()))
+    offset[2] = -lowest
     return offset
+
+
+def _animated_body(model, body, skeleton, rotations, root=None, spread=FLOOR_FRAMES):
+    """A body (V, 3) (anny's topology and placement) rigged and animated by poses (N, J, 3, 3)
+    of a CMU-named ``skeleton`` (``root`` (N, 3): its root translations, file units), standing
+    on the floor (`_motion_floor`): its rig, (N, B, 4, 4) bone poses and the `Retargeter`."""
+    from .retarget import AnnyRig, Retargeter
+
+    rig = AnnyRig.from_vertices(model, body[None])[0]
+    retargeter = Retargeter(skeleton, rig)
+    poses = retargeter.bone_poses(rotations, root)
+    poses[..., :3, 3] += _motion_floor(model, rig, body, poses, spread)
+    return rig, poses, retargeter
 
 
 def write_motion(path: Path, prior: HumanPrior, motion, seed: int = 0, model=None) -> dict:
@@ -258,13 +281,117 @@ def write_motion(path: Path, prior: HumanPrior, motion, seed: int = 0, model=Non
         return summary
     from .bodies import anny_model
     from .gltf import write_glb
-    from .retarget import AnnyRig, Retargeter
 
     check_posable(prior)
-    body = prior.sample_bodies(1, seed=seed)
+    body = prior.sample_bodies(1, seed=seed)[0]
     model = anny_model() if model is None else model
-    rig = AnnyRig.from_vertices(model, body)[0]
-    poses = Retargeter(prior.skeleton, rig).bone_poses(motion.rotations)
-    poses[..., :3, 3] += _motion_floor(model, rig, body[0], poses)
-    write_glb(path, rig, body[0], prior.faces, poses, fps=motion.fps)
+    rig, poses, _ = _animated_body(model, body, prior.skeleton, motion.rotations)
+    write_glb(path, rig, body, prior.faces, poses, fps=motion.fps)
     return {**summary, "body_seed": seed}
+
+
+#: the longest clip `retarget_clip` reads, and the most frames it writes (at 120 frames a
+#: second, about 14 minutes and 4 minutes; at 30, 16 minutes written)
+MAX_CLIP_FRAMES = 100_000
+MAX_FRAMES = 30_000
+
+
+def read_body(path, model=None) -> tuple[np.ndarray, np.ndarray]:
+    """A rest body from a mesh file on anny's topology (a body `human sample` writes, standing
+    on the floor): (V, 3) vertices where anny puts its bodies (`retarget.place_body`) and the
+    file's (F, 3) triangles. InvalidInputError, naming the file, for anything else."""
+    from ..mesh.io import load_shape
+    from .bodies import anny_model
+    from .retarget import REST_BODY_TOLERANCE, place_body
+
+    shape = load_shape(path)
+    if shape.faces is None:
+        raise InvalidInputError(f"{path}: a point cloud, not a body mesh")
+    model = anny_model() if model is None else model
+    try:
+        vertices, error = place_body(model, shape.vertices)
+    except InvalidInputError as exc:
+        raise InvalidInputError(f"{path}: {exc} (give a body `human sample` wrote)") from None
+    if error > REST_BODY_TOLERANCE:
+        raise InvalidInputError(
+            f"{path}: not an anny body in its rest pose (a vertex {error * 100:.1f} cm from the "
+            "nearest one); give one from the bodies/ folder `human sample` writes"
+        )
+    return vertices, shape.faces
+
+
+def retarget_clip(
+    path, clip, body, faces, fps: float | None = None, model=None, source: str = "the clip"
+) -> dict:
+    """Write a motion-capture clip on an anny body: ``.glb`` (the body rigged, skinned and
+    animated) or ``.bvh`` (the animation on the body's own skeleton, `rig_motion`).
+
+    ``clip`` is a `bvh.Motion` with CMU joint names (`retarget.LIMBS`), at any frame rate;
+    it is resampled to ``fps`` frames a second (None: its own; `bvh.resample`), at most
+    ``MAX_FRAMES`` frames. ``body`` (V, 3) is a rest body on anny's topology where anny puts
+    its bodies (`read_body`, or `HumanPrior.sample_bodies`), ``faces`` its triangles. Root
+    motion is kept (scaled as `retarget.Retargeter.root_offsets` scales it) and the motion is
+    put on the floor as a whole: its lowest point over all frames at height 0, its origin
+    between the first frame's feet. ``source`` names the clip in messages. Returns a summary.
+    """
+    from .bodies import anny_model
+    from .bvh import resample
+    from .retarget import check_retargetable
+
+    path = Path(path)
+    suffix = path.suffix.lower()
+    if suffix not in MOTION_FORMATS:
+        raise InvalidInputError(f"{path}: a motion is written as .glb or .bvh, not {suffix!r}")
+    check_retargetable(clip.skeleton, f"{source}: its skeleton")
+    if clip.n_frames > MAX_CLIP_FRAMES:
+        raise InvalidInputError(
+            f"{source}: {clip.n_frames} frames, more than the {MAX_CLIP_FRAMES} read at most"
+        )
+    fps = clip.fps if fps is None else float(fps)
+    seconds = (clip.n_frames - 1) * clip.frame_time
+    frames = int(np.floor(seconds * fps + 1e-9)) + 1
+    if frames > MAX_FRAMES:
+        raise InvalidInputError(
+            f"{source}: {seconds:.1f} s at {fps:g} fps is {frames} frames, more than the "
+            f"{MAX_FRAMES} written at most (a lower --fps, or a shorter clip)"
+        )
+    rotations, root = resample(clip, fps)
+    model = anny_model() if model is None else model
+    body = np.asarray(body, dtype=np.float64)
+    rig, poses, retargeter = _animated_body(model, body, clip.skeleton, rotations, root, None)
+    if suffix == ".glb":
+        from .gltf import write_glb
+
+        write_glb(path, rig, body, faces, poses, fps=fps)
+    else:
+        write_bvh(path, rig_motion(rig, poses, fps))
+    return {
+        "output": str(path),
+        "frames": int(len(poses)),
+        "fps": fps,
+        "seconds": (len(poses) - 1) / fps,
+        "joints_mapped": len(retargeter.primary),
+        "clip_joints": clip.skeleton.n_joints,
+        "clip_frames": clip.n_frames,
+        "clip_fps": clip.fps,
+    }
+
+
+def rig_motion(rig, bone_poses, fps: float):
+    """An animated anny rig (bone poses (N, B, 4, 4), anny's axes) as a `bvh.Motion` on its
+    own skeleton: a joint per bone, named after it, at the bone's head; y up and facing +z as
+    in glTF (`gltf.GLTF_FROM_ANNY`), metres; the root's position channels hold its head."""
+    from .bvh import Skeleton
+    from .gltf import GLTF_FROM_ANNY
+
+    axes = GLTF_FROM_ANNY[:3, :3]
+    poses = np.asarray(bone_poses, dtype=np.float64)
+    turned = axes @ poses[..., :3, :3] @ rig.orientations.transpose(0, 2, 1) @ axes.T
+    local = turned.copy()  # BVH rotations: each joint's relative to its parent's
+    local[:, 1:] = turned[:, rig.parents[1:]].transpose(0, 1, 3, 2) @ turned[:, 1:]
+    offsets = (rig.heads - rig.heads[rig.parents]) @ axes.T
+    offsets[0] = 0.0
+    rotation = ("Zrotation", "Yrotation", "Xrotation")
+    channels = [POSITION_CHANNELS + rotation] + [rotation] * (rig.n_bones - 1)
+    skeleton = Skeleton(rig.labels, rig.parents, offsets, channels, [None] * rig.n_bones)
+    return motion_from_rotations(skeleton, local, poses[:, 0, :3, 3] @ axes.T, 1.0 / fps)

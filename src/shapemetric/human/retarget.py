@@ -97,6 +97,7 @@ def check_retargetable(skeleton: Skeleton, source: str = "the skeleton") -> None
     missing = {limb: [j for j in joints if j not in names] for limb, joints in LIMBS.items()}
     missing = {limb: joints for limb, joints in missing.items() if joints}
     if not missing:
+        _check_end_sites(skeleton, source)
         return
     known = {cmu for cmu, *_ in JOINT_MAP}
     if not names & known:
@@ -107,6 +108,23 @@ def check_retargetable(skeleton: Skeleton, source: str = "the skeleton") -> None
         )
     parts = "; ".join(f"{limb}: {', '.join(joints)}" for limb, joints in missing.items())
     raise InvalidInputError(f"{source} cannot be retargeted onto the body: it lacks {parts}")
+
+
+def _check_end_sites(skeleton: Skeleton, source: str) -> None:
+    """Raise InvalidInputError if a joint whose End Site gives a segment's direction
+    (`JOINT_MAP`'s ``end:`` segments, the toes) lacks it."""
+    index = {name: i for i, name in enumerate(skeleton.names)}
+    lacking = [
+        end[4:]
+        for _, _, end, _ in JOINT_MAP
+        if end and end.startswith("end:") and end[4:] in index
+        if skeleton.end_sites[index[end[4:]]] is None
+    ]
+    if lacking:
+        raise InvalidInputError(
+            f"{source} cannot be retargeted onto the body: {', '.join(lacking)} "
+            f"{'has' if len(lacking) == 1 else 'have'} no End Site (it gives the toes' direction)"
+        )
 
 
 def _axes(skeleton: Skeleton, rest: np.ndarray) -> np.ndarray:
@@ -228,6 +246,39 @@ class AnnyRig:
             )
             for i in range(len(vertices))
         ]
+
+
+#: a body farther than this (metres, at its worst vertex) from every anny body in its rest
+#: pose is not taken for one
+REST_BODY_TOLERANCE = 1e-3
+
+
+def place_body(model, vertices) -> tuple[np.ndarray, float]:
+    """A rest body (V, 3) on anny's topology, metres, moved where anny puts its bodies (a body
+    written standing on the floor, `export.floor_offset`, is moved back), and the distance
+    (metres) of its worst vertex from the anny body it was taken for.
+
+    The translation is fitted jointly with anny's blend-shape coefficients (least squares over
+    both); a body anny generated comes back to round-off (under a micrometre), a posed body or
+    another mesh of the same vertex count does not (`REST_BODY_TOLERANCE`).
+    """
+    vertices = np.asarray(vertices, dtype=np.float64)
+    shapes, template, inverse = _blend_shapes(model)
+    if vertices.shape != (len(template) // 3, 3):
+        raise InvalidInputError(
+            f"a body on anny's topology has {len(template) // 3} vertices, this one "
+            f"{vertices.shape[0]}"
+        )
+
+    def unexplained(x):  # the part of x (3V, ...) the blend shapes do not span
+        return x - shapes.T @ (inverse @ (shapes @ x))
+
+    residual = vertices.reshape(-1) - template
+    moves = np.tile(np.eye(3), (len(vertices), 1))  # (3V, 3): each axis' translation
+    free = unexplained(moves)
+    shift = np.linalg.solve(moves.T @ free, free.T @ residual)
+    error = unexplained(residual - moves @ shift).reshape(-1, 3)
+    return vertices - shift, float(np.linalg.norm(error, axis=1).max())
 
 
 def _blend_shapes(model):
