@@ -514,26 +514,23 @@ def run_retarget(args) -> int:
     if args.body and args.model:
         raise InvalidInputError("--model draws the --seed body; give it without --body")
     _torch("retarget")
-    from shapemetric.human.bodies import anny_model
     from shapemetric.human.bvh import read_bvh
-    from shapemetric.human.export import MAX_CLIP_FRAMES, read_body, retarget_clip
-    from shapemetric.human.retarget import check_retargetable
+    from shapemetric.human.export import MAX_CLIP_FRAMES, check_clip, read_body, retarget_clip
 
+    seed = 0 if args.seed is None else args.seed
     clip = read_bvh(args.clip, max_frames=MAX_CLIP_FRAMES)
-    check_retargetable(clip.skeleton, f"{args.clip}: its skeleton")  # before anny is built
-    model = anny_model()
+    check_clip(clip, args.fps, args.clip)  # before anny is built (minutes the first time)
     if args.body:
-        body, faces = read_body(args.body, model)
+        body, faces = read_body(args.body)
     else:
         from shapemetric.human.prior import load_prior
 
         prior = load_prior(common.resolve_model(args.model, "human"))
         if prior.shape is None:
             raise InvalidInputError("--model: this model has no body prior; give --body")
-        seed = args.seed or 0
         body, faces = prior.sample_bodies(1, seed=seed)[0], prior.faces
-    summary = retarget_clip(out, clip, body, faces, fps=args.fps, model=model, source=args.clip)
-    summary["body"] = args.body or f"seed {args.seed or 0}"
+    summary = retarget_clip(out, clip, body, faces, fps=args.fps, source=args.clip)
+    summary["body"] = args.body or f"seed {seed}"
     if args.json:
         common.emit(json.dumps(summary))
     common.note(

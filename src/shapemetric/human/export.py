@@ -320,6 +320,27 @@ def read_body(path, model=None) -> tuple[np.ndarray, np.ndarray]:
     return vertices, shape.faces
 
 
+def check_clip(clip, fps: float | None = None, source: str = "the clip") -> None:
+    """Raise InvalidInputError, one line, unless `retarget_clip` can put ``clip`` on a body at
+    ``fps`` (None: its own rate): CMU joint names (`retarget.check_retargetable`), at most
+    ``MAX_CLIP_FRAMES`` frames read and ``MAX_FRAMES`` written."""
+    from .retarget import check_retargetable
+
+    check_retargetable(clip.skeleton, f"{source}: its skeleton")
+    if clip.n_frames > MAX_CLIP_FRAMES:
+        raise InvalidInputError(
+            f"{source}: {clip.n_frames} frames, more than the {MAX_CLIP_FRAMES} read at most"
+        )
+    fps = clip.fps if fps is None else float(fps)
+    seconds = (clip.n_frames - 1) * clip.frame_time
+    frames = int(np.floor(seconds * fps + 1e-9)) + 1
+    if frames > MAX_FRAMES:
+        raise InvalidInputError(
+            f"{source}: {seconds:.1f} s at {fps:g} fps is {frames} frames, more than the "
+            f"{MAX_FRAMES} written at most (a lower --fps, or a shorter clip)"
+        )
+
+
 def retarget_clip(
     path, clip, body, faces, fps: float | None = None, model=None, source: str = "the clip"
 ) -> dict:
@@ -336,25 +357,13 @@ def retarget_clip(
     """
     from .bodies import anny_model
     from .bvh import resample
-    from .retarget import check_retargetable
 
     path = Path(path)
     suffix = path.suffix.lower()
     if suffix not in MOTION_FORMATS:
         raise InvalidInputError(f"{path}: a motion is written as .glb or .bvh, not {suffix!r}")
-    check_retargetable(clip.skeleton, f"{source}: its skeleton")
-    if clip.n_frames > MAX_CLIP_FRAMES:
-        raise InvalidInputError(
-            f"{source}: {clip.n_frames} frames, more than the {MAX_CLIP_FRAMES} read at most"
-        )
+    check_clip(clip, fps, source)
     fps = clip.fps if fps is None else float(fps)
-    seconds = (clip.n_frames - 1) * clip.frame_time
-    frames = int(np.floor(seconds * fps + 1e-9)) + 1
-    if frames > MAX_FRAMES:
-        raise InvalidInputError(
-            f"{source}: {seconds:.1f} s at {fps:g} fps is {frames} frames, more than the "
-            f"{MAX_FRAMES} written at most (a lower --fps, or a shorter clip)"
-        )
     rotations, root = resample(clip, fps)
     model = anny_model() if model is None else model
     body = np.asarray(body, dtype=np.float64)
