@@ -95,7 +95,7 @@ def test_toes_without_end_sites_are_refused_in_one_line():
         None if n == "LeftToeBase" else s for n, s in zip(cmu.names, cmu.end_sites, strict=True)
     ]
     skeleton = Skeleton(cmu.names, cmu.parents, cmu.offsets, cmu.channels, sites)
-    with pytest.raises(InvalidInputError, match="LeftToeBase has no End Site") as info:
+    with pytest.raises(InvalidInputError, match="no End Site after LeftToeBase") as info:
         check_retargetable(skeleton, "clip.bvh")
     assert "\n" not in str(info.value)
 

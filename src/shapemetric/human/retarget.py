@@ -122,8 +122,8 @@ def _check_end_sites(skeleton: Skeleton, source: str) -> None:
     ]
     if lacking:
         raise InvalidInputError(
-            f"{source} cannot be retargeted onto the body: {', '.join(lacking)} "
-            f"{'has' if len(lacking) == 1 else 'have'} no End Site (it gives the toes' direction)"
+            f"{source} cannot be retargeted onto the body: no End Site after "
+            f"{', '.join(lacking)} (it gives the toes' direction)"
         )
 
 
