@@ -39,6 +39,11 @@ VALIDATION_OFFSET = 2
 FAUST_TRAIN_SHAPES = 70
 #: width of the Gaussian of the ``smoothed`` target, normalised units
 TARGET_SIGMA = 0.03
+#: BLAS threads while the pools' inputs are computed: the SH projections' float32 sums round
+#: differently with another count (up to 1.4e-6 between 1 and 2 threads), which a training
+#: carries into other weights; one thread is the same on any machine, and no slower beside
+#: numba's threads (docs/decisions/reproducible-training.md)
+POOL_BLAS_THREADS = 1
 
 
 @dataclass(frozen=True)
@@ -130,6 +135,13 @@ def faust_split(names: list[str]) -> tuple[list[str], list[str]]:
     )
 
 
+def _pool_threads():
+    """BLAS on ``POOL_BLAS_THREADS`` threads inside the block."""
+    from threadpoolctl import threadpool_limits
+
+    return threadpool_limits(limits=POOL_BLAS_THREADS, user_api="blas")
+
+
 def gaze_pools(
     directory,
     settings: FeatureSettings,
@@ -148,7 +160,10 @@ def gaze_pools(
     if names is not None:
         shapes = [s for s in shapes if s.name in set(names)]
     pools = []
-    with progress_bar(len(shapes), "gaze shapes", progress, unit="shape") as bar:
+    with (
+        progress_bar(len(shapes), "gaze shapes", progress, unit="shape") as bar,
+        _pool_threads(),
+    ):
         for k, s in enumerate(shapes):
             shape = reoriented(validate_shape(s.points, s.faces), up, axis_name(settings.up_axis))
             rng = np.random.default_rng([seed, k])
@@ -174,7 +189,7 @@ def faust_pools(
 
     names = sorted(names) if names is not None else faust_shapes(directory)
     pools, template = [], None
-    with progress_bar(len(names), "FAUST shapes", progress, unit="shape") as bar:
+    with progress_bar(len(names), "FAUST shapes", progress, unit="shape") as bar, _pool_threads():
         for name in names:
             s = read_faust_shape(directory, name)
             if template is None:
@@ -204,6 +219,7 @@ def _cache_key(kind, directory, settings: FeatureSettings, pool, seed, names, up
             pool,
             seed,
             sorted(names) if names is not None else None,
+            {"blas_threads": POOL_BLAS_THREADS},
         ]
     )
     return hashlib.sha256(text.encode()).hexdigest()[:16]
