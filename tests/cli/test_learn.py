@@ -91,6 +91,24 @@ def test_train_writes_a_versioned_model_with_provenance(data):
     assert list((data["root"] / "cache").glob("pools_*.npz"))
 
 
+def test_train_records_what_reruns_it(data):
+    config = json.loads((data["model"] / "config.json").read_text())
+    record = config["reproduce"]
+    assert record["commands"] == [
+        f"shapemetric learn train --dataset vr-gaze {data['gaze']} --dataset faust "
+        f"{data['faust']} --out {data['model']} --cache {data['root'] / 'cache'} " + " ".join(SMOKE)
+    ]
+    assert record["seed"] == 0 and record["threads"] == 2 and record["pool_blas_threads"] == 1
+    files = config["data"]["inputs"]["files"]
+    assert sorted(files) == sorted(
+        [f"vr-gaze/gaze_train_s{k}.npz" for k in range(5)]
+        + [f"vr-gaze/mesh_s{k}.npz" for k in (0, 2, 4)]
+        + [f"faust/vtx_5k/tr_reg_00{k}.off" for k in range(3)]
+        + [f"faust/vtx_5k/corres/tr_reg_00{k}.vts" for k in range(3)]
+    )
+    assert len(config["data"]["inputs"]["sha256"]) == 64
+
+
 def test_resume_continues_and_a_second_run_from_the_cache_is_identical(data, tmp_path):
     args = [
         "learn",
@@ -112,6 +130,8 @@ def test_resume_continues_and_a_second_run_from_the_cache_is_identical(data, tmp
     longer[1] = "6"
     assert main([*args, "--out", str(tmp_path / "m"), "--resume", *longer]) == 0
     assert len((tmp_path / "m" / "losses.csv").read_text().splitlines()) == 7
+    commands = json.loads((tmp_path / "m" / "config.json").read_text())["reproduce"]["commands"]
+    assert len(commands) == 2 and "--resume" in commands[1].split()
 
 
 def test_mean_metric_scale_is_recorded_with_its_threshold_pace(data, tmp_path):

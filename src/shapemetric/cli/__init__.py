@@ -62,6 +62,7 @@ def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else list(argv)
     verb = _verb(argv)
     args = build_parser([] if verb is None else [verb]).parse_args(argv)
+    args.argv = argv  # for the verbs that record their command line (learn train)
     return run_verb(args)
 
 

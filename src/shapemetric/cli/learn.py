@@ -9,7 +9,13 @@ from shapemetric.cli import _options as opts
 
 
 def configure(verb: str, p) -> None:
-    from shapemetric.learned.recipe import EMBEDDINGS, METRIC_SCALES, TARGETS, Recipe
+    from shapemetric.learned.recipe import (
+        EMBEDDINGS,
+        METRIC_SCALES,
+        TARGETS,
+        TRAINING_THREADS,
+        Recipe,
+    )
 
     d = Recipe()
     tasks = p.add_subparsers(dest="task", required=True, parser_class=common.Parser)
@@ -45,6 +51,14 @@ def configure(verb: str, p) -> None:
         help="points per shape whose inputs are computed once",
     )
     t.add_argument("--seed", type=opts.non_negative, default=d.seed, help="random seed")
+    t.add_argument(
+        "--threads",
+        type=opts.positive,
+        default=TRAINING_THREADS,
+        help="torch threads of the training: the weights depend on them, so the default is a "
+        "fixed number, not the machine's cores; the same command, seed and threads on the same "
+        "machine give the same weights",
+    )
     t.add_argument(
         "--target",
         choices=TARGETS,
@@ -153,6 +167,15 @@ def _check_options(args) -> None:
             raise InvalidInputError(message)
 
 
+def _command_line(args) -> str | None:
+    """The command line of this run as the model records it (None where the arguments were
+    not given by ``cli.main``)."""
+    import shlex
+
+    argv = getattr(args, "argv", None)
+    return None if argv is None else shlex.join(["shapemetric", *argv])
+
+
 def run_train(args) -> int:
     import json
 
@@ -201,6 +224,8 @@ def run_train(args) -> int:
         cache=args.cache,
         resume=args.resume,
         progress=common.progress(args),
+        threads=args.threads,
+        command=_command_line(args),
     )
     if args.json:
         common.emit(json.dumps({"model": str(out), "recipe": recipe.to_json()}))

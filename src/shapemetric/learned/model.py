@@ -25,6 +25,8 @@ Shapes: N points of one shape, T scale steps, d input width per step, h hidden w
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import torch
 from torch import nn
@@ -47,17 +49,27 @@ def standardise(x: torch.Tensor) -> torch.Tensor:
     return (x - mean) * torch.rsqrt(var + EPS)
 
 
+def _linear(d_in: int, d_out: int, generator: torch.Generator | None) -> nn.Linear:
+    """A bias-free ``nn.Linear`` given torch's default initial weights drawn from
+    ``generator`` (None: torch's global generator): the draw ``nn.Linear`` makes, made here
+    so that no global random state is read, and kept (the weights are then drawn again, as
+    orthogonal ones) so that a seed gives the initial weights it gave before."""
+    linear = nn.utils.skip_init(nn.Linear, d_in, d_out, bias=False)
+    nn.init.kaiming_uniform_(linear.weight, a=math.sqrt(5), generator=generator)
+    return linear
+
+
 class ScaleCell(nn.Module):
     """One layer of eq. 4.4: F^tau = U[(1 - P) F^(tau-1) + P U(O)], O and P from
     U(F^(tau-1) W + F_below^tau M) through tanh and sigmoid."""
 
-    def __init__(self, d_in: int, hidden: int):
+    def __init__(self, d_in: int, hidden: int, generator: torch.Generator | None = None):
         super().__init__()
         self.hidden = hidden
-        self.recurrent = nn.Linear(hidden, 2 * hidden, bias=False)  # W (candidate | weight)
-        self.below = nn.Linear(d_in, 2 * hidden, bias=False)  # M (candidate | weight)
-        nn.init.orthogonal_(self.recurrent.weight)
-        nn.init.orthogonal_(self.below.weight)
+        self.recurrent = _linear(hidden, 2 * hidden, generator)  # W (candidate | weight)
+        self.below = _linear(d_in, 2 * hidden, generator)  # M (candidate | weight)
+        nn.init.orthogonal_(self.recurrent.weight, generator=generator)
+        nn.init.orthogonal_(self.below.weight, generator=generator)
 
     def forward(self, steps: torch.Tensor) -> torch.Tensor:
         """(T, N, d_in) -> (T, N, hidden)."""
@@ -76,10 +88,16 @@ class ScaleCell(nn.Module):
 class ScaleRNN(nn.Module):
     """Stacked scale-interpolation cells; returns the top layer's features at every step."""
 
-    def __init__(self, d_in: int, hidden: int = 256, layers: int = 3):
+    def __init__(
+        self,
+        d_in: int,
+        hidden: int = 256,
+        layers: int = 3,
+        generator: torch.Generator | None = None,
+    ):
         super().__init__()
         widths = [d_in] + [hidden] * layers
-        self.cells = nn.ModuleList(ScaleCell(a, hidden) for a in widths[:-1])
+        self.cells = nn.ModuleList(ScaleCell(a, hidden, generator) for a in widths[:-1])
 
     def forward(self, steps: torch.Tensor) -> torch.Tensor:
         for cell in self.cells:
@@ -87,11 +105,11 @@ class ScaleRNN(nn.Module):
         return steps
 
 
-def _mlp(d_in: int, hidden: int, layers: int) -> nn.Sequential:
+def _mlp(d_in: int, hidden: int, layers: int, generator=None) -> nn.Sequential:
     parts = []
     for width in [d_in] + [hidden] * (layers - 1):
-        linear = nn.Linear(width, hidden, bias=False)
-        nn.init.orthogonal_(linear.weight)
+        linear = _linear(width, hidden, generator)
+        nn.init.orthogonal_(linear.weight, generator=generator)
         parts += [linear, _Standardise(), nn.Tanh()]
     return nn.Sequential(*parts)
 
@@ -108,11 +126,19 @@ class MLPEmbedding(nn.Module):
     ``shared``: one MLP applied to every step; ``multiple``: one MLP per step.
     """
 
-    def __init__(self, kind: str, d_in: int, steps: int, hidden: int = 256, layers: int = 3):
+    def __init__(
+        self,
+        kind: str,
+        d_in: int,
+        steps: int,
+        hidden: int = 256,
+        layers: int = 3,
+        generator: torch.Generator | None = None,
+    ):
         super().__init__()
         self.kind = kind
         count = steps if kind == "multiple" else 1
-        self.mlps = nn.ModuleList(_mlp(d_in, hidden, layers) for _ in range(count))
+        self.mlps = nn.ModuleList(_mlp(d_in, hidden, layers, generator) for _ in range(count))
 
     def forward(self, steps: torch.Tensor) -> torch.Tensor:
         if self.kind == "single":
@@ -150,6 +176,8 @@ class MetricNet(nn.Module):
     embedding : one of ``EMBEDDINGS``.
     threshold : bool, learn the soft threshold of eq. 4.5 (else theta_t stays 0).
     scale : one of ``METRIC_SCALES``.
+    generator : torch.Generator or None, the initial weights' random draws (None: torch's
+        global generator).
     """
 
     def __init__(
@@ -161,6 +189,7 @@ class MetricNet(nn.Module):
         embedding: str = "rnn",
         threshold: bool = True,
         scale: str = "largest",
+        generator: torch.Generator | None = None,
     ):
         super().__init__()
         if embedding not in EMBEDDINGS:
@@ -169,9 +198,10 @@ class MetricNet(nn.Module):
             raise ValueError(f"scale should be one of {METRIC_SCALES}, is {scale!r}")
         self.scale = scale
         if embedding == "rnn":
-            self.embed = ScaleRNN(d_in, hidden, layers)
+            self.embed = ScaleRNN(d_in, hidden, layers, generator)
         else:
-            self.embed = MLPEmbedding(embedding.split("-")[1], d_in, steps, hidden, layers)
+            kind = embedding.split("-")[1]
+            self.embed = MLPEmbedding(kind, d_in, steps, hidden, layers, generator)
         self.threshold = nn.Parameter(torch.zeros(()), requires_grad=threshold)
 
     def pooled_metric(self, steps: torch.Tensor) -> torch.Tensor:

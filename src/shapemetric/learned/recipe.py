@@ -25,6 +25,9 @@ RECOMMENDED_EXTRA = ("height", "normal", "visibility", "openness")
 MEAN_SCALE_THRESHOLD_PACE = 6.0
 #: distance-field resolution of the training inputs
 TRAINING_GRID = 192
+#: torch threads of a training unless told otherwise: a fixed number, not the machine's cores,
+#: since the weights depend on it (docs/decisions/reproducible-training.md)
+TRAINING_THREADS = 2
 
 
 @dataclass(frozen=True)

@@ -108,7 +108,11 @@ class NetworkSettings:
         return dict(self.__dict__)
 
 
-def build_network(features: FeatureSettings, network: NetworkSettings):
+def build_network(features: FeatureSettings, network: NetworkSettings, seed: int = 0):
+    """The network of these settings, its initial weights drawn by a torch generator of its
+    own seeded by ``seed`` (torch's global random state is neither read nor changed)."""
+    import torch
+
     from shapemetric.learned.model import MetricNet
 
     return MetricNet(
@@ -119,6 +123,7 @@ def build_network(features: FeatureSettings, network: NetworkSettings):
         embedding=network.embedding,
         threshold=network.threshold,
         scale=network.scale,
+        generator=torch.Generator().manual_seed(seed),
     )
 
 

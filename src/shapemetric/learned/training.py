@@ -14,6 +14,7 @@ measured on fixed point sets of the validation shapes.
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import hashlib
 import json
@@ -26,9 +27,9 @@ import numpy as np
 
 from shapemetric.errors import InvalidInputError
 from shapemetric.files import atomic_path, save_torch
-from shapemetric.learned.data import PointPool
+from shapemetric.learned.data import POOL_BLAS_THREADS, PointPool
 from shapemetric.learned.features import FeatureSettings, scale_steps
-from shapemetric.learned.recipe import TRAINING_GRID, Recipe
+from shapemetric.learned.recipe import TRAINING_GRID, TRAINING_THREADS, Recipe
 from shapemetric.learned.store import LearnedMetric, NetworkSettings, build_network
 from shapemetric.progress import progress_bar
 
@@ -68,7 +69,7 @@ class TrainSettings:
     decays: int = Recipe.decays
     validate_every: int = 100
     checkpoint_every: int = 100
-    threads: int = 2
+    threads: int = TRAINING_THREADS
 
     def __post_init__(self):
         checks = [
@@ -135,9 +136,7 @@ class Trainer:
         self.features, self.network, self.settings = features, network, settings
         self.saliency, self.validation, self.matching = saliency, validation, matching
         self.distances = None if distances is None else np.asarray(distances, dtype=np.float32)
-        with torch.random.fork_rng():
-            torch.manual_seed(settings.seed)
-            self.net = build_network(features, network)
+        self.net = build_network(features, network, settings.seed)
         weights = [p for name, p in self.net.named_parameters() if name != "threshold"]
         groups = [{"params": weights, "lr": settings.learning_rate}]
         if network.threshold:
@@ -247,6 +246,84 @@ class Trainer:
         return LearnedMetric(self.features, self.network, self.net, up=self.up)
 
 
+@contextlib.contextmanager
+def deterministic_torch(threads: int):
+    """torch on ``threads`` intra-op threads with only deterministic algorithms inside the
+    block (an op without one raises instead of running), both restored afterwards: the
+    settings under which a training's weights are a function of its seed, data and settings
+    (docs/decisions/reproducible-training.md)."""
+    import torch
+
+    threads_before = torch.get_num_threads()
+    mode = torch.are_deterministic_algorithms_enabled()
+    warn_only = torch.is_deterministic_algorithms_warn_only_enabled()
+    torch.set_num_threads(threads)
+    torch.use_deterministic_algorithms(True)
+    try:
+        yield
+    finally:
+        torch.set_num_threads(threads_before)
+        torch.use_deterministic_algorithms(mode, warn_only=warn_only)
+
+
+def reproduction_record(settings: TrainSettings, command: str | None = None) -> dict:
+    """What a model folder records so that its training can be rerun to the same weights:
+    the command lines (none for a run from the library), the seed, the torch threads, the
+    BLAS threads of the inputs (``data.POOL_BLAS_THREADS``), that torch ran deterministic
+    algorithms only, and the versions of the packages whose
+    arithmetic the weights depend on."""
+    import torch
+
+    from shapemetric import __version__
+
+    return {
+        "commands": [] if command is None else [command],
+        "seed": settings.seed,
+        "threads": settings.threads,
+        "pool_blas_threads": POOL_BLAS_THREADS,
+        "deterministic_algorithms": True,
+        "versions": {
+            "shapemetric": __version__,
+            "torch": torch.__version__,
+            "numpy": np.__version__,
+        },
+    }
+
+
+def file_digests(files: dict[str, Path]) -> dict:
+    """{"files": {name: SHA-256 of the file}, "sha256": SHA-256 of the sorted "name digest"
+    lines}: the input files of a training, named relative to their data set."""
+    from shapemetric.models import sha256
+
+    digests = {name: sha256(files[name]) for name in sorted(files)}
+    lines = "".join(f"{name} {digest}\n" for name, digest in digests.items())
+    return {"files": digests, "sha256": hashlib.sha256(lines.encode()).hexdigest()}
+
+
+def _input_files(gaze: Path, faust: Path | None, faust_names: list[str]) -> dict[str, Path]:
+    """The files the training reads, by name: the gaze set's gaze and mesh files and the
+    training FAUST shapes' meshes and ground-truth point files."""
+    from shapemetric.datasets.faust import CORRESPONDENCE_FOLDER, _mesh_folder
+
+    files = {
+        f"vr-gaze/{path.name}": path
+        for pattern in ("gaze_*.npz", "mesh_*.npz")
+        for path in gaze.glob(pattern)
+        if path.is_file()
+    }
+    if faust is not None:
+        folder = _mesh_folder(faust)
+        for name in faust_names:
+            for path in (
+                folder / f"{name}.off",
+                folder / CORRESPONDENCE_FOLDER / f"{name}.vts",
+                folder / CORRESPONDENCE_FOLDER / f"{name}.sym.vts",
+            ):
+                if path.is_file():
+                    files[f"faust/{path.relative_to(folder.parent).as_posix()}"] = path
+    return files
+
+
 def data_fingerprint(pools: list[PointPool]) -> str:
     digest = hashlib.sha256()
     for pool in pools:
@@ -271,17 +348,22 @@ def train(
     provenance: dict,
     resume: bool = False,
     progress: bool = False,
+    command: str | None = None,
 ) -> LearnedMetric:
     """Run (or resume) ``trainer`` to its settings' step count, writing the model directory.
 
-    ``provenance`` (data folders, shape names, split, fingerprint) goes into config.json; a
-    resumed run must find the same settings and data fingerprint there.
+    ``provenance`` (data folders, shape names, split, fingerprint, input file digests) goes
+    into config.json; a resumed run must find the same settings and data fingerprint there.
+    ``command``: the command line that runs this training, recorded with the seed, the torch
+    threads and the library versions (``reproduction_record``); a resumed run's is added to
+    the first run's.
     """
     torch = trainer.torch
     folder = Path(out)
     config = {
         "training": asdict(trainer.settings),
         "data": provenance,
+        "reproduce": reproduction_record(trainer.settings, command),
     }
     checkpoint = folder / CHECKPOINT
     if resume:
@@ -300,40 +382,37 @@ def train(
         if before != now or previous["data"].get("fingerprint") != provenance.get("fingerprint"):
             raise InvalidInputError(f"{folder}: --resume with different training settings or data")
         trainer.load_state(torch.load(checkpoint, map_location="cpu", weights_only=False))
+        earlier = previous.get("reproduce", {}).get("commands", [])
+        config["reproduce"]["commands"] = earlier + config["reproduce"]["commands"]
     elif folder.exists() and any(folder.iterdir()):
         raise InvalidInputError(f"{folder}: exists and is not empty (use --resume or a new folder)")
     folder.mkdir(parents=True, exist_ok=True)
     learned = trainer.learned()
     settings = trainer.settings
     started = time.perf_counter()
-    threads = torch.get_num_threads()
-    torch.set_num_threads(settings.threads)
-    try:
-        with (
-            torch.random.fork_rng(),
-            progress_bar(settings.steps - trainer.step, "training", progress, unit="step") as bar,
-        ):
-            trainer.net.train()
-            while trainer.step < settings.steps:
-                terms = trainer.train_step()
-                row = {
-                    "step": trainer.step,
-                    **terms,
-                    "threshold": trainer.net.threshold.item(),
-                    "validation_fitting": "",
-                    "validation_gini": "",
-                    "seconds": round(time.perf_counter() - started, 3),
-                }
-                if trainer.step % settings.validate_every == 0 or trainer.step == settings.steps:
-                    row["validation_fitting"], row["validation_gini"] = trainer.validate()
-                trainer.rows.append(row)
-                if trainer.step % settings.checkpoint_every == 0 or trainer.step == settings.steps:
-                    learned.save(folder, {**config})
-                    save_torch(trainer.state(), checkpoint)
-                    _write_losses(folder, trainer.rows)
-                bar.update(1)
-    finally:
-        torch.set_num_threads(threads)
+    with (
+        deterministic_torch(settings.threads),
+        progress_bar(settings.steps - trainer.step, "training", progress, unit="step") as bar,
+    ):
+        trainer.net.train()
+        while trainer.step < settings.steps:
+            terms = trainer.train_step()
+            row = {
+                "step": trainer.step,
+                **terms,
+                "threshold": trainer.net.threshold.item(),
+                "validation_fitting": "",
+                "validation_gini": "",
+                "seconds": round(time.perf_counter() - started, 3),
+            }
+            if trainer.step % settings.validate_every == 0 or trainer.step == settings.steps:
+                row["validation_fitting"], row["validation_gini"] = trainer.validate()
+            trainer.rows.append(row)
+            if trainer.step % settings.checkpoint_every == 0 or trainer.step == settings.steps:
+                learned.save(folder, {**config})
+                save_torch(trainer.state(), checkpoint)
+                _write_losses(folder, trainer.rows)
+            bar.update(1)
     trainer.net.eval()
     return learned
 
@@ -406,6 +485,7 @@ def train_model(
     held_out: list[str] | None = None,
     threads: int | None = None,
     initial: str | os.PathLike | None = None,
+    command: str | None = None,
 ) -> LearnedMetric:
     """Train the learned metric with ``recipe`` on the training splits and write ``out``.
 
@@ -431,13 +511,18 @@ def train_model(
     initial : path or None
         A model folder to start from (fine-tuning): its weights replace the seeded initial
         ones; its input and network settings must be the recipe's. None: from scratch.
+    command : str or None
+        The command line that runs this training, recorded in ``out/config.json``.
 
     Returns
     -------
     LearnedMetric
         The trained model; ``out/config.json`` records the recipe, the splits (shape names),
         the data folders and a fingerprint of the inputs, so that a resumed run can check that
-        it continues the same training.
+        it continues the same training; and, to trace and rerun it, the command line, seed,
+        torch threads, package versions and the SHA-256 of every input file
+        (``reproduction_record``, ``file_digests``). The same command, seed and threads on
+        the same machine give the same weights, bit for bit.
     """
     from shapemetric.datasets.faust import faust_shapes
     from shapemetric.datasets.vr_gaze import read_vr_gaze
@@ -514,6 +599,7 @@ def train_model(
         else {"dataset": "faust", "folder": str(faust.resolve()), "train": matching_names},
         "pool": recipe.pool,
         "fingerprint": data_fingerprint(pools + matching),
+        "inputs": file_digests(_input_files(gaze, faust, matching_names)),
     }
     distances = None
     if recipe.delta > 0:
@@ -532,4 +618,4 @@ def train_model(
             )
         trainer.net.load_state_dict(start.net.state_dict())
         provenance["initial"] = str(Path(initial).resolve())
-    return train(trainer, folder, provenance, resume=resume, progress=progress)
+    return train(trainer, folder, provenance, resume=resume, progress=progress, command=command)
