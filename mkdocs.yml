@@ -128,6 +128,7 @@ nav:
               - decisions/training-points.md
               - decisions/model-averaging.md
               - decisions/training-reproducibility.md
+              - decisions/reproducible-training.md
               - decisions/inference-sweeps.md
               - decisions/draw-points.md
               - decisions/scale-as-training.md
