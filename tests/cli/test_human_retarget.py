@@ -8,20 +8,10 @@ import pytest
 
 from shapemetric.cli import main
 from shapemetric.human.bvh import Motion, Skeleton, format_bvh
+from tests.cli.test_human_motion import _error
 from tests.human.test_retarget_clip import walking_clip
 
 pytest.importorskip("torch")
-
-
-def _error(capsys, args):
-    try:
-        status = main(args)
-    except SystemExit as exit:  # argparse's usage errors
-        status = exit.code
-    assert status == 2
-    message = capsys.readouterr().err.strip()
-    assert "\n" not in message and "Traceback" not in message
-    return message
 
 
 def _text(frames=61):

@@ -465,10 +465,9 @@ def run_animate(args) -> int:
         prior, args.frames, fps=args.fps, seed=args.seed, keys=args.keys, key_poses=key_poses
     )
     summary = write_motion(out, prior, motion, seed=args.seed)
-    if args.json:
-        common.emit(json.dumps(summary))
-    common.note(
+    _report(
         args,
+        summary,
         f"wrote {args.frames} frames at {args.fps:g} fps to {out} through {len(motion.keys)} key "
         f"poses; largest joint change per frame {motion.max_step_deg:.1f} deg (real motion "
         f"capture's 99th percentile: {motion.bound_deg:.1f})",
@@ -531,12 +530,18 @@ def run_retarget(args) -> int:
         body, faces = prior.sample_bodies(1, seed=seed)[0], prior.faces
     summary = retarget_clip(out, clip, body, faces, fps=args.fps, source=args.clip)
     summary["body"] = args.body or f"seed {seed}"
-    if args.json:
-        common.emit(json.dumps(summary))
-    common.note(
+    _report(
         args,
+        summary,
         f"wrote {summary['frames']} frames at {summary['fps']:g} fps ({summary['seconds']:.2f} "
         f"s) of {args.clip} on the body to {out}; {summary['joints_mapped']} of "
         f"{summary['clip_joints']} joints mapped",
     )
     return 0
+
+
+def _report(args, summary: dict, text: str) -> None:
+    """A motion verb's summary: one JSON object on stdout with --json; ``text`` on stderr."""
+    if args.json:
+        common.emit(json.dumps(summary))
+    common.note(args, text)
