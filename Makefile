@@ -5,7 +5,7 @@ PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
 DEMO   ?= demo-output
 
-.PHONY: demo test viewer docs models bench latency batch-bench app-bench face-quality report human-report learned-report learned-cv learned-bench learned-bounded learned-matching matching-peers matching-report pages browser \
+.PHONY: demo test viewer docs models bench latency batch-bench app-bench face-quality report human-report human-posture learned-report learned-cv learned-bench learned-bounded learned-matching matching-peers matching-report pages browser \
 	fixtures clean
 
 # the environment takes about 3.5 GB (torch 754 MB, VTK 566 MB, warp 401 MB for anny); pip's
@@ -106,6 +106,11 @@ report: $(STAMP)
 # trains both human priors (ours and the geometry-space baseline) and writes their report
 human-report: $(STAMP)
 	$(PY) benchmarks/human_priors.py
+
+# head tilt of the posed bodies `human sample --posed` writes, and of real mocap retargeted
+# the same way (a few minutes)
+human-posture: $(STAMP)
+	$(PY) benchmarks/human_posture.py
 
 # trains the chapter-4 learned metric, then writes its validation, matching and ablation report,
 # and the per-point gradient-boosting baseline on the same inputs (scikit-learn: the bench extra)

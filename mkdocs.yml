@@ -173,6 +173,7 @@ nav:
           - Batch throughput: results/batch-throughput.md
           - Saliency on VR gaze: results/saliency-vr-gaze.md
           - Human priors: results/human-priors.md
+          - Human posture: results/human-posture.md
           - Learned saliency, cross-validated: results/learned-cv.md
           - Learned metric: results/learned-metric.md
           - Per-point baseline: results/per-point-baseline.md

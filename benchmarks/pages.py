@@ -214,6 +214,12 @@ PAGES = {
             "benchmarks/matching_bodies.py",
         ),
         Page(
+            "human-posture",
+            "Where posed bodies look: head tilt on the written meshes",
+            "human-posture",
+            "benchmarks/human_posture.py",
+        ),
+        Page(
             "learned-matching",
             "A learned metric trained to match (thesis §4.3-4.4)",
             "learned-matching",

@@ -45,3 +45,10 @@ def cmu():
 
 def identity_poses(skeleton, n=1):
     return np.tile(np.eye(3), (n, skeleton.n_joints, 1, 1))
+
+
+def neutral_poses(skeleton, n=1):
+    """CMU's rest pose with the trunk in its neutral posture (``retarget.NEUTRAL_POSTURE``)."""
+    from shapemetric.human.retarget import neutral_rotations
+
+    return np.tile(neutral_rotations(skeleton), (n, 1, 1, 1))

@@ -1,5 +1,7 @@
 """Retargeting CMU poses onto anny, anny's skinning of them, and the rigged .glb files."""
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
@@ -7,7 +9,7 @@ from scipy.spatial.transform import Rotation
 from shapemetric.errors import InvalidInputError
 from shapemetric.human import retarget as R
 from shapemetric.human.bvh import Skeleton
-from tests.human.conftest import identity_poses
+from tests.human.conftest import identity_poses, neutral_poses
 
 pygltflib = pytest.importorskip("pygltflib")
 
@@ -63,10 +65,10 @@ def test_anny_rest_pose_maps_to_the_rest_mesh(anny, anny_bodies, cmu):
     assert np.abs(posed - bodies.vertices[0]).max() < 1e-6
 
 
-def test_cmu_rest_pose_points_anny_limbs_along_cmu_rest_directions(anny_bodies, cmu):
+def test_cmu_rest_limbs_on_the_neutral_trunk_point_along_cmu_rest_directions(anny_bodies, cmu):
     rig = anny_bodies[1][0]
     retarget = R.Retargeter(cmu, rig)
-    heads = retarget.bone_poses(identity_poses(cmu))[0, :, :3, 3]
+    heads = retarget.bone_poses(neutral_poses(cmu))[0, :, :3, 3]
     bone = {n: i for i, n in enumerate(rig.labels)}
     cmu_rest = cmu.offsets  # a child's offset is its segment's direction at rest
     for joint, start, end in [
@@ -241,17 +243,20 @@ def test_glb_animation_plays_every_frame(anny_bodies, cmu, tmp_path):
     assert np.abs(skinned_last - reference).max() > 0.05  # the knee has bent by 80 degrees
 
 
-def test_cmu_rest_pose_keeps_anny_spine_neck_and_head_at_rest(anny_bodies, cmu):
-    """The trunk's rest postures are the same posture: CMU's rest leaves anny's spine, neck
-    and head exactly at rest (matching their directions would throw the head back)."""
+def test_the_neutral_trunk_keeps_anny_spine_neck_and_head_at_rest(anny_bodies, cmu):
+    """CMU's usual trunk posture is anny's rest posture: it leaves anny's spine, neck and
+    head exactly at rest, and CMU's straight rest trunk leans the head back."""
     rig = anny_bodies[1][0]
-    world = R.Retargeter(cmu, rig).world_rotations(identity_poses(cmu))[0]
+    retarget = R.Retargeter(cmu, rig)
+    world = retarget.world_rotations(neutral_poses(cmu))[0]
     bone = {n: i for i, n in enumerate(rig.labels)}
     for name in ("root", "spine05", "spine03", "spine01", "neck01", "neck03", "head"):
         assert np.allclose(world[bone[name]], np.eye(3), atol=1e-12), name
+    straight = retarget.world_rotations(identity_poses(cmu))[0]
+    assert not np.allclose(straight[bone["head"]], np.eye(3), atol=1e-3)
 
 
-def test_cmu_rest_pose_looks_where_anny_rest_looks(anny, anny_bodies, cmu):
+def test_the_neutral_trunk_looks_where_anny_rest_looks(anny, anny_bodies, cmu):
     from shapemetric.human.posture import body_parts, head_tilt
 
     bodies, rigs = anny_bodies
@@ -259,14 +264,15 @@ def test_cmu_rest_pose_looks_where_anny_rest_looks(anny, anny_bodies, cmu):
     posed = R.skin(
         anny,
         bodies.vertices[0],
-        R.skinning_transforms(rigs[0], retarget.bone_poses(identity_poses(cmu))),
+        R.skinning_transforms(rigs[0], retarget.bone_poses(neutral_poses(cmu))),
     )[0]
     parts = body_parts(rigs[0], bodies.vertices[0])
     # the trunk is at rest; only the chest's blend with the raised arms moves its axis a little
     assert abs(head_tilt(posed, parts) - head_tilt(bodies.vertices[0], parts)) < 3.0
     # tilting the head back by 30 degrees about the body's left axis reads as 30 degrees up
-    back = identity_poses(cmu)
-    back[0, cmu.names.index("Head")] = Rotation.from_euler("x", -30, degrees=True).as_matrix()
+    back = neutral_poses(cmu)
+    head = cmu.names.index("Head")
+    back[0, head] = Rotation.from_euler("x", -30, degrees=True).as_matrix() @ back[0, head]
     turned = R.skin(
         anny, bodies.vertices[0], R.skinning_transforms(rigs[0], retarget.bone_poses(back))
     )[0]
@@ -289,3 +295,29 @@ def test_a_posed_glb_stands_on_the_floor_as_its_mesh_does(anny, anny_bodies, cmu
     write_glb(document_path, rig, bodies.vertices[0], bodies.faces, bone_poses[0])
     skinned, _, _ = _gltf_skinning(pygltflib.GLTF2().load(str(document_path)))
     assert skinned[:, 1].min() == pytest.approx(0.0, abs=1e-4)  # glTF: y up
+
+
+def test_neutral_posture_is_the_mean_of_its_poses(cmu):
+    """`neutral_posture` is the mean rotation: the rotations of a known mean, turned either
+    way about it, average back to it; a skeleton without CMU's trunk is refused."""
+    mean = Rotation.from_rotvec([0.2, -0.1, 0.05])
+    turns = Rotation.from_rotvec([[0.1, 0, 0], [-0.1, 0, 0], [0, 0.2, 0], [0, -0.2, 0]])
+    poses = np.tile(np.eye(3), (4, cmu.n_joints, 1, 1))
+    for name in R.TRUNK:
+        poses[:, cmu.names.index(name)] = (mean * turns).as_matrix()
+    found = R.neutral_posture(cmu, poses)
+    for name in R.TRUNK:
+        assert np.allclose(found[name], np.degrees(mean.as_rotvec()), atol=0.01)
+    with pytest.raises(InvalidInputError, match="no joint Neck1"):
+        R.neutral_posture(_without(cmu, {"Neck1"}), poses)
+
+
+EXPMAP = Path(__file__).resolve().parents[3] / "shared/data/human/cmu_expmap/cmu_expmap_38clips.npz"
+
+
+@pytest.mark.skipif(not EXPMAP.exists(), reason=f"the CMU exp-map set is not at {EXPMAP}")
+def test_the_shipped_neutral_posture_is_the_training_clips_mean():
+    from shapemetric.human.poses import load_poses, split_poses
+
+    train = split_poses(load_poses(EXPMAP), "train")
+    assert R.neutral_posture(train.skeleton, train.rotations) == R.NEUTRAL_POSTURE

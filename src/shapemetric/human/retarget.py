@@ -13,15 +13,21 @@ by anatomy, not by name), and accounts for the two rest poses: CMU's (arms out, 
 apart, y up, facing +z) and anny's A-pose (arms about 45 degrees down, z up, facing -y).
 For a mapped limb bone, with ``C`` the change of axes and ``O_b`` the smallest rotation taking
 the anny bone's rest direction to the CMU segment's rest direction (both in anny's axes;
-the identity for the spine, neck and head, whose rest postures are the same),
+the identity for the spine, neck and head),
 
     ``A_b = C G_j C^T O_b``
 
-so the anny segment points where the CMU segment points. Bones that no CMU joint drives
-(twist bones, fingers, toes beyond the first phalanx, eyes) turn with their parent.
-Consequences, which the tests check: CMU's rest pose puts anny's limbs along CMU's rest
-directions, `anny_rest_rotations` (the CMU rotations of anny's A-pose) gives back anny's rest
-mesh exactly, and rotating one CMU joint moves only the vertices of the limb below it.
+so the anny segment points where the CMU segment points. The spine, neck and head are read
+from the CMU trunk's neutral posture (`NEUTRAL_POSTURE`, how CMU's subjects carry
+themselves on average) instead of from CMU's rest pose: a trunk joint's local rotation
+``R_j`` drives anny as ``R_j N_j^T``, so that the mocap's usual posture is anny's rest
+posture (standing, looking ahead). CMU's rest draws the neck straight; its subjects carry the
+head about 20 degrees further forward than that, which read from the rest pose bowed every
+retargeted head. Bones that no CMU joint drives (twist bones, fingers, toes beyond the first
+phalanx, eyes) turn with their parent. Consequences, which the tests check: CMU's rest limbs on
+the neutral trunk put anny's limbs along CMU's rest directions, the neutral trunk leaves
+anny's trunk at rest, `anny_rest_rotations` (the CMU rotations of anny's A-pose) gives back
+anny's rest mesh exactly, and rotating one CMU joint moves only the vertices of the limb below it.
 
 Lengths: anny's are metres; the CMU skeleton's only give directions (and, for a root
 translation, a scale: hip heights are matched). ``torch`` and ``anny`` are needed only by
@@ -42,9 +48,9 @@ from shapemetric.human.kinematics import check_parents, global_transforms
 # whose heads end the segment whose rest directions are matched; None: the bone keeps its
 # parent's rest correction). By anatomy: the CMU spine has 3 joints to anny's 5 bones,
 # CMU's limbs have no twist bones, CMU's Spine1 and Neck share a position. The spine, neck
-# and head have no segment ends: their rest poses are the same posture (standing, looking
-# ahead) drawn differently (CMU's straight, anny's curved as people stand), so CMU's rest
-# spine is anny's rest spine; matching their directions would throw anny's head back.
+# and head have no segment ends: CMU's trunk in its neutral posture (`NEUTRAL_POSTURE`) is
+# anny's rest trunk (curved as people stand); matching their rest directions would throw
+# anny's head back.
 JOINT_MAP: tuple[tuple[str, tuple[str, ...], str | None, str | None], ...] = (
     ("Hips", ("root",), None, None),
     ("LHipJoint", ("pelvis.L",), "LeftUpLeg", "upperleg01.L"),
@@ -86,6 +92,21 @@ LIMBS = {
 """Joints a source skeleton must have (by CMU name) to be retargeted; the others of
 `JOINT_MAP` are used when present (their anny bones otherwise turn with their parent)."""
 
+TRUNK = ("LowerBack", "Spine", "Spine1", "Neck", "Neck1", "Head")
+"""The CMU joints of the spine, neck and head, read from `NEUTRAL_POSTURE`."""
+
+NEUTRAL_POSTURE: dict[str, tuple[float, float, float]] = {
+    "LowerBack": (5.62, 0.25, -1.03),
+    "Spine": (-0.24, 0.39, 1.11),
+    "Spine1": (-3.28, 0.16, 1.74),
+    "Neck": (-11.64, -5.41, -10.44),
+    "Neck1": (21.93, -7.30, 8.56),
+    "Head": (10.16, -3.89, 3.46),
+}
+"""CMU joint -> its neutral local rotation ``N_j`` (rotation vector, degrees, in CMU's
+axes): the mean rotation (`neutral_posture`) of each `TRUNK` joint over the training clips
+of the CMU exp-map set (the poses the bundled prior learned from, at its sampling rate)."""
+
 ANNY_UP = np.array([0.0, 0.0, 1.0])
 ANNY_LEFT = np.array([1.0, 0.0, 0.0])
 
@@ -125,6 +146,36 @@ def _check_end_sites(skeleton: Skeleton, source: str) -> None:
             f"{source} cannot be retargeted onto the body: no End Site after "
             f"{', '.join(lacking)} (it gives the toes' direction)"
         )
+
+
+def neutral_posture(skeleton: Skeleton, rotations) -> dict[str, tuple[float, float, float]]:
+    """`NEUTRAL_POSTURE` of poses (F, J, 3, 3) on a CMU-named skeleton: each `TRUNK` joint's
+    mean local rotation (the rotation nearest all of them in the chordal sense), as a
+    rotation vector in degrees rounded to 0.01."""
+    from scipy.spatial.transform import Rotation
+
+    rotations = np.asarray(rotations, dtype=np.float64)
+    index = {name: i for i, name in enumerate(skeleton.names)}
+    missing = [name for name in TRUNK if name not in index]
+    if missing:
+        raise InvalidInputError(f"the skeleton has no joint {missing[0]}: not CMU's trunk")
+    found = {}
+    for name in TRUNK:
+        mean = Rotation.from_matrix(rotations[:, index[name]]).mean()
+        found[name] = tuple(round(float(v), 2) for v in np.degrees(mean.as_rotvec()))
+    return found
+
+
+def neutral_rotations(skeleton: Skeleton) -> np.ndarray:
+    """(J, 3, 3) local rotations of CMU's rest pose with the trunk in `NEUTRAL_POSTURE` (the
+    identity off the trunk): the pose that retargets to anny's rest trunk."""
+    from scipy.spatial.transform import Rotation
+
+    out = np.tile(np.eye(3), (skeleton.n_joints, 1, 1))
+    for j, name in enumerate(skeleton.names):
+        if name in NEUTRAL_POSTURE:
+            out[j] = Rotation.from_rotvec(NEUTRAL_POSTURE[name], degrees=True).as_matrix()
+    return out
 
 
 def _axes(skeleton: Skeleton, rest: np.ndarray) -> np.ndarray:
@@ -342,6 +393,7 @@ class Retargeter:
         self.correction = correction
         self.primary = primary
         self._rest = rest
+        self.neutral = neutral_rotations(skeleton)  # (J, 3, 3)
 
     def _end_position(self, spec, source, rest):
         if spec is None:
@@ -365,6 +417,7 @@ class Retargeter:
                 f"poses should be (F, {n}, 3, 3) rotations on the source skeleton, are "
                 f"{rotations.shape}"
             )
+        rotations = rotations @ np.swapaxes(self.neutral, -1, -2)  # R_j N_j^T
         g, _ = global_transforms(self.skeleton.offsets, self.skeleton.parents, rotations)
         c = self.axes
         out = np.empty((len(rotations), self.rig.n_bones, 3, 3))
@@ -403,7 +456,7 @@ class Retargeter:
         local = g.copy()
         for j in range(1, n):
             local[j] = g[self.skeleton.parents[j]].T @ g[j]
-        return local[None]
+        return (local @ self.neutral)[None]  # read back as R_j N_j^T
 
     def bone_poses(self, rotations, root_translation=None) -> np.ndarray:
         """(F, B, 4, 4) posed anny bone poses ``W_b = [A_b R_b | x_b]`` (metres) of source
