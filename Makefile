@@ -31,6 +31,13 @@ $(VIEWER): tools/viewer/package.json tools/viewer/package-lock.json
 
 viewer: $(VIEWER)
 
+# the Khronos glTF validator (npm's gltf-validator, at the version package-lock.json pins): the
+# tests run it on every kind of .glb the human job writes; not needed at run time
+VALIDATOR := tools/gltf/node_modules/gltf-validator/package.json
+$(VALIDATOR): tools/gltf/package.json tools/gltf/package-lock.json
+	npm ci --prefix tools/gltf --silent --no-audit --no-fund
+	touch $(VALIDATOR)
+
 # every job on bundled, freely licensed inputs with the bundled models -> demo-output/index.html
 demo: $(STAMP) $(VIEWER)
 	mkdir -p $(DEMO)
@@ -67,7 +74,7 @@ fixtures:
 		DEBIAN_FRONTEND=noninteractive apt-get install -y -qq assimp-testmodels >/dev/null && apt-get clean; } || \
 		echo "assimp-testmodels is not installed: the BVH fixture tests will skip"
 
-test: $(STAMP) $(VIEWER) browser fixtures
+test: $(STAMP) $(VIEWER) $(VALIDATOR) browser fixtures
 	$(PY) -m ruff check src tests benchmarks
 	$(PY) -m pytest
 	NO_MKDOCS_2_WARNING=1 $(VENV)/bin/mkdocs build --strict --quiet --site-dir $$(mktemp -d)
