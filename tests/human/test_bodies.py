@@ -36,6 +36,28 @@ def small_set(n=4, seed=0, bones=True):
     )
 
 
+def save_version_1(path, bodies):
+    """Write ``bodies`` as format version 1 did: uncompressed float32 coordinates."""
+    arrays = dict(
+        kind=np.array(B.FORMAT_KIND),
+        format_version=np.array(1),
+        vertices=bodies.vertices,
+        faces=bodies.faces.astype(np.int32),
+        phenotypes=bodies.phenotypes,
+        phenotype_labels=np.array(bodies.phenotype_labels, dtype=str),
+        morphological_age=bodies.morphological_age,
+        provenance=np.array('{"generator": "test", "seed": 0}'),
+    )
+    if bodies.bone_heads is not None:
+        arrays.update(
+            bone_heads=bodies.bone_heads,
+            bone_labels=np.array(bodies.bone_labels, dtype=str),
+            bone_parents=bodies.bone_parents,
+        )
+    with open(path, "wb") as fh:
+        np.savez(fh, **arrays)
+
+
 def rewrite(path, **changes):
     """Rewrite an .npz file with some entries replaced (None removes one)."""
     with np.load(path) as data:
@@ -59,24 +81,103 @@ def one_line_error(call, *needles):
     return message
 
 
+#: the stated bound on a coordinate's error: half the grid step, plus float32 rounding
+BOUND = B.GRID_STEP / 2 + 1e-7
+
+
 @pytest.mark.parametrize("bones", [True, False])
-def test_round_trip_is_identical(tmp_path, bones):
+def test_round_trip_is_within_the_grid_bound(tmp_path, bones):
     bodies = small_set(bones=bones)
     path = tmp_path / "bodies.npz"
     B.save_bodies(path, bodies)
     back = B.load_bodies(path, faces=bodies.faces)
-    assert back.vertices.dtype == np.float32 and np.array_equal(back.vertices, bodies.vertices)
+    assert back.vertices.dtype == np.float32 and back.vertices.shape == bodies.vertices.shape
+    error = np.abs(back.vertices.astype(np.float64) - bodies.vertices)
+    assert error.max() <= BOUND
+    assert error.max() > B.GRID_STEP / 4  # the grid is 0.1 mm: these values are not on it
     assert np.array_equal(back.faces, bodies.faces) and back.faces.dtype == np.int64
     assert np.array_equal(back.phenotypes, bodies.phenotypes)
     assert back.phenotype_labels == ("height", "weight")
     assert np.array_equal(back.morphological_age, bodies.morphological_age)
     assert back.provenance == {"generator": "test", "seed": 0}
     if bones:
-        assert np.array_equal(back.bone_heads, bodies.bone_heads)
+        assert back.bone_heads.dtype == np.float32
+        assert np.abs(back.bone_heads.astype(np.float64) - bodies.bone_heads).max() <= BOUND
         assert back.bone_labels == ("root", "tip") and back.bone_parents.tolist() == [-1, 0]
     else:
         assert back.bone_heads is None and back.bone_labels == ()
     assert [p.name for p in tmp_path.iterdir()] == ["bodies.npz"]
+
+
+def test_values_on_the_grid_round_trip_exactly(tmp_path):
+    bodies = small_set(n=6)
+    rng = np.random.default_rng(1)
+    grid = rng.integers(-20000, 20000, size=bodies.vertices.shape)  # within +-2 m
+    bodies.vertices = (grid * B.GRID_STEP).astype(np.float32)
+    bodies.bone_heads = bodies.vertices[:, :2].copy()
+    B.save_bodies(tmp_path / "a.npz", bodies)
+    back = B.load_bodies(tmp_path / "a.npz")
+    assert np.array_equal(back.vertices, bodies.vertices)
+    assert np.array_equal(back.bone_heads, bodies.bone_heads)
+    # what a body file reads is on the grid: writing it again changes nothing
+    B.save_bodies(tmp_path / "b.npz", back)
+    assert np.array_equal(B.load_bodies(tmp_path / "b.npz").vertices, back.vertices)
+
+
+def test_file_is_compressed_to_small_integer_codes(tmp_path):
+    bodies = small_set(n=400)
+    B.save_bodies(tmp_path / "bodies.npz", bodies)
+    with np.load(tmp_path / "bodies.npz") as data:
+        assert int(data["format_version"]) == B.FORMAT_VERSION == 2
+        assert "vertices" not in data.files and data["vertices_codes"].dtype == np.int16
+        assert data["vertices_codes"].shape == (400, 3, 8)
+        assert float(data["grid_step"]) == B.GRID_STEP
+    save_version_1(tmp_path / "old.npz", bodies)
+    size, old_size = ((tmp_path / name).stat().st_size for name in ("bodies.npz", "old.npz"))
+    assert size < 0.6 * old_size, (size, old_size)  # random offsets: about int16's half
+
+
+def test_far_coordinates_take_wider_codes_or_are_refused(tmp_path):
+    bodies = small_set(n=3)
+    bodies.vertices[0] += 10.0  # 100,000 steps from the mean: beyond int16
+    B.save_bodies(tmp_path / "wide.npz", bodies)
+    with np.load(tmp_path / "wide.npz") as data:
+        assert data["vertices_codes"].dtype == np.int32
+    back = B.load_bodies(tmp_path / "wide.npz")
+    assert np.abs(back.vertices.astype(np.float64) - bodies.vertices).max() <= 1e-6 + BOUND
+    bodies.vertices[1, 0, 0] = 2e5
+    one_line_error(lambda: B.save_bodies(tmp_path / "far.npz", bodies), "within ±100000 m")
+    assert not (tmp_path / "far.npz").exists()
+
+
+@pytest.mark.parametrize("bones", [True, False])
+def test_version_1_files_still_read_exactly(tmp_path, bones):
+    bodies = small_set(bones=bones)
+    path = tmp_path / "old.npz"
+    save_version_1(path, bodies)
+    back = B.load_bodies(path, faces=bodies.faces)
+    assert back.vertices.dtype == np.float32 and np.array_equal(back.vertices, bodies.vertices)
+    assert np.array_equal(back.phenotypes, bodies.phenotypes)
+    if bones:
+        assert np.array_equal(back.bone_heads, bodies.bone_heads)
+    else:
+        assert back.bone_heads is None
+
+
+@pytest.mark.parametrize(
+    "changes, needle",
+    [
+        ({"vertices": None}, "lacks vertices"),
+        ({"bone_heads": None}, "lacks bone_heads"),
+        ({"vertices": np.zeros((4, 8, 3), np.int32)}, "vertices has dtype int32"),
+        ({"vertices": np.full((4, 8, 3), np.nan, np.float32)}, "vertices hold NaN"),
+    ],
+)
+def test_bad_version_1_files_are_rejected_in_one_line(tmp_path, changes, needle):
+    path = tmp_path / "old.npz"
+    save_version_1(path, small_set())
+    rewrite(path, **changes)
+    one_line_error(lambda: B.load_bodies(path), str(path), needle)
 
 
 def test_subset_and_mean_shape():
@@ -106,17 +207,27 @@ def test_other_topology_is_rejected(tmp_path):
 @pytest.mark.parametrize(
     "changes, needle",
     [
-        ({"vertices": None}, "lacks vertices"),
+        ({"vertices_codes": None}, "lacks vertices_codes"),
+        ({"grid_step": None}, "lacks grid_step"),
         ({"provenance": None, "faces": None}, "lacks faces, provenance"),
         ({"bone_labels": None}, "lacks bone_labels"),
-        ({"format_version": np.array(2)}, "format version 2"),
+        ({"bone_heads_origin": None}, "lacks bone_heads_origin"),
+        (
+            {"format_version": np.array(3)},
+            "format version 3; this shapemetric reads versions 1 and 2",
+        ),
+        ({"format_version": np.array("two")}, "format version -1"),
         ({"kind": np.array("something else")}, "not 'shapemetric.bodies'"),
         ({"kind": None}, "no 'kind' entry"),
-        ({"vertices": np.full((4, 8, 3), np.nan, np.float32)}, "vertices hold NaN"),
+        ({"grid_step": np.array(np.nan)}, "grid_step must be one positive number"),
+        ({"grid_step": np.array(0.0)}, "grid_step must be one positive number"),
+        ({"grid_step": np.array([1e-4, 1e-4])}, "grid_step must be one positive number"),
         ({"phenotypes": np.full((4, 2), np.inf, np.float32)}, "phenotypes hold NaN or inf"),
-        ({"vertices": np.zeros((4, 8, 3), np.int32)}, "vertices has dtype int32"),
+        ({"vertices_codes": np.zeros((4, 3, 8), np.float32)}, "vertices_codes has dtype float32"),
+        ({"vertices_origin": np.zeros((8, 2), np.int32)}, "vertices_origin must be (K, 3)"),
+        ({"vertices_codes": np.zeros((4, 8, 3), np.int16)}, "vertices_codes must be (n, 3, 8)"),
+        ({"bone_heads_codes": np.zeros((3, 3, 2), np.int16)}, "bone_heads must be (4, 2, 3)"),
         ({"faces": np.zeros((12, 3), np.float32)}, "faces has dtype float32"),
-        ({"vertices": np.zeros((4, 8), np.float32)}, "vertices must be"),
         ({"phenotypes": np.zeros((3, 2), np.float32)}, "phenotypes must be (4, 2)"),
         ({"faces": np.full((12, 3), 9, np.int32)}, "face indices must lie in [0, 8)"),
         ({"morphological_age": np.zeros(5, np.float32)}, "morphological_age must be (4,)"),
@@ -154,7 +265,7 @@ def test_failed_save_leaves_nothing_behind(tmp_path, monkeypatch):
     def failing_savez(*args, **kwargs):
         raise OSError("disk full")
 
-    monkeypatch.setattr(np, "savez", failing_savez)
+    monkeypatch.setattr(np, "savez_compressed", failing_savez)
     with pytest.raises(OSError, match="disk full"):
         B.save_bodies(target, small_set())
     assert [p.name for p in tmp_path.iterdir()] == ["bodies.npz"]
@@ -210,7 +321,8 @@ def test_anny_sampling_is_realistic_and_deterministic(tmp_path):
     eye = a.bone_heads[:, a.bone_labels.index("eye.L"), 1]
     assert np.all(left > 0.2) and np.all(eye < a.bone_heads[:, 0, 1])
     B.save_bodies(tmp_path / "a.npz", a)
-    assert np.array_equal(B.load_bodies(tmp_path / "a.npz", faces=a.faces).vertices, a.vertices)
+    back = B.load_bodies(tmp_path / "a.npz", faces=a.faces)
+    assert np.abs(back.vertices.astype(np.float64) - a.vertices).max() <= BOUND
 
 
 def test_missing_anny_names_the_extra(monkeypatch):
@@ -219,3 +331,21 @@ def test_missing_anny_names_the_extra(monkeypatch):
     monkeypatch.setitem(sys.modules, "anny", None)  # import anny now raises ImportError
     with pytest.raises(ImportError, match=r"pip install 'shapemetric\[human\]'"):
         B.sample_bodies(2)
+
+
+def test_cli_reports_the_file_size(tmp_path, monkeypatch, capsys):
+    import json
+
+    from shapemetric.cli import main
+
+    monkeypatch.setattr(B, "sample_bodies", lambda n, seed=0, progress=False: small_set(n, seed))
+    out = tmp_path / "bodies.npz"
+    args = ["human", "bodies", "--n", "5", "--seed", "2", "-o", str(out)]
+    assert main([*args, "--json"]) == 0
+    summary = json.loads(capsys.readouterr().out)
+    assert summary["bytes"] == out.stat().st_size > 0 and summary["bodies"] == 5
+    assert summary["grid_step_m"] == B.GRID_STEP
+    assert len(B.load_bodies(out)) == 5
+    assert main(args) == 0
+    err = capsys.readouterr().err
+    assert f"{out}: {out.stat().st_size / 1e6:.3g} MB, coordinates within 0.05 mm" in err, err

@@ -196,11 +196,12 @@ def configure(verb: str, p) -> None:
 
 
 def run_bodies(args) -> int:
-    from shapemetric.human.bodies import sample_bodies, save_bodies
+    from shapemetric.human.bodies import GRID_STEP, sample_bodies, save_bodies
 
     out = common.output(args.output, ".npz", "-o", [])
     bodies = sample_bodies(args.n, seed=args.seed, progress=common.progress(args))
     save_bodies(out, bodies)
+    size = out.stat().st_size
     if args.json:
         common.emit(
             json.dumps(
@@ -209,10 +210,16 @@ def run_bodies(args) -> int:
                     "bodies": len(bodies),
                     "n_vertices": int(bodies.n_vertices),
                     "seed": args.seed,
+                    "bytes": size,
+                    "grid_step_m": GRID_STEP,
                 }
             )
         )
-    common.note(args, f"wrote {len(bodies)} bodies ({bodies.n_vertices} vertices each) to {out}")
+    common.note(
+        args,
+        f"wrote {len(bodies)} bodies ({bodies.n_vertices} vertices each) to {out}: "
+        f"{size / 1e6:.3g} MB, coordinates within {GRID_STEP / 2 * 1e3:g} mm",
+    )
     return 0
 
 

@@ -28,7 +28,23 @@ from shapemetric.files import atomic_path, read_npz
 from shapemetric.progress import progress_bar
 
 FORMAT_KIND = "shapemetric.bodies"
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2
+READABLE_VERSIONS = (1, 2)
+"""Version 1 stored float32 coordinates uncompressed; version 2 stores them on `GRID_STEP`."""
+
+GRID_STEP = 1e-4
+"""Metres between the grid points a body file stores coordinates on (0.1 mm).
+
+Each vertex and bone-head coordinate is written as its nearest grid point, so it reads back
+within ``GRID_STEP / 2`` (0.05 mm) of the written value, plus float32 rounding (under
+0.0001 mm for coordinates within a few metres); a value on the grid reads back exactly."""
+
+MAX_COORDINATE = 1e5
+"""Largest coordinate magnitude (metres) a body file can store on `GRID_STEP` (int32 codes)."""
+
+_DECODE_CHUNK = 256
+"""Bodies encoded or decoded at a time (bounds the float64 working memory)."""
+
 PIP_LINE = "pip install 'shapemetric[human]'"
 
 UP_AXIS = 2
@@ -44,14 +60,21 @@ ANNY_TOPOLOGY = "anny"
 _REQUIRED = (
     "kind",
     "format_version",
-    "vertices",
     "faces",
     "phenotypes",
     "phenotype_labels",
     "morphological_age",
     "provenance",
 )
-_BONES = ("bone_heads", "bone_labels", "bone_parents")
+_BONES = ("bone_labels", "bone_parents")
+_STORED = {
+    1: {"vertices": ("vertices",), "bone_heads": ("bone_heads",)},
+    2: {
+        "vertices": ("grid_step", "vertices_origin", "vertices_codes"),
+        "bone_heads": ("bone_heads_origin", "bone_heads_codes"),
+    },
+}
+"""The entries that hold the vertices and the bone heads, by format version."""
 
 
 @dataclass(eq=False)
@@ -161,32 +184,92 @@ def _check(b: BodySet, where: str) -> None:
 
 
 def save_bodies(path: str | os.PathLike[str], bodies: BodySet) -> None:
-    """Write ``bodies`` as an uncompressed ``.npz`` file, atomically (temporary file, rename).
+    """Write ``bodies`` as a compressed ``.npz`` file, atomically (temporary file, rename).
 
-    The file holds ``kind`` and ``format_version`` so that `load_bodies` can reject others.
+    Vertex and bone-head coordinates are stored on a grid of `GRID_STEP` (0.1 mm): each reads
+    back within 0.05 mm (plus float32 rounding); a 4,000-body anny set takes 122 MB
+    instead of 658 MB as float32. The file holds ``kind`` and ``format_version`` so that
+    `load_bodies` can reject others.
+
+    Raises
+    ------
+    InvalidInputError
+        inconsistent or non-finite arrays, a coordinate beyond `MAX_COORDINATE` metres, or a
+        folder that does not exist.
     """
     _check(bodies, str(path))
     arrays = dict(
         kind=np.array(FORMAT_KIND),
         format_version=np.array(FORMAT_VERSION),
-        vertices=bodies.vertices,
+        grid_step=np.array(GRID_STEP),
         faces=bodies.faces.astype(np.int32),
         phenotypes=bodies.phenotypes,
         phenotype_labels=np.array(bodies.phenotype_labels, dtype=str),
         morphological_age=bodies.morphological_age,
         provenance=np.array(json.dumps(bodies.provenance, sort_keys=True)),
     )
+    origin, codes = _encode(bodies.vertices, f"{path}: vertices")
+    arrays.update(vertices_origin=origin, vertices_codes=codes)
     if bodies.bone_heads is not None:
+        origin, codes = _encode(bodies.bone_heads, f"{path}: bone_heads")
         arrays.update(
-            bone_heads=bodies.bone_heads,
+            bone_heads_origin=origin,
+            bone_heads_codes=codes,
             bone_labels=np.array(bodies.bone_labels, dtype=str),
             bone_parents=bodies.bone_parents,
         )
     try:
         with atomic_path(path) as temporary, open(temporary, "wb") as fh:
-            np.savez(fh, **arrays)
+            np.savez_compressed(fh, **arrays)
     except FileNotFoundError as exc:
         raise InvalidInputError(str(exc).splitlines()[0]) from None
+
+
+def _encode(points: np.ndarray, where: str) -> tuple[np.ndarray, np.ndarray]:
+    """(n, K, 3) coordinates as grid codes: ``origin`` (K, 3) int32 and ``codes`` (n, 3, K).
+
+    A coordinate's grid point is ``rint(x / GRID_STEP)``; ``origin`` is the grid point of the
+    mean over the n bodies and ``codes`` the offsets from it (int16 when they fit, else int32),
+    axis-major, so that zlib finds the small, smooth offsets of similar bodies.
+    """
+    largest = float(np.abs(points).max())
+    if largest > MAX_COORDINATE:
+        raise InvalidInputError(
+            f"{where} reach {largest:.3g} m; a body file stores coordinates within "
+            f"±{MAX_COORDINATE:g} m"
+        )
+    origin = np.rint(points.mean(axis=0, dtype=np.float64) / GRID_STEP).astype(np.int32)
+    # rint(x / step) is monotonic in x: the extreme coordinates give the extreme codes
+    low = np.rint(points.min(axis=0).astype(np.float64) / GRID_STEP) - origin
+    high = np.rint(points.max(axis=0).astype(np.float64) / GRID_STEP) - origin
+    small = np.iinfo(np.int16)
+    dtype = np.int16 if low.min() >= small.min and high.max() <= small.max else np.int32
+    codes = np.empty((points.shape[0], 3, points.shape[1]), dtype=dtype)
+    for start in range(0, len(points), _DECODE_CHUNK):
+        chunk = points[start : start + _DECODE_CHUNK].astype(np.float64)
+        grid = np.rint(chunk / GRID_STEP) - origin
+        codes[start : start + _DECODE_CHUNK] = grid.transpose(0, 2, 1)
+    return origin, codes
+
+
+def _decode(path: Path, name: str, arrays: dict, step: float) -> np.ndarray:
+    """The (n, K, 3) float32 coordinates of entry ``name`` of a version-2 body file."""
+    origin, codes = arrays[f"{name}_origin"], arrays[f"{name}_codes"]
+    for key, a in ((f"{name}_origin", origin), (f"{name}_codes", codes)):
+        if a.dtype.kind not in "iu":
+            raise InvalidInputError(f"{path}: {key} has dtype {a.dtype}, not integers")
+    if origin.ndim != 2 or origin.shape[1] != 3:
+        raise InvalidInputError(f"{path}: {name}_origin must be (K, 3), got {origin.shape}")
+    if codes.ndim != 3 or codes.shape[1:] != (3, origin.shape[0]):
+        raise InvalidInputError(
+            f"{path}: {name}_codes must be (n, 3, {origin.shape[0]}), got {codes.shape}"
+        )
+    points = np.empty((codes.shape[0], codes.shape[2], 3), dtype=np.float32)
+    base = origin.T.astype(np.int64)
+    for start in range(0, len(codes), _DECODE_CHUNK):
+        grid = codes[start : start + _DECODE_CHUNK].astype(np.int64) + base
+        points[start : start + _DECODE_CHUNK] = (grid * step).transpose(0, 2, 1)
+    return points
 
 
 def load_bodies(
@@ -194,10 +277,11 @@ def load_bodies(
     faces: np.ndarray | None = None,
     n_vertices: int | None = None,
 ) -> BodySet:
-    """Read a body file written by `save_bodies`, checking it thoroughly.
+    """Read a body file written by `save_bodies` (this version or version 1), checking it.
 
-    ``faces`` ((F, 3) ints) and ``n_vertices``, when given, are the topology a model expects;
-    a file on another topology is rejected.
+    Coordinates come back as float32 metres whatever the version. ``faces`` ((F, 3) ints)
+    and ``n_vertices``, when given, are the topology a model expects; a file on another
+    topology is rejected.
 
     Raises
     ------
@@ -219,17 +303,27 @@ def load_bodies(
         version = int(arrays.get("format_version", -1))
     except (TypeError, ValueError):
         version = -1
-    if version != FORMAT_VERSION:
+    if version not in READABLE_VERSIONS:
+        readable = " and ".join(str(v) for v in READABLE_VERSIONS)
         raise InvalidInputError(
             f"{path}: body file format version {version}; this shapemetric reads "
-            f"version {FORMAT_VERSION}"
+            f"versions {readable}"
         )
-    missing = [k for k in _REQUIRED if k not in arrays]
-    present_bones = [k for k in _BONES if k in arrays]
-    if present_bones and len(present_bones) != len(_BONES):
-        missing += [k for k in _BONES if k not in arrays]
+    stored = _STORED[version]
+    missing = [k for k in _REQUIRED + stored["vertices"] if k not in arrays]
+    bones = _BONES + stored["bone_heads"]
+    present_bones = [k for k in bones if k in arrays]
+    if present_bones and len(present_bones) != len(bones):
+        missing += [k for k in bones if k not in arrays]
     if missing:
         raise InvalidInputError(f"{path}: body file lacks {', '.join(missing)}")
+    if version >= 2:
+        step = arrays["grid_step"]
+        if step.shape != () or step.dtype.kind != "f" or not 0 < float(step) < np.inf:
+            raise InvalidInputError(f"{path}: grid_step must be one positive number of metres")
+        arrays["vertices"] = _decode(path, "vertices", arrays, float(step))
+        if present_bones:
+            arrays["bone_heads"] = _decode(path, "bone_heads", arrays, float(step))
     kinds = dict(
         vertices="f",
         phenotypes="f",
