@@ -44,6 +44,10 @@ farthest-point order and half as many target vertices (``embedding.spread_sample
    carries it to every vertex, followed by ``FULL_ROUNDS`` ZoomOut steps on all vertices
    (none above ``functional_maps.EXACT_PAIRS`` vertex pairs, where one carrying step is
    already the largest cost).
+   With both surfaces, a second final map comes from one descriptor map of size 35 refined
+   by ZoomOut from its own size (``descriptor_map``: at the small sizes above, a body's front
+   and back look alike); it replaces the first when it keeps the orientation and carries the
+   descriptors better (``descriptor_map.disagreement``).
 6. **Second embeddings** (when given): the final map is refined in the stacked space of both
    pairs of embeddings (``joint.joint_refine``), as the thesis adds its saliency-induced
    embeddings to the spectral ones (§4.4.5).
@@ -69,6 +73,12 @@ import numpy as np
 
 from shapemetric import cores
 from shapemetric.errors import InvalidInputError
+from shapemetric.matching.descriptor_map import (
+    DESCRIPTOR_MAP_STEP,
+    descriptor_map,
+    disagreement,
+    shape_operators,
+)
 from shapemetric.matching.embedding import Embedding, spread_sample
 from shapemetric.matching.functional_maps import (
     DEFAULT_COMMUTATIVITY,
@@ -527,11 +537,14 @@ def _match_details(
                 f"the shapes have {fs.shape[1]} and {ft.shape[1]} descriptors; they should pair"
             )
     # each shape's own parts, the two shapes at once on two cores when the caller allows them
-    (order_s, fs, source_ops), (order_t, ft, target_ops) = cores.both(
-        lambda: _shape_parts(source_input, source, source_surface, fs, use_wks, big),
-        lambda: _shape_parts(target_input, target, target_surface, ft, use_wks, big),
+    (order_s, fs, source_ops, source_map_ops), (order_t, ft, target_ops, target_map_ops) = (
+        cores.both(
+            lambda: _shape_parts(source_input, source, source_surface, fs, use_wks, big),
+            lambda: _shape_parts(target_input, target, target_surface, ft, use_wks, big),
+        )
     )
     operators = None if source_ops is None else (source_ops, target_ops)
+    map_operators = None if source_map_ops is None else (source_map_ops, target_map_ops)
     columns, rows = order_s[:samples], order_t[: max(samples // 2, 1)]
     if len(rows) < 4 * k_orient:  # too few samples to fit C: use every vertex
         columns, rows = np.arange(source.n), np.arange(target.n)
@@ -582,23 +595,59 @@ def _match_details(
     agreement = (
         None if source_surface is None else _agreement(final, source_surface, target_surface)
     )
+    if map_operators is not None and verdict != "not tested":
+        started = time.perf_counter()
+        final, agreement = _descriptor_route(
+            stages,
+            fs,
+            ft,
+            map_operators,
+            commutativity,
+            final,
+            agreement,
+            source_surface,
+            target_surface,
+        )
+        candidates += 1
+        seconds["descriptor map"] = time.perf_counter() - started
     return Correspondence(final, verdict, agreement, candidates, seconds)
+
+
+def _descriptor_route(
+    stages, fs, ft, operators, commutativity, final, agreement, source_surface, target_surface
+):
+    """(map, agreement): the final map, or the descriptor map's (module notes, step 5) when it
+    keeps the orientation and carries the descriptors better."""
+    source, target = stages.source, stages.target
+    rows, columns = stages.wide
+    k, sampled = descriptor_map(source, target, fs, ft, operators, commutativity, rows, columns)
+    other = stages.completed_wide(sampled, k, DESCRIPTOR_MAP_STEP)
+    if np.array_equal(other, final):
+        return final, agreement
+    other_agreement = _agreement(other, source_surface, target_surface)
+    if other_agreement > KEEPS_ORIENTATION and disagreement(
+        other, fs, ft, target.mass
+    ) < disagreement(final, fs, ft, target.mass):
+        return other, other_agreement
+    return final, agreement
 
 
 def _shape_parts(embedding, unit, shape, descriptors, use_wks, big):
     """One shape's own parts of the matcher: (its first ``big`` vertices in spread order,
-    its descriptors, or None, and its orientation operators, or None without a surface or
-    descriptors). ``unit``: the embedding at unit area; ``use_wks``: descriptors are the
+    its descriptors, or None, its orientation operators and its descriptor map's operators
+    (``descriptor_map.shape_operators``), both None without a surface or descriptors).
+    ``unit``: the embedding at unit area; ``use_wks``: descriptors are the
     ``wave_kernel_signature`` of ``embedding``."""
     order = spread_sample(_spread_points(unit, shape), big)
     if use_wks:
         descriptors = wave_kernel_signature(embedding)
-    operators = None
+    operators = map_operators = None
     if descriptors is not None and shape is not None:
         chosen = _sample(descriptors.shape[1], ORIENTED_DESCRIPTORS)  # evenly spaced columns
         size = max(ORIENTED_SIZES)
         operators = orientation_operators(shape, unit.basis[:, :size], descriptors[:, chosen])
-    return order, descriptors, operators
+        map_operators = shape_operators(unit, shape, descriptors)
+    return order, descriptors, operators, map_operators
 
 
 def _hypotheses(source, target, initial_map, fs, ft, operators, sign_search, k_select, comm):
@@ -764,7 +813,14 @@ class _Stages:
         k = self.k_orient
         C = _fit(source, target, sampled, self.rows, k)
         wide = nearest_rows(source, C, target.basis[rows, :k], columns)[1]
-        wide = _zoomout(source, target, wide, k + self.step, self.k_final, self.step, rows, columns)
+        return self.completed_wide(wide, k + self.step, self.step)
+
+    def completed_wide(self, wide: np.ndarray, k_start: int, step: int) -> np.ndarray:
+        """(n_target,) map: a map of the wider sample's rows, ZoomOut from ``k_start`` to
+        ``k_final`` there (by ``step``), then carried to every vertex as ``complete`` does."""
+        source, target = self.source, self.target
+        rows, columns = self.wide
+        wide = _zoomout(source, target, wide, k_start, self.k_final, step, rows, columns)
         p2p = map_from_functional(source, target, _fit(source, target, wide, rows, self.k_final))
         rounds = FULL_ROUNDS if source.n * target.n <= EXACT_PAIRS else 0  # large: too costly
         for _ in range(rounds):

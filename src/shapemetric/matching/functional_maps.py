@@ -10,6 +10,7 @@ from __future__ import annotations
 from contextlib import nullcontext
 
 import numpy as np
+import scipy.linalg
 
 from shapemetric import cores
 from shapemetric.matching.embedding import Embedding
@@ -29,6 +30,10 @@ LARGE_SEARCH = 5 * 10**8
 DEFAULT_COMMUTATIVITY = 1e-1
 #: weight of the orientation term (dimensionless, see ``functional_map``)
 DEFAULT_ORIENTATION = 1.0
+#: descriptors per block of ``multiplication_operators`` (n x 10 k floats at a time)
+PRODUCT_BLOCK = 10
+#: weight of the descriptors' commutativity term (dimensionless, see ``functional_map``)
+DEFAULT_PRESERVATION = 1.0
 
 
 def functional_map(
@@ -40,6 +45,8 @@ def functional_map(
     commutativity: float = DEFAULT_COMMUTATIVITY,
     operators: tuple[np.ndarray, np.ndarray] | None = None,
     orientation: float = DEFAULT_ORIENTATION,
+    products: tuple[np.ndarray, np.ndarray] | None = None,
+    preservation: float = DEFAULT_PRESERVATION,
 ) -> np.ndarray:
     """(k, k) map of source coefficients to target coefficients from paired descriptors.
 
@@ -51,8 +58,10 @@ def functional_map(
     With ``operators`` (the source's and the target's ``(p, k, k)``
     ``orientation.orientation_operators``), the term ``v sum_f ||C O_s,f - O_t,f C||^2`` is
     added, which only a map that keeps the orientation makes small (Ren et al. 2018), with
-    ``v = orientation * trace(A A^T) / sum_f ||O_s,f||^2``; the k^2 unknowns are then solved
-    together.
+    ``v = orientation * trace(A A^T) / sum_f ||O_s,f||^2``. With ``products`` (the shapes'
+    ``multiplication_operators``), the same term for them with weight ``preservation``: a
+    map that carries each descriptor to its pair commutes with multiplying by it (Nogneng and
+    Ovsjanikov 2017). With either, the k^2 unknowns are solved together.
     """
     a = source.truncated(k).project(source_descriptors)  # (k, p)
     b = target.truncated(k).project(target_descriptors)
@@ -64,31 +73,59 @@ def functional_map(
     gram = a @ a.T
     weight = commutativity * np.trace(gram) / k
     rhs = b @ a.T  # row i: A b_i
-    if operators is None:
+    terms = [(o, w) for o, w in ((operators, orientation), (products, preservation)) if o]
+    if not terms:
         C = np.empty((k, k))
         for i in range(k):
             C[i] = np.linalg.lstsq(gram + weight * np.diag(penalty[i]), rhs[i], rcond=None)[0]
         return C
+    normal = np.kron(np.eye(k), gram) + weight * np.diag(penalty.ravel())
+    for pair, strength in terms:
+        normal += _commutator_normal(pair, k, strength * np.trace(gram))
+    try:  # symmetric positive definite but for degenerate descriptors: Cholesky, 20x lstsq
+        factor = scipy.linalg.cho_factor(normal)
+        return scipy.linalg.cho_solve(factor, rhs.ravel()).reshape(k, k)
+    except np.linalg.LinAlgError:
+        return np.linalg.lstsq(normal, rhs.ravel(), rcond=None)[0].reshape(k, k)
+
+
+def _commutator_normal(pair, k: int, scale: float) -> np.ndarray:
+    """(k^2, k^2) normal matrix of ``v sum_f ||C O_s,f - O_t,f C||^2`` over vec(C) (row
+    major), ``v = scale / sum_f ||O_s,f||^2``; ``pair``: the (p, >=k, >=k) operators."""
     # vec(C) row-major, x[i * k + j] = C_ij: vec(C A) = (I kron A^T) x, and the commutator
     # x -> vec(C O_s - O_t C) is M = I kron S - T kron I (S = O_s^T, T = O_t), so that
     # M^T M = I kron S^T S + T^T T kron I - (K + K^T), K = T kron S^T
-    source_ops, target_ops = (np.asarray(o, dtype=np.float64)[:, :k, :k] for o in operators)
+    source_ops, target_ops = (np.asarray(o, dtype=np.float64)[:, :k, :k] for o in pair)
+    total = float(np.sum(source_ops**2))
+    if total <= 0:
+        return np.zeros((k * k, k * k))
     eye = np.eye(k)
-    normal = np.kron(eye, gram) + weight * np.diag(penalty.ravel())
-    scale = float(np.sum(source_ops**2))
-    strength = orientation * np.trace(gram) / scale if scale > 0 else 0.0
     s_ops = source_ops.transpose(0, 2, 1)
     p = len(source_ops)
     # sum over descriptors of T kron S^T: [(i, j), (m, l)] = sum_f T[i, m] S[l, j]
     cross = (target_ops.reshape(p, k * k).T @ s_ops.reshape(p, k * k)).reshape(k, k, k, k)
     cross = cross.transpose(0, 3, 1, 2).reshape(k * k, k * k)
-    normal += strength * (
+    return (scale / total) * (
         np.kron(eye, np.einsum("fml,fmj->lj", s_ops, s_ops))
         + np.kron(np.einsum("fmi,fml->il", target_ops, target_ops), eye)
         - cross
         - cross.T
     )
-    return np.linalg.lstsq(normal, rhs.ravel(), rcond=None)[0].reshape(k, k)
+
+
+def multiplication_operators(embedding: Embedding, descriptors: np.ndarray, k: int):
+    """(p, k, k) each descriptor's multiplication operator in the first ``k`` functions:
+    entry ``[f, i, j] = sum_v mass_v phi_i(v) f(v) phi_j(v)`` (Nogneng and Ovsjanikov 2017).
+    A map that carries descriptor ``f`` to its pair commutes with the two operators."""
+    basis = embedding.basis[:, :k]
+    weighted = basis * embedding.mass[:, None]
+    descriptors = np.asarray(descriptors, dtype=np.float64)
+    out = np.empty((descriptors.shape[1], k, k))
+    for start in range(0, descriptors.shape[1], PRODUCT_BLOCK):  # one product a block
+        f = descriptors[:, start : start + PRODUCT_BLOCK]
+        scaled = (weighted[:, None, :] * f[:, :, None]).reshape(len(basis), -1)  # (n, q k)
+        out[start : start + f.shape[1]] = (scaled.T @ basis).reshape(f.shape[1], k, k)
+    return out
 
 
 def _brute(points: np.ndarray, queries: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
