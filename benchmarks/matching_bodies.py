@@ -31,9 +31,42 @@ way. The protocol was fixed, and written here, before any result was seen:
   closer to the mirror truth; the mirror-aware error keeps the better truth, pair by pair.
 * **Partial variant.** The same 12 pairs, the target with its left hand cut off before the
   decimation: every anny vertex whose largest skinning weight is on a bone below the left
-  wrist (the hand and fingers, ``PARTIAL_BONE`` and its descendants) is removed with its
-  faces. The target is the partial side; each of its vertices has a source vertex, so the
+  wrist (the hand and fingers, ``LIMB_CUTS["partial"]`` and its descendants) is removed
+  with its faces. The target is the partial side; each of its vertices has a source vertex, so the
   truth covers every target vertex as above.
+* **Strong non-isometry** (four more groups, added later; their protocol, below, was
+  written before any of their results was seen). Each group is its own table and its own
+  rows in the JSON; the whole-body and hand groups above are unchanged (same seed, same
+  bodies, same poses). 12 pairs a group, pose i of the same ``sample_poses(2 * pairs,
+  seed)`` for body i of every group, every side re-meshed and located as above, the truth
+  through anny's topology on the source's rest pose as above.
+
+  - **Leg cut off** (``leg``): the whole-body pairs, the target without its left leg below
+    the hip: every anny vertex whose largest skinning weight is on ``upperleg01.L`` or
+    below it (the thigh, shin, foot and toes).
+  - **Back half missing** (``back``): the whole-body pairs, the target without every
+    vertex behind its frontal plane: the plane y = c of the target's own rest pose, c the
+    area-weighted mean y of its triangles (anny faces -y, ``human.posture.FRONT``; on the
+    template about half the area lies behind it), judged in the rest pose and cut from the
+    posed body.
+  - Every cut (the hand too) removes its vertices with their faces before the decimation,
+    which aims at ``VERTICES`` times the fraction of vertices kept. A cut that leaves more
+    than one connected piece (the back cut may leave slivers) keeps the largest (by
+    vertices), as ``match_meshes`` matches only the largest piece.
+  - **Children against adults** (``children``): the sources of the whole-body pairs
+    (adult bodies 2k, poses 2k) against children: body 2k + 1 of
+    ``sample_bodies(2 * pairs, seed, age_range=CHILD_AGES)`` (anny's WHO-calibrated
+    sampler, morphological age Uniform(3, 10) years, either sex) in pose 2k + 1. anny
+    generates children through its age phenotype, so no stand-in was needed.
+  - **Extremes of build** (``extremes``): 2 * pairs adult bodies built from chosen
+    phenotypes (anny's parameters lie in [0, 1]): for pair k, the source's muscle, weight
+    and height are the bits of k mod 8 (0 or 1, the eight corners in turn) and the
+    target's the opposite ends (1 minus the source's), so corner 0 (least muscle, thinnest,
+    shortest) meets corner 7 (most muscle, heaviest, tallest) and so on; proportions at
+    one end for the source and the other for the target (which end drawn with
+    ``numpy.random.default_rng(seed)``); gender Uniform(0, 1) and morphological age
+    Uniform(18, 80) years (mapped to anny's age by its sampler's mapping), drawn from the
+    same generator, per body. Bodies from anny's forward pass with those phenotypes.
 * **Side checks** (ours only, pair 0): the target with anny's eyes and tongue kept as
   separate pieces (``match_meshes`` must match the body, say so, and still score on the
   body's vertices); the target in centimetres (x100), which must give the same map.
@@ -50,9 +83,10 @@ where the surface bends, so about a quarter of each body's vertices lie on the h
 5 % of its area) and a third on the head, and the per-vertex mean weights those parts far
 more than FAUST's evenly spread points do; the first run's errors of ours sat in the hands.
 
-Generated meshes are cached under ``benchmarks/out/matching-bodies/`` (keyed by seed,
-pairs and vertex count) and rebuilt from the seed when missing. The page also restates
-FAUST's mirror-aware scores from ``docs/results/matching-peers.json`` (not rerun here).
+Generated meshes are cached under ``benchmarks/out/matching-bodies/`` (one file a set of
+bodies, keyed by seed, pairs, vertex count and ``CACHE_TAG``) and rebuilt from the seed
+when missing. The page also restates FAUST's mirror-aware scores from
+``docs/results/matching-peers.json`` (not rerun here).
 """
 
 from __future__ import annotations
@@ -77,6 +111,7 @@ from shapemetric.evaluate.matching import (
     geodesic_errors,
     surface_area,
 )
+from shapemetric.human.bodies import ADULT_AGE_RANGE
 from shapemetric.matching.meshes import match_meshes
 
 PAGE = pages.PAGES["matching-bodies"]
@@ -85,11 +120,21 @@ SEED = 26
 PAIRS = 12
 #: vertices of each re-meshed body, about (FAUST's re-meshed shapes have 5,000)
 VERTICES = 5000
-#: the bone whose subtree (the left hand and fingers) the partial targets lose
-PARTIAL_BONE = "wrist.L"
+#: limb cuts: variant -> the bone whose subtree its targets lose (the left hand and fingers;
+#: the whole left leg below the hip)
+LIMB_CUTS = {"partial": "wrist.L", "leg": "upperleg01.L"}
+#: the children's morphological ages, years (the sources are the adult set's, 18-80)
+CHILD_AGES = (3.0, 10.0)
+#: the adults' morphological ages, years (``sample_bodies``' default, 18-80)
+ADULT_AGES = ADULT_AGE_RANGE
+#: the phenotypes the extremes group puts at opposite ends of their ranges, source and target
+EXTREME_LABELS = ("muscle", "weight", "height")
 #: the centimetre side check's scale
 SCALE = 100.0
-VARIANTS = ("full", "partial")
+#: the groups of pairs, in the page's order
+VARIANTS = ("full", "partial", "leg", "back", "children", "extremes")
+#: part of the cache files' names (bumped when what they hold changes)
+CACHE_TAG = "groups1"
 
 
 @dataclass(frozen=True)
@@ -129,7 +174,7 @@ def _decimate(vertices: np.ndarray, faces: np.ndarray, count: int) -> Mesh:
     return Mesh(np.asarray(points, dtype=np.float64)[used], index[triangles].astype(np.int64))
 
 
-def _hand_vertices(model, bone: str) -> np.ndarray:
+def _limb_vertices(model, bone: str) -> np.ndarray:
     """(V,) bool: vertices whose largest skinning weight is on ``bone`` or below it."""
     labels = list(model.bone_labels)
     parents = np.asarray(model.bone_parents)
@@ -147,27 +192,10 @@ def _hand_vertices(model, bone: str) -> np.ndarray:
     return np.isin(strongest, sorted(below))
 
 
-def build_set(out: Path, pairs: int, seed: int, count: int = VERTICES) -> dict:
-    """The bodies of the protocol (module notes), cached as one ``.npz`` in ``out``."""
-    path = out / f"bodies-seed{seed}-pairs{pairs}-v{count}.npz"
-    if path.is_file():
-        with np.load(path) as data:
-            return {k: data[k] for k in data.files}
-    import torch
-
-    from shapemetric import models
-    from shapemetric.human.bodies import anny_model, sample_bodies
-    from shapemetric.human.export import pose_bodies
-    from shapemetric.human.prior import read_prior
-
-    torch.set_num_threads(1)
-    model = anny_model()
-    n = 2 * pairs
-    bodies = sample_bodies(n, seed=seed, model=model)
-    prior, _ = read_prior(models.bundled(models.DEFAULTS["human"]))
-    posed = pose_bodies(prior, bodies.vertices, prior.sample_poses(n, seed=seed), model=model)
+def _topology(model) -> dict:
+    """anny's body piece (module notes: Surface), its faces, the mirror map and the cuts."""
     template = model.template_vertices.detach().cpu().numpy().astype(np.float64)
-    faces = bodies.faces
+    faces = model.get_triangular_faces().cpu().numpy()
     nv = len(template)
     label = _pieces(faces, nv)
     corners = template[faces]
@@ -176,24 +204,70 @@ def build_set(out: Path, pairs: int, seed: int, count: int = VERTICES) -> dict:
     )
     body_label = np.argmax(np.bincount(label[faces[:, 0]], weights=areas))
     keep = np.flatnonzero(label == body_label)
-    body_faces = _subset(faces, keep, nv)
     other = np.flatnonzero(label != body_label)
-    other_faces = _subset(faces, other, nv)
-    mirror = mirror_map(template[keep])
-    hand = _hand_vertices(model, PARTIAL_BONE)[keep]
-    partial_keep = np.flatnonzero(~hand)
-    partial_faces = _subset(body_faces, partial_keep, len(keep))
-    arrays = {
-        "seed": np.int64(seed),
-        "body_faces": body_faces,
-        "mirror": mirror,
-        "phenotypes": bodies.phenotypes,
-        "phenotype_labels": np.array(bodies.phenotype_labels),
-        "other_faces": other_faces,
+    return {
+        "keep": keep,
+        "other": other,
+        "body_faces": _subset(faces, keep, nv),
+        "other_faces": _subset(faces, other, nv),
+        "mirror": mirror_map(template[keep]),
+        "limbs": {cut: _limb_vertices(model, bone)[keep] for cut, bone in LIMB_CUTS.items()},
     }
-    for i in range(n):
-        original = posed.posed[i][keep].astype(np.float64)
-        rest = bodies.vertices[i][keep].astype(np.float64)
+
+
+def _behind(rest: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """(V,) bool: vertices behind the frontal plane through the rest body's surface centroid
+    (anny faces -y, so behind is y above the area-weighted mean y of its triangles)."""
+    corners = rest[faces]
+    areas = 0.5 * np.linalg.norm(
+        np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0]), axis=1
+    )
+    plane = float(corners.mean(axis=1)[:, 1] @ areas / areas.sum())
+    return rest[:, 1] > plane
+
+
+def _largest_piece(faces: np.ndarray, n: int) -> np.ndarray:
+    """Sorted ids of the vertices of the largest connected piece (by vertex count)."""
+    label = _pieces(faces, n)
+    used = np.unique(faces)
+    biggest = np.argmax(np.bincount(label[used]))
+    return used[label[used] == biggest]
+
+
+def _cut(
+    arrays: dict, prefix: str, i: int, original: np.ndarray, body_faces, removed, count: int
+) -> None:
+    """Target ``i`` without the ``removed`` vertices (the largest piece left), decimated in
+    proportion and located on its uncut original, stored under ``prefix``."""
+    nv = len(original)
+    kept = np.flatnonzero(~removed)
+    faces = _subset(body_faces, kept, nv)
+    piece = kept[_largest_piece(faces, len(kept))]
+    cut = original[piece]
+    cut_faces = _subset(body_faces, piece, nv)
+    mesh = _decimate(cut, cut_faces, int(round(count * len(cut) / nv)))
+    where = locate(mesh.vertices, original, body_faces)
+    arrays.update(
+        {
+            f"{prefix}vertices_{i}": mesh.vertices,
+            f"{prefix}faces_{i}": mesh.faces,
+            f"{prefix}triangles_{i}": where.triangles,
+            f"{prefix}barycentric_{i}": where.barycentric,
+            f"{prefix}gap_{i}": where.distances,
+            f"{prefix}kept_{i}": np.int64(len(cut)),
+        }
+    )
+
+
+def _sides(
+    arrays: dict, indices, rest_bodies, posed_bodies, top: dict, count: int, cuts: bool
+) -> None:
+    """Decimate and locate bodies ``indices`` (rest and posed, anny's whole topology) into
+    ``arrays``; with ``cuts``, the odd (target) ones also lose each cut of the protocol."""
+    keep, other, body_faces = top["keep"], top["other"], top["body_faces"]
+    for i, rest_i, posed_i in zip(indices, rest_bodies, posed_bodies, strict=True):
+        original = posed_i[keep].astype(np.float64)
+        rest = rest_i[keep].astype(np.float64)
         mesh = _decimate(original, body_faces, count)
         found = locate(mesh.vertices, original, body_faces)
         arrays.update(
@@ -205,22 +279,104 @@ def build_set(out: Path, pairs: int, seed: int, count: int = VERTICES) -> dict:
                 f"triangles_{i}": found.triangles,
                 f"barycentric_{i}": found.barycentric,
                 f"gap_{i}": found.distances,
-                f"others_{i}": posed.posed[i][other].astype(np.float64),
+                f"others_{i}": posed_i[other].astype(np.float64),
             }
         )
-        if i % 2 == 1:
-            cut = original[partial_keep]
-            piece = _decimate(cut, partial_faces, int(round(count * len(cut) / len(original))))
-            where = locate(piece.vertices, original, body_faces)
-            arrays.update(
-                {
-                    f"partial_vertices_{i}": piece.vertices,
-                    f"partial_faces_{i}": piece.faces,
-                    f"partial_triangles_{i}": where.triangles,
-                    f"partial_barycentric_{i}": where.barycentric,
-                    f"partial_gap_{i}": where.distances,
-                }
-            )
+        if cuts and i % 2 == 1:
+            for cut, removed in top["limbs"].items():
+                _cut(arrays, f"{cut}_", i, original, body_faces, removed, count)
+            _cut(arrays, "back_", i, original, body_faces, _behind(rest, body_faces), count)
+
+
+def _cached(path: Path) -> dict | None:
+    if not path.is_file():
+        return None
+    with np.load(path) as data:
+        return {k: data[k] for k in data.files}
+
+
+def _setup():
+    import torch
+
+    from shapemetric import models
+    from shapemetric.human.bodies import anny_model
+    from shapemetric.human.prior import read_prior
+
+    torch.set_num_threads(1)
+    prior, _ = read_prior(models.bundled(models.DEFAULTS["human"]))
+    return anny_model(), prior
+
+
+def extreme_phenotypes(pairs: int, seed: int, model) -> dict:
+    """The extremes-of-build phenotypes (module notes), {label: (2 * pairs,) float64}."""
+    import anny
+    import torch
+
+    rng = np.random.default_rng(seed)
+    n = 2 * pairs
+    values = {label: np.zeros(n) for label in model.phenotype_labels}
+    for k in range(pairs):
+        corner = [(k >> bit) & 1 for bit in range(len(EXTREME_LABELS))]
+        for label, end in zip(EXTREME_LABELS, corner, strict=True):
+            values[label][2 * k] = end
+            values[label][2 * k + 1] = 1 - end
+        ends = int(rng.integers(2))
+        values["proportions"][2 * k], values["proportions"][2 * k + 1] = ends, 1 - ends
+    values["gender"] = rng.uniform(0.0, 1.0, n)
+    sampler = anny.shape_distribution.SimpleShapeDistribution(model)
+    years = torch.as_tensor(rng.uniform(*ADULT_AGES, n), dtype=model.dtype)
+    mapping = sampler.morphological_age_mapping
+    values["age"] = mapping.morphological_to_anny_age(years).cpu().numpy()
+    values["morphological_age"] = years.cpu().numpy()
+    return values
+
+
+def build_group(out: Path, group: str, pairs: int, seed: int, count: int = VERTICES) -> dict:
+    """The bodies of one group of the protocol (module notes), cached as one ``.npz`` in
+    ``out``: ``adults`` (both sides, the targets' cuts too, and anny's topology),
+    ``children`` (the targets only, bodies 2k + 1; their sources are the adults') or
+    ``extremes`` (both sides)."""
+    path = out / f"{group}-seed{seed}-pairs{pairs}-v{count}-{CACHE_TAG}.npz"
+    found = _cached(path)
+    if found is not None:
+        return found
+    import torch
+
+    from shapemetric.human.bodies import sample_bodies
+    from shapemetric.human.export import pose_bodies
+
+    model, prior = _setup()
+    n = 2 * pairs
+    poses = prior.sample_poses(n, seed=seed)
+    labels = list(model.phenotype_labels)
+    indices = np.arange(1, n, 2) if group == "children" else np.arange(n)
+    if group == "extremes":
+        values = extreme_phenotypes(pairs, seed, model)
+        kwargs = {k: torch.as_tensor(values[k], dtype=model.dtype) for k in labels}
+        with torch.no_grad():
+            rest = model(phenotype_kwargs=kwargs)["rest_vertices"].cpu().numpy()
+        phenotypes = np.stack([values[k] for k in labels], axis=1)
+        ages = values["morphological_age"]
+    else:
+        ages = CHILD_AGES if group == "children" else ADULT_AGES
+        bodies = sample_bodies(n, seed=seed, age_range=ages, model=model)
+        rest = bodies.vertices[indices]
+        phenotypes = bodies.phenotypes[indices]
+        ages = bodies.morphological_age[indices]
+    posed = pose_bodies(prior, rest, poses[indices], model=model)
+    top = _topology(model)
+    arrays = {
+        "seed": np.int64(seed),
+        "indices": indices,
+        "phenotypes": phenotypes,
+        "phenotype_labels": np.array(labels),
+        "morphological_age": ages,
+    }
+    if group == "adults":
+        arrays.update(
+            {k: top[k] for k in ("body_faces", "mirror", "other_faces")},
+        )
+    _sides(arrays, indices, rest, posed.posed, top, count, cuts=group == "adults")
     out.mkdir(parents=True, exist_ok=True)
     np.savez_compressed(path, **arrays)
     return arrays
@@ -249,21 +405,46 @@ def _height(vertices: np.ndarray) -> float:
     return float(np.ptp(vertices[:, 2]))
 
 
-def run_pairs(data: dict, pairs: int, variant: str) -> dict:
-    """Both methods on every pair of one variant; {method: [per-pair results]}."""
-    faces = data["body_faces"]
+#: variant -> (the group whose bodies are its sources, the group of its targets, the
+#: targets' cut prefix)
+SIDES = {
+    "full": ("adults", "adults", ""),
+    "partial": ("adults", "adults", "partial_"),
+    "leg": ("adults", "adults", "leg_"),
+    "back": ("adults", "adults", "back_"),
+    "children": ("adults", "children", ""),
+    "extremes": ("extremes", "extremes", ""),
+}
+
+
+def _phenotype(data: dict, i: int) -> dict:
+    """Body ``i``'s phenotype parameters and morphological age, from its group's arrays."""
+    row = int(np.flatnonzero(data["indices"] == i)[0]) if "indices" in data else i
+    labels = [str(x) for x in data["phenotype_labels"]]
+    out = {k: float(v) for k, v in zip(labels, data["phenotypes"][row], strict=True)}
+    if "morphological_age" in data:
+        out["morphological_age"] = float(data["morphological_age"][row])
+    return out
+
+
+def run_pairs(groups: dict, pairs: int, variant: str) -> dict:
+    """Both methods on every pair of one variant; {method: [per-pair results]}.
+
+    ``groups`` maps ``adults``, and ``children`` and ``extremes`` where the variant needs
+    them, to their arrays (`build_group`)."""
+    faces = groups["adults"]["body_faces"]
+    mirror_of = groups["adults"]["mirror"]
+    sources, targets, prefix = SIDES[variant]
+    src, tgt = groups[sources], groups[targets]
     results = {name: [] for name in METHODS}
     for k in range(pairs):
         s, t = 2 * k, 2 * k + 1
-        prefix = "partial_" if variant == "partial" else ""
-        source = Mesh(data[f"vertices_{s}"], data[f"faces_{s}"])
-        target = Mesh(data[f"{prefix}vertices_{t}"], data[f"{prefix}faces_{t}"])
-        reference = data[f"rest_{s}"]
-        truth = corresponding_vertices(
-            _located(data, t, prefix), _located(data, s), faces, reference
-        )
+        source = Mesh(src[f"vertices_{s}"], src[f"faces_{s}"])
+        target = Mesh(tgt[f"{prefix}vertices_{t}"], tgt[f"{prefix}faces_{t}"])
+        reference = src[f"rest_{s}"]
+        truth = corresponding_vertices(_located(tgt, t, prefix), _located(src, s), faces, reference)
         mirror = corresponding_vertices(
-            _located(data, t, prefix), _located(data, s), faces, reference, data["mirror"]
+            _located(tgt, t, prefix), _located(src, s), faces, reference, mirror_of
         )
         distances = GeodesicDistances(source.vertices, source.faces, "heat")
         area = surface_area(source.vertices, source.faces)
@@ -272,11 +453,18 @@ def run_pairs(data: dict, pairs: int, variant: str) -> dict:
         about = {
             "source_vertices": len(source.vertices),
             "target_vertices": len(target.vertices),
-            "source_height": _height(data[f"rest_{s}"]),
-            "target_height": _height(data[f"rest_{t}"]),
-            "area_ratio": surface_area(data[f"original_{t}"], faces)
-            / surface_area(data[f"original_{s}"], faces),
+            "source_height": _height(src[f"rest_{s}"]),
+            "target_height": _height(tgt[f"rest_{t}"]),
+            "area_ratio": surface_area(tgt[f"original_{t}"], faces)
+            / surface_area(src[f"original_{s}"], faces),
         }
+        if prefix:
+            about["target_kept_fraction"] = float(
+                tgt[f"{prefix}kept_{t}"] / len(tgt[f"original_{t}"])
+            )
+        if variant in ("children", "extremes"):
+            about["source_phenotype"] = _phenotype(src, s)
+            about["target_phenotype"] = _phenotype(tgt, t)
         for name, method in zip(METHODS, (peers.ours, peers.pyfm), strict=True):
             start = time.perf_counter()
             predicted, extra = method(source, target)
@@ -382,11 +570,23 @@ def _table(block: dict) -> list[str]:
     return lines
 
 
+GROUP_NOTES = {
+    "leg": "The whole-body pairs, the target without its left leg below the hip (every "
+    "vertex whose largest skinning weight is on `upperleg01.L` or below).",
+    "back": "The whole-body pairs, the target without every vertex behind its frontal plane "
+    "(through its rest surface's area-weighted centroid; about half the area).",
+    "children": "The whole-body pairs' adult sources against children (morphological age "
+    "3-10 years, anny's WHO-calibrated sampler), the same poses.",
+    "extremes": "Adults whose muscle, weight and height sit at opposite ends of anny's "
+    "ranges (0 against 1, the eight corners in turn), proportions too; the same poses.",
+}
+
+
 def markdown(report: dict) -> str:
     lines = [
         f"{report['platform']}.",
         "",
-        f"Pairs: {report['pairs_run']} pairs of different anny builds in different poses "
+        f"Pairs: {report['pairs_run']} a group, of different anny builds in different poses "
         f"(seed {report['seed']}), each side re-meshed on its own to about "
         f"{report['vertices']} vertices; first name the source. Protocol, fixed before the "
         "results: the module notes of `benchmarks/matching_bodies.py`. Methods and scores as "
@@ -402,6 +602,10 @@ def markdown(report: dict) -> str:
     titles = {
         "full": "Whole bodies",
         "partial": "Partial targets: the left hand cut off",
+        "leg": "Partial targets: the left leg cut off below the hip",
+        "back": "Partial targets: the back half missing",
+        "children": "Children against adults",
+        "extremes": "Extremes of build",
     }
     for variant in report["variants"]:
         block = report["summary"][variant]
@@ -410,7 +614,10 @@ def markdown(report: dict) -> str:
             a["mean_error"] < b["mean_error"]
             for a, b in zip(rows["ours"], rows["pyFM"], strict=True)
         )
-        lines += ["", f"## {titles[variant]}", "", *_table(block), ""]
+        lines += ["", f"## {titles[variant]}", ""]
+        if variant in GROUP_NOTES:
+            lines += [GROUP_NOTES[variant], ""]
+        lines += [*_table(block), ""]
         lines.append(f"Ours is more accurate on {better} of {len(rows['ours'])} pairs.")
         lines += [
             "",
@@ -469,7 +676,7 @@ def main(argv=None) -> int:
     parser.add_argument(
         "--variants",
         default=",".join(VARIANTS),
-        help=f"comma-separated, of {', '.join(VARIANTS)} (default both)",
+        help=f"comma-separated, of {', '.join(VARIANTS)} (default all)",
     )
     pages.add_arguments(parser)
     args = parser.parse_args(argv)
@@ -485,14 +692,19 @@ def main(argv=None) -> int:
     record = pages.provenance(PAGE, argv)
     load_start = ", ".join(f"{x:.2f}" for x in os.getloadavg())
     started = time.perf_counter()
-    data = build_set(PAGE.out_for(args.results), args.pairs, args.seed)
+    out = PAGE.out_for(args.results)
+    data = build_group(out, "adults", args.pairs, args.seed)
+    groups = {"adults": data}
+    for group in ("children", "extremes"):
+        if any(group in SIDES[v][:2] for v in variants):
+            groups[group] = build_group(out, group, args.pairs, args.seed)
     print(f"bodies ready ({time.perf_counter() - started:.0f} s)", flush=True)
-    gaps = np.concatenate([data[f"gap_{i}"] for i in range(2 * args.pairs)])
-    results = {variant: run_pairs(data, args.pairs, variant) for variant in variants}
+    gaps = np.concatenate([g[k] for g in groups.values() for k in g if k.startswith("gap_")])
+    results = {variant: run_pairs(groups, args.pairs, variant) for variant in variants}
     report = {
         "provenance": record,
-        "dataset": "anny bodies (anny SimpleShapeDistribution, bundled pose prior), "
-        "each re-meshed by quadric decimation",
+        "dataset": "anny bodies (anny SimpleShapeDistribution, adults and children; "
+        "phenotype extremes; bundled pose prior), each re-meshed by quadric decimation",
         "platform": f"{platform.platform()}; Python {platform.python_version()}, numpy "
         f"{np.__version__}",
         "pyfm_version": importlib.metadata.version("pyfmaps"),
