@@ -178,8 +178,9 @@ def markdown(report: dict) -> str:
             if s[name]["trust_auroc"] is not None
         )
         + ". Without its flipped maps ours has a mean error of "
-        f"{100 * s['ours']['mean_error_not_flipped']:.2f} (x100): its failures are maps turned "
-        "around (front to back and left to right at once), which keep the orientation.",
+        f"{100 * s['ours']['mean_error_not_flipped']:.2f} (x100); {s['ours']['flipped_pairs']} "
+        f"of its {s['ours']['failed_pairs']} failed maps are turned around (front to back and "
+        "left to right at once, which keeps the orientation), the others wrong in parts.",
         "",
         f"Load average {report['load_start']} at the start, {report['load_end']} at the end.",
         "",
