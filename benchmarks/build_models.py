@@ -66,6 +66,11 @@ RECIPES = {
         "job": "learned",
         "summary": "The learned unified metric (thesis ch. 4): saliency where people look, and "
         "embeddings for matching; the recommended recipe (learned.recipe.Recipe).",
+        "caveats": "For matching, its embeddings do not earn their cost: beside the spectral ones "
+        "they lower the mean geodesic error on FAUST pairs of held-out people by 4 % (0.0368 "
+        "against 0.0384), and an untrained metric's do as well as they do on the pairs the "
+        "settings were chosen on (0.0281 against 0.0282; docs/results/learned-metric.md). "
+        "`shapemetric match` without `--model` is the recommended route",
         "data": "the training split of the VR gaze set (34 of 42 shapes: fixation times of 32 "
         "people) and FAUST's training people (70 shapes of people 0-6); validation and "
         "held-out shapes are never trained on",
@@ -336,6 +341,7 @@ def _card(name: str, folder: Path, scores: dict, reproduce: dict) -> dict:
         "name": name,
         "job": recipe["job"],
         "summary": recipe["summary"],
+        **({"caveats": recipe["caveats"]} if "caveats" in recipe else {}),
         "data": recipe["data"],
         "licence": recipe["licence"],
         "commands": [c.format(out="MODEL_DIR", work="WORK") for c in recipe["commands"]],
@@ -348,6 +354,8 @@ def _card(name: str, folder: Path, scores: dict, reproduce: dict) -> dict:
 
 def _model_md(card: dict) -> str:
     lines = [f"# {card['name']}", "", card["summary"], ""]
+    if card.get("caveats"):
+        lines += ["## Caveats", "", card["caveats"] + ".", ""]
     lines += ["## Data", "", card["data"] + ".", ""]
     lines += ["## How it was made", "", "From the repository root, with `../shared/data`:", ""]
     lines += ["```", *card["commands"], "```", ""]
