@@ -399,10 +399,28 @@ def build(name: str, existing: Path | None = None) -> Path:
     return target
 
 
+def recard(name: str) -> Path:
+    """Write a shipped model's card again from its recipe's text, keeping its scores and its
+    record (nothing is trained or scored again; the files' digests are taken afresh)."""
+    target = MODELS / name
+    old = json.loads((target / "card.json").read_text())
+    card = _card(name, target, old["scores"], old["reproduce"])
+    (target / "card.json").write_text(json.dumps(card, indent=1) + "\n")
+    (target / "MODEL.md").write_text(_model_md(card))
+    print(f"wrote the card of {target}", file=sys.stderr)
+    return target
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("names", nargs="*", help=f"models: {', '.join(RECIPES)} (default all)")
     parser.add_argument("--from", dest="existing", help="card this already trained model folder")
+    parser.add_argument(
+        "--cards-only",
+        action="store_true",
+        help="write the shipped models' cards again from their recipes' text (no training, no "
+        "scoring)",
+    )
     args = parser.parse_args(argv)
     names = args.names or list(RECIPES)
     unknown = [n for n in names if n not in RECIPES]
@@ -410,6 +428,12 @@ def main(argv=None) -> int:
         parser.error(f"unknown model {unknown[0]!r}; choose from {', '.join(RECIPES)}")
     if args.existing and len(names) != 1:
         parser.error("--from goes with one model name")
+    if args.cards_only:
+        if args.existing:
+            parser.error("--cards-only takes no --from")
+        for name in names:
+            recard(name)
+        return 0
     for name in names:
         build(name, Path(args.existing) if args.existing else None)
     return 0
