@@ -204,3 +204,25 @@ def test_mls_map_equals_the_term_by_term_formula(kind):
     fast = mls_map(v, p, q, kind)
     slow = np.array([_mls_obvious(x, p, q, kind) for x in v])
     assert np.allclose(fast, slow, atol=1e-6)
+
+
+def test_the_quick_resampling_is_opencvs_cubic_and_keeps_unmoved_pixels():
+    """Previews resample cubically: inside the window the moved pixels are OpenCV's cubic
+    remap, the unmoved ones bit-exact; an unknown resampling is refused in one line."""
+    from shapemetric.face.warp import apply_map, remap, warp_map
+
+    rng = np.random.default_rng(4)
+    image = rng.integers(0, 256, (120, 120, 3), dtype=np.uint8)
+    points = _ring(60, 60, 25)
+    warp = warp_map(image.shape[:2], points, points + [0.5, 0.25], "rigid", 8, None)
+    quick = apply_map(image, warp, "cubic")
+    rows, columns = warp.window
+    moved = (warp.map_x != np.arange(columns.start, columns.stop)[None, :]) | (
+        warp.map_y != np.arange(rows.start, rows.stop)[:, None]
+    )
+    cubic = cv2.remap(image, warp.map_x, warp.map_y, cv2.INTER_CUBIC, None, cv2.BORDER_REPLICATE)
+    assert moved.any() and np.array_equal(quick[warp.window][moved], cubic[moved])
+    assert np.array_equal(quick[warp.window][~moved], image[warp.window][~moved])
+    assert not np.array_equal(quick, apply_map(image, warp))  # not the sharp kernel
+    with pytest.raises(InvalidInputError, match="resampling should be one of lanczos, cubic"):
+        remap(image, warp.map_x, warp.map_y, "nearest")

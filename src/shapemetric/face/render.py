@@ -184,6 +184,7 @@ def render_faces(
     *,
     kind: str = "rigid",
     grid: int = 16,
+    resampling: str = "lanczos",
 ) -> Rendered:
     """Reshape every face of one image and warp it once, safely (see the module docstring).
 
@@ -203,6 +204,8 @@ def render_faces(
         MLS variant of the warp.
     grid : int
         Node spacing of the warp's grid, pixels.
+    resampling : {"lanczos", "cubic"}
+        As `warp.remap`: sharp for results, quick for previews.
 
     Returns
     -------
@@ -247,7 +250,9 @@ def render_faces(
         ]
         failed = {i for i, r in enumerate(ratios) if r < wanted}
         if not failed:
-            return Rendered(apply_map(pixels, warp), targets, fractions, reshape_seconds)
+            return Rendered(
+                apply_map(pixels, warp, resampling), targets, fractions, reshape_seconds
+            )
         if any(fractions[i] == 0 for i in failed):  # moved by a neighbour: all of them back off
             failed = set(range(len(fractions)))
         for i in failed:

@@ -233,8 +233,8 @@ class FaceSession:
         The photo is reduced once (area averaging) so that its longer side is at most
         ``side`` pixels; the faces' boxes and landmarks are scaled with it, their target
         metrics are kept (a metric does not change when its face is scaled), and the reduced
-        photo is rendered with the same grid spacing in its own pixels (so fewer nodes).
-        `faces` and `timings` are not changed.
+        photo is rendered with the same grid spacing in its own pixels (so fewer nodes) and
+        resampled by the quick cubic kernel. `faces` and `timings` are not changed.
 
         Parameters
         ----------
@@ -270,6 +270,7 @@ class FaceSession:
             weights,
             kind=kind,
             grid=self.grid,
+            resampling="cubic",  # a fifth of Lanczos' cost; a preview is not looked at 1:1
         )
         return result.pixels
 

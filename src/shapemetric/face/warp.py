@@ -227,15 +227,20 @@ def backward_map(
     return mapped
 
 
-def remap(pixels: np.ndarray, map_x: np.ndarray, map_y: np.ndarray) -> np.ndarray:
-    """Fill an output image from the input at (map_x, map_y) (Lanczos over 8 x 8 pixels,
-    border replicated; `apply_map` then restores the pixels the map does not move).
+def remap(
+    pixels: np.ndarray, map_x: np.ndarray, map_y: np.ndarray, resampling: str = "lanczos"
+) -> np.ndarray:
+    """Fill an output image from the input at (map_x, map_y) (border replicated; `apply_map`
+    then restores the pixels the map does not move).
 
     Parameters
     ----------
     pixels : (H, W, 3) uint8
     map_x, map_y : (H', W') float
         Input pixel coordinates for each output pixel.
+    resampling : {"lanczos", "cubic"}
+        Lanczos over 8 x 8 pixels keeps fine detail at 1:1 (`RESAMPLING`); cubic over 4 x 4
+        costs a fifth as much, for previews that are looked at while a slider moves.
 
     Returns
     -------
@@ -246,9 +251,21 @@ def remap(pixels: np.ndarray, map_x: np.ndarray, map_y: np.ndarray) -> np.ndarra
         np.ascontiguousarray(pixels),
         np.asarray(map_x, dtype=np.float32),
         np.asarray(map_y, dtype=np.float32),
-        interpolation=cv2.INTER_LANCZOS4,
+        interpolation=_interpolation(cv2, resampling),
         borderMode=cv2.BORDER_REPLICATE,
     )
+
+
+#: resampling of a warp: the sharp one for results, the quick one for previews
+RESAMPLING = ("lanczos", "cubic")
+
+
+def _interpolation(cv2, resampling: str) -> int:
+    if resampling not in RESAMPLING:
+        raise InvalidInputError(
+            f"resampling should be one of {', '.join(RESAMPLING)}, got {resampling!r}"
+        )
+    return cv2.INTER_LANCZOS4 if resampling == "lanczos" else cv2.INTER_CUBIC
 
 
 def _fade(t: np.ndarray) -> np.ndarray:
@@ -436,7 +453,7 @@ def warp_map(
     return WarpMap(x0, y0, map_x, map_y)
 
 
-def apply_map(pixels: np.ndarray, warp: WarpMap) -> np.ndarray:
+def apply_map(pixels: np.ndarray, warp: WarpMap, resampling: str = "lanczos") -> np.ndarray:
     """The image warped by a `WarpMap`: a copy, resampled inside the window only.
 
     Parameters
@@ -444,13 +461,15 @@ def apply_map(pixels: np.ndarray, warp: WarpMap) -> np.ndarray:
     pixels : (H, W, 3) uint8
         Not modified.
     warp : WarpMap
+    resampling : {"lanczos", "cubic"}
+        As `remap`.
 
     Returns
     -------
     (H, W, 3) uint8.
     """
     out = np.array(pixels, copy=True)
-    region = remap(pixels, warp.map_x, warp.map_y)
+    region = remap(pixels, warp.map_x, warp.map_y, resampling)
     rows, columns = warp.window
     still = (warp.map_x == np.arange(columns.start, columns.stop, dtype=np.float32)[None, :]) & (
         warp.map_y == np.arange(rows.start, rows.stop, dtype=np.float32)[:, None]
