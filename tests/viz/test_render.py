@@ -116,3 +116,18 @@ def test_view_axes_put_a_long_axis_up_and_look_along_the_thinnest(extent, up, to
     got_up, got_toward = view_axes(box)
     assert np.array_equal(got_up, np.eye(3)[up])
     assert np.array_equal(got_toward, np.sign(toward) * np.eye(3)[abs(toward) - 1])
+
+
+def test_colouring_on_the_default_scale_does_not_import_scipy_stats():
+    """scipy.stats costs about 0.4 s to import; only the rank scale needs it."""
+    import subprocess
+    import sys
+
+    code = (
+        "import sys, numpy as np\n"
+        "from shapemetric.viz.colormap import saliency_colors\n"
+        "saliency_colors(np.arange(10.0))\n"
+        "print('scipy.stats' in sys.modules)\n"
+    )
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert done.stdout.strip() == "False"

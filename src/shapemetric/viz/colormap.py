@@ -32,12 +32,12 @@ def scale_range(values: np.ndarray, scale: str = DEFAULT_SCALE) -> tuple[float, 
 
 def colour_positions(values: np.ndarray, scale: str = DEFAULT_SCALE) -> np.ndarray:
     """(V,) values -> (V,) float64 in [0, 1], by ``scale`` (one of ``COLOUR_SCALES``)."""
-    from scipy.stats import rankdata
-
     if scale not in COLOUR_SCALES:
         raise ValueError(f"colour scale {scale!r}: choose from {', '.join(COLOUR_SCALES)}")
     v = np.asarray(values, dtype=np.float64)
     if scale == "rank":
+        from scipy.stats import rankdata  # about 0.4 s to import: only for this scale
+
         v = rankdata(v) if v.size else v  # ties take their mean rank
     low, high = (
         scale_range(v, scale)
