@@ -7,7 +7,14 @@ Run from the repository root (``make bench`` runs it after the saliency timing):
 The prior is built from the shared 300-W annotations and the photos are the shared Helen
 test photos (both research-only, read from ``../shared/data``, never copied). For each photo:
 one ``FaceSession`` (detect, metric, optimise) and one render (reshape, warp), then
-``--renders`` renders with new weights alone, the cost of moving a slider in the app.
+``--renders`` previews with new weights (``FaceSession.preview``, what the app draws while a
+slider moves) and as many full renders (what a download gets).
+
+Then **as a user runs it**, whole process (Python start, imports, the bundled prior and
+dlib's landmark model loaded, decode, detect, warp, encode): ``shapemetric beautify`` of one
+photo (the bundled astronaut and the first Helen photo, median of ``--repeats`` runs each),
+and of a folder of the first ``--folder`` Helen photos (seconds a photo, the folder's
+default workers).
 Medians over photos go to ``docs/results/face-timing.json`` and ``.md`` (``benchmarks/pages.py``;
 ``--page-only`` re-renders the page from the JSON).
 """
@@ -15,7 +22,11 @@ Medians over photos go to ``docs/results/face-timing.json`` and ``.md`` (``bench
 from __future__ import annotations
 
 import argparse
+import shutil
 import statistics
+import subprocess
+import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -27,6 +38,44 @@ REPO = Path(__file__).resolve().parent.parent
 PAGE = pages.PAGES["face-timing"]
 FACES = REPO / ".." / "shared" / "data" / "faces"
 STEPS = ("detect", "metric", "optimise", "reshape", "warp", "total")
+ASTRONAUT = REPO / "src" / "shapemetric" / "data" / "astronaut.jpg"
+
+
+def _command_seconds(arguments: list[str]) -> float:
+    """Wall seconds of ``shapemetric ARGUMENTS --quiet`` in a new process."""
+    start = time.perf_counter()
+    done = subprocess.run(
+        [sys.executable, "-m", "shapemetric", *arguments, "--quiet"], capture_output=True, text=True
+    )
+    seconds = time.perf_counter() - start
+    if done.returncode != 0:
+        raise SystemExit(f"shapemetric {' '.join(arguments)} failed: {done.stderr.strip()}")
+    return seconds
+
+
+def as_a_user(photos: list[Path], repeats: int, folder_size: int) -> dict:
+    """Whole-process seconds of one photo (median of ``repeats``, each photo) and of a folder."""
+    single = {}
+    with tempfile.TemporaryDirectory() as work:
+        work = Path(work)
+        for photo in (ASTRONAUT, photos[0]):
+            runs = [
+                _command_seconds(["beautify", str(photo), "-o", str(work / "out.jpg")])
+                for _ in range(repeats)
+            ]
+            single[photo.name] = {"median": statistics.median(runs), "runs": runs}
+        folder = work / "photos"
+        folder.mkdir()
+        for photo in photos[:folder_size]:
+            shutil.copy(photo, folder / photo.name)
+        seconds = _command_seconds(["beautify", str(folder), "-o", str(work / "beautified")])
+    n = min(folder_size, len(photos))
+    return {
+        "single": single,
+        "folder_photos": n,
+        "folder_seconds": seconds,
+        "folder_seconds_per_photo": seconds / n,
+    }
 
 
 def _nme(session, truth_path: Path) -> float | None:
@@ -45,6 +94,8 @@ def _nme(session, truth_path: Path) -> float | None:
 
 def markdown(result: dict) -> str:
     """The page's body from the results."""
+    from shapemetric.face.session import PREVIEW_SIDE
+
     rows, steps, medians = result["rows"], result["steps"], result["median_seconds"]
     return "\n".join(
         [
@@ -54,27 +105,59 @@ def markdown(result: dict) -> str:
             f"faces, built in {result['prior_build_seconds']:.1f} s. Medians over photos, "
             "seconds.",
             "",
-            "| " + " | ".join(steps) + " | re-render (slider) |",
-            "|" + "---:|" * (len(steps) + 1),
+            "| " + " | ".join(steps) + " | slider move (preview) | full re-render |",
+            "|" + "---:|" * (len(steps) + 2),
             "| "
             + " | ".join(f"{medians[s]:.3f}" for s in steps)
+            + f" | {result['median_preview_seconds']:.3f}"
             + f" | {result['median_render_seconds']:.3f} |",
             "",
             "Detection is a quick HOG pass at 400 px, and a thorough one at 1000 px when the "
-            "quick one finds no face; the warp includes its fold check. A slider move in the "
-            "app redoes only the reshape and the warp. Decoding and encoding are not counted.",
+            "quick one finds no face; the warp (Lanczos resampling) includes its fold check. A "
+            "slider move in the app redoes only the reshape and the warp, on the photo reduced "
+            f"to {PREVIEW_SIDE} pixels a side (`FaceSession.preview`); the download is a full "
+            "re-render. "
+            "Decoding and encoding are not counted.",
             "",
             f"Landmarks: a face found on {len(rows)} of {len(rows) + len(result['missed'])} "
             f"photos; mean NME (inter-ocular, points 36-45) {result['mean_nme']:.3f} against the "
             "Helen annotations.",
+            *_user_lines(result.get("as_a_user")),
         ]
     )
+
+
+def _user_lines(user: dict | None) -> list[str]:
+    if not user:
+        return []
+    lines = [
+        "",
+        "## As a user runs it",
+        "",
+        "Whole process: Python's start, the imports, the bundled prior and dlib's landmark "
+        "model loaded, decode, detect, warp and encode.",
+        "",
+        "| command | seconds |",
+        "|---|---:|",
+    ]
+    for name, row in user["single"].items():
+        lines.append(
+            f"| `shapemetric beautify {name}` (median of {len(row['runs'])}) | "
+            f"{row['median']:.2f} |"
+        )
+    lines.append(
+        f"| `shapemetric beautify` of a folder of {user['folder_photos']} photos, a photo | "
+        f"{user['folder_seconds_per_photo']:.2f} |"
+    )
+    return lines
 
 
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--photos", type=int, default=20, help="Helen photos to time (20)")
     parser.add_argument("--renders", type=int, default=5, help="re-renders per photo (5)")
+    parser.add_argument("--repeats", type=int, default=5, help="runs of one photo's command (5)")
+    parser.add_argument("--folder", type=int, default=30, help="photos in the folder run (30)")
     pages.add_arguments(parser)
     args = parser.parse_args(argv)
     if args.page_only:
@@ -92,13 +175,13 @@ def main(argv=None) -> int:
     prior = build_prior([read_pts(f) for f in files], source=f"{len(files)} 300-W .pts files")
     prior_seconds = time.perf_counter() - start
 
-    rows, renders, missed = [], [], []
+    rows, renders, previews, missed = [], [], [], []
     rng = np.random.default_rng(0)
     for path in sorted((FACES / "helen_test").glob("*.jpg"))[: args.photos]:
         photo = read_image(path)
         try:
             session = FaceSession(photo, prior)
-        except ValueError:
+        except ValueError:  # no face found
             missed.append(path.name)
             continue
         session.render({})
@@ -114,9 +197,14 @@ def main(argv=None) -> int:
         for _ in range(args.renders):
             weights = {"all": float(rng.uniform(0.3, 1.0))}
             tick = time.perf_counter()
+            session.preview(weights)
+            previews.append(time.perf_counter() - tick)
+            tick = time.perf_counter()
             session.render(weights)
             renders.append(time.perf_counter() - tick)
 
+    helen = sorted((FACES / "helen_test").glob("*.jpg"))
+    user = as_a_user(helen, args.repeats, args.folder)
     errors = [r["nme"] for r in rows if r["nme"] is not None]
     result = {
         "provenance": record,
@@ -127,7 +215,9 @@ def main(argv=None) -> int:
         "missed": missed,
         "median_seconds": {step: statistics.median(r[step] for r in rows) for step in STEPS},
         "median_render_seconds": statistics.median(renders),
+        "median_preview_seconds": statistics.median(previews),
         "mean_nme": float(np.mean(errors)),
+        "as_a_user": user,
         "rows": rows,
     }
     pages.write(PAGE, result, markdown(result), args.results)
