@@ -603,3 +603,41 @@ def test_a_failed_upload_leaves_nothing_of_the_previous_photo(page):
         expect(page.get_by_role("button", name="Reset")).to_be_disabled()
         icon = page.request.get(url + "/static/favicon.svg")
         assert icon.status == 200 and b"<svg" in icon.body()
+
+
+def test_mesh_page_upload_view_download(page, tmp_path):
+    """The mesh page: the bunny's map computed, shown in the viewer's frame, downloaded."""
+    bunny = Path(__file__).resolve().parents[2] / "src" / "shapemetric" / "data" / "bunny.ply"
+    app = create_app(object())
+    with running(app) as url:
+        page.goto(url)
+        page.get_by_role("link", name="Saliency of a mesh").click()
+        expect = sync_api.expect
+        expect(page).to_have_url(f"{url}/meshes")
+        expect(page.get_by_label("Method")).to_have_value("ours")
+        page.get_by_label("Mesh").set_input_files(str(bunny))
+        page.get_by_label("Method").select_option("mc")
+        page.get_by_role("button", name="Compute").click()
+        expect(page.locator("#status")).to_contain_text("bunny.ply: 1839 vertices, method mc")
+        expect(page.locator("#status")).to_contain_text("done in")
+        frame = page.frame_locator("#viewer")
+        expect(frame.locator("#title")).to_have_text("bunny.ply: mc")  # the viewer's script ran
+        expect(frame.locator("canvas")).to_have_count(1)
+        with page.expect_download() as info:
+            page.get_by_role("link", name="Download values (.npy)").click()
+        target = tmp_path / "values.npy"
+        info.value.save_as(target)
+        assert info.value.suggested_filename == "bunny-saliency.npy"
+        from shapemetric.mesh import load_shape
+        from shapemetric.saliency import saliency_map
+
+        expected = saliency_map(load_shape(bunny), "mc").values.astype(np.float32)
+        np.testing.assert_array_equal(np.load(target), expected)
+
+        page.get_by_label("Mesh").set_input_files(
+            {"name": "broken.ply", "mimeType": "application/octet-stream", "buffer": b"junk"}
+        )
+        page.get_by_role("button", name="Compute").click()
+        expect(page.locator("#status")).to_contain_text("broken.ply: not a readable mesh")
+        expect(page.locator("#status")).to_have_class("error")
+        expect(page.locator("#viewer")).to_be_hidden()

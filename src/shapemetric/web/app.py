@@ -9,6 +9,8 @@ Routes
 ------
 ``GET /``
     The page.
+``GET /meshes``, ``/api/meshes...``
+    The mesh page: a mesh's saliency map, computed in the background (`shapemetric.web.meshes`).
 ``GET /static/{path}``
     Files of this package's ``static`` folder, nothing outside it (404).
 ``POST /api/sessions``
@@ -84,12 +86,11 @@ import threading
 import time
 import warnings
 from collections import deque
-from collections.abc import AsyncGenerator, Callable, Iterator
+from collections.abc import Callable, Iterator
 from concurrent.futures import ThreadPoolExecutor
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 from functools import partial
-from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -118,9 +119,7 @@ PIP_LINE = "pip install 'shapemetric[web]'"
 try:
     from starlette.applications import Starlette
     from starlette.concurrency import run_in_threadpool
-    from starlette.datastructures import UploadFile
     from starlette.exceptions import HTTPException
-    from starlette.formparsers import MultiPartException, MultiPartParser
     from starlette.requests import Request
     from starlette.responses import FileResponse, JSONResponse, Response
     from starlette.routing import Mount, Route, WebSocketRoute
@@ -130,8 +129,9 @@ try:
 except ImportError:
     raise ImportError(f"the web app needs Starlette and python-multipart: {PIP_LINE}") from None
 
-STATIC_DIR = Path(__file__).resolve().parent / "static"
-"""The only folder the app serves files from."""
+from shapemetric.web.forms import STATIC_DIR, read_upload  # noqa: E402
+from shapemetric.web.forms import duration as _duration  # noqa: E402
+from shapemetric.web.forms import error as _error  # noqa: E402
 
 MEDIA_TYPES = {"JPEG": "image/jpeg", "PNG": "image/png", "WEBP": "image/webp"}
 """Media type of each output format."""
@@ -168,18 +168,6 @@ def _megabytes(nbytes: float) -> str:
     return f"{nbytes / 1e6:,.0f} MB"
 
 
-def _duration(seconds: float) -> str:
-    """A wait as a person reads it: "40 seconds", "about 3 minutes"."""
-    if seconds < 90:
-        whole = max(1, round(seconds))
-        return f"{whole} second{'s' if whole != 1 else ''}"
-    return f"about {round(seconds / 60)} minutes"
-
-
-class _TooLarge(Exception):
-    """The request body went over the upload limit while streaming."""
-
-
 class _NotAnImage(Exception):
     """`read_image` refused the upload (415); its message."""
 
@@ -190,12 +178,6 @@ class _Full(Exception):
     def __init__(self, message: str, retry_after: int) -> None:
         super().__init__(message)
         self.retry_after = retry_after
-
-
-class _InMemoryMultiPartParser(MultiPartParser):
-    """Starlette's parser, with uploads spooled in memory only (the body size is bounded)."""
-
-    spool_max_size = 2**62
 
 
 @dataclass(eq=False)
@@ -551,10 +533,6 @@ async def _server_error(request: Request, exc: Exception) -> JSONResponse:
     return _error(500, f"internal error ({type(exc).__name__})")
 
 
-def _error(status: int, message: str) -> JSONResponse:
-    return JSONResponse({"error": message}, status_code=status)
-
-
 def _image_response(data: bytes, fmt: str, headers: dict[str, str]) -> Response:
     return Response(
         data, media_type=MEDIA_TYPES[fmt], headers={"cache-control": "no-store", **headers}
@@ -893,7 +871,8 @@ def create_app(
         With ``app.state.sessions`` the session store, ``app.state.work`` the pool and
         ``app.state.cameras`` the camera connections open now (a set; each with ``frames``,
         the frames answered, and ``dropped``, those replaced by a newer one before their
-        turn).
+        turn), ``app.state.meshes`` the mesh page's jobs (`shapemetric.web.meshes`: its
+        uploads share ``max_upload_bytes``, ``idle_seconds`` and the pool).
 
     Raises
     ------
@@ -928,19 +907,10 @@ def create_app(
 
     sessions = _Sessions(max_session_bytes, idle_seconds, clock)
     work = _Work(workers)
-    too_large = f"upload too large; the limit is {max_upload_bytes:,} bytes"
     expired = (
         f"unknown or expired session (a photo is forgotten {_duration(idle_seconds)} after "
         "its last use); upload the photo again"
     )
-
-    async def limited_stream(request: Request) -> AsyncGenerator[bytes, None]:
-        size = 0
-        async for chunk in request.stream():
-            size += len(chunk)
-            if size > max_upload_bytes:
-                raise _TooLarge
-            yield chunk
 
     async def page(request: Request) -> Response:
         return FileResponse(STATIC_DIR / "index.html", headers={"cache-control": "no-cache"})
@@ -953,35 +923,11 @@ def create_app(
                 raise _NotAnImage(str(exc)) from None
         return photo, session_factory(photo, prior)
 
-    async def read_upload(request: Request) -> bytes | Response:
-        length = request.headers.get("content-length", "0")
-        if not length.isdigit():
-            return _error(400, f"bad Content-Length {length!r}")
-        if int(length) > max_upload_bytes:
-            return _error(413, too_large)
-        if not request.headers.get("content-type", "").startswith("multipart/form-data"):
-            return _error(400, "send the photo as multipart/form-data in a field named 'photo'")
-        parser = _InMemoryMultiPartParser(
-            request.headers, limited_stream(request), max_files=1, max_fields=16
-        )
-        try:
-            form = await parser.parse()
-        except _TooLarge:
-            return _error(413, too_large)
-        except MultiPartException as exc:
-            return _error(400, f"malformed form: {exc.message}")
-        try:
-            upload = form.get("photo")
-            if not isinstance(upload, UploadFile):
-                return _error(400, "no file in the form field 'photo'")
-            return await upload.read()
-        finally:
-            await form.close()
-
     async def create_session(request: Request) -> Response:
-        data = await read_upload(request)
-        if isinstance(data, Response):
-            return data
+        upload = await read_upload(request, max_upload_bytes, "photo", "the photo")
+        if isinstance(upload, Response):
+            return upload
+        data = upload.data
         photo = None
         header = _header_pixels(data)
         if header is None:  # not an image as far as Pillow can tell: read_image says why
@@ -1102,9 +1048,13 @@ def create_app(
         finally:
             cameras.discard(stream)
 
+    from shapemetric.web.meshes import mesh_routes
+
+    meshes, mesh_jobs = mesh_routes(work, max_upload_bytes, idle_seconds, clock)
     app = Starlette(
         routes=[
             Route("/", page, methods=["GET"]),
+            *meshes,
             Route("/api/sessions", create_session, methods=["POST"]),
             Route("/api/sessions/{session_id}/image", image, methods=["GET"]),
             Route("/api/sessions/{session_id}/original", original, methods=["GET"]),
@@ -1117,6 +1067,7 @@ def create_app(
     app.state.sessions = sessions
     app.state.work = work
     app.state.cameras = cameras
+    app.state.meshes = mesh_jobs
     return app
 
 
