@@ -131,3 +131,40 @@ def test_colouring_on_the_default_scale_does_not_import_scipy_stats():
     )
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert done.stdout.strip() == "False"
+
+
+def test_colours_are_matplotlibs_exactly():
+    from matplotlib import colormaps
+
+    from shapemetric.viz.colormap import colours_at
+
+    rng = np.random.default_rng(0)
+    x = np.concatenate([rng.uniform(-0.2, 1.2, 10_000), [0.0, 1.0, 255 / 256, 1 / 256, np.nan]])
+    for name in ("plasma", "viridis"):
+        assert np.array_equal(colours_at(x, name), colormaps[name](x))
+
+
+def test_colour_tables_are_cached_so_a_second_process_needs_no_matplotlib(tmp_path):
+    import os
+    import subprocess
+    import sys
+
+    code = (
+        "import sys, numpy as np\n"
+        "from shapemetric.viz.colormap import saliency_colors\n"
+        "print(saliency_colors(np.linspace(0, 1, 50)).sum(), 'matplotlib' in sys.modules)\n"
+    )
+
+    def run(cache):
+        env = {**os.environ, "XDG_CACHE_HOME": str(cache)}
+        done = subprocess.run(
+            [sys.executable, "-c", code], capture_output=True, text=True, check=True, env=env
+        )
+        return done.stdout.split()
+
+    first, second = run(tmp_path), run(tmp_path)
+    assert first[1] == "True" and second[1] == "False" and first[0] == second[0]
+    assert list((tmp_path / "shapemetric" / "colormaps").glob("plasma-*.npy"))
+    blocked = tmp_path / "a-file"
+    blocked.write_text("not a folder")
+    assert run(blocked) == first  # an unwritable cache: computed again, same colours

@@ -123,11 +123,9 @@ def position_colours(vertices: np.ndarray) -> np.ndarray:
 
 
 def _lut() -> list[list[int]]:
-    from matplotlib import colormaps
+    from shapemetric.viz.colormap import DEFAULT_COLORMAP, colours_at
 
-    from shapemetric.viz.colormap import DEFAULT_COLORMAP
-
-    table = colormaps[DEFAULT_COLORMAP](np.linspace(0.0, 1.0, LUT_SIZE))[:, :3]
+    table = colours_at(np.linspace(0.0, 1.0, LUT_SIZE), DEFAULT_COLORMAP)[:, :3]
     return np.round(table * 255).astype(int).tolist()
 
 
