@@ -15,7 +15,7 @@ METHODS = {
     "mc": "Gaussian-smoothed mean curvature (Meyer et al. 2002)",
     "ms": "multi-scale centre-surround mesh saliency (Lee et al. 2005)",
     "si": "spectral irregularity (Song et al. 2014)",
-    "learned": "learned unified metric (Hu 2020, ch. 4); needs a trained model (--model)",
+    "learned": "learned unified metric (Hu 2020, ch. 4); the bundled model unless another is given",
 }
 
 
