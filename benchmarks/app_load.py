@@ -650,10 +650,8 @@ def main(argv=None) -> int:
         action="store_true",
         help="only the camera alone; write benchmarks/out/app-load/camera.json, not the page",
     )
-    pages.add_arguments(parser)
-    args = parser.parse_args(argv)
-    if args.page_only:
-        pages.rerender(PAGE, markdown, args.results)
+    args = pages.parse(parser, PAGE, markdown, argv)
+    if args is None:  # --page-only: the page re-rendered from its JSON
         return 0
     try:
         import httpx  # noqa: F401

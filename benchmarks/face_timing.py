@@ -158,10 +158,8 @@ def main(argv=None) -> int:
     parser.add_argument("--renders", type=int, default=5, help="re-renders per photo (5)")
     parser.add_argument("--repeats", type=int, default=5, help="runs of one photo's command (5)")
     parser.add_argument("--folder", type=int, default=30, help="photos in the folder run (30)")
-    pages.add_arguments(parser)
-    args = parser.parse_args(argv)
-    if args.page_only:
-        pages.rerender(PAGE, markdown, args.results)
+    args = pages.parse(parser, PAGE, markdown, argv)
+    if args is None:  # --page-only: the page re-rendered from its JSON
         return 0
 
     from shapemetric.datasets.pts import read_pts

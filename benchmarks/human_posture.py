@@ -24,7 +24,6 @@ The targets: median within 10 degrees of level, at most 5 % above 30 degrees.
 from __future__ import annotations
 
 import argparse
-import os
 import subprocess
 import sys
 import tempfile
@@ -32,6 +31,7 @@ from pathlib import Path
 
 import numpy as np
 
+import machine
 import pages
 
 REPO = Path(__file__).resolve().parent.parent
@@ -112,10 +112,8 @@ def markdown(report: dict) -> str:
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--n", type=int, default=100, help="posed samples written (100)")
-    pages.add_arguments(parser)
-    args = parser.parse_args(argv)
-    if args.page_only:
-        pages.rerender(PAGE, markdown, args.results)
+    args = pages.parse(parser, PAGE, markdown, argv)
+    if args is None:  # --page-only: the page re-rendered from its JSON
         return 0
     from shapemetric.human import load_prior
     from shapemetric.human.bodies import anny_model
@@ -145,7 +143,7 @@ def main(argv=None) -> int:
         "n": args.n,
         "anny_rest": float(head_tilt(body, body_parts(rig, body))),
         "rows": rows,
-        "load": ", ".join(f"{x:.2f}" for x in os.getloadavg()),
+        "load": machine.load_average(),
     }
     pages.write(PAGE, report, markdown(report), args.results)
     print(markdown(report))

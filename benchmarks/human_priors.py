@@ -135,10 +135,8 @@ def main(argv=None) -> int:
         default=Path.home() / ".cache" / "shapemetric",
         help="folder for the generated bodies (default ~/.cache/shapemetric)",
     )
-    pages.add_arguments(parser)
-    args = parser.parse_args(argv)
-    if args.page_only:
-        pages.rerender(PAGE, markdown, args.results)
+    args = pages.parse(parser, PAGE, markdown, argv)
+    if args is None:  # --page-only: the page re-rendered from its JSON
         return 0
     record = pages.provenance(PAGE, argv)
     IMAGES.mkdir(parents=True, exist_ok=True)

@@ -16,7 +16,6 @@ inside a command, and the first run after a fresh install, are not measured here
 from __future__ import annotations
 
 import argparse
-import os
 import statistics
 import subprocess
 import sys
@@ -26,6 +25,7 @@ from pathlib import Path
 
 import numpy as np
 
+import machine
 import pages
 
 REPO = Path(__file__).resolve().parent.parent
@@ -117,15 +117,13 @@ def markdown(report: dict) -> str:
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeats", type=int, default=5, help="runs of each command (5)")
-    pages.add_arguments(parser)
-    args = parser.parse_args(argv)
-    if args.page_only:
-        pages.rerender(PAGE, markdown, args.results)
+    args = pages.parse(parser, PAGE, markdown, argv)
+    if args is None:  # --page-only: the page re-rendered from its JSON
         return 0
     import platform
 
     record = pages.provenance(PAGE, argv)
-    load_start = ", ".join(f"{x:.2f}" for x in os.getloadavg())
+    load_start = machine.load_average()
     shapemetric = [sys.executable, "-m", "shapemetric"]
     with tempfile.TemporaryDirectory() as folder:
         folder = Path(folder)
@@ -159,7 +157,7 @@ def main(argv=None) -> int:
         "floor_runs": floors,
         "rows": rows,
         "load_start": load_start,
-        "load_end": ", ".join(f"{x:.2f}" for x in os.getloadavg()),
+        "load_end": machine.load_average(),
     }
     pages.write(PAGE, report, markdown(report), args.results)
     print(markdown(report))

@@ -448,10 +448,8 @@ def main(argv=None) -> int:
         default=",".join(STAGES),
         help=f"stages to run, comma-separated, in this order: {', '.join(STAGES)}",
     )
-    pages.add_arguments(parser)
-    args = parser.parse_args(argv)
-    if args.page_only:
-        pages.rerender(PAGE, markdown, args.results)
+    args = pages.parse(parser, PAGE, markdown, argv)
+    if args is None:  # --page-only: the page re-rendered from its JSON
         return 0
     stages = pages.chosen_stages(parser, args.stages, STAGES)
     if args.steps < 1:

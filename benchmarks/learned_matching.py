@@ -58,6 +58,7 @@ for _name in ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS", "NUM
 import numpy as np  # noqa: E402
 
 import learned_metric as lm  # noqa: E402
+import machine  # noqa: E402
 import pages  # noqa: E402
 from peers import held_out_pairs  # noqa: E402
 from shapemetric.learned.embedding import ALONE_THETA, LEARNED_THETA  # noqa: E402
@@ -107,10 +108,6 @@ def _load_stage(out: Path, stage: str) -> dict | None:
     return json.loads(path.read_text()) if path.is_file() else None
 
 
-def _load() -> str:
-    return ", ".join(f"{x:.2f}" for x in os.getloadavg())
-
-
 def _train(out: Path, steps: int, delta: float) -> dict:
     import shutil
 
@@ -121,7 +118,7 @@ def _train(out: Path, steps: int, delta: float) -> dict:
         shutil.rmtree(model)
     recipe = Recipe(delta=delta, steps=steps, learning_rate=FINE_TUNE_RATE)
     cache = lm.CACHE / "learned"
-    load_start, started = _load(), time.perf_counter()
+    load_start, started = machine.load_average(), time.perf_counter()
     train_model(model, lm.GAZE, lm.FAUST, recipe, cache=cache, threads=1, initial=BUNDLED)
     seconds = time.perf_counter() - started
     rows = list(_losses(model))
@@ -136,7 +133,7 @@ def _train(out: Path, steps: int, delta: float) -> dict:
         "recipe": recipe.to_json(),
         "seconds": seconds,
         "load_start": load_start,
-        "load_end": _load(),
+        "load_end": machine.load_average(),
         "first_tenth": {k: mean(first, k) for k in ("fitting", "matching", "loss")},
         "last_tenth": {k: mean(last, k) for k in ("fitting", "matching", "loss")},
         "validation": lm._last_validation(model),
@@ -160,7 +157,7 @@ def _selection(out: Path, model: Path) -> dict:
         result = lm._selection(model)
     finally:
         lm.THETAS, lm.THETA_PAIRS_EVERY = saved
-    result["load_end"] = _load()
+    result["load_end"] = machine.load_average()
     return result
 
 
@@ -220,7 +217,7 @@ def _held_out(pairs: list, model: Path | None, chosen: dict | None) -> dict:
             ),
             "fine-tuned alone": (tuned.at(alone), None, None, {"theta": alone}),
         }
-    load_start, started = _load(), time.perf_counter()
+    load_start, started = machine.load_average(), time.perf_counter()
     methods = {}
     for label, (first, extra, w, setting) in runs.items():
         result = evaluate_faust(
@@ -243,7 +240,7 @@ def _held_out(pairs: list, model: Path | None, chosen: dict | None) -> dict:
         "methods": methods,
         "seconds": time.perf_counter() - started,
         "load_start": load_start,
-        "load_end": _load(),
+        "load_end": machine.load_average(),
     }
 
 
@@ -447,10 +444,8 @@ def main(argv=None) -> int:
         default=",".join(STAGES),
         help=f"stages to run, comma-separated, in this order: {', '.join(STAGES)}",
     )
-    pages.add_arguments(parser)
-    args = parser.parse_args(argv)
-    if args.page_only:
-        pages.rerender(PAGE, markdown, args.results)
+    args = pages.parse(parser, PAGE, markdown, argv)
+    if args is None:  # --page-only: the page re-rendered from its JSON
         return 0
     chosen = pages.chosen_stages(parser, args.stages, STAGES)
     if args.steps < 1 or args.delta < 0 or args.pairs < 1:

@@ -846,10 +846,8 @@ def main_(argv=None) -> int:
         "the last report and marked with the date they were measured",
     )
     parser.add_argument("--matching-limit", type=int, default=None)
-    pages.add_arguments(parser)
-    args = parser.parse_args(argv)
-    if args.page_only:
-        pages.rerender(PAGE, markdown, args.results)
+    args = pages.parse(parser, PAGE, markdown, argv)
+    if args is None:  # --page-only: the page re-rendered from its JSON
         return 0
     stages = set(pages.chosen_stages(parser, args.stages, STAGES))
     if args.no_ablations:

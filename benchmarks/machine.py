@@ -29,3 +29,8 @@ def cores() -> int:
 def describe() -> str:
     """The machine line of a result page: CPU model, cores and architecture."""
     return f"{cpu_model()}, {cores()} cores, {platform.machine()}"
+
+
+def load_average() -> str:
+    """The 1, 5 and 15 minute load averages, as a page prints them ("1.23, 0.98, 0.75")."""
+    return ", ".join(f"{x:.2f}" for x in os.getloadavg())

@@ -93,7 +93,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import platform
 import time
 from dataclasses import dataclass
@@ -101,6 +100,7 @@ from pathlib import Path
 
 import numpy as np
 
+import machine
 import pages
 import peers
 from shapemetric.datasets.remeshed import corresponding_vertices, locate, mirror_map
@@ -678,10 +678,8 @@ def main(argv=None) -> int:
         default=",".join(VARIANTS),
         help=f"comma-separated, of {', '.join(VARIANTS)} (default all)",
     )
-    pages.add_arguments(parser)
-    args = parser.parse_args(argv)
-    if args.page_only:
-        pages.rerender(PAGE, markdown, args.results)
+    args = pages.parse(parser, PAGE, markdown, argv)
+    if args is None:  # --page-only: the page re-rendered from its JSON
         return 0
     import importlib.metadata
 
@@ -690,7 +688,7 @@ def main(argv=None) -> int:
     if unknown:
         raise SystemExit(f"unknown variants {unknown}; choose from {', '.join(VARIANTS)}")
     record = pages.provenance(PAGE, argv)
-    load_start = ", ".join(f"{x:.2f}" for x in os.getloadavg())
+    load_start = machine.load_average()
     started = time.perf_counter()
     out = PAGE.out_for(args.results)
     data = build_group(out, "adults", args.pairs, args.seed)
@@ -719,7 +717,7 @@ def main(argv=None) -> int:
         "side_checks": side_checks(data),
         "faust_mirror_aware": faust_mirror_aware(args.results),
         "load_start": load_start,
-        "load_end": ", ".join(f"{x:.2f}" for x in os.getloadavg()),
+        "load_end": machine.load_average(),
     }
     pages.write(PAGE, report, markdown(report), args.results)
     for variant in variants:

@@ -23,7 +23,6 @@ tuned on these pairs: the matcher's settings were chosen on 8 random pairs that 
 from __future__ import annotations
 
 import argparse
-import os
 import platform
 import time
 from concurrent.futures import ProcessPoolExecutor
@@ -31,6 +30,7 @@ from pathlib import Path
 
 import numpy as np
 
+import machine
 import pages
 from shapemetric.datasets.faust import ground_truth_points, read_faust_shape, read_pairs
 from shapemetric.evaluate.matching import (
@@ -114,7 +114,7 @@ def _subject(name: str) -> str:
 
 
 def _platform() -> str:
-    load = ", ".join(f"{x:.2f}" for x in os.getloadavg())
+    load = machine.load_average()
     return (
         f"{platform.platform()}; Python {platform.python_version()}, "
         f"numpy {np.__version__}; load average at start {load}"
@@ -205,10 +205,8 @@ def main(argv=None) -> int:
     parser.add_argument("--limit", type=int, default=None, help="at most N pairs")
     parser.add_argument("--workers", type=int, default=2, help="processes (default 2)")
     parser.add_argument("--m", type=int, default=DEFAULT_DIMENSION, help="embedding size")
-    pages.add_arguments(parser)
-    args = parser.parse_args(argv)
-    if args.page_only:
-        pages.rerender(PAGE, markdown, args.results)
+    args = pages.parse(parser, PAGE, markdown, argv)
+    if args is None:  # --page-only: the page re-rendered from its JSON
         return 0
 
     record = pages.provenance(PAGE, argv)

@@ -28,13 +28,13 @@ settings were chosen on FAUST pairs of people 0-6.
 from __future__ import annotations
 
 import argparse
-import os
 import platform
 import time
 from pathlib import Path
 
 import numpy as np
 
+import machine
 import pages
 from peers import DATA, held_out_pairs, ours, pyfm
 from peers import summary as _summary
@@ -101,15 +101,13 @@ def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--data", type=Path, default=DATA, help="the FAUST folder")
     parser.add_argument("--pairs", type=int, default=12, help="pairs (default 12)")
-    pages.add_arguments(parser)
-    args = parser.parse_args(argv)
-    if args.page_only:
-        pages.rerender(PAGE, markdown, args.results)
+    args = pages.parse(parser, PAGE, markdown, argv)
+    if args is None:  # --page-only: the page re-rendered from its JSON
         return 0
     import importlib.metadata
 
     record = pages.provenance(PAGE, argv)
-    load_start = ", ".join(f"{x:.2f}" for x in os.getloadavg())
+    load_start = machine.load_average()
     data = args.data.resolve()
     pairs = held_out_pairs(data, args.pairs)
     results = {name: [] for name in METHODS}
@@ -142,7 +140,7 @@ def main(argv=None) -> int:
         "pyfm_version": importlib.metadata.version("pyfmaps"),
         "pairs_run": len(pairs),
         "load_start": load_start,
-        "load_end": ", ".join(f"{x:.2f}" for x in os.getloadavg()),
+        "load_end": machine.load_average(),
         "summary": {name: _summary(rows) for name, rows in results.items()},
         "pairs": results,
     }

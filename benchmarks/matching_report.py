@@ -30,13 +30,13 @@ from __future__ import annotations
 import argparse
 import functools
 import json
-import os
 import platform
 import time
 from pathlib import Path
 
 import numpy as np
 
+import machine
 import pages
 import peers
 from shapemetric.datasets.faust import ground_truth_points, read_faust_shape
@@ -206,15 +206,13 @@ def main(argv=None) -> int:
     parser.add_argument(
         "--limit", type=int, default=None, help="only the first N pairs, into benchmarks/out/"
     )
-    pages.add_arguments(parser)
-    args = parser.parse_args(argv)
-    if args.page_only:
-        pages.rerender(PAGE, markdown, args.results)
+    args = pages.parse(parser, PAGE, markdown, argv)
+    if args is None:  # --page-only: the page re-rendered from its JSON
         return 0
     import importlib.metadata
 
     record = pages.provenance(PAGE, argv)
-    load_start = ", ".join(f"{x:.2f}" for x in os.getloadavg())
+    load_start = machine.load_average()
     data = args.data.resolve()
     pairs = protocol_pairs()[: args.limit]
     cache = pages.OUT / PAGE.name / "pairs"
@@ -240,7 +238,7 @@ def main(argv=None) -> int:
         "pyfm_version": importlib.metadata.version("pyfmaps"),
         "pairs_run": len(pairs),
         "load_start": load_start,
-        "load_end": ", ".join(f"{x:.2f}" for x in os.getloadavg()),
+        "load_end": machine.load_average(),
         "summary": {name: peers.summary(rows) for name, rows in results.items()},
         "trust": peers.trust_check([r for name in METHODS for r in results[name]]),
         "published": [

@@ -329,6 +329,22 @@ def chosen_stages(parser: argparse.ArgumentParser, text: str, stages) -> list[st
     return [stage for stage in stages if stage in named]
 
 
+def parse(
+    parser: argparse.ArgumentParser,
+    page: Page,
+    markdown: Callable[[dict], str],
+    argv: list[str] | None = None,
+) -> argparse.Namespace | None:
+    """The script's arguments, with the options every page's script has (`add_arguments`);
+    None when ``--page-only`` asked for the page to be re-rendered from its JSON (done here)."""
+    add_arguments(parser)
+    args = parser.parse_args(argv)
+    if args.page_only:
+        rerender(page, markdown, args.results)
+        return None
+    return args
+
+
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """The options every page's script has: --page-only and --results."""
     parser.add_argument(

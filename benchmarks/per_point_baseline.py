@@ -137,10 +137,8 @@ def markdown(report: dict) -> str:
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--targets", default=",".join(TARGETS), help="training targets")
-    pages.add_arguments(parser)
-    args = parser.parse_args(argv)
-    if args.page_only:
-        pages.rerender(PAGE, markdown, args.results)
+    args = pages.parse(parser, PAGE, markdown, argv)
+    if args is None:  # --page-only: the page re-rendered from its JSON
         return 0
     from sklearn.ensemble import HistGradientBoostingRegressor
 

@@ -122,8 +122,7 @@ def markdown(report: dict) -> str:
     minutes = report.get("minutes") or {}
     timing = ", ".join(f"{value:.1f} min for {key}" for key, value in minutes.items())
     carried = [
-        f"The {'gaze' if key == 'results' else key} results are carried over from an "
-        "earlier run."
+        f"The {'gaze' if key == 'results' else key} results are carried over from an earlier run."
         for key in report.get("carried_over", {})
     ]
     text = [
@@ -178,10 +177,8 @@ def main(argv=None) -> int:
         choices=("gaze", "robustness"),
         help="recompute one part; the other is kept from the page's JSON",
     )
-    pages.add_arguments(parser)
-    args = parser.parse_args(argv)
-    if args.page_only:
-        pages.rerender(PAGE, markdown, args.results)
+    args = pages.parse(parser, PAGE, markdown, argv)
+    if args is None:  # --page-only: the page re-rendered from its JSON
         return 0
 
     report = {"provenance": pages.provenance(PAGE, argv), "minutes": {}}
