@@ -8,6 +8,7 @@ from pathlib import Path
 from shapemetric.cli import _batch as many
 from shapemetric.cli import _common as common
 from shapemetric.cli import _options as opts
+from shapemetric.mesh.formats import SHAPE_SUFFIXES
 
 
 def configure(verb: str, p) -> None:
@@ -43,7 +44,6 @@ def configure(verb: str, p) -> None:
 
 
 #: what a folder of inputs is searched for
-MESH_SUFFIXES = (".ply", ".off", ".obj", ".stl", ".glb", ".gltf", ".npy")
 
 
 def _load_values(path: Path, n_vertices: int):
@@ -107,7 +107,7 @@ def run_many(args) -> int:
 
     settings = _settings(args)
     out = many.batch_out_folder(args.output, args.force)
-    inputs = many.batch_inputs(args.mesh, MESH_SUFFIXES, "meshes", out)
+    inputs = many.batch_inputs(args.mesh, SHAPE_SUFFIXES, "meshes", out)
     tasks = [
         Task(
             item.relative.as_posix(),

@@ -8,6 +8,7 @@ from pathlib import Path
 from shapemetric.cli import _batch as many
 from shapemetric.cli import _common as common
 from shapemetric.cli import _options as opts
+from shapemetric.mesh.formats import SHAPE_SUFFIXES
 
 
 def configure(verb: str, p) -> None:
@@ -47,7 +48,6 @@ def configure(verb: str, p) -> None:
 
 
 #: what a folder of inputs is searched for
-MESH_SUFFIXES = (".ply", ".off", ".obj", ".stl", ".glb", ".gltf", ".npy")
 
 
 def run(args) -> int:
@@ -91,7 +91,7 @@ def run_many(args) -> int:
                 f"leave {option} out"
             )
     out = many.batch_out_folder(args.output, args.force)
-    inputs = many.batch_inputs(args.mesh, MESH_SUFFIXES, "meshes", out)
+    inputs = many.batch_inputs(args.mesh, SHAPE_SUFFIXES, "meshes", out)
     settings = {**method_settings(args), "colour_scale": args.colour_scale}
     tasks = [
         Task(

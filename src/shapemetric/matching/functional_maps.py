@@ -73,7 +73,8 @@ def functional_map(
     gram = a @ a.T
     weight = commutativity * np.trace(gram) / k
     rhs = b @ a.T  # row i: A b_i
-    terms = [(o, w) for o, w in ((operators, orientation), (products, preservation)) if o]
+    pairs = ((operators, orientation), (products, preservation))
+    terms = [(o, w) for o, w in pairs if o is not None]
     if not terms:
         C = np.empty((k, k))
         for i in range(k):

@@ -54,6 +54,7 @@ from typing import Any
 import numpy as np
 
 from shapemetric.errors import InvalidInputError
+from shapemetric.mesh.formats import SHAPE_SUFFIXES
 from shapemetric.web.forms import STATIC_DIR, duration, error, read_upload
 
 from starlette.requests import Request  # isort: skip  (app.py says how to install it)
@@ -63,8 +64,6 @@ from starlette.routing import Route
 MAX_JOBS = 16
 """Maps kept at once (queued, running or done); one more upload is asked to come back (503)."""
 
-SUFFIXES = (".ply", ".off", ".obj", ".stl", ".glb", ".gltf", ".npy")
-"""What the page accepts: the file types ``shapemetric saliency`` looks for in a folder."""
 
 VIEWER_CSP = (
     "default-src 'none'; script-src 'unsafe-inline' data:; style-src 'unsafe-inline'; "
@@ -195,8 +194,8 @@ def read_mesh(data: bytes, name: str):
     from shapemetric.mesh import load_shape
 
     suffix = Path(name).suffix.lower()
-    if suffix not in SUFFIXES:
-        kinds = ", ".join(s[1:].upper() for s in SUFFIXES)
+    if suffix not in SHAPE_SUFFIXES:
+        kinds = ", ".join(s[1:].upper() for s in SHAPE_SUFFIXES)
         raise InvalidInputError(f"{name}: not a mesh file; give one of {kinds}")
     with tempfile.TemporaryDirectory(prefix="shapemetric-mesh-") as folder:
         path = Path(folder) / f"upload{suffix}"
@@ -424,4 +423,4 @@ def mesh_routes(
     return routes, jobs
 
 
-__all__ = ["MAX_JOBS", "SUFFIXES", "mesh_routes", "offered_methods", "read_mesh"]
+__all__ = ["MAX_JOBS", "mesh_routes", "offered_methods", "read_mesh"]
