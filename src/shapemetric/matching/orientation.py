@@ -137,16 +137,19 @@ def orientation_operators(shape: Surface, basis: np.ndarray, descriptors: np.nda
 
     k = basis.shape[1]
     operators = np.zeros((descriptors.shape[1], k * k))
-    for start in range(0, len(faces), FACE_BLOCK):  # bounded memory on large meshes
-        block = slice(start, start + FACE_BLOCK)
+    size = max(1, min(FACE_BLOCK, BLOCK_ENTRIES // max(1, descriptors.shape[1] * k)))
+    for start in range(0, len(faces), size):  # bounded memory on large meshes
+        block = slice(start, start + size)
         operators += _operator_block(
             faces[block], spokes[block], unit[block], double_area[block], basis, descriptors
         )
     return np.sign(shape.volume) * operators.reshape(-1, k, k)
 
 
-#: faces per block of ``orientation_operators`` (its temporaries are about 3 k^2 floats a face)
+#: faces per block of ``orientation_operators`` at most
 FACE_BLOCK = 32_768
+#: entries of its largest temporary, faces x descriptors x functions (32 MB of float64)
+BLOCK_ENTRIES = 4 * 10**6
 
 
 def _operator_block(faces, spokes, unit, double_area, basis, descriptors) -> np.ndarray:
@@ -158,11 +161,11 @@ def _operator_block(faces, spokes, unit, double_area, basis, descriptors) -> np.
 
     gx, gy, gz = gradient(descriptors)
     nx, ny, nz = (unit[:, d, None] for d in range(3))
-    turned = (ny * gz - nz * gy, nz * gx - nx * gz, nx * gy - ny * gx)  # n x grad f
+    turned = (ny * gz - nz * gy, nz * gx - nx * gz, nx * gy - ny * gx)  # n x grad f, (F, p)
     weights = (double_area / 2)[:, None] * basis[faces].mean(axis=1)  # (F, k)
-    k = basis.shape[1]
-    operators = np.zeros((descriptors.shape[1], k * k))
-    for along, basis_gradient in zip(turned, gradient(basis), strict=True):
-        pairs = (weights[:, :, None] * basis_gradient[:, None, :]).reshape(len(faces), k * k)
-        operators += along.T @ pairs  # sum over faces of turned_f * phi_i(F) * d phi_j
-    return operators
+    # rates[F, f, j] = <n x grad f, grad phi_j>_F, then one product over the faces:
+    # operators[f, i, j] = sum_F weights[F, i] rates[F, f, j]
+    rates = sum(a[:, :, None] * g[:, None, :] for a, g in zip(turned, gradient(basis), strict=True))
+    n_faces, p, k = rates.shape
+    summed = weights.T @ rates.reshape(n_faces, p * k)  # (k, p k): [i, f k + j]
+    return summed.reshape(k, p, k).transpose(1, 0, 2).reshape(p, k * k)
