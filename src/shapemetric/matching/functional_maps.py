@@ -14,6 +14,7 @@ import scipy.linalg
 
 from shapemetric import cores
 from shapemetric.matching.embedding import Embedding
+from shapemetric.matching.quadrature import quadrature_subset
 
 #: query x point pairs above which ``nearest`` searches in two levels (about 0.1 s of BLAS
 #: work each way on 2 cores)
@@ -117,10 +118,13 @@ def _commutator_normal(pair, k: int, scale: float) -> np.ndarray:
 def multiplication_operators(embedding: Embedding, descriptors: np.ndarray, k: int):
     """(p, k, k) each descriptor's multiplication operator in the first ``k`` functions:
     entry ``[f, i, j] = sum_v mass_v phi_i(v) f(v) phi_j(v)`` (Nogneng and Ovsjanikov 2017).
-    A map that carries descriptor ``f`` to its pair commutes with the two operators."""
-    basis = embedding.basis[:, :k]
-    weighted = basis * embedding.mass[:, None]
-    descriptors = np.asarray(descriptors, dtype=np.float64)
+    A map that carries descriptor ``f`` to its pair commutes with the two operators. On a
+    mesh of more than ``QUADRATURE_LIMIT`` vertices the sum runs over a seeded subset of them
+    (``quadrature_subset``)."""
+    chosen, mass = quadrature_subset(embedding.mass)
+    basis = embedding.basis[chosen, :k]
+    weighted = basis * mass[:, None]
+    descriptors = np.asarray(descriptors, dtype=np.float64)[chosen]
     out = np.empty((descriptors.shape[1], k, k))
     for start in range(0, descriptors.shape[1], PRODUCT_BLOCK):  # one product a block
         f = descriptors[:, start : start + PRODUCT_BLOCK]

@@ -22,6 +22,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from shapemetric.errors import InvalidInputError
+from shapemetric.matching.quadrature import quadrature_subset
 from shapemetric.mesh.validate import validate_shape
 
 
@@ -111,7 +112,8 @@ def orientation_operators(shape: Surface, basis: np.ndarray, descriptors: np.nda
     grad phi_j>_F`` over faces ``F`` of area ``a_F``, with ``phi_i(F)`` the mean of
     ``phi_i`` at ``F``'s corners: areas and the two gradients cancel each other's units, so
     it does not change with the shape's scale; ``n`` points outward (the sign of the volume
-    is taken out).
+    is taken out). On a mesh of more than ``QUADRATURE_LIMIT`` faces the sum runs over a
+    seeded subset of them (``quadrature_subset``).
 
     Parameters
     ----------
@@ -123,7 +125,9 @@ def orientation_operators(shape: Surface, basis: np.ndarray, descriptors: np.nda
     corners = shape.vertices[shape.faces]  # (F, 3, 3)
     normal = np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0])
     double_area = np.linalg.norm(normal, axis=1)
-    keep = double_area > 0
+    keep = np.flatnonzero(double_area > 0)
+    chosen, weight = quadrature_subset(double_area[keep])
+    keep = keep[chosen]
     faces, corners, normal, double_area = (
         shape.faces[keep],
         corners[keep],
@@ -141,7 +145,7 @@ def orientation_operators(shape: Surface, basis: np.ndarray, descriptors: np.nda
     for start in range(0, len(faces), size):  # bounded memory on large meshes
         block = slice(start, start + size)
         operators += _operator_block(
-            faces[block], spokes[block], unit[block], double_area[block], basis, descriptors
+            faces[block], spokes[block], unit[block], weight[block], basis, descriptors
         )
     return np.sign(shape.volume) * operators.reshape(-1, k, k)
 
@@ -153,7 +157,8 @@ BLOCK_ENTRIES = 4 * 10**6
 
 
 def _operator_block(faces, spokes, unit, double_area, basis, descriptors) -> np.ndarray:
-    """(p, k^2) the sums of ``orientation_operators`` over some of the faces."""
+    """(p, k^2) the sums of ``orientation_operators`` over some of the faces; ``double_area``
+    (F,): each face's weight, twice its area (or its share of the whole, when sampled)."""
 
     def gradient(values: np.ndarray) -> list[np.ndarray]:  # (n, q) -> 3 x (F, q)
         at = [values[faces[:, c]] for c in range(3)]
