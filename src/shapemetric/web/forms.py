@@ -1,18 +1,29 @@
-"""What the app's pages share: its static folder, error answers, reading an upload."""
+"""What the app's pages share: its static folder, error answers, reading an upload, the part
+weights of a request and the encoding of the images sent back."""
 
 from __future__ import annotations
 
+import io
+import json
 from collections.abc import AsyncGenerator
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
+import numpy as np
 from starlette.datastructures import UploadFile
 from starlette.formparsers import MultiPartException, MultiPartParser
 from starlette.requests import Request
 from starlette.responses import JSONResponse, Response
 
+from shapemetric.errors import InvalidInputError
+from shapemetric.face.parts import part_weights
+
 STATIC_DIR = Path(__file__).resolve().parent / "static"
 """The only folder the app serves files from."""
+
+MEDIA_TYPES = {"JPEG": "image/jpeg", "PNG": "image/png", "WEBP": "image/webp"}
+"""Media type of each output format."""
 
 
 def duration(seconds: float) -> str:
@@ -21,6 +32,11 @@ def duration(seconds: float) -> str:
         whole = max(1, round(seconds))
         return f"{whole} second{'s' if whole != 1 else ''}"
     return f"about {round(seconds / 60)} minutes"
+
+
+def megabytes(nbytes: float) -> str:
+    """Memory as a person reads it: "1,000 MB"."""
+    return f"{nbytes / 1e6:,.0f} MB"
 
 
 class _TooLarge(Exception):
@@ -87,4 +103,63 @@ async def read_upload(request: Request, limit: int, name: str, what: str) -> Upl
         await form.close()
 
 
-__all__ = ["STATIC_DIR", "Upload", "duration", "error", "read_upload"]
+def parse_weights(text: str | None) -> dict[str, float] | None:
+    """Parse and validate the ``weights`` query parameter.
+
+    Parameters
+    ----------
+    text : str or None
+        A JSON object of part or alias names (see `shapemetric.face.parts`) to numbers in
+        [0, 1]; None or empty for the default (every part fully beautified).
+
+    Returns
+    -------
+    dict of str to float, or None.
+
+    Raises
+    ------
+    InvalidInputError
+        Not JSON, not an object, an unknown part, or a weight that is not a number in [0, 1].
+    """
+    if text is None or text == "":
+        return None
+    try:
+        weights = json.loads(text)
+    except ValueError:
+        raise InvalidInputError("weights must be a JSON object of part names to numbers") from None
+    return checked_weights(weights)
+
+
+def checked_weights(weights: Any) -> dict[str, float] | None:
+    """`parse_weights` of a parsed JSON value (None: the default)."""
+    if weights is None:
+        return None
+    if not isinstance(weights, dict):
+        raise InvalidInputError(
+            f"weights must be a JSON object of part names to numbers, got {type(weights).__name__}"
+        )
+    part_weights(weights)
+    return {name: float(value) for name, value in weights.items()}
+
+
+def jpeg(pixels: np.ndarray, quality: int) -> bytes:
+    """Pixels as a JPEG (a camera frame, a preview): faster than `encode_image`'s quality."""
+    from PIL import Image
+
+    buffer = io.BytesIO()
+    Image.fromarray(np.ascontiguousarray(pixels)).save(buffer, format="JPEG", quality=quality)
+    return buffer.getvalue()
+
+
+__all__ = [
+    "MEDIA_TYPES",
+    "STATIC_DIR",
+    "Upload",
+    "checked_weights",
+    "duration",
+    "error",
+    "jpeg",
+    "megabytes",
+    "parse_weights",
+    "read_upload",
+]

@@ -276,7 +276,7 @@ def mesh_routes(
     max_jobs: int = MAX_JOBS,
 ) -> tuple[list[Route], _Jobs]:
     """The mesh page's routes (module notes), running their work in the app's pool ``work``
-    (`shapemetric.web.app._Work`); and the store of their jobs."""
+    (`shapemetric.web.scheduler.Scheduler`); and the store of their jobs."""
     jobs = _Jobs(max_jobs, idle_seconds, clock)
     learned = _LearnedModel()
     methods = offered_methods()
