@@ -911,11 +911,8 @@ def test_a_session_without_preview_renders_in_full():
 
 
 def test_session_memory_counts_the_previews_copy():
-    from shapemetric.face.session import PREVIEW_SIDE
-    from shapemetric.web.limits import PREVIEW_SIDE as APP_PREVIEW_SIDE
     from shapemetric.web.limits import SESSION_OVERHEAD_BYTES, preview_bytes
 
-    assert APP_PREVIEW_SIDE == PREVIEW_SIDE
     assert preview_bytes(1024, 600) == 0  # rendered at its own size: no copy
     assert preview_bytes(4000, 3000) == 3 * 1024 * 768
     assert preview_bytes(3000, 4000) == 3 * 768 * 1024

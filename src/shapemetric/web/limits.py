@@ -35,25 +35,23 @@ CAMERA_MAX_FRAME_BYTES = 2_000_000
 CAMERA_IDLE_SECONDS = 30.0
 """A camera connection that sends no frame for this long is closed, seconds."""
 
-PREVIEW_SIDE = 1024
-"""Longer side of the preview a moving slider asks for, pixels (the app's default; the same as
-`shapemetric.face.session.PREVIEW_SIDE`)."""
-
 SESSION_OVERHEAD_BYTES = 1_000_000
 """Memory counted for a session besides its decoded photo, bytes. A `FaceSession` keeps the
 photo's pixels and, measured with tracemalloc, about 0.08 MB per face (landmarks, metrics,
 PCA coefficients); 1 MB covers a dozen faces."""
 
 
-def preview_bytes(width: int, height: int, side: int = PREVIEW_SIDE) -> int:
+def preview_bytes(width: int, height: int, side: int | None = None) -> int:
     """The memory of a session's reduced copy for previews, bytes.
 
     Parameters
     ----------
     width, height : int
         The photo's size, pixels.
-    side : int
-        The preview's longer side, pixels.
+    side : int, optional
+        The preview's longer side, pixels; by default the one a moving slider asks for,
+        `shapemetric.face.session.PREVIEW_SIDE` (imported here, not at the top: the command
+        line reads this module's limits without loading the face package).
 
     Returns
     -------
@@ -61,6 +59,8 @@ def preview_bytes(width: int, height: int, side: int = PREVIEW_SIDE) -> int:
         ``3 * w * h`` of the copy reduced to a longer side of ``side`` (at most
         ``3 * side * side``); 0 for a photo no larger than that (its preview is a render).
     """
+    if side is None:
+        from shapemetric.face.session import PREVIEW_SIDE as side
     width, height = int(width), int(height)
     longer = max(width, height)
     if longer <= side:
@@ -98,7 +98,6 @@ __all__ = [
     "MAX_PIXELS",
     "MAX_SESSION_BYTES",
     "MAX_UPLOAD_BYTES",
-    "PREVIEW_SIDE",
     "SESSION_OVERHEAD_BYTES",
     "WORKERS",
     "preview_bytes",
