@@ -148,6 +148,12 @@ def animate(
 ) -> MotionPath:
     """A smooth motion of ``frames`` poses through the pose latent space.
 
+    With sampled keys, a key next to a jump of the decoded poses (a joint angle crossing
+    a limit: no spacing of the frames smooths it) is drawn again, up to ``REPLANS`` times,
+    and the path through the keys is shortened (fewer keys, then a part of the path) until no
+    frame-to-frame change exceeds the bound. A motion that cannot be kept within the bound
+    (or given key poses with a jump between them) is an InvalidInputError.
+
     Parameters
     ----------
     prior : a model with a pose prior.
@@ -158,11 +164,6 @@ def animate(
     key_poses : (K >= 2, J, 3, 3) poses on the prior's skeleton the motion passes through, in
         order; then every key is reached, or InvalidInputError says how many frames it needs.
 
-    With sampled keys, a key next to a jump of the decoded poses (a joint angle crossing
-    a limit: no spacing of the frames smooths it) is drawn again, up to ``REPLANS`` times,
-    and the path through the keys is shortened (fewer keys, then a part of the path) until no
-    frame-to-frame change exceeds the bound. A motion that cannot be kept within the bound
-    (or given key poses with a jump between them) is an InvalidInputError.
     """
     if isinstance(frames, bool) or not isinstance(frames, (int, np.integer)) or frames < 2:
         raise InvalidInputError(f"a motion needs at least 2 frames, not {frames!r}")
