@@ -226,3 +226,125 @@ def test_the_quick_resampling_is_opencvs_cubic_and_keeps_unmoved_pixels():
     assert not np.array_equal(quick, apply_map(image, warp))  # not the sharp kernel
     with pytest.raises(InvalidInputError, match="resampling should be one of lanczos, cubic"):
         remap(image, warp.map_x, warp.map_y, "nearest")
+
+
+# -- the sharp resampling: the input enlarged twice, then Lanczos ---------------------------
+
+
+def _band_limited(n=160, fmax=0.42, seed=0):
+    """Colour noise with every frequency up to ``fmax`` cycles a pixel (along x and y) and
+    none above: fine detail right up to near the pixel grid's limit (0.5)."""
+    rng = np.random.default_rng(seed)
+    spectrum = np.fft.fft2(rng.normal(size=(n, n, 3)), axes=(0, 1))
+    fy, fx = np.fft.fftfreq(n)[:, None], np.fft.fftfreq(n)[None]
+    spectrum[(np.abs(fx) > fmax) | (np.abs(fy) > fmax)] = 0
+    t = np.real(np.fft.ifft2(spectrum, axes=(0, 1)))
+    return np.clip(128 + 40 * t / t.std(), 0, 255).astype(np.uint8)
+
+
+def _grid(h, w):
+    ys, xs = np.mgrid[0:h, 0:w].astype(np.float32)
+    return xs, ys
+
+
+def _inner_detail(image, margin=20) -> float:
+    return _detail(np.ascontiguousarray(image[margin:-margin, margin:-margin]))
+
+
+@pytest.mark.parametrize("shift", [(0, 0), (3, -2), (-40, 17)])
+def test_a_whole_pixel_map_copies_pixels_exactly_with_the_border_replicated(shift):
+    from shapemetric.face.warp import remap
+
+    image = np.random.default_rng(1).integers(0, 256, (90, 700, 3), dtype=np.uint8)
+    xs, ys = _grid(*image.shape[:2])
+    out = remap(image, xs + shift[0], ys + shift[1])
+    rows = np.clip(ys + shift[1], 0, image.shape[0] - 1).astype(int)
+    columns = np.clip(xs + shift[0], 0, image.shape[1] - 1).astype(int)
+    assert np.array_equal(out, image[rows, columns])
+
+
+@pytest.mark.parametrize("shift", [0.25, 0.5])
+def test_a_sub_pixel_shift_keeps_detail_up_to_near_the_pixel_limit(shift):
+    """A quarter- and a half-pixel shift of a texture with every frequency up to 0.42 cycles
+    a pixel keeps 95 % of its Laplacian variance; OpenCV's Lanczos alone keeps 0.91 and 0.82."""
+    from shapemetric.face.warp import remap
+
+    image = _band_limited()
+    xs, ys = _grid(*image.shape[:2])
+    sharp = remap(image, xs + shift, ys + shift)
+    lanczos = cv2.remap(image, xs + shift, ys + shift, cv2.INTER_LANCZOS4, None, 1)
+    kept = _inner_detail(sharp) / _inner_detail(image)
+    assert 0.95 <= kept <= 1.05  # kept, not sharpened
+    assert kept > _inner_detail(lanczos) / _inner_detail(image) + 0.05
+
+
+@pytest.mark.parametrize("frequency", [0.3, 0.4, 0.45])
+@pytest.mark.parametrize("shift", [0.25, 0.5])
+def test_a_fine_cosine_keeps_its_amplitude_at_every_shift(frequency, shift):
+    """The documented response: within 3 % up to 0.45 cycles a pixel (OpenCV's Lanczos
+    passes 0.45 of a cosine at 0.45 cycles shifted by half a pixel)."""
+    from shapemetric.face.warp import remap
+
+    x = np.arange(200, dtype=np.float32)
+    row = np.rint(128 + 100 * np.cos(2 * np.pi * frequency * x)).astype(np.uint8)
+    image = np.repeat(np.repeat(row[None, :, None], 8, axis=0), 3, axis=2)
+    xs, ys = _grid(8, 200)
+    out = remap(image, xs + shift, ys)[4, 30:-30, 0].astype(np.float64) - 128
+    want = np.cos(2 * np.pi * frequency * (x[30:-30] + shift))
+    amplitude = float(out @ want / (want @ want))  # least squares: the cosine's own phase
+    assert abs(amplitude / 100 - 1) < 0.03
+    assert np.abs(out - 100 * want).max() < 4  # levels (of 100), rounding included
+
+
+def test_upsample2_keeps_every_pixel_and_ends_on_the_last():
+    from shapemetric.face.warp import upsample2
+
+    image = np.random.default_rng(2).integers(0, 256, (13, 21, 3), dtype=np.uint8)
+    big = upsample2(image)
+    assert big.shape == (25, 41, 3) and big.dtype == np.float32
+    assert np.array_equal(big[0::2, 0::2], image.astype(np.float32))
+    grey = upsample2(image[..., 0])
+    assert grey.shape == (25, 41) and np.allclose(grey, big[..., 0], atol=1e-3)
+    flat = upsample2(np.full((6, 7, 1), 77, np.uint8))
+    assert flat.shape == (11, 13, 1) and np.allclose(flat, 77, atol=1e-3)  # weights sum to 1
+
+
+def test_tiles_join_without_seams(monkeypatch):
+    import shapemetric.face.warp as warp
+
+    image = _band_limited(150)
+    xs, ys = _grid(150, 150)
+    mx = xs + 1.5 * np.sin(ys / 17) + 0.3
+    my = ys + 1.2 * np.cos(xs / 23) - 0.4
+    whole = warp.remap(image, mx, my)
+    monkeypatch.setattr(warp, "_TILE", 37)
+    tiled = warp.remap(image, mx, my)
+    assert np.abs(tiled.astype(int) - whole).max() <= 1
+    assert (tiled != whole).mean() < 1e-3
+
+
+def test_a_tile_reaching_too_far_is_resampled_by_opencvs_lanczos(monkeypatch):
+    import shapemetric.face.warp as warp
+
+    image = _band_limited(60)
+    xs, ys = _grid(60, 60)
+    monkeypatch.setattr(warp, "_MAX_TILE_SOURCE", 8)
+    out = warp.remap(image, xs + 0.5, ys)
+    assert np.array_equal(out, cv2.remap(image, xs + 0.5, ys, cv2.INTER_LANCZOS4, None, 1))
+
+
+def test_a_smooth_warp_keeps_the_detail_of_a_fine_texture():
+    """A smooth MLS move of up to a few pixels inside a face's support keeps 95 % of the
+    Laplacian variance where the warp barely changes areas (so none is lost to a stretch)."""
+    from shapemetric.face.warp import warp_map
+
+    image = _band_limited(240)
+    points = _ring(120, 120, 50)
+    box = np.array([[20.0, 20.0, 220.0, 220.0]])
+    warp = warp_map(image.shape[:2], points, points + [0.4, 0.7], "rigid", 8, box)
+    out = mls_warp(image, points, points + [0.4, 0.7], grid=8, support=box)
+    inner = (slice(90, 150), slice(90, 150))
+    area = 1.0 / warp.jacobian_determinant()[70:130, 70:130]  # window starts at 20
+    assert np.abs(area - 1).max() < 0.02
+    kept = _detail(np.ascontiguousarray(out[inner])) / _detail(np.ascontiguousarray(image[inner]))
+    assert kept > 0.95

@@ -13,9 +13,8 @@ Backward mapping. An output pixel v must be filled from the input at f(v) with f
 carrying the *target* points onto the *source* points (the roles swapped), so the output has
 no holes. f is evaluated on a coarse grid (one node every ``grid`` pixels or a little less);
 its displacement ``f(v) - v`` is upsampled to every pixel with `cv2.resize` (bilinear) and the
-image is resampled with one `cv2.remap` (Lanczos, border replicated: a sub-pixel shift by
-bilinear interpolation is a blur, which halves a face's fine detail; Lanczos keeps it), and
-every pixel the map does not move is copied from the input unchanged, bit for bit. The thesis fits a
+image is resampled (`remap`, border replicated) and every pixel the map does not move is
+copied from the input unchanged, bit for bit. The thesis fits a
 perspective map per grid quad instead; bilinear upsampling is within about a pixel of the
 per-pixel MLS (tested on a 4 px grid; the error grows with the grid spacing).
 
@@ -37,6 +36,17 @@ inside the ellipse inscribed in a box and exactly 0 outside all of them; only th
 window is resampled. `shapemetric.face.render` passes each face's extent enlarged 1.5 times
 and also puts fixed control points on that enlarged box, so that the fade has little left to
 cancel.
+
+Resampling. A sub-pixel shift by an interpolating kernel is a low-pass filter, strongest at
+half a pixel: bilinear halves a face's fine detail, and OpenCV's Lanczos (8 x 8 taps) still
+passes only 0.79 of a cosine at 0.4 cycles a pixel and 0.45 at 0.45 (a half-pixel shift kept
+0.72-0.79 of the Laplacian variance of Helen face crops, where an ideal shift keeps 1.0).
+Results are therefore resampled in two stages: the input is first enlarged twice exactly
+(`upsample2`: every pixel kept, the half-pixel samples between them from a Lanczos-windowed
+sinc of `HALF_PIXEL_LOBES` lobes a side, separable), and OpenCV's Lanczos then interpolates
+the enlarged image, whose content now fills only the lower half of its band, where Lanczos
+is flat. Over 0.45 cycles a pixel and every sub-pixel phase the two stages pass within 3 %
+of 1 (see docs/decisions/face-resampling.md). Previews keep OpenCV's cubic.
 """
 
 from __future__ import annotations
@@ -227,6 +237,91 @@ def backward_map(
     return mapped
 
 
+HALF_PIXEL_LOBES = 12
+"""Lobes a side of the Lanczos-windowed sinc that computes the half-pixel samples of
+`upsample2` (24 taps): the fewest for which the two stages of the sharp resampling pass every
+frequency up to 0.45 cycles a pixel within 3 % at every sub-pixel phase (8 lobes: 21 %, 10:
+10 %, 12: 2.8 %; more lobes leave the 2 % of the second stage's Lanczos)."""
+
+_TILE = 512
+"""Output pixels a side of the tiles the sharp resampling works in (bounds its memory: each
+tile's source region is enlarged twice in float32)."""
+
+_MAX_TILE_SOURCE = 4096
+"""Largest side (input pixels) of a tile's source region that is enlarged; a tile whose map
+reaches further (a very strong squeeze) is resampled by OpenCV's Lanczos alone."""
+
+
+def _half_pixel_kernel(lobes: int = HALF_PIXEL_LOBES) -> np.ndarray:
+    """Weights of ``x[i - lobes + 1] .. x[i + lobes]`` for the sample at ``i + 0.5``
+    (Lanczos-windowed sinc, summing to 1), (2 lobes,) float32."""
+    t = np.arange(-lobes + 1, lobes + 1) - 0.5
+    w = np.sinc(t) * np.sinc(t / lobes)
+    return (w / w.sum()).astype(np.float32)
+
+
+def upsample2(pixels: np.ndarray, lobes: int = HALF_PIXEL_LOBES) -> np.ndarray:
+    """The image enlarged twice exactly: sample (2i, 2j) is pixel (i, j) unchanged, the others
+    lie half a pixel between them (a windowed sinc, border replicated, separable).
+
+    Parameters
+    ----------
+    pixels : (H, W) or (H, W, C) array
+    lobes : int
+        Of the half-pixel kernel (`HALF_PIXEL_LOBES`).
+
+    Returns
+    -------
+    (2H - 1, 2W - 1) or (2H - 1, 2W - 1, C) float32; sample (u, v) is at input pixel
+    (u / 2, v / 2). It ends on the image's last row and column, so that a border replicated
+    beyond it is the image's own (as `cv2.remap` replicates it).
+    """
+    cv2 = _cv2()
+    kernel = _half_pixel_kernel(lobes)
+    out = np.ascontiguousarray(pixels, dtype=np.float32)
+    for axis in (1, 0):  # columns, then rows
+        k, anchor = (kernel[None, :], (lobes - 1, 0)) if axis else (kernel[:, None], (0, lobes - 1))
+        half = cv2.filter2D(out, -1, k, anchor=anchor, borderType=cv2.BORDER_REPLICATE)
+        half = half.reshape(out.shape)  # OpenCV drops a channel axis of 1
+        shape = list(out.shape)
+        shape[axis] = 2 * shape[axis] - 1
+        both = np.empty(shape, dtype=np.float32)
+        if axis:
+            both[:, 0::2], both[:, 1::2] = out, half[:, :-1]
+        else:
+            both[0::2], both[1::2] = out, half[:-1]
+        out = both
+    return out
+
+
+def _sharp_remap(cv2, pixels: np.ndarray, map_x: np.ndarray, map_y: np.ndarray) -> np.ndarray:
+    """`remap`'s sharp resampling, tile by tile: each tile's source region (its map's extent
+    and the kernels' reach, clipped to the image) enlarged by `upsample2`, then OpenCV's
+    Lanczos at twice the coordinates."""
+    h, w = map_x.shape
+    height, width = pixels.shape[:2]
+    out = np.empty((h, w, *pixels.shape[2:]), dtype=np.uint8)
+    reach = HALF_PIXEL_LOBES + 3  # the half-pixel kernel's, and Lanczos' 2 input pixels
+    lanczos, border = cv2.INTER_LANCZOS4, cv2.BORDER_REPLICATE
+    for r in range(0, h, _TILE):
+        for c in range(0, w, _TILE):
+            part = (slice(r, r + _TILE), slice(c, c + _TILE))
+            tx, ty = map_x[part], map_y[part]
+            x0 = int(np.clip(np.floor(tx.min()) - reach, 0, width - 1))
+            x1 = int(np.clip(np.ceil(tx.max()) + reach + 1, x0 + 1, width))
+            y0 = int(np.clip(np.floor(ty.min()) - reach, 0, height - 1))
+            y1 = int(np.clip(np.ceil(ty.max()) + reach + 1, y0 + 1, height))
+            if max(x1 - x0, y1 - y0) > _MAX_TILE_SOURCE:
+                tile = cv2.remap(pixels, tx, ty, interpolation=lanczos, borderMode=border)
+            else:
+                big = upsample2(pixels[y0:y1, x0:x1])
+                u, v = 2 * (tx - np.float32(x0)), 2 * (ty - np.float32(y0))
+                tile = cv2.remap(big, u, v, interpolation=lanczos, borderMode=border)
+                tile = np.clip(np.rint(tile), 0, 255).astype(np.uint8)
+            out[part] = tile.reshape(out[part].shape)  # OpenCV drops a channel axis of 1
+    return out
+
+
 def remap(
     pixels: np.ndarray, map_x: np.ndarray, map_y: np.ndarray, resampling: str = "lanczos"
 ) -> np.ndarray:
@@ -239,21 +334,23 @@ def remap(
     map_x, map_y : (H', W') float
         Input pixel coordinates for each output pixel.
     resampling : {"lanczos", "cubic"}
-        Lanczos over 8 x 8 pixels keeps fine detail at 1:1 (`RESAMPLING`); cubic over 4 x 4
-        costs a fifth as much, for previews that are looked at while a slider moves.
+        "lanczos" keeps fine detail at 1:1: the input enlarged twice by `upsample2`, then
+        OpenCV's Lanczos (see the module docstring; about three times OpenCV's Lanczos alone).
+        "cubic" is OpenCV's cubic over 4 x 4 pixels, a fifth of OpenCV's Lanczos, for
+        previews that are looked at while a slider moves.
 
     Returns
     -------
-    (H', W', 3) uint8.
+    (H', W', 3) uint8; a pixel whose map is a whole input pixel is that pixel exactly.
     """
     cv2 = _cv2()
-    return cv2.remap(
-        np.ascontiguousarray(pixels),
-        np.asarray(map_x, dtype=np.float32),
-        np.asarray(map_y, dtype=np.float32),
-        interpolation=_interpolation(cv2, resampling),
-        borderMode=cv2.BORDER_REPLICATE,
-    )
+    interpolation, border = _interpolation(cv2, resampling), cv2.BORDER_REPLICATE
+    image = np.ascontiguousarray(pixels)
+    map_x = np.asarray(map_x, dtype=np.float32)
+    map_y = np.asarray(map_y, dtype=np.float32)
+    if resampling == "lanczos":
+        return _sharp_remap(cv2, image, map_x, map_y)
+    return cv2.remap(image, map_x, map_y, interpolation=interpolation, borderMode=border)
 
 
 #: resampling of a warp: the sharp one for results, the quick one for previews
