@@ -208,3 +208,16 @@ def test_a_light_module_does_not_import_its_heavy_siblings():
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.split() == ["False", "False"]
+
+
+#: lines a library module may hold at most: a longer one holds more than one idea
+MODULE_LINES = 800
+
+
+def test_no_library_module_is_longer_than_the_limit():
+    long = {
+        str(path.relative_to(ROOT)): n
+        for path in ROOT.rglob("*.py")
+        if (n := len(path.read_text(encoding="utf-8").splitlines())) > MODULE_LINES
+    }
+    assert not long, f"modules over {MODULE_LINES} lines (split them by concern): {long}"

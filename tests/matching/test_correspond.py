@@ -26,7 +26,7 @@ from shapemetric.evaluate.matching import (
     write_json,
     write_markdown,
 )
-from shapemetric.matching.correspond import match, wave_kernel_signature, zoomout
+from shapemetric.matching.correspond import match, wave_kernel_signature
 from shapemetric.matching.embedding import (
     Embedding,
     cotangent_affinity,
@@ -38,6 +38,7 @@ from shapemetric.matching.embedding import (
 )
 from shapemetric.matching.functional_maps import functional_from_map
 from shapemetric.matching.orientation import orientation_agreement, surface
+from shapemetric.matching.zoomout import zoomout
 from shapemetric.mesh.curvature import surface_laplacian
 from tests.shapes import make_bumpy_sphere, make_mirror_symmetric_sphere, random_rotation
 

@@ -6,9 +6,10 @@ import numpy as np
 import pytest
 
 from shapemetric.errors import InvalidInputError
-from shapemetric.matching.correspond import match, zoomout
+from shapemetric.matching.correspond import match
 from shapemetric.matching.embedding import Embedding, mesh_embedding
 from shapemetric.matching.joint import joint_refine
+from shapemetric.matching.zoomout import zoomout
 from tests.shapes import make_bumpy_sphere, random_rotation
 
 #: these tests exercise the matcher's intrinsic engine on purpose

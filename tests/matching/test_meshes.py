@@ -11,9 +11,10 @@ from threadpoolctl import threadpool_limits
 
 from shapemetric import cores
 from shapemetric.errors import InvalidInputError
-from shapemetric.matching.correspond import match, zoomout
+from shapemetric.matching.correspond import match
 from shapemetric.matching.embedding import mesh_embedding, reduced_mesh_embedding
 from shapemetric.matching.meshes import match_meshes
+from shapemetric.matching.zoomout import zoomout
 from tests.shapes import make_bumpy_sphere, random_rotation
 
 #: these tests exercise the matcher's intrinsic engine on purpose

@@ -35,7 +35,7 @@ farthest-point order and half as many target vertices (``embedding.spread_sample
    through its functional map for the test. Of those that keep the orientation (agreement >
    ``KEEPS_ORIENTATION``) and whose rigid residual is at most ``RESIDUAL_RATIO`` times the
    smallest, the one chosen has the least product of two failures: to keep the areas of the
-   sample's cells, and to commute with the orientation operators (``_Stages.commutator``).
+   sample's cells, and to commute with the orientation operators (``Stages.commutator``).
    The second tells the truth from a map turned front to back, which keeps the orientation
    and fits the embeddings as well. The intrinsic choice is returned if none qualifies
    (verdict "not found").
@@ -82,10 +82,7 @@ from shapemetric.matching.descriptor_map import (
 from shapemetric.matching.embedding import Embedding, spread_sample
 from shapemetric.matching.functional_maps import (
     DEFAULT_COMMUTATIVITY,
-    EXACT_PAIRS,
     functional_map,
-    map_from_functional,
-    nearest,
     nearest_rows,
 )
 from shapemetric.matching.joint import DEFAULT_WEIGHT, check_second, joint_refine
@@ -94,6 +91,13 @@ from shapemetric.matching.orientation import (
     orientation_agreement,
     orientation_operators,
     surface,
+)
+from shapemetric.matching.zoomout import (
+    Stages,
+    even_sample,
+    fit_map,
+    rigid_residual,
+    zoomout_sampled,
 )
 
 #: eigenvectors whose signs are searched (2^k hypotheses)
@@ -117,8 +121,6 @@ RESIDUAL_RATIO = 3.0
 #: residual below which two maps count as equally good (an exact isometry and its mirror
 #: image score 0 to rounding; FAUST pairs 1 and more)
 RESIDUAL_FLOOR = 0.01
-#: ZoomOut steps at the final size on every vertex
-FULL_ROUNDS = 2
 #: sizes of the descriptor maps fitted with the orientation term (Ren et al. 2018), and its
 #: weight (``functional_map``): chosen on 6 FAUST training pairs, where of sizes 10 and 20
 #: and weights 0, 1, 10 and 100 no one setting found every pair, and these two together did
@@ -189,65 +191,6 @@ def _has_spectrum(embedding: Embedding) -> bool:
     return bool(
         embedding.m >= 2 and np.all(np.isfinite(values)) and np.all(values > 0) and np.ptp(values)
     )
-
-
-def _sizes(k_start: int, k_end: int, step: int) -> list[int]:
-    """k_start, k_start + step, ..., always ending with k_end (empty if k_start > k_end)."""
-    return [*range(k_start, k_end, step), k_end] if k_start <= k_end else []
-
-
-def _sample(n: int, size: int) -> np.ndarray:
-    """About ``size`` evenly spaced vertex ids of ``n`` (all when ``n <= size``)."""
-    return np.unique(np.linspace(0, n - 1, min(size, n)).astype(np.int64))
-
-
-def _weights(target: Embedding, rows: np.ndarray) -> np.ndarray:
-    """Inner-product weights of a subsample of target vertices, rescaled to the full area."""
-    return target.mass[rows] * (target.mass.sum() / target.mass[rows].sum())
-
-
-def _fit(source, target, p2p, rows, k) -> np.ndarray:
-    """(k, k) ``C`` with ``Phi_t[rows] C ~ Phi_s[p2p]``: the projection on all vertices,
-    weighted least squares on a subsample (exact for an exact map on any subsample)."""
-    if len(rows) == target.n:  # every vertex, in any order
-        return target.basis[rows, :k].T @ (target.mass[rows, None] * source.basis[p2p, :k])
-    phi = target.basis[rows, :k]
-    weighted = _weights(target, rows)[:, None] * phi
-    # normal equations: the weighted sample Gram matrix is close to I, well conditioned
-    return np.linalg.solve(weighted.T @ phi, weighted.T @ source.basis[p2p, :k])
-
-
-def _zoomout(source, target, p2p, k_start, k_end, step=1, rows=None, columns=None):
-    """ZoomOut on target vertices ``rows`` (all when None) onto source vertices ``columns``
-    (all when None); the final (rows,) map."""
-    rows = np.arange(target.n) if rows is None else rows
-    for k in _sizes(k_start, k_end, step):
-        p2p = nearest_rows(
-            source, _fit(source, target, p2p, rows, k), target.basis[rows, :k], columns
-        )[1]
-    return p2p
-
-
-def _rigid_residual(source, target, p2p, rows, k, columns=None) -> float:
-    """Mean squared distance from target rows to the source, aligned by the map's nearest
-    orthogonal functional map (k x k): small only for a map close to an isometry."""
-    u, _, vt = np.linalg.svd(_fit(source, target, p2p, rows, k))
-    distances = nearest_rows(source, u @ vt, target.basis[rows, :k], columns)[0]
-    weights = _weights(target, rows)
-    return float(weights @ distances**2 / weights.sum())
-
-
-def zoomout(
-    source: Embedding,
-    target: Embedding,
-    p2p: np.ndarray,
-    k_start: int,
-    k_end: int | None = None,
-    step: int = 1,
-) -> np.ndarray:
-    """ZoomOut (Melzi et al. 2019): map -> C (size k) -> map, k = k_start, +step, ..., k_end."""
-    k_end = min(source.m, target.m) if k_end is None else k_end
-    return _zoomout(source, target, np.asarray(p2p, dtype=np.int64), k_start, k_end, step)
 
 
 def _check_map(p2p, n_target: int, n_source: int) -> np.ndarray:
@@ -551,7 +494,7 @@ def _match_details(
     wide_columns, wide_rows = order_s, order_t[: max(big // 2, 1)]
     if len(wide_rows) < 4 * k_final:
         wide_columns, wide_rows = np.arange(source.n), np.arange(target.n)
-    stages = _Stages(source, target, rows, columns, k_select, k_orient, k_final, step)
+    stages = Stages(source, target, rows, columns, k_select, k_orient, k_final, step)
     stages.wide = (wide_rows, wide_columns)  # twice the sample, for the last stage
     # the source's own reflection, which undoes mirror images at the orientation stage: begun
     # now on the second core when there is one, else found only if a mirror image turns up
@@ -643,7 +586,7 @@ def _shape_parts(embedding, unit, shape, descriptors, use_wks, big):
         descriptors = wave_kernel_signature(embedding)
     operators = map_operators = None
     if descriptors is not None and shape is not None:
-        chosen = _sample(descriptors.shape[1], ORIENTED_DESCRIPTORS)  # evenly spaced columns
+        chosen = even_sample(descriptors.shape[1], ORIENTED_DESCRIPTORS)  # evenly spaced columns
         size = max(ORIENTED_SIZES)
         operators = orientation_operators(shape, unit.basis[:, :size], descriptors[:, chosen])
         map_operators = shape_operators(unit, shape, descriptors)
@@ -668,7 +611,7 @@ def _hypotheses(source, target, initial_map, fs, ft, operators, sign_search, k_s
         k = min(DEFAULT_DESCRIPTOR_SIZE, k_select)
         hypotheses.append((k, functional_map(source, target, fs, ft, k, comm), None))
         if operators is not None:  # maps that keep the orientation, finished always
-            chosen = _sample(fs.shape[1], ORIENTED_DESCRIPTORS)
+            chosen = even_sample(fs.shape[1], ORIENTED_DESCRIPTORS)
             gs, gt = fs[:, chosen], ft[:, chosen]
             for k in (k for k in ORIENTED_SIZES if k <= m):
                 C = functional_map(source, target, gs, gt, k, comm, operators, ORIENTED_WEIGHT)
@@ -700,7 +643,7 @@ def _oriented(stages, refined, order, oriented, best, source_surface, target_sur
         *(i for i in oriented if i not in order[:ORIENTATION_TRIES]),
     ]
     starts = [refined[i] for i in tried]
-    C = _fit(source, target, best, rows, stages.k_select)
+    C = fit_map(source, target, best, rows, stages.k_select)
     for j in range(stages.k_select):  # the best map with one source eigenvector's sign flipped
         flipped = C.copy()
         flipped[:, j] *= -1
@@ -728,10 +671,12 @@ def _oriented(stages, refined, order, oriented, best, source_surface, target_sur
         if own is not None:
             for p2p in mirrored:
                 k = stages.k_orient
-                finals.append(_zoomout(source, target, own[p2p], k, k, 1, rows, stages.columns))
+                finals.append(
+                    zoomout_sampled(source, target, own[p2p], k, k, 1, rows, stages.columns)
+                )
                 scores.append(agreement(finals[-1]))
     residuals = [
-        _rigid_residual(source, target, p2p, rows, stages.k_orient, columns) for p2p in finals
+        rigid_residual(source, target, p2p, rows, stages.k_orient, columns) for p2p in finals
     ]
     plausible = RESIDUAL_RATIO * max(min(residuals), RESIDUAL_FLOOR)
     kept = [
@@ -746,125 +691,13 @@ def _oriented(stages, refined, order, oriented, best, source_surface, target_sur
     return finals[chosen], verdict, len(finals)
 
 
-class _Stages:
-    """The matcher's stages for one pair: hypotheses refined at ``k_select`` on the sampled
-    target ``rows`` (onto source ``columns``), candidates finished at ``k_orient`` on the
-    sample, the chosen one completed to ``k_final`` and carried to every vertex."""
-
-    def __init__(self, source, target, rows, columns, k_select, k_orient, k_final, step):
-        self.source, self.target = source, target
-        self.rows, self.columns = rows, columns
-        self.k_select, self.k_orient, self.k_final, self.step = k_select, k_orient, k_final, step
-        self._cells = None
-        self._upsampled: dict[bytes, np.ndarray] = {}  # sampled map's bytes -> ``upsampled``
-        self.operators = None  # (source, target) orientation operators, with surfaces
-
-    def refine(self, starts) -> tuple[list[np.ndarray], list[int]]:
-        """ZoomOut of each ``(size, sampled map)`` to ``k_select``; the maps, and their order
-        by ``_rigid_residual`` (best first)."""
-        refined = [
-            _zoomout(
-                self.source, self.target, p2p, k, self.k_select, self.step, self.rows, self.columns
-            )
-            for k, p2p in starts
-        ]
-        if len(refined) == 1:
-            return refined, [0]
-        residuals = [
-            _rigid_residual(self.source, self.target, r, self.rows, self.k_select, self.columns)
-            for r in refined
-        ]
-        return refined, [int(i) for i in np.argsort(residuals, kind="stable")]
-
-    def finish(self, sampled: np.ndarray) -> np.ndarray:
-        """(rows,) sampled map: ZoomOut from ``k_select`` to ``k_orient`` on the sample."""
-        return _zoomout(
-            self.source,
-            self.target,
-            sampled,
-            self.k_select + self.step,
-            self.k_orient,
-            self.step,
-            self.rows,
-            self.columns,
-        )
-
-    def upsampled(self, sampled: np.ndarray) -> np.ndarray:
-        """(n_target,) every target vertex onto the source sample, through the sampled map's
-        functional map of size ``k_orient`` (kept: each candidate is asked for twice)."""
-        key = sampled.tobytes()
-        if key not in self._upsampled:
-            k = self.k_orient
-            C = _fit(self.source, self.target, sampled, self.rows, k)
-            full = nearest_rows(self.source, C, self.target.basis[:, :k], self.columns)[1]
-            self._upsampled[key] = full
-        return self._upsampled[key]
-
-    def remember(self, sampled: np.ndarray, full: np.ndarray) -> None:
-        """Keep ``upsampled(sampled)``, computed in another process."""
-        self._upsampled[sampled.tobytes()] = full
-
-    def complete(self, sampled: np.ndarray) -> np.ndarray:
-        """(n_target,) map: the sampled map carried to the wider sample at ``k_orient``,
-        ZoomOut from ``k_orient`` to ``k_final`` there, then the functional map carried to
-        every vertex and ``FULL_ROUNDS`` ZoomOut steps on all of them."""
-        source, target = self.source, self.target
-        rows, columns = self.wide
-        k = self.k_orient
-        C = _fit(source, target, sampled, self.rows, k)
-        wide = nearest_rows(source, C, target.basis[rows, :k], columns)[1]
-        return self.completed_wide(wide, k + self.step, self.step)
-
-    def completed_wide(self, wide: np.ndarray, k_start: int, step: int) -> np.ndarray:
-        """(n_target,) map: a map of the wider sample's rows, ZoomOut from ``k_start`` to
-        ``k_final`` there (by ``step``), then carried to every vertex as ``complete`` does."""
-        source, target = self.source, self.target
-        rows, columns = self.wide
-        wide = _zoomout(source, target, wide, k_start, self.k_final, step, rows, columns)
-        p2p = map_from_functional(source, target, _fit(source, target, wide, rows, self.k_final))
-        rounds = FULL_ROUNDS if source.n * target.n <= EXACT_PAIRS else 0  # large: too costly
-        for _ in range(rounds):
-            p2p = _zoomout(source, target, p2p, self.k_final, self.k_final)
-        return p2p
-
-    def commutator(self, sampled: np.ndarray) -> float:
-        """The sampled map's functional map's failure to commute with the orientation
-        operators, ``sum_f ||C O_s,f - O_t,f C||^2 / sum_f ||O_t,f||^2``; 1 without them."""
-        if self.operators is None:
-            return 1.0
-        source_ops, target_ops = self.operators
-        k = source_ops.shape[1]
-        C = _fit(self.source, self.target, sampled, self.rows, k)
-        return float(np.sum((C @ source_ops - target_ops @ C) ** 2) / np.sum(target_ops**2))
-
-    def area_distortion(self, sampled: np.ndarray) -> float:
-        """In [0, 2]: L1 distance between the areas of the source sample's cells (each source
-        vertex joins its nearest sample vertex in the embedding) and the target's areas
-        carried over by the upsampled map (both as fractions of their totals); 0 if the map
-        preserves area."""
-        source, target = self.source, self.target
-        if self._cells is None:
-            k = self.k_orient
-            home = nearest(source.basis[self.columns, :k], source.basis[:, :k])[1]
-            self._cells = np.bincount(home, weights=source.mass, minlength=len(self.columns))
-            self._cells /= self._cells.sum()
-            self._index = np.full(source.n, -1)
-            self._index[self.columns] = np.arange(len(self.columns))
-        carried = np.bincount(
-            self._index[self.upsampled(sampled)],
-            weights=target.mass,
-            minlength=len(self.columns),
-        )
-        return float(np.abs(carried / carried.sum() - self._cells).sum())
-
-
-def _self_reflection(stages: _Stages, surface: Surface, sign_search: int):
+def _self_reflection(stages: Stages, surface: Surface, sign_search: int):
     """(n_source,) the source's own mirror map on its sample (a self-map that reverses its
     orientation, closest to an isometry; defined on the sample vertices ``stages.columns``),
     or None when none of the best sign patterns gives one."""
     source, columns = stages.source, stages.columns
     sign_search = max(sign_search, 1)
-    own = _Stages(
+    own = Stages(
         source,
         source,
         columns,
@@ -891,7 +724,7 @@ def _self_reflection(stages: _Stages, surface: Surface, sign_search: int):
     found = [
         p2p
         for p2p in found
-        if _rigid_residual(source, source, p2p, columns, stages.k_orient, columns)
+        if rigid_residual(source, source, p2p, columns, stages.k_orient, columns)
         < REFLECTION_RESIDUAL
     ]
     if not found:
