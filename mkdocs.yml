@@ -151,6 +151,7 @@ nav:
               - decisions/target-metric.md
               - decisions/face-reshaping.md
               - decisions/face-warp.md
+              - decisions/face-resampling.md
               - decisions/face-safety.md
               - decisions/face-detection.md
               - decisions/photo-io.md
