@@ -75,7 +75,7 @@ fixtures:
 		echo "assimp-testmodels is not installed: the BVH fixture tests will skip"
 
 test: $(STAMP) $(VIEWER) $(VALIDATOR) browser fixtures
-	$(PY) -m ruff check src tests benchmarks
+	$(PY) -m ruff check src tests benchmarks tools
 	$(PY) -m pytest
 	NO_MKDOCS_2_WARNING=1 $(VENV)/bin/mkdocs build --strict --quiet --site-dir $$(mktemp -d)
 
@@ -166,9 +166,10 @@ learned-matching: $(STAMP)
 	OMP_NUM_THREADS=1 MKL_NUM_THREADS=1 OPENBLAS_NUM_THREADS=1 $(PY) benchmarks/learned_matching.py
 
 # re-creates every bundled model (src/shapemetric/models/) from ../shared/data with the commands
-# in their cards, and rewrites the cards (scores, sizes, SHA-256)
+# in their cards, and rewrites the cards (scores, sizes, SHA-256); `python
+# tools/models/build_models.py --cards-only` rewrites the cards alone (nothing trained or scored)
 models: $(STAMP)
-	$(PY) benchmarks/build_models.py
+	$(PY) tools/models/build_models.py
 
 # re-render every result page from its JSON (nothing is rerun)
 pages: $(STAMP)

@@ -86,7 +86,7 @@ def test_the_learned_metric_reproduces_its_recorded_auc():
     pytest.importorskip("torch")
     import sys
 
-    sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "benchmarks"))
+    sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "tools" / "models"))
     from build_models import learned_check_auc
 
     reproduce = models.card("learned-metric").fields["reproduce"]
@@ -157,7 +157,7 @@ def test_the_human_priors_reproduce_their_mean_height_and_sample_without_model(t
     pytest.importorskip("torch")
     import sys
 
-    sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "benchmarks"))
+    sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "tools" / "models"))
     from build_models import human_mean_height
 
     reproduce = models.card("human-priors").fields["reproduce"]

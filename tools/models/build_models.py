@@ -7,9 +7,9 @@ commands, the headline scores and the command that measures them, and the size a
 every file; ``tests/models/test_bundled.py`` checks the checksums and reproduces one number of
 each card.
 
-    python benchmarks/build_models.py                      # every model
-    python benchmarks/build_models.py face-prior-300w      # one
-    python benchmarks/build_models.py learned-metric --from MODEL_DIR   # card an existing run
+    python tools/models/build_models.py                      # every model
+    python tools/models/build_models.py face-prior-300w      # one
+    python tools/models/build_models.py learned-metric --from MODEL_DIR   # card an existing run
 """
 
 from __future__ import annotations
@@ -23,7 +23,7 @@ import sys
 import tempfile
 from pathlib import Path
 
-REPO = Path(__file__).resolve().parent.parent
+REPO = Path(__file__).resolve().parents[2]
 SHARED = REPO.parent / "shared" / "data"
 MODELS = REPO / "src" / "shapemetric" / "models"
 # the human pose prior's training rate and length: the library's defaults, named once there
@@ -82,7 +82,7 @@ RECIPES = {
         ],
         "files": ["config.json", "model.pt", "losses.csv"],
         "score_command": "shapemetric models export learned-metric DIR, then python "
-        "benchmarks/build_models.py learned-metric --from DIR (the validation gaze shapes)",
+        "tools/models/build_models.py learned-metric --from DIR (the validation gaze shapes)",
     },
     "human-priors": {
         "job": "human",
@@ -102,7 +102,7 @@ RECIPES = {
             f"--fps {_TRAINING_FPS:g} --out {{out}} --steps {_TRAINING_STEPS}",
         ],
         "files": None,  # every file of the trained folder
-        "score_command": "python benchmarks/build_models.py human-priors (bodies: against "
+        "score_command": "python tools/models/build_models.py human-priors (bodies: against "
         f"{HELDOUT_BODIES:,} held-out anny bodies, seed {HELDOUT_SEED}; poses: {POSE_SAMPLES:,} "
         "samples against the held-out test/ clips at 4 fps, as make human-report measures them)",
     },
