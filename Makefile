@@ -5,7 +5,7 @@ PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
 DEMO   ?= demo-output
 
-.PHONY: demo test viewer docs models bench latency batch-bench app-bench face-quality report human-report human-posture learned-report learned-cv learned-bench learned-bounded learned-matching matching-peers matching-report pages browser \
+.PHONY: demo test viewer docs models bench latency batch-bench app-bench face-quality report human-report human-posture learned-report learned-pictures learned-cv learned-bench learned-bounded learned-matching matching-peers matching-report pages browser \
 	fixtures clean
 
 # the environment takes about 3.5 GB (torch 754 MB, VTK 566 MB, warp 401 MB for anny); pip's
@@ -84,7 +84,7 @@ docs: $(STAMP)
 	NO_MKDOCS_2_WARNING=1 $(VENV)/bin/mkdocs build --strict --site-dir site
 
 # Result pages: each target below writes its pages, their JSON and pictures to docs/results/
-# (declared in benchmarks/pages.py, checked by tests/test_results_pages.py) and everything
+# (declared in benchmarks/_bench/pages.py, checked by tests/test_results_pages.py) and everything
 # else (raw outputs, models) to benchmarks/out/, which git ignores
 bench: $(STAMP)
 	$(PY) benchmarks/saliency_timing.py
@@ -125,6 +125,11 @@ learned-report: $(STAMP)
 	$(PY) -m pip install --quiet --disable-pip-version-check --no-cache-dir -e '.[bench]'
 	$(PY) benchmarks/learned_metric.py
 	$(PY) benchmarks/per_point_baseline.py
+
+# the README's pictures of the learned metric (docs/images/bunny_learned_*.png), drawn on the
+# bundled bunny with the model `make learned-report` trained (`--model DIR`: another one)
+learned-pictures: $(STAMP)
+	$(PY) benchmarks/learned_pictures.py
 
 # 5-fold cross-validation by shape of learned saliency over the 42 gaze shapes, beside chapter 3,
 # the baselines and the per-point learner on the same folds (one thread; about 75 minutes)
@@ -171,7 +176,7 @@ learned-matching: $(STAMP)
 models: $(STAMP)
 	$(PY) tools/models/build_models.py
 
-# re-render every result page from its JSON (nothing is rerun)
+# re-render every result page from its JSON (each page's script with --page-only; nothing is rerun)
 pages: $(STAMP)
 	$(PY) benchmarks/pages.py render
 

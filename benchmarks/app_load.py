@@ -23,9 +23,9 @@ by status; the sessions lost (a 404 for a session its user holds); the server's 
 memory (``VmHWM``).
 
 Camera mode: a fresh server, one WebSocket client (``websockets``) sending 640 x 480 JPEG
-frames of the bundled astronaut photo (public domain; swaying slowly, with sensor-like noise,
-as ``video_timing.py`` makes its clip) for ``--camera-seconds``, at most two frames unanswered
-(one being beautified, one waiting, as the page does), a slider change every second; alone,
+frames of the bundled astronaut photo (public domain; swaying slowly, with sensor-like noise:
+``camera_frames``) for ``--camera-seconds``, at most two frames unanswered (one being
+beautified, one waiting, as the page does), a slider change every second; alone,
 and then while 10 photo users (as above) use the same server. Reported: frames a second,
 per-frame round trip and the server's queue and work times; the photo users' latencies beside
 it; and the answer to a second camera connection while the first is open (refused with 1013 at
@@ -33,12 +33,11 @@ the default limit of one). ``--camera-only`` runs the camera alone and writes
 ``benchmarks/out/app-load/camera.json`` without touching the page.
 
 Raw per-request records go to ``benchmarks/out/app-load/``; the summary to
-``docs/results/app-load.json`` and ``.md`` (``benchmarks/pages.py``).
+``docs/results/app-load.json`` and ``.md`` (``_bench.pages``).
 """
 
 from __future__ import annotations
 
-import argparse
 import asyncio
 import json
 import os
@@ -52,7 +51,7 @@ from pathlib import Path
 
 import numpy as np
 
-import pages
+from _bench import pages
 
 REPO = Path(__file__).resolve().parent.parent
 PAGE = pages.PAGES["app-load"]
@@ -290,14 +289,31 @@ def run_load(users: int, photos: list[Path], moves: int, extra: list[str], out: 
     }
 
 
+def portrait(size: tuple[int, int] = (640, 480)) -> np.ndarray:
+    """The bundled astronaut photo (public domain) letterboxed into ``size`` (w, h), as
+    (h, w, 3) uint8."""
+    from importlib.resources import files
+
+    import cv2
+
+    from shapemetric.face.image_io import read_image
+
+    pixels = read_image(files("shapemetric.data") / "astronaut.jpg").pixels
+    w, h = size
+    scale = min(w / pixels.shape[1], h / pixels.shape[0])
+    small = cv2.resize(pixels, None, fx=scale, fy=scale, interpolation=cv2.INTER_AREA)
+    frame = np.zeros((h, w, 3), np.uint8)
+    y0, x0 = (h - small.shape[0]) // 2, (w - small.shape[1]) // 2
+    frame[y0 : y0 + small.shape[0], x0 : x0 + small.shape[1]] = small
+    return frame
+
+
 def camera_frames(count: int = 50, seed: int = 0) -> list[bytes]:
     """``count`` JPEG frames (quality 80, as the page sends) of the astronaut swaying slowly
     with noise sigma 2, 640 x 480."""
     import cv2
 
-    from video_timing import portrait
-
-    picture = portrait(None)
+    picture = portrait()
     rng = np.random.default_rng(seed)
     h, w = picture.shape[:2]
     frames = []
@@ -634,7 +650,7 @@ def markdown(result: dict) -> str:
 
 
 def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = pages.parser(__doc__)
     parser.add_argument(
         "--users", type=int, nargs="+", default=[1, 10, 50], help="users per run (1 10 50)"
     )

@@ -10,19 +10,18 @@ Every run is ``shapemetric.batch.run_batch`` with the saliency verb's job at the
 settings (N = 5000, grid 256) into a fresh folder, so nothing is skipped. The overhead is
 measured with a job that does nothing, over ``--empty`` tasks. The machine's load average is
 recorded before and after each run: other work on the machine slows every number here.
-Results go to ``docs/results/batch-throughput.json`` and ``.md`` (``benchmarks/pages.py``;
+Results go to ``docs/results/batch-throughput.json`` and ``.md`` (``_bench.pages``;
 ``--page-only`` re-renders the page from the JSON).
 """
 
 from __future__ import annotations
 
-import argparse
 import os
 import shutil
 import sys
 from pathlib import Path
 
-import pages
+from _bench import pages
 from shapemetric.batch import Task, run_batch
 from shapemetric.batch.execute import nothing_job
 
@@ -155,20 +154,17 @@ def markdown(report: dict) -> str:
 
 
 def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = pages.parser(__doc__)
     parser.add_argument("--quick", action="store_true", help="4 meshes at N = 2000, grid 128")
     parser.add_argument("--empty", type=int, default=200, help="do-nothing tasks per overhead run")
-    parser.add_argument("--results", type=Path, default=pages.RESULTS, help="results folder")
-    parser.add_argument("--page-only", action="store_true", help="re-render the page from JSON")
-    args = parser.parse_args(argv)
-    if args.page_only:
-        report = pages.read(PAGE, args.results)
-    else:
-        record = pages.provenance(PAGE, sys.argv[1:] if argv is None else argv)
-        report = {"provenance": record, **measure(args.quick, args.empty, args.results)}
+    args = pages.parse(parser, PAGE, markdown, argv)
+    if args is None:  # --page-only: the page re-rendered from its JSON
+        return 0
+    record = pages.provenance(PAGE, argv)
+    report = {"provenance": record, **measure(args.quick, args.empty, args.results)}
     print(pages.write(PAGE, report, markdown(report), args.results))
     return 0
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    raise SystemExit(main())

@@ -35,14 +35,13 @@ Contact sheets of the 12 worst photos by each measure (before and after crops) g
 
 from __future__ import annotations
 
-import argparse
 import statistics
 import warnings
 from pathlib import Path
 
 import numpy as np
 
-import pages
+from _bench import pages
 
 REPO = Path(__file__).resolve().parent.parent
 PAGE = pages.PAGES["face-quality"]
@@ -301,7 +300,7 @@ def markdown(result: dict) -> str:
 
 
 def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = pages.parser(__doc__)
     parser.add_argument("--photos", type=int, default=100, help="Helen photos (100)")
     args = pages.parse(parser, PAGE, markdown, argv)
     if args is None:  # --page-only: the page re-rendered from its JSON

@@ -15,13 +15,12 @@ dlib's landmark model loaded, decode, detect, warp, encode): ``shapemetric beaut
 photo (the bundled astronaut and the first Helen photo, median of ``--repeats`` runs each),
 and of a folder of the first ``--folder`` Helen photos (seconds a photo, the folder's
 default workers).
-Medians over photos go to ``docs/results/face-timing.json`` and ``.md`` (``benchmarks/pages.py``;
+Medians over photos go to ``docs/results/face-timing.json`` and ``.md`` (``_bench.pages``;
 ``--page-only`` re-renders the page from the JSON).
 """
 
 from __future__ import annotations
 
-import argparse
 import shutil
 import statistics
 import subprocess
@@ -32,7 +31,7 @@ from pathlib import Path
 
 import numpy as np
 
-import pages
+from _bench import pages
 
 REPO = Path(__file__).resolve().parent.parent
 PAGE = pages.PAGES["face-timing"]
@@ -153,7 +152,7 @@ def _user_lines(user: dict | None) -> list[str]:
 
 
 def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = pages.parser(__doc__)
     parser.add_argument("--photos", type=int, default=20, help="Helen photos to time (20)")
     parser.add_argument("--renders", type=int, default=5, help="re-renders per photo (5)")
     parser.add_argument("--repeats", type=int, default=5, help="runs of one photo's command (5)")

@@ -23,7 +23,6 @@ The targets: median within 10 degrees of level, at most 5 % above 30 degrees.
 
 from __future__ import annotations
 
-import argparse
 import subprocess
 import sys
 import tempfile
@@ -31,8 +30,7 @@ from pathlib import Path
 
 import numpy as np
 
-import machine
-import pages
+from _bench import machine, pages
 
 REPO = Path(__file__).resolve().parent.parent
 PAGE = pages.PAGES["human-posture"]
@@ -110,7 +108,7 @@ def markdown(report: dict) -> str:
 
 
 def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = pages.parser(__doc__)
     parser.add_argument("--n", type=int, default=100, help="posed samples written (100)")
     args = pages.parse(parser, PAGE, markdown, argv)
     if args is None:  # --page-only: the page re-rendered from its JSON

@@ -17,14 +17,13 @@ Run from the repository root (``make human-report`` runs it)::
 4. Sampling speed (bodies decoded per second, batch of 10,000; median of 5).
 5. ``shapemetric human evaluate``'s measures for both, and picture grids of their samples.
 
-Writes ``docs/results/human-priors.json`` and ``.md`` (``benchmarks/pages.py``; ``--page-only``
+Writes ``docs/results/human-priors.json`` and ``.md`` (``_bench.pages``; ``--page-only``
 re-renders the page from the JSON), the README's pictures ``docs/images/human_*.png``, and the
 trained models under ``benchmarks/out/human-priors/``.
 """
 
 from __future__ import annotations
 
-import argparse
 import json
 import os
 import shutil
@@ -35,7 +34,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-import pages
+from _bench import pages
 from shapemetric.human.bodies import load_bodies, sample_bodies, save_bodies
 from shapemetric.human.evaluation import evaluate_bodies, evaluate_poses, markdown_table
 from shapemetric.human.export import pose_bodies, render_samples
@@ -124,7 +123,7 @@ def sampling_speed(prior, n: int = 10000, repeats: int = 5) -> dict:
 
 
 def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = pages.parser(__doc__)
     parser.add_argument("--steps", type=int, default=TrainSettings.steps)
     parser.add_argument("--baseline-steps", type=int, help="baseline cycles (default --steps)")
     parser.add_argument("--study-steps", type=int, default=3000)

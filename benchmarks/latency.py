@@ -15,7 +15,6 @@ inside a command, and the first run after a fresh install, are not measured here
 
 from __future__ import annotations
 
-import argparse
 import statistics
 import subprocess
 import sys
@@ -25,8 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
-import machine
-import pages
+from _bench import machine, pages
 
 REPO = Path(__file__).resolve().parent.parent
 PAGE = pages.PAGES["latency"]
@@ -115,7 +113,7 @@ def markdown(report: dict) -> str:
 
 
 def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = pages.parser(__doc__)
     parser.add_argument("--repeats", type=int, default=5, help="runs of each command (5)")
     args = pages.parse(parser, PAGE, markdown, argv)
     if args is None:  # --page-only: the page re-rendered from its JSON

@@ -14,7 +14,7 @@ inputs, every draw's metric, eigenvector, carrying to the vertices) and the proc
 resident memory (ru_maxrss). The targets: learned at most ``RATIO_TARGET`` times
 chapter 3 and ``ARMADILLO_MIB`` on the armadillo; at most ``LARGE_SECONDS`` and
 ``LARGE_MIB`` on the largest mesh. Results go to ``docs/results/learned-bounded.json`` and
-``.md`` (``benchmarks/pages.py``).
+``.md`` (``_bench.pages``).
 """
 
 from __future__ import annotations
@@ -29,7 +29,7 @@ import sys
 import time
 from pathlib import Path
 
-import pages
+from _bench import pages
 
 REPO = Path(__file__).resolve().parent.parent
 PAGE = pages.PAGES["learned-bounded"]
@@ -174,18 +174,16 @@ def markdown(report: dict) -> str:
 def main(argv=None) -> int:
     import torch
 
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser = pages.parser(__doc__)
     parser.add_argument("--model", type=Path, help="a model folder (default: the bundled one)")
     parser.add_argument("--repeats", type=int, default=1, help="timed runs a method and mesh")
     parser.add_argument("--worker", nargs=5, help=argparse.SUPPRESS)
-    pages.add_arguments(parser)
-    args = parser.parse_args(argv)
+    args = pages.parse(parser, PAGE, markdown, argv)
+    if args is None:  # --page-only: the page re-rendered from its JSON
+        return 0
     if args.worker:
         method, path, subdivisions, model, repeats = args.worker
         _worker(method, path, int(subdivisions), model, int(repeats))
-        return 0
-    if args.page_only:
-        pages.rerender(PAGE, markdown, args.results)
         return 0
     from shapemetric import models
     from shapemetric.learned.store import load_model

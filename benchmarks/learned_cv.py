@@ -17,10 +17,10 @@ fold 2 is exactly the fixed validation split of ``learned.data.gaze_split``). Fo
    ``ms``, ``si``), and the two references (``height``, ``uniform-random``), scored on the
    same held-out shapes with their published settings (nothing of theirs is trained).
 3. ``per-point`` and ``per-point-dense``: the per-point gradient-boosting learner of
-   ``benchmarks/per_point_baseline.py`` (fixation target, the learned metric's inputs,
-   300 trees, learning rate 0.05, all fixed in advance) refitted on the other folds' pool
-   points, predicted at the held-out shapes' pool points and carried to every point, or
-   predicted at every point.
+   ``benchmarks/per_point_baseline.py`` (``_bench.per_point``: fixation target, the learned
+   metric's inputs, 300 trees, learning rate 0.05, all fixed in advance) refitted on the
+   other folds' pool points, predicted at the held-out shapes' pool points and carried to
+   every point, or predicted at every point.
 4. ``bundled``: the bundled model (the full recipe) on the fold that was its validation
    split, to show what the reduced steps cost.
 
@@ -30,7 +30,7 @@ fold's model, with its checkpoint, and one JSON per stage), so that a run cut of
 finished fold and continues a training run from its last checkpoint.
 
 Runs on one thread (the BLAS, OpenMP, numba and torch thread counts are set to 1 unless set).
-Writes ``docs/results/learned-cv.json`` and ``.md`` (``benchmarks/pages.py``; ``--page-only``
+Writes ``docs/results/learned-cv.json`` and ``.md`` (``_bench.pages``; ``--page-only``
 re-renders the page from the JSON).
 """
 
@@ -48,7 +48,6 @@ if __name__ == "__main__":
     ):
         os.environ.setdefault(_variable, "1")
 
-import argparse  # noqa: E402
 import json  # noqa: E402
 import sys  # noqa: E402
 import time  # noqa: E402
@@ -56,7 +55,7 @@ from pathlib import Path  # noqa: E402
 
 import numpy as np  # noqa: E402
 
-import pages  # noqa: E402
+from _bench import pages  # noqa: E402
 from shapemetric.learned.data import VALIDATION_EVERY, VALIDATION_OFFSET  # noqa: E402
 from shapemetric.learned.recipe import Recipe  # noqa: E402
 
@@ -168,9 +167,7 @@ def _baselines_stage(shapes) -> dict:
 
 def _per_point_stage(held_out: list[str], dense: bool) -> dict:
     """The per-point learner fitted on the other folds' pool points, scored on held_out."""
-    from sklearn.ensemble import HistGradientBoostingRegressor
-
-    import per_point_baseline as pp
+    from _bench import per_point as pp
     from shapemetric.datasets.vr_gaze import read_vr_gaze
     from shapemetric.learned.data import cached_pools
 
@@ -182,16 +179,10 @@ def _per_point_stage(held_out: list[str], dense: bool) -> dict:
     train = [p for p in pools if p.name not in set(held_out)]
     test = [p for p in pools if p.name in set(held_out)]
     extra = pp.FEATURES.extra
-    x = np.concatenate([pp._inputs(p.raw, extra) for p in train])
-    y = np.concatenate([p.target / max(p.target.max(), 1e-12) for p in train])
+    model, fit = pp.fit(train, extra)
     started = time.perf_counter()
-    model = HistGradientBoostingRegressor(max_iter=300, learning_rate=0.05, random_state=0).fit(
-        x, y
-    )
-    fit = time.perf_counter() - started
-    started = time.perf_counter()
-    every = pp._every_point_raw(sorted(held_out), records) if dense else None
-    scores = pp._scores(model, test, extra, records, every)
+    every = pp.every_point_raw(sorted(held_out), records) if dense else None
+    scores = pp.scores(model, test, extra, records, every)
     return {
         "target": target,
         "fit_seconds": fit,
@@ -439,7 +430,7 @@ def markdown(report: dict) -> str:
 
 
 def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser = pages.parser(__doc__)
     parser.add_argument(
         "--steps", type=int, default=CV_STEPS, help="training steps of each fold's model"
     )

@@ -15,11 +15,11 @@ Run from the repository root (``make learned-matching``)::
    ``FINE_TUNE_RATE``, once divided by 10 halfway.
 2. ``selection``: theta and the weight of the fine-tuned model's embeddings beside the
    spectral ones, and theta alone, chosen on FAUST pairs of training people only:
-   ``learned_metric._selection`` on every ``SELECTION_EVERY``-th training pair, over
+   ``_bench.learned.select_theta_weight`` on every ``SELECTION_EVERY``-th training pair, over
    ``SELECTION_THETAS`` (the library's two defaults and theta = 1, the metric's own affinity
    alone, which is what the matching term trains).
 3. ``held_out_base`` and ``held_out``: the first ``--pairs`` test pairs of two different
-   held-out people (7-9, ``peers.held_out_pairs``), each method through
+   held-out people (7-9, ``_bench.peers.held_out_pairs``), each method through
    ``evaluate.matching.evaluate_faust`` (Princeton protocol, orientation test on, one scorer
    for all; the spectral map is ``shapemetric match``'s, ``matching.meshes.match_meshes``
    with its 120 eigenfunctions, and a learned metric's embeddings refine it as
@@ -33,19 +33,18 @@ Run from the repository root (``make learned-matching``)::
    model's.
 4. ``saliency_base`` and ``saliency``: AUC (and LCC, NSS) on the 8 validation gaze shapes
    (``learned.data.gaze_split``, never trained on), for the bundled and the fine-tuned
-   model (``learned_metric._saliency_report``).
+   model (``_bench.learned.saliency_report``).
 5. ``term``: the matching term itself on random pairs of held-out people (500 shared pool
    points), for the bundled model, the fine-tuned one and an all-zero metric: whether what
    was trained carries over to people never trained on, before any mesh embedding.
 
 Each stage's result is kept as JSON under ``benchmarks/out/learned-matching/``; the page
-(``docs/results/learned-matching.md`` and ``.json``, ``benchmarks/pages.py``) is written once
+(``docs/results/learned-matching.md`` and ``.json``, ``_bench.pages``) is written once
 every stage has a result. ``--page-only`` re-renders it from its JSON. One thread throughout.
 """
 
 from __future__ import annotations
 
-import argparse
 import json
 import os
 import sys
@@ -57,10 +56,9 @@ for _name in ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS", "NUM
 
 import numpy as np  # noqa: E402
 
-import learned_metric as lm  # noqa: E402
-import machine  # noqa: E402
-import pages  # noqa: E402
-from peers import held_out_pairs  # noqa: E402
+from _bench import learned as lm  # noqa: E402
+from _bench import machine, pages  # noqa: E402
+from _bench.peers import held_out_pairs  # noqa: E402
 from shapemetric.learned.embedding import ALONE_THETA, LEARNED_THETA  # noqa: E402
 from shapemetric.learned.recipe import Recipe  # noqa: E402
 from shapemetric.matching.embedding import ZOOMOUT_DIMENSION  # noqa: E402
@@ -77,7 +75,7 @@ MODEL_FREE = ("held_out_base", "saliency_base")
 #: steps, 0.388 in the last 20 of 200); with the matching term alone at 1e-3 it fell from
 #: 0.44 to 0.17 in 12 steps on one training pair
 FINE_TUNE_RATE = 1e-3
-#: every this many-th training-people pair for the selection (learned_metric's is 16; 4
+#: every this many-th training-people pair for the selection (the learned-metric report's is 16; 4
 #: pairs here, what one shared CPU core affords)
 SELECTION_EVERY = 48
 SELECTION_THETAS = (0.001, 0.01, 1.0)
@@ -136,8 +134,8 @@ def _train(out: Path, steps: int, delta: float) -> dict:
         "load_end": machine.load_average(),
         "first_tenth": {k: mean(first, k) for k in ("fitting", "matching", "loss")},
         "last_tenth": {k: mean(last, k) for k in ("fitting", "matching", "loss")},
-        "validation": lm._last_validation(model),
-        "bundled_validation": lm._last_validation(BUNDLED),
+        "validation": lm.last_validation(model),
+        "bundled_validation": lm.last_validation(BUNDLED),
     }
 
 
@@ -149,14 +147,8 @@ def _losses(model: Path):
 
 
 def _selection(out: Path, model: Path) -> dict:
-    """``learned_metric._selection`` on fewer pairs and with theta = 1 added (module
-    constants set for this call only)."""
-    saved = lm.THETAS, lm.THETA_PAIRS_EVERY
-    lm.THETAS, lm.THETA_PAIRS_EVERY = SELECTION_THETAS, SELECTION_EVERY
-    try:
-        result = lm._selection(model)
-    finally:
-        lm.THETAS, lm.THETA_PAIRS_EVERY = saved
+    """``_bench.learned.select_theta_weight`` on fewer pairs and with theta = 1 added."""
+    result = lm.select_theta_weight(model, SELECTION_THETAS, SELECTION_EVERY)
     result["load_end"] = machine.load_average()
     return result
 
@@ -174,7 +166,7 @@ class _Embeddings:
         def embed(shape):
             key = (shape.vertices.tobytes(), shape.faces.tobytes())
             if key not in self.done:
-                metric = lm._full_metric(self.model, shape)
+                metric = lm.full_metric(self.model, shape)
                 self.done[key] = {
                     t: learned_embedding(shape, self.model, t, metric=metric) for t in self.thetas
                 }
@@ -197,7 +189,7 @@ def _held_out(pairs: list, model: Path | None, chosen: dict | None) -> dict:
             "spectral": (None, None, None, {}),
             "spectral + untrained control": (
                 None,
-                lm._untrained(LEARNED_THETA),
+                lm.untrained(LEARNED_THETA),
                 DEFAULT_WEIGHT,
                 beside,
             ),
@@ -293,7 +285,7 @@ def _term(model: Path) -> dict:
 
 
 def _saliency(out: Path, model: Path, name: str) -> dict:
-    return {name: lm._saliency_report(model, out, f"saliency_{name}", methods=("learned",))}
+    return {name: lm.saliency_report(model, out, f"saliency_{name}", methods=("learned",))}
 
 
 def run(out: Path, stages: list[str], steps: int, delta: float, count: int) -> None:
@@ -369,7 +361,7 @@ def markdown(report: dict) -> str:
         "",
         f"{len(sel['pairs'])} pairs of people 0-6; mean geodesic error of the fine-tuned "
         "model's embeddings beside the spectral ones (theta, weight) and alone (weight '-'), "
-        "with the 30 eigenvectors of the thesis' matcher (`learned_metric._selection`).",
+        "with the 30 eigenvectors of the thesis' matcher (`_bench.learned.select_theta_weight`).",
         "",
         "| theta | weight | mean geodesic error | mirror allowed |",
         "|---:|---|---:|---:|",
@@ -390,7 +382,7 @@ def markdown(report: dict) -> str:
         "## Held-out people 7-9",
         "",
         f"The first {len(held['pairs'])} test pairs of two different held-out people "
-        "(`peers.held_out_pairs`), Princeton protocol, orientation test on; the "
+        "(`_bench.peers.held_out_pairs`), Princeton protocol, orientation test on; the "
         "spectral map is `shapemetric match`'s (120 eigenfunctions), refined beside a learned "
         "metric's embeddings as `match --model` does; change against spectral + the untrained "
         "control. The bundled model and the control at the "
@@ -435,7 +427,7 @@ def markdown(report: dict) -> str:
 
 
 def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = pages.parser(__doc__)
     parser.add_argument("--steps", type=int, default=STEPS, help="fine-tuning steps")
     parser.add_argument("--delta", type=float, default=DELTA, help="matching term weight")
     parser.add_argument("--pairs", type=int, default=PAIRS, help="held-out pairs")

@@ -22,7 +22,7 @@ import subprocess
 import sys
 from pathlib import Path
 
-import pages
+from _bench import pages
 
 REPO = Path(__file__).resolve().parent.parent
 PAGE = pages.PAGES["learned-memory"]
@@ -119,16 +119,14 @@ def markdown(report: dict) -> str:
 
 
 def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser = pages.parser(__doc__)
     parser.add_argument("--worker", nargs=3, help=argparse.SUPPRESS)
-    pages.add_arguments(parser)
-    args = parser.parse_args(argv)
+    args = pages.parse(parser, PAGE, markdown, argv)
+    if args is None:  # --page-only: the page re-rendered from its JSON
+        return 0
     if args.worker:
         step, path, points = args.worker
         _worker(step, path, int(points))
-        return 0
-    if args.page_only:
-        pages.rerender(PAGE, markdown, args.results)
         return 0
     record = pages.provenance(PAGE, argv)
     report = {"provenance": record, "rows": measure()}

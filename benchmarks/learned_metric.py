@@ -15,11 +15,11 @@ Run from the repository root (``make learned-report``)::
    Then the inference settings on every other training gaze shape (``INFERENCE_SPECS``:
    4,000 points a draw, the old default, against 20,000, plain and scaled as a training
    draw), to check the library's setting without looking at validation.
-3. theta of A = (1 - theta) C + theta S (``THETAS``) and the weight of the learned
-   embeddings beside the spectral ones (``WEIGHTS``, ``matching.joint``) chosen on FAUST
-   pairs of training people 0-6 only; then ``evaluate.matching.evaluate_faust`` (as
-   ``shapemetric evaluate matching --model --theta --weight``): spectral, learned alone, and
-   spectral + learned on the ``test_pairs.txt``
+3. theta of A = (1 - theta) C + theta S (``_bench.learned.THETAS``) and the weight of the
+   learned embeddings beside the spectral ones (``WEIGHTS``, ``matching.joint``) chosen on
+   FAUST pairs of training people 0-6 only (``_bench.learned.select_theta_weight``); then
+   ``evaluate.matching.evaluate_faust`` (as ``shapemetric evaluate matching --model --theta
+   --weight``): spectral, learned alone, and spectral + learned on the ``test_pairs.txt``
    pairs whose two shapes are both of held-out people 7-9. The matcher tells maps from their
    mirror images by the surfaces' orientation. The untrained control (the embeddings of an
    all-zero metric) goes through the same choice and the same held-out pairs.
@@ -35,18 +35,15 @@ Run from the repository root (``make learned-report``)::
 keeps a digest of the model's weights and refuses to carry over another model's sections);
 the others are carried over from the last report and marked with the date they were measured.
 
-Writes ``docs/results/learned-metric.json`` and ``.md`` (``benchmarks/pages.py``;
+Writes ``docs/results/learned-metric.json`` and ``.md`` (``_bench.pages``;
 ``--page-only`` re-renders the page from the JSON), and every stage's own outputs, the
 ablation models among them, under ``benchmarks/out/learned-metric/``.
 """
 
 from __future__ import annotations
 
-import argparse
-import csv
 import datetime
 import json
-import os
 import platform
 import shutil
 import sys
@@ -55,39 +52,37 @@ from pathlib import Path
 
 import numpy as np
 
-import pages
-from machine import cores, cpu_model
+from _bench import pages
+from _bench.learned import (
+    CACHE,
+    FAUST,
+    GAZE,
+    MODEL,
+    M,
+    last_validation,
+    model_fingerprint,
+    pairs_of,
+    saliency_report,
+    score_draws,
+    select_theta_weight,
+    untrained,
+)
+from _bench.machine import cores, cpu_model
 from shapemetric.learned.recipe import EMBEDDINGS, TARGETS, Recipe
-from shapemetric.matching.embedding import DEFAULT_DIMENSION
 
 REPO = Path(__file__).resolve().parent.parent
-SHARED = REPO / ".." / "shared" / "data"
-GAZE = SHARED / "saliency" / "vr_gaze"
-FAUST = SHARED / "correspondence" / "bcicp" / "Dataset" / "FAUST"
 PAGE = pages.PAGES["learned-metric"]
-#: the reported model's folder (git-ignored)
-MODEL = PAGE.out / "model"
-CACHE = Path(os.environ.get("SHAPEMETRIC_CACHE", Path.home() / ".cache" / "shapemetric"))
 
 BUNNY = REPO / "src" / "shapemetric" / "data" / "bunny.ply"
-#: embedding size of every matching run
-M = DEFAULT_DIMENSION
-
 LOSS_WEIGHTS = ((1.0, 0.0, 0.0), (1.0, 0.02, 0.0), (1.0, 0.0, 0.02), (1.0, 0.02, 0.02))
 CONSISTENCY_PAIRS = 20
-#: theta of A = (1 - theta) C + theta S tried on training people's pairs (the thesis: 0.1)
-THETAS = (0.001, 0.003, 0.01, 0.03, 0.1)
-#: weights of the learned embeddings beside the spectral ones tried there
-WEIGHTS = (0.5, 1.0, 2.0)
-#: inference settings compared on training gaze shapes (``draw_points.score_shape`` specs):
+#: inference settings compared on training gaze shapes (``_bench.learned.score_draws`` specs):
 #: points a draw, "c" for each draw scaled as a training draw (``store.SCALE_AS_TRAINING``)
 INFERENCE_SPECS = ("4000", "20000", "20000c")
 #: every N-th training gaze shape is scored there
 INFERENCE_EVERY = 2
 #: settings whose AUC + LCC are this close to the best one's are reported as tied with it
 SETTING_TIE = 0.002
-#: every N-th training-people pair of test_pairs.txt is used to choose theta
-THETA_PAIRS_EVERY = 16
 #: the report's stages (``--stages``) and the report keys each one writes
 STAGES = {
     "saliency": ("saliency", "rotation_lcc"),
@@ -113,32 +108,6 @@ def _train(out: Path, cache: Path, recipe: Recipe) -> float:
     started = time.perf_counter()
     train_model(out, GAZE, FAUST, recipe, cache=cache, progress=False)
     return time.perf_counter() - started
-
-
-def model_fingerprint(model: Path) -> str:
-    """A digest of the model's weights, so that a report never mixes two models' sections."""
-    import hashlib
-
-    import torch
-
-    state = torch.load(model / "model.pt", map_location="cpu", weights_only=True)
-    digest = hashlib.sha256()
-    for name in sorted(state):
-        digest.update(name.encode())
-        digest.update(state[name].detach().contiguous().numpy().tobytes())
-    return digest.hexdigest()[:16]
-
-
-def _last_validation(model: Path) -> dict:
-    with open(model / "losses.csv") as handle:
-        rows = [r for r in csv.DictReader(handle) if r["validation_fitting"]]
-    last = rows[-3:]
-    return {
-        "validation_fitting": float(np.mean([float(r["validation_fitting"]) for r in last])),
-        "validation_gini": float(np.mean([float(r["validation_gini"]) for r in last])),
-        "threshold": float(last[-1]["threshold"]),
-        "seconds": float(rows[-1]["seconds"]),
-    }
 
 
 def _model_and_pools(kind: str, model: Path, cache: Path, names=None):
@@ -213,149 +182,10 @@ def _consistency(cache: Path, model: Path) -> dict:
     return {f"{k}_consistency_error": float(np.mean(v)) for k, v in errors.items()}
 
 
-def _saliency_report(
-    model: Path, out: Path, name: str = "saliency_validation", methods=("learned", "ours")
-) -> dict:
-    """The methods on the validation gaze shapes, as ``evaluate saliency --split validation``
-    scores them; its outputs go to ``out/name``; the mean scores of each method."""
-    from shapemetric.datasets.vr_gaze import read_vr_gaze
-    from shapemetric.evaluate.saliency_benchmark import evaluate_dataset, write_report
-    from shapemetric.learned.data import gaze_split
-    from shapemetric.learned.store import load_model
-
-    shapes = read_vr_gaze(GAZE)
-    validation = set(gaze_split([s.name for s in shapes])[1])
-    shapes = [s for s in shapes if s.name in validation]
-    learned = load_model(model) if "learned" in methods else None
-    results = evaluate_dataset(shapes, list(methods), "vr-gaze", model=learned)
-    results["split"] = "validation"
-    folder = out / name
-    folder.mkdir(parents=True, exist_ok=True)
-    write_report(results, folder)
-    return {name: method["mean"] for name, method in results["methods"].items()}
-
-
-def _pairs_of(people: str) -> list[tuple[str, str]]:
-    """The ``test_pairs.txt`` pairs whose two shapes are both of ``people`` ("training" 0-6 or
-    "held-out" 7-9, ``learned.data.faust_split``), in file order."""
-    from shapemetric.datasets.faust import read_pairs
-    from shapemetric.learned.data import faust_split
-
-    pairs = read_pairs(FAUST)
-    training, held_out = faust_split(sorted({name for pair in pairs for name in pair}))
-    group = set(training if people == "training" else held_out)
-    return [p for p in pairs if p[0] in group and p[1] in group]
-
-
 def _held_out_pairs(out: Path) -> Path:
     path = out / "held_out_pairs.txt"
-    path.write_text("".join(f"{a}\t{b}\n" for a, b in _pairs_of("held-out")))
+    path.write_text("".join(f"{a}\t{b}\n" for a, b in pairs_of("held-out")))
     return path
-
-
-def _selection(model: Path | None) -> dict:
-    """theta and the second embeddings' weight, chosen on FAUST pairs of training people 0-6.
-
-    Every ``THETA_PAIRS_EVERY``-th ``test_pairs.txt`` pair whose two shapes are both of
-    training people. Per pair: the spectral map (orientation test on); the same map after
-    the joint rounds with weight 0 (more ZoomOut, nothing learned); then, for each of
-    ``THETAS``, the spectral map refined beside the second embeddings with each of
-    ``WEIGHTS`` (``matching.joint``), and with a model also those embeddings alone through
-    the matcher. The second embeddings are ``model``'s, or with ``model`` None those of the
-    untrained control (``_untrained``). A shape's metric is computed once for all theta.
-    Held-out people are never looked at here.
-    """
-    from shapemetric.datasets.faust import ground_truth_points, read_faust_shape
-    from shapemetric.evaluate.matching import MatchingCase, evaluate_pairs, summarise
-    from shapemetric.learned.embedding import learned_embedding
-    from shapemetric.learned.store import load_model
-    from shapemetric.matching.correspond import match
-    from shapemetric.matching.embedding import mesh_embedding
-    from shapemetric.matching.joint import joint_refine
-    from shapemetric.matching.orientation import surface
-    from shapemetric.mesh.validate import validate_shape
-
-    started = time.perf_counter()
-    pairs = _pairs_of("training")[::THETA_PAIRS_EVERY]
-    learned = None if model is None else load_model(model)
-    shapes, spectral, surfaces, embeddings = {}, {}, {}, {}
-    for name in dict.fromkeys(n for pair in pairs for n in pair):
-        shapes[name] = read_faust_shape(FAUST, name)
-        shape = validate_shape(shapes[name].vertices, shapes[name].faces)
-        spectral[name] = mesh_embedding(shape.vertices, shape.faces, m=M)
-        surfaces[name] = surface(shape.vertices, shape.faces)
-        metric = _full_metric(learned, shape)
-        for theta in THETAS:
-            embeddings[name, theta] = learned_embedding(shape, learned, theta, metric=metric)
-        print(f"embedded {name}", file=sys.stderr)
-    # (theta, weight): theta 0 is spectral; weight None the second embeddings alone
-    maps: dict[tuple, list] = {}
-    for a, b in pairs:
-        oriented = {"source_surface": surfaces[a], "target_surface": surfaces[b]}
-        base = match(spectral[a], spectral[b], **oriented)
-        maps.setdefault((0.0, None), []).append(base)
-        control = joint_refine(spectral[a], spectral[b], base, spectral[a], spectral[b], 0.0)
-        maps.setdefault((0.0, 0.0), []).append(control)
-        for theta in THETAS:
-            source, target = embeddings[a, theta], embeddings[b, theta]
-            if learned is not None:
-                maps.setdefault((theta, None), []).append(match(source, target, **oriented))
-            for weight in WEIGHTS:
-                refined = joint_refine(spectral[a], spectral[b], base, source, target, weight)
-                maps.setdefault((theta, weight), []).append(refined)
-        print(f"matched {a} {b}", file=sys.stderr)
-    cases = []
-    for predicted in maps.values():
-        for (a, b), p2p in zip(pairs, predicted, strict=True):
-            target_points, source_points = ground_truth_points(shapes[a], shapes[b])
-            mirror = ground_truth_points(shapes[a], shapes[b], symmetric=True)[1]
-            cases.append(MatchingCase(a, b, p2p, target_points, source_points, mirror))
-    scored = evaluate_pairs(cases, lambda n: (shapes[n].vertices, shapes[n].faces))["pairs"]
-    rows = []
-    for i, (theta, weight) in enumerate(maps):
-        s = summarise(scored[i * len(pairs) : (i + 1) * len(pairs)])
-        rows.append(
-            {
-                "theta": theta,
-                "weight": weight,
-                "mean_error": s["mean_error"],
-                "mirror_allowed_mean_error": s["symmetric"]["mean_error"],
-                "flipped_pairs": s["symmetric"]["flipped_pairs"],
-            }
-        )
-        print(f"theta {theta:g}, weight {weight}: {s['mean_error']:.4f}", file=sys.stderr)
-    joint = min((r for r in rows if r["theta"] > 0 and r["weight"]), key=_error)
-    chosen = {
-        "pairs": [list(p) for p in pairs],
-        "rows": rows,
-        "chosen": {"theta": joint["theta"], "weight": joint["weight"]},
-        "seconds": time.perf_counter() - started,
-    }
-    if learned is not None:
-        alone = min((r for r in rows if r["theta"] > 0 and r["weight"] is None), key=_error)
-        chosen["chosen_alone"] = {"theta": alone["theta"]}
-    return chosen
-
-
-def _full_metric(learned, shape) -> np.ndarray:
-    """(n, n) metric over every vertex: ``learned``'s, or with ``learned`` None the untrained
-    control's, all zeros (S = 1 off the diagonal, balanced as usual)."""
-    n = len(shape.vertices)
-    return np.zeros((n, n)) if learned is None else learned.metric_at(shape, np.arange(n))
-
-
-def _untrained(theta: float):
-    """shape -> the untrained control's embeddings (``_full_metric`` with no model)."""
-    from shapemetric.learned.embedding import learned_embedding
-
-    def embed(shape):
-        return learned_embedding(shape, None, theta, metric=_full_metric(None, shape))
-
-    return embed
-
-
-def _error(row: dict) -> float:
-    return row["mean_error"]
 
 
 def _matching_report(
@@ -379,7 +209,7 @@ def _matching_report(
     from shapemetric.learned.embedding import learned_embedding
     from shapemetric.learned.store import load_model
 
-    pairs = _pairs_of("held-out")[:limit]
+    pairs = pairs_of("held-out")[:limit]
     _held_out_pairs(out)
     learned = load_model(model)
     computed = {}
@@ -431,9 +261,9 @@ def _untrained_report(out: Path, limit: int | None, theta: float, weight: float)
     (read back from its ``matching.json``)."""
     from shapemetric.evaluate.matching import evaluate_faust
 
-    pairs = _pairs_of("held-out")[: limit or None]
+    pairs = pairs_of("held-out")[: limit or None]
     started = time.perf_counter()
-    results = evaluate_faust(FAUST, pairs, extra=_untrained(theta), extra_weight=weight)
+    results = evaluate_faust(FAUST, pairs, extra=untrained(theta), extra_weight=weight)
     seconds = time.perf_counter() - started
     mine = {(p["source"], p["target"]): p["mean_error"] for p in results["pairs"]}
     path = out / "matching_held_out" / "matching.json"
@@ -466,9 +296,8 @@ def _untrained_report(out: Path, limit: int | None, theta: float, weight: float)
 def _interpolation(model: Path) -> dict:
     """Points a draw, sweeps and the scaling of each draw as a training draw, compared on
     every ``INFERENCE_EVERY``-th training gaze shape (never a validation one) at the model's
-    interpolation width, scored as ``evaluate saliency`` does (``draw_points.score_shape``:
+    interpolation width, scored as ``evaluate saliency`` does (``_bench.learned.score_draws``:
     each shape's raw inputs once, then each of ``INFERENCE_SPECS``)."""
-    from draw_points import score_shape
     from shapemetric.datasets.vr_gaze import read_vr_gaze
     from shapemetric.learned.data import gaze_split
     from shapemetric.learned.store import load_model
@@ -481,13 +310,13 @@ def _interpolation(model: Path) -> dict:
     shapes = {}
     for record in records:
         if record.name in names:
-            shapes[record.name] = score_shape(learned, record, list(INFERENCE_SPECS))
+            shapes[record.name] = score_draws(learned, record, list(INFERENCE_SPECS))
             print(f"scored the inference settings on {record.name}", file=sys.stderr)
     rows = []
     for spec in INFERENCE_SPECS:
         for sweeps in (1, 2):
             scores = np.array([s[f"{spec}x{sweeps}"] for s in shapes.values()])
-            # seconds of a shape's draws (both sweeps' in score_shape), for this many sweeps
+            # seconds of a shape's draws (both sweeps' in score_draws), for this many sweeps
             share = [1.0 if s[f"{spec}_draws"] == 1 else sweeps / 2 for s in shapes.values()]
             seconds = [s[f"{spec}_s"] * f for s, f in zip(shapes.values(), share, strict=True)]
             rows.append(
@@ -541,14 +370,14 @@ def _ablations(cache: Path, out: Path, steps: int, hidden: int) -> dict:
         name = "rnn" if recipe.extra else "rnn-no-extra"
         model = folder / name
         _train(model, cache, recipe)
-        saliency = _saliency_report(model, out, f"saliency_{name}", ("learned",))["learned"]
+        saliency = saliency_report(model, out, f"saliency_{name}", ("learned",))["learned"]
         rows.append(
             {
                 "study": "inputs",
                 "extra": ",".join(recipe.extra),
                 **saliency,
                 "rotation_lcc": _rotation_lcc(model, out),
-                **_last_validation(model),
+                **last_validation(model),
             }
         )
         print(rows[-1], file=sys.stderr)
@@ -557,9 +386,9 @@ def _ablations(cache: Path, out: Path, steps: int, hidden: int) -> dict:
         model = folder / ("rnn" if recipe == base else f"target-{target}")
         if recipe != base:  # (the base recipe's target is the inputs' run)
             _train(model, cache, recipe)
-        saliency = _saliency_report(model, out, f"saliency_target_{target}", ("learned",))
+        saliency = saliency_report(model, out, f"saliency_target_{target}", ("learned",))
         rows.append(
-            {"study": "target", "target": target, **saliency["learned"], **_last_validation(model)}
+            {"study": "target", "target": target, **saliency["learned"], **last_validation(model)}
         )
         print(rows[-1], file=sys.stderr)
     for embedding in EMBEDDINGS:
@@ -573,7 +402,7 @@ def _ablations(cache: Path, out: Path, steps: int, hidden: int) -> dict:
                     "study": "embedding",
                     "embedding": embedding,
                     "with_threshold": threshold,  # "threshold" is the learned value
-                    **_last_validation(model),
+                    **last_validation(model),
                 }
             )
             print(rows[-1], file=sys.stderr)
@@ -589,7 +418,7 @@ def _ablations(cache: Path, out: Path, steps: int, hidden: int) -> dict:
             {
                 "study": "loss weights",
                 "weights": [alpha, beta, gamma],
-                **_last_validation(model),
+                **last_validation(model),
                 **_consistency(cache, model),
             }
         )
@@ -823,8 +652,8 @@ def markdown(report: dict) -> str:
     return "\n".join(lines) + "\n"
 
 
-def main_(argv=None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+def main(argv=None) -> int:
+    parser = pages.parser(__doc__)
     parser.add_argument(
         "--steps", type=int, default=Recipe().steps, help="training steps of the model"
     )
@@ -896,7 +725,7 @@ def main_(argv=None) -> int:
             + (f"its weights' digest is {carried_model}" if carried_model else "which has none")
             + f"), whose {', '.join(mixed)} would be carried over; run those stages too"
         )
-    report["training"] = {"steps": config["training"]["steps"], **_last_validation(model)}
+    report["training"] = {"steps": config["training"]["steps"], **last_validation(model)}
     report["inputs"] = (
         "SH amplitudes"
         + (" + " + ", ".join(config["features"]["extra"]) if config["features"]["extra"] else "")
@@ -921,14 +750,14 @@ def main_(argv=None) -> int:
                 if commit:
                     report["section_commits"][key] = commit
     if "saliency" in stages:
-        report["saliency"] = _saliency_report(model, out)
+        report["saliency"] = saliency_report(model, out)
         report["rotation_lcc"] = _rotation_lcc(model, out)
         _save(report, args.results)
     if "interpolation" in stages:
         report["interpolation"] = _interpolation(model)
         _save(report, args.results)
     if "selection" in stages:
-        report["selection"] = _selection(model)
+        report["selection"] = select_theta_weight(model)
         _save(report, args.results)
     if stages & {"matching", "alone"} and "selection" not in report:
         raise SystemExit("the matching stages need a selection: run --stages selection,...")
@@ -955,7 +784,7 @@ def main_(argv=None) -> int:
         report["matching_alone"] = {k: v for k, v in extra.items() if "alone" in k}
         _save(report, args.results)
     if "control" in stages:
-        selection = _selection(None)
+        selection = select_theta_weight(None)
         chosen = selection["chosen"]
         report["untrained_control"] = {
             "selection": selection,
@@ -1004,4 +833,4 @@ def _save(report: dict, results: Path) -> None:
 
 
 if __name__ == "__main__":
-    sys.exit(main_())
+    raise SystemExit(main())

@@ -1,6 +1,6 @@
 """The README's pictures of the learned metric, from the bundled bunny only.
 
-Run from the repository root after ``make learned-report``::
+Run from the repository root after ``make learned-report`` (``make learned-pictures``)::
 
     python benchmarks/learned_pictures.py [--model benchmarks/out/learned-metric/model]
 
@@ -16,13 +16,12 @@ geometry, as the poses of a body do. All through the library: ``saliency.methods
 
 from __future__ import annotations
 
-import argparse
-import sys
 from pathlib import Path
 
 import numpy as np
 
-from learned_metric import MODEL
+from _bench import pages
+from _bench.learned import MODEL
 
 REPO = Path(__file__).resolve().parent.parent
 BUNNY = REPO / "src" / "shapemetric" / "data" / "bunny.ply"
@@ -80,8 +79,8 @@ def correspondences(source, target, learned) -> dict:
     }
 
 
-def main_(argv=None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+def main(argv=None) -> int:
+    parser = pages.parser(__doc__)
     parser.add_argument(
         "--model", type=Path, default=MODEL, help="the model folder (default %(default)s)"
     )
@@ -122,4 +121,4 @@ def main_(argv=None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main_())
+    raise SystemExit(main())

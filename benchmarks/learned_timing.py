@@ -18,7 +18,7 @@ step, as training builds it, and ``in place``, two (N, N) buffers, as inference 
 The network is ``--model`` when given, else the reported model's architecture (SH + height,
 normal, visibility, openness; hidden 128) with seeded random weights: time does not depend
 on the weights beyond the eigensolver's iterations. Results go to
-``docs/results/learned-timing.json`` and ``.md`` (``benchmarks/pages.py``; ``--page-only``
+``docs/results/learned-timing.json`` and ``.md`` (``_bench.pages``; ``--page-only``
 re-renders the page from the JSON).
 """
 
@@ -34,7 +34,7 @@ import sys
 import time
 from pathlib import Path
 
-import pages
+from _bench import pages
 
 REPO = Path(__file__).resolve().parent.parent
 PAGE = pages.PAGES["learned-timing"]
@@ -176,7 +176,7 @@ def markdown(report: dict) -> str:
 def main(argv=None) -> int:
     import torch
 
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser = pages.parser(__doc__)
     parser.add_argument("--model", type=Path, help="a model folder (default: random weights)")
     parser.add_argument("--mesh", type=Path, help="shape for whole-shape saliency")
     parser.add_argument("--repeats", type=int, default=5)
@@ -184,14 +184,12 @@ def main(argv=None) -> int:
         "--saliency-repeats", type=int, default=3, help="whole-shape runs, the first a warm-up"
     )
     parser.add_argument("--worker", nargs=5, help=argparse.SUPPRESS)
-    pages.add_arguments(parser)
-    args = parser.parse_args(argv)
+    args = pages.parse(parser, PAGE, markdown, argv)
+    if args is None:  # --page-only: the page re-rendered from its JSON
+        return 0
     if args.worker:
         model, mesh, path, points, repeats = args.worker
         _worker(model, mesh, path, int(points), int(repeats))
-        return 0
-    if args.page_only:
-        pages.rerender(PAGE, markdown, args.results)
         return 0
     from shapemetric.learned.recipe import Recipe
 

@@ -91,7 +91,6 @@ when missing. The page also restates FAUST's mirror-aware scores from
 
 from __future__ import annotations
 
-import argparse
 import json
 import platform
 import time
@@ -100,9 +99,7 @@ from pathlib import Path
 
 import numpy as np
 
-import machine
-import pages
-import peers
+from _bench import machine, pages, peers
 from shapemetric.datasets.remeshed import corresponding_vertices, locate, mirror_map
 from shapemetric.evaluate.matching import (
     GeodesicDistances,
@@ -670,7 +667,7 @@ def markdown(report: dict) -> str:
 
 
 def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = pages.parser(__doc__)
     parser.add_argument("--pairs", type=int, default=PAIRS, help=f"pairs (default {PAIRS})")
     parser.add_argument("--seed", type=int, default=SEED, help=f"bodies and poses ({SEED})")
     parser.add_argument(

@@ -12,7 +12,7 @@ ZoomOut to m; *intrinsic*, and *oriented*: also given the two meshes, so that it
 from their mirror images) and scores each target-to-source map on the source with heat-method
 geodesics (``evaluate.matching``), with and without the left-right symmetry. Writes
 ``docs/results/matching-faust.json`` and ``.md`` and the curves
-``docs/results/matching-faust/curves.png`` (``benchmarks/pages.py``; ``--page-only``
+``docs/results/matching-faust/curves.png`` (``_bench.pages``; ``--page-only``
 re-renders the page from the JSON), and every pair's scores to
 ``benchmarks/out/matching-faust/pairs.json``; prints the mean errors and the times. Nothing is
 tuned on these pairs: the matcher's settings were chosen on 8 random pairs that are not in
@@ -22,7 +22,6 @@ tuned on these pairs: the matcher's settings were chosen on 8 random pairs that 
 
 from __future__ import annotations
 
-import argparse
 import platform
 import time
 from concurrent.futures import ProcessPoolExecutor
@@ -30,8 +29,7 @@ from pathlib import Path
 
 import numpy as np
 
-import machine
-import pages
+from _bench import machine, pages
 from shapemetric.datasets.faust import ground_truth_points, read_faust_shape, read_pairs
 from shapemetric.evaluate.matching import (
     THRESHOLDS,
@@ -196,7 +194,7 @@ def markdown(report: dict) -> str:
 
 
 def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = pages.parser(__doc__)
     parser.add_argument("--data", type=Path, default=DATA, help="the FAUST folder")
     parser.add_argument("--pairs", type=Path, default=None, help="default: DATA/test_pairs.txt")
     parser.add_argument(

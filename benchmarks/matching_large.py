@@ -19,7 +19,6 @@ ru_maxrss.
 
 from __future__ import annotations
 
-import argparse
 import json
 import os
 import subprocess
@@ -29,8 +28,8 @@ from pathlib import Path
 
 import numpy as np
 
-import pages
-from peers import DATA, held_out_pairs
+from _bench import pages
+from _bench.peers import DATA, held_out_pairs
 from shapemetric.datasets.faust import ground_truth_points, read_faust_shape
 from shapemetric.evaluate.matching import GeodesicDistances, surface_area
 
@@ -147,7 +146,7 @@ def markdown(report: dict) -> str:
 
 
 def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser = pages.parser(__doc__)
     parser.add_argument("--data", type=Path, default=DATA, help="the FAUST folder (BCICP)")
     parser.add_argument("--pairs", type=int, default=2, help="held-out pairs")
     args = pages.parse(parser, PAGE, markdown, argv)

@@ -27,17 +27,15 @@ settings were chosen on FAUST pairs of people 0-6.
 
 from __future__ import annotations
 
-import argparse
 import platform
 import time
 from pathlib import Path
 
 import numpy as np
 
-import machine
-import pages
-from peers import DATA, held_out_pairs, ours, pyfm
-from peers import summary as _summary
+from _bench import machine, pages
+from _bench.peers import DATA, held_out_pairs, ours, pyfm
+from _bench.peers import summary as _summary
 from shapemetric.datasets.faust import ground_truth_points, read_faust_shape
 from shapemetric.evaluate.matching import (
     GeodesicDistances,
@@ -98,7 +96,7 @@ def markdown(report: dict) -> str:
 
 
 def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = pages.parser(__doc__)
     parser.add_argument("--data", type=Path, default=DATA, help="the FAUST folder")
     parser.add_argument("--pairs", type=int, default=12, help="pairs (default 12)")
     args = pages.parse(parser, PAGE, markdown, argv)

@@ -16,7 +16,7 @@ was tuned on these shapes: the matcher's settings were chosen on pairs of people
 
 Both methods run on the same pairs, one pair after the other in one process, each timed from
 the loaded arrays to the map: **ours** (``matching.match_meshes`` with its defaults, on the
-machine's two cores) and **pyFM** (``pyfmaps``, its README recipe; ``peers.pyfm``). Each map
+machine's two cores) and **pyFM** (``pyfmaps``, its README recipe; ``_bench.peers.pyfm``). Each map
 also gets its trust (``matching.mesh_map_trust``, the same measure for both), and the page gives
 how well trust tells the failed maps (mean error > 0.1) from the others (AUROC), over the
 maps of both methods. ``--limit N`` runs the first N pairs into ``benchmarks/out/`` only: a
@@ -27,7 +27,6 @@ the same code continues from them.
 
 from __future__ import annotations
 
-import argparse
 import functools
 import json
 import platform
@@ -36,9 +35,7 @@ from pathlib import Path
 
 import numpy as np
 
-import machine
-import pages
-import peers
+from _bench import machine, pages, peers
 from shapemetric.datasets.faust import ground_truth_points, read_faust_shape
 from shapemetric.evaluate.matching import (
     GeodesicDistances,
@@ -201,7 +198,7 @@ def markdown(report: dict) -> str:
 
 
 def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = pages.parser(__doc__)
     parser.add_argument("--data", type=Path, default=DATA, help="the FAUST folder")
     parser.add_argument(
         "--limit", type=int, default=None, help="only the first N pairs, into benchmarks/out/"

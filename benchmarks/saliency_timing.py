@@ -14,7 +14,7 @@ C (interpolation) and of the total, with the total's min and max.
 Two sets are measured: each mesh at thesis settings (N = 5000, grid 256), and a scale curve
 on bunny00 over N. Meshes not found (the shared data lives outside the repository) are
 skipped with a note. Results go to ``docs/results/saliency-timing.json`` and ``.md``
-(``benchmarks/pages.py``; ``--page-only`` re-renders the page from the JSON).
+(``_bench.pages``; ``--page-only`` re-renders the page from the JSON).
 """
 
 from __future__ import annotations
@@ -34,8 +34,8 @@ import sys
 import time
 from pathlib import Path
 
-import pages
-from machine import cpu_model
+from _bench import pages
+from _bench.machine import cpu_model
 
 REPO = Path(__file__).resolve().parent.parent
 PAGE = pages.PAGES["saliency-timing"]
@@ -302,13 +302,12 @@ def positive_int(text: str) -> int:
 
 def main(argv=None) -> int:
     """Command line: the benchmark, or (``--worker``) one configuration."""
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = pages.parser(__doc__)
     parser.add_argument(
         "--repeats",
         type=positive_int,
         help="timed runs per configuration (default 5, 3 on the scale curve, 1 with --quick)",
     )
-    pages.add_arguments(parser)
     parser.add_argument(
         "--quick",
         action="store_true",
@@ -318,14 +317,12 @@ def main(argv=None) -> int:
     parser.add_argument("--worker", metavar="MESH", help=argparse.SUPPRESS)
     parser.add_argument("--n-samples", type=positive_int, default=THESIS_N, help=argparse.SUPPRESS)
     parser.add_argument("--grid", type=positive_int, default=THESIS_GRID, help=argparse.SUPPRESS)
-    args = parser.parse_args(argv)
-
+    args = pages.parse(parser, PAGE, markdown, argv)
+    if args is None:  # --page-only: the page re-rendered from its JSON
+        return 0
     if args.worker is not None:
         result = run_worker(args.worker, args.n_samples, args.grid, args.repeats or 1)
         print(json.dumps(result))
-        return 0
-    if args.page_only:
-        pages.rerender(PAGE, markdown, args.results)
         return 0
 
     repeats = args.repeats or (1 if args.quick else 5)
@@ -339,4 +336,4 @@ def main(argv=None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    raise SystemExit(main())

@@ -17,14 +17,13 @@ Nothing is tuned on this data: every method runs with its published settings.
 
 from __future__ import annotations
 
-import argparse
 import json
 import time
 from pathlib import Path
 
 import numpy as np
 
-import pages
+from _bench import pages
 from shapemetric import load_shape
 from shapemetric.datasets.vr_gaze import read_vr_gaze
 from shapemetric.evaluate.robustness import (
@@ -169,7 +168,7 @@ def markdown(report: dict) -> str:
 
 
 def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = pages.parser(__doc__)
     parser.add_argument("--data", type=Path, default=DATA / "saliency" / "vr_gaze")
     parser.add_argument("--limit", type=int, default=None, help="first N shapes only")
     parser.add_argument(

@@ -1,6 +1,7 @@
-"""Docs pages cited anywhere exist: in code comments and docstrings, the README, the Makefile
-and the benchmarks, every ``docs/....md`` path names a file of the repository; and no code or
-user document carries issue numbers or dates (a dated line belongs in a results page's JSON)."""
+"""Docs pages cited anywhere exist: in code comments and docstrings, the README, the Makefile,
+the benchmarks and the tools, every ``docs/....md`` path names a file of the repository; and no
+code or user document carries issue numbers or dates (a dated line belongs in a results page's
+JSON)."""
 
 from __future__ import annotations
 
@@ -13,6 +14,8 @@ CITED = re.compile(r"docs/[\w./-]+\.md")
 SOURCES = [
     *sorted((REPO / "src").rglob("*.py")),
     *sorted((REPO / "benchmarks").glob("*.py")),
+    *sorted((REPO / "benchmarks" / "_bench").glob("*.py")),
+    *sorted(p for p in (REPO / "tools").rglob("*.py") if "node_modules" not in p.parts),
     *sorted((REPO / "tests").rglob("*.py")),
     REPO / "README.md",
     REPO / "Makefile",

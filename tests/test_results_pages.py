@@ -1,7 +1,8 @@
 """Results are generated, not edited: every file under docs/results/ is a make target's output.
 
-The outputs are declared in one place, ``benchmarks/pages.py`` (``PAGES``), which the
-benchmark scripts also write through. "Tracked" here means what a commit of the working tree
+The outputs are declared in one place, ``benchmarks/_bench/pages.py`` (``PAGES``), which the
+benchmark scripts also write through; the scripts share that helper package and never import
+each other. "Tracked" here means what a commit of the working tree
 would hold: the files git tracks that are still there, and the files git does not ignore.
 """
 
@@ -18,7 +19,7 @@ import pytest
 REPO = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(REPO / "benchmarks"))
 
-import pages  # noqa: E402
+from _bench import pages  # noqa: E402
 
 
 def _git(*args: str) -> list[str]:
@@ -62,8 +63,8 @@ def test_every_results_file_is_declared_and_every_declared_file_is_there():
     declared = {path for page in pages.PAGES.values() for path in page.outputs()}
     tracked = _tracked("docs/results")
     assert not tracked - declared, (
-        "files under docs/results that no make target writes (declare them in "
-        f"benchmarks/pages.py, or move them to benchmarks/out/): {sorted(tracked - declared)}"
+        "files under docs/results that no make target writes (declare them in benchmarks/"
+        f"_bench/pages.py, or move them to benchmarks/out/): {sorted(tracked - declared)}"
     )
     assert not declared - tracked, f"declared outputs missing: {sorted(declared - tracked)}"
 
@@ -75,6 +76,36 @@ def test_benchmarks_holds_scripts_only():
     assert not not_scripts, f"benchmarks/ should hold scripts only: {not_scripts}"
     results = sorted(path for path in tracked if {"results", "out"} & set(Path(path).parts[1:-1]))
     assert not results, f"results are tracked under benchmarks/: {results}"
+
+
+def _imported(path: Path) -> set[str]:
+    """The top-level names of the modules ``path`` imports (absolute imports only)."""
+    import ast
+
+    names = set()
+    for node in ast.walk(ast.parse(path.read_text())):
+        if isinstance(node, ast.Import):
+            names.update(alias.name.split(".")[0] for alias in node.names)
+        elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
+            names.add(node.module.split(".")[0])
+    return names
+
+
+def test_scripts_import_the_helper_never_each_other():
+    scripts = {path.stem: path for path in (REPO / "benchmarks").glob("*.py")}
+    helper = sorted((REPO / "benchmarks" / "_bench").glob("*.py"))
+    tools = [p for p in (REPO / "tools").rglob("*.py") if "node_modules" not in p.parts]
+    found = []
+    for path in [*scripts.values(), *helper, *tools]:
+        others = _imported(path) & (set(scripts) - {path.stem})
+        if others:
+            found.append(f"{path.relative_to(REPO)} imports {sorted(others)}")
+    for path in tools:
+        if "_bench" in _imported(path):
+            found.append(f"{path.relative_to(REPO)} imports the benchmarks' helper")
+    assert not found, "a script imports another (share it through benchmarks/_bench/):\n" + (
+        "\n".join(found)
+    )
 
 
 def test_each_page_is_written_by_its_make_target():
@@ -138,10 +169,12 @@ def test_mkdocs_nav_names_every_page():
 
 
 def test_every_page_can_be_rendered_again_from_its_json():
-    """``make pages`` calls each page script's ``markdown(report)``."""
+    """``make pages`` runs each page script with ``--page-only``: its ``markdown(report)``,
+    through ``_bench.pages.parse``."""
     import ast
 
     for page in pages.PAGES.values():
-        tree = ast.parse((REPO / page.script).read_text())
-        names = {n.name for n in tree.body if isinstance(n, ast.FunctionDef)}
+        text = (REPO / page.script).read_text()
+        names = {n.name for n in ast.parse(text).body if isinstance(n, ast.FunctionDef)}
         assert "markdown" in names, f"{page.script} has no markdown(report) for make pages"
+        assert "pages.parse(" in text, f"{page.script}: read the options with pages.parse"

@@ -282,8 +282,8 @@ def block_scale(pooled: torch.Tensor, points: int, seed: int = 7) -> torch.Tenso
     """The mean largest entry of the diagonal blocks of an (N, N) pooled metric, N >= points,
     taken over floor(N / points) disjoint sets of ``points`` indices (consecutive in a
     permutation seeded by ``seed``): the largest entry a draw of ``points`` of the N points
-    would be divided by, on average. Seed 7 as in ``benchmarks/draw_points.py``, which
-    chose this scaling."""
+    would be divided by, on average. Seed 7 as when this scaling was chosen
+    (docs/decisions/scale-as-training.md)."""
     n = pooled.shape[-1]
     if not 2 <= points <= n:
         raise ValueError(f"points should be in [2, {n}], is {points}")

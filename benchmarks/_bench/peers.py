@@ -1,7 +1,6 @@
 """The matchers the matching benchmarks compare, and how a set of scored pairs is summed up.
 
-A helper of the matching scripts (not a script; scripts import helpers, never each other):
-``ours`` and ``pyfm`` take two shapes with
+Part of the scripts' helper package (``_bench``): ``ours`` and ``pyfm`` take two shapes with
 ``vertices`` and ``faces`` and return (map, details), the map giving the source vertex of
 every target vertex; ``summary`` turns rows of ``evaluate.matching.evaluate_case`` into the
 numbers a page shows.
@@ -18,7 +17,7 @@ from shapemetric.matching import match_meshes, mesh_map_trust
 from shapemetric.matching.trust import WARN_BELOW
 from shapemetric.measures import roc_auc
 
-REPO = Path(__file__).resolve().parent.parent
+REPO = Path(__file__).resolve().parents[2]
 #: the shared FAUST_r data (BCICP's 5k re-meshing)
 DATA = REPO / ".." / "shared" / "data" / "correspondence" / "bcicp" / "Dataset" / "FAUST"
 
