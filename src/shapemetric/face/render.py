@@ -15,6 +15,11 @@ Steps, for every face of the image:
    A face whose moves fall below `MIN_FRACTION` of the intended ones, or whose box is smaller
    than `MIN_FACE_SIDE`, is left unchanged; `Rendered.fractions` says how much of each face's
    move was made (1 for all of it, 0 for none).
+
+Each face may have its own part weights (`face_weights`). A face that does not move (every
+weight 0, or left unchanged by step 4) keeps its landmarks as fixed control points but gives the
+warp no support: its pixels stay bit for bit as they were, except where another face's enlarged
+box reaches over it.
 """
 
 from __future__ import annotations
@@ -59,6 +64,95 @@ MIN_FRACTION = 0.2
 MIN_FACE_SIDE = 40
 """Faces whose detection box is narrower than this (pixels) are left unchanged: too few
 pixels to reshape safely."""
+
+
+FaceWeights = Mapping[str, float] | Sequence[Mapping[str, float] | None] | None
+"""Part weights for `render_faces`: one mapping for every face (None: every part 1), or a
+sequence of them, one per face in the order of the faces given."""
+
+
+def face_weights(weights: FaceWeights, n_faces: int) -> list[np.ndarray]:
+    """Each face's per-landmark weights, (68,) float64 each, from `FaceWeights`.
+
+    Parameters
+    ----------
+    weights : mapping, sequence of mappings (or None), or None
+        A mapping of part or alias name to a weight in [0, 1] applies to every face (as
+        `shapemetric.face.parts.part_weights`; None: every part 1). A sequence gives each face
+        its own, in the faces' order; an entry None is every part 1.
+    n_faces : int
+        How many faces there are.
+
+    Returns
+    -------
+    list of ``n_faces`` (68,) float64 arrays in [0, 1].
+
+    Raises
+    ------
+    InvalidInputError
+        A sequence whose length is not ``n_faces``, an entry that is not a mapping, an unknown
+        part or a weight outside [0, 1] (naming the face, counted from 0).
+    """
+    if weights is None or isinstance(weights, Mapping):
+        return [part_weights(weights)] * n_faces
+    if isinstance(weights, (str, bytes)) or not isinstance(weights, Sequence):
+        raise InvalidInputError(
+            "weights must be a mapping of part names to weights, or a sequence of such "
+            f"mappings (one per face), got {type(weights).__name__}"
+        )
+    if len(weights) != n_faces:
+        found = f"{n_faces} faces" if n_faces != 1 else "1 face"
+        raise InvalidInputError(f"{len(weights)} sets of weights for {found}: give one per face")
+    out = []
+    for i, entry in enumerate(weights):
+        if entry is not None and not isinstance(entry, Mapping):
+            raise InvalidInputError(
+                f"face {i}: weights must be a mapping of part names to weights, "
+                f"got {type(entry).__name__}"
+            )
+        try:
+            out.append(part_weights(entry))
+        except InvalidInputError as exc:
+            raise InvalidInputError(f"face {i}: {exc}") from None
+    return out
+
+
+def weights_by_face(
+    faces: Mapping[int, Mapping[str, float] | None],
+    n_faces: int,
+    default: Mapping[str, float] | None = None,
+) -> list[Mapping[str, float] | None]:
+    """Per-face weights (a `FaceWeights` sequence) from weights keyed by face index.
+
+    Parameters
+    ----------
+    faces : mapping of int to mapping (or None)
+        Face index (0-based, in the order of the faces) to that face's part weights.
+    n_faces : int
+        How many faces there are.
+    default : mapping, optional
+        The weights of every face not in ``faces`` (None: every part 1).
+
+    Returns
+    -------
+    list of ``n_faces`` mappings (or None), one per face.
+
+    Raises
+    ------
+    InvalidInputError
+        An index that is not a whole number in 0 to ``n_faces - 1``.
+    """
+    out: list[Mapping[str, float] | None] = [default] * n_faces
+    for index, weights in faces.items():
+        if isinstance(index, bool) or not isinstance(index, (int, np.integer)):
+            raise InvalidInputError(f"a face index must be a whole number, got {index!r}")
+        if not 0 <= index < n_faces:
+            found = {0: "no face", 1: "1 face (index 0)"}.get(
+                n_faces, f"{n_faces} faces (indices 0-{n_faces - 1})"
+            )
+            raise InvalidInputError(f"no face {index}: the photo has {found}")
+        out[int(index)] = weights
+    return out
 
 
 class Rendered(NamedTuple):
@@ -151,6 +245,7 @@ def face_warp(
     targets: Sequence[np.ndarray],
     kind: str = "rigid",
     grid: int = 16,
+    moving: Sequence[int] | None = None,
 ) -> WarpMap:
     """The backward map that moves each face's landmarks to its targets (step 3).
 
@@ -165,6 +260,10 @@ def face_warp(
         `face_extents` of the boxes and the landmarks.
     kind, grid
         As `render_faces`.
+    moving : sequence of int, optional
+        The faces (indices) whose enlarged boxes are the warp's support; every face when
+        omitted. The others still give their control points (fixed where they do not move),
+        and the window (so its grid) is that of every face's enlarged box either way.
 
     Returns
     -------
@@ -172,7 +271,9 @@ def face_warp(
     """
     extents = face_extents(boxes, landmarks)
     src, dst = _control_points(landmarks, targets, anchor_points(extents))
-    return warp_map(shape, src, dst, kind, grid, support_boxes(extents))
+    window = support_boxes(extents)
+    support = window if moving is None else window[list(moving)]
+    return warp_map(shape, src, dst, kind, grid, support, window)
 
 
 def render_faces(
@@ -180,7 +281,7 @@ def render_faces(
     boxes: Sequence[np.ndarray],
     landmarks: Sequence[np.ndarray],
     metric_stars: Sequence[np.ndarray],
-    weights: Mapping[str, float] | None = None,
+    weights: FaceWeights = None,
     *,
     kind: str = "rigid",
     grid: int = 16,
@@ -198,8 +299,9 @@ def render_faces(
         Each face's landmarks, pixels.
     metric_stars : sequence of (68, 68) float
         Each face's target metric M* (`shapemetric.face.session.target_metric`).
-    weights : mapping of part or alias name to a weight in [0, 1], optional
-        As `shapemetric.face.parts.part_weights`: all parts 1 when omitted; 0 keeps a part.
+    weights : mapping of part or alias name to a weight in [0, 1], or a sequence of them
+        As `shapemetric.face.parts.part_weights`: all parts 1 when omitted; 0 keeps a part. One
+        mapping applies to every face; a sequence (`face_weights`) gives each face its own.
     kind : {"similarity", "rigid"}
         MLS variant of the warp.
     grid : int
@@ -210,23 +312,25 @@ def render_faces(
     Returns
     -------
     Rendered
-        The image (the input's pixels, to within 1, when every weight is 0), each face's new
-        landmarks and the fraction of its move that was made.
+        The image (the input's pixels when every weight is 0; a face whose weights are all 0
+        keeps its pixels, see the module docstring), each face's new landmarks and the
+        fraction of its move that was made.
 
     Raises
     ------
     InvalidInputError
-        An unknown part, a weight outside [0, 1], an unknown kind, or a target metric too far
-        from a face's for the weights (see `reshape_landmarks`).
+        An unknown part, a weight outside [0, 1], per-face weights not one per face, an
+        unknown kind, or a target metric too far from a face's for the weights (see
+        `reshape_landmarks`).
     """
     if kind not in KINDS:
         raise InvalidInputError(f"kind must be one of {', '.join(KINDS)}, got {kind!r}")
-    w = part_weights(weights)
+    per_face = face_weights(weights, len(landmarks))
     t0 = time.perf_counter()
     before = [np.asarray(p, dtype=np.float64) for p in landmarks]
     intended = [
         group_moves(p, reshape_landmarks(p, m, w))
-        for p, m in zip(before, metric_stars, strict=True)
+        for p, m, w in zip(before, metric_stars, per_face, strict=True)
     ]
     reshape_seconds = time.perf_counter() - t0
     boxes = np.asarray(boxes, dtype=np.float64).reshape(-1, 4)
@@ -238,9 +342,10 @@ def render_faces(
     wanted = MIN_AREA_RATIO * _CHECK_MARGIN
     while True:
         targets = [p + f * (q - p) for p, q, f in zip(before, intended, fractions, strict=True)]
-        if not any(fractions):
+        moving = [i for i, (p, q) in enumerate(zip(before, targets, strict=True)) if np.any(p != q)]
+        if not moving:
             return Rendered(np.array(pixels, copy=True), targets, fractions, reshape_seconds)
-        warp = face_warp(pixels.shape[:2], boxes, before, targets, kind, grid)
+        warp = face_warp(pixels.shape[:2], boxes, before, targets, kind, grid, moving)
         ratios = [
             min(
                 smallest_area_ratio(warp, extent, 1),  # every pixel of the face
@@ -253,7 +358,7 @@ def render_faces(
             return Rendered(
                 apply_map(pixels, warp, resampling), targets, fractions, reshape_seconds
             )
-        if any(fractions[i] == 0 for i in failed):  # moved by a neighbour: all of them back off
+        if any(i not in moving for i in failed):  # moved by a neighbour: all of them back off
             failed = set(range(len(fractions)))
         for i in failed:
             fractions[i] = _backed_off(fractions[i], ratios[i], wanted)

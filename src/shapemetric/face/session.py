@@ -6,18 +6,21 @@ Steps and the timings they report (thesis Table 5.1):
 (b) ``metric``: each face's projection metric M and its PCA coefficients;
 (c) ``optimise``: multi-scale mean-shift to M* (`shapemetric.face.meanshift`), or, for shape
     transfer (Fig. 5.7), M with the source face's coefficients;
-(d) ``reshape``: ``P* = [(1 - W) o M + W o M*] P`` for the chosen part weights;
+(d) ``reshape``: ``P* = [(1 - W) o M + W o M*] P`` for the chosen part weights (the same for
+    every face, or each face its own);
 (e) ``warp``: one MLS warp of the photo, made safe (`shapemetric.face.render`: the mouth and
     eyes move as pieces, contours move smoothly, no fold and no squeeze below half the area).
 
 `FaceSession` runs (a)-(c) once, at construction, and `FaceSession.render` only (d) and (e), so
-an interactive user can move part sliders at the cost of a warp.
+an interactive user can move part sliders at the cost of a warp. Per-face weights are a
+sequence, one entry per face in the order of `FaceSession.faces`
+(`shapemetric.face.render.weights_by_face` builds one from face indices):
+``session.render([{"all": 0}, None])`` keeps the first face and beautifies the second.
 """
 
 from __future__ import annotations
 
 import time
-from collections.abc import Mapping
 from dataclasses import dataclass
 
 import numpy as np
@@ -29,7 +32,7 @@ from shapemetric.face.meanshift import Beautified, beautify_coefficients
 from shapemetric.face.metric import projection_metric, validate_landmarks
 from shapemetric.face.parts import N_LANDMARKS
 from shapemetric.face.prior import FacePrior
-from shapemetric.face.render import render_faces
+from shapemetric.face.render import FaceWeights, render_faces
 
 PREVIEW_SIDE = 1024
 """Longer side (pixels) of `FaceSession.preview`: about the width a browser shows a photo at."""
@@ -182,25 +185,30 @@ class FaceSession:
         steps = {**self._setup, **self._render}
         return {**steps, "total": sum(steps.values())}
 
-    def render(self, weights: Mapping[str, float] | None = None, kind: str = "rigid") -> np.ndarray:
+    def render(self, weights: FaceWeights = None, kind: str = "rigid") -> np.ndarray:
         """Reshape every face with per-part weights and warp the photo once.
 
         Parameters
         ----------
-        weights : mapping of part or alias name to a weight in [0, 1], optional
+        weights : mapping of part or alias name to a weight in [0, 1], or a sequence of them
             As `shapemetric.face.parts.part_weights`: all parts 1 when omitted; 0 keeps a part.
+            One mapping applies to every face; a sequence gives each face of `faces` its own
+            (an entry None: every part 1), as `shapemetric.face.render.face_weights`.
         kind : {"similarity", "rigid"}
             MLS variant of the warp.
 
         Returns
         -------
-        (H, W, 3) uint8, RGB; the input's pixels (to within 1) when every weight is 0.
+        (H, W, 3) uint8, RGB; the input's pixels when every weight is 0. A face whose weights
+        are all 0 keeps its pixels while the others move (unless another face's enlarged box,
+        1.5 times its extent, reaches over it).
 
         Raises
         ------
         InvalidInputError
-            An unknown part, a weight outside [0, 1], an unknown kind, or a target metric too
-            far from a face's for the weights (see `reshape_landmarks`).
+            An unknown part, a weight outside [0, 1], a sequence that is not one entry per
+            face, an unknown kind, or a target metric too far from a face's for the weights
+            (see `reshape_landmarks`).
         """
         t0 = time.perf_counter()
         pixels, after, fractions, t_reshape = render_faces(
@@ -224,7 +232,7 @@ class FaceSession:
 
     def preview(
         self,
-        weights: Mapping[str, float] | None = None,
+        weights: FaceWeights = None,
         kind: str = "rigid",
         side: int = PREVIEW_SIDE,
     ) -> np.ndarray:
@@ -278,7 +286,7 @@ class FaceSession:
 def beautify_photo(
     photo: Photo,
     prior: FacePrior,
-    weights: Mapping[str, float] | None = None,
+    weights: FaceWeights = None,
     source: Photo | np.ndarray | None = None,
     *,
     detector: FaceDetector | None = None,
@@ -290,8 +298,10 @@ def beautify_photo(
     ----------
     photo : Photo
     prior : FacePrior
-    weights : mapping of str to float, optional
-        Per-part weights (`shapemetric.face.parts.part_weights`).
+    weights : mapping of str to float, or a sequence of them, optional
+        Per-part weights (`shapemetric.face.parts.part_weights`), for every face, or one
+        mapping per face in the order the session finds them (largest first; see
+        `FaceSession.render`).
     source : Photo or (68, 2) array_like, optional
         Shape transfer (Fig. 5.7): a photo whose largest face gives the shape, or that face's
         landmarks (pixels). Mean-shift beautification when omitted.

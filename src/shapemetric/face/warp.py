@@ -504,6 +504,7 @@ def warp_map(
     kind: str = "rigid",
     grid: int = 16,
     support: np.ndarray | None = None,
+    window: np.ndarray | None = None,
 ) -> WarpMap:
     """The per-pixel backward map of `mls_warp`, over the window the support boxes cover.
 
@@ -519,6 +520,11 @@ def warp_map(
         Image size, pixels.
     source_points, target_points, kind, grid, support
         As `mls_warp` (validated there), in pixels of the image.
+    window : (b, 4) float, optional
+        Boxes whose bounding box is the window instead of the support's (they should hold
+        the support). `shapemetric.face.render` gives every face's box here and only the
+        moving faces' as support, so that the grid, and with it a face's result, does not
+        change when another face stops moving.
 
     Returns
     -------
@@ -526,7 +532,7 @@ def warp_map(
     """
     cv2 = _cv2()
     boxes = None if support is None else _validate_boxes(support)
-    x0, y0, x1, y1 = _window(shape, boxes)
+    x0, y0, x1, y1 = _window(shape, boxes if window is None else _validate_boxes(window))
     h, w = y1 - y0, x1 - x0
     offset = np.array([x0, y0], dtype=np.float64)
     src = np.asarray(source_points, dtype=np.float64) - offset
