@@ -292,6 +292,100 @@ def test_bad_weights_are_400(client, app, weights, fragment):
     assert app.state.sessions.get(info["id"]).session.calls == []
 
 
+class TwoFaceSession(FakeSession):
+    """Two faces: the left half of the photo scaled by the first face's mean weight, the right
+    half by the second's."""
+
+    def __init__(self, photo, prior) -> None:
+        super().__init__(photo, prior)
+        self.faces = [FakeFace(), FakeFace()]
+
+    def render(self, weights):
+        self.calls.append(weights)
+        per_face = weights if isinstance(weights, list) else [weights, weights]
+        out = self.photo.pixels.astype(np.float64)
+        half = out.shape[1] // 2
+        out[:, :half] *= part_weights(per_face[0]).mean()
+        out[:, half:] *= part_weights(per_face[1]).mean()
+        return out.astype(np.uint8)
+
+
+def test_per_face_weights_reach_the_session():
+    with TestClient(create_app(PRIOR, session_factory=TwoFaceSession)) as client:
+        info = new_session(client)
+        assert len(info["faces"]) == 2
+        url = f"/api/sessions/{info['id']}/image"
+        session = client.app.state.sessions.get(info["id"]).session
+        photo = decode(client.get(f"/api/sessions/{info['id']}/original").content)
+        per_face = {"faces": [{"weights": {"all": 0}}, {"weights": {"jawline": 0.5}}]}
+        response = client.get(url, params={"weights": json.dumps(per_face)})
+        assert response.status_code == 200, response.text
+        assert session.calls[-1] == [{"all": 0.0}, {"jawline": 0.5}]
+        pixels = decode(response.content)
+        assert not pixels[:, :8].any()  # the first face kept at 0 (here: black)
+        assert np.array_equal(pixels[:, 8:], (photo[:, 8:] * (1 - 17 * 0.5 / 68)).astype(np.uint8))
+        # by index, the others taking the top-level weights (every part 1 without them)
+        by_index = {"faces": [{"face": 1, "weights": {"all": 0}}], "weights": {"eyes": 0.5}}
+        assert client.get(url, params={"weights": json.dumps(by_index)}).status_code == 200
+        assert session.calls[-1] == [{"eyes": 0.5}, {"all": 0.0}]
+        one = {"faces": [{"face": 0, "weights": {"all": 0}}]}
+        assert (
+            client.get(url, params={"weights": json.dumps(one), "preview": "1"}).status_code == 200
+        )
+        assert session.calls[-1] == [{"all": 0.0}, None]
+        # the same weights for every face: passed as one mapping, as the old form is
+        same = {"faces": [{"weights": {"nose": 0.2}}, {"weights": {"nose": 0.2}}]}
+        per_face = client.get(url, params={"weights": json.dumps(same)})
+        assert session.calls[-1] == {"nose": 0.2}
+        old = client.get(url, params={"weights": json.dumps({"nose": 0.2})})
+        assert session.calls[-1] == {"nose": 0.2}
+        assert per_face.status_code == old.status_code == 200
+        assert per_face.content == old.content
+
+
+@pytest.mark.parametrize(
+    "weights, message",
+    [
+        (
+            {"faces": [{"face": 2, "weights": {"all": 0}}]},
+            "no face 2: the photo has 2 faces (indices 0-1)",
+        ),
+        ({"faces": [{}, {}, {"weights": {}}]}, "no face 2: the photo has 2 faces (indices 0-1)"),
+        ({"faces": [{"face": -1}]}, "no face -1: the photo has 2 faces (indices 0-1)"),
+        ({"faces": [{"face": "1"}]}, "a face index must be a whole number, got '1'"),
+        ({"faces": [{"face": 1}, {}]}, "face 1 is given twice"),
+        ({"faces": [{}, {"weights": {"ears": 1}}]}, "face 1: unknown face part 'ears'"),
+        ({"faces": [{"weights": [1]}]}, "face 0: weights must be a JSON object"),
+        ({"faces": {"0": {}}}, "faces must be a list"),
+        ({"faces": [0.5]}, "each entry of faces must be"),
+        ({"faces": [{"face": 0, "weight": {}}]}, "each entry of faces must be"),
+        ({"faces": [], "extra": 1}, "unknown key 'extra' in per-face weights"),
+        ({"faces": [], "weights": {"all": 2}}, "must be in [0, 1]"),
+    ],
+)
+def test_bad_per_face_weights_are_400_with_one_line(weights, message):
+    with TestClient(create_app(PRIOR, session_factory=TwoFaceSession)) as client:
+        info = new_session(client)
+        response = client.get(
+            f"/api/sessions/{info['id']}/image", params={"weights": json.dumps(weights)}
+        )
+        assert response.status_code == 400
+        body = response.json()
+        assert set(body) == {"error"} and "\n" not in body["error"]
+        assert message in body["error"]
+        assert client.app.state.sessions.get(info["id"]).session.calls == []
+
+
+def test_a_face_index_beyond_a_one_face_photo_is_400(client, app):
+    info = new_session(client)
+    weights = {"faces": [{"face": 1, "weights": {"all": 0}}]}
+    response = client.get(
+        f"/api/sessions/{info['id']}/image", params={"weights": json.dumps(weights)}
+    )
+    assert response.status_code == 400
+    assert response.json() == {"error": "no face 1: the photo has 1 face (index 0)"}
+
+
 class RefusingSession(FakeSession):
     def render(self, weights):
         raise InvalidInputError("target metric too far from the face's")

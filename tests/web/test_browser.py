@@ -309,6 +309,100 @@ def download(page) -> np.ndarray:
     return np.asarray(Image.open(info.value.path()).convert("RGB"), dtype=np.float64)
 
 
+def two_astronauts() -> np.ndarray:
+    """The bundled astronaut's head twice, side by side: (300, 1024, 3) uint8, two faces."""
+    from importlib.resources import files
+
+    photo = Image.open(files("shapemetric.data") / "astronaut.jpg").convert("RGB")
+    head = np.asarray(photo)[:300]
+    return np.concatenate([head, head], axis=1)
+
+
+def wait_for_faces(page, weights: list[dict]) -> None:
+    """Wait until the displayed result was rendered, at full resolution, with these weights
+    for each face (the per-face form, `{"faces": [{"weights": ...}, ...]}`)."""
+    page.wait_for_function(
+        "(faces) => { const img = document.getElementById('result');"
+        " const w = img.dataset.weights;"
+        " return w !== undefined && img.dataset.size === 'full'"
+        " && w === JSON.stringify({ faces: faces.map((f) => ({ weights: f })) }); }",
+        arg=weights,
+    )
+
+
+def test_each_face_of_a_photo_has_its_own_sliders(page, bundled_prior):
+    """Two faces: the sliders set both, or the one picked on the photo or in the list; a face
+    kept at 0 stays pixel for pixel while the other is beautified; Reset resets the face
+    picked; the download is what is shown."""
+    from shapemetric.face.session import FaceSession
+
+    pixels = two_astronauts()
+    app = create_app(bundled_prior, session_factory=FaceSession)
+    expect = sync_api.expect
+    with running(app) as url:
+        page.goto(url)
+        picker = page.get_by_label("Face", exact=True)
+        expect(page.locator("#face-picker")).to_be_hidden()
+        with page.expect_response(re.compile(r"/api/sessions$")) as created:
+            page.get_by_label("Photo").set_input_files(
+                {"name": "two.png", "mimeType": "image/png", "buffer": png(pixels)}
+            )
+        boxes = [face["box"] for face in created.value.json()["faces"]]
+        assert len(boxes) == 2
+        wait_for_render(page, "jawline", 1)
+        expect(page.locator("#status")).to_contain_text("2 faces found in a 1024 × 300 photo")
+        expect(picker).to_be_visible()
+        expect(picker).to_have_value("all")
+        expect(page.locator(".face-box")).to_have_count(2)
+        page.get_by_label("All parts").fill("0")  # every face
+        wait_for_render(page, "jawline", 0)
+        np.testing.assert_array_equal(download(page), pixels)
+
+        # the second face, picked on the photo: its sliders alone
+        second = page.get_by_role("button", name="Face 2", exact=True)
+        second.click()
+        expect(picker).to_have_value("1")
+        expect(second).to_have_attribute("aria-pressed", "true")
+        expect(page.get_by_role("button", name="Face 1", exact=True)).to_have_attribute(
+            "aria-pressed", "false"
+        )
+        page.get_by_label("All parts").fill("1")
+        off, on = dict.fromkeys(PARTS, 0), dict.fromkeys(PARTS, 1)
+        wait_for_faces(page, [off, on])
+        result = download(page)
+        first_half = slice(0, 512) if boxes[0][0] < boxes[1][0] else slice(512, 1024)
+        second_half = slice(512, 1024) if first_half.start == 0 else slice(0, 512)
+        # the first face's side of the photo is untouched, the second face's changed
+        np.testing.assert_array_equal(result[:, first_half], pixels[:, first_half])
+        x0, y0, x1, y1 = np.round(boxes[1]).astype(int)
+        assert np.abs(result - pixels)[y0:y1, x0:x1].mean() > 1.0
+        assert np.abs(result - pixels)[:, second_half].max() > 20
+
+        # the list picks the first face: its sliders are still at 0
+        picker.select_option("Face 1")
+        expect(page.locator("#weight-jawline-value")).to_have_text("0.00")
+        expect(page.get_by_role("button", name="Face 1", exact=True)).to_have_attribute(
+            "aria-pressed", "true"
+        )
+        picker.select_option("All faces")  # the faces differ: the sliders say so
+        expect(page.locator("#weight-jawline-value")).to_have_text("mixed")
+        expect(page.locator("#weight-all-value")).to_have_text("mixed")
+
+        # Reset resets the face picked only
+        second.click()
+        page.get_by_label("Jawline").fill("0.5")
+        wait_for_faces(page, [off, {**on, "jawline": 0.5}])
+        page.get_by_role("button", name="Reset face 2").click()
+        wait_for_faces(page, [off, on])
+        np.testing.assert_array_equal(download(page), result)
+        second.click()  # again: back to every face
+        expect(picker).to_have_value("all")
+        page.get_by_role("button", name="Reset", exact=True).click()
+        wait_for_render(page, "jawline", 1)
+        beautified = download(page)
+        assert np.abs(beautified - pixels)[:, first_half].max() > 20
+
+
 class PreviewSession(BrightnessSession):
     """Its preview is the render at a quarter of the size; counts previews and renders."""
 
@@ -553,7 +647,8 @@ class Identity:
 
 
 def test_camera_frames_flow_when_the_browser_does_not_report_new_ones(camera_page):
-    # a browser may give no new-frame callbacks for a video that is not shown
+    """Frames flow without new-frame callbacks (a browser may give none for a video that is
+    not shown); Reset reaches the camera; a snapshot saves the frame shown."""
     camera_page.add_init_script(
         "HTMLVideoElement.prototype.requestVideoFrameCallback = function () { return 0; };"
     )
@@ -565,12 +660,27 @@ def test_camera_frames_flow_when_the_browser_does_not_report_new_ones(camera_pag
             "() => Number(document.getElementById('camera-result').dataset.frames) >= 3"
         )
         sync_api.expect(camera_page.locator("#status")).to_contain_text("no face in view")
+        camera_page.get_by_label("All parts").fill("0")
+        camera_frame_with(camera_page, dict.fromkeys(PARTS, 0))
+        camera_page.get_by_role("button", name="Reset").click()  # sent to the camera too
+        camera_frame_with(camera_page, dict.fromkeys(PARTS, 1))
+        snapshot = camera_page.get_by_role("button", name="Save snapshot")
+        sync_api.expect(snapshot).to_be_enabled()  # a frame is shown
+        with camera_page.expect_download() as info:
+            snapshot.click()
+        assert info.value.suggested_filename == "shapemetric-snapshot.jpg"
+        with Image.open(info.value.path()) as saved:
+            assert saved.format == "JPEG" and saved.size == CAMERA_SIZE
+            frame = np.asarray(saved.convert("RGB"), dtype=np.float64)
+        assert np.abs(frame - astronaut_frame()).mean() < 4.0  # the frame (Identity: as sent)
         camera_page.get_by_role("button", name="Stop the camera").click()
+        sync_api.expect(snapshot).to_be_disabled()
 
 
 def test_a_failed_upload_leaves_nothing_of_the_previous_photo(page):
     """After a photo with no face, the earlier result is gone: not shown, not downloadable,
-    the sliders off; the page's icon is served; Reset puts every slider back to 1."""
+    the sliders off, no snapshot without a camera; the page's icon is served; Reset puts every
+    slider back to 1."""
     rng = np.random.default_rng(2)
     pixels = rng.integers(100, 240, size=(48, 64, 3), dtype=np.uint8)
     app = create_app(object(), session_factory=BrightnessSession)
@@ -601,6 +711,8 @@ def test_a_failed_upload_leaves_nothing_of_the_previous_photo(page):
         assert link.get_attribute("href") is None
         expect(page.get_by_label("Jawline")).to_be_disabled()
         expect(page.get_by_role("button", name="Reset")).to_be_disabled()
+        # no camera, so no frame to save
+        expect(page.get_by_role("button", name="Save snapshot")).to_be_disabled()
         icon = page.request.get(url + "/static/favicon.svg")
         assert icon.status == 200 and b"<svg" in icon.body()
 

@@ -1,5 +1,5 @@
 """What the app's pages share: its static folder, error answers, reading an upload, the part
-weights of a request and the encoding of the images sent back."""
+weights of a request (for every face, or per face) and the encoding of the images sent back."""
 
 from __future__ import annotations
 
@@ -142,6 +142,78 @@ def checked_weights(weights: Any) -> dict[str, float] | None:
     return {name: float(value) for name, value in weights.items()}
 
 
+FACE_ENTRY = '{"face": index, "weights": {part: weight, ...}}'
+"""One entry of the per-face form of the ``weights`` parameter, as error messages name it."""
+
+FACES_FORM = f'{{"faces": [{FACE_ENTRY}, ...]}}'
+"""The per-face form of the ``weights`` parameter, as error messages name it."""
+
+
+def parse_face_weights(
+    text: str | None, n_faces: int
+) -> dict[str, float] | list[dict[str, float] | None] | None:
+    """Parse and validate the ``weights`` query parameter, in either of its two forms.
+
+    Parameters
+    ----------
+    text : str or None
+        A JSON object of part names to weights for every face (`parse_weights`), or the
+        per-face form ``{"faces": [{"face": i, "weights": {...}}, ...], "weights": {...}}``:
+        each entry of ``faces`` gives the weights of face ``i`` (0-based, in the order of the
+        session's faces; its position in the list when ``face`` is left out), the top-level
+        ``weights`` those of every face not listed (every part 1 when omitted). None or empty
+        for the default (every part of every face fully beautified).
+    n_faces : int
+        How many faces the session has.
+
+    Returns
+    -------
+    None or a dict (the same weights for every face: also the per-face form when it gives
+    every face the same), or a list of ``n_faces`` dicts or None (each face its own; None
+    is every part 1).
+
+    Raises
+    ------
+    InvalidInputError
+        Bad JSON, bad weights (`parse_weights`), an entry or key the form does not have, a
+        face given twice, or a face index out of range (``no face 2: the photo has 2 faces``).
+    """
+    if text is None or text == "":
+        return None
+    try:
+        value = json.loads(text)
+    except ValueError:
+        raise InvalidInputError("weights must be a JSON object of part names to numbers") from None
+    if not isinstance(value, dict) or "faces" not in value:
+        return checked_weights(value)
+    from shapemetric.face.render import weights_by_face
+
+    extra = sorted(set(value) - {"faces", "weights"})
+    if extra:
+        raise InvalidInputError(f"unknown key {extra[0]!r} in per-face weights: {FACES_FORM}")
+    entries = value["faces"]
+    if not isinstance(entries, list):
+        raise InvalidInputError(f"faces must be a list: {FACES_FORM}")
+    default = checked_weights(value.get("weights"))
+    given: dict[int, dict[str, float] | None] = {}
+    for position, entry in enumerate(entries):
+        if not isinstance(entry, dict) or set(entry) - {"face", "weights"}:
+            raise InvalidInputError(f"each entry of faces must be {FACE_ENTRY}")
+        index = entry.get("face", position)
+        if isinstance(index, bool) or not isinstance(index, int):
+            raise InvalidInputError(f"a face index must be a whole number, got {index!r}")
+        if index in given:
+            raise InvalidInputError(f"face {index} is given twice")
+        try:
+            given[index] = checked_weights(entry.get("weights"))
+        except InvalidInputError as exc:
+            raise InvalidInputError(f"face {index}: {exc}") from None
+    per_face = weights_by_face(given, n_faces, default)
+    if all(w == per_face[0] for w in per_face):
+        return per_face[0]
+    return per_face
+
+
 def jpeg(pixels: np.ndarray, quality: int) -> bytes:
     """Pixels as a JPEG (a camera frame, a preview): faster than `encode_image`'s quality."""
     from PIL import Image
@@ -160,6 +232,7 @@ __all__ = [
     "error",
     "jpeg",
     "megabytes",
+    "parse_face_weights",
     "parse_weights",
     "read_upload",
 ]

@@ -32,7 +32,7 @@ from shapemetric.web.forms import (
     error,
     jpeg,
     megabytes,
-    parse_weights,
+    parse_face_weights,
     read_upload,
 )
 from shapemetric.web.limits import session_bytes
@@ -42,7 +42,10 @@ from shapemetric.web.sessions import SessionEntry, SessionsFull, SessionStore
 SessionFactory = Callable[[Photo, Any], Any]
 """``factory(photo, prior) -> session`` with ``.render(weights) -> (H, W, 3) uint8`` and
 ``.faces`` (each with a ``box``); raises `InvalidInputError` when no face is found. A session
-with ``.preview(weights, side=...)`` answers ``preview=1`` with it (``render`` otherwise)."""
+with ``.preview(weights, side=...)`` answers ``preview=1`` with it (``render`` otherwise).
+``weights`` is None, a dict of part weights for every face, or, when a request gives the faces
+different weights, a list of them (or None), one per face in the order of ``.faces``
+(`shapemetric.web.forms.parse_face_weights`)."""
 
 PREVIEW_JPEG_QUALITY = 90
 """JPEG quality of previews (``preview=1``)."""
@@ -217,13 +220,16 @@ async def create_session(request: Request) -> Response:
 
 
 async def image(request: Request) -> Response:
-    """``GET /api/sessions/{id}/image``: the photo beautified with the request's weights."""
+    """``GET /api/sessions/{id}/image``: the photo beautified with the request's weights (for
+    every face, or per face)."""
     state = _state(request)
     with state.sessions.use(request.path_params["session_id"]) as entry:
         if entry is None:
             return error(404, state.expired)
         try:
-            weights = parse_weights(request.query_params.get("weights"))
+            weights = parse_face_weights(
+                request.query_params.get("weights"), len(entry.session.faces)
+            )
         except InvalidInputError as exc:
             return error(400, str(exc))
         small = request.query_params.get("preview", "0")

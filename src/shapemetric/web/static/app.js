@@ -1,5 +1,6 @@
-// Face beautification page: upload, per-part sliders, before/after, download; or the camera,
-// beautified live over a WebSocket. No build step.
+// Face beautification page: upload, per-part sliders (for every face, or for one face picked in
+// the list or on the photo), before/after, download; or the camera, beautified live over a
+// WebSocket, with snapshots. No build step.
 "use strict";
 
 const PARTS = [
@@ -27,6 +28,8 @@ const CAMERA_IN_FLIGHT = 2;
 // Without word of a new camera frame by then (browsers may not report the frames of a video
 // that is not shown), the frame the camera shows is sent anyway.
 const CAMERA_FRAME_WAIT_MS = 100;
+const SNAPSHOT_NAME = "shapemetric-snapshot.jpg";
+const ALL_FACES = -1; // state.selected when the sliders apply to every face
 
 const $ = (id) => document.getElementById(id);
 const state = {
@@ -39,6 +42,11 @@ const state = {
   waiting: 0, // requests showing the waiting bar
   showOriginal: false,
   resultFull: false, // the displayed result is at full resolution (not a preview)
+  width: 0, // the photo's size, pixels
+  height: 0,
+  faces: [], // each face's box [x0, y0, x1, y1], pixels of the photo, in the server's order
+  faceWeights: [], // each face's part weights
+  selected: ALL_FACES, // the face the sliders set, or ALL_FACES
 };
 const camera = {
   on: false,
@@ -46,6 +54,7 @@ const camera = {
   socket: null,
   canvas: document.createElement("canvas"),
   url: null, // object URL of the displayed frame
+  blob: null, // the displayed frame (a JPEG from the server), for a snapshot
   info: null, // the server's message about the frame that comes next
   sent: 0, // frames sent on this connection
   answered: 0, // frames answered
@@ -116,14 +125,134 @@ function partInputs() {
   return Array.from(document.querySelectorAll("#part-sliders input[type=range]"));
 }
 
-function showValue(input) {
-  $(`${input.id}-value`).textContent = Number(input.value).toFixed(2);
+function showValue(input, mixed = false) {
+  $(`${input.id}-value`).textContent = mixed ? "mixed" : Number(input.value).toFixed(2);
 }
 
+// The sliders' weights (what the camera is sent).
 function currentWeights() {
   const weights = {};
   for (const input of partInputs()) weights[input.dataset.part] = Number(input.value);
   return weights;
+}
+
+function defaultWeights() {
+  return Object.fromEntries(PARTS.map(([name]) => [name, 1]));
+}
+
+// ---- faces: each has its own weights; the sliders set the one picked, or every face ----
+
+// Indices of the faces the sliders set now.
+function targetFaces() {
+  if (state.selected === ALL_FACES) return state.faceWeights.map((_, i) => i);
+  return [state.selected];
+}
+
+function setPart(part, value) {
+  for (const i of targetFaces()) state.faceWeights[i][part] = value;
+}
+
+// The weights a render asks for: one object when every face has the same (the form every
+// client knows), else {"faces": [{"weights": ...}, ...]}, one entry per face in order.
+function requestWeights() {
+  const all = state.faceWeights;
+  if (all.length === 0) return currentWeights();
+  const first = JSON.stringify(all[0]);
+  if (all.every((w) => JSON.stringify(w) === first)) return { ...all[0] };
+  return { faces: all.map((w) => ({ weights: { ...w } })) };
+}
+
+// The sliders show the picked face's weights; for every face, a part on which the faces differ
+// shows their mean and "mixed".
+function showFaceWeights() {
+  const faces = targetFaces().map((i) => state.faceWeights[i]);
+  if (faces.length === 0) return;
+  const common = [];
+  for (const input of partInputs()) {
+    const values = faces.map((w) => w[input.dataset.part]);
+    const mixed = values.some((v) => v !== values[0]);
+    input.value = String(values.reduce((a, b) => a + b, 0) / values.length);
+    showValue(input, mixed);
+    common.push(mixed ? null : values[0]);
+  }
+  const all = $("weight-all");
+  const same = common.every((v) => v !== null && v === common[0]);
+  const inputs = partInputs();
+  all.value = same
+    ? String(common[0])
+    : String(inputs.reduce((sum, input) => sum + Number(input.value), 0) / inputs.length);
+  showValue(all, !same);
+}
+
+// The face list and the boxes on the photo, for the faces of a new session.
+function buildFaces(faces) {
+  state.faces = faces.map((face) => face.box);
+  state.faceWeights = faces.map(() => currentWeights());
+  const select = $("face");
+  select.length = 1; // "All faces" stays
+  const boxes = $("face-boxes");
+  boxes.replaceChildren();
+  faces.forEach((_, i) => {
+    select.add(new Option(`Face ${i + 1}`, String(i)));
+    const button = document.createElement("button");
+    button.type = "button";
+    button.className = "face-box";
+    button.dataset.face = String(i);
+    button.title = `Face ${i + 1}: click to set its sliders alone (again: all faces)`;
+    button.setAttribute("aria-label", `Face ${i + 1}`);
+    button.innerHTML = `<span aria-hidden="true">${i + 1}</span>`;
+    button.addEventListener("click", () => selectFace(state.selected === i ? ALL_FACES : i));
+    boxes.append(button);
+  });
+  $("face-picker").hidden = faces.length < 2;
+  selectFace(ALL_FACES);
+}
+
+function selectFace(index) {
+  state.selected = index;
+  $("face").value = index === ALL_FACES ? "all" : String(index);
+  for (const button of $("face-boxes").children) {
+    button.setAttribute("aria-pressed", String(Number(button.dataset.face) === index));
+  }
+  $("reset").textContent = index === ALL_FACES ? "Reset" : `Reset face ${index + 1}`;
+  showFaceWeights();
+  layoutFaces();
+}
+
+// Place the face boxes over the photo shown (it keeps its aspect ratio inside its element).
+function layoutFaces() {
+  const boxes = $("face-boxes");
+  const img = [$("result"), $("original")].find((element) => !element.hidden);
+  const show = !camera.on && state.faces.length > 1 && img !== undefined && state.width > 0;
+  boxes.hidden = !show;
+  if (!show) return;
+  const stage = $("stage").getBoundingClientRect();
+  const rect = img.getBoundingClientRect();
+  const scale = Math.min(rect.width / state.width, rect.height / state.height);
+  const left = rect.left - stage.left + (rect.width - state.width * scale) / 2;
+  const top = rect.top - stage.top + (rect.height - state.height * scale) / 2;
+  const clamp = (v, hi) => Math.min(Math.max(v, 0), hi);
+  state.faces.forEach(([x0, y0, x1, y1], i) => {
+    const [a, b] = [clamp(x0, state.width), clamp(x1, state.width)];
+    const [c, d] = [clamp(y0, state.height), clamp(y1, state.height)];
+    Object.assign(boxes.children[i].style, {
+      left: `${left + a * scale}px`,
+      top: `${top + c * scale}px`,
+      width: `${(b - a) * scale}px`,
+      height: `${(d - c) * scale}px`,
+    });
+  });
+}
+
+function clearFaces() {
+  state.faces = [];
+  state.faceWeights = [];
+  state.selected = ALL_FACES;
+  $("face").length = 1;
+  $("face").value = "all";
+  $("face-picker").hidden = true;
+  $("face-boxes").replaceChildren();
+  $("reset").textContent = "Reset";
 }
 
 // While a slider moves: a preview (the photo at a browser's size, several times cheaper).
@@ -163,7 +292,7 @@ async function requestRender(kind) {
 async function renderOnce(kind) {
   const id = state.id;
   if (id === null) return;
-  const weights = currentWeights();
+  const weights = requestWeights();
   const query = encodeURIComponent(JSON.stringify(weights));
   const preview = kind === "preview" ? "&preview=1" : "";
   const started = performance.now();
@@ -225,6 +354,8 @@ function updateView() {
   const toggle = $("toggle");
   toggle.setAttribute("aria-pressed", String(state.showOriginal));
   toggle.textContent = state.showOriginal ? "Show after" : "Show before";
+  $("snapshot").disabled = !hasFrame;
+  layoutFaces();
 }
 
 // Forget the shown photo and its result, so that nothing of it can be seen or downloaded once
@@ -243,16 +374,20 @@ function clearResult() {
     delete $(id).dataset.weights;
     delete $(id).dataset.size;
   }
+  clearFaces();
   updateView();
 }
 
-// Every slider back to 1 (the default: each part beautified fully), and the photo rendered so.
+// Every slider back to 1 (the default: each part beautified fully), for the face picked (or
+// every face), and the photo rendered so (or the camera sent them).
 function resetWeights() {
+  for (const i of targetFaces()) state.faceWeights[i] = defaultWeights();
   for (const input of [$("weight-all"), ...partInputs()]) {
     input.value = "1";
     showValue(input);
   }
-  if (state.id) settle();
+  if (camera.on) sendWeights();
+  else if (state.id) settle();
 }
 
 async function upload(file) {
@@ -283,6 +418,9 @@ async function upload(file) {
   }
   state.id = info.id;
   state.format = info.format;
+  state.width = info.width;
+  state.height = info.height;
+  buildFaces(info.faces);
   for (const id of ["result", "original"]) {
     // the photo's own size, so that a preview is shown as large as the full render
     $(id).width = info.width;
@@ -294,8 +432,9 @@ async function upload(file) {
   $("reset").disabled = false;
   await requestRender("full");
   const faces = info.faces.length === 1 ? "1 face" : `${info.faces.length} faces`;
+  const several = info.faces.length > 1 ? " Pick a face to set its sliders alone." : "";
   if (!$("status").classList.contains("error")) {
-    setStatus(`${faces} found in a ${info.width} × ${info.height} photo.`);
+    setStatus(`${faces} found in a ${info.width} × ${info.height} photo.${several}`);
   }
 }
 
@@ -382,6 +521,7 @@ function showCameraFrame(blob) {
       return;
     }
     camera.url = url;
+    camera.blob = blob;
     img.dataset.frames = String(Number(img.dataset.frames || 0) + 1);
     img.dataset.weights = JSON.stringify(info.weights || null);
     camera.faces = info.faces || 0;
@@ -447,11 +587,14 @@ async function startCamera() {
   camera.encoding = false;
   camera.wantFrame = false;
   $("camera-result").dataset.frames = "0";
+  if (state.faces.length > 0) selectFace(ALL_FACES); // the camera's faces are not the photo's
+  $("face").disabled = true;
   button.disabled = false;
   button.textContent = "Stop the camera";
   button.setAttribute("aria-pressed", "true");
   $("weights").disabled = false;
   $("toggle").disabled = false;
+  $("reset").disabled = false;
   $("download").setAttribute("aria-disabled", "true");
   updateView();
   try {
@@ -486,6 +629,19 @@ async function startCamera() {
   onCameraFrame(performance.now());
 }
 
+// The beautified frame shown, as the server sent it (a JPEG), downloaded.
+function saveSnapshot() {
+  if (!camera.on || camera.blob === null) return;
+  const url = URL.createObjectURL(new Blob([camera.blob], { type: "image/jpeg" }));
+  const link = document.createElement("a");
+  link.href = url;
+  link.download = SNAPSHOT_NAME;
+  document.body.append(link);
+  link.click();
+  link.remove();
+  setTimeout(() => URL.revokeObjectURL(url), 60_000);
+}
+
 function stopCamera() {
   if (!camera.on) return;
   camera.on = false;
@@ -500,12 +656,15 @@ function stopCamera() {
   camera.wantFrame = false;
   if (camera.url) URL.revokeObjectURL(camera.url);
   camera.url = null;
+  camera.blob = null;
+  $("face").disabled = false;
   const button = $("camera");
   button.textContent = "Use the camera";
   button.setAttribute("aria-pressed", "false");
   const photo = state.id !== null;
   $("weights").disabled = !photo;
   $("toggle").disabled = !photo;
+  $("reset").disabled = !photo;
   $("download").setAttribute("aria-disabled", String(!(photo && state.resultFull)));
   updateView();
   setStatus(photo ? "Camera stopped." : "Camera stopped. Choose a photo or use the camera.");
@@ -517,6 +676,7 @@ function init() {
   for (const input of partInputs()) {
     input.addEventListener("input", () => {
       showValue(input);
+      setPart(input.dataset.part, Number(input.value));
       schedule();
     });
     input.addEventListener("change", settle);
@@ -527,9 +687,17 @@ function init() {
     for (const input of partInputs()) {
       input.value = all.value;
       showValue(input);
+      setPart(input.dataset.part, Number(all.value));
     }
     schedule();
   });
+  $("face").addEventListener("change", (event) => {
+    const value = event.target.value;
+    selectFace(value === "all" ? ALL_FACES : Number(value));
+  });
+  $("snapshot").addEventListener("click", saveSnapshot);
+  const resized = new ResizeObserver(() => layoutFaces());
+  for (const id of ["result", "original", "stage"]) resized.observe($(id));
   all.addEventListener("change", settle);
   $("camera").addEventListener("click", () => {
     if (camera.on) stopCamera();
