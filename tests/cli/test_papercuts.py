@@ -114,7 +114,18 @@ def test_a_forced_rerun_of_human_sample_leaves_no_earlier_samples(tmp_path):
 
 
 @pytest.mark.parametrize(
-    "verb", ["saliency", "features", "match", "evaluate", "beautify", "human", "view", "models"]
+    "verb",
+    [
+        "saliency",
+        "features",
+        "viewpoint",
+        "match",
+        "evaluate",
+        "beautify",
+        "human",
+        "view",
+        "models",
+    ],
 )
 def test_parsing_a_verbs_options_imports_none_of_its_heavy_modules(verb):
     """--help and argument checks cost little: the methods (numba, the distance field, torch,

@@ -1,5 +1,5 @@
 """Mesh saliency (thesis chapter 3): the sparse-metric method, baselines and the learned one
-behind one call, and well-separated feature points.
+behind one call, well-separated feature points, and the views that show the most saliency.
 
     from shapemetric import load_shape
     from shapemetric.saliency import saliency_map, feature_points
@@ -14,11 +14,14 @@ from shapemetric._lazy import lazy_names
 
 #: public name -> submodule that defines it
 _NAMES = {
+    "BestViews": "viewpoint",
     "FeaturePoints": "features",
     "METHODS": "parameters",
     "SaliencyMap": "methods",
     "SaliencyParameters": "parameters",
     "SaliencyResult": "sparse_metric",
+    "View": "viewpoint",
+    "best_views": "viewpoint",
     "compute_saliency": "sparse_metric",
     "feature_points": "features",
     "saliency_map": "methods",

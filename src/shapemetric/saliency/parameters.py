@@ -22,6 +22,12 @@ METHODS = {
 #: least geodesic spacing of feature points, normalised units
 SEPARATION = 0.15
 
+#: best views (``saliency.viewpoint``): least angle between two views (degrees), directions
+#: scored on the sphere, and depth-buffer pixels a side
+VIEW_SEPARATION = 45.0
+VIEW_CANDIDATES = 256
+VIEW_RESOLUTION = 256
+
 
 def check_method(name: str) -> str:
     """Return ``name`` if it is a known method, else raise InvalidInputError."""

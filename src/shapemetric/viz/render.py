@@ -135,6 +135,92 @@ def render_saliency(
     return image
 
 
+#: panels a row of ``render_views`` holds before it starts another
+VIEWS_PER_ROW = 4
+#: the half-height a ``render_views`` panel shows, in view radii (room for its title)
+VIEW_MARGIN = 1.12
+
+
+def render_views(
+    path: str | os.PathLike,
+    vertices: np.ndarray,
+    faces: np.ndarray,
+    values: np.ndarray,
+    views,
+    colormap: str = DEFAULT_COLORMAP,
+    panel_size: int = 480,
+    scale: str = DEFAULT_SCALE,
+    label: str = "saliency",
+    titles: list[str] | None = None,
+) -> np.ndarray:
+    """The coloured mesh seen by given cameras, one panel each (left to right, at most
+    ``VIEWS_PER_ROW`` a row), with ``render_saliency``'s colour bar, into one PNG written
+    atomically.
+
+    Parameters
+    ----------
+    views : cameras with ``position``, ``focal_point``, ``up`` ((3,) input units) and
+        ``radius`` (the half-height a parallel projection shows), such as
+        ``saliency.viewpoint.View``; drawn with a parallel projection.
+    titles : one line per panel, optional.
+
+    Returns
+    -------
+    (H, W, 3) uint8, the picture written.
+    """
+    pv = _import_pyvista()
+    views = list(views)
+    if not views:
+        raise ValueError("no views to render")
+    vertices = np.asarray(vertices, dtype=np.float64)
+    data = pv.PolyData(vertices, vtk_cells(faces))
+    data.point_data["saliency"] = colour_positions(values, scale)
+    cols = min(len(views), VIEWS_PER_ROW)
+    rows = -(-len(views) // cols)
+    plotter = pv.Plotter(
+        off_screen=True,
+        shape=(rows, cols),
+        window_size=(cols * panel_size, rows * panel_size),
+        border=False,
+    )
+    for panel, view in enumerate(views):
+        plotter.subplot(panel // cols, panel % cols)
+        plotter.set_background("white")
+        plotter.add_mesh(
+            data.copy(),
+            scalars="saliency",
+            cmap=colormap,
+            clim=(0.0, 1.0),
+            show_scalar_bar=False,
+            smooth_shading=True,
+        )
+        if titles is not None:
+            plotter.add_text(
+                titles[panel], position=(12, panel_size - 30), font_size=10, color="black"
+            )
+        camera = plotter.camera
+        camera.parallel_projection = True
+        camera.focal_point = tuple(float(x) for x in view.focal_point)
+        camera.position = tuple(float(x) for x in view.position)
+        camera.up = tuple(float(x) for x in view.up)
+        camera.parallel_scale = VIEW_MARGIN * float(view.radius)
+        plotter.renderer.ResetCameraClippingRange()
+    for row in range(rows):  # empty panels of a last row left white
+        for col in range(cols):
+            if row * cols + col >= len(views):
+                plotter.subplot(row, col)
+                plotter.set_background("white")
+    picture = plotter.screenshot(return_img=True)
+    plotter.close()
+    bar = colour_bar(picture.shape[1], values, scale, colormap, label)
+    image = np.vstack([picture[..., :3], bar])
+    from PIL import Image
+
+    with atomic_path(path) as temporary:
+        Image.fromarray(image).save(temporary, format="PNG")
+    return image
+
+
 def colour_bar(width: int, values, scale: str, colormap: str, label: str) -> np.ndarray:
     """(H, width, 3) uint8: a horizontal colour bar, its end values and what they mean."""
     from matplotlib.backends.backend_agg import FigureCanvasAgg
@@ -153,12 +239,24 @@ def colour_bar(width: int, values, scale: str, colormap: str, label: str) -> np.
         what = f"{label}, by rank"
     else:
         axes.set_xticklabels([f"{low:.3g}", f"{high:.3g}"], fontsize=9)
-        what = f"{label}, {ROBUST_PERCENTILES[0]:g}th to {ROBUST_PERCENTILES[1]:g}th percentile"
+        low_rank, high_rank = (_ordinal(p) for p in ROBUST_PERCENTILES)
+        what = f"{label}, {low_rank} to {high_rank} percentile"
         if scale == "linear":
             what = f"{label}, min to max"
     axes.set_title(what, fontsize=9)
     canvas.draw()
     return np.asarray(canvas.buffer_rgba())[..., :3].copy()
+
+
+def _ordinal(number: float) -> str:
+    """2 -> '2nd', 98 -> '98th', 2.5 -> '2.5th'."""
+    text = f"{number:g}"
+    if not text.isdigit():
+        return f"{text}th"
+    value = int(text)
+    if value % 100 in (11, 12, 13):
+        return f"{text}th"
+    return text + {1: "st", 2: "nd", 3: "rd"}.get(value % 10, "th")
 
 
 def correspondence_colours(vertices: np.ndarray) -> np.ndarray:
