@@ -5,7 +5,7 @@ PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
 DEMO   ?= demo-output
 
-.PHONY: demo test viewer docs models bench latency batch-bench app-bench face-quality report human-report human-posture learned-report learned-pictures learned-cv learned-bench learned-bounded learned-matching matching-peers matching-report pages browser \
+.PHONY: demo test viewer docs models bench latency batch-bench app-bench face-quality report human-report human-posture learned-report learned-pictures learned-cv learned-bench learned-bounded learned-matching matching-peers matching-report viewpoint-report pages browser \
 	fixtures clean
 
 # the environment takes about 3.5 GB (torch 754 MB, VTK 566 MB, warp 401 MB for anny); pip's
@@ -109,6 +109,11 @@ app-bench: $(STAMP)
 
 report: $(STAMP)
 	$(PY) benchmarks/saliency_vr_gaze.py
+
+# the view that shows the most saliency (Lee et al. 2005 §6) against 100 random views on the
+# meshed gaze shapes: the share of the people's fixation it sees, and a view by area alone
+viewpoint-report: $(STAMP)
+	$(PY) benchmarks/viewpoint.py
 
 # trains both human priors (ours and the geometry-space baseline) and writes their report
 human-report: $(STAMP)

@@ -116,6 +116,7 @@ nav:
               - decisions/blur-pooling.md
               - decisions/vr-gaze-meshes.md
               - decisions/robustness-corruptions.md
+              - decisions/viewpoint.md
           - Learned metric and matching (ch. 4):
               - decisions/learned-inputs.md
               - decisions/visibility-openness.md
@@ -173,6 +174,7 @@ nav:
           - App under load: results/app-load.md
           - Batch throughput: results/batch-throughput.md
           - Saliency on VR gaze: results/saliency-vr-gaze.md
+          - Best views against gaze: results/viewpoint.md
           - Human priors: results/human-priors.md
           - Human posture: results/human-posture.md
           - Learned saliency, cross-validated: results/learned-cv.md

@@ -222,6 +222,12 @@ PAGES = {
             "learned-matching",
             "benchmarks/learned_matching.py",
         ),
+        Page(
+            "viewpoint",
+            "Best views against human gaze",
+            "viewpoint-report",
+            "benchmarks/viewpoint.py",
+        ),
     )
 }
 

@@ -1,0 +1,274 @@
+"""Best views against human gaze: is more fixation seen from the most salient view?
+
+Run from the repository root (``make viewpoint-report``)::
+
+    python benchmarks/viewpoint.py [--data ../shared/data/saliency/vr_gaze] [--limit N]
+        [--page-only]
+
+On every shape of the VR eye-tracking set that has a mesh (19 of 42; the others are point
+clouds, which ``best_views`` refuses), it picks the best view (``saliency.best_views``, n = 1,
+library defaults) of the chapter-3 map (``ours``, default settings, seed 0) and, as a
+control, of a map of ones (the view that shows the most surface). The measure is the share of
+the people's fixation time on the gaze points visible from a view
+(``saliency.viewpoint.visible_vertices``); each chosen view is ranked among 100 random
+directions (uniform on the sphere, seed 0, the same for every shape): its percentile is the
+share of random views it beats (ties count half). The best of 256 evenly spread directions by
+the fixation itself is shown beside them: what any choice could reach. Nothing is tuned on
+this data. The saliency maps are kept in ``benchmarks/out/viewpoint/`` and reused by a rerun
+with the same settings.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from pathlib import Path
+
+import numpy as np
+
+from _bench import machine, pages
+from shapemetric.datasets.vr_gaze import read_vr_gaze
+from shapemetric.mesh import validate_shape
+from shapemetric.mesh.visibility import sphere_directions
+from shapemetric.saliency import SaliencyParameters, best_views, saliency_map
+from shapemetric.saliency.viewpoint import visible_vertices
+
+REPO = Path(__file__).resolve().parent.parent
+PAGE = pages.PAGES["viewpoint"]
+DATA = REPO / ".." / "shared" / "data" / "saliency" / "vr_gaze"
+#: random views each chosen view is ranked among, and their seed
+RANDOM_VIEWS = 100
+SEED = 0
+#: directions the fixation's own best view is taken from (the reachable ceiling)
+CEILING_DIRECTIONS = 256
+#: the target of the task: the chosen view at or above this percentile (median over shapes)
+TARGET = 75.0
+#: the rows of the page: key -> label
+CHOICES = {
+    "saliency": "most visible saliency (`ours`)",
+    "area": "most visible area (control)",
+    "fixation": "most visible fixation (ceiling, of 256 directions)",
+}
+
+
+def random_directions(count: int, seed: int) -> np.ndarray:
+    """(count, 3) unit directions, uniform on the sphere."""
+    d = np.random.default_rng(seed).normal(size=(count, 3))
+    return d / np.linalg.norm(d, axis=1, keepdims=True)
+
+
+def fixation_seen(shape, fixation: np.ndarray, directions: np.ndarray) -> np.ndarray:
+    """(k,) the share of the fixation time on the points visible from each direction."""
+    total = fixation.sum()
+    return np.array([fixation[visible_vertices(shape, None, d)].sum() / total for d in directions])
+
+
+def percentile(value: float, others: np.ndarray) -> float:
+    """The share of ``others`` below ``value`` (ties count half), in percent."""
+    return float(100.0 * (np.sum(others < value) + 0.5 * np.sum(others == value)) / len(others))
+
+
+def _ours(shape, name: str, folder: Path) -> tuple[np.ndarray, float | None]:
+    """The chapter-3 map of a shape and its seconds (None: read from an earlier run's copy,
+    kept by name and vertex count)."""
+    path = folder / f"{name}_ours.npy"
+    if path.is_file():
+        values = np.load(path)
+        if values.shape == (len(shape.vertices),):
+            return values.astype(np.float64), None
+    result = saliency_map(shape, "ours", SaliencyParameters(seed=SEED))
+    np.save(path, result.values)
+    return result.values, result.seconds
+
+
+def evaluate_shape(gaze, folder: Path, random: np.ndarray) -> dict:
+    shape = validate_shape(gaze.points, gaze.faces)
+    values, saliency_seconds = _ours(shape, gaze.name, folder)
+    start = time.perf_counter()
+    chosen = {
+        "saliency": best_views(shape, None, values).views[0].direction,
+        "area": best_views(shape, None, np.ones(len(shape.vertices))).views[0].direction,
+    }
+    view_seconds = (time.perf_counter() - start) / 2
+    spread = sphere_directions(CEILING_DIRECTIONS)
+    ceiling = fixation_seen(shape, gaze.fixation_time, spread)
+    chosen["fixation"] = spread[int(np.argmax(ceiling))]
+    at_random = fixation_seen(shape, gaze.fixation_time, random)
+    row = {
+        "vertices": len(shape.vertices),
+        "faces": len(shape.faces),
+        "alignment_error": gaze.alignment_error,
+        "random_share_median": float(np.median(at_random)),
+        "saliency_seconds": saliency_seconds,
+        "view_seconds": view_seconds,
+    }
+    for key, direction in chosen.items():
+        share = float(fixation_seen(shape, gaze.fixation_time, direction[None])[0])
+        row[key] = {
+            "direction": [round(float(x), 4) for x in direction],
+            "share": share,
+            "percentile": percentile(share, at_random),
+        }
+    return row
+
+
+def summary(shapes: dict) -> dict:
+    out = {}
+    for key in CHOICES:
+        ranks = np.array([row[key]["percentile"] for row in shapes.values()])
+        out[key] = {
+            "median_percentile": float(np.median(ranks)),
+            "mean_percentile": float(np.mean(ranks)),
+            "at_or_above_target": int(np.sum(ranks >= TARGET)),
+            "median_share": float(np.median([row[key]["share"] for row in shapes.values()])),
+        }
+    out["random_share_median"] = float(
+        np.median([row["random_share_median"] for row in shapes.values()])
+    )
+    return out
+
+
+#: a view whose direction's up (y) component is below this looks at the shape from below
+BELOW = -0.3
+
+
+def _from_below(shapes: dict) -> str:
+    """A line on the saliency views that look from below (the data are y-up)."""
+    below = [n for n, row in shapes.items() if row["saliency"]["direction"][1] < BELOW]
+    others = [n for n in shapes if n not in below]
+
+    def median(names):
+        return np.median([shapes[n]["saliency"]["percentile"] for n in names]) if names else 0
+
+    return (
+        f"- The most salient view looks from below (y < {BELOW:g}) on {len(below)} of "
+        f"{len(shapes)} shapes, where its median percentile is {median(below):.0f} (against "
+        f"{median(others):.0f} on the others): the chapter-3 map gives much saliency to these "
+        "shapes' undersides, where the viewers looked little. (The views are not restricted "
+        "to the upper half: nothing here was changed after seeing this.)"
+    )
+
+
+def markdown(report: dict) -> str:
+    shapes, total = report["shapes"], report["summary"]
+    n = len(shapes)
+    s, a = total["saliency"], total["area"]
+    verdict = "meets" if s["median_percentile"] >= TARGET else "misses"
+    text = [
+        f"Data: the {n} shapes of the VR eye-tracking set that have a mesh (32 viewers; the "
+        f"{report['skipped']} point-cloud shapes are left out: a view needs a surface that can "
+        "hide itself). The run took "
+        f"{report['minutes']:.1f} min; load average at start {report['load_average']}.",
+        "",
+        "Method: `best_views(mesh, values)` with the library's defaults (256 candidate "
+        "directions, refined; a 256-pixel depth buffer) on the chapter-3 map (`ours`, default "
+        "settings, seed 0) and, as the control, on a map of ones (the view showing the most "
+        "surface). Measure: the share of the viewers' fixation time on the gaze points visible "
+        "from the view. Each chosen view is ranked among "
+        f"{report['random_views']} random directions (uniform on the sphere, seed "
+        f"{report['seed']}, the same for every shape): its percentile is the share of them it "
+        "beats. The ceiling row is the best of 256 evenly spread directions by the fixation "
+        "itself. Nothing was tuned on this data.",
+        "",
+        f"| view chosen by | median percentile | mean | shapes >= {TARGET:g}th | "
+        "median fixation share seen |",
+        "|---|---:|---:|---:|---:|",
+    ]
+    for key, label in CHOICES.items():
+        row = total[key]
+        text.append(
+            f"| {label} | {row['median_percentile']:.0f} | {row['mean_percentile']:.0f} | "
+            f"{row['at_or_above_target']} of {n} | {row['median_share']:.2f} |"
+        )
+    text.append(f"| a random direction | 50 | 50 | - | {total['random_share_median']:.2f} |")
+    text += [
+        "",
+        "## What the numbers say",
+        "",
+        f"- The most salient view {verdict} the target of the 75th percentile: median "
+        f"{s['median_percentile']:.0f} (at or above it on {s['at_or_above_target']} of {n} "
+        "shapes).",
+        f"- The control, the most visible area, has median {a['median_percentile']:.0f}: "
+        + (
+            "saliency adds to what the area alone gives."
+            if s["median_percentile"] > a["median_percentile"] + 5
+            else "saliency adds little or nothing to what the area alone gives."
+            if s["median_percentile"] >= a["median_percentile"] - 5
+            else "the area alone does better than saliency."
+        ),
+        _from_below(shapes),
+        f"- Even the best direction by the fixation itself sees a median "
+        f"{total['fixation']['median_share']:.2f} of the fixation, against "
+        f"{total['random_share_median']:.2f} for a random one: from any one side much of what "
+        "people looked at is hidden, and the spread between views is narrow on some shapes.",
+        "",
+        "## Per shape",
+        "",
+        "Fixation share seen (percentile among the random views). Direction: toward the "
+        "camera, in the data's axes (y up).",
+        "",
+        "| shape | faces | saliency view | area view | ceiling | random median | "
+        "saliency direction |",
+        "|---|---:|---:|---:|---:|---:|---|",
+    ]
+    for name, row in shapes.items():
+        cells = [
+            f"{row[key]['share']:.2f} ({row[key]['percentile']:.0f})"
+            for key in ("saliency", "area", "fixation")
+        ]
+        direction = ", ".join(f"{x:.2f}" for x in row["saliency"]["direction"])
+        text.append(
+            f"| {name} | {row['faces']} | {' | '.join(cells)} | "
+            f"{row['random_share_median']:.2f} | ({direction}) |"
+        )
+    seconds = [row["view_seconds"] for row in shapes.values()]
+    text += [
+        "",
+        f"Time to choose one view: median {np.median(seconds):.2f} s a shape (max "
+        f"{np.max(seconds):.2f} s), beside the map itself.",
+        "",
+        "Raw numbers: `viewpoint.json` beside this page.",
+    ]
+    return "\n".join(text) + "\n"
+
+
+def main(argv=None) -> int:
+    parser = pages.parser(__doc__)
+    parser.add_argument("--data", type=Path, default=DATA)
+    parser.add_argument("--limit", type=int, default=None, help="first N meshed shapes only")
+    args = pages.parse(parser, PAGE, markdown, argv)
+    if args is None:  # --page-only: the page re-rendered from its JSON
+        return 0
+    report = {
+        "provenance": pages.provenance(PAGE, argv),
+        "load_average": machine.load_average(),
+        "random_views": RANDOM_VIEWS,
+        "seed": SEED,
+    }
+    start = time.perf_counter()
+    folder = PAGE.out_for(args.results)
+    folder.mkdir(parents=True, exist_ok=True)
+    every = read_vr_gaze(args.data)
+    meshed = [g for g in every if g.faces is not None][: args.limit]
+    random = random_directions(RANDOM_VIEWS, SEED)
+    shapes = {}
+    for number, gaze in enumerate(meshed, 1):
+        shapes[gaze.name] = evaluate_shape(gaze, folder, random)
+        row = shapes[gaze.name]
+        print(
+            f"[{number}/{len(meshed)}] {gaze.name}: percentile of the saliency view "
+            f"{row['saliency']['percentile']:.0f}, of the area view "
+            f"{row['area']['percentile']:.0f}",
+            flush=True,
+        )
+    report["skipped"] = len(every) - len([g for g in every if g.faces is not None])
+    report["minutes"] = (time.perf_counter() - start) / 60
+    report["summary"] = summary(shapes)
+    report["shapes"] = shapes
+    pages.write(PAGE, report, markdown(report), args.results)
+    print(json.dumps({"summary": report["summary"], "minutes": report["minutes"]}))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
