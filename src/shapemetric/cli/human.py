@@ -93,6 +93,13 @@ def configure(verb: str, p) -> None:
         action="store_true",
         help="also pose each body (needs a model with body and pose priors, and anny)",
     )
+    s.add_argument(
+        "--view",
+        choices=("front", "side", "both"),
+        default="front",
+        help="what --render draws of each body or pose: its front, its side (seen from its "
+        "right) or both side by side (default front)",
+    )
     opts.add_force(s)
     opts.add_json(s)
     opts.add_quiet(s)
@@ -370,10 +377,12 @@ def run_sample(args) -> int:
         args.n,
         seed=args.seed,
         mesh_format=args.format,
-        render=render,
+        render=render if args.view == "front" else None,
         merge=args.force,
         posed=args.posed,
     )
+    if render is not None and args.view != "front":
+        _render_sample_view(render, out, prior, args)
     if args.json:
         common.emit(json.dumps({"output": str(out), "n": args.n, **summary}))
     common.note(
@@ -382,6 +391,36 @@ def run_sample(args) -> int:
         + ", ".join(summary[k] for k in ("bodies", "poses", "posed") if k in summary),
     )
     return 0
+
+
+#: samples a --render picture shows (as `write_samples` draws them)
+RENDER_COUNT = 12
+
+
+def _render_sample_view(render, out, prior, args) -> None:
+    """--render with a --view other than the front, which `write_samples` draws: the same
+    pictures (the posed bodies it wrote; else the bodies and the poses, `render_samples`)."""
+    import numpy as np
+
+    from shapemetric.human.bodies import UP_AXIS
+    from shapemetric.human.export import skeleton_positions
+    from shapemetric.viz.human import render_bodies, render_skeletons
+
+    count = min(args.n, RENDER_COUNT)
+    if args.posed:
+        import trimesh
+
+        paths = [out / "posed" / f"body_{i:05d}.{args.format}" for i in range(count)]
+        bodies = np.stack([trimesh.load(p, process=False, force="mesh").vertices for p in paths])
+        render_bodies(render, bodies, prior.faces, up=UP_AXIS, view=args.view)
+        return
+    if prior.shape is not None:
+        bodies = prior.sample_bodies(count, seed=args.seed)
+        render_bodies(render, bodies, prior.faces, up=UP_AXIS, view=args.view)
+    if prior.pose is not None:
+        target = render if prior.shape is None else render.with_name(f"{render.stem}_poses.png")
+        joints = skeleton_positions(prior, prior.sample_poses(count, seed=args.seed))
+        render_skeletons(target, joints, prior.skeleton.parents, up=1, view=args.view)
 
 
 def run_evaluate(args) -> int:
