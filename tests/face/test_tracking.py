@@ -171,3 +171,65 @@ def test_landmarks_in_a_box_are_the_detectors_and_detect_in_finds_the_face(astro
     assert detector.detect_in(astronaut, np.array([-90.0, -90.0, -10.0, -10.0])) == []
     with pytest.raises(InvalidInputError, match="box"):
         detector.landmarks_in(astronaut, np.array([10.0, 10.0, 5.0, 20.0]))
+
+
+class RecordingDetector(FakeDetector):
+    """A FakeDetector that records the boxes the predictor is given, adds noise to its
+    landmarks (``noise`` pixels) and can fail its checks (``blind``)."""
+
+    def __init__(self, noise: float = 0.0):
+        super().__init__()
+        self.boxes, self.noise, self.blind = [], noise, False
+        self.rng = np.random.default_rng(3)
+
+    def detect_in(self, pixels, region):
+        return [] if self.blind else super().detect_in(pixels, region)
+
+    def landmarks_in(self, pixels, box):
+        self.boxes.append(np.array(box, dtype=np.float64))
+        points = super().landmarks_in(pixels, box)
+        return points + self.rng.normal(0.0, self.noise, points.shape)
+
+
+def test_the_predictor_is_given_the_box_where_a_fast_face_is_now():
+    detector = RecordingDetector()
+    tracker = FaceTracker(detector, verify_every=100, redetect_every=100)
+    positions = [100 + 20 * k for k in range(16)]  # 20 px a frame, a fifth of the face
+    for k, x in enumerate(positions):
+        tracker.update(_frame(x), k / 25)
+    # the box of frame k (k >= 1) against the face's box there: a frame behind at first,
+    # then where the face is, to within the dead band (about a pixel)
+    lag = [abs(box[0] - x) for box, x in zip(detector.boxes, positions[1:], strict=True)]
+    assert lag[0] == pytest.approx(20.0)
+    assert max(lag[8:]) < 2.0
+    assert tracker.counts["tracks"] == 1
+
+
+def test_a_still_face_box_does_not_follow_the_landmarks_noise():
+    detector = RecordingDetector(noise=0.3)
+    tracker = FaceTracker(detector, verify_every=100, redetect_every=100)
+    raws = [tracker.update(_frame(200), k / 25)[0].raw for k in range(30)]
+    centres = np.array([(b[:2] + b[2:]) / 2 for b in detector.boxes])
+    landmark_centres = np.array([r.mean(axis=0) for r in raws[:-1]])
+    # each box is made from the last frame's landmarks, no further: it moves no more than
+    # their mean does (a box moved by their noisy motion would move about half as much again)
+    assert (
+        np.linalg.norm(np.diff(centres, axis=0), axis=1).mean()
+        <= 1.01 * np.linalg.norm(np.diff(landmark_centres, axis=0), axis=1).mean()
+    )
+
+
+@pytest.mark.parametrize("max_misses", [0, 1])
+def test_a_failed_routine_check_is_forgiven_max_misses_times(max_misses):
+    detector = RecordingDetector()
+    tracker = FaceTracker(detector, verify_every=5, redetect_every=100, max_misses=max_misses)
+    ids = []
+    for k in range(16):
+        detector.blind = k in (5, 10, 11)  # the quick check misses the face at its checks
+        ids.append([f.track_id for f in tracker.update(_frame(200), k / 25)])
+    if max_misses == 0:  # lost at the first failed check
+        assert ids[4] == [0] and ids[5] == [] and tracker.counts["lost"] >= 1
+    else:  # kept past the check at frame 5; lost at frame 10, the second in a row
+        assert ids[:10] == [[0]] * 10 and ids[10] == []
+    with pytest.raises(InvalidInputError, match="max_misses"):
+        FaceTracker(detector, max_misses=-1)

@@ -139,8 +139,10 @@ def test_a_frame_without_a_face_passes_unchanged(prior):
     frames = noisy_frames(8, sigma=1.0, blank={2})
     beautifier = VideoBeautifier(prior)  # searches every 5 frames while no face is tracked
     results = [beautifier.process(f, k / FPS) for k, f in enumerate(frames)]
-    # the cut to a wall ends the track at once, and the face is found again by frame 7
+    # the cut to a wall ends the track at once, and the face is found again by frame 7: a new
+    # track, taken as the face that was there (it keeps its target)
     assert [r.reshaped for r in results] == [True, True] + [False] * 5 + [True]
+    assert results[0].face_ids == results[7].face_ids == (0,)
     for k in range(2, 7):
         assert results[k].pixels is frames[k] and results[k].faces == ()
     assert not np.array_equal(results[1].pixels, frames[1])
@@ -149,6 +151,7 @@ def test_a_frame_without_a_face_passes_unchanged(prior):
         "with_faces": 3,
         "without_faces": 5,
         "not_reshaped": 0,
+        "returned": 1,
     }
 
 
@@ -185,6 +188,7 @@ def test_video_keeps_size_rate_frames_and_audio(prior, tmp_path):
     report = beautify_video(clip, out, prior)
     assert [p.name for p in tmp_path.iterdir()] == ["clip.mkv", "out.mp4"]  # no leftovers
     assert (report.frames, report.frames_without_faces, report.frames_with_faces) == (20, 3, 17)
+    assert (report.faces_tracked, report.faces_returned) == (1, 0)
     assert report.audio == ("aac copied",)
     with av.open(str(clip)) as a, av.open(str(out)) as b:
         va, vb = a.streams.video[0], b.streams.video[0]

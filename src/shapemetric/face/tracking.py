@@ -7,15 +7,23 @@ between, runs the predictor inside a box derived from the face's previous landma
 - **box from landmarks.** When a face is detected, the detector's box is written in the
   frame of its landmarks (centre offset and side in units of the landmarks' spread, their
   root-mean-square distance from their mean); later boxes are made from the landmarks the
-  same way, so the predictor sees boxes like the ones it was trained on.
+  same way, so the predictor sees boxes like the ones it was trained on. The next frame's
+  box is made from the last landmarks moved by the track's motion (a running estimate,
+  `MOTION_GAIN`, less a dead band, `MOTION_DEADBAND`): a face moving fast is not given a box
+  a frame behind it (which drags the predicted landmarks back, and loses the face), and a
+  still one's box does not follow its landmarks' noise.
 - **lost.** The predictor answers with 68 points whether or not a face is there, so a track
   is checked with a detection inside a region around it (`detect_in`, a small copy only,
   about 5 ms) every `verify_every` frames, and at once when its landmarks jump (their spread
-  changes by more than a third, or their mean moves by more than half the spread): no face
-  there ends the track; a face there re-anchors its box. A cut is caught at the frame it
-  happens, cheaply: the box's content, as a 24 x 24 grey patch, is compared with the last
-  frame's (normalised cross-correlation); below `MIN_CORRELATION` the track ends and the
-  frame is searched, so a new scene gets new tracks (and new targets).
+  changes by more than a third, or their mean moves by more than half the spread from where
+  they were predicted): a face there re-anchors its box; no face there ends the track, except
+  that `max_misses` routine checks in a row may miss a face whose box content still matches
+  (the quick check misses some faces that are there). A cut is caught at the frame it
+  happens, cheaply: the content of the box made from this frame's landmarks (or else of the
+  predicted box), as a 24 x 24 grey patch, is compared with the last frame's (normalised
+  cross-correlation); below `MIN_CORRELATION` the track ends and the frame is searched, so a
+  new scene gets new tracks. (`shapemetric.face.video` gives a new track of a face seen
+  before its old target.)
 - **new faces.** The whole frame is searched every `redetect_every` frames (every
   `search_every` frames while no face is tracked); a face not overlapping a track starts one.
 - **smoothing.** Each track's landmarks pass through a `OneEuroFilter` (Casiez et al., CHI
@@ -49,6 +57,16 @@ next (24 x 24 grey patches) taken for the same face; below it, a cut."""
 
 _PATCH = 24
 """Side (pixels) of the patch a box's content is compared by."""
+
+MOTION_GAIN = 0.5
+"""How much of the last frame-to-frame motion of a track's landmarks (their mean) its running
+motion estimate takes; the next frame's box is the last landmarks' moved by that estimate,
+less `MOTION_DEADBAND`."""
+
+MOTION_DEADBAND = 0.03
+"""Motion (in units of the landmarks' spread a frame; about a pixel for a face 100 pixels
+across) taken off the motion estimate before a box is moved by it, so that a still face's
+box stays where its landmarks are instead of following their noise."""
 
 
 def _alpha(cutoff: np.ndarray | float, dt: float) -> np.ndarray:
@@ -194,6 +212,26 @@ def _patch(pixels: np.ndarray, box: np.ndarray) -> np.ndarray | None:
     return small / norm if norm > 1e-3 * _PATCH else None
 
 
+def _same_content(
+    last: np.ndarray | None, pixels: np.ndarray, boxes
+) -> tuple[bool, np.ndarray | None]:
+    """(whether a box's content matches the last frame's patch, the patch to keep).
+
+    A match is a normalised cross-correlation >= `MIN_CORRELATION` with the last patch for
+    one of ``boxes`` (the best one's patch is kept); without a last patch, anything matches
+    (the first box's patch is kept, None when it has none). The boxes are the track's box made
+    from this frame's landmarks, which follows a face however fast it moves, and the predicted
+    box, which still holds a face where the predictor went astray."""
+    if last is None:
+        return True, _patch(pixels, boxes[0])
+    best, score = None, -np.inf
+    for box in boxes:
+        patch = _patch(pixels, box)
+        if patch is not None and float(last @ patch) > score:
+            best, score = patch, float(last @ patch)
+    return score >= MIN_CORRELATION, best
+
+
 def iou(a: np.ndarray, b: np.ndarray) -> float:
     """Intersection over union of two boxes (x0, y0, x1, y1); 0 for disjoint boxes."""
     w = min(a[2], b[2]) - max(a[0], b[0])
@@ -213,6 +251,10 @@ class _Track:
         self.filter = smoother
         _, self.unit = _spread(face.landmarks)  # the filter's unit of length, pixels
         self.unit = max(self.unit, 1.0)
+        self.step = np.zeros(2)  # the landmarks' motion, pixels a frame (smoothed)
+        self.raw = np.array(face.landmarks, dtype=np.float64)
+        self.seen = frame  # the frame of `raw`
+        self.misses = 0  # routine checks failed in a row
         self.anchor(face, frame)
         self.shown = self.calibration  # the output box's: fixed, so that it moves smoothly
 
@@ -223,9 +265,27 @@ class _Track:
         box = np.asarray(face.box, dtype=np.float64)
         offset = ((box[:2] + box[2:]) / 2 - centre) / spread
         self.calibration = (offset, float(np.mean(box[2:] - box[:2])) / spread)
-        self.raw = np.array(face.landmarks, dtype=np.float64)
+        self.move_to(face.landmarks, frame)
         self.verified = frame
         self.patch: np.ndarray | None = None
+
+    def move_to(self, landmarks: np.ndarray, frame: int) -> None:
+        """Take a frame's landmarks, and their motion since the last frame's (none when they
+        replace landmarks of the same frame)."""
+        landmarks = np.array(landmarks, dtype=np.float64)
+        if frame > self.seen:
+            moved = (landmarks.mean(axis=0) - self.raw.mean(axis=0)) / (frame - self.seen)
+            self.step = self.step + MOTION_GAIN * (moved - self.step)
+        self.raw, self.seen = landmarks, frame
+
+    def predicted(self) -> np.ndarray:
+        """Where the landmarks should be in the next frame: the last ones moved by `step`,
+        shortened by `MOTION_DEADBAND` (no move for a slower face)."""
+        speed = float(np.linalg.norm(self.step))
+        slack = MOTION_DEADBAND * max(_spread(self.raw)[1], 1.0)
+        if speed <= slack:
+            return self.raw
+        return self.raw + self.step * (1.0 - slack / speed)
 
     def box_of(self, landmarks: np.ndarray, calibration=None) -> np.ndarray:
         """The detector-like box of landmarks, (4,) pixels (by the last anchor's calibration,
@@ -238,8 +298,8 @@ class _Track:
         return np.array([middle[0] - half, middle[1] - half, middle[0] + half, middle[1] + half])
 
     def jumped(self, landmarks: np.ndarray) -> bool:
-        """Whether new landmarks moved too far from the last ones to be the same face."""
-        c0, s0 = _spread(self.raw)
+        """Whether new landmarks moved too far from the predicted ones to be the same face."""
+        c0, s0 = _spread(self.predicted())
         c1, s1 = _spread(landmarks)
         return not (0.75 < s1 / max(s0, 1e-9) < 1.33) or np.linalg.norm(c1 - c0) > 0.5 * s0
 
@@ -262,6 +322,11 @@ class FaceTracker:
         root-mean-square distance of its landmarks from their mean at the first frame).
     region_scale : float
         A track is checked for in its box enlarged this many times about its centre.
+    max_misses : int
+        Routine checks (every `verify_every` frames) in a row that may fail to find a track's
+        face before it ends, when the box's content matched the last frame's and the
+        landmarks did not jump (the quick check misses some faces that are there: dark
+        glasses, a turned head). A check forced by a jump ends the track when it fails.
     """
 
     def __init__(
@@ -275,6 +340,7 @@ class FaceTracker:
         beta: float = BETA,
         d_cutoff: float = D_CUTOFF,
         region_scale: float = 2.0,
+        max_misses: int = 1,
     ) -> None:
         for name, value in (
             ("redetect_every", redetect_every),
@@ -283,6 +349,9 @@ class FaceTracker:
         ):
             if int(value) != value or value < 1:
                 raise InvalidInputError(f"{name} must be a whole number >= 1, got {value}")
+        if int(max_misses) != max_misses or max_misses < 0:
+            raise InvalidInputError(f"max_misses must be a whole number >= 0, got {max_misses}")
+        self.max_misses = int(max_misses)
         if not region_scale >= 1:
             raise InvalidInputError(f"region_scale must be >= 1, got {region_scale}")
         OneEuroFilter(min_cutoff, beta, d_cutoff)  # checks the settings now
@@ -330,23 +399,28 @@ class FaceTracker:
         self._frame += 1
         kept = []
         for track in self._tracks:
-            box = track.box_of(track.raw)
-            patch = _patch(pixels, box)
-            if track.patch is not None and (
-                patch is None or float(track.patch @ patch) < MIN_CORRELATION
-            ):
+            box = track.box_of(track.predicted())
+            raw = self.detector.landmarks_in(pixels, box)
+            same, patch = _same_content(track.patch, pixels, [track.box_of(raw), box])
+            if not same:
                 self.counts["lost"] += 1  # a cut: search this frame, start afresh
                 self._searched = -(10**9)
                 continue
             track.patch = patch
-            raw = self.detector.landmarks_in(pixels, box)
             due = self._frame - track.verified >= self.verify_every
-            if due or track.jumped(raw):
-                if not self._check(pixels, track, box):
+            jumped = track.jumped(raw)
+            if due or jumped:
+                if self._check(pixels, track, box):
+                    track.misses = 0
+                elif jumped or track.misses >= self.max_misses:
                     self.counts["lost"] += 1
                     continue
+                else:  # a face whose content held still: the next check decides
+                    track.misses += 1
+                    track.verified = self._frame
+                    track.move_to(raw, self._frame)
             else:
-                track.raw = raw
+                track.move_to(raw, self._frame)
             kept.append(track)
         self._tracks = kept
         wait = self.redetect_every if self._tracks else self.search_every

@@ -4,12 +4,28 @@ A frame costs a landmark prediction per face and one warp, not a detection and a
 
 - faces are followed by a `shapemetric.face.tracking.FaceTracker` (detection now and then, the
   68-point predictor in between) and their landmarks smoothed by a One Euro filter;
-- each track's target is computed once, when the track starts: the mean-shift's change of
-  metric ``dM = M* - M = sum_c (lambda*_c - lambda_c) Gamma_c`` of its first frame
+- each face's target is computed once, when its first track starts: the mean-shift's change
+  of metric ``dM = M* - M = sum_c (lambda*_c - lambda_c) Gamma_c`` of its first frame
   (`shapemetric.face.session.target_metric`). Frame t is given ``M*_t = M_t + dM``, with M_t
   the projection metric of its smoothed landmarks, so the beautified shape does not jump when
   the mean-shift would pick another mode from one frame to the next;
+- a face that comes back keeps its target: when a track ends (the face left the frame, was
+  covered, or the tracker lost it), its dM is remembered for `REMEMBER_SECONDS`; a new track
+  whose shape (the prior's coefficients after the fixed ones, of its first frame) is within
+  `SAME_FACE` of a remembered face's takes that face's dM instead of a new mean-shift (the
+  nearest, when several are); within `HANDOVER_SAME_FACE` where it starts on the face's last
+  box within `HANDOVER_SECONDS` (a track lost and found again as the face moves; such a face
+  comes first). Back within `HANDOVER_SECONDS`, it continues with the change as it was last
+  used (scaled back, where the render had backed off); later, with the whole of it. (Shape
+  transfer needs none of this: every face's target is the source's shape.)
 - the frame is rendered by `shapemetric.face.session.render_faces`, as a photo is.
+
+What a viewer sees move is the edit (targets minus landmarks): the warp takes the pixels at
+the smoothed landmarks to the targets, so a feature is seen where it is plus the edit, and
+the predictor's error only shifts where the warp is anchored. The edit is ``(W o dM) P_t``,
+linear in the landmarks with a fixed dM, so it follows the face through a camera's pan, zoom
+and turn exactly and carries only a small part of the landmarks' noise
+(``benchmarks/video_jitter.py`` measures it on moving clips with a known truth).
 
 A frame without a tracked face is passed through unchanged (the same pixels; re-encoded).
 `beautify_video` reads any video FFmpeg reads (PyAV, ``pip install 'shapemetric[face]'``) and
@@ -37,7 +53,7 @@ from shapemetric.face.metric import projection_metric, validate_landmarks
 from shapemetric.face.parts import N_LANDMARKS, part_weights
 from shapemetric.face.prior import FacePrior
 from shapemetric.face.session import render_faces, target_metric
-from shapemetric.face.tracking import FaceTracker, TrackedFace
+from shapemetric.face.tracking import FaceTracker, TrackedFace, iou
 from shapemetric.files import atomic_path
 from shapemetric.progress import progress_bar
 
@@ -58,6 +74,25 @@ _VIDEO_OPTIONS = {
     "mpeg4": {},
 }
 """Encoder settings: near-transparent quality at a speed that keeps up with the warp."""
+
+REMEMBER_SECONDS = 10.0
+"""How long a face that is no longer tracked keeps its target for a face that comes back."""
+
+SAME_FACE = 0.08
+"""Largest distance (Euclidean, between the prior's coefficients after ``n_fixed``) from a new
+track's face to a remembered one for it to be taken as that face come back. With the bundled
+prior, a face seen through a moving camera (benchmarks/video_jitter.py) stays within about
+0.025 of itself when its landmarks are found well, within about 0.085 when they are not (a
+face in sunglasses); of the pairs of 300-W faces, 0.06 % are within 0.08, 0.6 % within 0.1."""
+
+HANDOVER_SECONDS = 0.5
+"""A face back within this time (a track lost and found again as it moves) continues with its
+change as last used; later, with the whole of its target (see the module docstring)."""
+
+HANDOVER_SAME_FACE = 0.12
+"""`SAME_FACE` for a new track within `HANDOVER_SECONDS` of a face's last frame, overlapping
+its last box (intersection over union >= 0.3): a face found again as it leaves the frame, its
+landmarks bent by the edge, is about 0.07 from itself."""
 
 VIDEO_DETECT_SIDE = 640
 """Longer side (pixels) of the copy a video frame's faces are searched on when the quick pass
@@ -89,12 +124,28 @@ class FrameResult:
         Where each face's landmarks were moved to, pixels; empty when the frame is unchanged.
     reshaped : bool
         Whether the frame's faces were reshaped and warped.
+    face_ids : tuple of int
+        For each of `faces`, the face it is: the same number for a track's frames, and for a
+        face that came back and kept its target (a new track, the same face); a new number,
+        counting from 0, for a face with a new target.
     """
 
     pixels: np.ndarray
     faces: tuple[TrackedFace, ...]
     landmarks_after: tuple[np.ndarray, ...]
     reshaped: bool
+    face_ids: tuple[int, ...] = ()
+
+
+@dataclass(eq=False)
+class _Face:
+    """A face of a video, tracked now or remembered: its target and where it was last seen."""
+
+    target: np.ndarray  # dM = M* - M at the frame it was computed, (68, 68)
+    change: np.ndarray  # dM as used: scaled where the render backed off
+    shape: np.ndarray  # the prior's coefficients after n_fixed at that frame
+    seen: float  # the time it was last tracked, seconds
+    box: np.ndarray  # its box then, pixels
 
 
 class VideoBeautifier:
@@ -155,25 +206,71 @@ class VideoBeautifier:
         if tracker is None:
             tracker = FaceTracker(DlibDetector(detect_side=VIDEO_DETECT_SIDE))
         self.tracker = tracker
-        self._targets: dict[int, np.ndarray] = {}  # each track's dM, from its first frame
-        self._changes: dict[int, np.ndarray] = {}  # dM as used: scaled where the render backed off
-        self.counts = {"frames": 0, "with_faces": 0, "without_faces": 0, "not_reshaped": 0}
-        """Frames processed, frames with a face reshaped, frames without a tracked face, and
-        frames with a face whose reshaping was refused (passed through unchanged)."""
+        self._faces: dict[int, _Face] = {}  # the faces tracked now or remembered, by face id
+        self._face_of: dict[int, int] = {}  # track id -> face id, for the tracks alive
+        self._next_face = 0
+        self.counts = {
+            "frames": 0,
+            "with_faces": 0,
+            "without_faces": 0,
+            "not_reshaped": 0,
+            "returned": 0,
+        }
+        """Frames processed, frames with a face reshaped, frames without a tracked face,
+        frames with a face whose reshaping was refused (passed through unchanged), and new
+        tracks taken as a remembered face come back (their target kept)."""
         self.timings = {"track": 0.0, "target": 0.0, "render": 0.0}
         """Seconds spent so far tracking, computing targets and rendering."""
 
-    def _change(self, face: TrackedFace) -> np.ndarray:
-        """The track's metric change dM, (68, 68), computed at its first frame."""
-        change = self._changes.get(face.track_id)
-        if change is None:
-            change = self._targets.get(face.track_id)
-            if change is None:
-                result, _, _ = target_metric(face.landmarks, self.prior, self._source_tail)
-                change = result.metric_star - result.metric
-                self._targets[face.track_id] = change
-            self._changes[face.track_id] = change
-        return change
+    def _face(self, face: TrackedFace, t: float) -> _Face:
+        """The face a track shows: the one it showed at its first frame; for a new track, a
+        remembered face come back (see the module docstring), else a new face with a new
+        target (dM, (68, 68), from this frame's landmarks)."""
+        known = self._face_of.get(face.track_id)
+        if known is None:
+            known = self._returned(face, t)
+        if known is None:
+            result, _, _ = target_metric(face.landmarks, self.prior, self._source_tail)
+            change = result.metric_star - result.metric
+            known, self._next_face = self._next_face, self._next_face + 1
+            shape = result.coefficients[self.prior.n_fixed :].copy()
+            self._faces[known] = _Face(change, change, shape, t, face.box)
+        self._face_of[face.track_id] = known
+        record = self._faces[known]
+        record.seen, record.box = t, face.box
+        return record
+
+    def _returned(self, face: TrackedFace, t: float) -> int | None:
+        """The id of the remembered face (not tracked now) that a new track shows, if any."""
+        if self._source_tail is not None:
+            return None  # shape transfer: a new target is the source's shape anyway
+        shown = set(self._face_of.values())
+        shape = self.prior.project(projection_metric(face.landmarks))[self.prior.n_fixed :]
+        matches = []
+        for key, record in self._faces.items():
+            if key in shown:
+                continue
+            distance = float(np.linalg.norm(shape - record.shape))
+            handover = t - record.seen <= HANDOVER_SECONDS and iou(face.box, record.box) >= 0.3
+            if distance <= (HANDOVER_SAME_FACE if handover else SAME_FACE):
+                matches.append((not handover, distance, key))
+        if not matches:
+            return None
+        key = min(matches)[2]  # a face just lost here first: the edit carries on unbroken
+        record = self._faces[key]
+        if t - record.seen > HANDOVER_SECONDS:
+            record.change = record.target
+        self.counts["returned"] += 1
+        return key
+
+    def _forget(self, faces: tuple[TrackedFace, ...], t: float) -> None:
+        """Ended tracks let go of their faces; faces unseen for `REMEMBER_SECONDS`, forgotten."""
+        alive = {f.track_id for f in faces}
+        self._face_of = {k: v for k, v in self._face_of.items() if k in alive}
+        shown = set(self._face_of.values())
+        self._faces = {
+            k: r for k, r in self._faces.items() if k in shown or t - r.seen <= REMEMBER_SECONDS
+        }
 
     def set_weights(self, weights: Mapping[str, float] | None) -> None:
         """Use other part weights from the next frame on.
@@ -196,7 +293,8 @@ class VideoBeautifier:
         weights = dict(weights or {})
         if weights != self.weights:
             self.weights = weights
-            self._changes = dict(self._targets)
+            for record in self._faces.values():
+                record.change = record.target
 
     def process(self, pixels: np.ndarray, t: float) -> FrameResult:
         """Beautify the next frame.
@@ -218,13 +316,15 @@ class VideoBeautifier:
         faces = tuple(self.tracker.update(pixels, t))
         t1 = time.perf_counter()
         self.timings["track"] += t1 - t0
-        alive = {f.track_id for f in faces}
-        self._changes = {k: v for k, v in self._changes.items() if k in alive}
-        self._targets = {k: v for k, v in self._targets.items() if k in alive}
+        self._forget(faces, t)
         if not faces:
             self.counts["without_faces"] += 1
             return FrameResult(pixels, faces, (), False)
-        stars = [projection_metric(f.landmarks) + self._change(f) for f in faces]
+        records = [self._face(f, t) for f in faces]
+        ids = tuple(self._face_of[f.track_id] for f in faces)
+        stars = [
+            projection_metric(f.landmarks) + r.change for f, r in zip(faces, records, strict=True)
+        ]
         t2 = time.perf_counter()
         self.timings["target"] += t2 - t1
         try:
@@ -239,19 +339,19 @@ class VideoBeautifier:
             )
         except InvalidInputError:  # a target too far from a face for the weights
             self.counts["not_reshaped"] += 1
-            return FrameResult(pixels, faces, (), False)
+            return FrameResult(pixels, faces, (), False, ids)
         finally:
             self.timings["render"] += time.perf_counter() - t2
         out, after = rendered[0], rendered[1]
         fractions = getattr(rendered, "fractions", None) or [1.0] * len(faces)
-        for face, fraction in zip(faces, fractions, strict=True):
+        for record, fraction in zip(records, fractions, strict=True):
             if 0.0 < fraction < 1.0:  # the renderer backed off: the track keeps the smaller move
-                self._changes[face.track_id] = self._changes[face.track_id] * fraction
+                record.change = record.change * fraction
         if not any(fractions):  # every face left unchanged (too small, or not safe to warp)
             self.counts["not_reshaped"] += 1
-            return FrameResult(pixels, faces, (), False)
+            return FrameResult(pixels, faces, (), False, ids)
         self.counts["with_faces"] += 1
-        return FrameResult(out, faces, tuple(after), True)
+        return FrameResult(out, faces, tuple(after), True, ids)
 
 
 @dataclass(frozen=True)
@@ -273,6 +373,9 @@ class VideoReport:
         passed through unchanged).
     faces_tracked : int
         Faces tracked over the video (tracks started).
+    faces_returned : int
+        Of those tracks, the ones taken as a face seen before coming back (the face kept its
+        target; see the module docstring).
     detections : int
         Searches of whole frames for faces.
     rotation : int
@@ -294,6 +397,7 @@ class VideoReport:
     frames_without_faces: int
     frames_not_reshaped: int
     faces_tracked: int
+    faces_returned: int
     detections: int
     rotation: int
     audio: tuple[str, ...]
@@ -450,6 +554,7 @@ def beautify_video(
         frames_without_faces=counts["without_faces"],
         frames_not_reshaped=counts["not_reshaped"],
         faces_tracked=beautifier.tracker.counts["tracks"],
+        faces_returned=counts["returned"],
         detections=beautifier.tracker.counts["detections"],
         rotation=state.rotation,
         audio=tuple(state.audio_report),
@@ -656,7 +761,7 @@ def beautify_animation(
     animation : Animation
         The beautified frames, with the input's durations and loop count.
     counts : dict of str to int
-        ``frames``, ``with_faces``, ``without_faces``, ``not_reshaped`` (see
+        ``frames``, ``with_faces``, ``without_faces``, ``not_reshaped``, ``returned`` (see
         `VideoBeautifier.counts`) and ``faces`` (tracks started).
     """
     beautifier = VideoBeautifier(
