@@ -5,7 +5,7 @@ PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
 DEMO   ?= demo-output
 
-.PHONY: demo test viewer docs models bench latency batch-bench app-bench face-quality report human-report human-posture learned-report learned-pictures learned-cv learned-bench learned-bounded learned-matching matching-peers matching-report viewpoint-report pages browser \
+.PHONY: demo test viewer docs models bench latency batch-bench app-bench face-quality video-jitter report human-report human-posture learned-report learned-pictures learned-cv learned-bench learned-bounded learned-matching matching-peers matching-report viewpoint-report pages browser \
 	fixtures clean
 
 # the environment takes about 3.5 GB (torch 754 MB, VTK 566 MB, warp 401 MB for anny); pip's
@@ -102,6 +102,12 @@ batch-bench: $(STAMP)
 # damage measures of beautified photos (folds, bending, roughness, identity) and contact sheets
 face-quality: $(STAMP)
 	$(PY) benchmarks/face_quality.py
+
+# does a beautified video stay steady? synthetic clips of a still through a moving camera that
+# takes the face out of the frame and back (the truth known): the landmarks' jitter against the
+# edit's, and a face that comes back (a few minutes)
+video-jitter: $(STAMP)
+	$(PY) benchmarks/video_jitter.py
 
 # the browser app under load: 1, 10 and 50 simulated users against a real `shapemetric serve`
 app-bench: $(STAMP)

@@ -228,6 +228,13 @@ PAGES = {
             "viewpoint-report",
             "benchmarks/viewpoint.py",
         ),
+        Page(
+            "video-jitter",
+            "Video that stays steady: landmark jitter on a moving face",
+            "video-jitter",
+            "benchmarks/video_jitter.py",
+            ("video-jitter/sheet.jpg", "video-jitter/edit.png"),
+        ),
     )
 }
 
