@@ -280,3 +280,21 @@ def test_sampled_poses_stay_inside_the_joint_limits_the_model_keeps(tmp_path, da
     assert np.allclose(
         old.rotations_from_features(wild), loaded.rotations_from_features(wild, False)
     )
+
+
+def test_a_temperature_scales_the_draws_and_one_changes_nothing():
+    import shapemetric.models
+
+    prior = read_prior(shapemetric.models.default("human"))[0]
+    plain = prior.sample_pose_features(500, seed=3)
+    np.testing.assert_array_equal(prior.sample_pose_features(500, seed=3, temperature=1.0), plain)
+
+    def spread(t):
+        f = prior.sample_pose_features(500, seed=3, temperature=t)
+        return np.linalg.norm(f - f.mean(0), axis=1).mean()
+
+    assert spread(0.5) < spread(1.0) < spread(1.5)
+    cold = prior.sample_pose_features(5, seed=3, temperature=1e-9)  # every draw at the mean
+    assert np.allclose(cold, cold[0], atol=1e-4)
+    with pytest.raises(InvalidInputError, match="temperature"):
+        prior.sample_poses(3, temperature=0)

@@ -17,9 +17,12 @@ from .bodies import BodySet
 from .kinematics import forward_kinematics
 from .measures import (
     average_pairwise_distance,
+    classifier_two_sample_test,
     frechet_distance,
     generative_report,
+    nearest_joint_distances,
     precision_recall,
+    set_measures,
 )
 from .plausibility import (
     body_height,
@@ -83,7 +86,12 @@ def body_plausibility(generated: np.ndarray, train: BodySet, heldout: BodySet) -
 
 
 def evaluate_poses(
-    prior: HumanPrior, train: PoseSet, heldout: PoseSet, samples: int, seed: int = 0
+    prior: HumanPrior,
+    train: PoseSet,
+    heldout: PoseSet,
+    samples: int,
+    seed: int = 0,
+    temperature: float = 1.0,
 ) -> dict:
     """Distances (radians, Frobenius over Euler angles), precision/recall (joint positions)
     and joint-angle plausibility of sampled poses.
@@ -93,17 +101,13 @@ def evaluate_poses(
     equal poses can lie far apart. They are measured against the held-out poses and, as
     Kynkäänniemi et al. do, against the training poses the prior learns (as many, evenly
     spaced), since held-out clips may hold other activities than the training clips.
+    ``temperature`` scales the generator's draws (`HumanPrior.sample_poses`).
     """
-    if (
-        prior.skeleton is None
-        or not prior.skeleton.same_hierarchy(train.skeleton)
-        or not np.array_equal(prior.joint_mask, train.joint_mask)
-    ):
-        raise InvalidInputError("the poses are on another skeleton than the model's")
+    _check_skeleton(prior, train)
     started = time.perf_counter()
-    generated = prior.sample_poses(samples, seed=seed)
+    generated = prior.sample_poses(samples, seed=seed, temperature=temperature)
     sampling = time.perf_counter() - started
-    raw = prior.sample_poses(min(samples, 2000), seed=seed, limits=False)
+    raw = prior.sample_poses(min(samples, 2000), seed=seed, limits=False, temperature=temperature)
     flat = lambda j: j.reshape(len(j), -1)  # noqa: E731
     generated_joints = joint_positions(generated, train)
     train_joints = joint_positions(train.rotations, train)
@@ -133,7 +137,18 @@ def evaluate_poses(
     report["joint_unit"] = "skeleton units (CMU: 1/0.45 inch)"
     report["reference"] = real_reference(train, heldout, train_joints, heldout_joints, ranges)
     report["sampling_seconds"] = sampling
+    if temperature != 1.0:
+        report["temperature"] = temperature
     return report
+
+
+def _check_skeleton(prior: HumanPrior, poses: PoseSet) -> None:
+    if (
+        prior.skeleton is None
+        or not prior.skeleton.same_hierarchy(poses.skeleton)
+        or not np.array_equal(prior.joint_mask, poses.joint_mask)
+    ):
+        raise InvalidInputError("the poses are on another skeleton than the model's")
 
 
 def train_picks(train: PoseSet, heldout: PoseSet, max_pr: int = 2000) -> np.ndarray:
@@ -167,6 +182,147 @@ def real_reference(train: PoseSet, heldout: PoseSet, train_joints, heldout_joint
     }
 
 
+#: the pose-prior literature's protocol (Pose-NDF, NRDF, DPoser): sets of generated poses
+REALISM_SETS = 20
+REALISM_SET_SIZE = 500
+#: repeats of the classifier two-sample test (each on another generated set)
+C2ST_REPEATS = 5
+#: the sampling temperatures `choose_temperature` tries
+TEMPERATURES = tuple(round(0.8 + 0.05 * i, 2) for i in range(15))  # 0.8 .. 1.5
+
+
+def _set_seed(seed: int, index: int) -> int:
+    """The seed of the ``index``-th set drawn with ``seed``."""
+    return int(np.random.SeedSequence([int(seed), 4099, int(index)]).generate_state(1)[0])
+
+
+def evaluate_realism(
+    prior: HumanPrior,
+    train: PoseSet,
+    heldout: PoseSet,
+    sets: int = REALISM_SETS,
+    size: int = REALISM_SET_SIZE,
+    repeats: int = C2ST_REPEATS,
+    seed: int = 1,
+    temperature: float = 1.0,
+) -> dict:
+    """Realism of sampled poses as the field measures it, on joint positions.
+
+    - ``sets``: `measures.set_measures` over ``sets`` sets of ``size`` poses, each drawn with
+      its own seed: FID to the held-out poses, APD, and d_NN to the held-out and to the
+      training poses (mean and standard deviation over the sets);
+    - ``c2st``: `measures.classifier_two_sample_test` of the first ``repeats`` sets against
+      the held-out poses (as many of each as there are held-out poses) and against the
+      training poses (``size`` of each); each value's mean and standard deviation over the
+      repeats (0.5: a classifier cannot tell the poses from real ones).
+    """
+    _check_skeleton(prior, train)
+    drawn = [
+        joint_positions(
+            prior.sample_poses(size, seed=_set_seed(seed, k), temperature=temperature), train
+        )
+        for k in range(sets)
+    ]
+    train_joints = joint_positions(train.rotations, train)
+    heldout_joints = joint_positions(heldout.rotations, train)
+    vs_heldout = [
+        classifier_two_sample_test(poses, heldout_joints, seed=seed + r)["accuracy"]
+        for r, poses in enumerate(drawn[:repeats])
+    ]
+    vs_train = [
+        classifier_two_sample_test(poses, train_joints, seed=seed + r)["accuracy"]
+        for r, poses in enumerate(drawn[:repeats])
+    ]
+    return {
+        "temperature": temperature,
+        "sets": set_measures(drawn, heldout_joints, train_joints),
+        "c2st": {"heldout": _mean_sd(vs_heldout), "train": _mean_sd(vs_train)},
+    }
+
+
+def real_realism(
+    train: PoseSet,
+    heldout: PoseSet,
+    sets: int = REALISM_SETS,
+    size: int = REALISM_SET_SIZE,
+    repeats: int = C2ST_REPEATS,
+    seed: int = 1,
+) -> dict:
+    """`evaluate_realism`'s measures for real poses, the row a prior is read against: sets of
+    ``size`` training poses (each without repeats, seeded) in place of generated ones, against
+    the held-out poses (FID, APD, d_NN to the held-out poses; the C2ST of training against
+    held-out poses); d_NN to the training poses is that of the held-out poses (the training
+    poses' own would be 0), and the C2ST against the training poses is that of two disjoint
+    sets of ``size`` training poses (as real as the training poses can be: 0.5 expected)."""
+    train_joints = joint_positions(train.rotations, train)
+    heldout_joints = joint_positions(heldout.rotations, train)
+    size = min(size, len(train_joints) // 2)
+    drawn = [
+        train_joints[np.random.default_rng(_set_seed(seed, k)).permutation(len(train_joints))]
+        for k in range(sets)
+    ]
+    measured = set_measures([d[:size] for d in drawn], heldout_joints, train_joints)
+    to_train = nearest_joint_distances(heldout_joints, train_joints)
+    measured["dnn_train"] = {"mean": float(to_train.mean()), "std": float(to_train.std())}
+    measured["dnn_train_of"] = "the held-out poses"
+    vs_heldout = [
+        classifier_two_sample_test(d[:size], heldout_joints, seed=seed + r)["accuracy"]
+        for r, d in enumerate(drawn[:repeats])
+    ]
+    vs_train = [
+        classifier_two_sample_test(d[:size], d[size : 2 * size], seed=seed + r)["accuracy"]
+        for r, d in enumerate(drawn[:repeats])
+    ]
+    return {
+        "sets": measured,
+        "c2st": {"heldout": _mean_sd(vs_heldout), "train": _mean_sd(vs_train)},
+    }
+
+
+def choose_temperature(
+    prior: HumanPrior,
+    train: PoseSet,
+    temperatures=TEMPERATURES,
+    samples: int = 2000,
+    seed: int = 0,
+) -> dict:
+    """The sampling temperature chosen on the training poses alone: the one whose poses are
+    as diverse as the training poses (the APD of ``samples`` poses nearest the training
+    poses' APD). Also gives, for each temperature, the APD and precision and recall against
+    the training poses (as many as there are, at most ``samples``), to read what the
+    choice costs in precision."""
+    _check_skeleton(prior, train)
+    train_joints = joint_positions(train.rotations, train)
+    target = average_pairwise_distance(train_joints, max_n=samples)
+    real = train_joints.reshape(len(train_joints), -1)[:samples]
+    rows = []
+    for t in temperatures:
+        joints = joint_positions(prior.sample_poses(samples, seed=seed, temperature=t), train)
+        pr = precision_recall(real, joints.reshape(len(joints), -1)[: len(real)])
+        rows.append(
+            {
+                "temperature": float(t),
+                "apd": average_pairwise_distance(joints, max_n=samples),
+                "train_precision": pr["precision"],
+                "train_recall": pr["recall"],
+            }
+        )
+    best = min(rows, key=lambda r: abs(r["apd"] - target))
+    return {"temperature": best["temperature"], "train_apd": target, "candidates": rows}
+
+
+def _mean_sd(values) -> dict:
+    return {"mean": float(np.mean(values)), "std": float(np.std(values)), "n": len(values)}
+
+
+#: why the share of poses with every joint angle in range is not read as realism
+ANGLES_NOTE = (
+    "The share of poses with every joint angle inside the training poses' ranges is no longer "
+    "read as realism (the JSON keeps it): decoding clips every angle into those ranges, so it "
+    "measures the clipping and rates generated poses above real held-out ones."
+)
+
+
 def markdown_table(results: dict[str, dict]) -> str:
     """Table 6.1 plus coverage, precision/recall and plausibility, one row per model/kind."""
     lines = [
@@ -193,48 +349,72 @@ def markdown_table(results: dict[str, dict]) -> str:
         "Poses against real motion capture (APD: mean joint distance between pairs of poses, "
         "diversity; FID: Fréchet distance of joint positions to the held-out poses, squared "
         "skeleton units; precision and recall on joint positions, against the held-out poses "
-        "and against as many training poses; the real row: the held-out poses' APD and angles, "
-        "the training poses as the generated set against the held-out ones, and the held-out "
-        "poses as the generated set against the training ones; angles in range: every Euler "
-        "angle inside the training poses' range, after the model's joint limits and before):",
+        "and against as many training poses; the real row: the held-out poses' APD, the "
+        "training poses as the generated set against the held-out ones, and the held-out "
+        "poses as the generated set against the training ones):",
         "",
-        "| model | APD | FID | precision | recall | precision (train) | recall (train) | "
-        "poses with all angles in range (before limits) |",
-        "|---|---|---|---|---|---|---|---|",
+        "| model | APD | FID | precision | recall | precision (train) | recall (train) |",
+        "|---|---|---|---|---|---|---|",
     ]
     for name, r in poses.items():
-        p = r["plausibility"]
-        before = p.get("before_limits_poses_all_angles_within")
-        before = "" if before is None else f" ({before:.3f})"
         rows.append(
             f"| {name} | {r['apd']:.3f} | {r['fid']:.3f} | {r['precision']:.3f} | "
             f"{r['recall']:.3f} | {_value(r, 'train_precision')} | "
-            f"{_value(r, 'train_recall')} | {p['poses_all_angles_within']:.3f}{before} |"
+            f"{_value(r, 'train_recall')} |"
         )
     ref = next(iter(poses.values()))["reference"]
     rows.append(
         f"| real | {ref['apd']:.3f} | {ref['fid']:.3f} | {ref['precision']:.3f} | "
         f"{ref['recall']:.3f} | {_value(ref, 'train_precision')} | "
-        f"{_value(ref, 'train_recall')} | {ref['poses_all_angles_within']:.3f} |"
+        f"{_value(ref, 'train_recall')} |"
     )
+    rows += ["", ANGLES_NOTE]
     return table + "\n".join(rows) + "\n"
+
+
+def realism_table(rows: dict[str, dict], real: dict) -> str:
+    """The realism measures of `evaluate_realism` (one row a model) and `real_realism`."""
+    first = next(iter(rows.values()), real)
+    sets, size = first["sets"]["sets"], first["sets"]["size"]
+    repeats = first["c2st"]["heldout"]["n"]
+    lines = [
+        f"Each value is the mean ± standard deviation over {sets} sets of {size} poses (C2ST: "
+        f"over the first {repeats}). C2ST: the held-out accuracy of a gradient-boosting "
+        "classifier telling the set from real poses (5-fold cross-validation; 0.5: it cannot "
+        "tell them apart), against the held-out poses (as many of each as there are held-out "
+        "poses) and against the training poses. FID: to the held-out poses, squared skeleton "
+        "units; APD and d_NN (each pose's mean joint distance to its nearest real pose) in "
+        "skeleton units. The real row: sets of training poses in place of generated ones "
+        "(against the held-out poses; against the training poses, two disjoint sets of "
+        "training poses, and for d_NN the held-out poses).",
+        "",
+        "| model | C2ST vs held-out | C2ST vs training | FID | APD | d_NN to held-out | "
+        "d_NN to training |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for name, r in [*rows.items(), ("real", real)]:
+        c, m = r["c2st"], r["sets"]
+        to_train = _ms(m["dnn_train"])
+        if "dnn_train_of" in m:  # one set of real poses, not sets: no spread over sets
+            to_train = f"{m['dnn_train']['mean']:.3f} ({m['dnn_train_of']})"
+        lines.append(
+            f"| {name} | {_ms(c['heldout'])} | {_ms(c['train'])} | {_ms(m['fid'], 1)} | "
+            f"{_ms(m['apd'])} | {_ms(m['dnn_heldout'])} | {to_train} |"
+        )
+    return "\n".join(lines) + "\n"
 
 
 def _value(r: dict, key: str) -> str:
     return f"{r[key]:.3f}" if key in r else "not measured"
 
 
-def _ms(s: dict) -> str:
-    return f"{s['mean']:.3f} ± {s['std']:.3f}"
+def _ms(s: dict, digits: int = 3) -> str:
+    return f"{s['mean']:.{digits}f} ± {s['std']:.{digits}f}"
 
 
 def _plausible(kind: str, r: dict) -> str:
     p = r["plausibility"]
     if kind == "poses":
-        return (
-            f"{p['angles_within_mocap_ranges']:.3f} of joint angles, "
-            f"{p['poses_all_angles_within']:.3f} of poses (held-out real: "
-            f"{p['heldout_angles_within']:.3f}, {p['heldout_poses_all_angles_within']:.3f})"
-        )
+        return "not measured (see below)"
     worst = min(p, key=lambda name: p[name]["within"])
     return f"{p[worst]['within']:.3f} on {worst}, the worst measure"

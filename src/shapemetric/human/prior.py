@@ -61,14 +61,22 @@ class HumanPrior:
         return flat.reshape(n, -1, 3)
 
     @torch.no_grad()
-    def sample_pose_features(self, n: int, seed: int = 0, batch: int = 4096) -> np.ndarray:
-        """(n, D) pose feature vectors in the branch's representation."""
-        return _sample(_require(self.pose, "pose"), n, seed, batch)
+    def sample_pose_features(
+        self, n: int, seed: int = 0, batch: int = 4096, temperature: float = 1.0
+    ) -> np.ndarray:
+        """(n, D) pose feature vectors in the branch's representation; ``temperature``
+        scales the generator's normal draws (1: the prior as trained; above 1 more diverse
+        poses, below 1 fewer: the truncation of Brock et al. 2019)."""
+        return _sample(_require(self.pose, "pose"), n, seed, batch, temperature)
 
-    def sample_poses(self, n: int, seed: int = 0, limits: bool = True) -> np.ndarray:
+    def sample_poses(
+        self, n: int, seed: int = 0, limits: bool = True, temperature: float = 1.0
+    ) -> np.ndarray:
         """(n, J, 3, 3) local joint rotations on the skeleton (root and fixed joints: I);
-        ``limits`` False gives the network's poses before the joint limits are applied."""
-        return self.rotations_from_features(self.sample_pose_features(n, seed), limits)
+        ``limits`` False gives the network's poses before the joint limits are applied;
+        ``temperature`` as in `sample_pose_features`."""
+        features = self.sample_pose_features(n, seed, temperature=temperature)
+        return self.rotations_from_features(features, limits)
 
     def rotations_from_features(self, features: np.ndarray, limits: bool = True) -> np.ndarray:
         """(n, D) pose features -> (n, J, 3, 3) rotations on the whole skeleton, each Euler
@@ -87,12 +95,16 @@ def _require(branch: Branch | None, what: str) -> Branch:
     return branch
 
 
-def _sample(branch: Branch, n: int, seed: int, batch: int) -> np.ndarray:
+def _sample(branch: Branch, n: int, seed: int, batch: int, temperature: float = 1.0) -> np.ndarray:
     if n <= 0:
         raise InvalidInputError(f"the sample count must be positive, not {n}")
+    if not (np.isfinite(temperature) and temperature > 0):
+        raise InvalidInputError(f"the temperature must be positive, not {temperature}")
     generator = torch.Generator().manual_seed(seed)
     noise = torch.randn(n, branch.config.noise, generator=generator)  # all at once: the
     device = branch.offset.device  # draws do not depend on the batch size
+    if temperature != 1.0:
+        noise *= float(temperature)
     branch.eval()
     out = np.empty((n, branch.config.dim), dtype=np.float32)
     for start in range(0, n, batch):
