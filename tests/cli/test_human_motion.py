@@ -103,3 +103,15 @@ def test_sample_posed_writes_meshes_and_rigged_glb(tmp_path, capsys):
     glb = trimesh.load(out / "posed" / "body_00001.glb")
     assert len(glb.geometry) == 1
     assert picture.stat().st_size > 0
+
+
+@pytest.mark.skipif(not _anny_is_quick(), reason="anny is not cached here (minutes to build)")
+def test_animate_glb_checks_its_sampled_keys(tmp_path, capsys):
+    pytest.importorskip("pygltflib")
+    out = tmp_path / "m.glb"
+    assert main(["human", "animate", "--frames", "45", "-o", str(out), "--json"]) == 0
+    summary = json.loads(capsys.readouterr().out)
+    assert summary["keys_redrawn"] >= 0 and out.stat().st_size > 0
+    bvh = tmp_path / "m.bvh"  # no body, no check
+    assert main(["human", "animate", "--frames", "45", "-o", str(bvh), "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["keys_redrawn"] == 0

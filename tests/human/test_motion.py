@@ -102,3 +102,42 @@ def test_long_motions_keep_their_own_step_bound(prior, frames, seed):
     assert steps.max() <= motion.bound_deg and motion.max_step_deg == pytest.approx(steps.max())
     again = animate(prior, frames, seed=seed)
     np.testing.assert_array_equal(again.rotations, motion.rotations)  # same seed, same motion
+
+
+def _half_check(prior):
+    """Refuses a pose whose first moving joint turns more than the prior's median does."""
+    from scipy.spatial.transform import Rotation
+
+    joint = int(np.flatnonzero(prior.joint_mask)[0])
+    angle = lambda r: Rotation.from_matrix(r[:, joint]).magnitude()  # noqa: E731
+    median = float(np.median(angle(prior.sample_poses(400, seed=11))))
+    calls = []
+
+    def check(rotations):
+        calls.append(len(rotations))
+        return angle(rotations) <= median
+
+    return check, calls
+
+
+def test_sampled_keys_a_check_refuses_are_drawn_again(prior):
+    check, calls = _half_check(prior)
+    motion = M.animate(prior, 90, seed=4, keys=6, key_check=check)
+    assert motion.redrawn_keys > 0 and calls[0] == 6
+    assert check(M.decode_latents(prior, motion.keys)).all()  # every key passes
+    steps = M.frame_steps(motion.rotations, prior.joint_mask)
+    assert steps.max() <= motion.bound_deg
+    again = M.animate(prior, 90, seed=4, keys=6, key_check=_half_check(prior)[0])
+    np.testing.assert_array_equal(again.rotations, motion.rotations)  # seeded
+    # a check that accepts everything changes nothing
+    plain = M.animate(prior, 90, seed=4, keys=6)
+    accepting = M.animate(prior, 90, seed=4, keys=6, key_check=lambda r: np.ones(len(r), bool))
+    np.testing.assert_array_equal(accepting.rotations, plain.rotations)
+    assert accepting.redrawn_keys == plain.redrawn_keys == 0
+
+
+def test_a_check_that_refuses_every_key_ends_the_motion(prior):
+    with pytest.raises(InvalidInputError, match="refused"):
+        M.animate(prior, 30, seed=0, key_check=lambda r: np.zeros(len(r), bool))
+    with pytest.raises(InvalidInputError, match="answers"):
+        M.animate(prior, 30, seed=0, key_check=lambda r: np.ones(1, bool))

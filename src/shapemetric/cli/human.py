@@ -142,7 +142,9 @@ def configure(verb: str, p) -> None:
         "(sampled, or the frames of --poses) into a motion of --frames frames: .bvh on the "
         "model's skeleton, or .glb with a sampled body rigged, skinned and animated. No frame "
         "changes any joint by more than real motion capture does at the same frame rate (its "
-        "99th percentile). " + common.FILE_RULE,
+        "99th percentile). In a .glb, a sampled key pose that puts one part of the body "
+        "through another more than real motion capture does (its 99th percentile) is drawn "
+        "again. " + common.FILE_RULE,
     )
     a.add_argument(
         "--model", help="model folder from `human train`; the bundled human-priors when not given"
@@ -507,10 +509,25 @@ def run_animate(args) -> int:
     key_poses = None
     if args.poses:
         key_poses = _key_poses(args.poses, prior, retarget=out.suffix.lower() == ".glb")
+    key_check = model = None
+    if out.suffix.lower() == ".glb" and key_poses is None:
+        # sampled keys with a body part through another on the written body are drawn again
+        from shapemetric.human.bodies import anny_model
+        from shapemetric.human.export import motion_body
+        from shapemetric.human.intersection import key_pose_check
+
+        model = anny_model()
+        key_check = key_pose_check(prior, motion_body(prior, args.seed), model=model)
     motion = animate(
-        prior, args.frames, fps=args.fps, seed=args.seed, keys=args.keys, key_poses=key_poses
+        prior,
+        args.frames,
+        fps=args.fps,
+        seed=args.seed,
+        keys=args.keys,
+        key_poses=key_poses,
+        key_check=key_check,
     )
-    summary = write_motion(out, prior, motion, seed=args.seed)
+    summary = write_motion(out, prior, motion, seed=args.seed, model=model)
     _report(
         args,
         summary,

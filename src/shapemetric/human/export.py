@@ -257,10 +257,17 @@ def _animated_body(model, body, skeleton, rotations, root=None, spread=FLOOR_FRA
     return rig, poses, retargeter
 
 
+def motion_body(prior: HumanPrior, seed: int = 0) -> np.ndarray:
+    """(V, 3) the rest body `write_motion` animates in a ``.glb``: body ``seed`` of the body
+    prior (where anny puts its bodies; `write_motion` stands it on the floor)."""
+    check_posable(prior)
+    return prior.sample_bodies(1, seed=seed)[0]
+
+
 def write_motion(path: Path, prior: HumanPrior, motion, seed: int = 0, model=None) -> dict:
     """Write a `motion.MotionPath` as ``.bvh`` (on the model's skeleton, root at the origin)
-    or ``.glb`` (body ``seed`` of the body prior, rigged and skinned, animated by the motion
-    retargeted onto its skeleton). Returns a summary dict."""
+    or ``.glb`` (body ``seed`` of the body prior, `motion_body`, rigged and skinned, animated
+    by the motion retargeted onto its skeleton). Returns a summary dict."""
     path = Path(path)
     suffix = path.suffix.lower()
     if suffix not in MOTION_FORMATS:
@@ -270,6 +277,7 @@ def write_motion(path: Path, prior: HumanPrior, motion, seed: int = 0, model=Non
         "frames": int(len(motion.rotations)),
         "fps": motion.fps,
         "keys": int(len(motion.keys)),
+        "keys_redrawn": int(getattr(motion, "redrawn_keys", 0)),
         "max_step_deg": round(motion.max_step_deg, 3),
         "bound_deg": round(motion.bound_deg, 3),
     }
@@ -282,8 +290,7 @@ def write_motion(path: Path, prior: HumanPrior, motion, seed: int = 0, model=Non
     from .bodies import anny_model
     from .gltf import write_glb
 
-    check_posable(prior)
-    body = prior.sample_bodies(1, seed=seed)[0]
+    body = motion_body(prior, seed)
     model = anny_model() if model is None else model
     rig, poses, _ = _animated_body(model, body, prior.skeleton, motion.rotations)
     write_glb(path, rig, body, prior.faces, poses, fps=motion.fps)

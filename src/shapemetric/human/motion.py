@@ -13,6 +13,7 @@ within the 99th percentile of real motion capture at the same frame rate
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
@@ -84,6 +85,8 @@ class MotionPath:
         them (frame index; a key past the motion's end has a value > N - 1).
     max_step_deg : the largest joint-angle change between neighbouring frames, degrees.
     bound_deg : the mocap 99th percentile at ``fps`` (`step_bound`), degrees.
+    redrawn_keys : how many sampled key poses the ``key_check`` of `animate` refused (each
+        drawn again).
     """
 
     rotations: np.ndarray
@@ -92,6 +95,7 @@ class MotionPath:
     key_frames: np.ndarray
     max_step_deg: float
     bound_deg: float
+    redrawn_keys: int = 0
 
 
 def _branch(prior: HumanPrior):
@@ -145,6 +149,7 @@ def animate(
     seed: int = 0,
     keys: int | None = None,
     key_poses: np.ndarray | None = None,
+    key_check=None,
 ) -> MotionPath:
     """A smooth motion of ``frames`` poses through the pose latent space.
 
@@ -152,7 +157,9 @@ def animate(
     a limit: no spacing of the frames smooths it) is drawn again, up to ``REPLANS`` times,
     and the path through the keys is shortened (fewer keys, then a part of the path) until no
     frame-to-frame change exceeds the bound. A motion that cannot be kept within the bound
-    (or given key poses with a jump between them) is an InvalidInputError.
+    (or given key poses with a jump between them) is an InvalidInputError. With a
+    ``key_check``, a sampled key pose it refuses is drawn again too (seeded), before the path
+    is planned and whenever a key is redrawn for a jump.
 
     Parameters
     ----------
@@ -163,6 +170,10 @@ def animate(
     keys : the number of sampled key poses (default: one a second, at least 2).
     key_poses : (K >= 2, J, 3, 3) poses on the prior's skeleton the motion passes through, in
         order; then every key is reached, or InvalidInputError says how many frames it needs.
+    key_check : a function of key poses (K, J, 3, 3) returning (K,) bool, False for a pose
+        to draw again (e.g. `intersection.key_pose_check`: a body part through another);
+        sampled keys only (given ``key_poses`` are the caller's). A key it refuses
+        ``REPLANS`` times over is an InvalidInputError.
 
     """
     if isinstance(frames, bool) or not isinstance(frames, (int, np.integer)) or frames < 2:
@@ -197,6 +208,9 @@ def animate(
     if isinstance(count, bool) or not isinstance(count, (int, np.integer)) or count < 2:
         raise InvalidInputError(f"a motion needs at least 2 key poses, not {count!r}")
     latents = sample_latents(prior, int(count), seed)
+    redrawn = [0]
+    if key_check is not None:
+        latents = _checked(prior, latents, np.arange(len(latents)), key_check, seed, redrawn)
     budget = 0.9 * bound * (frames - 1)  # margin: the dense measure is a lower bound
     for attempt in range(REPLANS + 1):
         while True:
@@ -209,21 +223,54 @@ def animate(
         if jump is None:
             motion = _frames(prior, latents, frames, fps, bound, mask, path, length)
             if motion.max_step_deg <= bound:
-                return motion
+                return dataclasses.replace(motion, redrawn_keys=redrawn[0])
             jump = int(len(latents) - 2)  # (not seen densely): the last segment
         # draw again the key after the jump (seeded: the same seed gives the same motion)
         latents = latents.copy()
         redraw = min(jump + 1, len(latents) - 1)
         latents[redraw] = sample_latents(prior, 1, seed=_replan_seed(seed, attempt))[0]
+        if key_check is not None:
+            latents = _checked(prior, latents, np.array([redraw]), key_check, seed, redrawn)
     raise InvalidInputError(
         f"no motion of {frames} frames at {fps:g} fps keeps every step within {bound:.1f} "
         f"degrees after {REPLANS} tries (seed {seed}); try another seed or fewer frames"
     )
 
 
-def _replan_seed(seed: int, attempt: int) -> int:
+def _replan_seed(seed: int, attempt: int, salt: int = 7919) -> int:
     """A seed for the ``attempt``-th redrawn key, derived from the motion's seed."""
-    return int(np.random.SeedSequence([int(seed), 7919, attempt]).generate_state(1)[0])
+    return int(np.random.SeedSequence([int(seed), salt, attempt]).generate_state(1)[0])
+
+
+#: the seeds of keys a key check refuses (apart from those of keys redrawn for jumps)
+_CHECK_SALT = 104729
+
+
+def _checked(prior, latents, index, key_check, seed, redrawn) -> np.ndarray:
+    """``latents`` with the keys at ``index`` that ``key_check`` refuses drawn again until it
+    accepts them (seeded; ``redrawn[0]`` counts the draws); InvalidInputError after
+    ``REPLANS`` draws of one key."""
+    latents = latents.copy()
+    pending = np.asarray(index)
+    for attempt in range(REPLANS + 1):
+        accepted = np.asarray(key_check(decode_latents(prior, latents[pending])), dtype=bool)
+        if accepted.shape != pending.shape:
+            raise InvalidInputError(
+                f"the key check gave {accepted.shape} answers for {len(pending)} poses"
+            )
+        pending = pending[~accepted]
+        if pending.size == 0:
+            return latents
+        if attempt == REPLANS:
+            break
+        for k, key in enumerate(pending):
+            draw = _replan_seed(seed, redrawn[0] + k, _CHECK_SALT)
+            latents[key] = sample_latents(prior, 1, seed=draw)[0]
+        redrawn[0] += len(pending)
+    raise InvalidInputError(
+        f"the key check refused {REPLANS} draws of a key pose in a row (seed {seed}); try "
+        "another seed"
+    )
 
 
 def _jump(path, bound: float, length: float | None = None) -> int | None:
