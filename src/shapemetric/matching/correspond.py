@@ -44,12 +44,10 @@ farthest-point order and half as many target vertices (``embedding.spread_sample
    carries it to every vertex, followed by ``FULL_ROUNDS`` ZoomOut steps on all vertices
    (none above ``functional_maps.EXACT_PAIRS`` vertex pairs, where one carrying step is
    already the largest cost).
-   When the orientation stage kept the orientation, a second final map comes from one
-   descriptor map of size 35 refined
+   With both surfaces, a second final map comes from one descriptor map of size 35 refined
    by ZoomOut from its own size (``descriptor_map``: at the small sizes above, a body's front
-   and back look alike); it replaces the first when its orientation agreement is higher: a
-   map turned front to back keeps the orientation but, distorted, encloses less of the
-   source's volume (``docs/decisions/oriented-maps.md``).
+   and back look alike); it replaces the first when it keeps the orientation and carries the
+   descriptors better (``descriptor_map.disagreement``).
 6. **Second embeddings** (when given): the final map is refined in the stacked space of both
    pairs of embeddings (``joint.joint_refine``), as the thesis adds its saliency-induced
    embeddings to the spectral ones (§4.4.5).
@@ -78,6 +76,7 @@ from shapemetric.errors import InvalidInputError
 from shapemetric.matching.descriptor_map import (
     DESCRIPTOR_MAP_STEP,
     descriptor_map,
+    disagreement,
     shape_operators,
 )
 from shapemetric.matching.embedding import Embedding, spread_sample
@@ -539,7 +538,7 @@ def _match_details(
     agreement = (
         None if source_surface is None else _agreement(final, source_surface, target_surface)
     )
-    if map_operators is not None and verdict.startswith("kept"):  # a mirror image stays one
+    if map_operators is not None and verdict != "not tested":
         started = time.perf_counter()
         final, agreement = _descriptor_route(
             stages,
@@ -560,8 +559,8 @@ def _match_details(
 def _descriptor_route(
     stages, fs, ft, operators, commutativity, final, agreement, source_surface, target_surface
 ):
-    """(map, agreement): the final map, or the descriptor map's (module notes, step 5) when its
-    orientation agreement is higher (and keeps the orientation)."""
+    """(map, agreement): the final map, or the descriptor map's (module notes, step 5) when it
+    keeps the orientation and carries the descriptors better."""
     source, target = stages.source, stages.target
     rows, columns = stages.wide
     k, sampled = descriptor_map(source, target, fs, ft, operators, commutativity, rows, columns)
@@ -569,7 +568,9 @@ def _descriptor_route(
     if np.array_equal(other, final):
         return final, agreement
     other_agreement = _agreement(other, source_surface, target_surface)
-    if other_agreement > max(agreement, KEEPS_ORIENTATION):
+    if other_agreement > KEEPS_ORIENTATION and disagreement(
+        other, fs, ft, target.mass
+    ) < disagreement(final, fs, ft, target.mass):
         return other, other_agreement
     return final, agreement
 

@@ -7,8 +7,9 @@ around. A functional map fitted at size ``DESCRIPTOR_MAP_SIZE`` from the paired 
 with two commutativity terms (each descriptor's multiplication operator, Nogneng and
 Ovsjanikov 2017; the orientation operators, Ren et al. 2018), as pyFM's recipe does, and
 refined by ZoomOut from that size, sees the front of a body more often; it fails in other
-ways (partly wrong limbs). The matcher keeps whichever of the two final maps has the higher
-orientation agreement (``docs/decisions/oriented-maps.md``).
+ways (partly wrong limbs). The matcher keeps whichever of the two final maps carries the
+descriptors better (``disagreement``), among those that keep the orientation
+(``docs/decisions/oriented-maps.md``).
 """
 
 from __future__ import annotations
@@ -69,3 +70,10 @@ def descriptor_map(
     )
     return k, nearest_rows(source, C, target.basis[rows, :k], columns)[1]
 
+
+def disagreement(p2p, source_descriptors, target_descriptors, target_mass) -> float:
+    """How badly a map (n_target,) carries the descriptors: ``sum_v m_v ||f_t(v) -
+    f_s(p2p(v))||^2`` over target vertices ``v`` of area weights ``m_v``; 0 for a map that
+    carries every descriptor to its pair."""
+    difference = target_descriptors - source_descriptors[p2p]
+    return float(np.asarray(target_mass) @ np.sum(difference**2, axis=1))
