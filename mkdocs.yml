@@ -116,6 +116,7 @@ nav:
               - decisions/blur-pooling.md
               - decisions/vr-gaze-meshes.md
               - decisions/robustness-corruptions.md
+              - decisions/salient-simplification.md
               - decisions/viewpoint.md
           - Learned metric and matching (ch. 4):
               - decisions/learned-inputs.md

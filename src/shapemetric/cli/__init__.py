@@ -17,6 +17,7 @@ VERBS = {
     "saliency": ("saliency", "per-vertex saliency of a mesh or point cloud (thesis ch. 3)"),
     "features": ("features", "well-separated salient feature points of a mesh (thesis §3.4.5)"),
     "viewpoint": ("viewpoint", "the views of a mesh that show the most saliency (Lee et al. 2005)"),
+    "simplify": ("simplify", "fewer faces, detail kept where saliency is high (Lee et al. 2005)"),
     "evaluate": ("evaluate", "measure saliency and matching on benchmark data, and robustness"),
     "face": ("faces", "facial landmarks and face priors (thesis ch. 5)"),
     "beautify": ("faces", "beautify every face in a photo, part by part (thesis ch. 5)"),

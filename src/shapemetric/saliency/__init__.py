@@ -20,11 +20,15 @@ _NAMES = {
     "SaliencyMap": "methods",
     "SaliencyParameters": "parameters",
     "SaliencyResult": "sparse_metric",
+    "SimplifiedMesh": "simplify",
     "View": "viewpoint",
     "best_views": "viewpoint",
     "compute_saliency": "sparse_metric",
     "feature_points": "features",
     "saliency_map": "methods",
+    "saliency_weights": "simplify",
+    "simplify_mesh": "simplify",
+    "simplify_shape": "simplify",
 }
 
 __getattr__, __dir__ = lazy_names(__name__, _NAMES)

@@ -28,6 +28,12 @@ VIEW_SEPARATION = 45.0
 VIEW_CANDIDATES = 256
 VIEW_RESOLUTION = 256
 
+#: simplification (``saliency.simplify``): Lee et al.'s lambda, the factor of saliency at or
+#: above the ALPHA_PERCENTILE-th percentile, and the fewest faces a mesh may be asked for
+AMPLIFICATION = 100.0
+ALPHA_PERCENTILE = 30.0
+MIN_FACES = 4
+
 
 def check_method(name: str) -> str:
     """Return ``name`` if it is a known method, else raise InvalidInputError."""

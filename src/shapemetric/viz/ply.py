@@ -64,3 +64,21 @@ def write_saliency_ply(
         elements.append(plyfile.PlyElement.describe(face, "face"))
     with atomic_path(path) as temporary:
         plyfile.PlyData(elements, comments=["saliency by shapemetric"]).write(str(temporary))
+
+
+def write_mesh_ply(path: str | os.PathLike, vertices: np.ndarray, faces: np.ndarray) -> None:
+    """Write a binary PLY of a triangle mesh alone: x, y, z and the faces (positions as in
+    ``write_saliency_ply``), atomically."""
+    vertices = np.asarray(vertices)
+    position = position_dtype(vertices).str
+    vertex = np.empty(len(vertices), dtype=[("x", position), ("y", position), ("z", position)])
+    for i, axis in enumerate("xyz"):
+        vertex[axis] = vertices[:, i]
+    face = np.empty(len(faces), dtype=[("vertex_indices", "i4", (3,))])
+    face["vertex_indices"] = faces
+    elements = [
+        plyfile.PlyElement.describe(vertex, "vertex"),
+        plyfile.PlyElement.describe(face, "face"),
+    ]
+    with atomic_path(path) as temporary:
+        plyfile.PlyData(elements, comments=["shapemetric"]).write(str(temporary))
