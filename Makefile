@@ -5,7 +5,7 @@ PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
 DEMO   ?= demo-output
 
-.PHONY: demo test viewer docs models bench latency batch-bench app-bench face-quality video-jitter report human-report human-posture learned-report learned-pictures learned-cv learned-bench learned-bounded learned-matching matching-peers matching-report viewpoint-report pages browser \
+.PHONY: demo test viewer docs models bench latency batch-bench app-bench face-quality video-jitter report human-report human-posture learned-report learned-pictures learned-cv learned-bench learned-bounded learned-matching matching-peers matching-report viewpoint-report simplify-report pages browser \
 	fixtures clean
 
 # the environment takes about 3.5 GB (torch 754 MB, VTK 566 MB, warp 401 MB for anny); pip's
@@ -120,6 +120,12 @@ report: $(STAMP)
 # meshed gaze shapes: the share of the people's fixation it sees, and a view by area alone
 viewpoint-report: $(STAMP)
 	$(PY) benchmarks/viewpoint.py
+
+# the meshed gaze shapes simplified to 10 % of their faces, plainly and weighted by each
+# saliency map (Lee et al. 2005 §5): distance of the people's fixations to the surface, and
+# the two-sided mean and Hausdorff distances (about 50 minutes on two busy cores)
+simplify-report: $(STAMP)
+	$(PY) benchmarks/simplify.py
 
 # trains both human priors (ours and the geometry-space baseline) and writes their report
 human-report: $(STAMP)

@@ -176,6 +176,7 @@ nav:
           - App under load: results/app-load.md
           - Batch throughput: results/batch-throughput.md
           - Saliency on VR gaze: results/saliency-vr-gaze.md
+          - Simplification against gaze: results/simplify.md
           - Best views against gaze: results/viewpoint.md
           - Human priors: results/human-priors.md
           - Human posture: results/human-posture.md

@@ -235,6 +235,12 @@ PAGES = {
             "benchmarks/video_jitter.py",
             ("video-jitter/sheet.jpg", "video-jitter/edit.png"),
         ),
+        Page(
+            "simplify",
+            "Saliency-weighted simplification against human gaze",
+            "simplify-report",
+            "benchmarks/simplify.py",
+        ),
     )
 }
 
