@@ -51,11 +51,15 @@ demo: $(STAMP) $(VIEWER)
 	$(VENV)/bin/shapemetric human sample --n 12 -o $(DEMO)/human --force \
 		--render $(DEMO)/human_samples.png --quiet
 	$(VENV)/bin/shapemetric human sample --n 2 --posed --seed 3 -o $(DEMO)/posed --force \
-		--render $(DEMO)/human_posed.png --quiet
+		--render $(DEMO)/human_posed.png --view both --quiet
 	$(VENV)/bin/shapemetric match $(DEMO)/posed/posed/body_00000.ply \
 		$(DEMO)/posed/posed/body_00001.ply -o $(DEMO)/posed_match.txt \
 		--render $(DEMO)/posed_match.png --quiet
 	$(VENV)/bin/shapemetric view $(DEMO)/bunny_saliency.ply --html $(DEMO)/bunny_saliency_view.html --quiet
+	$(VENV)/bin/shapemetric viewpoint src/shapemetric/data/bunny.ply -o $(DEMO)/bunny_view.png --quiet
+	$(VENV)/bin/shapemetric simplify src/shapemetric/data/bunny.ply -o $(DEMO)/bunny_simplified.ply \
+		--faces 0.2 --quiet
+	$(VENV)/bin/shapemetric view $(DEMO)/bunny_simplified.ply --html $(DEMO)/bunny_simplified_view.html --quiet
 	$(VENV)/bin/shapemetric view $(DEMO)/posed/posed/body_00000.ply $(DEMO)/posed/posed/body_00001.ply \
 		--map $(DEMO)/posed_match.txt --html $(DEMO)/posed_match_view.html --quiet
 	$(PY) -m shapemetric.viz.demo_page $(DEMO)

@@ -24,7 +24,12 @@ PICTURES = (
     ("human_samples.png", "Bodies drawn from the bundled shape prior."),
     (
         "human_posed.png",
-        "Two of those bodies posed with poses drawn from the bundled pose prior (anny's skinning).",
+        "Two of those bodies posed with poses drawn from the bundled pose prior (anny's "
+        "skinning), from the front and from the side.",
+    ),
+    (
+        "bunny_view.png",
+        "The bunny from the view that shows the most saliency (shapemetric viewpoint).",
     ),
     (
         "posed_match.png",
@@ -38,6 +43,11 @@ PICTURES = (
 VIEWS = (
     ("bunny_saliency_view.html", "Turn the bunny's saliency around in 3D (shapemetric view)."),
     ("posed_match_view.html", "Turn the posed match around in 3D; pick a vertex on either body."),
+    (
+        "bunny_simplified_view.html",
+        "The bunny simplified to a fifth of its faces, its salient regions kept "
+        "(shapemetric simplify).",
+    ),
 )
 
 
