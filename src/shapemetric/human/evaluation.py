@@ -415,6 +415,6 @@ def _ms(s: dict, digits: int = 3) -> str:
 def _plausible(kind: str, r: dict) -> str:
     p = r["plausibility"]
     if kind == "poses":
-        return "not measured (see below)"
+        return "not read as realism (see below)"
     worst = min(p, key=lambda name: p[name]["within"])
     return f"{p[worst]['within']:.3f} on {worst}, the worst measure"

@@ -287,8 +287,8 @@ def pose_self_intersections(
     """`body_self_intersection` of each body (n, V, 3) (anny's topology, at rest) put in the
     pose of the same row of ``rotations`` (n, J, 3, 3) on the prior's skeleton, posed as
     `export.pose_bodies` poses them (anny's skinning), its `checked_joints` checked. With
-    ``faces`` False only the joints are (``total`` and ``parts`` are NaN): a few hundredths
-    of a second a body rather than about half a second."""
+    ``faces`` False only the joints are (``total`` and ``parts`` are NaN): about a third of
+    the time (the face test dominates)."""
     from .export import pose_bodies
 
     posed = pose_bodies(prior, bodies, rotations, model=model)
