@@ -133,7 +133,7 @@ simplify-report: $(STAMP)
 
 # trains both human priors (ours and the geometry-space baseline) and writes their report
 human-report: $(STAMP)
-	$(PY) benchmarks/human_priors.py
+	$(PY) benchmarks/human_priors.py --baseline-steps 5000
 
 # head tilt of the posed bodies `human sample --posed` writes, and of real mocap retargeted
 # the same way (a few minutes)
