@@ -370,3 +370,30 @@ def match_settings(args) -> dict:
         "up": args.up,
         "memory_limit": args.memory_limit,
     }
+
+
+def vertex_values(path: Path, n_vertices: int, option: str, non_negative: bool = False):
+    """(n_vertices,) float64 the per-vertex map in the .npy file ``path`` given to ``option``
+    (as `saliency --values` writes it), checked: the file exists, holds numbers, one a vertex,
+    all finite (and >= 0 when ``non_negative``); else one line naming the option."""
+    import numpy as np
+
+    from shapemetric.errors import InvalidInputError
+
+    if not path.is_file():
+        raise InvalidInputError(f"{option} {path}: no such file")
+    try:
+        values = np.asarray(np.load(path, allow_pickle=False), dtype=np.float64).ravel()
+    except Exception:
+        raise InvalidInputError(f"{option} {path}: not a .npy array of numbers") from None
+    if values.size != n_vertices:
+        raise InvalidInputError(
+            f"{option} {path}: {values.size} values but the mesh has {n_vertices} vertices"
+        )
+    if not np.all(np.isfinite(values)):
+        raise InvalidInputError(f"{option} {path}: has NaN or inf values")
+    if non_negative and values.min() < 0:
+        raise InvalidInputError(
+            f"{option} {path}: values should be >= 0, the least is {values.min():g}"
+        )
+    return values

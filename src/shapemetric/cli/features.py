@@ -46,24 +46,6 @@ def configure(verb: str, p) -> None:
 #: what a folder of inputs is searched for
 
 
-def _load_values(path: Path, n_vertices: int):
-    import numpy as np
-
-    from shapemetric.errors import InvalidInputError
-
-    if not path.is_file():
-        raise InvalidInputError(f"--from-values {path}: no such file")
-    try:
-        values = np.asarray(np.load(path, allow_pickle=False), dtype=np.float64).ravel()
-    except Exception:
-        raise InvalidInputError(f"--from-values {path}: not a .npy array of numbers") from None
-    if values.size != n_vertices:
-        raise InvalidInputError(
-            f"--from-values {path}: {values.size} values but the mesh has {n_vertices} vertices"
-        )
-    return values
-
-
 def run(args) -> int:
     from shapemetric.batch import is_many
 
@@ -179,7 +161,7 @@ def run_one(args) -> int:
     )
     shape = load_shape(source)
     if args.from_values:
-        values = _load_values(Path(args.from_values), len(shape.vertices))
+        values = opts.vertex_values(Path(args.from_values), len(shape.vertices), "--from-values")
         method, warnings = "values file", []
     else:
         model = opts.learned_for(args.method, args.model, args.up)

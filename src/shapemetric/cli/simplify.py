@@ -150,30 +150,6 @@ def _saliency(shape, method, seed, model, progress):
     return result.values, list(result.details["warnings"])
 
 
-def _values_file(path: Path, n_vertices: int):
-    import numpy as np
-
-    from shapemetric.errors import InvalidInputError
-
-    if not path.is_file():
-        raise InvalidInputError(f"--saliency {path}: no such file")
-    try:
-        values = np.asarray(np.load(path, allow_pickle=False), dtype=np.float64)
-    except Exception:
-        raise InvalidInputError(f"--saliency {path}: not a .npy array of numbers") from None
-    if values.shape != (n_vertices,):
-        raise InvalidInputError(
-            f"--saliency {path}: {values.size} values but the mesh has {n_vertices} vertices"
-        )
-    if not np.all(np.isfinite(values)):
-        raise InvalidInputError(f"--saliency {path}: has NaN or inf values")
-    if values.min() < 0:
-        raise InvalidInputError(
-            f"--saliency {path}: values should be >= 0, the least is {values.min():g}"
-        )
-    return values
-
-
 def _simplify(shape, target, values, out: Path, colour_scale: str):
     """The simplified mesh, written to ``out``."""
     from shapemetric.saliency.simplify import simplify_shape
@@ -273,7 +249,12 @@ def run_one(args) -> int:
     shape = _mesh(source)
     target = _target(shape, args.faces)
     if method is None:
-        values, warnings = _values_file(Path(args.saliency), len(shape.vertices)), []
+        values, warnings = (
+            opts.vertex_values(
+                Path(args.saliency), len(shape.vertices), "--saliency", non_negative=True
+            ),
+            [],
+        )
     else:
         values, warnings = _saliency(shape, method, args.seed, model, common.progress(args))
     result = _simplify(shape, target, values, out, args.colour_scale)

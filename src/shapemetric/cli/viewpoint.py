@@ -273,26 +273,6 @@ def _write(picture, cameras, shape, values, best, document, settings) -> None:
         Path(temporary).write_text(json.dumps(document, indent=1) + "\n")
 
 
-def _values_file(path: Path, n_vertices: int):
-    import numpy as np
-
-    from shapemetric.errors import InvalidInputError
-
-    if not path.is_file():
-        raise InvalidInputError(f"--saliency {path}: no such file")
-    try:
-        values = np.asarray(np.load(path, allow_pickle=False), dtype=np.float64).ravel()
-    except Exception:
-        raise InvalidInputError(f"--saliency {path}: not a .npy array of numbers") from None
-    if values.size != n_vertices:
-        raise InvalidInputError(
-            f"--saliency {path}: {values.size} values but the mesh has {n_vertices} vertices"
-        )
-    if not np.all(np.isfinite(values)):
-        raise InvalidInputError(f"--saliency {path}: has NaN or inf values")
-    return values
-
-
 def run_one(args) -> int:
     from shapemetric.errors import InvalidInputError
 
@@ -311,7 +291,10 @@ def run_one(args) -> int:
         model = opts.learned_for(method, args.model, args.up if method == "learned" else None)
     shape = _mesh(source)
     if method is None:
-        values, warnings = _values_file(Path(args.saliency), len(shape.vertices)), []
+        values, warnings = (
+            opts.vertex_values(Path(args.saliency), len(shape.vertices), "--saliency"),
+            [],
+        )
     else:
         values, warnings = _saliency(shape, method, args.seed, model, common.progress(args))
     settings = {
