@@ -124,15 +124,7 @@ def render_saliency(
         plotter.camera.up = (0.0, 1.0, 0.0)
         plotter.reset_camera()
         plotter.camera.zoom(1.15)
-    picture = plotter.screenshot(return_img=True)
-    plotter.close()
-    bar = colour_bar(picture.shape[1], values, scale, colormap, label)
-    image = np.vstack([picture[..., :3], bar])
-    from PIL import Image
-
-    with atomic_path(path) as temporary:
-        Image.fromarray(image).save(temporary, format="PNG")
-    return image
+    return _with_colour_bar(plotter, path, values, scale, colormap, label)
 
 
 #: panels a row of ``render_views`` holds before it starts another
@@ -210,12 +202,18 @@ def render_views(
             if row * cols + col >= len(views):
                 plotter.subplot(row, col)
                 plotter.set_background("white")
+    return _with_colour_bar(plotter, path, values, scale, colormap, label)
+
+
+def _with_colour_bar(plotter, path, values, scale, colormap, label) -> np.ndarray:
+    """(H, W, 3) uint8: the plotter's picture (then closed) over its colour bar, written to
+    ``path`` as PNG."""
+    from PIL import Image
+
     picture = plotter.screenshot(return_img=True)
     plotter.close()
     bar = colour_bar(picture.shape[1], values, scale, colormap, label)
     image = np.vstack([picture[..., :3], bar])
-    from PIL import Image
-
     with atomic_path(path) as temporary:
         Image.fromarray(image).save(temporary, format="PNG")
     return image
