@@ -10,7 +10,7 @@ DEMO   ?= demo-output
 
 # the environment takes about 3.5 GB (torch 754 MB, VTK 566 MB, warp 401 MB for anny); pip's
 # cache is off so that the install needs no second copy of the wheels
-$(STAMP): pyproject.toml
+$(STAMP): pyproject.toml src/shapemetric/mesh/_field.c
 	@free=$$(df -Pk . | awk 'NR==2 {print $$4}'); [ "$$free" -ge 3500000 ] || \
 		echo "warning: $$((free / 1024)) MB free here; the environment needs about 3.5 GB"
 	$(PYTHON) -m venv $(VENV)

@@ -19,7 +19,7 @@ from scipy.spatial import cKDTree
 from shapemetric.errors import InvalidInputError
 from shapemetric.measures.roc import roc_auc
 from shapemetric.mesh.interpolate import gaussian_interpolate
-from shapemetric.mesh.neighbourhoods import mean_neighbour_count
+from shapemetric.mesh.neighbour_count import mean_neighbour_count
 
 #: the thesis' blur scales (Fig. 3.7), normalised units: 0, 0.02, ..., 0.2
 THESIS_SCALES = tuple(round(0.02 * i, 2) for i in range(11))

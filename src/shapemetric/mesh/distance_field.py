@@ -7,13 +7,20 @@ into the voxels within the band around it, keeping the smallest. This costs
 O(seeds x band^3) with seeds ~ area / voxel^2, independent of the triangle count; a full
 Euclidean distance transform or a KD-tree query per band voxel was 3-6 times slower on
 the 38k-vertex bunny at 256^3 (see docs/decisions/distance-field.md).
+
+The three loops are compiled ahead of time (``mesh/_field.c``, built on installation), so a
+command on a small mesh neither imports numba nor compiles anything on its first run; where
+the extension was not built, the same loops run as numba kernels (``mesh/_field_numba.py``),
+and the tests hold the two equal.
 """
 
 from __future__ import annotations
 
+import os
+import sys
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
-import numba
 import numpy as np
 
 from shapemetric.mesh.sampling import surface_lattice
@@ -64,100 +71,112 @@ class DistanceField:
         return _trilinear_around(self.values, grid_centres, grid_offsets)
 
 
-@numba.njit(parallel=True, fastmath=True, cache=True)
-def _trilinear_around(values, centres, offsets):
-    nx, ny, nz = values.shape
-    out = np.empty((centres.shape[0], offsets.shape[0]), dtype=np.float32)
-    for p in numba.prange(centres.shape[0]):
-        for q in range(offsets.shape[0]):
-            x = min(max(centres[p, 0] + offsets[q, 0], 0.0), nx - 1.001)
-            y = min(max(centres[p, 1] + offsets[q, 1], 0.0), ny - 1.001)
-            z = min(max(centres[p, 2] + offsets[q, 2], 0.0), nz - 1.001)
-            i, j, k = int(x), int(y), int(z)
-            fx, fy, fz = x - i, y - j, z - k
-            c00 = values[i, j, k] * (1 - fz) + values[i, j, k + 1] * fz
-            c01 = values[i, j + 1, k] * (1 - fz) + values[i, j + 1, k + 1] * fz
-            c10 = values[i + 1, j, k] * (1 - fz) + values[i + 1, j, k + 1] * fz
-            c11 = values[i + 1, j + 1, k] * (1 - fz) + values[i + 1, j + 1, k + 1] * fz
-            out[p, q] = (c00 * (1 - fy) + c01 * fy) * (1 - fx) + (c10 * (1 - fy) + c11 * fy) * fx
+#: centres sampled per thread task: large enough that a task outweighs handing it out
+SAMPLE_BLOCK = 256
+
+
+def _compiled():
+    """The compiled loops (``mesh/_field.c``), or None where the extension was not built."""
+    try:
+        from shapemetric.mesh import _field
+    except ImportError:
+        return None
+    return _field
+
+
+def _threads() -> int:
+    """Threads for sampling: numba's count where numba is in use (a batch worker sets it to
+    one), else ``NUMBA_NUM_THREADS`` or the cores this process may run on."""
+    if "numba" in sys.modules:
+        return int(sys.modules["numba"].get_num_threads())
+    if os.environ.get("NUMBA_NUM_THREADS", "").isdigit():
+        return max(1, int(os.environ["NUMBA_NUM_THREADS"]))
+    return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1
+
+
+def _trilinear_around(values, centres, offsets, compiled=True):
+    """(n, m) float32 field at centres[p] + offsets[q] (grid units, (n, 3) and (m, 3) float),
+    clamped to the grid. ``compiled=False`` runs the numba kernel (the reference)."""
+    kernels = _compiled() if compiled else None
+    values = np.ascontiguousarray(values, dtype=np.float32)
+    centres = np.ascontiguousarray(centres, dtype=np.float64)
+    offsets = np.ascontiguousarray(offsets, dtype=np.float64)
+    if kernels is None:
+        from shapemetric.mesh import _field_numba
+
+        return _field_numba.trilinear_around(values, centres, offsets)
+    out = np.empty((len(centres), len(offsets)), dtype=np.float32)
+
+    def run(start: int, stop: int) -> None:
+        kernels.trilinear_around(
+            values,
+            *values.shape,
+            centres[start:stop],
+            stop - start,
+            offsets,
+            len(offsets),
+            out[start:stop],
+        )
+
+    threads = min(_threads(), -(-len(centres) // SAMPLE_BLOCK))
+    if threads <= 1:
+        run(0, len(centres))
+    else:  # the loop releases the GIL: one slice of the centres per thread
+        bounds = np.linspace(0, len(centres), threads + 1).astype(int)
+        with ThreadPoolExecutor(threads) as pool:
+            list(pool.map(run, bounds[:-1], bounds[1:]))
     return out
 
 
-@numba.njit(cache=True)
-def _closest_point_per_voxel(points, origin, spacing, shape):
+def _closest_point_per_voxel(points, origin, spacing, shape, compiled=True):
     """Index of the point nearest each voxel centre among the points inside that voxel.
 
-    Returns (occupied voxel linear indices, chosen point index), both int64.
+    Returns (occupied voxel linear indices, ascending; chosen point index), both int64.
     """
-    nx, ny, nz = shape
-    best = np.full(nx * ny * nz, np.inf, dtype=np.float32)
-    who = np.full(nx * ny * nz, -1, dtype=np.int64)
-    count = 0
-    for p in range(points.shape[0]):
-        gx = (points[p, 0] - origin[0]) / spacing
-        gy = (points[p, 1] - origin[1]) / spacing
-        gz = (points[p, 2] - origin[2]) / spacing
-        i, j, k = int(np.floor(gx + 0.5)), int(np.floor(gy + 0.5)), int(np.floor(gz + 0.5))
-        d2 = (gx - i) ** 2 + (gy - j) ** 2 + (gz - k) ** 2
-        lin = (i * ny + j) * nz + k
-        if who[lin] < 0:
-            count += 1
-        if d2 < best[lin]:
-            best[lin] = d2
-            who[lin] = p
-    voxels = np.empty(count, dtype=np.int64)
-    chosen = np.empty(count, dtype=np.int64)
-    n = 0
-    for lin in range(who.size):
-        if who[lin] >= 0:
-            voxels[n] = lin
-            chosen[n] = who[lin]
-            n += 1
-    return voxels, chosen
+    kernels = _compiled() if compiled else None
+    points = np.ascontiguousarray(points, dtype=np.float64)
+    origin = np.ascontiguousarray(origin, dtype=np.float64)
+    if kernels is None:
+        from shapemetric.mesh import _field_numba
+
+        return _field_numba.closest_point_per_voxel(points, origin, float(spacing), shape)
+    size = int(np.prod(shape))
+    best = np.full(size, np.inf, dtype=np.float32)
+    who = np.full(size, -1, dtype=np.int64)
+    kernels.closest_point_per_voxel(points, len(points), origin, float(spacing), *shape, best, who)
+    voxels = np.flatnonzero(who >= 0)
+    return voxels, who[voxels]
 
 
-@numba.njit(cache=True)
-def _splat_gaussian(seeds, normals, disc_radius, origin, spacing, shape, reach, width):
-    """Gaussian of the distance from each voxel centre to the nearest surfel within reach.
+def _splat_gaussian(
+    seeds, normals, disc_radius, origin, spacing, shape, reach, width, compiled=True
+):
+    """(nx, ny, nz) float32 Gaussian of the distance from each voxel centre to the nearest
+    surfel within ``reach`` voxels (see ``mesh/_field_numba.py``)."""
+    kernels = _compiled() if compiled else None
+    seeds = np.ascontiguousarray(seeds, dtype=np.float64)
+    normals = np.ascontiguousarray(normals, dtype=np.float64)
+    origin = np.ascontiguousarray(origin, dtype=np.float64)
+    if kernels is None:
+        from shapemetric.mesh import _field_numba
 
-    A surfel is a disc of radius ``disc_radius`` centred at a seed, normal to its normal
-    (a zero normal makes it a point). Each seed visits only the voxels of the ball of
-    radius ``reach`` voxels around it. Distances are in voxel units internally.
-    """
-    nx, ny, nz = shape
-    reach2 = reach * reach
-    d2grid = np.full((nx, ny, nz), reach2, dtype=np.float32)
-    radius = int(np.ceil(reach)) + 1
-    rho = disc_radius / spacing
-    for s in range(seeds.shape[0]):
-        gx = (seeds[s, 0] - origin[0]) / spacing
-        gy = (seeds[s, 1] - origin[1]) / spacing
-        gz = (seeds[s, 2] - origin[2]) / spacing
-        mx, my, mz = normals[s, 0], normals[s, 1], normals[s, 2]
-        ci, cj = int(np.floor(gx + 0.5)), int(np.floor(gy + 0.5))
-        for i in range(max(ci - radius, 0), min(ci + radius + 1, nx)):
-            rx = i - gx
-            if rx * rx >= reach2:
-                continue
-            for j in range(max(cj - radius, 0), min(cj + radius + 1, ny)):
-                ry = j - gy
-                rest = reach2 - rx * rx - ry * ry
-                if rest <= 0.0:
-                    continue
-                half = np.sqrt(rest)
-                for k in range(max(int(np.ceil(gz - half)), 0), min(int(gz + half) + 1, nz)):
-                    rz = k - gz
-                    r2 = rx * rx + ry * ry + rz * rz
-                    along = rx * mx + ry * my + rz * mz
-                    across = np.sqrt(max(r2 - along * along, 0.0)) - rho
-                    d2 = along * along + (across * across if across > 0.0 else 0.0)
-                    if d2 < d2grid[i, j, k]:
-                        d2grid[i, j, k] = d2
-    scale = -0.5 * (spacing / width) ** 2
-    flat = d2grid.ravel()
-    for v in range(flat.size):
-        flat[v] = np.exp(scale * flat[v]) if flat[v] < reach2 else 0.0
-    return d2grid
+        return _field_numba.splat_gaussian(
+            seeds, normals, disc_radius, origin, spacing, shape, reach, width
+        )
+    grid = np.full(shape, reach * reach, dtype=np.float32)
+    kernels.splat_gaussian(
+        seeds,
+        normals,
+        len(seeds),
+        float(disc_radius),
+        origin,
+        float(spacing),
+        *shape,
+        float(reach),
+        float(width),
+        grid,
+    )
+    return grid
 
 
 def _exact_closest_points(vertices, faces, owners, centres):

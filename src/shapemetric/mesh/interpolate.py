@@ -6,7 +6,7 @@ import numpy as np
 from scipy import sparse
 from scipy.spatial import cKDTree
 
-from shapemetric.mesh.neighbourhoods import mean_neighbour_count
+from shapemetric.mesh.neighbour_count import mean_neighbour_count
 
 #: kernel evaluations per block of targets (bounds the memory to about 100 MB)
 PAIRS_PER_BLOCK = 4_000_000

@@ -17,19 +17,6 @@ from scipy.spatial import cKDTree
 #: Gaussians are cut off at this many standard deviations unless told otherwise
 CUTOFF = 2.0
 
-#: points probed to estimate neighbour counts
-PROBES = 256
-
-
-def probe_points(points: np.ndarray, count: int = PROBES) -> np.ndarray:
-    """(min(count, n), 3) points spread evenly through the array order, deterministic."""
-    return points[np.linspace(0, len(points) - 1, min(len(points), count)).astype(int)]
-
-
-def mean_neighbour_count(tree: cKDTree, points: np.ndarray, radius: float) -> float:
-    """Mean number of the tree's points within ``radius`` of (up to 256 of) ``points``."""
-    return float(tree.query_ball_point(probe_points(points), radius, return_length=True).mean())
-
 
 @numba.njit(cache=True)
 def _accumulate(pairs, points, values, radius2, inverse2var, numerator, denominator):

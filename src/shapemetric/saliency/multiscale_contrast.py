@@ -43,7 +43,8 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from shapemetric.mesh.curvature import mean_curvature_magnitude
-from shapemetric.mesh.neighbourhoods import Neighbourhoods, mean_neighbour_count, probe_points
+from shapemetric.mesh.neighbour_count import mean_neighbour_count, probe_points
+from shapemetric.mesh.neighbourhoods import Neighbourhoods
 from shapemetric.mesh.validate import Shape
 from shapemetric.saliency.surface_part import surface_part, vertex_map
 

@@ -1,0 +1,96 @@
+"""The distance field's compiled loops (mesh/_field.c) against their numba reference."""
+
+import shutil
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from shapemetric.mesh import distance_field as df
+from tests.shapes import make_bumpy_sphere
+
+compiled_only = pytest.mark.skipif(
+    df._compiled() is None, reason="the compiled loops were not built here"
+)
+
+
+def _surface():
+    vertices, faces, _ = make_bumpy_sphere(3)
+    return np.asarray(vertices, dtype=np.float64) * 0.8, np.asarray(faces)
+
+
+@compiled_only
+def test_the_compiled_field_equals_the_numba_field_bit_for_bit(monkeypatch):
+    vertices, faces = _surface()
+    for cloud in (False, True):
+        compiled = df.gaussian_distance_field(vertices, None if cloud else faces, 96, 0.1)
+        for name in ("_closest_point_per_voxel", "_splat_gaussian"):
+            original = getattr(df, name)
+            monkeypatch.setattr(df, name, lambda *a, _f=original: _f(*a, compiled=False))
+        reference = df.gaussian_distance_field(vertices, None if cloud else faces, 96, 0.1)
+        monkeypatch.undo()
+        np.testing.assert_array_equal(compiled.values, reference.values)
+        assert compiled.values.max() == pytest.approx(1.0, abs=0.05)  # the surface is in it
+
+
+@compiled_only
+def test_compiled_sampling_equals_numba_sampling_inside_and_outside_the_grid():
+    rng = np.random.default_rng(1)
+    values = rng.random((20, 17, 13)).astype(np.float32)
+    centres = rng.uniform(-3, 23, size=(700, 3))  # some beyond every face of the grid
+    offsets = rng.normal(scale=2.0, size=(37, 3))
+    compiled = df._trilinear_around(values, centres, offsets)
+    reference = df._trilinear_around(values, centres, offsets, compiled=False)
+    np.testing.assert_allclose(compiled, reference, rtol=1e-6, atol=1e-7)
+
+
+@compiled_only
+def test_sampling_at_voxel_centres_returns_the_voxels_and_midpoints_average():
+    values = np.arange(4 * 5 * 6, dtype=np.float32).reshape(4, 5, 6)
+    centres = np.array([[1.0, 2.0, 3.0], [1.5, 2.0, 3.0], [2.0, 3.0, 4.5]])
+    got = df._trilinear_around(values, centres, np.zeros((1, 3)))[:, 0]
+    expected = [values[1, 2, 3], (values[1, 2, 3] + values[2, 2, 3]) / 2, values[2, 3, 4:6].mean()]
+    np.testing.assert_allclose(got, expected, rtol=1e-6)
+
+
+@compiled_only
+def test_one_thread_and_several_sample_alike(monkeypatch):
+    rng = np.random.default_rng(2)
+    values = rng.random((16, 16, 16)).astype(np.float32)
+    centres = rng.uniform(0, 15, size=(3000, 3))
+    offsets = rng.normal(size=(9, 3))
+    monkeypatch.setattr(df, "_threads", lambda: 1)
+    one = df._trilinear_around(values, centres, offsets)
+    monkeypatch.setattr(df, "_threads", lambda: 3)
+    np.testing.assert_array_equal(df._trilinear_around(values, centres, offsets), one)
+
+
+@compiled_only
+def test_a_wrongly_sized_buffer_is_refused_not_overrun():
+    kernels = df._compiled()
+    values = np.zeros((4, 4, 4), dtype=np.float32)
+    out = np.empty((2, 1), dtype=np.float32)
+    with pytest.raises(ValueError, match="centres"):
+        kernels.trilinear_around(values, 4, 4, 4, np.zeros((1, 3)), 2, np.zeros((1, 3)), 1, out)
+
+
+@compiled_only
+def test_saliency_of_a_small_mesh_does_not_import_numba(tmp_path):
+    code = (
+        "import sys\n"
+        "from shapemetric.cli import main\n"
+        "from shapemetric.data import BUNNY\n"
+        f"try: main(['saliency', str(BUNNY), '-o', {str(tmp_path / 's.ply')!r}, '--quiet'])\n"
+        "except SystemExit as exit: assert not exit.code, exit.code\n"
+        "print('numba' in sys.modules)\n"
+    )
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.strip() == "False"
+
+
+@pytest.mark.skipif(shutil.which("cc") is None, reason="no C compiler here")
+def test_the_loops_are_compiled_where_a_compiler_is():
+    """Where the installation could compile them it did (else a command pays numba's start)."""
+    assert df._compiled() is not None
