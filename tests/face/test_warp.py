@@ -348,3 +348,80 @@ def test_a_smooth_warp_keeps_the_detail_of_a_fine_texture():
     assert np.abs(area - 1).max() < 0.02
     kept = _detail(np.ascontiguousarray(out[inner])) / _detail(np.ascontiguousarray(image[inner]))
     assert kept > 0.95
+
+
+# -- detail kept: the same content before and after ------------------------------------------
+
+
+def _shifted(dx, window):
+    """A whole-pixel move of ``window`` (x0, y0, x1, y1) by ``dx`` columns, as a WarpMap."""
+    from shapemetric.face.warp import WarpMap
+
+    x0, y0, x1, y1 = window
+    xs, ys = _grid(y1 - y0, x1 - x0)
+    return WarpMap(x0, y0, xs + np.float32(x0 - dx), ys + np.float32(y0))
+
+
+def test_detail_kept_follows_an_edge_the_warp_moves_out_of_the_box():
+    """The failure case of a fixed box: a face's strong edge (skin against a bright sky) just
+    inside the box, pushed out of it by a bit-exact whole-pixel move. The fixed box reads a
+    loss of detail; the content, followed, keeps all of it."""
+    from shapemetric.face.warp import apply_map, detail_kept
+
+    rng = np.random.default_rng(4)
+    image = np.clip(cv2.GaussianBlur(rng.normal(120, 12, (200, 260, 3)), (0, 0), 0.7), 0, 255)
+    image[:, 190:] = 250  # the sky, beyond the face's edge at x = 190
+    image = image.astype(np.uint8)
+    box = np.array([40.0, 40.0, 200.0, 160.0])  # the edge 10 px inside its right side
+    warp = _shifted(12, (20, 20, 240, 180))
+    after = apply_map(image, warp)
+    assert np.array_equal(after[40:160, 52:212], image[40:160, 40:200])  # a bit-exact copy
+    fixed = _detail(np.ascontiguousarray(after[40:160, 40:200])) / _detail(
+        np.ascontiguousarray(image[40:160, 40:200])
+    )
+    assert fixed < 0.8  # the fixed box: the edge left it
+    assert detail_kept(image, after, warp, box) == pytest.approx(1.0, abs=1e-12)
+
+
+def test_detail_kept_is_one_for_an_identity_warp_and_for_a_smooth_sub_pixel_move():
+    from shapemetric.face.warp import apply_map, detail_kept, warp_map
+
+    image = _band_limited(240)
+    box = np.array([60.0, 60.0, 180.0, 180.0])
+    still = _shifted(0, (20, 20, 220, 220))
+    assert detail_kept(image, apply_map(image, still), still, box) == 1.0
+    points = _ring(120, 120, 50)
+    support = np.array([[10.0, 10.0, 230.0, 230.0]])
+    warp = warp_map(image.shape[:2], points, points + [0.4, 0.7], "rigid", 8, support)
+    kept = detail_kept(image, apply_map(image, warp), warp, box)
+    assert 0.95 <= kept <= 1.05  # sub-pixel resampling keeps the detail, and adds none
+
+
+def test_detail_kept_counts_an_enlarged_region_as_softer():
+    """Enlarging a texture by s spreads its detail: the Laplacian's variance falls by about
+    s^4 (0.41 for s = 1.25); following the content must not hide that."""
+    from shapemetric.face.warp import WarpMap, apply_map, detail_kept
+
+    image = _band_limited(240, fmax=0.2)
+    xs, ys = _grid(240, 240)
+    s = np.float32(1.25)
+    warp = WarpMap(0, 0, 120 + (xs - 120) / s, 120 + (ys - 120) / s)
+    box = np.array([90.0, 90.0, 150.0, 150.0])
+    kept = detail_kept(image, apply_map(image, warp), warp, box)
+    assert kept == pytest.approx(1.25**-4, rel=0.2)
+
+
+def test_detail_kept_rejects_bad_input():
+    from shapemetric.face.warp import detail_kept
+
+    image = _band_limited(40)
+    warp = _shifted(0, (0, 0, 40, 40))
+    with pytest.raises(InvalidInputError, match="differ in shape"):
+        detail_kept(image, image[:30], warp, np.array([0.0, 0.0, 20.0, 20.0]))
+    with pytest.raises(InvalidInputError, match="4 finite numbers"):
+        detail_kept(image, image, warp, np.array([0.0, np.nan, 20.0, 20.0]))
+    with pytest.raises(InvalidInputError, match="holds no pixel"):
+        detail_kept(image, image, warp, np.array([50.0, 0.0, 60.0, 20.0]))
+    flat = np.full((40, 40, 3), 90, np.uint8)
+    with pytest.raises(InvalidInputError, match="no detail"):
+        detail_kept(flat, flat, warp, np.array([0.0, 0.0, 20.0, 20.0]))

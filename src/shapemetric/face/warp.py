@@ -484,6 +484,84 @@ class WarpMap:
         yx, yy = np.gradient(my, step)[::-1]
         return (xx * yy - xy * yx).astype(np.float32)
 
+    def sources_inside(self, shape: tuple[int, int], box: np.ndarray) -> np.ndarray:
+        """Which output pixels of an (H, W) image show input content from inside ``box``.
+
+        A pixel does when its source, rounded to the nearest input pixel, lies in the box's
+        pixels (``box`` (x0, y0, x1, y1) rounded, clipped to the image; x1, y1 exclusive).
+        Outside the window every pixel is its own source.
+
+        Returns
+        -------
+        (H, W) bool: the box as the warp moved it.
+        """
+        h, w = int(shape[0]), int(shape[1])
+        x0, y0, x1, y1 = _box_pixels(box, (h, w))
+        out = np.zeros((h, w), dtype=bool)
+        out[y0:y1, x0:x1] = True
+        sx, sy = np.rint(self.map_x), np.rint(self.map_y)
+        out[self.window] = (sx >= x0) & (sx < x1) & (sy >= y0) & (sy < y1)
+        return out
+
+
+def _box_pixels(box: np.ndarray, shape: tuple[int, int]) -> tuple[int, int, int, int]:
+    """A box's pixels (x0, y0, x1, y1), rounded and clipped to an (H, W) image."""
+    h, w = int(shape[0]), int(shape[1])
+    x0, y0, x1, y1 = (int(round(float(v))) for v in np.asarray(box, dtype=np.float64))
+    return max(x0, 0), max(y0, 0), min(x1, w), min(y1, h)
+
+
+def _laplacian(cv2, pixels: np.ndarray) -> np.ndarray:
+    grey = cv2.cvtColor(np.ascontiguousarray(pixels), cv2.COLOR_RGB2GRAY)
+    return cv2.Laplacian(grey, cv2.CV_64F)
+
+
+def detail_kept(before: np.ndarray, after: np.ndarray, warp: WarpMap, box: np.ndarray) -> float:
+    """Fine detail of a box's content kept by a warp: the variance of the Laplacian of the grey
+    image over the box in ``before``, and over the same content in ``after``.
+
+    The content is followed (`WarpMap.sources_inside`): an edge or a patch of texture the
+    warp moves across the box's edge is neither lost nor gained, and a copy moved by whole
+    pixels keeps 1 exactly. A region the warp enlarges spreads its detail over more pixels
+    and counts as softer (a linear stretch by s divides the Laplacian's variance by about
+    s^4), as it looks at 1:1. The Laplacian is OpenCV's 3 x 3 over the whole image.
+
+    Parameters
+    ----------
+    before, after : (H, W, 3) uint8
+        The image and the image warped by ``warp``.
+    warp : WarpMap
+    box : (4,) float
+        (x0, y0, x1, y1) in pixels of ``before``, e.g. a face's detection box.
+
+    Returns
+    -------
+    float, dimensionless: 1 for all kept, below 1 for softer.
+
+    Raises
+    ------
+    InvalidInputError
+        Images of different shapes, or a box that holds no pixel of the image or no detail
+        (a flat region: nothing to keep).
+    """
+    cv2 = _cv2()
+    first, second = validate_pixels(before), validate_pixels(after)
+    if first.shape != second.shape:
+        raise InvalidInputError(
+            f"before and after differ in shape: {first.shape} and {second.shape}"
+        )
+    b = np.asarray(box, dtype=np.float64)
+    if b.shape != (4,) or not np.all(np.isfinite(b)):
+        raise InvalidInputError(f"box should be 4 finite numbers (x0, y0, x1, y1), got {b!r}")
+    x0, y0, x1, y1 = _box_pixels(b, first.shape[:2])
+    if x1 <= x0 or y1 <= y0:
+        raise InvalidInputError(f"box ({x0}, {y0}, {x1}, {y1}) holds no pixel of the image")
+    source = float(_laplacian(cv2, first)[y0:y1, x0:x1].var())
+    if source == 0.0:
+        raise InvalidInputError(f"box ({x0}, {y0}, {x1}, {y1}) holds no detail (a flat region)")
+    moved = _laplacian(cv2, second)[warp.sources_inside(first.shape[:2], box)]
+    return float(moved.var()) / source if moved.size else 0.0
+
 
 def _window(shape: tuple[int, int], boxes: np.ndarray | None) -> tuple[int, int, int, int]:
     """(x0, y0, x1, y1): the image, or the pixels the support boxes cover, clipped to it."""
