@@ -1,10 +1,58 @@
 """Progress of long work: a bar on a terminal, a plain line about every 10 s elsewhere (a log
-file, a CI job), nothing when disabled."""
+file, a CI job), nothing when disabled; and, inside ``reporting(listener)``, every bar's
+progress as a fraction to a listener (the app's status of a running job)."""
 
 from __future__ import annotations
 
+import contextvars
 import sys
 import time
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
+
+#: the listener of the bars opened in this context: listener(stage, fraction in [0, 1])
+_listener: contextvars.ContextVar[Callable[[str, float], None] | None] = contextvars.ContextVar(
+    "progress_listener", default=None
+)
+
+
+@contextmanager
+def reporting(listener: Callable[[str, float], None]) -> Iterator[None]:
+    """Every progress bar opened inside (shown or not) also calls ``listener(stage,
+    fraction)`` after each update: its description and its count over its total."""
+    token = _listener.set(listener)
+    try:
+        yield
+    finally:
+        _listener.reset(token)
+
+
+class _Reported:
+    """A bar that also tells the context's listener its fraction done."""
+
+    def __init__(self, bar, total, desc: str, listener: Callable[[str, float], None]):
+        self._bar, self._total, self._desc, self._listener = bar, total, desc, listener
+        self._n = 0.0
+        listener(desc, 0.0)
+
+    def update(self, n=1) -> None:
+        self._bar.update(n)
+        self._n += n
+        if self._total:
+            self._listener(self._desc, min(1.0, self._n / self._total))
+
+    def __getattr__(self, name):
+        return getattr(self._bar, name)
+
+    def close(self) -> None:
+        self._bar.close()
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
 
 #: seconds between plain progress lines when stderr is not a terminal
 LINE_INTERVAL = 10.0
@@ -56,7 +104,14 @@ class _Lines:
 
 def progress_bar(total, desc: str, enabled: bool, unit: str = "pt", interval=LINE_INTERVAL):
     """A tqdm bar on stderr when ``enabled`` and stderr is a terminal; a plain progress line
-    about every ``interval`` seconds when ``enabled`` and it is not; silent otherwise."""
+    about every ``interval`` seconds when ``enabled`` and it is not; silent otherwise. Inside
+    ``reporting`` the bar also tells its listener."""
+    bar = _bar(total, desc, enabled, unit, interval)
+    listener = _listener.get()
+    return bar if listener is None else _Reported(bar, total, desc, listener)
+
+
+def _bar(total, desc: str, enabled: bool, unit: str, interval):
     if enabled and not sys.stderr.isatty():
         return _Lines(total, desc, unit, interval)
     from tqdm import tqdm

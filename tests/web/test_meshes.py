@@ -231,3 +231,33 @@ def test_full_store_is_503(clock):
         assert full.headers["retry-after"] == "601"
         clock.now += 601
         assert upload(client).status_code == 202
+
+
+def test_a_running_map_reports_its_stage_and_share_done(client, monkeypatch):
+    """While the method counts its work, the status says which stage and how far (0-1)."""
+    import threading
+
+    import shapemetric.saliency.methods as methods
+    from shapemetric.progress import progress_bar
+
+    halfway, release = threading.Event(), threading.Event()
+    real = methods.saliency_map
+
+    def counting(shape, method, **kwargs):
+        with progress_bar(10, "descriptors", False) as bar:
+            bar.update(4)
+            halfway.set()
+            assert release.wait(30)
+            bar.update(6)
+        return real(shape, method, **kwargs)
+
+    monkeypatch.setattr(methods, "saliency_map", counting)
+    created = upload(client)
+    job_id = created.json()["id"]
+    assert halfway.wait(30)
+    running = client.get(f"/api/meshes/{job_id}").json()
+    assert running["status"] == "running"
+    assert running["progress"] == {"stage": "descriptors", "fraction": 0.4}
+    release.set()
+    done = wait_done(client, job_id)
+    assert done["status"] == "done" and "progress" not in done

@@ -17,7 +17,9 @@ Routes (registered by `shapemetric.web.app.create_app`)
     file name), 503 with a ``Retry-After`` when `MAX_JOBS` maps are kept already.
 ``GET /api/meshes/{id}``
     ``{"id", "status", "method", "name", "vertices", "faces", "seconds"}``: ``status`` is
-    ``queued`` (waiting for a worker), ``running``, ``done`` (with ``details``, the command
+    ``queued`` (waiting for a worker), ``running`` (with ``progress``, ``{"stage",
+    "fraction"}``, once the method's first stage that counts its work has begun: the
+    descriptors of ``ours``, the draws of ``learned``), ``done`` (with ``details``, the command
     line's JSON summary of the map) or ``error`` (with ``error``, one line); ``seconds`` the
     time since the upload.
 ``GET /api/meshes/{id}/viewer``
@@ -107,6 +109,12 @@ class MeshJob:
     details: dict = field(default_factory=dict)
     values: np.ndarray | None = None  # float32, one per input vertex
     ply: bytes | None = None
+    stage: str | None = None  # the running stage that counts its work, and its share done
+    fraction: float = 0.0
+
+    def report(self, stage: str, fraction: float) -> None:
+        """A progress listener (``shapemetric.progress.reporting``)."""
+        self.stage, self.fraction = stage, fraction
 
     def summary(self, job_id: str, now: float) -> dict:
         body = {
@@ -118,6 +126,8 @@ class MeshJob:
             "faces": len(self.shape.faces),
             "seconds": round(now - self.created, 2),
         }
+        if self.status == "running" and self.stage is not None:
+            body["progress"] = {"stage": self.stage, "fraction": round(self.fraction, 3)}
         if self.status == "done":
             body["details"] = self.details
         if self.error is not None:
@@ -248,12 +258,14 @@ class _LearnedModel:
 
 def compute(job: MeshJob, learned: _LearnedModel) -> None:
     """Compute a job's map and outputs (in a worker thread); its status says how it went."""
+    from shapemetric.progress import reporting
     from shapemetric.saliency.methods import saliency_map
 
     job.status = "running"
     try:
         model = learned() if job.method == "learned" else None
-        result = saliency_map(job.shape, job.method, model=model)
+        with reporting(job.report):
+            result = saliency_map(job.shape, job.method, model=model)
         job.ply = coloured_ply(job.shape, result.values)
         job.values = np.asarray(result.values, dtype=np.float32)
         job.details = {"method": job.method, **result.details}

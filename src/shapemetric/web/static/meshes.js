@@ -118,7 +118,8 @@ async function poll(id) {
       say(job.error, true);
       return;
     }
-    say(`${what}: ${job.status} (${job.seconds.toFixed(0)} s)…`);
+    const done = job.progress ? `, ${job.progress.stage} ${Math.round(100 * job.progress.fraction)} %` : "";
+    say(`${what}: ${job.status}${done} (${job.seconds.toFixed(0)} s)…`);
     await new Promise((resolve) => setTimeout(resolve, POLL_MS));
   }
 }
