@@ -9,15 +9,27 @@ process, start-up, imports and loading included), ``--repeats`` times, one after
 the page gives the median. Beside each, in the same run, its floor: the cost of merely reading
 the same input from Python (start Python, import numpy and trimesh, load the mesh; for the
 photo, numpy and Pillow, decode it; for the human and learned jobs also ``import torch``). The
-ratio of the two is what a user waits for beyond reading the input. (Where the time goes
-inside a command, and the first run after a fresh install, are not measured here yet.)
+ratio of the two is what a user waits for beyond reading the input.
+
+Where the time goes: each command once more under ``_bench/breakdown.py``, which clocks its
+imports, its loading of inputs and models, numba's compilation and the rest (work), each
+exclusive of the others; start-up is that run's wall time less the time inside the command.
+
+The first run after a fresh install: the project's wheel is built (``pip wheel``) and
+installed into a new virtual environment whose dependencies are those of the development
+environment (a path file, so that nothing is downloaded), then each command
+runs there once (an empty numba cache, bytecode compiled by pip as on any install; caches
+outside the environment, such as warp's kernels for the human job, stay as they are) and then
+``--repeats`` times more; the page gives the first run over the median of the others.
 """
 
 from __future__ import annotations
 
+import json
 import statistics
 import subprocess
 import sys
+import sysconfig
 import tempfile
 import time
 from pathlib import Path
@@ -80,13 +92,63 @@ def _bent_copy(path: Path) -> None:
     trimesh.Trimesh(bent[order], inverse[np.asarray(mesh.faces)], process=False).export(path)
 
 
-def _seconds(argv: list[str]) -> float:
+def _seconds(argv: list[str], env: dict | None = None) -> float:
     start = time.perf_counter()
-    done = subprocess.run(argv, capture_output=True, text=True)
+    done = subprocess.run(argv, capture_output=True, text=True, env=env)
     seconds = time.perf_counter() - start
     if done.returncode != 0:
         raise SystemExit(f"{' '.join(argv)} failed: {done.stderr.strip().splitlines()[-1:]}")
     return seconds
+
+
+def _breakdown(arguments: list[str], folder: Path) -> dict:
+    """Seconds of start-up, imports, loading, compilation and work of one run."""
+    out = folder / "breakdown.json"
+    script = Path(__file__).resolve().parent / "_bench" / "breakdown.py"
+    wall = _seconds([sys.executable, str(script), str(out), *arguments, "--quiet"])
+    record = json.loads(out.read_text())
+    record["start-up"] = round(wall - record["total"], 4)
+    record["wall"] = round(wall, 4)
+    return record
+
+
+def _fresh_install(folder: Path) -> Path:
+    """The python of a new virtual environment holding the project's wheel, its
+    dependencies taken from this environment (a path file; nothing is downloaded)."""
+    wheels = folder / "wheels"
+    subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "pip",
+            "wheel",
+            "--quiet",
+            "--no-deps",
+            "--no-build-isolation",
+            "-w",
+            str(wheels),
+            str(REPO),
+        ],
+        check=True,
+        capture_output=True,
+    )
+    venv = folder / "fresh"
+    subprocess.run([sys.executable, "-m", "venv", str(venv)], check=True)
+    python = venv / "bin" / "python"
+    site = subprocess.run(
+        [str(python), "-c", "import sysconfig; print(sysconfig.get_paths()['purelib'])"],
+        check=True,
+        capture_output=True,
+        text=True,
+    ).stdout.strip()
+    Path(site, "_development_dependencies.pth").write_text(sysconfig.get_paths()["purelib"] + "\n")
+    wheel = next(wheels.glob("shapemetric-*.whl"))
+    subprocess.run(
+        [str(python), "-m", "pip", "install", "--quiet", "--no-deps", "--no-index", str(wheel)],
+        check=True,
+        capture_output=True,
+    )
+    return python
 
 
 def markdown(report: dict) -> str:
@@ -105,6 +167,38 @@ def markdown(report: dict) -> str:
             f"| {row['command']} | {row['seconds']:.2f} | {row['floor']} | "
             f"{report['floors'][row['floor']]:.2f} | {row['ratio']:.1f} |"
         )
+    parts = ["start-up", "imports", "loading", "compilation", "work"]
+    lines += [
+        "",
+        "**Where the time goes**, seconds of one more run of each (module notes): start-up is "
+        "the interpreter before the command, imports the modules it imports (trimesh, scipy "
+        "and numpy included), loading its inputs and models, compilation numba's.",
+        "",
+        "| command | " + " | ".join(parts) + " | wall |",
+        "|---|" + "---:|" * (len(parts) + 1),
+    ]
+    for row in report["rows"]:
+        b = row["breakdown"]
+        lines.append(
+            f"| {row['command']} | "
+            + " | ".join(f"{b[p]:.2f}" for p in parts)
+            + f" | {b['wall']:.2f} |"
+        )
+    lines += [
+        "",
+        "**The first run after a fresh install** (a new virtual environment holding the "
+        "project's wheel: nothing compiled yet but the bytecode pip compiles), against the "
+        f"median of {report['repeats']} runs after it:",
+        "",
+        "| command | first run s | later runs s | ratio |",
+        "|---|---:|---:|---:|",
+    ]
+    for row in report["rows"]:
+        if row.get("fresh_install"):
+            f = row["fresh_install"]
+            lines.append(
+                f"| {row['command']} | {f['first']:.2f} | {f['warm']:.2f} | {f['ratio']:.2f} |"
+            )
     lines += [
         "",
         f"Load average {report['load_start']} at the start, {report['load_end']} at the end.",
@@ -134,6 +228,14 @@ def main(argv=None) -> int:
                 floors[name].append(_seconds([sys.executable, "-c", code]))
             for name, arguments, _ in commands:
                 times[name].append(_seconds([*shapemetric, *arguments, "--quiet"]))
+        breakdowns = {name: _breakdown(arguments, folder) for name, arguments, _ in commands}
+        python = _fresh_install(folder)
+        fresh = {}
+        for name, arguments, _ in commands:
+            run = [str(python), "-m", "shapemetric", *arguments, "--quiet"]
+            first = _seconds(run)
+            warm = statistics.median(_seconds(run) for _ in range(args.repeats))
+            fresh[name] = {"first": first, "warm": warm, "ratio": first / warm}
     floor = {name: statistics.median(values) for name, values in floors.items()}
     rows = []
     for name, _, kind in commands:
@@ -145,6 +247,8 @@ def main(argv=None) -> int:
                 "all": times[name],
                 "floor": kind,
                 "ratio": seconds / floor[kind],
+                "breakdown": breakdowns[name],
+                "fresh_install": fresh.get(name),
             }
         )
     report = {
