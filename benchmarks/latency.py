@@ -178,7 +178,9 @@ def markdown(report: dict) -> str:
         "|---|" + "---:|" * (len(parts) + 1),
     ]
     for row in report["rows"]:
-        b = row["breakdown"]
+        b = row.get("breakdown")
+        if b is None:  # a page from before the breakdown was measured
+            continue
         lines.append(
             f"| {row['command']} | "
             + " | ".join(f"{b[p]:.2f}" for p in parts)
