@@ -26,8 +26,14 @@ copied) is beautified with the defaults (the bundled prior, every part at weight
   output (1: all the way, 0: not at all).
 - **move made**: the fraction of the intended move the safe warp made.
 - **detail**: fine detail kept (skin texture, eyelashes, stubble): the variance of the
-  Laplacian of the grey image inside the largest face's box, output over input (1: all kept;
-  a resampling blur lowers it). Its contact sheet shows the crops at 1:1, as an editor would.
+  Laplacian of the grey image over the largest face's box in the input, and over the same
+  content in the output (`shapemetric.face.warp.detail_kept`: the output pixels whose source
+  lies in the box), output over input (1: all kept; a resampling blur lowers it, and so does
+  a region the warp enlarges). Its contact sheet shows 1:1 crops where the most detail was
+  lost, the input's at the same content, as an editor would look.
+- **detail_fixed_box**: the same over the box's own pixels in both (the measure until now):
+  it also counts content the warp moves across the box's edge, so a bit-exact copy moved by
+  whole pixels can read well below or above 1.
 
 Contact sheets of the 12 worst photos by each measure (before and after crops) go to
 ``benchmarks/out/face-quality/`` (not committed: the photos are research-only data).
@@ -57,7 +63,8 @@ MEASURES = {
     "redetection": ("re-detected vs intended landmarks, NME", "max"),
     "reached": ("way to the target metric reached, 0-1", "min"),
     "move_made": ("fraction of the intended move made", "min"),
-    "detail": ("Laplacian variance in the face box, output over input", "min"),
+    "detail": ("Laplacian variance of the face box's content, output over input", "min"),
+    "detail_fixed_box": ("the same over the box's own pixels (content moving across it)", "min"),
 }
 """name -> (what it is, which end is worst)."""
 
@@ -155,16 +162,32 @@ def _crop(pixels, box, side=240):
     return cv2.resize(pixels[a[1] : b[1], a[0] : b[0]], (side, side))
 
 
-def _native_crop(pixels, box, side=240):
-    """A ``side`` x ``side`` crop at the box's centre, at 1:1 (no resampling)."""
-    x0, y0, x1, y1 = box
+def _native_crop(pixels, centre, side=240):
+    """A ``side`` x ``side`` crop about ``centre`` (x, y), at 1:1 (no resampling)."""
     h, w = pixels.shape[:2]
-    cx = int(np.clip(round((x0 + x1) / 2) - side // 2, 0, max(w - side, 0)))
-    cy = int(np.clip(round((y0 + y1) / 2) - side // 2, 0, max(h - side, 0)))
+    cx = int(np.clip(round(centre[0]) - side // 2, 0, max(w - side, 0)))
+    cy = int(np.clip(round(centre[1]) - side // 2, 0, max(h - side, 0)))
     crop = np.zeros((side, side, 3), dtype=np.uint8)
     part = pixels[cy : cy + side, cx : cx + side]
     crop[: part.shape[0], : part.shape[1]] = part
     return crop
+
+
+def _most_lost(before, after, warp, box, side=61) -> tuple[np.ndarray, np.ndarray]:
+    """Where the box's content lost the most detail: the output pixel (x, y) whose
+    neighbourhood (``side`` pixels) has the largest drop of squared Laplacian below its
+    source's, and that source in the input."""
+    import cv2
+
+    def energy(pixels):
+        grey = cv2.cvtColor(np.ascontiguousarray(pixels), cv2.COLOR_RGB2GRAY)
+        return cv2.blur(cv2.Laplacian(grey, cv2.CV_32F) ** 2, (side, side))
+
+    mx, my = warp.full(before.shape[:2])
+    source = cv2.remap(energy(before), mx, my, cv2.INTER_LINEAR)
+    loss = np.where(warp.sources_inside(before.shape[:2], box), source - energy(after), -np.inf)
+    y, x = np.unravel_index(int(np.argmax(loss)), loss.shape)
+    return np.array([x, y], dtype=float), np.array([mx[y, x], my[y, x]], dtype=float)
 
 
 def _detail(pixels, box) -> float:
@@ -183,7 +206,7 @@ def _contact_sheet(rows, measure, worst, out: Path) -> None:
 
     ranked = sorted(rows, key=lambda r: r[measure], reverse=worst == "max")[:12]
     tiles = []
-    native = measure == "detail"  # fine detail is judged at 1:1
+    native = measure.startswith("detail")  # fine detail is judged at 1:1
     for r in ranked:
         before, after = (
             (r["_before_1to1"], r["_after_1to1"]) if native else (r["_before"], r["_after"])
@@ -205,6 +228,7 @@ def _measure(path, prior, models, detector) -> dict | None:
     from shapemetric.face.metric import projection_metric
     from shapemetric.face.render import face_warp
     from shapemetric.face.session import FaceSession
+    from shapemetric.face.warp import detail_kept
 
     photo = read_image(path)
     try:
@@ -214,11 +238,13 @@ def _measure(path, prior, models, detector) -> dict | None:
     out = session.render()
     faces = session.faces
     shape = photo.pixels.shape[:2]
-    warp = face_warp(
+    moving = [i for i, f in enumerate(faces) if np.any(f.landmarks != f.landmarks_after)]
+    warp = face_warp(  # the map the photo was warped with (the moving faces' support)
         shape,
         [f.box for f in faces],
         [f.landmarks for f in faces],
         [f.landmarks_after for f in faces],
+        moving=moving or None,  # none moving: an identity map either way
     )
     mx, my = warp.full(shape)
     gy_x, gx_x = np.gradient(mx)
@@ -241,6 +267,7 @@ def _measure(path, prior, models, detector) -> dict | None:
     start = np.linalg.norm(projection_metric(p) - m_star)
     reached = 1.0 - np.linalg.norm(projection_metric(redetected) - m_star) / max(start, 1e-12)
     rough_before, rough_after = _roughness(jaw_before), _roughness(jaw_after)
+    lost_at, lost_from = _most_lost(photo.pixels, out, warp, face.box)
     return {
         "photo": path.name,
         "faces": len(faces),
@@ -258,10 +285,11 @@ def _measure(path, prior, models, detector) -> dict | None:
         "redetection": float(np.linalg.norm(redetected - after, axis=1).mean() / iod),
         "reached": float(reached),
         "move_made": float(face.fraction),
-        "detail": _detail(out, face.box) / max(_detail(photo.pixels, face.box), 1e-12),
+        "detail": detail_kept(photo.pixels, out, warp, face.box),
+        "detail_fixed_box": _detail(out, face.box) / max(_detail(photo.pixels, face.box), 1e-12),
         "_before": _crop(photo.pixels, face.box),
-        "_before_1to1": _native_crop(photo.pixels, face.box),
-        "_after_1to1": _native_crop(out, face.box),
+        "_before_1to1": _native_crop(photo.pixels, lost_from),
+        "_after_1to1": _native_crop(out, lost_at),
         "_after": _crop(out, face.box),
     }
 
@@ -290,7 +318,11 @@ def markdown(result: dict) -> str:
         f"Jaw roughness: median {statistics.median(r['roughness_before'] for r in rows):.4f} "
         f"before, {statistics.median(r['roughness_after'] for r in rows):.4f} after. "
         f"The whole move was made on {sum(r['move_made'] == 1.0 for r in rows)} photos; on "
-        "the others the warp would have squeezed the photo and the move was scaled back.",
+        "the others the warp would have squeezed the photo and the move was scaled back. "
+        f"Detail kept below 0.85 on {sum(r['detail'] < 0.85 for r in rows)} photos, below "
+        f"0.92 on {sum(r['detail'] < 0.92 for r in rows)} (on the box's own pixels: "
+        f"{sum(r['detail_fixed_box'] < 0.85 for r in rows)} and "
+        f"{sum(r['detail_fixed_box'] < 0.92 for r in rows)}).",
         "",
         "Contact sheets of the 12 worst photos by each measure are written to "
         "`benchmarks/out/face-quality/` (the photos are research-only, so the sheets are not "
