@@ -3,7 +3,8 @@ posed bodies (each body in a sampled pose, skinned by anny) as meshes and rigged
 
 Every written body stands on the floor, as Blender and game engines expect: its lowest point
 at height 0 (z in the z-up PLY/OBJ, y in glTF) and its origin between its feet
-(``floor_offset``); a pose without root motion is dropped onto its lowest foot."""
+(``floor_offset``); a pose without root motion is stood over its feet (`pose_bodies`) and
+dropped onto its lowest foot."""
 
 from __future__ import annotations
 
@@ -110,7 +111,7 @@ class PosedBodies:
     posed : (n, V, 3) float32 the same bodies posed, metres.
     rigs : n `retarget.AnnyRig`, each body's skeleton.
     bone_poses : (n, B, 4, 4) float64 posed bone poses (`retarget.posed_bone_poses`).
-    rotations : (n, J, 3, 3) the poses on the model's skeleton.
+    rotations : (n, J, 3, 3) the poses on the model's skeleton as applied (root balanced).
     """
 
     rest: np.ndarray
@@ -121,11 +122,15 @@ class PosedBodies:
 
 
 def pose_bodies(
-    prior: HumanPrior, vertices: np.ndarray, rotations: np.ndarray, model=None
+    prior: HumanPrior, vertices: np.ndarray, rotations: np.ndarray, model=None, balance=True
 ) -> PosedBodies:
     """Put bodies (n, V, 3) (anny's topology, metres) in poses (n, J, 3, 3) on the model's
     skeleton: each pose is retargeted onto the body's own anny skeleton and the body skinned
-    with anny's weights. ``model`` is an `bodies.anny_model()` to reuse (built when None)."""
+    with anny's weights. ``model`` is an `bodies.anny_model()` to reuse (built when None).
+
+    With ``balance`` (the default) the poses' root rotation, which the prior leaves out, is
+    replaced by the tilt that stands each pose over its feet (`balance.balance_roots`);
+    without, each pose keeps the root rotation it is given (the prior's: level)."""
     from .bodies import anny_model
     from .retarget import AnnyRig, Retargeter, skin, skinning_transforms
 
@@ -134,6 +139,10 @@ def pose_bodies(
     rotations = np.asarray(rotations)
     if len(vertices) != len(rotations):
         raise InvalidInputError(f"{len(vertices)} bodies but {len(rotations)} poses")
+    if balance:
+        from .balance import balance_roots
+
+        rotations = balance_roots(prior.skeleton, rotations)
     model = anny_model() if model is None else model
     rigs = AnnyRig.from_vertices(model, vertices)
     poses = np.empty((len(rigs), rigs[0].n_bones, 4, 4))
