@@ -23,8 +23,6 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-from scipy.sparse.linalg import eigsh
-from scipy.spatial import cKDTree
 
 from shapemetric.errors import InvalidInputError
 from shapemetric.face.metric import projection_metric, validate_landmarks
@@ -119,6 +117,8 @@ def adaptive_bandwidths(samples: np.ndarray, gammas: Sequence[float] = GAMMAS) -
         if not 0.0 < g < 1.0:
             raise InvalidInputError(f"gamma must be in (0, 1), got {g}")
     ks = [neighbour_count(g, m) for g in gammas]
+    from scipy.spatial import cKDTree  # here: building a prior only (loading needs no scipy)
+
     # The first neighbour returned is the sample itself (distance 0), hence k + 1.
     dist, _ = cKDTree(samples).query(samples, k=max(ks) + 1)
     dist = np.asarray(dist).reshape(m, -1)
@@ -373,6 +373,8 @@ def _principal_components(
     c = int(np.searchsorted(ratio, variance_kept * (1.0 - 1e-12)) + 1)
     c = min(max(c, n_fixed + 1), n_nonzero)
     if c < m - 1:
+        from scipy.sparse.linalg import eigsh  # here: building a prior only
+
         _, u = eigsh(gram, k=c, which="LA", v0=np.ones(m))
     else:
         u = np.linalg.eigh(gram)[1][:, ::-1][:, :c]
