@@ -159,3 +159,26 @@ def test_a_cached_sphere_rule_is_the_computed_one_bit_for_bit(tmp_path, monkeypa
         assert np.array_equal(descriptors.sphere_quadrature(8, 21).basis, slow.basis)
     finally:
         descriptors.sphere_quadrature.cache_clear()
+
+
+def test_descriptors_do_not_depend_on_the_order_of_the_points():
+    """Points are visited block by block of the field (locality_order): each row is still its
+    own point's descriptor, in the caller's order (to float32 rounding: the projections are
+    single-precision products, whose last bits depend on a row's place in its block)."""
+    vertices, faces, _ = make_bumpy_sphere(3)
+    field = gaussian_distance_field(vertices / 1.5, faces, 64, 0.1)
+    points = np.random.default_rng(3).normal(size=(300, 3))
+    points = 0.66 * points / np.linalg.norm(points, axis=1, keepdims=True)
+    shuffled = np.random.default_rng(4).permutation(len(points))
+    at_once = shell_descriptors(field, points)
+    assert np.abs(at_once).max() > 0.1  # the points see the surface
+    np.testing.assert_allclose(
+        shell_descriptors(field, points[shuffled]),
+        at_once[shuffled],
+        rtol=1e-5,
+        atol=1e-5 * np.abs(at_once).max(),
+    )
+    one_by_one = np.concatenate([shell_descriptors(field, p[None]) for p in points[:20]])
+    np.testing.assert_allclose(
+        one_by_one, at_once[:20], rtol=1e-5, atol=1e-5 * np.abs(at_once).max()
+    )
