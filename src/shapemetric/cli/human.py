@@ -8,6 +8,11 @@ import json
 from shapemetric.cli import _common as common
 from shapemetric.cli import _options as opts
 
+#: the pose-prior literature's protocol, as `human.evaluation.REALISM_SETS` and
+#: `REALISM_SET_SIZE` (literals here: the parser does not import the library; a test checks)
+REALISM_SETS = 20
+REALISM_SET_SIZE = 500
+
 
 def configure(verb: str, p) -> None:
     tasks = p.add_subparsers(dest="task", required=True, parser_class=common.Parser, metavar="TASK")
@@ -107,11 +112,12 @@ def configure(verb: str, p) -> None:
 
     e = tasks.add_parser(
         "evaluate",
-        help="Table 6.1 distances, coverage, precision/recall, APD, FID and plausibility",
+        help="Table 6.1 distances, coverage, precision/recall, APD, FID, C2ST and plausibility",
         description="Measure priors against training and held-out data (Table 6.1 distances, "
         "precision/recall, pose diversity (APD) and a Fréchet distance on joint positions, "
-        "with the real held-out poses as a reference row); writes OUT/human_priors.json and "
-        "OUT/human_priors.md. " + common.OVERWRITE_RULE,
+        "and, as the pose-prior literature does, a classifier two-sample test (C2ST) and "
+        "FID, APD and d_NN over sets of samples, with real poses as a reference row); writes "
+        "OUT/human_priors.json and OUT/human_priors.md. " + common.OVERWRITE_RULE,
     )
     e.add_argument(
         "--model",
@@ -129,6 +135,20 @@ def configure(verb: str, p) -> None:
     e.add_argument("--fps", type=_fps, default=4.0, help="poses a second taken from each clip")
     e.add_argument("--samples", type=opts.positive, default=10000, help="samples per prior")
     e.add_argument("--seed", type=opts.non_negative, default=1, help="random seed")
+    e.add_argument(
+        "--sets",
+        type=opts.non_negative,
+        default=REALISM_SETS,
+        help="sets of sampled poses for the pose-prior literature's measures: FID, APD and "
+        "d_NN over the sets, and the C2ST on the first 5 (needs scikit-learn) (default "
+        f"{REALISM_SETS}; 0 leaves them out)",
+    )
+    e.add_argument(
+        "--set-size",
+        type=opts.positive,
+        default=REALISM_SET_SIZE,
+        help=f"poses a set (default {REALISM_SET_SIZE})",
+    )
     opts.add_out_folder(e, "folder for human_priors.json and human_priors.md")
     opts.add_force(e)
     opts.add_json(e)
@@ -467,7 +487,13 @@ def run_evaluate(args) -> int:
             )
         if poses is not None and prior.pose is not None:
             result["poses"] = evaluate_poses(
-                prior, poses, heldout_poses, args.samples, seed=args.seed
+                prior,
+                poses,
+                heldout_poses,
+                args.samples,
+                seed=args.seed,
+                sets=args.sets,
+                set_size=args.set_size,
             )
         results[name] = result
     out.mkdir(exist_ok=True)

@@ -92,9 +92,12 @@ def evaluate_poses(
     samples: int,
     seed: int = 0,
     temperature: float = 1.0,
+    sets: int = 0,
+    set_size: int | None = None,
 ) -> dict:
     """Distances (radians, Frobenius over Euler angles), precision/recall (joint positions)
-    and joint-angle plausibility of sampled poses.
+    and joint-angle plausibility of sampled poses; with ``sets`` > 0 also the realism
+    measures of the pose-prior literature.
 
     Precision and recall are taken on joint positions, not Euler angles: CMU's shoulder and
     thumb angles span the whole circle, and Euler angles jump by 2 pi there, so two nearly
@@ -102,6 +105,11 @@ def evaluate_poses(
     Kynkäänniemi et al. do, against the training poses the prior learns (as many, evenly
     spaced), since held-out clips may hold other activities than the training clips.
     ``temperature`` scales the generator's draws (`HumanPrior.sample_poses`).
+
+    With ``sets`` > 0, ``realism`` holds `evaluate_realism` over ``sets`` sets of
+    ``set_size`` (default `REALISM_SET_SIZE`) poses drawn with ``seed``, and
+    ``reference["realism"]`` `real_realism`'s row of real poses; the classifier two-sample
+    test is left out (None) where scikit-learn is not installed.
     """
     _check_skeleton(prior, train)
     started = time.perf_counter()
@@ -137,9 +145,22 @@ def evaluate_poses(
     report["joint_unit"] = "skeleton units (CMU: 1/0.45 inch)"
     report["reference"] = real_reference(train, heldout, train_joints, heldout_joints, ranges)
     report["sampling_seconds"] = sampling
+    if sets:
+        size = REALISM_SET_SIZE if set_size is None else set_size
+        repeats = C2ST_REPEATS if _has_scikit_learn() else 0
+        report["realism"] = evaluate_realism(
+            prior, train, heldout, sets, size, repeats, seed=seed, temperature=temperature
+        )
+        report["reference"]["realism"] = real_realism(train, heldout, sets, size, repeats, seed)
     if temperature != 1.0:
         report["temperature"] = temperature
     return report
+
+
+def _has_scikit_learn() -> bool:
+    from importlib.util import find_spec
+
+    return find_spec("sklearn") is not None
 
 
 def _check_skeleton(prior: HumanPrior, poses: PoseSet) -> None:
@@ -214,9 +235,12 @@ def evaluate_realism(
     - ``c2st``: `measures.classifier_two_sample_test` of the first ``repeats`` sets against
       the held-out poses (as many of each as there are held-out poses) and against the
       training poses (``size`` of each); each value's mean and standard deviation over the
-      repeats (0.5: a classifier cannot tell the poses from real ones).
+      repeats (0.5: a classifier cannot tell the poses from real ones). None with
+      ``repeats`` 0 (the test needs scikit-learn).
     """
     _check_skeleton(prior, train)
+    if sets < 1 or size < 2:
+        raise InvalidInputError(f"realism needs at least 1 set of 2 poses, not {sets} of {size}")
     drawn = [
         joint_positions(
             prior.sample_poses(size, seed=_set_seed(seed, k), temperature=temperature), train
@@ -236,8 +260,14 @@ def evaluate_realism(
     return {
         "temperature": temperature,
         "sets": set_measures(drawn, heldout_joints, train_joints),
-        "c2st": {"heldout": _mean_sd(vs_heldout), "train": _mean_sd(vs_train)},
+        "c2st": _c2st(vs_heldout, vs_train),
     }
+
+
+def _c2st(vs_heldout: list, vs_train: list) -> dict | None:
+    if not vs_heldout:
+        return None
+    return {"heldout": _mean_sd(vs_heldout), "train": _mean_sd(vs_train)}
 
 
 def real_realism(
@@ -273,10 +303,7 @@ def real_realism(
         classifier_two_sample_test(d[:size], d[size : 2 * size], seed=seed + r)["accuracy"]
         for r, d in enumerate(drawn[:repeats])
     ]
-    return {
-        "sets": measured,
-        "c2st": {"heldout": _mean_sd(vs_heldout), "train": _mean_sd(vs_train)},
-    }
+    return {"sets": measured, "c2st": _c2st(vs_heldout, vs_train)}
 
 
 def choose_temperature(
@@ -369,6 +396,15 @@ def markdown_table(results: dict[str, dict]) -> str:
         f"{_value(ref, 'train_recall')} |"
     )
     rows += ["", ANGLES_NOTE]
+    realism = {name: r["realism"] for name, r in poses.items() if "realism" in r}
+    if realism:
+        real = next(iter(poses.values()))["reference"]["realism"]
+        rows += [
+            "",
+            "Realism as the pose-prior literature measures it (joint positions):",
+            "",
+            realism_table(realism, real).rstrip("\n"),
+        ]
     return table + "\n".join(rows) + "\n"
 
 
@@ -376,10 +412,11 @@ def realism_table(rows: dict[str, dict], real: dict) -> str:
     """The realism measures of `evaluate_realism` (one row a model) and `real_realism`."""
     first = next(iter(rows.values()), real)
     sets, size = first["sets"]["sets"], first["sets"]["size"]
-    repeats = first["c2st"]["heldout"]["n"]
+    repeats = first["c2st"]["heldout"]["n"] if first["c2st"] else 0
+    c2st_over = f"C2ST: over the first {repeats}" if repeats else "C2ST: not measured here"
     lines = [
-        f"Each value is the mean ± standard deviation over {sets} sets of {size} poses (C2ST: "
-        f"over the first {repeats}). C2ST: the held-out accuracy of a gradient-boosting "
+        f"Each value is the mean ± standard deviation over {sets} sets of {size} poses "
+        f"({c2st_over}). C2ST: the held-out accuracy of a gradient-boosting "
         "classifier telling the set from real poses (5-fold cross-validation; 0.5: it cannot "
         "tell them apart), against the held-out poses (as many of each as there are held-out "
         "poses) and against the training poses. FID: to the held-out poses, squared skeleton "
@@ -397,8 +434,9 @@ def realism_table(rows: dict[str, dict], real: dict) -> str:
         to_train = _ms(m["dnn_train"])
         if "dnn_train_of" in m:  # one set of real poses, not sets: no spread over sets
             to_train = f"{m['dnn_train']['mean']:.3f} ({m['dnn_train_of']})"
+        c2st = f"{_ms(c['heldout'])} | {_ms(c['train'])}" if c else "not measured | not measured"
         lines.append(
-            f"| {name} | {_ms(c['heldout'])} | {_ms(c['train'])} | {_ms(m['fid'], 1)} | "
+            f"| {name} | {c2st} | {_ms(m['fid'], 1)} | "
             f"{_ms(m['apd'])} | {_ms(m['dnn_heldout'])} | {to_train} |"
         )
     return "\n".join(lines) + "\n"
