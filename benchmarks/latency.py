@@ -13,7 +13,8 @@ ratio of the two is what a user waits for beyond reading the input.
 
 Where the time goes: each command once more under ``_bench/breakdown.py``, which clocks its
 imports, its loading of inputs and models, numba's compilation and the rest (work), each
-exclusive of the others; start-up is that run's wall time less the time inside the command.
+exclusive of the others; start-up and exit is that run's wall time less the time inside the
+command.
 
 The first run after a fresh install: the project's wheel is built (``pip wheel``) and
 installed into a new virtual environment whose dependencies are those of the development
@@ -102,12 +103,12 @@ def _seconds(argv: list[str], env: dict | None = None) -> float:
 
 
 def _breakdown(arguments: list[str], folder: Path) -> dict:
-    """Seconds of start-up, imports, loading, compilation and work of one run."""
+    """Seconds of start-up and exit, imports, loading, compilation and work of one run."""
     out = folder / "breakdown.json"
     script = Path(__file__).resolve().parent / "_bench" / "breakdown.py"
     wall = _seconds([sys.executable, str(script), str(out), *arguments, "--quiet"])
     record = json.loads(out.read_text())
-    record["start-up"] = round(wall - record["total"], 4)
+    record["start-up and exit"] = round(wall - record["total"], 4)
     record["wall"] = round(wall, 4)
     return record
 
@@ -167,12 +168,13 @@ def markdown(report: dict) -> str:
             f"| {row['command']} | {row['seconds']:.2f} | {row['floor']} | "
             f"{report['floors'][row['floor']]:.2f} | {row['ratio']:.1f} |"
         )
-    parts = ["start-up", "imports", "loading", "compilation", "work"]
+    parts = ["start-up and exit", "imports", "loading", "compilation", "work"]
     lines += [
         "",
-        "**Where the time goes**, seconds of one more run of each (module notes): start-up is "
-        "the interpreter before the command, imports the modules it imports (trimesh, scipy "
-        "and numpy included), loading its inputs and models, compilation numba's.",
+        "**Where the time goes**, seconds of one more run of each (module notes): start-up and "
+        "exit is the interpreter before the command and after it (torch's and the thread "
+        "pools' shutdown), imports the modules it imports (trimesh, scipy and numpy included), "
+        "loading its inputs and models, compilation numba's.",
         "",
         "| command | " + " | ".join(parts) + " | wall |",
         "|---|" + "---:|" * (len(parts) + 1),
