@@ -26,7 +26,10 @@ from pathlib import Path
 REPO = Path(__file__).resolve().parents[2]
 SHARED = REPO.parent / "shared" / "data"
 MODELS = REPO / "src" / "shapemetric" / "models"
-# the human pose prior's training rate and length: the library's defaults, named once there
+# the human pose prior's training rate and length, and the realism protocol of its card: the
+# library's, named once there
+from shapemetric.human.evaluation import REALISM_SET_SIZE as _REALISM_SET_SIZE  # noqa: E402
+from shapemetric.human.evaluation import REALISM_SETS as _REALISM_SETS  # noqa: E402
 from shapemetric.human.poses import TRAINING_FPS as _TRAINING_FPS  # noqa: E402
 from shapemetric.human.training import TrainSettings as _TrainSettings  # noqa: E402
 
@@ -89,13 +92,22 @@ RECIPES = {
         "summary": "Human shape and pose priors (thesis ch. 6): auto-encoders with a GAN in "
         "each latent space, for realistic adult bodies (13,718 vertices, rest pose) and mocap "
         "poses (BVH on the CMU skeleton).",
+        "caveats": "The pose prior under-covers how people move: against the held-out CMU "
+        "clips its recall is 0.86 of real data's and its diversity (APD) 0.81, and a "
+        "classifier tells its poses from held-out ones with accuracy 0.91 (real training "
+        "poses: 0.88; docs/results/human-priors.md). Its poses carry no root rotation, as the "
+        "thesis has them: posed bodies are tilted over their feet when they are written "
+        "(human.balance). The bodies are anny's adults only",
         "data": "4,000 adult bodies sampled from the anny body model (seed 0) and the poses of "
-        f"the training clips of the CMU motion-capture exp-map set ({_TRAINING_FPS:g} frames a "
+        "the training clips (32 of 38; the 6 test/ clips are held out for the scores) of the "
+        "CMU motion-capture exp-map set (CMU's clips as converted by Li et al. 2018, "
+        f"{_TRAINING_FPS:g} frames a "
         "second, 8,453 poses; the pose prior keeps each Euler angle inside the range of these "
         "poses); the bundled checkpoint keeps the networks only (no optimiser state: it is not "
         "resumable)",
-        "licence": "bodies: anny (Apache-2.0 code, CC0 assets); poses: CMU motion capture, free "
-        "for research and commercial use",
+        "licence": "bodies: anny (Apache-2.0 code, CC0 assets); poses: the CMU Graphics Lab "
+        "Motion Capture Database (mocap.cs.cmu.edu), free for research and commercial use; "
+        "CMU asks that the database be credited and that the data not be resold as such",
         "commands": [
             "shapemetric human bodies --n 4000 --seed 0 -o {work}/bodies.npz",
             f"shapemetric human train --bodies {{work}}/bodies.npz --poses {POSES} "
@@ -104,7 +116,9 @@ RECIPES = {
         "files": None,  # every file of the trained folder
         "score_command": "python tools/models/build_models.py human-priors (bodies: against "
         f"{HELDOUT_BODIES:,} held-out anny bodies, seed {HELDOUT_SEED}; poses: {POSE_SAMPLES:,} "
-        "samples against the held-out test/ clips at 4 fps, as make human-report measures them)",
+        "samples against the held-out test/ clips at 4 fps, and the realism measures over "
+        f"{_REALISM_SETS} sets of {_REALISM_SET_SIZE} samples (C2ST on the first 5), as "
+        "shapemetric human evaluate and make human-report measure them; mean ± sd over the sets)",
     },
 }
 
@@ -241,10 +255,11 @@ def human_scores(folder: Path) -> dict:
     flat = lambda v: v.reshape(len(v), -1)  # noqa: E731
     bodies = precision_recall(flat(heldout), flat(generated))
     poses = load_poses(REPO / POSES, fps=SAMPLING_FPS)
-    measured = evaluate_poses(
-        prior, split_poses(poses, "train"), split_poses(poses, "test"), POSE_SAMPLES, seed=1
-    )
+    train, test = split_poses(poses, "train"), split_poses(poses, "test")
+    measured = evaluate_poses(prior, train, test, POSE_SAMPLES, seed=1, sets=_REALISM_SETS)
     real = measured["reference"]
+    sets, real_sets = measured["realism"]["sets"], real["realism"]["sets"]
+    c2st, real_c2st = measured["realism"]["c2st"], real["realism"]["c2st"]
     return {
         "body precision": round(bodies["precision"], 3),
         "body recall": round(bodies["recall"], 3),
@@ -256,13 +271,32 @@ def human_scores(folder: Path) -> dict:
         "pose recall against the training poses (real held-out poses)": _pair(
             measured, real, "train_recall"
         ),
-        "pose APD, skeleton units (real held-out)": _pair(measured, real, "apd"),
-        "pose FID to the held-out clips (real training poses)": _pair(measured, real, "fid", 1),
-        "poses with every angle in the mocap ranges (real held-out)": (
-            f"{measured['plausibility']['poses_all_angles_within']:.3f} "
-            f"({real['poses_all_angles_within']:.3f})"
+        "pose APD of all samples, skeleton units (real held-out poses')": _pair(
+            measured, real, "apd"
+        ),
+        "pose FID of all samples to the held-out clips (real training poses)": _pair(
+            measured, real, "fid", 1
+        ),
+        "pose C2ST against the held-out clips, 0.5: indistinguishable (real training poses)": (
+            f"{_ms(c2st['heldout'])} ({_ms(real_c2st['heldout'])})"
+        ),
+        "pose C2ST against the training poses (two sets of training poses)": (
+            f"{_ms(c2st['train'])} ({_ms(real_c2st['train'])})"
+        ),
+        "pose FID of sets to the held-out clips (sets of real training poses)": (
+            f"{_ms(sets['fid'], 1)} ({_ms(real_sets['fid'], 1)})"
+        ),
+        "pose APD of sets, skeleton units (sets of real training poses)": (
+            f"{_ms(sets['apd'])} ({_ms(real_sets['apd'])})"
+        ),
+        "pose d_NN of sets to the held-out clips, skeleton units (sets of real training poses)": (
+            f"{_ms(sets['dnn_heldout'])} ({_ms(real_sets['dnn_heldout'])})"
         ),
     }
+
+
+def _ms(s: dict, digits: int = 3) -> str:
+    return f"{s['mean']:.{digits}f} ± {s['std']:.{digits}f}"
 
 
 def _pair(measured: dict, real: dict, key: str, digits: int = 3) -> str:
