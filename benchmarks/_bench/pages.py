@@ -156,6 +156,12 @@ PAGES = {
             "benchmarks/learned_cv.py",
         ),
         Page(
+            "learned-smoothness",
+            "How rough learned saliency is, against where people looked",
+            "learned-smoothness",
+            "benchmarks/learned_smoothness.py",
+        ),
+        Page(
             "learned-timing",
             "Learned metric inference time",
             "learned-bench",
@@ -212,7 +218,7 @@ PAGES = {
         ),
         Page(
             "human-posture",
-            "Where posed bodies look: head tilt on the written meshes",
+            "How posed bodies look and stand: head tilt and torso lean on the written meshes",
             "human-posture",
             "benchmarks/human_posture.py",
         ),
