@@ -5,7 +5,7 @@ PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
 DEMO   ?= demo-output
 
-.PHONY: demo test viewer docs models bench latency batch-bench app-bench face-quality video-jitter report human-report human-posture learned-report learned-pictures learned-cv learned-bench learned-bounded learned-matching matching-peers matching-report viewpoint-report simplify-report pages browser \
+.PHONY: demo test viewer docs models bench latency batch-bench app-bench face-quality video-jitter report human-report human-posture learned-report learned-pictures learned-cv learned-smoothness learned-bench learned-bounded learned-matching matching-peers matching-report viewpoint-report simplify-report pages browser \
 	fixtures clean
 
 # the environment takes about 3.5 GB (torch 754 MB, VTK 566 MB, warp 401 MB for anny); pip's
@@ -157,6 +157,11 @@ learned-pictures: $(STAMP)
 learned-cv: $(STAMP)
 	$(PY) -m pip install --quiet --disable-pip-version-check --no-cache-dir -e '.[bench]'
 	$(PY) benchmarks/learned_cv.py
+
+# roughness of the learned map, chapter 3's and a random one against the people's fixation
+# maps, on every VR gaze shape (about 8 minutes)
+learned-smoothness: $(STAMP)
+	$(PY) benchmarks/learned_smoothness.py
 
 # the chapter-4 benchmarks that need no trained model: the learned metric's inference time
 # (random weights of the recommended architecture) and the spectral matching baseline on FAUST

@@ -136,6 +136,7 @@ nav:
               - decisions/scale-as-training.md
               - decisions/interpolation-width.md
               - decisions/spread-draws.md
+              - decisions/learned-roughness.md
               - decisions/up-axis.md
               - decisions/affinity-balance.md
               - decisions/joint-embeddings.md
@@ -181,6 +182,7 @@ nav:
           - Human priors: results/human-priors.md
           - Human posture: results/human-posture.md
           - Learned saliency, cross-validated: results/learned-cv.md
+          - Learned saliency, roughness: results/learned-smoothness.md
           - Learned metric: results/learned-metric.md
           - Per-point baseline: results/per-point-baseline.md
           - Learned timing: results/learned-timing.md

@@ -1,5 +1,6 @@
-"""Measures of saliency maps: Gini index and Lorenz curve, ROC AUC, LCC, NSS and AUC over blur
-scales. A leaf below the jobs: the saliency methods, training and the evaluation all use it.
+"""Measures of saliency maps: Gini index and Lorenz curve, ROC AUC, LCC, NSS, AUC over blur
+scales and roughness. A leaf below the jobs: the saliency methods, training and the
+evaluation all use it.
 
 Names are imported on first use, so that one light module of this package does not pull in
 its heavy siblings.
@@ -16,6 +17,7 @@ _NAMES = {
     "gini_index": "gini",
     "lcc": "maps",
     "lorenz_curve": "gini",
+    "map_roughness": "roughness",
     "nss": "maps",
     "roc_auc": "roc",
 }
