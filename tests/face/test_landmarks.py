@@ -202,3 +202,42 @@ def test_a_face_turned_past_the_detectors_reach_is_found_on_a_turned_copy(monkey
     assert np.linalg.norm(found.landmarks - expected, axis=1).mean() < 3.0
     x0, y0, x1, y1 = found.box
     assert np.all((found.landmarks[:, 0] > x0 - 20) & (found.landmarks[:, 0] < x1 + 20))
+
+
+def _run_python(code: str):
+    import subprocess
+    import sys
+
+    return subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+
+
+def test_loading_the_landmark_model_imports_neither_the_models_package_nor_pkg_resources():
+    """dlib's model file is found without running face_recognition_models' __init__, which
+    imports the deprecated pkg_resources (about 50 ms of every photo's run); it is the file
+    that package names."""
+    pytest.importorskip("dlib")
+    pytest.importorskip("face_recognition_models")
+    done = _run_python(
+        "import sys\n"
+        "from shapemetric.face.landmarks import load_detector\n"
+        "assert load_detector() > 0\n"
+        "print(sorted({'face_recognition_models', 'pkg_resources'} & set(sys.modules)))\n"
+    )
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.strip() == "[]"
+    assert "pkg_resources" not in done.stderr  # no deprecation warning either
+
+
+def test_a_missing_landmark_model_package_says_how_to_install_it():
+    pytest.importorskip("dlib")
+    done = _run_python(
+        "import sys\n"
+        "sys.modules['face_recognition_models'] = None  # as if not installed\n"
+        "from shapemetric.face.landmarks import load_detector\n"
+        "try:\n"
+        "    load_detector()\n"
+        "except ImportError as exc:\n"
+        "    print(exc)\n"
+    )
+    assert done.returncode == 0, done.stderr
+    assert "face_recognition_models" in done.stdout and "pip install" in done.stdout

@@ -5,16 +5,18 @@ ensemble-of-regression-trees predictor (Kazemi and Sullivan, 2014) trained on iB
 the same 68-point layout (`shapemetric.face.parts`). Any object with a
 ``detect(pixels) -> list[DetectedFace]`` method can replace it.
 
-dlib and face_recognition_models are optional (``pip install 'shapemetric[face]'``) and
-imported only when a `DlibDetector` first detects.
+dlib and face_recognition_models are optional (``pip install 'shapemetric[face]'``): dlib is
+imported, and the landmark model file that face_recognition_models ships is found (without
+importing that package), only when a `DlibDetector` first detects.
 """
 
 from __future__ import annotations
 
+import importlib.util
 import threading
 import time
-import warnings
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Protocol, runtime_checkable
 
 import numpy as np
@@ -157,16 +159,12 @@ class DlibDetector:
                 try:
                     import dlib
 
-                    with warnings.catch_warnings():  # it imports the deprecated pkg_resources
-                        warnings.simplefilter("ignore", UserWarning)
-                        import face_recognition_models
+                    path = _model_file(PREDICTOR_FILE)
                 except ImportError:
                     raise ImportError(
                         f"face detection needs dlib and face_recognition_models: {PIP_LINE}"
                     ) from None
-                predictor = dlib.shape_predictor(
-                    face_recognition_models.pose_predictor_model_location()
-                )
+                predictor = dlib.shape_predictor(path)
                 cls._models = (dlib, dlib.get_frontal_face_detector(), predictor)
         return cls._models
 
@@ -334,6 +332,29 @@ class DlibDetector:
             return self._detect(
                 dlib, hog, predictor, image, small, sx, sy, upsample=0, offset=(x0, y0)
             )
+
+
+PREDICTOR_FILE = "shape_predictor_68_face_landmarks.dat"
+"""dlib's 68-point landmark model, in face_recognition_models' ``models`` folder."""
+
+
+def _model_file(name: str) -> str:
+    """The path of a model file of face_recognition_models, found without importing that
+    package: its ``__init__`` only names these files, through the deprecated pkg_resources,
+    whose import costs about 50 ms of every photo's run.
+
+    Raises
+    ------
+    ImportError
+        The package or the file is not installed.
+    """
+    spec = importlib.util.find_spec("face_recognition_models")
+    folders = [] if spec is None else list(spec.submodule_search_locations or [])
+    for folder in folders:
+        path = Path(folder) / "models" / name
+        if path.is_file():
+            return str(path)
+    raise ImportError(f"face_recognition_models with models/{name} is not installed")
 
 
 def load_detector(detector: FaceDetector | None = None) -> float:
