@@ -159,7 +159,7 @@ learned-cv: $(STAMP)
 	$(PY) benchmarks/learned_cv.py
 
 # roughness of the learned map, chapter 3's and a random one against the people's fixation
-# maps, on every VR gaze shape (about 8 minutes)
+# maps, on every VR gaze shape (about 11 minutes)
 learned-smoothness: $(STAMP)
 	$(PY) benchmarks/learned_smoothness.py
 

@@ -19,20 +19,23 @@ command.
 The first run after a fresh install: the project's wheel is built (``pip wheel``) and
 installed into a new virtual environment whose dependencies are those of the development
 environment (a path file, so that nothing is downloaded), then each command
-runs there once (an empty numba cache, bytecode compiled by pip as on any install; caches
-outside the environment, such as warp's kernels for the human job, stay as they are) and then
+runs there once (an empty numba cache and an empty ``SHAPEMETRIC_CACHE``, bytecode compiled by
+pip as on any install; other caches outside the environment, such as warp's kernels for the
+human job, stay as they are) and then
 ``--repeats`` times more; the page gives the first run over the median of the others.
 """
 
 from __future__ import annotations
 
 import json
+import os
 import statistics
 import subprocess
 import sys
 import sysconfig
 import tempfile
 import time
+import zipfile
 from pathlib import Path
 
 import numpy as np
@@ -144,6 +147,8 @@ def _fresh_install(folder: Path) -> Path:
     ).stdout.strip()
     Path(site, "_development_dependencies.pth").write_text(sysconfig.get_paths()["purelib"] + "\n")
     wheel = next(wheels.glob("shapemetric-*.whl"))
+    if not any("mesh/_field." in n for n in zipfile.ZipFile(wheel).namelist()):
+        raise SystemExit("the wheel holds no compiled distance field: is a C compiler missing?")
     subprocess.run(
         [str(python), "-m", "pip", "install", "--quiet", "--no-deps", "--no-index", str(wheel)],
         check=True,
@@ -237,8 +242,10 @@ def main(argv=None) -> int:
         fresh = {}
         for name, arguments, _ in commands:
             run = [str(python), "-m", "shapemetric", *arguments, "--quiet"]
-            first = _seconds(run)
-            warm = statistics.median(_seconds(run) for _ in range(args.repeats))
+            # shapemetric's own cache (the sphere rules) as empty as a new machine's
+            env = {**os.environ, "SHAPEMETRIC_CACHE": str(folder / f"cache-{len(fresh)}")}
+            first = _seconds(run, env)
+            warm = statistics.median(_seconds(run, env) for _ in range(args.repeats))
             fresh[name] = {"first": first, "warm": warm, "ratio": first / warm}
     floor = {name: statistics.median(values) for name, values in floors.items()}
     rows = []

@@ -19,7 +19,8 @@ _listener: contextvars.ContextVar[Callable[[str, float], None] | None] = context
 @contextmanager
 def reporting(listener: Callable[[str, float], None]) -> Iterator[None]:
     """Every progress bar opened inside (shown or not) also calls ``listener(stage,
-    fraction)`` after each update: its description and its count over its total."""
+    fraction)`` after each update: its description and its count over its total. Bars opened
+    in other threads (a pool's) do not inherit the listener."""
     token = _listener.set(listener)
     try:
         yield
@@ -43,6 +44,12 @@ class _Reported:
 
     def __getattr__(self, name):
         return getattr(self._bar, name)
+
+    def __setattr__(self, name, value) -> None:  # e.g. ``bar.desc = ...`` reaches the bar
+        if name.startswith("_"):
+            object.__setattr__(self, name, value)
+        else:
+            setattr(self._bar, name, value)
 
     def close(self) -> None:
         self._bar.close()

@@ -94,3 +94,23 @@ def test_saliency_of_a_small_mesh_does_not_import_numba(tmp_path):
 def test_the_loops_are_compiled_where_a_compiler_is():
     """Where the installation could compile them it did (else a command pays numba's start)."""
     assert df._compiled() is not None
+
+
+@compiled_only
+def test_nan_centres_and_a_flat_grid_are_handled_not_read_out_of_bounds():
+    values = np.ones((4, 4, 4), dtype=np.float32)
+    centres = np.array([[np.nan, 1.0, 1.0], [1e300, -1e300, 2.0]])
+    got = df._trilinear_around(values, centres, np.zeros((1, 3)))
+    np.testing.assert_array_equal(got, 1.0)  # clamped into the grid, NaN to its corner
+    kernels = df._compiled()
+    flat = np.zeros((4, 4, 1), dtype=np.float32)
+    out = np.empty((1, 1), dtype=np.float32)
+    with pytest.raises(ValueError, match="at least 2 voxels"):
+        kernels.trilinear_around(flat, 4, 4, 1, np.zeros((1, 3)), 1, np.zeros((1, 3)), 1, out)
+    voxels, chosen = df._closest_point_per_voxel(
+        np.array([[np.nan, 0.0, 0.0], [1.0, 1.0, 1.0], [-5.0, 1.0, 1.0]]),
+        np.zeros(3),
+        1.0,
+        (3, 3, 3),
+    )
+    assert voxels.tolist() == [13] and chosen.tolist() == [1]  # only the point inside counts

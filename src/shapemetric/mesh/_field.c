@@ -1,6 +1,7 @@
-/* The distance field's three loops, compiled ahead of time (shapemetric.mesh.field_kernels).
+/* The distance field's three loops, compiled ahead of time (shapemetric.mesh._field, called by
+ * shapemetric.mesh.distance_field).
  *
- * They are the numba kernels of shapemetric.mesh.field_reference, written once more in C so
+ * They are the numba kernels of shapemetric.mesh._field_numba, written once more in C so
  * that the quick-start commands neither import numba (about 0.5 s a process) nor compile it
  * on their first run after an installation (about 3 s). Arrays come in through the buffer
  * protocol, already C-contiguous and of the right type (the Python side checks); each
@@ -9,6 +10,14 @@
 #define PY_SSIZE_T_CLEAN
 #include <Python.h>
 #include <math.h>
+#include <stdint.h>
+
+/* no fused multiply-adds: the sums must round as numba's do, bit for bit */
+#if defined(__clang__)
+#pragma STDC FP_CONTRACT OFF
+#elif defined(__GNUC__)
+#pragma GCC optimize("fp-contract=off")
+#endif
 
 static int need(Py_buffer *view, Py_ssize_t bytes, const char *name)
 {
@@ -19,9 +28,19 @@ static int need(Py_buffer *view, Py_ssize_t bytes, const char *name)
     return 1;
 }
 
+/* x clamped to [0, hi]; NaN goes to 0, so that no cast below sees it */
 static double clamp(double x, double hi)
 {
-    return x < 0.0 ? 0.0 : (x > hi ? hi : x);
+    return !(x > 0.0) ? 0.0 : (x < hi ? x : hi);
+}
+
+static int need_grid(Py_ssize_t nx, Py_ssize_t ny, Py_ssize_t nz)
+{
+    if (nx < 2 || ny < 2 || nz < 2) {
+        PyErr_SetString(PyExc_ValueError, "the grid needs at least 2 voxels along each side");
+        return 0;
+    }
+    return 1;
 }
 
 /* trilinear_around(values, nx, ny, nz, centres, n, offsets, m, out):
@@ -34,7 +53,8 @@ static PyObject *trilinear_around(PyObject *self, PyObject *args)
                           &offsets, &m, &out))
         return NULL;
     PyObject *result = NULL;
-    if (!need(&values, nx * ny * nz * 4, "values") || !need(&centres, n * 24, "centres") ||
+    if (!need_grid(nx, ny, nz) || !need(&values, nx * ny * nz * 4, "values") ||
+        !need(&centres, n * 24, "centres") ||
         !need(&offsets, m * 24, "offsets") || !need(&out, n * m * 4, "out"))
         goto done;
     const float *v = values.buf;
@@ -87,18 +107,20 @@ static PyObject *closest_point_per_voxel(PyObject *self, PyObject *args)
         goto done;
     const double *pt = points.buf, *o = origin.buf;
     float *b = best.buf;
-    long long *h = who.buf;
+    int64_t *h = who.buf;
     Py_BEGIN_ALLOW_THREADS
     for (Py_ssize_t p = 0; p < count; p++) {
         double gx = (pt[3 * p] - o[0]) / spacing;
         double gy = (pt[3 * p + 1] - o[1]) / spacing;
         double gz = (pt[3 * p + 2] - o[2]) / spacing;
+        /* each axis inside the grid, NaN not (the caller pads the grid: always inside) */
+        if (!(gx > -0.5 && gx < nx - 0.5 && gy > -0.5 && gy < ny - 0.5 && gz > -0.5 &&
+              gz < nz - 0.5))
+            continue;
         Py_ssize_t i = (Py_ssize_t)floor(gx + 0.5), j = (Py_ssize_t)floor(gy + 0.5),
                    k = (Py_ssize_t)floor(gz + 0.5);
         double d2 = (gx - i) * (gx - i) + (gy - j) * (gy - j) + (gz - k) * (gz - k);
         Py_ssize_t lin = (i * ny + j) * nz + k;
-        if (lin < 0 || lin >= voxels)
-            continue; /* cannot happen for points inside the grid: the caller pads it */
         if (d2 < (double)b[lin]) {
             b[lin] = (float)d2;
             h[lin] = p;
@@ -140,6 +162,8 @@ static PyObject *splat_gaussian(PyObject *self, PyObject *args)
         double gy = (sd[3 * s + 1] - o[1]) / spacing;
         double gz = (sd[3 * s + 2] - o[2]) / spacing;
         double mx = nm[3 * s], my = nm[3 * s + 1], mz = nm[3 * s + 2];
+        if (!(fabs(gx) < 1e9 && fabs(gy) < 1e9 && fabs(gz) < 1e9))
+            continue; /* NaN or absurd: no voxel is within reach of it */
         Py_ssize_t ci = (Py_ssize_t)floor(gx + 0.5), cj = (Py_ssize_t)floor(gy + 0.5);
         Py_ssize_t i0 = ci - radius > 0 ? ci - radius : 0;
         Py_ssize_t i1 = ci + radius + 1 < nx ? ci + radius + 1 : nx;

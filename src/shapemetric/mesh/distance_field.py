@@ -16,6 +16,8 @@ and the tests hold the two equal.
 
 from __future__ import annotations
 
+import functools
+import math
 import os
 import sys
 from concurrent.futures import ThreadPoolExecutor
@@ -75,6 +77,7 @@ class DistanceField:
 SAMPLE_BLOCK = 256
 
 
+@functools.cache
 def _compiled():
     """The compiled loops (``mesh/_field.c``), or None where the extension was not built."""
     try:
@@ -88,7 +91,13 @@ def _threads() -> int:
     """Threads for sampling: numba's count where numba is in use (a batch worker sets it to
     one), else ``NUMBA_NUM_THREADS`` or the cores this process may run on."""
     if "numba" in sys.modules:
-        return int(sys.modules["numba"].get_num_threads())
+        numba = sys.modules["numba"]
+        from numba.np.ufunc import parallel
+
+        # asking a pool not yet started for its count would start it
+        if parallel._is_initialized:
+            return int(numba.get_num_threads())
+        return int(numba.config.NUMBA_NUM_THREADS)
     if os.environ.get("NUMBA_NUM_THREADS", "").isdigit():
         return max(1, int(os.environ["NUMBA_NUM_THREADS"]))
     return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1
@@ -140,7 +149,7 @@ def _closest_point_per_voxel(points, origin, spacing, shape, compiled=True):
         from shapemetric.mesh import _field_numba
 
         return _field_numba.closest_point_per_voxel(points, origin, float(spacing), shape)
-    size = int(np.prod(shape))
+    size = math.prod(int(n) for n in shape)
     best = np.full(size, np.inf, dtype=np.float32)
     who = np.full(size, -1, dtype=np.int64)
     kernels.closest_point_per_voxel(points, len(points), origin, float(spacing), *shape, best, who)

@@ -109,12 +109,12 @@ class MeshJob:
     details: dict = field(default_factory=dict)
     values: np.ndarray | None = None  # float32, one per input vertex
     ply: bytes | None = None
-    stage: str | None = None  # the running stage that counts its work, and its share done
-    fraction: float = 0.0
+    progress: tuple[str, float] | None = None  # the running stage that counts its work,
+    # and its share done: one tuple, so that a poll never reads a stage with another's share
 
     def report(self, stage: str, fraction: float) -> None:
         """A progress listener (``shapemetric.progress.reporting``)."""
-        self.stage, self.fraction = stage, fraction
+        self.progress = (stage, fraction)
 
     def summary(self, job_id: str, now: float) -> dict:
         body = {
@@ -126,8 +126,9 @@ class MeshJob:
             "faces": len(self.shape.faces),
             "seconds": round(now - self.created, 2),
         }
-        if self.status == "running" and self.stage is not None:
-            body["progress"] = {"stage": self.stage, "fraction": round(self.fraction, 3)}
+        progress = self.progress
+        if self.status == "running" and progress is not None:
+            body["progress"] = {"stage": progress[0], "fraction": round(progress[1], 3)}
         if self.status == "done":
             body["details"] = self.details
         if self.error is not None:
