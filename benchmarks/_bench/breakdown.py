@@ -6,10 +6,11 @@ Run as a script in a new process, the way a user runs the command::
 
 It wraps the functions that import modules, read inputs and models, and compile numba
 kernels with clocks that count *exclusive* time (an import inside a load counts as import,
-not as loading), runs ``shapemetric.cli.main`` on the remaining arguments, and writes the
-seconds of each category to OUT.json, with ``work`` the rest of the time inside the command.
-Start-up (the interpreter and this script before the command) is the process' wall time
-less ``total``, which the caller measures.
+not as loading; each thread keeps its own clocks), runs ``shapemetric.cli.main`` on the
+remaining arguments, and writes the seconds of each category to OUT.json, with ``work`` the
+rest of the time inside the command. Start-up and exit (the interpreter and this script
+before the command, shutdown after it) is the process' wall time less ``total``, which the
+caller measures. "Compilation" counts numba's dispatcher, loading cached kernels included.
 """
 
 from __future__ import annotations
@@ -19,6 +20,7 @@ import functools
 import importlib
 import json
 import sys
+import threading
 import time
 
 #: category -> (module, attribute path) of the functions whose time it counts
@@ -35,22 +37,29 @@ WRAPPED = {
 }
 
 seconds = {"imports": 0.0, "loading": 0.0, "compilation": 0.0}
-_stack: list[list[float]] = []  # per open clock: [time spent in nested clocks]
+_local = threading.local()  # per thread, its open clocks: [time spent in nested clocks] each
+
+
+def _stack() -> list[list[float]]:
+    if not hasattr(_local, "stack"):
+        _local.stack = []
+    return _local.stack
 
 
 def _timed(category: str, function):
     @functools.wraps(function)
     def clocked(*args, **kwargs):
+        stack = _stack()
         start = time.perf_counter()
-        _stack.append([0.0])
+        stack.append([0.0])
         try:
             return function(*args, **kwargs)
         finally:
-            nested = _stack.pop()[0]
+            nested = stack.pop()[0]
             elapsed = time.perf_counter() - start
             seconds[category] += elapsed - nested
-            if _stack:
-                _stack[-1][0] += elapsed
+            if stack:
+                stack[-1][0] += elapsed
 
     return clocked
 
@@ -96,7 +105,7 @@ def install() -> None:
             try:
                 return timed(*args, **kwargs)
             finally:
-                if not _stack:
+                if not _stack():
                     _after_import()
 
         return importing
