@@ -204,6 +204,43 @@ def test_a_face_turned_past_the_detectors_reach_is_found_on_a_turned_copy(monkey
     assert np.all((found.landmarks[:, 0] > x0 - 20) & (found.landmarks[:, 0] < x1 + 20))
 
 
+def test_a_clear_face_on_a_turned_copy_is_taken_before_the_thorough_pass(monkeypatch):
+    """The thorough pass (1000 px, upsampled) costs several times the turned copies: a face
+    the turned copies find clearly (score QUICK_THRESHOLD or more) is taken without it (the
+    test above checks it is the right face); a face too small for every quick copy still
+    gets the thorough pass."""
+    import cv2
+
+    from shapemetric.data import ASTRONAUT
+    from shapemetric.face import landmarks as L
+    from shapemetric.face.image_io import read_image
+
+    pixels = read_image(ASTRONAUT).pixels
+    h, w = pixels.shape[:2]
+    turned = cv2.warpAffine(
+        pixels,
+        cv2.getRotationMatrix2D((w / 2, h / 2), 55, 1.0),
+        (w, h),
+        borderMode=cv2.BORDER_REPLICATE,
+    )
+    sides = []
+    real = L.DlibDetector._detect
+
+    def spy(self, dlib, hog, predictor, image, small, *args, **kwargs):
+        sides.append(max(small.shape[:2]))
+        return real(self, dlib, hog, predictor, image, small, *args, **kwargs)
+
+    monkeypatch.setattr(L.DlibDetector, "_detect", spy)
+    (found,) = L.DlibDetector().detect(turned)
+    assert found.score >= L.QUICK_THRESHOLD
+    assert L.DETECT_SIDE not in sides and set(sides) == {L.QUICK_SIDE}
+    sides.clear()
+    canvas = np.full((2000, 2000, 3), 128, np.uint8)
+    canvas[800:1160, 900:1260] = cv2.resize(pixels, (360, 360))
+    assert L.DlibDetector().detect(canvas)
+    assert sides == [L.QUICK_SIDE] * (1 + len(L.TURNS)) + [L.DETECT_SIDE]  # thorough pass last
+
+
 def _run_python(code: str):
     import subprocess
     import sys

@@ -43,10 +43,14 @@ UPSAMPLE = 1
 """Times the thorough pass upsamples the image (finds faces down to about 40 px at 1000 px)."""
 
 REGION_SIDE = 240
-#: when neither pass finds a face, copies turned by these angles (degrees) are searched too
-#: (a tilted face the HOG detector, trained on upright faces, misses), on the quick pass's copy
-TURNS = (10.0, -10.0, 20.0, -20.0)
 """Longer side (pixels) of the copy `DlibDetector.detect_in` searches a region on."""
+
+TURNS = (10.0, -10.0, 20.0, -20.0)
+"""When the first pass finds no face, copies turned by these angles (degrees) are searched on
+its copy (a tilted face the HOG detector, trained on upright faces, misses). A face scoring
+`QUICK_THRESHOLD` or more there is taken before the thorough pass, which is several times
+dearer (0.27-0.43 s against about 0.02 s a turned copy on a 2-core machine); a fainter one
+only when the thorough pass finds nothing either."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -181,22 +185,31 @@ class DlibDetector:
         """
         dlib, hog, predictor = self._load()
         image = np.ascontiguousarray(validate_pixels(pixels))
-        passes = [(self.detect_side, self.upsample, 0.0)]
-        if self.quick_side is not None:
-            passes.insert(0, (self.quick_side, 0, QUICK_THRESHOLD))
+        quick = self.quick_side is not None
+        side, upsample, threshold = (
+            (self.quick_side, 0, QUICK_THRESHOLD)
+            if quick
+            else (self.detect_side, self.upsample, 0.0)
+        )
         with self._run_lock:
-            for side, upsample, threshold in passes:
-                small, sx, sy = _copy(image, side)
-                faces = self._detect(
-                    dlib, hog, predictor, image, small, sx, sy, upsample, threshold=threshold
-                )
-                if faces:
+            small, sx, sy = _copy(image, side)
+            faces = self._detect(
+                dlib, hog, predictor, image, small, sx, sy, upsample, threshold=threshold
+            )
+            if faces:
+                return faces
+            # harder: the photo turned a little either way, on the first pass's copy
+            turned = (self._turned(dlib, hog, predictor, image, side, a) for a in TURNS)
+            if not quick:
+                return next((f for f in turned if f), [])
+            kept = []
+            for faces in turned:  # a clear face on a turned copy needs no thorough pass
+                if faces and max(f.score for f in faces) >= QUICK_THRESHOLD:
                     return faces
-            for angle in TURNS:  # harder: the photo turned a little either way
-                faces = self._turned(dlib, hog, predictor, image, passes[0][0], angle)
-                if faces:
-                    return faces
-        return []
+                kept.append(faces)
+            small, sx, sy = _copy(image, self.detect_side)
+            faces = self._detect(dlib, hog, predictor, image, small, sx, sy, self.upsample)
+            return faces or next((f for f in kept if f), [])
 
     def _turned(self, dlib, hog, predictor, image, side, angle) -> list[DetectedFace]:
         """Faces found on the image turned by ``angle`` degrees about its centre, their boxes
