@@ -3,6 +3,8 @@
 import shutil
 import subprocess
 import sys
+import sysconfig
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -90,7 +92,13 @@ def test_saliency_of_a_small_mesh_does_not_import_numba(tmp_path):
     assert done.stdout.strip() == "False"
 
 
-@pytest.mark.skipif(shutil.which("cc") is None, reason="no C compiler here")
+def _can_compile() -> bool:
+    """A C compiler and Python's headers, what the installation needs to build the loops."""
+    headers = Path(sysconfig.get_paths()["include"]) / "Python.h"
+    return shutil.which("cc") is not None and headers.exists()
+
+
+@pytest.mark.skipif(not _can_compile(), reason="no C compiler or no Python headers here")
 def test_the_loops_are_compiled_where_a_compiler_is():
     """Where the installation could compile them it did (else a command pays numba's start)."""
     assert df._compiled() is not None
