@@ -185,9 +185,7 @@ def markdown(report: dict) -> str:
         "|---|" + "---:|" * (len(parts) + 1),
     ]
     for row in report["rows"]:
-        b = row.get("breakdown")
-        if b is None:  # a page from before the breakdown was measured
-            continue
+        b = row["breakdown"]
         lines.append(
             f"| {row['command']} | "
             + " | ".join(f"{b[p]:.2f}" for p in parts)
@@ -203,11 +201,10 @@ def markdown(report: dict) -> str:
         "|---|---:|---:|---:|",
     ]
     for row in report["rows"]:
-        if row.get("fresh_install"):
-            f = row["fresh_install"]
-            lines.append(
-                f"| {row['command']} | {f['first']:.2f} | {f['warm']:.2f} | {f['ratio']:.2f} |"
-            )
+        f = row["fresh_install"]
+        lines.append(
+            f"| {row['command']} | {f['first']:.2f} | {f['warm']:.2f} | {f['ratio']:.2f} |"
+        )
     lines += [
         "",
         f"Load average {report['load_start']} at the start, {report['load_end']} at the end.",
@@ -259,7 +256,7 @@ def main(argv=None) -> int:
                 "floor": kind,
                 "ratio": seconds / floor[kind],
                 "breakdown": breakdowns[name],
-                "fresh_install": fresh.get(name),
+                "fresh_install": fresh[name],
             }
         )
     report = {
