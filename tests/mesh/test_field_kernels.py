@@ -1,5 +1,6 @@
 """The distance field's compiled loops (mesh/_field.c) against their numba reference."""
 
+import os
 import shutil
 import subprocess
 import sys
@@ -122,3 +123,11 @@ def test_nan_centres_and_a_flat_grid_are_handled_not_read_out_of_bounds():
         (3, 3, 3),
     )
     assert voxels.tolist() == [13] and chosen.tolist() == [1]  # only the point inside counts
+
+
+def test_the_numba_kernels_can_be_asked_for_by_the_environment():
+    code = "import shapemetric.mesh.distance_field as d; print(d._compiled() is None)"
+    env = {**os.environ, "SHAPEMETRIC_FIELD_LOOPS": "numba"}
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env)
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.strip() == "True"

@@ -79,7 +79,10 @@ SAMPLE_BLOCK = 256
 
 @functools.cache
 def _compiled():
-    """The compiled loops (``mesh/_field.c``), or None where the extension was not built."""
+    """The compiled loops (``mesh/_field.c``), or None where the extension was not built or
+    ``SHAPEMETRIC_FIELD_LOOPS=numba`` asks for the numba kernels (to compare the two)."""
+    if os.environ.get("SHAPEMETRIC_FIELD_LOOPS") == "numba":
+        return None
     try:
         from shapemetric.mesh import _field
     except ImportError:
