@@ -144,6 +144,7 @@ nav:
               - decisions/mirror-images.md
               - decisions/zoomout-matching.md
               - decisions/oriented-maps.md
+              - decisions/learned-descriptors.md
               - decisions/trust.md
               - decisions/second-matching-set.md
               - decisions/matching-loss.md

@@ -119,13 +119,18 @@ def _score(data: Path, source_name: str, target_name: str, cache: Path) -> dict:
 
 @functools.cache
 def _code_digest() -> str:
-    """A digest of the matcher's code, so that kept pairs are reused only for the same code."""
+    """A digest of the matcher's code and of its bundled descriptor network, so that kept
+    pairs are reused only for the same code and weights."""
     import hashlib
 
     digest = hashlib.sha256()
     for path in sorted((REPO / "src" / "shapemetric" / "matching").glob("*.py")):
         if path.name != "trust.py":  # trust is measured again each run
             digest.update(path.read_bytes())
+    for path in sorted(
+        (REPO / "src" / "shapemetric" / "models" / "matching-descriptors").glob("*")
+    ):
+        digest.update(path.read_bytes())
     return digest.hexdigest()[:12]
 
 

@@ -219,7 +219,11 @@ def test_samples_left_unset_keep_each_methods_default():
     from shapemetric.saliency import SaliencyParameters
 
     options = dict(
-        scales="0.02,0.04,0.06,0.08,0.1", seed=0, sparsity=0.2, sigma=0.02, grid=256,
+        scales="0.02,0.04,0.06,0.08,0.1",
+        seed=0,
+        sparsity=0.2,
+        sigma=0.02,
+        grid=256,
         continuation=0.0,
     )
     unset = saliency_parameters(argparse.Namespace(samples=None, **options))

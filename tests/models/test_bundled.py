@@ -95,6 +95,17 @@ def test_the_learned_metric_reproduces_its_recorded_auc():
     assert abs(auc - reproduce["value"]) <= reproduce["tolerance"]
 
 
+def test_the_descriptor_network_reproduces_its_recorded_bunny_descriptors():
+    import sys
+
+    sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "tools" / "models"))
+    from build_models import descriptor_check
+
+    reproduce = models.card("matching-descriptors").fields["reproduce"]
+    value = descriptor_check(models.bundled("matching-descriptors"))
+    assert abs(value - reproduce["value"]) <= reproduce["tolerance"]
+
+
 def test_models_lists_the_bundled_models(capsys):
     assert main(["models", "--json"]) == 0
     listed = json.loads(capsys.readouterr().out)

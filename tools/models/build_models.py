@@ -87,6 +87,24 @@ RECIPES = {
         "score_command": "shapemetric models export learned-metric DIR, then python "
         "tools/models/build_models.py learned-metric --from DIR (the validation gaze shapes)",
     },
+    "matching-descriptors": {
+        "job": "matching",
+        "summary": "Point descriptors for matching: a diffusion network on the wave kernel "
+        "signature (matching.descriptor_net) that tells a body's front from its back; "
+        "`shapemetric match` uses them beside the signature by default.",
+        "caveats": "Learned on people only (FAUST's ten people); on other shapes the wave "
+        "kernel signature beside them still drives the map, and `match --descriptors wks` "
+        "leaves them out",
+        "data": "FAUST's training shapes 0-79 (eight people in ten poses, the BCICP re-meshing "
+        "to about 5,000 vertices each, with their ground-truth points and mirror points); the "
+        "test shapes 80-99 are never read",
+        "licence": "research use only: FAUST is for non-commercial research, and the weights "
+        "carry its terms",
+        "commands": [f"shapemetric learn descriptors --dataset faust {FAUST} --out {{out}}"],
+        "files": ["network.npz", "training.json"],
+        "score_command": "make matching-report (FAUST_r's test protocol, all 380 pairs of "
+        "shapes 80-99); the numbers below are read from the training record",
+    },
     "human-priors": {
         "job": "human",
         "summary": "Human shape and pose priors (thesis ch. 6): auto-encoders with a GAN in "
@@ -295,6 +313,41 @@ def human_scores(folder: Path) -> dict:
     }
 
 
+def descriptor_check(folder: Path) -> float:
+    """The sum of the bundled bunny's descriptors from the network in ``folder``: the number a
+    test reproduces from the shipped file."""
+    from shapemetric.data import BUNNY
+    from shapemetric.matching.descriptor_net import NETWORK_FILE, load_descriptor_net
+    from shapemetric.matching.embedding import ZOOMOUT_DIMENSION, mesh_embedding
+    from shapemetric.matching.meshes import network_descriptors, prepare_piece
+    from shapemetric.mesh import load_shape
+
+    shape = load_shape(BUNNY)
+    _, _, points, faces, _, _ = prepare_piece(shape.vertices, shape.faces, "bunny")
+    embedding = mesh_embedding(points, faces, m=ZOOMOUT_DIMENSION)
+    network = load_descriptor_net(folder / NETWORK_FILE)
+    return float(network_descriptors(network, embedding).sum())
+
+
+def _descriptor_numbers(folder: Path) -> tuple[dict, dict]:
+    record = json.loads((folder / "training.json").read_text())
+    losses = record["losses"]
+    tail = losses[-100:]
+    scores = {
+        "training shapes": len(record["shapes"]),
+        "steps": len(losses),
+        "descriptors per point": record["settings"]["dimension"],
+        "loss, first 100 steps": round(sum(losses[:100]) / len(losses[:100]), 3),
+        "loss, last 100 steps": round(sum(tail) / len(tail), 3),
+    }
+    reproduce = {
+        "what": "the sum of the bundled bunny's descriptors (signature and network)",
+        "value": descriptor_check(folder),
+        "tolerance": 1e-3,  # of about 1.7e5: rounding in the products, not a changed network
+    }
+    return scores, reproduce
+
+
 def _ms(s: dict, digits: int = 3) -> str:
     return f"{s['mean']:.{digits}f} ± {s['std']:.{digits}f}"
 
@@ -318,6 +371,7 @@ def _human_numbers(folder: Path) -> tuple[dict, dict]:
 NUMBERS = {
     "face-prior-300w": _face_numbers,
     "learned-metric": _learned_numbers,
+    "matching-descriptors": _descriptor_numbers,
     "human-priors": _human_numbers,
 }
 

@@ -328,6 +328,13 @@ def add_matching_options(p) -> None:
         help="ignore the surfaces' orientation: a bilaterally symmetric shape may then be "
         "matched to its mirror image",
     )
+    p.add_argument(
+        "--descriptors",
+        choices=("learned", "wks"),
+        default="learned",
+        help="point descriptors: the bundled network learned on FAUST's training people "
+        "(default; tells a body's front from its back), or the wave kernel signature alone",
+    )
     add_up(p)
     add_memory_limit(p, "a learned embedding (its dense metric grows with the vertices squared)")
 
@@ -367,6 +374,7 @@ def match_settings(args) -> dict:
         "weight": args.weight,
         "learned_only": args.learned_only,
         "intrinsic": args.intrinsic,
+        "descriptors": args.descriptors,
         "up": args.up,
         "memory_limit": args.memory_limit,
     }

@@ -1,6 +1,7 @@
 """``shapemetric learn train``: learn the unified metric of chapter 4 from saliency and
 matching data (thesis §4.3-4.4). The recipe and its defaults are the library's
-(``learned.recipe.Recipe``); this module only maps options onto it."""
+(``learned.recipe.Recipe``); this module only maps options onto it. ``shapemetric learn
+descriptors``: train the matcher's descriptor network (``learned.descriptor_training``)."""
 
 from __future__ import annotations
 
@@ -124,6 +125,98 @@ def configure(verb: str, p) -> None:
     opts.add_json(t)
     opts.add_quiet(t)
     t.set_defaults(run=run_train)
+    _configure_descriptors(tasks)
+
+
+def _configure_descriptors(tasks) -> None:
+    from shapemetric.learned.descriptor_training import DescriptorSettings
+    from shapemetric.learned.recipe import TRAINING_THREADS
+
+    d = DescriptorSettings()
+    t = tasks.add_parser(
+        "descriptors",
+        help="train the matcher's descriptor network",
+        description="Train the point descriptors that `shapemetric match` uses by default on "
+        "FAUST's training shapes 0-79 (the test shapes 80-99 are never read): a diffusion "
+        "network on the wave kernel signature, each point asked for its own point or its "
+        "mirror image on another shape. Writes OUT/network.npz and OUT/training.json (the "
+        "settings, the command and the loss of every step). The model folder must be new or "
+        "empty.",
+    )
+    opts.add_dataset(t, ("faust",))
+    t.add_argument("-o", "--out", required=True, help="model folder (new or empty)")
+    t.add_argument("--steps", type=opts.positive, default=d.steps, help="optimiser steps")
+    t.add_argument("--width", type=opts.positive, default=d.width, help="channels per point")
+    t.add_argument("--blocks", type=opts.positive, default=d.blocks, help="diffusion blocks")
+    t.add_argument(
+        "--dimension", type=opts.positive, default=d.dimension, help="descriptors per point"
+    )
+    t.add_argument("--seed", type=opts.non_negative, default=d.seed, help="random seed")
+    t.add_argument(
+        "--threads",
+        type=opts.positive,
+        default=TRAINING_THREADS,
+        help="torch threads: the weights depend on them, so the default is a fixed number",
+    )
+    opts.add_json(t)
+    opts.add_quiet(t)
+    t.set_defaults(run=run_descriptors)
+
+
+def run_descriptors(args) -> int:
+    import dataclasses
+    import json
+
+    from shapemetric.errors import InvalidInputError
+    from shapemetric.files import atomic_folder
+    from shapemetric.learned.descriptor_training import (
+        FAUST_TRAINING,
+        DescriptorSettings,
+        faust_training_shapes,
+        settings_record,
+    )
+    from shapemetric.matching.descriptor_net import NETWORK_FILE
+    from shapemetric.progress import progress_bar
+
+    out = common.out_folder(args.out)
+    folder = opts.datasets(args.dataset, ("faust",))["faust"]
+    settings = dataclasses.replace(
+        DescriptorSettings(),
+        steps=args.steps,
+        width=args.width,
+        blocks=args.blocks,
+        dimension=args.dimension,
+        seed=args.seed,
+    )
+    try:
+        import torch
+    except ImportError:
+        raise InvalidInputError(
+            "learn descriptors needs torch: pip install 'shapemetric[torch]'"
+        ) from None
+    from shapemetric.learned.descriptor_training import train_descriptor_net
+
+    torch.set_num_threads(args.threads)
+    show = common.progress(args)
+    with progress_bar(len(FAUST_TRAINING), "embedding", show, unit="shape") as bar:
+        shapes = faust_training_shapes(folder, progress=lambda: bar.update(1))
+    with progress_bar(settings.steps, "training", show, unit="step") as bar:
+        network, losses = train_descriptor_net(shapes, settings, step=lambda: bar.update(1))
+    record = {
+        "settings": settings_record(settings),
+        "threads": args.threads,
+        "torch": torch.__version__,
+        "shapes": [s.name for s in shapes],
+        "command": _command_line(args),
+        "losses": [round(v, 6) for v in losses],
+    }
+    with atomic_folder(out) as staging:
+        network.save(staging / NETWORK_FILE)
+        (staging / "training.json").write_text(json.dumps(record, indent=1) + "\n")
+    if args.json:
+        common.emit(json.dumps({"model": str(out), "settings": record["settings"]}))
+    common.note(args, f"wrote the descriptor network to {out}")
+    return 0
 
 
 def _check_options(args) -> None:

@@ -18,8 +18,10 @@ from shapemetric.cli import _options as opts
 def configure(verb: str, p) -> None:
     p.description = (
         "For each TARGET vertex, the SOURCE vertex it corresponds to: spectral embeddings (m "
-        "Laplacian eigenvectors), sign-searched, told from mirror images by the surfaces' "
-        "orientation and refined by ZoomOut; with --model, then refined in the spectral and the "
+        "Laplacian eigenvectors), sign-searched and fitted to point descriptors (the wave "
+        "kernel signature beside the bundled descriptor network's), told from mirror images by "
+        "the surfaces' orientation and refined by ZoomOut; with --model, then refined in the "
+        "spectral and the "
         "learned metric's saliency-induced embeddings together. Existing output files are "
         "overwritten. With --pairs PAIRS.txt, every pair it lists is matched into -o OUT_DIR "
         "(OUT_DIR/<target's folder>/<source>--<target>.txt, OUT_DIR/results.csv with a row per "
@@ -192,6 +194,7 @@ def _match(inputs, settings: dict, progress: bool = False):
         theta=settings["theta"],
         memory_limit=settings["memory_limit"],
         second_weight=settings["weight"],
+        descriptors=settings.get("descriptors", "learned"),
     )
     return shapes, found
 

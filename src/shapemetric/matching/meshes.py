@@ -19,7 +19,12 @@
    matched piece's learned embedding (eq. 4.2), rescaled to the piece's unit area, refines
    the final map beside the spectral one (``correspond.match_details``' step 6), or, with
    ``learned_only``, replaces it. ``second`` does the same for any other embedding.
-6. **Trust.** The map's trust in [0, 1] (``trust.map_trust``), from the map and the two
+6. **Descriptors.** By default each piece's point descriptors are its wave kernel signature
+   beside those of the bundled descriptor network (``descriptor_net``: learned on FAUST's
+   training shapes, it tells a body's front from its back where the signature cannot);
+   ``descriptors="wks"`` uses the signature alone, and a ``DescriptorNet`` of one's own may
+   be given.
+7. **Trust.** The map's trust in [0, 1] (``trust.map_trust``), from the map and the two
    pieces' embeddings alone, so that a failed map can be told without ground truth.
 """
 
@@ -108,7 +113,9 @@ def _largest_piece(vertices: np.ndarray, faces: np.ndarray):
     return keep, index[faces[face_label == best]], pieces, piece_area[best] / piece_area.sum()
 
 
-def _prepare(vertices, faces, name: str):
+def prepare_piece(vertices, faces, name: str):
+    """(all vertices, kept vertex ids, the kept piece's vertices centred at unit area, its
+    faces, notes for the user, its area in the units given) of one mesh (module notes, 1-2)."""
     from shapemetric.mesh.validate import validate_shape
 
     shape = validate_shape(vertices, faces)
@@ -162,6 +169,7 @@ def match_meshes(
     memory_limit: float | None = None,
     second=None,
     second_weight: float = DEFAULT_WEIGHT,
+    descriptors="learned",
 ) -> MeshMatch:
     """For each target vertex, the source vertex it corresponds to (module notes).
 
@@ -197,6 +205,9 @@ def match_meshes(
         refined in both (module notes, step 5).
     second_weight : float >= 0
         The second embedding's weight (``joint.joint_refine``).
+    descriptors : "learned", "wks" or DescriptorNet
+        The point descriptors of the hypotheses and of the choice between final maps (module
+        notes, step 6); ignored with ``learned_only``.
 
     Returns
     -------
@@ -205,6 +216,7 @@ def match_meshes(
     from shapemetric.matching.orientation import surface
     from shapemetric.progress import progress_bar
 
+    network = _descriptor_network(descriptors)
     if not 0.0 <= second_weight < float("inf"):
         raise InvalidInputError(f"the learned weight should be a number >= 0, is {second_weight}")
     if learned is None and (learned_only or theta is not None or memory_limit is not None):
@@ -213,8 +225,8 @@ def match_meshes(
         raise InvalidInputError("give a learned metric or a second embedding, not both")
     started = time.perf_counter()
     prepared = [
-        _prepare(source_vertices, source_faces, "source"),
-        _prepare(target_vertices, target_faces, "target"),
+        prepare_piece(source_vertices, source_faces, "source"),
+        prepare_piece(target_vertices, target_faces, "target"),
     ]
     notes = [note for p in prepared for note in p[4]]
     reduced = any(len(p[1]) > large for p in prepared)
@@ -273,6 +285,10 @@ def match_meshes(
         else:  # the two meshes at once, on two cores when the caller allows them
             embeddings = list(cores.both(lambda: embed(prepared[0]), lambda: embed(prepared[1])))
         bar.update(2)
+        if network is not None and not learned_only:
+            options["source_descriptors"], options["target_descriptors"] = (
+                network_descriptors(network, e) for e in embeddings
+            )
         embedded = time.perf_counter()
         if oriented:
             for key, (_, _, points, faces, _, _), name in zip(
@@ -307,6 +323,34 @@ def match_meshes(
     )
 
 
+def _descriptor_network(descriptors):
+    """The ``DescriptorNet`` that ``descriptors`` names, or None for the wave kernel
+    signature."""
+    from shapemetric.matching.descriptor_net import DescriptorNet, bundled_descriptor_net
+
+    if isinstance(descriptors, DescriptorNet):
+        return descriptors
+    if descriptors == "wks":
+        return None
+    if descriptors == "learned":
+        return bundled_descriptor_net()
+    raise InvalidInputError(
+        f"descriptors should be 'learned', 'wks' or a DescriptorNet, not {descriptors!r}"
+    )
+
+
+def network_descriptors(network, embedding: Embedding) -> np.ndarray:
+    """(n, INPUT_ENERGIES + network.dimension) descriptors of a piece from its embedding (any
+    scale): its wave kernel signature beside the network's descriptors, scaled so that each
+    column of either has about the same norm (``descriptor_net.paired_scale``)."""
+    from shapemetric.matching.correspond import _unit_area, wave_kernel_signature
+    from shapemetric.matching.descriptor_net import INPUT_ENERGIES, paired_scale
+
+    unit = _unit_area(embedding)
+    signature = wave_kernel_signature(unit, INPUT_ENERGIES)
+    return np.concatenate([signature, paired_scale(network) * network(unit, signature)], axis=1)
+
+
 #: shapes whose trust parts (piece, embedding, surface) are kept, by content
 _TRUST_PARTS: dict = {}
 TRUST_CACHE_SIZE = 32
@@ -323,7 +367,7 @@ def _trust_parts(vertices, faces, name: str):
     vertices, faces = np.asarray(vertices), np.asarray(faces)
     key = (name, hashlib.sha256(vertices.tobytes() + faces.tobytes()).hexdigest())
     if key not in _TRUST_PARTS:
-        prepared = _prepare(vertices, faces, name)
+        prepared = prepare_piece(vertices, faces, name)
         _, keep, points, piece_faces, _, _ = prepared
         embedding = mesh_embedding(points, piece_faces, m=min(TRUST_SIZE, len(keep) - 2))
         try:

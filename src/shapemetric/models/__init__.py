@@ -28,7 +28,12 @@ FOLDER = Path(__file__).resolve().parent
 CARD = "card.json"
 README = "MODEL.md"
 #: the model each job uses when none is given (``--model default`` names it too)
-DEFAULTS = {"face": "face-prior-300w", "learned": "learned-metric", "human": "human-priors"}
+DEFAULTS = {
+    "face": "face-prior-300w",
+    "learned": "learned-metric",
+    "human": "human-priors",
+    "matching": "matching-descriptors",
+}
 #: what a user types for "the bundled model of this job"
 DEFAULT_NAME = "default"
 

@@ -27,8 +27,6 @@ CLOUD_NEIGHBOURS = 10
 SMALL_CLOUD = 40
 
 
-
-
 @dataclass(frozen=True)
 class FeaturePoints:
     """Feature points of a shape, most salient first.
