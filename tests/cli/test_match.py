@@ -31,6 +31,35 @@ def test_match_recovers_a_rotated_reordered_copy(tmp_path, capsys):
     assert (correspondence == perm).mean() > 0.99
 
 
+def test_match_with_the_signature_alone_recovers_the_copy_too(tmp_path, capsys):
+    vertices, faces, _ = make_bumpy_sphere(subdivisions=3)
+    rng = np.random.default_rng(4)
+    perm = rng.permutation(len(vertices))
+    moved = (vertices @ random_rotation(2).T)[perm]
+    trimesh.Trimesh(vertices, faces, process=False).export(tmp_path / "a.ply")
+    trimesh.Trimesh(moved, np.argsort(perm)[faces], process=False).export(tmp_path / "b.ply")
+    args = ["match", str(tmp_path / "a.ply"), str(tmp_path / "b.ply"), "-o"]
+    assert main([*args, str(tmp_path / "wks.txt"), "--descriptors", "wks"]) == 0
+    assert (np.loadtxt(tmp_path / "wks.txt", dtype=int) == perm).mean() > 0.99
+
+
+def test_learn_descriptors_refuses_a_missing_data_set_in_one_line(tmp_path, capsys):
+    code = main(
+        [
+            "learn",
+            "descriptors",
+            "--dataset",
+            "faust",
+            str(tmp_path / "no"),
+            "-o",
+            str(tmp_path / "n"),
+        ]
+    )
+    err = capsys.readouterr().err
+    assert code == 2 and err.count("\n") == 1 and "no such folder" in err, err
+    assert not (tmp_path / "n").exists()
+
+
 def test_match_keeps_orientation_unless_told_intrinsic(tmp_path, capsys):
     """A symmetric shape and its mirror image: by default, vertex i of the image maps to the
     source vertex at the same place (mirror[i]); --intrinsic still writes a full map."""
