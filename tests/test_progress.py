@@ -17,8 +17,10 @@ def test_a_listener_hears_each_bars_stage_and_fraction_and_only_inside_its_conte
         ("descriptors", 0.0),
         ("descriptors", 0.25),
         ("descriptors", 1.0),
+        ("descriptors", None),  # closed: the stage is over
         ("draws", 0.0),
         ("draws", 1.0),
+        ("draws", None),
     ]
 
 
@@ -27,4 +29,4 @@ def test_a_bar_without_a_total_reports_its_start_only():
     with reporting(lambda stage, fraction: heard.append((stage, fraction))):
         with progress_bar(None, "reading", False) as bar:
             bar.update(3)
-    assert heard == [("reading", 0.0)]
+    assert heard == [("reading", 0.0), ("reading", None)]

@@ -1,6 +1,6 @@
 """Progress of long work: a bar on a terminal, a plain line about every 10 s elsewhere (a log
 file, a CI job), nothing when disabled; and, inside ``reporting(listener)``, every bar's
-progress as a fraction to a listener (the app's status of a running job)."""
+progress as a fraction to a listener (the app's status of a running job), and its end."""
 
 from __future__ import annotations
 
@@ -19,8 +19,9 @@ _listener: contextvars.ContextVar[Callable[[str, float], None] | None] = context
 @contextmanager
 def reporting(listener: Callable[[str, float], None]) -> Iterator[None]:
     """Every progress bar opened inside (shown or not) also calls ``listener(stage,
-    fraction)`` after each update: its description and its count over its total. Bars opened
-    in other threads (a pool's) do not inherit the listener."""
+    fraction)`` after each update: its description and its count over its total; and
+    ``listener(stage, None)`` when it closes, so that a finished stage is not shown as still
+    running. Bars opened in other threads (a pool's) do not inherit the listener."""
     token = _listener.set(listener)
     try:
         yield
@@ -34,6 +35,7 @@ class _Reported:
     def __init__(self, bar, total, desc: str, listener: Callable[[str, float], None]):
         self._bar, self._total, self._desc, self._listener = bar, total, desc, listener
         self._n = 0.0
+        self._closed = False
         listener(desc, 0.0)
 
     def update(self, n=1) -> None:
@@ -53,6 +55,9 @@ class _Reported:
 
     def close(self) -> None:
         self._bar.close()
+        if not self._closed:
+            self._closed = True
+            self._listener(self._desc, None)
 
     def __enter__(self):
         return self

@@ -233,7 +233,7 @@ def test_full_store_is_503(clock):
         assert upload(client).status_code == 202
 
 
-def test_a_running_map_reports_its_stage_and_share_done(client, monkeypatch):
+def test_a_running_map_reports_its_stage_its_share_done_and_its_end(client, monkeypatch):
     """While the method counts its work, the status says which stage and how far (0-1)."""
     import threading
 
@@ -241,6 +241,7 @@ def test_a_running_map_reports_its_stage_and_share_done(client, monkeypatch):
     from shapemetric.progress import progress_bar
 
     halfway, release = threading.Event(), threading.Event()
+    after, finish = threading.Event(), threading.Event()
     real = methods.saliency_map
 
     def counting(shape, method, **kwargs):
@@ -249,6 +250,8 @@ def test_a_running_map_reports_its_stage_and_share_done(client, monkeypatch):
             halfway.set()
             assert release.wait(30)
             bar.update(6)
+        after.set()
+        assert finish.wait(30)
         return real(shape, method, **kwargs)
 
     monkeypatch.setattr(methods, "saliency_map", counting)
@@ -259,5 +262,9 @@ def test_a_running_map_reports_its_stage_and_share_done(client, monkeypatch):
     assert running["status"] == "running"
     assert running["progress"] == {"stage": "descriptors", "fraction": 0.4}
     release.set()
+    assert after.wait(30)
+    ended = client.get(f"/api/meshes/{job_id}").json()  # the stage over, the work not yet
+    assert ended["progress"] == {"stage": "descriptors", "fraction": None}
+    finish.set()
     done = wait_done(client, job_id)
     assert done["status"] == "done" and "progress" not in done

@@ -92,7 +92,7 @@ RECIPES = {
         "summary": "Point descriptors for matching: a diffusion network on the wave kernel "
         "signature (matching.descriptor_net) that tells a body's front from its back; "
         "`shapemetric match` uses them beside the signature by default.",
-        "caveats": "Learned on people only (FAUST's ten people); on other shapes the wave "
+        "caveats": "Learned on people only (eight of FAUST's ten); on other shapes the wave "
         "kernel signature beside them still drives the map, and `match --descriptors wks` "
         "leaves them out",
         "data": "FAUST's training shapes 0-79 (eight people in ten poses, the BCICP re-meshing "

@@ -43,6 +43,36 @@ static int need_grid(Py_ssize_t nx, Py_ssize_t ny, Py_ssize_t nz)
     return 1;
 }
 
+/* The sampling loop. On x86-64 with GCC it is compiled twice, for AVX2 and for any CPU, and the
+ * loader picks one (target_clones); each sum is the same in both (no fused multiply-adds, no
+ * reassociation), only more of them run at once. */
+#if defined(__GNUC__) && !defined(__clang__) && defined(__x86_64__) && defined(__linux__)
+__attribute__((target_clones("avx2", "default")))
+#endif
+static void sample_rows(const float *v, Py_ssize_t nx, Py_ssize_t ny, Py_ssize_t nz,
+                        const double *c, Py_ssize_t n, const double *o, Py_ssize_t m, float *w)
+{
+    const double hx = nx - 1.001, hy = ny - 1.001, hz = nz - 1.001;
+    const Py_ssize_t sx = ny * nz, sy = nz;
+    for (Py_ssize_t p = 0; p < n; p++) {
+        const double cx = c[3 * p], cy = c[3 * p + 1], cz = c[3 * p + 2];
+        for (Py_ssize_t q = 0; q < m; q++) {
+            double x = clamp(cx + o[3 * q], hx);
+            double y = clamp(cy + o[3 * q + 1], hy);
+            double z = clamp(cz + o[3 * q + 2], hz);
+            Py_ssize_t i = (Py_ssize_t)x, j = (Py_ssize_t)y, k = (Py_ssize_t)z;
+            double fx = x - i, fy = y - j, fz = z - k;
+            const float *a = v + i * sx + j * sy + k;
+            double c00 = a[0] * (1 - fz) + a[1] * fz;
+            double c01 = a[sy] * (1 - fz) + a[sy + 1] * fz;
+            double c10 = a[sx] * (1 - fz) + a[sx + 1] * fz;
+            double c11 = a[sx + sy] * (1 - fz) + a[sx + sy + 1] * fz;
+            w[p * m + q] = (float)((c00 * (1 - fy) + c01 * fy) * (1 - fx) +
+                                   (c10 * (1 - fy) + c11 * fy) * fx);
+        }
+    }
+}
+
 /* trilinear_around(values, nx, ny, nz, centres, n, offsets, m, out):
  * out[p, q] = field at centres[p] + offsets[q] (grid units), float32 (n, m). */
 static PyObject *trilinear_around(PyObject *self, PyObject *args)
@@ -57,28 +87,8 @@ static PyObject *trilinear_around(PyObject *self, PyObject *args)
         !need(&centres, n * 24, "centres") ||
         !need(&offsets, m * 24, "offsets") || !need(&out, n * m * 4, "out"))
         goto done;
-    const float *v = values.buf;
-    const double *c = centres.buf, *o = offsets.buf;
-    float *w = out.buf;
-    const double hx = nx - 1.001, hy = ny - 1.001, hz = nz - 1.001;
-    const Py_ssize_t sx = ny * nz, sy = nz;
     Py_BEGIN_ALLOW_THREADS
-    for (Py_ssize_t p = 0; p < n; p++) {
-        for (Py_ssize_t q = 0; q < m; q++) {
-            double x = clamp(c[3 * p] + o[3 * q], hx);
-            double y = clamp(c[3 * p + 1] + o[3 * q + 1], hy);
-            double z = clamp(c[3 * p + 2] + o[3 * q + 2], hz);
-            Py_ssize_t i = (Py_ssize_t)x, j = (Py_ssize_t)y, k = (Py_ssize_t)z;
-            double fx = x - i, fy = y - j, fz = z - k;
-            const float *a = v + i * sx + j * sy + k;
-            double c00 = a[0] * (1 - fz) + a[1] * fz;
-            double c01 = a[sy] * (1 - fz) + a[sy + 1] * fz;
-            double c10 = a[sx] * (1 - fz) + a[sx + 1] * fz;
-            double c11 = a[sx + sy] * (1 - fz) + a[sx + sy + 1] * fz;
-            w[p * m + q] = (float)((c00 * (1 - fy) + c01 * fy) * (1 - fx) +
-                                   (c10 * (1 - fy) + c11 * fy) * fx);
-        }
-    }
+    sample_rows(values.buf, nx, ny, nz, centres.buf, n, offsets.buf, m, out.buf);
     Py_END_ALLOW_THREADS
     result = Py_NewRef(Py_None);
 done:

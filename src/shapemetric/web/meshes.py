@@ -109,10 +109,11 @@ class MeshJob:
     details: dict = field(default_factory=dict)
     values: np.ndarray | None = None  # float32, one per input vertex
     ply: bytes | None = None
-    progress: tuple[str, float] | None = None  # the running stage that counts its work,
-    # and its share done: one tuple, so that a poll never reads a stage with another's share
+    progress: tuple[str, float | None] | None = None  # the last stage that counted its work,
+    # and its share done (None once it ended): one tuple, so that a poll never reads a stage
+    # with another's share
 
-    def report(self, stage: str, fraction: float) -> None:
+    def report(self, stage: str, fraction: float | None) -> None:
         """A progress listener (``shapemetric.progress.reporting``)."""
         self.progress = (stage, fraction)
 
@@ -128,7 +129,11 @@ class MeshJob:
         }
         progress = self.progress
         if self.status == "running" and progress is not None:
-            body["progress"] = {"stage": progress[0], "fraction": round(progress[1], 3)}
+            stage, fraction = progress
+            body["progress"] = {
+                "stage": stage,
+                "fraction": None if fraction is None else round(fraction, 3),
+            }
         if self.status == "done":
             body["details"] = self.details
         if self.error is not None:

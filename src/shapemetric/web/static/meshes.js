@@ -118,7 +118,9 @@ async function poll(id) {
       say(job.error, true);
       return;
     }
-    const done = job.progress ? `, ${job.progress.stage} ${Math.round(100 * job.progress.fraction)} %` : "";
+    const stage = job.progress;
+    const share = stage && (stage.fraction === null ? "done" : `${Math.round(100 * stage.fraction)} %`);
+    const done = stage ? `, ${stage.stage} ${share}` : "";
     say(`${what}: ${job.status}${done} (${job.seconds.toFixed(0)} s)…`);
     await new Promise((resolve) => setTimeout(resolve, POLL_MS));
   }
