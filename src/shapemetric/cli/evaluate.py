@@ -234,7 +234,9 @@ def run_matching(args) -> int:
     # as `match` does: --m left at its default, the spectral matcher takes its own size
     m = ZOOMOUT_DIMENSION if args.m == DEFAULT_DIMENSION else args.m
     # label: the learned options of match_meshes
-    runs = {f"spectral, m = {m}": {}}
+    runs = {
+        f"spectral, m = {m}" + (", wave kernel signature" if args.descriptors == "wks" else ""): {}
+    }
     if settings["model"] is not None:
         from shapemetric.learned import load_model
 
@@ -249,6 +251,7 @@ def run_matching(args) -> int:
             )
             runs[label] = dict(learned=learned, learned_m=args.m, theta=args.theta)
     for options in runs.values():
+        options["descriptors"] = settings["descriptors"]
         if "learned" in options:
             options.update(memory_limit=args.memory_limit, second_weight=args.weight)
     results = {}
