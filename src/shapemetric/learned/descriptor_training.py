@@ -19,8 +19,12 @@ from dataclasses import asdict, dataclass
 import numpy as np
 
 from shapemetric.errors import InvalidInputError
-from shapemetric.matching.correspond import _unit_area, wave_kernel_signature
-from shapemetric.matching.descriptor_net import INPUT_ENERGIES, TIME_OFFSET, DescriptorNet
+from shapemetric.matching.descriptor_net import (
+    INPUT_ENERGIES,
+    TIME_OFFSET,
+    DescriptorNet,
+    descriptor_inputs,
+)
 from shapemetric.matching.embedding import Embedding
 
 
@@ -53,13 +57,13 @@ class TrainingShape:
 
 def training_shape(name: str, embedding: Embedding, points, mirror) -> TrainingShape:
     """A ``TrainingShape`` from a shape's matching embedding (any scale)."""
-    unit = _unit_area(embedding)
+    unit, signature = descriptor_inputs(embedding)
     points, mirror = np.asarray(points, dtype=np.int64), np.asarray(mirror, dtype=np.int64)
     if points.shape != mirror.shape or points.ndim != 1:
         raise InvalidInputError(f"{name}: its points and their mirror images do not pair")
     if points.size and (points.min() < 0 or max(points.max(), mirror.max()) >= unit.n):
         raise InvalidInputError(f"{name}: a ground-truth vertex is outside the mesh")
-    return TrainingShape(name, unit, wave_kernel_signature(unit, INPUT_ENERGIES), points, mirror)
+    return TrainingShape(name, unit, signature, points, mirror)
 
 
 #: FAUST's training shapes (the test shapes 80-99 are never trained on)

@@ -13,10 +13,11 @@ diffused values by a two-layer perceptron:
     D_t x = mean(x) + Phi (exp(-lambda t) * (Phi^T M x)).
 
 Everything it sees is intrinsic, so a shape's mirror image gets the same descriptors and the
-matcher's orientation test still decides left from right. It was trained (``tools/models``)
-with each point of one shape asking for its own point, or its mirror image, among all points of
-another, so descriptors of a point and its mirror image may agree. Inference is NumPy only: the
-network's weights are an ``.npz`` file, and torch is needed only to train one.
+matcher's orientation test still decides left from right. It was trained
+(``learned.descriptor_training``, ``shapemetric learn descriptors``) with each point of one
+shape asking for its own point, or its mirror image, among all points of another, so
+descriptors of a point and its mirror image may agree. Inference is NumPy only: the network's
+weights are an ``.npz`` file, and torch is needed only to train one.
 """
 
 from __future__ import annotations
@@ -36,6 +37,15 @@ INPUT_ENERGIES = 100
 #: offset of the raw diffusion-time parameters: time = softplus(raw - TIME_OFFSET), so that a
 #: zero parameter diffuses for a short time (about 0.0025 of the unit-area shape's area)
 TIME_OFFSET = 6.0
+
+
+def descriptor_inputs(embedding: Embedding) -> tuple[Embedding, np.ndarray]:
+    """(the embedding at unit area, its (n, INPUT_ENERGIES) wave kernel signature): what the
+    network reads of a shape, in training and in matching alike."""
+    from shapemetric.matching.correspond import _unit_area, wave_kernel_signature
+
+    unit = _unit_area(embedding)
+    return unit, wave_kernel_signature(unit, INPUT_ENERGIES)
 
 
 def diffusion_times(raw: np.ndarray) -> np.ndarray:

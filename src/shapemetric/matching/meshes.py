@@ -343,11 +343,9 @@ def network_descriptors(network, embedding: Embedding) -> np.ndarray:
     """(n, INPUT_ENERGIES + network.dimension) descriptors of a piece from its embedding (any
     scale): its wave kernel signature beside the network's descriptors, scaled so that each
     column of either has about the same norm (``descriptor_net.paired_scale``)."""
-    from shapemetric.matching.correspond import _unit_area, wave_kernel_signature
-    from shapemetric.matching.descriptor_net import INPUT_ENERGIES, paired_scale
+    from shapemetric.matching.descriptor_net import descriptor_inputs, paired_scale
 
-    unit = _unit_area(embedding)
-    signature = wave_kernel_signature(unit, INPUT_ENERGIES)
+    unit, signature = descriptor_inputs(embedding)
     return np.concatenate([signature, paired_scale(network) * network(unit, signature)], axis=1)
 
 
