@@ -432,224 +432,61 @@ def _ablations(cache: Path, out: Path, steps: int, hidden: int) -> dict:
     }
 
 
-def _setting(row: dict) -> str:
-    """'draws of 20000 points, 2 sweeps, scaled' for a row or the library's setting."""
-    sweeps = f"{row['sweeps']} sweep{'' if row['sweeps'] == 1 else 's'}"
-    return f"draws of {row['points']} points, {sweeps}{', scaled' if row['scaled'] else ''}"
-
-
-def _carried(report: dict, key: str) -> list[str]:
-    """A note and a blank line for a section carried over from an earlier run, else none."""
-    date = report.get("carried_over", {}).get(key)
-    if date is None and isinstance(report.get(key), dict):
-        date = report[key].get("date")  # ablations of reports before "carried_over"
-    return ["From an earlier run: this run did not repeat it.", ""] if date else []
-
-
-def _provenance(report: dict) -> list[str]:
-    """Lines naming, for each section, the command that measured it (the JSON also keeps
-    the date and commit of each)."""
-    commands = report.get("section_commands")
-    if not commands:
-        return []
-    lines = ["Sections and the runs that measured them:", ""]
-    for key, command in commands.items():
-        if key not in report:  # a stage that had nothing to do (alone at the joint theta)
-            continue
-        earlier = " (an earlier run)" if key in report.get("carried_over", {}) else ""
-        lines.append(f"- `{key}`: `{command}`{earlier}")
-    unknown = sorted(set(report.get("carried_over", {})) - set(commands))
-    if unknown:
-        lines.append(
-            f"- {', '.join(f'`{k}`' for k in unknown)}: carried over, command not recorded"
-        )
-    return [*lines, ""]
+def _earlier(report: dict) -> set[str]:
+    """The sections carried over from an earlier run (the page notes each)."""
+    found = set()
+    for key in {*report, *report.get("carried_over", {})}:
+        date = report.get("carried_over", {}).get(key)
+        value = report.get(key)
+        if date is None and isinstance(value, dict):
+            date = value.get("date")  # ablations of reports before "carried_over"
+        if date:
+            found.add(key)
+    return found
 
 
 def markdown(report: dict) -> str:
-    """The page's body from the report."""
-    lines = [
-        f"Model: {report['training']['steps']} steps, trained in "
-        f"{report['training']['seconds']:.0f} s; settings in `config.json` of the model.",
-        "",
-        *_provenance(report),
-        "## Saliency on the VR gaze validation shapes (8 shapes, never trained on)",
-        "",
-        *_carried(report, "saliency"),
-        "| method | AUC | LCC | NSS |",
-        "|---|---:|---:|---:|",
-    ]
-    for name, mean in report.get("saliency", {}).items():
-        lines.append(f"| {name} | {mean['auc']:.3f} | {mean['lcc']:.3f} | {mean['nss']:.3f} |")
-    lines += ["", f"Inputs: {report['inputs']}."]
-    if "rotation_lcc" in report:
-        lines[-1] += (
-            " LCC between the learned map of the bundled bunny and of a randomly rotated copy "
-            f"(carried back): {report['rotation_lcc']:.3f}."
-        )
+    """The page's body from the report (``templates/learned-metric.md.j2``)."""
+    carried = report.get("carried_over", {})
+    commands = report.get("section_commands") or {}
     interpolation = report.get("interpolation")
-    if interpolation and "library" in interpolation:  # reports before the scaling: not shown
-        rows = interpolation["rows"]
-        top = max(r["auc"] + r["lcc"] for r in rows)
-        best = ", ".join(_setting(r) for r in rows if r["auc"] + r["lcc"] >= top - SETTING_TIE)
-        lines += [
-            "",
-            f"## Inference settings, compared on {len(interpolation['shapes'])} training gaze "
-            "shapes",
-            "",
-            *_carried(report, "interpolation"),
-            "The saliency is the mean over draws of points of the metric's principal "
-            "eigenvector on the draw, carried to every vertex by a Gaussian of width "
-            f"{interpolation['width']:g} (normalised units); a sweep cuts a seeded permutation "
-            "of the vertices into draws, so that every vertex is in at least one draw of each "
-            "sweep (a shape with fewer vertices than a draw's points is one draw). 'Scaled': "
-            "each draw's pooled metric scaled as a 500-point training draw's before the "
-            f"threshold. The library's setting: {_setting(interpolation['library'])}; the best "
-            f"here (AUC + LCC, within {SETTING_TIE:g} of the top): {best}. The model was "
-            "trained on these shapes, so the scores are optimistic: only their order is used. "
-            f"Shapes: {', '.join(interpolation['shapes'])}.",
-            "",
-            "| points a draw | sweeps | scaled | AUC | LCC | s a shape (median) |",
-            "|---:|---:|---|---:|---:|---:|",
-        ]
-        lines += [
-            f"| {r['points']} | {r['sweeps']} | {'yes' if r['scaled'] else 'no'} | "
-            f"{r['auc']:.3f} | {r['lcc']:.3f} | {r['median_seconds']:.0f} |"
-            for r in rows
-        ]
-    selection = report.get("selection")
-    if selection:
-        chosen = selection["chosen"]
-        lines += [
-            "",
-            f"## theta and weight, chosen on {len(selection['pairs'])} FAUST pairs of training "
-            "people 0-6",
-            "",
-            *_carried(report, "selection"),
-            "Mean geodesic error (Princeton protocol, orientation test on). theta = 0 is the "
-            "spectral map, and with weight 0 the same map after the joint rounds (the control); "
-            "'alone' is the learned embeddings alone through the matcher, a weight the spectral "
-            f"map refined beside them. Chosen: theta = {chosen['theta']:g}, weight = "
-            f"{chosen['weight']:g}; alone, theta = {selection['chosen_alone']['theta']:g}.",
-            "",
-            "| theta | learned embeddings | mean geodesic error | mirror allowed | flipped |",
-            "|---:|---|---:|---:|---:|",
-        ]
-        for r in selection["rows"]:
-            if r["theta"] == 0:
-                how = "none" if r["weight"] is None else "none, joint rounds (control)"
-            else:
-                how = "alone" if r["weight"] is None else f"beside spectral, weight {r['weight']:g}"
-            lines.append(
-                f"| {r['theta']:g} | {how} | {r['mean_error']:.4f} | "
-                f"{r['mirror_allowed_mean_error']:.4f} | {r['flipped_pairs']} |"
-            )
+    if interpolation and "library" not in interpolation:  # reports before the scaling
+        interpolation = None
+    best = []
+    if interpolation:
+        top = max(r["auc"] + r["lcc"] for r in interpolation["rows"])
+        best = [r for r in interpolation["rows"] if r["auc"] + r["lcc"] >= top - SETTING_TIE]
     matching = report.get("matching")
+    rows = []
     if matching:
-        lines += [
-            "",
-            "## FAUST matching, held-out people 7-9 (Princeton protocol)",
-            "",
-            *_carried(report, "matching"),
-            "One matcher, with the orientation test against mirror images; theta and weight as "
-            "chosen above.",
-            "",
-            "| embedding | pairs | mean geodesic error | mirror allowed | flipped |",
-            "|---|---:|---:|---:|---:|",
-        ]
         rows = [(label, s) for label, s in matching.items() if label != "seconds"]
-        alone = report.get("matching_alone", {})
-        alone_date = report.get("carried_over", {}).get("matching_alone")
+        alone_date = carried.get("matching_alone")
         rows += [
             (label + (f" (run of {alone_date})" if alone_date else ""), s)
-            for label, s in alone.items()
+            for label, s in report.get("matching_alone", {}).items()
             if label not in matching
         ]
-        for label, s in rows:
-            lines.append(
-                f"| {label} | {s['pairs']} | {s['mean_error']:.4f} | "
-                f"{s['mirror_allowed_mean_error']:.4f} | {s['flipped_pairs']} |"
-            )
-    control = report.get("untrained_control")
-    if control:
-        selection, held_out = control["selection"], control["held_out"]
-        lines += [
-            "",
-            "## The untrained control",
-            "",
-            *_carried(report, "untrained_control"),
-            "The second embeddings of an all-zero metric (S = 1 off the diagonal, balanced as "
-            "usual; nothing learned), refined beside the spectral ones exactly as the learned "
-            "embeddings are, theta and weight chosen the same way on the same training-people "
-            f"pairs: theta = {selection['chosen']['theta']:g}, weight = "
-            f"{selection['chosen']['weight']:g}. What the learned embeddings add over this "
-            "control is what was learned.",
-            "",
-            "| theta | weight | mean geodesic error (selection pairs) | mirror allowed |",
-            "|---:|---:|---:|---:|",
-        ]
-        lines += [
-            f"| {r['theta']:g} | {r['weight']:g} | {r['mean_error']:.4f} | "
-            f"{r['mirror_allowed_mean_error']:.4f} |"
-            for r in selection["rows"]
-            if r["theta"] > 0
-        ]
-        lines += [
-            "",
-            f"Held-out people 7-9, {held_out['pairs']} pairs: mean geodesic error "
-            f"{held_out['mean_error']:.4f} (mirror allowed "
-            f"{held_out['mirror_allowed_mean_error']:.4f}, {held_out['flipped_pairs']} "
-            "flipped).",
-        ]
-        if held_out["against"]:
-            lines += ["", "Pair by pair against it, the held-out maps of its run:", ""]
-            lines += [
-                f"- {label}: below it on {c['pairs_below_control']} of {held_out['pairs']} "
-                f"pairs, median difference {c['median_difference']:+.4f}"
-                for label, c in held_out["against"].items()
-            ]
     ablations = report.get("ablations")
     if ablations:
-        lines += [
-            "",
-            f"## Ablations ({ablations['steps']} steps, hidden {ablations['hidden']})",
-            "",
-            *_carried(report, "ablations"),
-            f"Target Gini index on the validation points: {ablations['target_gini']:.3f}. "
-            "The target rows' fitting losses are each against their own target: compare their "
-            "AUC and LCC.",
-            "",
-            "| study | variant | validation fitting loss | map Gini | threshold | "
-            "saliency / metric / other consistency error (inputs: validation scores) |",
-            "|---|---|---:|---:|---:|---|",
-        ]
-        for r in ablations["rows"]:
-            if r["study"] == "target":
-                variant = f"target: {r['target']}"
-                consistency = f"AUC {r['auc']:.3f}, LCC {r['lcc']:.3f}"
-            elif r["study"] == "inputs":
-                variant = f"inputs: SH{' + ' + r['extra'] if r['extra'] else ' only'}"
-                consistency = (
-                    f"AUC {r['auc']:.3f}, LCC {r['lcc']:.3f}; rotated-bunny LCC "
-                    f"{r['rotation_lcc']:.3f}"
-                )
-            elif r["study"] == "embedding":
-                # rows of earlier reports lack "with_threshold"; their threshold is 0 without
-                with_threshold = r.get("with_threshold", r["threshold"] > 0)
-                variant = f"{r['embedding']}, {'with' if with_threshold else 'no'} threshold"
-                consistency = ""
-            else:
-                variant = "alpha, beta, gamma = " + ", ".join(f"{w:g}" for w in r["weights"])
-                consistency = (
-                    f"{r['saliency_consistency_error']:.4f} / "
-                    f"{r['metric_consistency_error']:.4f} / "
-                    f"{r['other_consistency_error']:.4f}"
-                )
-            lines.append(
-                f"| {r['study']} | {variant} | {r['validation_fitting']:.4f} | "
-                f"{r['validation_gini']:.3f} | {r['threshold']:.4f} | {consistency} |"
-            )
-    return "\n".join(lines) + "\n"
+        # rows of earlier reports lack "with_threshold"; their threshold is 0 without
+        ablations = {
+            **ablations,
+            "rows": [
+                {"with_threshold": r["threshold"] > 0, **r} if r["study"] == "embedding" else r
+                for r in ablations["rows"]
+            ],
+        }
+    return pages.render_template(
+        "learned-metric",
+        report={**report, "ablations": ablations} if ablations else report,
+        earlier=_earlier(report),
+        commands=list(commands.items()),
+        unknown=sorted(set(carried) - set(commands)) if commands else [],
+        interpolation=interpolation,
+        best=best,
+        tie=SETTING_TIE,
+        matching=rows,
+    )
 
 
 def main(argv=None) -> int:

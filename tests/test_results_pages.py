@@ -72,8 +72,16 @@ def test_every_results_file_is_declared_and_every_declared_file_is_there():
 def test_benchmarks_holds_scripts_only():
     tracked = _tracked("benchmarks")
     assert tracked, "no benchmark scripts found"
-    not_scripts = sorted(path for path in tracked if not path.endswith(".py"))
-    assert not not_scripts, f"benchmarks/ should hold scripts only: {not_scripts}"
+    templates = pages.TEMPLATES.relative_to(REPO).as_posix()
+    not_scripts = sorted(
+        path
+        for path in tracked
+        if not path.endswith(".py")
+        and not (path.startswith(f"{templates}/") and path.endswith(".md.j2"))
+    )
+    assert not not_scripts, (
+        f"benchmarks/ should hold scripts (and the pages' templates) only: {not_scripts}"
+    )
     results = sorted(path for path in tracked if {"results", "out"} & set(Path(path).parts[1:-1]))
     assert not results, f"results are tracked under benchmarks/: {results}"
 
@@ -160,6 +168,19 @@ def test_pictures_are_under_their_page():
             assert picture in page.markdown_path().read_text(), (
                 f"{page.name}: {picture} is declared but the page does not show it"
             )
+
+
+def test_each_template_is_a_page_of_its_own():
+    """``_bench.pages.render_template`` reads ``templates/<page>.md.j2``: one a declared page."""
+    for path in sorted(pages.TEMPLATES.glob("*")):
+        name = path.name.removesuffix(".md.j2")
+        assert path.name.endswith(".md.j2") and name in pages.PAGES, (
+            f"{path.relative_to(REPO)}: a template is named after its page, <page>.md.j2"
+        )
+        script = (REPO / pages.PAGES[name].script).read_text()
+        assert re.search(rf'render_template\(\s*"{re.escape(name)}"', script), (
+            f"{path.relative_to(REPO)}: {pages.PAGES[name].script} does not render it"
+        )
 
 
 def test_mkdocs_nav_names_every_page():

@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import argparse
 import datetime
+import functools
 import json
 import re
 import shlex
@@ -37,6 +38,8 @@ from shapemetric.files import atomic_path
 from . import machine
 
 REPO = Path(__file__).resolve().parents[2]
+#: the pages' templates, one a page: ``<page>.md.j2`` (``render_template``)
+TEMPLATES = Path(__file__).resolve().parent / "templates"
 #: where the pages, their JSON and their pictures go
 RESULTS = REPO / "docs" / "results"
 #: where everything else goes (git-ignored)
@@ -301,6 +304,55 @@ def compose(page: Page, report: dict, body: str) -> str:
     """The page: title, header, then the script's body."""
     text = "\n".join([f"# {page.title}", "", *header(report["provenance"]), "", body.strip()])
     return text + "\n"
+
+
+def fmt(value, spec: str = "") -> str:
+    """``format(value, spec)``: the template filter for numbers, ``{{ x|fmt(".3f") }}``."""
+    return format(value, spec)
+
+
+def plural(count: int, noun: str, many: str | None = None) -> str:
+    """'1 sweep', '2 sweeps' (``many`` for an irregular plural): ``{{ n|plural("sweep") }}``."""
+    return f"{count} {noun if count == 1 else (many or noun + 's')}"
+
+
+def yesno(value) -> str:
+    """'yes' or 'no': ``{{ row.scaled|yesno }}``."""
+    return "yes" if value else "no"
+
+
+def code(values, separator: str = ", ") -> str:
+    """Each value in backticks, joined: ``{{ keys|code }}`` gives "`a`, `b`"."""
+    if isinstance(values, str):
+        return f"`{values}`"
+    return separator.join(f"`{v}`" for v in values)
+
+
+#: the filters every template has, beside Jinja's own
+FILTERS = {"fmt": fmt, "plural": plural, "yesno": yesno, "code": code}
+
+
+@functools.cache
+def _templates():
+    import jinja2
+
+    environment = jinja2.Environment(
+        loader=jinja2.FileSystemLoader(TEMPLATES),
+        undefined=jinja2.StrictUndefined,
+        keep_trailing_newline=True,
+        trim_blocks=True,
+        lstrip_blocks=True,
+        autoescape=False,
+    )
+    environment.filters.update(FILTERS)
+    return environment
+
+
+def render_template(name: str, **context) -> str:
+    """A page's body from its template ``templates/<name>.md.j2`` and the numbers and rows the
+    script prepared (``context``). A name the template uses but ``context`` lacks is an error
+    (StrictUndefined), never an empty string; block tags on lines of their own leave no line."""
+    return _templates().get_template(f"{name}.md.j2").render(**context)
 
 
 def write_markdown(page: Page, report: dict, body: str, folder: Path = RESULTS) -> Path:
