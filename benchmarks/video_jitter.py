@@ -420,110 +420,19 @@ def summary(clips: list[dict]) -> dict:
 
 
 def markdown(report: dict) -> str:
-    """The page's body from the results."""
-    clips, s = report["clips"], report["summary"]
-    fmt = "{:.4f}".format
-    helen = sum(c["still"] != "astronaut" for c in clips)
-    lines = [
-        f"{len(clips)} synthetic clips of {report['frames']} frames ({SIZE[0]} x {SIZE[1]}, "
-        f"{FPS} fps, H.264 written and read with PyAV): the bundled astronaut photo (public "
-        f"domain) on {len(clips) - helen} seeded camera paths and {helen} Helen test photos "
-        "(research only: numbers here, frames and clips in `benchmarks/out/video-jitter/`) on "
-        "one path each, beautified frame by frame by `VideoBeautifier` with the bundled prior "
-        "and every part at weight 1. Each path pans, zooms (about 1.2-2.2x) and turns (up to 10 "
-        "degrees), takes the face out of the frame for about a second and brings it back. The "
-        "truth is the still's landmarks mapped by each frame's affine; every length is in the "
-        "still's frame (the camera undone), over its inter-ocular distance (IOD, outer eye "
-        "corners). Jitter is the RMS second difference from frame to frame within a track "
-        "(the script's docstring has the details). Medians over clips.",
-        "",
-        "| | jitter (RMS 2nd difference / IOD) |",
-        "|---|---:|",
-        f"| input: the tracker's raw landmarks (the predictor's) | {fmt(s['raw'])} |",
-        f"| the smoothed landmarks the warp starts from | {fmt(s['smooth'])} |",
-        "| **output: the edit the warp applies** (targets minus smoothed landmarks) | "
-        f"**{fmt(s['edit'])}** |",
-        f"| output over input, median of the clips' ratios (largest) | {s['ratio']:.3f} "
-        f"({s['ratio_max']:.3f}) |",
-        "| re-detected on the input frames (in the tracked box; frames showing the whole "
-        f"face) | {fmt(s['redet_in'])} |",
-        f"| re-detected on the output frames (the same boxes and frames) | {fmt(s['redet_out'])} |",
-        "",
-        f"The edit itself is {fmt(s['edit_size'])} IOD (RMS over the landmarks, median frame); "
-        f"from one frame to the next it changes by {fmt(s['edit_step'])} (median; largest "
-        f"{fmt(s['edit_step_max'])}, in the frames where the face leaves through the edge and "
-        "the warp backs off).",
-        "",
-        f"**Coming back** ({s['returns']} returns; {s['returns_kept']} recognised as the face "
-        "seen before and given its target again): the last frame showing the whole face "
-        "before it left against the first after it came back.",
-        "",
-        "| | median | largest |",
-        "|---|---:|---:|",
-        f"| the edit (targets minus smoothed landmarks, still's frame) | "
-        f"{fmt(s['return_edit'])} | {fmt(s['return_edit_max'])} |",
-        "| the beautified shape in the face's own frame (targets mapped by the similarity "
-        f"taking the smoothed landmarks onto the still's) | {fmt(s['return_shape'])} | "
-        f"{fmt(s['return_shape_max'])} |",
-        f"| the detected shape alone (smoothed landmarks, same mapping) | "
-        f"{fmt(s['return_detected'])} | {fmt(s['return_detected_max'])} |",
-        f"| for scale: the edit's change from frame to frame within a track | "
-        f"{fmt(s['edit_step'])} | |",
-        f"| the beautified shape's change from frame to frame within a track | "
-        f"{fmt(s['shape_step'])} | |",
-        "",
-        "The beautified shape after a return differs from the one before by about what the "
-        "detected shape does (the predictor's error differs from frame to frame; the warp "
-        "moves pixels by the edit, so that difference is not seen); the edit differs by a few "
-        "frame-to-frame steps. "
-        f"**Handovers** (a track lost and found again while the face stays in view, as it "
-        f"moves fast through the edge): {s['handovers']}, the edit jumping by "
-        f"{fmt(s['handover_jump'])} (median; largest {fmt(s['handover_jump_max'])}).",
-        "",
-        "| clip | path | input | smoothed | output edit | ratio | re-detected in / out | "
-        "return: edit / shape / detected | tracks (kept target) | frames: whole face, "
-        "tracked, reshaped | s/frame |",
-        "|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
-    ]
-    for c in clips:
-        m, p = c["measures"], c["path"]
-        j = m["jitter"]
-        back = "; ".join(
-            f"{r['edit_distance']:.4f} / {r['shape_distance']:.4f} / {r['detected_distance']:.4f}"
-            for r in m["returns"]
-        )
-        lines.append(
-            f"| {c['still']} | seed {p['seed']}, out to the {p['exit_side']} (frames "
-            f"{p['exit_frame']}-{p['return_frame'] + p['ramp_frames']}), zoom "
-            f"{p['zoom_range'][0]:.2f}-{p['zoom_range'][1]:.2f} | {fmt(j['raw'])} | "
-            f"{fmt(j['smooth'])} | {fmt(j['edit'])} | {j['edit'] / j['raw']:.3f} | "
-            f"{fmt(j['redet_in'])} / {fmt(j['redet_out'])} | {back or 'none'} | "
-            f"{m['face_tracks']} ({m['counts']['returned']}) | {m['frames_visible']}, "
-            f"{m['frames_visible_tracked']}, {m['frames_reshaped']} | "
-            f"{m['seconds'] / m['frames']:.3f} |"
-        )
-    lines += [
-        "",
-        "Input jitter is the detector's own shake: the input video has none, its face moves "
-        "exactly with the camera. The output edit's shake is what the beautification adds to "
-        "the true motion, as a viewer sees it. The re-detected rows see both through the "
-        "predictor's noise. A frame with the face tracked but not reshaped counts as an edit "
-        'of zero, so an edit switching off would show. "tracks" counts the tracks of the '
-        "true face; tracks elsewhere (false faces) are not measured.",
-        "",
-        f"![Astronaut clip, input above, output below]({PAGE.name}/{SHEET})",
-        "",
-        "Astronaut, seed 0: input frames above, output below; before the exit, as the face "
-        "leaves, as it comes back, and after.",
-        "",
-        f"![The raw landmarks' error and the edit, frame by frame]({PAGE.name}/{PLOT})",
-        "",
-        "The same clip: the error of the raw landmarks (red) shakes from frame to frame (and "
-        "jumps where the face comes back in at the frame's edge); the size of the edit the "
-        "output applies (blue) holds steady, and is the same after the face has been away "
-        "(grey).",
-    ]
-    return "\n".join(lines)
+    """The page's body from the results (``templates/video-jitter.md.j2``)."""
+    clips = report["clips"]
+    return pages.render_template(
+        "video-jitter",
+        report=report,
+        clips=clips,
+        s=report["summary"],
+        helen=sum(c["still"] != "astronaut" for c in clips),
+        size=SIZE,
+        fps=FPS,
+        sheet=f"{PAGE.name}/{SHEET}",
+        plot=f"{PAGE.name}/{PLOT}",
+    )
 
 
 def plot_clip(run: dict, affines: np.ndarray, truth: np.ndarray, path: Path) -> None:
