@@ -465,188 +465,43 @@ def run_camera(photos: list[Path], moves: int, users: int, seconds: float, out: 
     return result
 
 
-def _seconds(value: float | None) -> str:
-    return "-" if value is None else f"{value:.2f}"
-
-
-def _people(n: int) -> str:
-    return f"{n} user" + ("" if n == 1 else "s")
-
-
-def _statuses(runs: dict) -> str:
-    return ", ".join(f"{n} x {status}" for status, n in runs["statuses"].items()) or "-"
-
-
-def _load(run: dict) -> str:
-    """The 1-minute load average when the run started (other work on the machine slows it;
-    2 cores: above 2, the run shared them)."""
-    value = run.get("load_average_at_start")
-    return "-" if value is None else f"{value:.1f}"
-
-
-def _ms(value: float | None) -> str:
-    return "-" if value is None else f"{value * 1e3:.0f}"
-
-
-def _preview_lines(runs: list[dict]) -> list[str]:
-    """The table of slider changes: previews, then the full render on release."""
-    lines = [
-        "",
-        "Slider changes: while a slider moves the page asks for a preview (the photo reduced "
-        "to 1024 pixels on its longer side), and for the full photo when it is let go. "
-        "Milliseconds; work is the server's render and encoding.",
-        "",
-        "| users | preview p50 | preview p95 | preview work p50 | preview work p95 "
-        "| full render work p50 | full render work p95 |",
-        "|---:|---:|---:|---:|---:|---:|---:|",
-    ]
-    for run in runs:
-        preview, render = run.get("preview"), run["render"]
-        if not preview or not preview["requests"]:
-            continue
-        label = str(run["users"]) + (" (full)" if run["server_options"] else "")
-        lines.append(
-            f"| {label} | {_ms(preview['seconds']['p50'])} | {_ms(preview['seconds']['p95'])} "
-            f"| {_ms(preview['work_seconds']['p50'])} | {_ms(preview['work_seconds']['p95'])} "
-            f"| {_ms(render['work_seconds']['p50'])} | {_ms(render['work_seconds']['p95'])} |"
-        )
-    return lines
-
-
-def _camera_lines(cameras: list[dict]) -> list[str]:
-    """The camera mode's section."""
-    if not cameras:
-        return []
-    w, h = CAMERA_SIZE
-    lines = [
-        "",
-        "## Camera mode",
-        "",
-        f"A fresh server with its default limits; one WebSocket client sends {w} x {h} JPEG "
-        "frames (the bundled astronaut photo, swaying slowly, with noise), at most two "
-        "unanswered (one being beautified, one waiting) as the page does, and moves a slider "
-        "every second. First "
-        f"alone, then while {CAMERA_USERS} photo users (as above) use the same server. Round "
-        "trip as the client measures it; queue and work as the server reports them "
-        "(milliseconds; the first frame, which searches the whole frame, left out).",
-        "",
-        "| photo users | frames/s | frames | with a face | round trip p50 | round trip p95 "
-        "| queue p95 | work p50 | work p95 | load average at start |",
-        "|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
-    ]
-    for run in cameras:
-        cam = run["camera"]
-        lines.append(
-            f"| {run['users']} | {cam['frames_per_second']:.1f} | {cam['frames']} "
-            f"| {cam['with_faces']} | {_ms(cam['round_trip_seconds']['p50'])} "
-            f"| {_ms(cam['round_trip_seconds']['p95'])} | {_ms(cam['queue_seconds']['p95'])} "
-            f"| {_ms(cam['work_seconds']['p50'])} | {_ms(cam['work_seconds']['p95'])} "
-            f"| {_load(run)} |"
-        )
-    for run in cameras:
-        if run["users"]:
-            up, render, preview = run["upload"], run["render"], run["preview"]
-            lines += [
-                "",
-                f"Photo users beside the camera ({run['users']}): upload p50 / p95 "
-                f"{_seconds(up['seconds']['p50'])} / {_seconds(up['seconds']['p95'])} s, "
-                f"preview p50 / p95 {_seconds(preview['seconds']['p50'])} / "
-                f"{_seconds(preview['seconds']['p95'])} s, full render p50 / p95 "
-                f"{_seconds(render['seconds']['p50'])} / {_seconds(render['seconds']['p95'])} s; "
-                f"{run['lost_sessions']} sessions lost, {run['unexpected']} errors.",
-            ]
-    second = cameras[0]["second_camera"]
-    lines += [
-        "",
-        f"A second camera connection while one is open: closed with code {second['code']}, "
-        f'"{second["reason"]}".',
-    ]
-    return lines
+def _target(value: float | None, met: bool) -> dict:
+    """A measured value against its target, for the page's list of targets."""
+    return {"value": value, "met": value is not None and met}
 
 
 def markdown(result: dict) -> str:
-    """The page's body from the results."""
+    """The page's body from the results (``templates/app-load.md.j2``)."""
     runs = result["runs"]
-    lines = [
-        f"`shapemetric serve` with its default limits and the bundled prior, started afresh "
-        f"for each row and warmed up with one upload; then every simulated user starts at the "
-        f"same moment. A user uploads one of the first {result['photos']} Helen test photos "
-        f"(median {result['median_megapixels']:.1f} megapixels; after a photo without a face, "
-        f"answered 422, the next one), fetches the original and the first render, then moves "
-        f"a slider {result['moves']} times, 0.3-1 s apart, one request at a time as the page "
-        "does. Latencies in seconds as the client measures them; queue and work from the "
-        "server's `Server-Timing`. The last row fills the server on purpose "
-        f"(`--session-memory {FULL_MEMORY_MB}`). The load average (1 minute, when the row "
-        "started) says how busy the machine was with other work: above its number of cores, "
-        "every time here is longer than on an idle machine.",
-        "",
-        "| users | upload p50 | upload p95 | render p50 | render p95 | render queue p95 | "
-        "render work p95 | lost sessions | errors | peak memory | load average at start |",
-        "|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
-    ]
-    for run in runs:
-        label = str(run["users"]) + (" (full)" if run["server_options"] else "")
-        up, render = run["upload"], run["render"]
-        lines.append(
-            f"| {label} | {_seconds(up['seconds']['p50'])} | {_seconds(up['seconds']['p95'])} "
-            f"| {_seconds(render['seconds']['p50'])} | {_seconds(render['seconds']['p95'])} "
-            f"| {_seconds(render['queue_seconds']['p95'])} "
-            f"| {_seconds(render['work_seconds']['p95'])} | {run['lost_sessions']} "
-            f"| {run['unexpected']} | {run['peak_rss_bytes'] / 1e6:,.0f} MB "
-            f"| {_load(run)} |"
-        )
-    lines += [
-        "",
-        "Answers by status (uploads; previews; full renders; originals):",
-        "",
-    ]
-    for run in runs:
-        label = _people(run["users"]) + (" (full)" if run["server_options"] else "")
-        previews = f"{_statuses(run['preview'])}; " if run.get("preview") else ""
-        lines.append(
-            f"- {label}: {_statuses(run['upload'])}; {previews}{_statuses(run['render'])}; "
-            f"{_statuses(run['original'])}. {_people(run['editing'])} editing, "
-            f"{run['refused_full']} uploads refused as full (503 with Retry-After), "
-            f"{run['wall_seconds']:.0f} s in all; memory after the warm-up "
-            f"{run['rss_after_warm_up_bytes'] / 1e6:,.0f} MB."
-        )
-    lines += _preview_lines(runs)
+    cameras = result.get("camera", [])
     ten = [r for r in runs if r["users"] == 10 and not r["server_options"]]
     one = [r for r in runs if r["users"] == 1 and not r["server_options"] and r.get("preview")]
-    cameras = result.get("camera", [])
-    lines += [
-        "",
-        "Targets: no session lost, no error but a 503 with a `Retry-After` when full, render "
-        f"p95 at most {TARGET_RENDER_P95} s with 10 users, a slider change's work (the "
-        f"preview) at most {TARGET_PREVIEW_WORK * 1e3:.0f} ms, the camera at least "
-        f"{TARGET_CAMERA_FPS:.0f} frames a second at {CAMERA_SIZE[0]} x {CAMERA_SIZE[1]}.",
-        "",
-        f"- lost sessions: {sum(r['lost_sessions'] for r in runs)} in all runs",
-        f"- errors (other than 503 with Retry-After): {sum(r['unexpected'] for r in runs)}",
-    ]
+    alone = [c for c in cameras if c["users"] == 0]
+    render_p95 = preview_work = camera_alone = None
     if ten:
         p95 = ten[0]["render"]["seconds"]["p95"]
-        verdict = "met" if p95 is not None and p95 <= TARGET_RENDER_P95 else "not met"
-        lines.append(f"- render p95 with 10 users: {_seconds(p95)} s ({verdict})")
+        render_p95 = _target(p95, p95 is not None and p95 <= TARGET_RENDER_P95)
     if one:
         work = one[0]["preview"]["work_seconds"]["p50"]
-        verdict = "met" if work is not None and work <= TARGET_PREVIEW_WORK else "not met"
-        lines.append(f"- preview work p50 with 1 user: {_ms(work)} ms ({verdict})")
-    alone = [c for c in cameras if c["users"] == 0]
+        preview_work = _target(work, work is not None and work <= TARGET_PREVIEW_WORK)
     if alone:
         fps = alone[0]["camera"]["frames_per_second"]
-        verdict = "met" if fps >= TARGET_CAMERA_FPS else "not met"
-        lines.append(f"- camera alone: {fps:.1f} frames/s ({verdict})")
-    lines += [
-        "",
-        "Uploads queue behind one another: face detection holds a global lock, so the "
-        "server builds one session at a time, and renders of photos being edited go first. "
-        "Peak memory is the server's resident set at its highest (`VmHWM`): the prior and "
-        "the detector's models, the sessions (3 bytes a pixel each) and the working memory "
-        "of the jobs running.",
-    ]
-    lines += _camera_lines(cameras)
-    return "\n".join(lines)
+        camera_alone = _target(fps, fps >= TARGET_CAMERA_FPS)
+    return pages.render_template(
+        "app-load",
+        result=result,
+        runs=runs,
+        cameras=cameras,
+        render_p95=render_p95,
+        preview_work=preview_work,
+        camera_alone=camera_alone,
+        full_memory_mb=FULL_MEMORY_MB,
+        target_render_p95=TARGET_RENDER_P95,
+        target_preview_work=TARGET_PREVIEW_WORK,
+        target_camera_fps=TARGET_CAMERA_FPS,
+        camera_size=CAMERA_SIZE,
+        camera_users=CAMERA_USERS,
+    )
 
 
 def main(argv=None) -> int:
