@@ -312,118 +312,40 @@ def run(out: Path, stages: list[str], steps: int, delta: float, count: int) -> N
         _save_stage(out, stage, result)
 
 
-def _row(label: str, r: dict, reference: float | None) -> str:
-    change = "" if reference is None else f"{100 * (r['mean_error'] / reference - 1):+.1f} %"
-    setting = ", ".join(f"{k} = {r[k]:g}" for k in ("theta", "weight") if r.get(k) is not None)
-    return (
-        f"| {label} | {setting or '-'} | {r['mean_error']:.4f} | {change or '-'} | "
-        f"{r['mirror_allowed_mean_error']:.4f} | {r['flipped_pairs']} |"
-    )
-
-
 def markdown(report: dict) -> str:
-    t, sel, held, sal = (report[k] for k in ("train", "selection", "held_out", "saliency"))
-    recipe = t["recipe"]
+    """The page's body from the report (``templates/learned-matching.md.j2``)."""
+    held = report["held_out"]
     methods = held["methods"]
-    control = methods["spectral + untrained control"]["mean_error"]
-    lines = [
-        "The bundled learned metric fine-tuned with the matching term of the loss "
-        "(`learned.model.matching_loss`: the expected geodesic error of the soft map between "
-        "the eigenvectors of S = 1 - M on the shared points of a FAUST training pair; "
-        "[decision](../decisions/matching-loss.md)); method and protocol: the module notes "
-        "of `benchmarks/learned_matching.py`.",
-        "",
-        "## Fine-tuning",
-        "",
-        f"{recipe['steps']} steps from the bundled model, delta = {recipe['delta']:g} beside the "
-        f"recipe's alpha = {recipe['alpha']:g}, beta = {recipe['beta']:g}, gamma = "
-        f"{recipe['gamma']:g}; Adam at {recipe['learning_rate']:g}, divided by 10 halfway; one "
-        f"thread, {t['seconds'] / 60:.0f} minutes (load average {t['load_start']} at the start, "
-        f"{t['load_end']} at the end: other work shared the two cores).",
-        "",
-        "| | first tenth of the steps | last tenth |",
-        "|---|---:|---:|",
-        f"| matching term | {t['first_tenth']['matching']:.3f} | "
-        f"{t['last_tenth']['matching']:.3f} |",
-        f"| saliency fitting | {t['first_tenth']['fitting']:.3f} | "
-        f"{t['last_tenth']['fitting']:.3f} |",
-        "",
-        f"Validation fitting loss (mean of the last, up to three, measurements): "
-        f"{t['validation']['validation_fitting']:.3f} fine-tuned, "
-        f"{t['bundled_validation']['validation_fitting']:.3f} bundled.",
-        "",
-        f"The matching term on {TERM_PAIRS} random pairs of held-out people (7-9), "
-        f"{TERM_POINTS} shared points (mean ± standard error): "
-        + "; ".join(f"{k} {v['mean']:.3f} ± {v['sem']:.3f}" for k, v in report["term"].items())
-        + ".",
-        "",
-        "## Settings, chosen on FAUST pairs of training people",
-        "",
-        f"{len(sel['pairs'])} pairs of people 0-6; mean geodesic error of the fine-tuned "
-        "model's embeddings beside the spectral ones (theta, weight) and alone (weight '-'), "
-        "with the 30 eigenvectors of the thesis' matcher (`_bench.learned.select_theta_weight`).",
-        "",
-        "| theta | weight | mean geodesic error | mirror allowed |",
-        "|---:|---|---:|---:|",
-    ]
-    for r in sel["rows"]:
-        weight = "-" if r["weight"] is None else f"{r['weight']:g}"
-        if r["theta"] == 0:
-            weight = "spectral" if r["weight"] is None else "spectral, joint rounds"
-        lines.append(
-            f"| {r['theta']:g} | {weight} | {r['mean_error']:.4f} | "
-            f"{r['mirror_allowed_mean_error']:.4f} |"
-        )
-    c, a = sel["chosen"], sel["chosen_alone"]
-    lines += [
-        "",
-        f"Chosen: theta = {c['theta']:g}, weight = {c['weight']:g}; alone, theta = {a['theta']:g}.",
-        "",
-        "## Held-out people 7-9",
-        "",
-        f"The first {len(held['pairs'])} test pairs of two different held-out people "
-        "(`_bench.peers.held_out_pairs`), Princeton protocol, orientation test on; the "
-        "spectral map is `shapemetric match`'s (120 eigenfunctions), refined beside a learned "
-        "metric's embeddings as `match --model` does; change against spectral + the untrained "
-        "control. The bundled model and the control at the "
-        "library defaults (theta and weight chosen on training pairs by the learned-metric "
-        f"benchmark). Load average {held['load_start']} at the start, {held['load_end']} at "
-        "the end.",
-        "",
-        "| embeddings | setting | mean geodesic error | against control | mirror allowed "
-        "| flipped |",
-        "|---|---|---:|---:|---:|---:|",
-    ]
-    for label in METHODS:
-        r = methods[label]
-        lines.append(_row(label, r, None if label == "spectral + untrained control" else control))
+    control = methods["spectral + untrained control"]
     tuned = methods["spectral + fine-tuned"]
+    # each method's mean error against the control's, in per cent (none for the control)
+    held_out = [
+        (
+            label,
+            methods[label],
+            None
+            if label == "spectral + untrained control"
+            else 100 * (methods[label]["mean_error"] / control["mean_error"] - 1),
+        )
+        for label in METHODS
+    ]
     below = sum(
         x["mean_error"] < y["mean_error"]
-        for x, y in zip(
-            tuned["pairs"], methods["spectral + untrained control"]["pairs"], strict=True
-        )
+        for x, y in zip(tuned["pairs"], control["pairs"], strict=True)
     )
-    gain = 100 * (1 - tuned["mean_error"] / control)
-    side = f"{gain:.1f} % lower" if gain >= 0 else f"{-gain:.1f} % higher"
-    alone = {k: methods[k]["mean_error"] for k in ("spectral", "bundled alone", "fine-tuned alone")}
-    lines += [
-        "",
-        f"Spectral + fine-tuned is below the control on {below} of {len(held['pairs'])} pairs; "
-        f"its mean error is {side} than the control's (the target was 10 % lower). Alone, the "
-        f"fine-tuned model's embeddings score {alone['fine-tuned alone']:.4f} against "
-        f"{alone['spectral']:.4f} spectral and {alone['bundled alone']:.4f} for the bundled "
-        "model's.",
-        "",
-        "## Saliency on the VR gaze validation shapes (8 shapes, never trained on)",
-        "",
-        "| model | AUC | LCC | NSS |",
-        "|---|---:|---:|---:|",
-    ]
-    for label, scores in sal.items():
-        s = scores["learned"]
-        lines.append(f"| {label} | {s['auc']:.3f} | {s['lcc']:.3f} | {s['nss']:.3f} |")
-    return "\n".join(lines) + "\n"
+    return pages.render_template(
+        "learned-matching",
+        report=report,
+        t=report["train"],
+        sel=report["selection"],
+        held=held,
+        methods=methods,
+        held_out=held_out,
+        below=below,
+        gain=100 * (1 - tuned["mean_error"] / control["mean_error"]),
+        term_pairs=TERM_PAIRS,
+        term_points=TERM_POINTS,
+    )
 
 
 def main(argv=None) -> int:
