@@ -313,120 +313,28 @@ def _folds_above(row: dict, other: dict) -> int:
     return sum(a["auc"] > b["auc"] for a, b in zip(row["per_fold"], other["per_fold"], strict=True))
 
 
-def _cell(row: dict, j: int) -> str:
-    f = row["per_fold"][j]
-    return f"{f['auc']:.3f} / {f['lcc']:.3f}"
-
-
 def markdown(report: dict) -> str:
-    """The page's body from its JSON."""
-    folds, rows, v = report["folds"], report["rows"], report["validation_fold"]
-    sizes = ", ".join(str(len(f)) for f in folds)
-    steps, full = report["steps"], report["recommended_steps"]
-    lines = [
-        f"{len(folds)}-fold cross-validation by shape over all {sum(map(len, folds))} VR gaze "
-        f"shapes (fold sizes {sizes}). Fold j holds the shapes at positions j, j + "
-        f"{len(folds)}, j + {2 * len(folds)}, ... of the sorted names "
-        f"(`learned.data.gaze_folds`), whatever the seed; fold {v} is the fixed validation "
-        "split that the learned-metric page and the bundled model's card report on. Each "
-        "fold is scored by methods that never saw it: the learned metric and the per-point "
-        "learner are trained on the other folds only, and every other method has nothing "
-        "to train.",
-        "",
-        "**Nothing is chosen on any fold.** Every setting is fixed in advance: the recommended "
-        "recipe (`learned.recipe.Recipe()`) except its step count, the library's inference "
-        "defaults, the per-point learner's settings of its own page, and the published "
-        "settings of the other methods. The held-out fold is not even measured during "
-        "training.",
-        "",
-        "**Caveat: the defaults were developed on this data.** The recipe's inputs and "
-        f"target were chosen by cross-validation over the shapes of the folds other than {v}, "
-        f"and one inference setting (draws scaled as a training draw) by fold {v}'s scores "
-        "between two settings tied on training shapes (see the decisions on the inputs, the "
-        "target and the scaled draws). This run chooses nothing, but the folds are not data "
-        "the recipe has never met: read the table as the recipe's estimate on this data set, "
-        "not on an unseen one.",
-        "",
-        f"**What was trained.** Each fold's learned metric is the recommended recipe with "
-        f"{steps} steps instead of its {full} (the learning rate divided by 10 halfway, as the "
-        f"recipe does), on the other folds' gaze shapes and FAUST people 0-6, on "
-        f"{report['threads']} thread: five folds of the full recipe would take over two "
-        f"hours on one core. The bundled model is the full recipe ({full} steps) trained on "
-        f"the folds other than {v}; how far the shorter training is from it shows on that "
-        "fold below. The per-point learner is reported both ways it can be asked (at the "
-        "pool points, carried to every point, and at every point); neither is chosen.",
-    ]
-    bundled = report.get("bundled")
+    """The page's body from its JSON (``templates/learned-cv.md.j2``)."""
+    rows = report["rows"]
     learned = rows.get("learned")
-    if bundled and learned:
-        here = learned["per_fold"][v]
-        lines += [
-            "",
-            f"**The gap to the full recipe, on fold {v}.** The bundled model ({bundled['steps']} "
-            f"steps) scores AUC {bundled['mean']['auc']:.3f}, LCC {bundled['mean']['lcc']:.3f}, "
-            f"NSS {bundled['mean']['nss']:.3f} there in this run; this run's {steps}-step "
-            f"model of the same fold scores AUC {here['auc']:.3f}, LCC {here['lcc']:.3f}, NSS "
-            f"{here['nss']:.3f}.",
-        ]
-    lines += [
-        "",
-        "Measures as on the saliency report: AUC the peak over blur scales, LCC against the "
-        "fixation time, NSS at the salient points; each fold's score is the mean over its "
-        "shapes; mean and sd (sample standard deviation) are over the folds.",
-        "",
-        "| method | AUC mean ± sd | LCC mean ± sd | NSS mean ± sd |",
-        "|---|---:|---:|---:|",
-    ]
-    for label, row in rows.items():
-        m, s = row["mean"], row["sd"]
-        lines.append(
-            f"| {label} | {m['auc']:.3f} ± {s['auc']:.3f} | {m['lcc']:.3f} ± {s['lcc']:.3f} | "
-            f"{m['nss']:.3f} ± {s['nss']:.3f} |"
-        )
+    beaten = []
     if learned:
         beaten = [
-            f"{label} on {_folds_above(learned, row)}"
-            for label, row in rows.items()
-            if label != "learned"
+            (label, _folds_above(learned, row)) for label, row in rows.items() if label != "learned"
         ]
-        lines += [
-            "",
-            f"The learned metric's AUC is above that of each other row on this many of the "
-            f"{len(folds)} folds: " + ", ".join(beaten) + ".",
-        ]
-    missing = [label for label in ROWS if label not in rows]
-    if missing:
-        lines += ["", "Not run (or not on every fold): " + "; ".join(missing) + "."]
-    lines += [
-        "",
-        "## Per fold (AUC / LCC)",
-        "",
-        "| method | "
-        + " | ".join(f"fold {j}" + (" (validation)" if j == v else "") for j in range(len(folds)))
-        + " |",
-        "|---|" + "---:|" * len(folds),
-    ]
-    for label, row in rows.items():
-        lines.append(f"| {label} | " + " | ".join(_cell(row, j) for j in range(len(folds))) + " |")
-    lines += ["", "## Folds", ""]
-    lines += [f"- fold {j}: {', '.join(f)}" for j, f in enumerate(folds)]
-    seconds = report["seconds"]
-    lines += [
-        "",
-        "## Time",
-        "",
-        "On one thread: "
-        + "; ".join(f"{stage} {value / 60:.1f} min" for stage, value in seconds.items())
-        + ".",
-    ]
-    if report.get("train_seconds"):
-        lines[-1] += (
-            " Training a fold's model took "
-            + ", ".join(f"{s:.0f}" for s in report["train_seconds"])
-            + " s (a run resumed from a checkpoint counts its own part only). The machine "
-            "was shared with other jobs, so the times vary with its load."
-        )
-    return "\n".join(lines) + "\n"
+    return pages.render_template(
+        "learned-cv",
+        report=report,
+        folds=report["folds"],
+        rows=rows,
+        v=report["validation_fold"],
+        steps=report["steps"],
+        full=report["recommended_steps"],
+        bundled=report.get("bundled"),
+        learned=learned,
+        beaten=beaten,
+        missing=[label for label in ROWS if label not in rows],
+    )
 
 
 def main(argv=None) -> int:
