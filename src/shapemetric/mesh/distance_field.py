@@ -75,6 +75,9 @@ class DistanceField:
 
 #: centres sampled per thread task: large enough that a task outweighs handing it out
 SAMPLE_BLOCK = 256
+#: slices of the centres per sampling thread: a core another process keeps busy then takes
+#: fewer of them instead of holding the whole call back (a static split per thread did)
+TASKS_PER_THREAD = 8
 
 
 @functools.cache
@@ -133,8 +136,9 @@ def _trilinear_around(values, centres, offsets, compiled=True):
     threads = min(_threads(), -(-len(centres) // SAMPLE_BLOCK))
     if threads <= 1:
         run(0, len(centres))
-    else:  # the loop releases the GIL: one slice of the centres per thread
-        bounds = np.linspace(0, len(centres), threads + 1).astype(int)
+    else:  # the loop releases the GIL: slices of the centres, handed to whichever thread is free
+        tasks = min(-(-len(centres) // SAMPLE_BLOCK), TASKS_PER_THREAD * threads)
+        bounds = np.linspace(0, len(centres), tasks + 1).astype(int)
         with ThreadPoolExecutor(threads) as pool:
             list(pool.map(run, bounds[:-1], bounds[1:]))
     return out
