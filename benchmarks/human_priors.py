@@ -351,153 +351,28 @@ def main(argv=None) -> int:
 
 
 def markdown(report: dict) -> str:
-    """The page's body from the results."""
-    lines = [
-        f"Torch: {report.get('torch') or pages.NOT_RECORDED}. "
-        f"Data: {json.dumps(report['data'])}; {report['steps']} training steps for ours, "
-        f"{report.get('baseline_steps', report['steps'])} for the baseline. Poses train at "
-        f"{report['data'].get('train_fps', 4):g} fps and are measured at "
-        f"{report['data'].get('measured_fps', 4):g} fps.",
-        "",
-        "## Table 6.1 and coverage (bodies: metres, Frobenius over all vertices; poses: "
-        "radians, Frobenius over Euler angles)",
-        "",
-        markdown_table(report["results"]),
-    ]
+    """The page's body from the results (``templates/human-priors.md.j2``)."""
+    tempered = real = None
+    choice = report.get("temperature")
+    if choice:  # the temperature chosen on the training poses, on the held-out ones
+        label = f"ours, temperature {choice['temperature']:.2f}"
+        ours = report["results"]["ours"]["poses"]
+        tempered = [("ours", ours), (label, report["results"][label]["poses"])]
+        real = ours["reference"]
+    realism = None
     if "realism" in report:
-        lines += [
-            "## Realism as the pose-prior literature measures it (joint positions)",
-            "",
-            realism_table(report["realism"], report["realism_real"]),
-        ]
-    if "temperature" in report:
-        lines += temperature_section(report)
-    if "self_intersection" in report:
-        lines += intersection_section(report["self_intersection"])
-    load = ""
-    if "load_at_start" in report:
-        load = (
-            f" Load average (1, 5, 15 min) at the start {report['load_at_start']}, after "
-            f"training {report.get('load_after_training', pages.NOT_RECORDED)}: training "
-            "times on a shared machine are upper bounds."
-        )
-    lines += [
-        "## Training and sampling",
-        "",
-        f"Training on one torch thread.{load}",
-        "",
-        "| model | training s (both priors) | bodies decoded / s (batch 10,000) |",
-        "|---|---|---|",
-    ]
-    for name, seconds in report["train_seconds"].items():
-        speed = report["sampling"][name]["bodies_per_second"]
-        lines.append(f"| {name} | {seconds:.0f} | {speed:,.0f} |")
-    lines += [
-        "",
-        "## Pose representation (pose auto-encoder, held-out poses)",
-        "",
-        "| representation | mean joint angle error (deg) | training s |",
-        "|---|---|---|",
-    ]
-    for kind, r in report["representations"].items():
-        lines.append(
-            f"| {kind} | {r['heldout_mean_angle_error_deg']:.2f} | {r['train_seconds']:.0f} |"
-        )
-    return "\n".join(lines) + "\n"
-
-
-def temperature_section(report: dict) -> list[str]:
-    """The temperature chosen on the training poses, and what it does on the held-out ones."""
-    choice = report["temperature"]
-    t = choice["temperature"]
-    ours = report["results"]["ours"]["poses"]
-    tempered = report["results"][f"ours, temperature {t:.2f}"]["poses"]
-    ref = ours["reference"]
-    lines = [
-        "## A sampling temperature chosen on the training poses",
-        "",
-        "The generator's normal draws scaled by a temperature (above 1: more diverse poses). "
-        "The temperature is chosen on the training poses alone, the prior's own data: the one "
-        "whose poses are as diverse as the training poses (APD of 2,000 samples nearest the "
-        f"training poses' {choice['train_apd']:.3f}). Chosen: {t:.2f}. Precision and recall "
-        "against the training poses (all of them, as many samples):",
-        "",
-        "| temperature | APD | precision (train) | recall (train) |",
-        "|---|---|---|---|",
-    ]
-    for row in choice["candidates"]:
-        mark = " (chosen)" if row["temperature"] == t else ""
-        lines.append(
-            f"| {row['temperature']:.2f}{mark} | {row['apd']:.3f} | "
-            f"{row['train_precision']:.3f} | {row['train_recall']:.3f} |"
-        )
-    lines += [
-        "",
-        "Against the held-out clips, as fractions of the real row (the issue's aim: recall and "
-        "APD at least 0.9 of real, precision kept at 0.97 of real):",
-        "",
-        "| | precision | recall | APD |",
-        "|---|---|---|---|",
-    ]
-    for name, r in (("ours", ours), (f"ours, temperature {t:.2f}", tempered)):
-        lines.append(
-            f"| {name} | {r['precision']:.3f} ({r['precision'] / ref['precision']:.2f}) | "
-            f"{r['recall']:.3f} ({r['recall'] / ref['recall']:.2f}) | "
-            f"{r['apd']:.3f} ({r['apd'] / ref['apd']:.2f}) |"
-        )
-    lines.append(f"| real | {ref['precision']:.3f} | {ref['recall']:.3f} | {ref['apd']:.3f} |")
-    lines.append("")
-    return lines
-
-
-def intersection_section(study: dict) -> list[str]:
-    """Self-intersection of posed bodies, real and generated poses and animate's keys."""
-    motions = study["motions"]
-    lines = [
-        "## Self-intersection of posed bodies",
-        "",
-        "Each pose put on an anny body and skinned as `human sample --posed` does. On the "
-        "skin (the body's largest piece: anny's eyes cross the eyelids at rest): the share of "
-        "faces crossing any face they share no vertex with (creases of bent joints too), the "
-        "share crossing a face at least 10 cm from them on the rest body (one part against or "
-        "through another: an arm resting on the chest, the thighs together), and the share of "
-        "poses with a joint through the body: a joint of anny's skeleton (fingers, toes and "
-        "eyes left out) inside another part, i.e. inside two layers of the skin by its "
-        "winding number. Real and sampled poses (the training poses evenly spaced over the "
-        "clips): pose i on held-out anny body i (cycling over "
-        f"the 1,000); key poses: those of `human animate` ({motions['count']} motions, seeds "
-        f"0-{motions['count'] - 1}, {motions['frames']} frames at {motions['fps']} fps), each "
-        "on the body it writes, without and with the key check `human animate` applies to a "
-        ".glb (a sampled key with a joint through the body is drawn again).",
-        "",
-        "| poses | n | any face: mean | through another part: mean | p95 | p99 | max | "
-        "poses with a joint through the body |",
-        "|---|---|---|---|---|---|---|---|",
-    ]
-    names = {
-        "train": "real, training clips",
-        "heldout": "real, held-out clips",
-        "ours": "ours, sampled",
-        "keys": "ours, `human animate` keys",
-        "checked_keys": "ours, `human animate` keys with the check",
-    }
-    for key, name in names.items():
-        r = study[key]
-        p = r["parts"]
-        lines.append(
-            f"| {name} | {r['poses']} | {r['total']['mean']:.4f} | {p['mean']:.4f} | "
-            f"{p['p95']:.4f} | {p['p99']:.4f} | {p['max']:.4f} | {r['joint_through']:.3f} |"
-        )
-    common = ", ".join(
-        f"{name} {count}" for name, count in list(study["train"]["joints"].items())[:6]
+        realism = realism_table(report["realism"], report["realism_real"])
+    return pages.render_template(
+        "human-priors",
+        report=report,
+        data=json.dumps(report["data"]),
+        results_table=markdown_table(report["results"]),
+        realism_table=realism,
+        temperature=choice,
+        tempered=tempered,
+        real=real,
+        study=report.get("self_intersection"),
     )
-    lines += [
-        "",
-        f"The check drew {study['checked_keys']['redrawn']} keys again. The joints most often "
-        f"through the body in the real training poses: {common or 'none'}.",
-        "",
-    ]
-    return lines
 
 
 if __name__ == "__main__":

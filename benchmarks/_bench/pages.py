@@ -345,6 +345,7 @@ def _templates():
         autoescape=False,
     )
     environment.filters.update(FILTERS)
+    environment.globals["NOT_RECORDED"] = NOT_RECORDED
     return environment
 
 
