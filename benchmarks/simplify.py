@@ -161,125 +161,24 @@ def _cell(x: float) -> str:
     return f"{1000 * x:.2f}"
 
 
-def _analysis(report: dict) -> list[str]:
-    """Plain statements computed from the numbers."""
-    summary = report["summary"]
-    n = summary["none"]["shapes"]
-    ours, learned = summary["ours"], summary["learned"]
-    held = summary["learned (validation shapes)"]
-    costs = {k: summary[k]["mean"]["ratio"] for k in ("ours", "ms", "mc", "learned")}
-    return [
-        f"- Chapter 3's map (`ours`, the default) brings the gaze points nearer the simplified "
-        f"surface on {ours['gaze']['better']} of {n} shapes only (ratio "
-        f"{ours['gaze']['ratio']:.3f}): on this set it predicts where people look no better "
-        "than chance ([saliency on VR gaze](saliency-vr-gaze.md)), so the detail it keeps is "
-        "mostly elsewhere and the places people look at lose some.",
-        f"- The learned map, trained on these people's fixations, brings them nearer on "
-        f"{learned['gaze']['better']} of {n} shapes (ratio {learned['gaze']['ratio']:.3f}); "
-        f"on the {held['shapes']} meshed shapes it never trained on, "
-        f"{held['gaze']['better']} of {held['shapes']} (ratio {held['gaze']['ratio']:.3f}). "
-        f"The other {n - held['shapes']} are its training shapes, so its figure over all "
-        "shapes flatters it.",
-        "- Every weighting pays elsewhere: the two-sided mean distance grows by "
-        + ", ".join(f"{k} {v:.2f}x" for k, v in costs.items())
-        + " and the Hausdorff distance by "
-        + ", ".join(f"{k} {summary[k]['hausdorff']['ratio']:.2f}x" for k in costs)
-        + ": the faces a map keeps are taken from the rest of the surface.",
-    ]
-
-
 def markdown(report: dict) -> str:
-    summary = report["summary"]
+    """The page's body from the report (``templates/simplify.md.j2``)."""
     shapes = report["shapes"]
-    lines = [
-        f"Each of the {len(shapes)} VR gaze shapes with a mesh simplified to "
-        f"{100 * report['share']:g} % of its faces, with no saliency (plain quadric-error "
-        "decimation) and with each map weighting the quadrics by Lee et al.'s recipe "
-        f"(lambda {report['amplification']:g} at or above the "
-        f"{report['alpha_percentile']:g}th percentile; `shapemetric simplify`). Distances in "
-        "thousandths of each shape's bounding-box diagonal; **gaze points**: the mean "
-        "distance from the points people looked at most (the set's own `salient_binary`, "
-        "from the gaze data alone) to the simplified surface; **mean**: the two-sided mean "
-        "surface distance; **Hausdorff**: the two-sided largest. Ratios: the geometric mean "
-        "over shapes of each shape's ratio to plain decimation (median in brackets), and the "
-        "shapes where the map's is lower. Nothing was tuned on these shapes. Script: "
-        "`benchmarks/simplify.py`.",
-        "",
-        "| saliency | shapes | gaze points | ratio | lower | mean | ratio | Hausdorff | ratio |",
-        "|---|---|---|---|---|---|---|---|---|",
-    ]
-    for label, entry in summary.items():
-        name = LABELS.get(label, label)
-        cells = [name, str(entry["shapes"])]
-        for measure in MEASURES:
-            m = entry[measure]
-            cells.append(_cell(m["mean"]))
-            if label == "none":
-                cells += ["1", "-"] if measure == "gaze" else ["1"]
-                continue
-            ratio = f"{m['ratio']:.3f} ({m['median_ratio']:.3f})"
-            cells.append(ratio)
-            if measure == "gaze":
-                cells.append(f"{m['better']} of {entry['shapes']}")
-        lines.append("| " + " | ".join(cells) + " |")
-    lines += [
-        "",
-        "## What the numbers say",
-        "",
-        *_analysis(report),
-        "",
-        "## Against the targets",
-        "",
-    ]
-    for label in ("ours", "learned", "learned (validation shapes)", "ms", "mc"):
-        entry = summary[label]
-        verdicts = []
-        for measure in MEASURES:
-            ratio = entry[measure]["ratio"]
-            ok = ratio <= TARGETS[measure]
-            verdicts.append(
-                f"{measure} {ratio:.3f} ({'met' if ok else '**not met**'}, target <= "
-                f"{TARGETS[measure]:g})"
-            )
-        lines.append(f"- `{label}`: " + "; ".join(verdicts) + ".")
-    plain = summary["none"]
-    fast = summary["fast-simplification"]
-    lines += [
-        f"- The plain decimator against fast-simplification's at the same face count: "
-        f"fast-simplification's mean distance is {fast['mean']['ratio']:.3f} of ours and its "
-        f"Hausdorff distance {fast['hausdorff']['ratio']:.3f} (geometric means over shapes; "
-        f"our plain mean {_cell(plain['mean']['mean'])}, Hausdorff "
-        f"{_cell(plain['hausdorff']['mean'])}).",
-        "",
-        "## Per shape: gaze-point distance, plain and with each map",
-        "",
-        "| shape | faces | gaze points | plain | " + " | ".join(VARIANTS[1:]) + " |",
-        "|---|---|---|---|" + "---|" * (len(VARIANTS) - 1),
-    ]
-    for name in sorted(shapes):
-        row = shapes[name]
-        v = row["variants"]
-        mark = " (v)" if name in report["validation"] else ""
-        lines.append(
-            f"| {name}{mark} | {row['faces']} -> {row['target']} | {row['gaze_points']} | "
-            + " | ".join(_cell(v[x]["gaze"]) for x in VARIANTS)
-            + " |"
-        )
     times = {
-        x: np.median([s["variants"][x]["simplify_s"] for s in shapes.values()])
+        x: float(np.median([s["variants"][x]["simplify_s"] for s in shapes.values()]))
         for x in ("none", "ours")
     }
-    lines += [
-        "",
-        "(v): a validation shape of the bundled learned metric (never trained on).",
-        "",
-        "## Time",
-        "",
-        "Simplification alone (the map's time apart), median over shapes: "
-        + ", ".join(f"{LABELS.get(x, x)} {t:.2f} s" for x, t in times.items())
-        + ".",
-    ]
-    return "\n".join(lines)
+    return pages.render_template(
+        "simplify",
+        report=report,
+        summary=report["summary"],
+        shapes=shapes,
+        times=times,
+        labels=LABELS,
+        measures=MEASURES,
+        variants=VARIANTS,
+        targets=TARGETS,
+    )
 
 
 def main(argv=None) -> int:
