@@ -132,104 +132,37 @@ def summary(shapes: dict) -> dict:
 BELOW = -0.3
 
 
-def _from_below(shapes: dict) -> str:
-    """A line on the saliency views that look from below (the data are y-up)."""
+def _from_below(shapes: dict) -> dict:
+    """The saliency views that look from below (the data are y-up): how many, and the median
+    percentile of the saliency view there and on the other shapes."""
     below = [n for n, row in shapes.items() if row["saliency"]["direction"][1] < BELOW]
     others = [n for n in shapes if n not in below]
 
     def median(names):
         return np.median([shapes[n]["saliency"]["percentile"] for n in names]) if names else 0
 
-    return (
-        f"- The most salient view looks from below (y < {BELOW:g}) on {len(below)} of "
-        f"{len(shapes)} shapes, where its median percentile is {median(below):.0f} (against "
-        f"{median(others):.0f} on the others): the chapter-3 map gives much saliency to these "
-        "shapes' undersides, where the viewers looked little. (The views are not restricted "
-        "to the upper half: nothing here was changed after seeing this.)"
-    )
+    return {
+        "limit": BELOW,
+        "count": len(below),
+        "median": median(below),
+        "others_median": median(others),
+    }
 
 
 def markdown(report: dict) -> str:
-    shapes, total = report["shapes"], report["summary"]
-    n = len(shapes)
-    s, a = total["saliency"], total["area"]
-    verdict = "meets" if s["median_percentile"] >= TARGET else "misses"
-    text = [
-        f"Data: the {n} shapes of the VR eye-tracking set that have a mesh (32 viewers; the "
-        f"{report['skipped']} point-cloud shapes are left out: a view needs a surface that can "
-        "hide itself). The run took "
-        f"{report['minutes']:.1f} min; load average at start {report['load_average']}.",
-        "",
-        "Method: `best_views(mesh, values)` with the library's defaults (256 candidate "
-        "directions, refined; a 256-pixel depth buffer) on the chapter-3 map (`ours`, default "
-        "settings, seed 0) and, as the control, on a map of ones (the view showing the most "
-        "surface). Measure: the share of the viewers' fixation time on the gaze points visible "
-        "from the view. Each chosen view is ranked among "
-        f"{report['random_views']} random directions (uniform on the sphere, seed "
-        f"{report['seed']}, the same for every shape): its percentile is the share of them it "
-        "beats. The ceiling row is the best of 256 evenly spread directions by the fixation "
-        "itself. Nothing was tuned on this data.",
-        "",
-        f"| view chosen by | median percentile | mean | shapes >= {TARGET:g}th | "
-        "median fixation share seen |",
-        "|---|---:|---:|---:|---:|",
-    ]
-    for key, label in CHOICES.items():
-        row = total[key]
-        text.append(
-            f"| {label} | {row['median_percentile']:.0f} | {row['mean_percentile']:.0f} | "
-            f"{row['at_or_above_target']} of {n} | {row['median_share']:.2f} |"
-        )
-    text.append(f"| a random direction | 50 | 50 | - | {total['random_share_median']:.2f} |")
-    text += [
-        "",
-        "## What the numbers say",
-        "",
-        f"- The most salient view {verdict} the target of the 75th percentile: median "
-        f"{s['median_percentile']:.0f} (at or above it on {s['at_or_above_target']} of {n} "
-        "shapes).",
-        f"- The control, the most visible area, has median {a['median_percentile']:.0f}: "
-        + (
-            "saliency adds to what the area alone gives."
-            if s["median_percentile"] > a["median_percentile"] + 5
-            else "saliency adds little or nothing to what the area alone gives."
-            if s["median_percentile"] >= a["median_percentile"] - 5
-            else "the area alone does better than saliency."
-        ),
-        _from_below(shapes),
-        f"- Even the best direction by the fixation itself sees a median "
-        f"{total['fixation']['median_share']:.2f} of the fixation, against "
-        f"{total['random_share_median']:.2f} for a random one: from any one side much of what "
-        "people looked at is hidden, and the spread between views is narrow on some shapes.",
-        "",
-        "## Per shape",
-        "",
-        "Fixation share seen (percentile among the random views). Direction: toward the "
-        "camera, in the data's axes (y up).",
-        "",
-        "| shape | faces | saliency view | area view | ceiling | random median | "
-        "saliency direction |",
-        "|---|---:|---:|---:|---:|---:|---|",
-    ]
-    for name, row in shapes.items():
-        cells = [
-            f"{row[key]['share']:.2f} ({row[key]['percentile']:.0f})"
-            for key in ("saliency", "area", "fixation")
-        ]
-        direction = ", ".join(f"{x:.2f}" for x in row["saliency"]["direction"])
-        text.append(
-            f"| {name} | {row['faces']} | {' | '.join(cells)} | "
-            f"{row['random_share_median']:.2f} | ({direction}) |"
-        )
+    """The page's body from the report (``templates/viewpoint.md.j2``)."""
+    shapes = report["shapes"]
     seconds = [row["view_seconds"] for row in shapes.values()]
-    text += [
-        "",
-        f"Time to choose one view: median {np.median(seconds):.2f} s a shape (max "
-        f"{np.max(seconds):.2f} s), beside the map itself.",
-        "",
-        "Raw numbers: `viewpoint.json` beside this page.",
-    ]
-    return "\n".join(text) + "\n"
+    return pages.render_template(
+        "viewpoint",
+        report=report,
+        shapes=shapes,
+        total=report["summary"],
+        choices=CHOICES,
+        target=TARGET,
+        below=_from_below(shapes),
+        view_seconds={"median": np.median(seconds), "max": np.max(seconds)},
+    )
 
 
 def main(argv=None) -> int:
