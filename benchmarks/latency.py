@@ -157,59 +157,13 @@ def _fresh_install(folder: Path) -> Path:
     return python
 
 
+#: the parts of a command's time, in the order of the breakdown's table
+PARTS = ("start-up and exit", "imports", "loading", "compilation", "work")
+
+
 def markdown(report: dict) -> str:
-    lines = [
-        f"{report['platform']}.",
-        "",
-        f"Each command as a user runs it (a new process), median of {report['repeats']} runs, "
-        "beside its floor in the same run: the cost of reading the same input from Python "
-        "(module notes of `benchmarks/latency.py`). The ratio is the command over its floor.",
-        "",
-        "| command | median s | floor | floor s | ratio |",
-        "|---|---:|---|---:|---:|",
-    ]
-    for row in report["rows"]:
-        lines.append(
-            f"| {row['command']} | {row['seconds']:.2f} | {row['floor']} | "
-            f"{report['floors'][row['floor']]:.2f} | {row['ratio']:.1f} |"
-        )
-    parts = ["start-up and exit", "imports", "loading", "compilation", "work"]
-    lines += [
-        "",
-        "**Where the time goes**, seconds of one more run of each (module notes): start-up and "
-        "exit is the interpreter before the command and after it (torch's and the thread "
-        "pools' shutdown), imports the modules it imports (trimesh, scipy and numpy included), "
-        "loading its inputs and models, compilation numba's.",
-        "",
-        "| command | " + " | ".join(parts) + " | wall |",
-        "|---|" + "---:|" * (len(parts) + 1),
-    ]
-    for row in report["rows"]:
-        b = row["breakdown"]
-        lines.append(
-            f"| {row['command']} | "
-            + " | ".join(f"{b[p]:.2f}" for p in parts)
-            + f" | {b['wall']:.2f} |"
-        )
-    lines += [
-        "",
-        "**The first run after a fresh install** (a new virtual environment holding the "
-        "project's wheel: nothing compiled yet but the bytecode pip compiles), against the "
-        f"median of {report['repeats']} runs after it:",
-        "",
-        "| command | first run s | later runs s | ratio |",
-        "|---|---:|---:|---:|",
-    ]
-    for row in report["rows"]:
-        f = row["fresh_install"]
-        lines.append(
-            f"| {row['command']} | {f['first']:.2f} | {f['warm']:.2f} | {f['ratio']:.2f} |"
-        )
-    lines += [
-        "",
-        f"Load average {report['load_start']} at the start, {report['load_end']} at the end.",
-    ]
-    return "\n".join(lines) + "\n"
+    """The page's body from the report (``templates/latency.md.j2``)."""
+    return pages.render_template("latency", report=report, parts=PARTS)
 
 
 def main(argv=None) -> int:
