@@ -169,47 +169,8 @@ def _level_leans(prior, model, n: int) -> np.ndarray:
 
 
 def markdown(report: dict) -> str:
-    lines = [
-        "Head tilt, degrees, measured on the meshes: the face's direction above the plane "
-        "square to the torso's axis (0: straight ahead, positive: up; the real poses' body "
-        f"at rest: {report['anny_rest']:+.1f}). Targets: median within {LEVEL:g} degrees of "
-        f"level, at most 5 % above {STEEP:g}. Method: the module notes of "
-        "`benchmarks/human_posture.py`.",
-        "",
-        "| poses | n | median | 5th pct | 95th pct | above +30 | below -30 |",
-        "|---|---:|---:|---:|---:|---:|---:|",
-    ]
-    for r in report["rows"]:
-        lines.append(
-            f"| {r['poses']} | {r['n']} | {r['median']:+.1f} | {r['p5']:+.1f} | "
-            f"{r['p95']:+.1f} | {100 * r['above_30']:.0f} % | {100 * r['below_minus_30']:.0f} % |"
-        )
-    if "lean_rows" in report:
-        lines += [
-            "",
-            "Torso lean, degrees, measured on the meshes: the pelvis-to-chest axis from the "
-            "floor's vertical, in the body's sagittal plane, less the same body's at rest "
-            "(0: as the body stands at rest, positive: leaning back; the real poses' body at "
-            f"rest, absolute: {report['anny_rest_lean']:+.1f}). *Balanced*: the root "
-            "tilted so that the centre of mass stands over the feet, as `human sample --posed` "
-            "writes them; *root level*: the root's rotation left out, as the prior learns "
-            "poses; *as recorded*: the real clips' own root tilt, heading taken out. The error "
-            "is per pose, against the same pose as recorded.",
-            "",
-            "| poses | n | median | 5th pct | 95th pct | error, median | error, 90th pct |",
-            "|---|---:|---:|---:|---:|---:|---:|",
-        ]
-        for r in report["lean_rows"]:
-            error = (
-                f"{r['error_median']:.1f} | {r['error_p90']:.1f}"
-                if r["error_median"] is not None
-                else "- | -"
-            )
-            lines.append(
-                f"| {r['poses']} | {r['n']} | {r['median']:+.1f} | {r['p5']:+.1f} | "
-                f"{r['p95']:+.1f} | {error} |"
-            )
-    return "\n".join(lines) + "\n"
+    """The page's body from the report (``templates/human-posture.md.j2``)."""
+    return pages.render_template("human-posture", report=report, level=LEVEL, steep=STEEP)
 
 
 def main(argv=None) -> int:
