@@ -48,123 +48,56 @@ ROBUSTNESS_MESHES = {
 }
 
 
-def _analysis(results: dict) -> list[str]:
-    """Plain statements computed from the numbers: who wins, against chance and height."""
+def _analysis(results: dict) -> dict:
+    """The numbers the page's statements are made of: each measure's ranking, and each
+    method against the random map and height."""
     methods = results["methods"]
-    real = [n for n in methods if not methods[n]["reference"]]
-    lines = []
-    for key, label in (("auc", "peak AUC"), ("lcc", "LCC"), ("nss", "NSS")):
-        best = max(methods, key=lambda n: methods[n]["mean"][key])
-        ranking = sorted(methods, key=lambda n: -methods[n]["mean"][key])
-        lines.append(
-            f"- **{label}**: best is `{best}` ({methods[best]['mean'][key]:.3f}); order: "
-            + ", ".join(f"{n} {methods[n]['mean'][key]:.3f}" for n in ranking)
-            + "."
-        )
-    chance = methods["uniform-random"]["mean"]["auc"]
-    height = methods["height"]["mean"]["auc"]
-    lines.append(
-        f"- The peak-over-blur AUC of a *random* map is {chance:.3f}, not 0.5: taking the best "
-        "of 11 blur scales per shape favours any smooth map. Compare methods with that level, "
-        "not 0.5. The plot shows the other view: the mean AUC over shapes at one blur scale "
-        "for all, where the random map sits at 0.5 and the best scale of each method is "
-        + ", ".join(f"{n} {max(methods[n]['auc_curve']):.3f}" for n in methods)
-        + "."
-    )
-    for name in real:
+    rankings = [
+        {
+            "key": key,
+            "label": label,
+            "best": max(methods, key=lambda n: methods[n]["mean"][key]),
+            "order": sorted(methods, key=lambda n: -methods[n]["mean"][key]),
+        }
+        for key, label in (("auc", "peak AUC"), ("lcc", "LCC"), ("nss", "NSS"))
+    ]
+    against = []
+    for name in (n for n in methods if not methods[n]["reference"]):
         per = methods[name]["per_shape"]
         below = sorted(
             s for s in per if per[s]["auc"] < methods["uniform-random"]["per_shape"][s]["auc"]
         )
         beaten = sum(per[s]["auc"] < methods["height"]["per_shape"][s]["auc"] for s in per)
-        lines.append(
-            f"- `{name}`: mean AUC {methods[name]['mean']['auc']:.3f} against {height:.3f} for "
-            f"height; height beats it on {beaten} of {len(per)} shapes; below the random map "
-            f"on {len(below)}" + (f" ({', '.join(below)})" if below else "") + "."
-        )
-    human = results["human"]["mean"]
-    ours = methods["ours"]["mean"]
-
-    def compare(a: float, b: float) -> str:
-        return "about the same as" if abs(a - b) < 0.03 else ("above" if a > b else "below")
-
-    lines.append(
-        f"- Where people look: their salient points sit at relative height "
-        f"{human['top_height']:.2f} (0 lowest, 1 highest) and relative distance from the "
-        f"centre {human['top_extremity']:.2f}; the top 5 % of `ours` sit at "
-        f"{ours['top_height']:.2f} ({compare(ours['top_height'], human['top_height'])} "
-        f"the people's) and {ours['top_extremity']:.2f} "
-        f"({compare(ours['top_extremity'], human['top_extremity'])} theirs)."
-    )
-    if ours["auc"] <= chance + 0.02:
-        lines.append(
-            "- `ours` is at the level of a random map on this data: geometric rarity alone "
-            "does not predict where these viewers looked. That is the gap the learned metric "
-            "of chapter 4 has to close."
-        )
+        against.append({"name": name, "below": below, "beaten": beaten, "shapes": len(per)})
     modes = {}
     for row in methods["ours"]["per_shape"].values():
         modes.setdefault(row["mode"], []).append(row["auc"])
-    lines.append(
-        "- By input kind, `ours` scores "
-        + "; ".join(f"{np.mean(v):.3f} on {len(v)} {k} shapes" for k, v in sorted(modes.items()))
-        + "."
-    )
-    return lines
+    return {
+        "rankings": rankings,
+        "chance": methods["uniform-random"]["mean"]["auc"],
+        "height": methods["height"]["mean"]["auc"],
+        "against": against,
+        "modes": [(kind, np.mean(v), len(v)) for kind, v in sorted(modes.items())],
+    }
 
 
 def markdown(report: dict) -> str:
-    """The page's body from its JSON (the gaze results, the robustness results, minutes)."""
-    results, robustness = report["results"], report["robustness"]
+    """The page's body from its JSON (the gaze results, the robustness results, minutes;
+    ``templates/saliency-vr-gaze.md.j2``, with the library's own tables)."""
+    results = report["results"]
     per_shape = report_markdown(results).split("## Per shape (peak AUC / LCC)", 1)[1]
     per_shape, where = per_shape.split("## Where each map looks", 1)
-    minutes = report.get("minutes") or {}
-    timing = ", ".join(f"{value:.1f} min for {key}" for key, value in minutes.items())
-    carried = [
-        f"The {'gaze' if key == 'results' else key} results are carried over from an earlier run."
-        for key in report.get("carried_over", {})
-    ]
-    text = [
-        (f"The run took {timing} " if timing else "")
-        + "(`--only gaze|robustness` redoes one part). "
-        + "".join(f"{line} " for line in carried)
-        + "Data: the VR eye-tracking set (32 viewers, 42 shapes, 20,000 points each, 19 with "
-        "a mesh; see `../shared/data/README.md`). Shapes with a mesh run as meshes, the others "
-        "as point clouds. All methods use their published settings; nothing was tuned on this "
-        "data.",
-        "",
-        "Measures: **AUC**, the peak over Gaussian blur scales 0-0.2 (normalised units) of the "
-        "AUC of the human salient points (top ~5 % fixation time) against all points, as "
-        "thesis Fig. 3.7; **LCC**, Pearson correlation with the fixation time; **NSS**, the "
-        "mean z-scored map at the salient points. `height` (the data's up coordinate, y) and "
-        "`uniform-random` are reference predictors, not methods.",
-        "",
-        "| method | AUC | LCC | NSS | Gini |",
-        "|---|---:|---:|---:|---:|",
-    ]
-    for name, m in results["methods"].items():
-        label = f"{name} (reference)" if m["reference"] else name
-        mean = m["mean"]
-        text.append(
-            f"| {label} | {mean['auc']:.3f} | {mean['lcc']:.3f} | {mean['nss']:.3f} | "
-            f"{mean['gini']:.2f} |"
-        )
-    text += ["", "## What the numbers say", "", *_analysis(results), ""]
-    text += ["## Where each map looks", where.strip(), ""]
-    text += ["## Robustness (thesis §3.4.4, Fig. 3.8)", "", robustness_markdown(robustness)]
-    pictures = [Path(p) for p in PAGE.pictures]
-    text += [
-        "## Plots",
-        "",
-        f"![AUC against blur]({pictures[0].as_posix()})",
-        f"![Lorenz curves]({pictures[1].as_posix()})",
-        "",
-        "## Per shape (peak AUC / LCC)",
-        per_shape.rstrip(),
-        "",
-        "Raw numbers: `results` and `robustness` in `saliency-vr-gaze.json` beside this page.",
-    ]
-    return "\n".join(text) + "\n"
+    return pages.render_template(
+        "saliency-vr-gaze",
+        results=results,
+        minutes=report.get("minutes") or {},
+        carried=list(report.get("carried_over", {})),
+        **_analysis(results),
+        where=where.strip(),
+        robustness=robustness_markdown(report["robustness"]),
+        pictures=[Path(p).as_posix() for p in PAGE.pictures],
+        per_shape=per_shape.rstrip(),
+    )
 
 
 def main(argv=None) -> int:
