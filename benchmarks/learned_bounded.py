@@ -113,62 +113,15 @@ def measure(model: Path | None, repeats: int) -> list[dict]:
 
 
 def markdown(report: dict) -> str:
-    """The page's body from the report."""
-    settings = report["settings"]
-    lines = [
-        f"torch {report['torch']}, {report['threads']} torch threads; model: "
-        f"{report['model']} (layout {settings['layout']}, {settings['points']:,} points a "
-        f"draw, {settings['sweeps']} sweeps, width {settings['interpolation_width']:g}). Each "
-        "method in a fresh process, chapter 3 first then learned, on the same mesh: a warm-up "
-        f"on the bundled bunny, then the median of {report['repeats']} runs; peak memory is "
-        "the process's ru_maxrss. The load average (1 min) before and after each mesh is "
-        "shown, since the machine was shared.",
-        "",
-        "| mesh | vertices | ch. 3 (s) | learned (s) | ratio | ch. 3 peak (MiB) | "
-        "learned peak (MiB) | load before / after |",
-        "|---|---:|---:|---:|---:|---:|---:|---:|",
-    ]
-    for row in report["rows"]:
-        ours, learned = row["ours"], row["learned"]
-        lines.append(
-            f"| {row['mesh']} | {row['vertices']:,} | {ours['seconds']:.1f} | "
-            f"{learned['seconds']:.1f} | {learned['seconds'] / ours['seconds']:.1f}x | "
-            f"{ours['peak_mib']:,.0f} | {learned['peak_mib']:,.0f} | "
-            f"{row['load_before']:.1f} / {row['load_after']:.1f} |"
-        )
-    lines += [
-        "",
-        "## Learned stages (seconds)",
-        "",
-        "| mesh | draws | choosing | raw inputs | metric | eigenvector | carry |",
-        "|---|---:|---:|---:|---:|---:|---:|",
-    ]
-    for row in report["rows"]:
-        s = row["learned"]["stages"]
-        lines.append(
-            f"| {row['mesh']} | {s['draws_built']} | {s['draws']:.1f} | {s['raw_inputs']:.1f} | "
-            f"{s['metric']:.1f} | {s['eigenvector']:.1f} | {s['carry']:.1f} |"
-        )
-    lines += ["", "## Targets", ""]
-    rows = report["rows"]
-    if rows:
-        first, last = rows[0], rows[-1]
-        ratio = first["learned"]["seconds"] / first["ours"]["seconds"]
-        lines.append(
-            f"- {first['mesh']}: learned {ratio:.1f}x chapter 3 (target at most "
-            f"{RATIO_TARGET:g}x), {first['learned']['peak_mib']:,.0f} MiB (target at most "
-            f"{ARMADILLO_MIB:,}): {'met' if ratio <= RATIO_TARGET else 'not met'}, "
-            f"{'met' if first['learned']['peak_mib'] <= ARMADILLO_MIB else 'not met'}."
-        )
-        lines.append(
-            f"- {last['mesh']} ({last['vertices']:,} vertices): {last['learned']['seconds']:.1f}"
-            f" s (target at most {LARGE_SECONDS:g} s), {last['learned']['peak_mib']:,.0f} MiB "
-            f"(target at most {LARGE_MIB:,}): "
-            f"{'met' if last['learned']['seconds'] <= LARGE_SECONDS else 'not met'}, "
-            f"{'met' if last['learned']['peak_mib'] <= LARGE_MIB else 'not met'}."
-        )
-    lines.append("")
-    return "\n".join(lines)
+    """The page's body from the report (``templates/learned-bounded.md.j2``)."""
+    return pages.render_template(
+        "learned-bounded",
+        report=report,
+        ratio_target=RATIO_TARGET,
+        armadillo_mib=ARMADILLO_MIB,
+        large_seconds=LARGE_SECONDS,
+        large_mib=LARGE_MIB,
+    )
 
 
 def main(argv=None) -> int:
