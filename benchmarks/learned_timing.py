@@ -136,41 +136,13 @@ def time_saliency(model: Path | None, mesh: Path, repeats: int) -> list[dict]:
 
 
 def markdown(report: dict) -> str:
-    """The page's body from the report."""
-    hidden = report.get("hidden", 128)  # (reports before "hidden" timed 128)
-    lines = [
-        f"torch {report['torch']}, {report['threads']} torch threads; "
-        f"network: {report['network']}. Medians of "
-        f"{report['repeats']} repeats after a warm-up.",
-        "",
-        f"## One draw's pooled metric ({STEPS} steps, hidden {hidden})",
-        "",
-        "| points | autograd path (s) | in place (s) | speed-up |",
-        "|---:|---:|---:|---:|",
-    ]
-    for row in report["pooled"]:
-        lines.append(
-            f"| {row['points']:,} | {row['autograd']:.2f} | {row['in place']:.2f} | "
-            f"{row['autograd'] / row['in place']:.1f}x |"
-        )
-    first = report["saliency"][0]
-    lines += [
-        "",
-        f"## Whole-shape saliency ({first['mesh']}, {first['vertices']:,} vertices, 2 sweeps)",
-        "",
-        "Each in a fresh process: a warm-up on the bundled bunny and one run on the shape, "
-        f"then the median of {report['saliency_repeats'] - 1} runs.",
-        "",
-        "| pooled metric | points a draw | draws | seconds | peak memory (MiB) |",
-        "|---|---:|---:|---:|---:|",
-    ]
-    for row in report["saliency"]:
-        lines.append(
-            f"| {row['path']} | {row['points']:,} | {row['draws']} | {row['seconds']:.1f} | "
-            f"{row['peak_mib']:,.0f} |"
-        )
-    lines.append("")
-    return "\n".join(lines)
+    """The page's body from the report (``templates/learned-timing.md.j2``)."""
+    return pages.render_template(
+        "learned-timing",
+        report=report,
+        steps=STEPS,
+        hidden=report.get("hidden", 128),  # (reports before "hidden" timed 128)
+    )
 
 
 def main(argv=None) -> int:
