@@ -124,33 +124,8 @@ def measure(quick: bool, empty: int, folder: Path) -> dict:
 
 
 def markdown(report: dict) -> str:
-    s = report["settings"]
-    lines = [
-        f"Saliency (`ours`, N = {s['n_samples']}, grid {s['grid']}) over the {report['meshes']} "
-        f"CGAL meshes of the shared data, each run into a new folder, on {report['cores']} "
-        "cores. Every worker runs one mesh at a time on one thread. Load is the 1-minute load "
-        "average before and after the run: other work on the machine slows every number.",
-        "",
-        "| run | meshes/min | wall s | mean s per mesh (in the worker) | failed "
-        "| load before/after |",
-        "|---|---:|---:|---:|---:|---|",
-    ]
-    for r in report["runs"]:
-        lines.append(
-            f"| {r['run']} | {r['per_minute']:.1f} | {r['seconds']:.1f} | {r['task_seconds']:.2f}"
-            f" | {r['failed']} | {r['load_before']:.1f} / {r['load_after']:.1f} |"
-        )
-    lines += [
-        "",
-        "Per-task overhead: tasks that do nothing, so all the time is scheduling, pickling and "
-        "the results table.",
-        "",
-        "| run | tasks | per task ms |",
-        "|---|---:|---:|",
-    ]
-    for r in report["overhead"]:
-        lines.append(f"| {r['run']} | {r['tasks']} | {r['per_task_ms']:.1f} |")
-    return "\n".join(lines)
+    """The page's body from the report (``templates/batch-throughput.md.j2``)."""
+    return pages.render_template("batch-throughput", report=report)
 
 
 def main(argv=None) -> int:
