@@ -89,33 +89,9 @@ def measure() -> list[dict]:
 
 
 def markdown(report: dict) -> str:
-    """The page's body from the report."""
-    lines = [
-        "Each case in a fresh process with one thread; *measured*: the step's peak resident "
-        "memory minus what the process held before it; *estimated*: what `--memory-limit` "
-        "counts for it (`learned.budget`).",
-        "",
-        "| step | mesh | points | measured (MB) | estimated (MB) | estimated / measured |",
-        "|---|---|---:|---:|---:|---:|",
-    ]
-    for row in report["rows"]:
-        lines.append(
-            f"| {row['step']} | {row['mesh']} | {row['size']:,} | {row['measured'] / 1e6:,.0f} "
-            f"| {row['estimated'] / 1e6:,.0f} | {row['estimated'] / row['measured']:.2f} |"
-        )
+    """The page's body from the report (``templates/learned-memory.md.j2``)."""
     ratios = [row["estimated"] / row["measured"] for row in report["rows"]]
-    if ratios:
-        lines += [
-            "",
-            f"The estimate is {min(ratios):.2f} to {max(ratios):.2f} times the measured peak"
-            + (
-                "; it bounds every case."
-                if min(ratios) >= 1
-                else "; below 1 it lets through more than it says."
-            ),
-        ]
-    lines.append("")
-    return "\n".join(lines)
+    return pages.render_template("learned-memory", report=report, ratios=ratios)
 
 
 def main(argv=None) -> int:
