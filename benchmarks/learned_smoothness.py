@@ -75,47 +75,26 @@ def _summary(rows: dict, names: list[str]) -> dict:
 
 
 def markdown(report: dict) -> str:
-    labels = {
-        "learned": "learned (`--method learned`)",
-        "ours": "chapter 3 (`ours`)",
-        "random": "uniform random (reference)",
-        "people blurred": f"people's, blurred at {PEOPLE_BLUR:g} (reference)",
-    }
-    lines = [
-        f"Roughness of each map over the people's fixation map on the same shape (module notes "
-        f"of `benchmarks/learned_smoothness.py`), on the {report['total']} shapes of the VR "
-        "gaze set: 1 is as rough as where people looked, below 1 smoother.",
-        "",
-        "| map | split | shapes | median | 90th pct | largest | rougher than people |",
-        "|---|---|---:|---:|---:|---:|---:|",
-    ]
-    for name in MAPS:
-        for split in ("training", "validation"):
-            s = report["splits"][split]
-            m = s[name]
-            lines.append(
-                f"| {labels[name]} | {split} | {s['shapes']} | {m['median']:.2f} | "
-                f"{m['p90']:.2f} | {m['max']:.2f} | {m['above_people']} |"
-            )
-    train = report["splits"]["training"]
+    """The page's body from the report (``templates/learned-smoothness.md.j2``)."""
     rows = report["rows"]
-    lines.append("")
+    against = []  # the learned map's roughness over the blurred people's, by split
     for split, names in zip(("training", "validation"), gaze_split(list(rows)), strict=True):
         ratios = [rows[n]["learned"] / rows[n]["people blurred"] for n in names]
-        lines.append(
-            f"- Against the blurred people's map ({split}): learned {np.median(ratios):.1f} "
-            f"times as rough (median; {np.min(ratios):.1f} to {np.max(ratios):.1f}), rougher "
-            f"on {sum(r > 1 for r in ratios)} of {len(ratios)} shapes."
+        against.append(
+            (
+                split,
+                {
+                    "median": np.median(ratios),
+                    "min": np.min(ratios),
+                    "max": np.max(ratios),
+                    "rougher": sum(r > 1 for r in ratios),
+                    "shapes": len(ratios),
+                },
+            )
         )
-    lines += [
-        "",
-        f"The people's maps themselves read a median {train['people_median']:.0f} (1 / "
-        "normalised length squared) on the training shapes: fixation times are summed per "
-        "point, so they vary from one point to the next about as much as the random map "
-        "does; blurred as the thesis carries saliency, they are the smoother reference. "
-        f"The run took {report['minutes']:.1f} min.",
-    ]
-    return "\n".join(lines) + "\n"
+    return pages.render_template(
+        "learned-smoothness", report=report, maps=MAPS, people_blur=PEOPLE_BLUR, against=against
+    )
 
 
 def main(argv=None) -> int:
