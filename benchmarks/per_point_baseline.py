@@ -44,21 +44,9 @@ def _label(extra: tuple[str, ...]) -> str:
 
 
 def markdown(report: dict) -> str:
-    """The page's body from the report."""
-    lines = [
-        f"Trained on {report['training_points']} pool points of the 34 training gaze shapes; "
-        "scored on the 8 validation shapes as `evaluate saliency` scores every method.",
-        "",
-        "| target | inputs | predicted at | AUC | LCC | NSS | fit s |",
-        "|---|---|---|---:|---:|---:|---:|",
-    ]
-    for r in report["rows"]:
-        m = r["mean"]
-        lines.append(
-            f"| {r['target']} | {r['inputs']} | {r.get('at', AT[0])} | {m['auc']:.3f} | "
-            f"{m['lcc']:.3f} | {m['nss']:.3f} | {r['fit_seconds']:.0f} |"
-        )
-    return "\n".join(lines) + "\n"
+    """The page's body from the report (``templates/per-point-baseline.md.j2``)."""
+    # rows of reports before "at" were predicted at the pool points
+    return pages.render_template("per-point-baseline", report=report, at_default=AT[0])
 
 
 def main(argv=None) -> int:
