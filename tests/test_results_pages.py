@@ -183,6 +183,24 @@ def test_each_template_is_a_page_of_its_own():
         )
 
 
+def test_the_templates_renderer_is_strict_and_keeps_the_text():
+    pytest.importorskip("jinja2")
+    import jinja2
+
+    environment = pages._templates()
+    text = (
+        "{{ x|fmt('.3f') }} {{ n|fmt(',') }} {{ d|fmt('+.1f') }}; {{ 1|plural('sweep') }}, "
+        "{{ 2|plural('sweep') }}; {{ flag|yesno }}; {{ names|code }}\n"
+        "{% for r in rows %}\n| {{ r }} |\n{% endfor %}\nend\n"
+    )
+    done = environment.from_string(text).render(
+        x=0.12345, n=12345, d=2.25, flag=False, names=["a", "b"], rows=[1, 2]
+    )
+    assert done == "0.123 12,345 +2.2; 1 sweep, 2 sweeps; no; `a`, `b`\n| 1 |\n| 2 |\nend\n"
+    with pytest.raises(jinja2.UndefinedError):
+        environment.from_string("{{ missing }}").render()
+
+
 def test_mkdocs_nav_names_every_page():
     nav = (REPO / "mkdocs.yml").read_text()
     for page in pages.PAGES.values():

@@ -17,6 +17,21 @@ page from its JSON, as does (running each script so)::
 
     python benchmarks/pages.py render [PAGE ...]    # (make pages: all of them)
     python benchmarks/pages.py list                 # the declared outputs, by make target
+
+A page's text is a template, ``templates/<page>.md.j2`` (Jinja2), not strings in its script:
+the script's ``markdown(report)`` prepares what the page shows from the JSON (the numbers, the
+rows, anything computed: rankings, medians, verdicts' comparisons) and passes it to
+``render_template(name, **context)``; the template holds the prose and the tables' layout. The
+renderer is strict (a name the template uses and the context lacks is an error, not an empty
+string), keeps the text's newlines, and drops the line of a block tag that stands alone
+(``{% for %}``, ``{% if %}``); ``{%- ... %}`` joins a tag to the line before it, and
+``... +%}`` keeps the newline after it. Its filters,
+beside Jinja's own: ``fmt`` (a format spec, ``{{ x|fmt(".3f") }}``, ``fmt(",.0f")``,
+``fmt("+.1f")``), ``plural`` ("1 sweep", "2 sweeps"), ``yesno`` and ``code`` (each value in
+backticks, joined); ``NOT_RECORDED`` is a global. Tables a library function already writes
+(``shapemetric.human.evaluation.markdown_table``, ``shapemetric.evaluate``'s saliency reports)
+are passed in as text. Some scripts still join their page's lines in Python; ``write`` takes
+the body either way.
 """
 
 from __future__ import annotations
