@@ -147,82 +147,23 @@ def verdict(ok: bool) -> str:
     return "yes" if ok else "**no**"
 
 
-def mesh_table(rows: list[dict]) -> list[str]:
-    """Markdown lines: per-mesh stages in the layout of Table 3.3."""
-    lines = [
-        "| Mesh | Vertices | Load (s) | A: descriptors (s) | B: saliency (s) "
-        "| C: interpolation (s) | Total (s) | Total min-max (s) | Thesis total (s) "
-        f"| Iterations | Gini | Peak RSS (MiB) | Total <= {TARGET_MESH_S:g} s |",
-        "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---|",
-    ]
-    for row in rows:
-        if "error" in row:
-            lines.append(f"| {row['name']} | {row['error']} |" + " |" * 11)
-            continue
-        m = row["median_s"]
-        lines.append(
-            f"| {row['name']} | {row['n_vertices']} | {seconds(row['load_s'])} "
-            f"| {seconds(m['descriptors'])} | {seconds(m['saliency'])} "
-            f"| {seconds(m['interpolation'])} | {seconds(m['total'])} "
-            f"| {seconds(row['total_min_s'])}-{seconds(row['total_max_s'])} "
-            f"| {THESIS_TOTAL_S:.0f} | {row['iterations']} | {row['gini']:.3f} "
-            f"| {row['peak_rss_mib']:.0f} | {verdict(row['meets_target'])} |"
-        )
-    return lines
-
-
-def scale_table(rows: list[dict]) -> list[str]:
-    """Markdown lines: the scale curve over N."""
-    lines = [
-        "| N | A: descriptors (s) | B: saliency (s) | C: interpolation (s) | Total (s) "
-        "| Total min-max (s) | Iterations | Peak RSS (MiB) | Target |",
-        "|---:|---:|---:|---:|---:|---:|---:|---:|---|",
-    ]
-    for row in rows:
-        if "error" in row:
-            lines.append(f"| {row['n_samples']} | {row['error']} |" + " |" * 7)
-            continue
-        m = row["median_s"]
-        target = "-" if row["meets_target"] is None else verdict(row["meets_target"])
-        lines.append(
-            f"| {row['n_samples']} | {seconds(m['descriptors'])} | {seconds(m['saliency'])} "
-            f"| {seconds(m['interpolation'])} | {seconds(m['total'])} "
-            f"| {seconds(row['total_min_s'])}-{seconds(row['total_max_s'])} "
-            f"| {row['iterations']} | {row['peak_rss_mib']:.0f} | {target} |"
-        )
-    return lines
-
-
 def markdown(report: dict) -> str:
-    """The page's body: the two result tables with the platform and the protocol."""
-    machine, settings = report["machine"], report["settings"]
-    lines = [
-        f"{machine['platform']}; Python {machine['python']}, numpy {machine['numpy']}, "
-        f"scipy {machine['scipy']}, numba {machine['numba']}; load average at start "
-        + ", ".join(f"{x:.2f}" for x in machine["load_average_at_start"])
-        + ".",
-        "",
-        f"Each row is a fresh process: one untimed warm-up run, then timed runs "
-        f"(repeats: {settings['repeats']} per mesh, {settings['scale_repeats']} on the scale "
-        f"curve); times are medians. Peak RSS is the worker's ru_maxrss, after computing.",
-        "",
-        f"## Per mesh, N = {THESIS_N}, grid {THESIS_GRID}",
-        "",
-        *mesh_table(report["meshes"]),
-        "",
-        f"Target: total <= {TARGET_MESH_S:g} s per mesh on a 2-core machine. "
-        f"Thesis total: Table 3.3, for reference.",
-        "",
-        f"## Scale curve, {SCALE_MESH[0]}, grid {THESIS_GRID}",
-        "",
-        *(scale_table(report["scale_curve"]) if report["scale_curve"] else ["Not measured."]),
-        "",
-        f"Target: N = {TARGET_LARGE_N} in <= {TARGET_LARGE_S:g} s and "
-        f"<= {TARGET_LARGE_MIB / 1024:g} GiB.",
-    ]
-    if report["skipped"]:
-        lines += ["", "Skipped (not found): " + ", ".join(s["path"] for s in report["skipped"])]
-    return "\n".join(lines) + "\n"
+    """The page's body: the two result tables with the platform and the protocol
+    (``templates/saliency-timing.md.j2``)."""
+    return pages.render_template(
+        "saliency-timing",
+        report=report,
+        seconds=seconds,
+        verdict=verdict,
+        thesis_n=THESIS_N,
+        thesis_grid=THESIS_GRID,
+        thesis_total_s=THESIS_TOTAL_S,
+        scale_mesh=SCALE_MESH[0],
+        target_mesh_s=TARGET_MESH_S,
+        target_large_n=TARGET_LARGE_N,
+        target_large_s=TARGET_LARGE_S,
+        target_large_mib=TARGET_LARGE_MIB,
+    )
 
 
 def find_meshes(dragon437k: str | None) -> tuple[list[tuple[str, str, Path]], list[dict]]:
