@@ -133,63 +133,17 @@ def _table(report: dict) -> dict:
 
 
 def markdown(report: dict) -> str:
-    """The page's body from the report."""
-    every, limit, listed, run = (
-        report["every"],
-        report["limit"],
-        report["pairs_listed"],
-        report["pairs_run"],
-    )
-    intrinsic, oriented = report["summary"]["intrinsic"], report["summary"]["oriented"]
-    sym = intrinsic["symmetric"]
-    per_pair = {v: report["times"][v] for v in VARIANTS}
-    times = ", ".join(
-        f"{v} matching {per_pair[v]['match_seconds']:.2f} s per pair" for v in VARIANTS
-    )
-    picture = Path(PAGE.pictures[0]).as_posix()
-    return "\n".join(
-        [
-            f"{report['platform']}.",
-            "",
-            f"Pairs: {run} of the {listed} in "
-            f"`{Path(report['pairs_file']).name}` (first name the source, second the target): "
-            f"lines 1, {1 + every}, {1 + 2 * every} and so on"
-            + (f", at most {limit}" if limit else "")
-            + ". The file lists 100 pairs of one person in two poses, then 200 pairs of two "
-            "people; a stride keeps that mix, the full list would take about "
-            f"{report['wall_seconds'] * listed / max(run, 1) / 60:.0f} min here.",
-            "",
-            "Method: the m = 30 eigenvectors of each shape's cotangent Laplacian (thesis eq. 4.2 "
-            "with theta = 0), matched by `shapemetric.matching.match` (16 sign hypotheses and a "
-            "WKS hypothesis, each refined by ZoomOut to size 12 and judged by its rigid fit; the "
-            "winner refined by ZoomOut to 30). *Intrinsic*: that alone. *Oriented*: the matcher "
-            "also gets the two meshes; it finishes more candidate maps and keeps the one that "
-            "preserves the surfaces' orientation with the least area distortion (module notes "
-            "of `matching.correspond`, step 5). Errors by the Princeton protocol (Kim et al. "
-            "2011): heat-method geodesic distance on the source between the predicted and the "
-            "true vertex of each of the 5,000 ground-truth points, over sqrt(source area). "
-            "*Symmetric*: each map also scored against the mirror-image truth (`.sym.vts`), the "
-            "better of the two kept, as Kim et al. do.",
-            "",
-            markdown_table(_table(report)).rstrip(),
-            "",
-            f"Intrinsic: mean geodesic error **{intrinsic['mean_error']:.4f}**, allowing the "
-            f"left-right symmetry **{sym['mean_error']:.4f}** ({sym['flipped_pairs']} of "
-            f"{run} maps came out mirrored; no intrinsic quantity tells them apart). "
-            f"Oriented: **{oriented['mean_error']:.4f}** "
-            f"({oriented['symmetric']['flipped_pairs']} mirrored). Fraction of points within "
-            f"0.05: {intrinsic['curve'][20]:.3f} intrinsic ({sym['curve'][20]:.3f} symmetric), "
-            f"{oriented['curve'][20]:.3f} oriented.",
-            "",
-            f"Times: {times}; embedding "
-            f"{report['times']['embedding_seconds_per_shape']:.2f} s per shape, evaluation "
-            f"{per_pair['intrinsic']['evaluation_seconds']:.2f} s per map (heat-method fields), "
-            f"each in one of {report['workers']} worker processes with one BLAS thread; wall "
-            f"{report['wall_seconds']:.0f} s.",
-            "",
-            f"![cumulative curves]({picture})",
-            "",
-        ]
+    """The page's body from the report (``templates/matching-faust.md.j2``)."""
+    listed, run = report["pairs_listed"], report["pairs_run"]
+    return pages.render_template(
+        "matching-faust",
+        report=report,
+        variants=VARIANTS,
+        pairs_file=Path(report["pairs_file"]).name,
+        # the whole list's wall time at this run's pace
+        full_minutes=report["wall_seconds"] * listed / max(run, 1) / 60,
+        table=markdown_table(_table(report)).rstrip(),
+        picture=Path(PAGE.pictures[0]).as_posix(),
     )
 
 
