@@ -49,50 +49,15 @@ METHODS = ("ours", "pyFM")
 
 
 def markdown(report: dict) -> str:
-    s = report["summary"]
-    lines = [
-        f"{report['platform']}.",
-        "",
-        f"Pairs: the first {report['pairs_run']} `test_pairs.txt` pairs of two different "
-        "held-out people (7-9), first name the source. Methods and protocol: the module notes "
-        "of `benchmarks/matching_peers.py`; the peer is pyFM (`pyfmaps` "
-        f"{report['pyfm_version']}) with its README recipe. Seconds: from the loaded meshes to "
-        "the map, embeddings included, one pair at a time.",
-        "",
-        "| method | pairs | mean error | median pair | worst pair | flipped | mean, not flipped "
-        "| within 0.05 | median s / pair |",
-        "|---|---:|---:|---:|---:|---:|---:|---:|---:|",
-    ]
-    for name in METHODS:
-        r = s[name]
-        lines.append(
-            f"| {name} | {r['pairs']} | {r['mean_error']:.4f} | {r['median_pair_error']:.4f} | "
-            f"{r['worst_pair_error']:.4f} | {r['flipped_pairs']} | "
-            f"{r['mean_error_not_flipped']:.4f} | {r['within_0.05']:.3f} | "
-            f"{r['median_seconds']:.2f} |"
-        )
-    better = sum(
-        a["mean_error"] < b["mean_error"]
-        for a, b in zip(report["pairs"]["ours"], report["pairs"]["pyFM"], strict=True)
+    """The page's body from the report (``templates/matching-peers.md.j2``)."""
+    pairs = list(zip(report["pairs"]["ours"], report["pairs"]["pyFM"], strict=True))
+    return pages.render_template(
+        "matching-peers",
+        report=report,
+        methods=METHODS,
+        pairs=pairs,
+        better=sum(a["mean_error"] < b["mean_error"] for a, b in pairs),
     )
-    lines += [
-        "",
-        f"Ours is more accurate on {better} of {report['pairs_run']} pairs. Load average "
-        f"{report['load_start']} at the start, {report['load_end']} at the end (both methods "
-        "use the two cores, so the run's own work counts in it).",
-        "",
-        "| source | target | ours | orientation | s | pyFM | s |",
-        "|---|---|---:|---|---:|---:|---:|",
-    ]
-    for a, b in zip(report["pairs"]["ours"], report["pairs"]["pyFM"], strict=True):
-        flip = " (flipped)"
-        lines.append(
-            f"| {a['source']} | {a['target']} | {a['mean_error']:.4f}"
-            f"{flip if a['symmetric']['flipped'] else ''} | {a['orientation']} | "
-            f"{a['seconds']:.2f} | {b['mean_error']:.4f}"
-            f"{flip if b['symmetric']['flipped'] else ''} | {b['seconds']:.2f} |"
-        )
-    return "\n".join(lines) + "\n"
 
 
 def main(argv=None) -> int:
