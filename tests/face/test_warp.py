@@ -425,3 +425,64 @@ def test_detail_kept_rejects_bad_input():
     flat = np.full((40, 40, 3), 90, np.uint8)
     with pytest.raises(InvalidInputError, match="no detail"):
         detail_kept(flat, flat, warp, np.array([0.0, 0.0, 20.0, 20.0]))
+
+
+# -- the quick paths equal the obvious ones -------------------------------------------------
+
+
+def _apply_map_obvious(pixels, warp, resampling):
+    """`apply_map` the obvious way: resample the whole window, then put back every pixel the
+    map leaves where it is."""
+    from shapemetric.face.warp import still_pixels
+
+    out = np.array(pixels, copy=True)
+    region = remap(pixels, warp.map_x, warp.map_y, resampling)
+    still = still_pixels(warp)
+    region[still] = pixels[warp.window][still]
+    out[warp.window] = region
+    return out
+
+
+@pytest.mark.parametrize("resampling", ["cubic", "lanczos"])
+def test_apply_map_in_bands_equals_resampling_the_whole_window(resampling):
+    """`apply_map` resamples each band of rows only between its first and last moving pixel;
+    the result is bit for bit that of resampling the whole window and restoring the still
+    pixels: one face, two faces side by side (a band with a still gap), a window at the edge,
+    a map that moves nothing."""
+    from shapemetric.face.warp import apply_map, warp_map
+
+    image = _band_limited(n=300, seed=2)[:, :290]
+    one = _ring(150, 140, 40, n=16)
+    two = np.vstack([_ring(80, 90, 25), _ring(215, 100, 25)])
+    cases = [
+        (one, one * 1.04 - 6, [[70, 60, 230, 230]]),
+        (two, two + [0.6, -0.4], [[30, 40, 130, 140], [165, 50, 265, 150]]),
+        (one, one + [1.5, 0.3], [[-20, 10, 289, 299.5]]),
+        (one, one, [[70, 60, 230, 230]]),
+    ]
+    for src, dst, support in cases:
+        warp = warp_map(image.shape[:2], src, dst, "rigid", 8, np.array(support, float))
+        fast = apply_map(image, warp, resampling)
+        assert np.array_equal(fast, _apply_map_obvious(image, warp, resampling))
+    assert np.array_equal(fast, image)  # the last map moves nothing: the input's pixels
+    with pytest.raises(InvalidInputError, match="resampling should be one of"):
+        apply_map(image, warp, "nearest")
+
+
+def test_mls_map_in_small_chunks_equals_one_chunk(monkeypatch):
+    """The grid is evaluated a few hundred nodes at a time (`_CHUNK`, so that the temporaries
+    stay in cache); in one chunk the map is the same to 1e-9 pixels (only BLAS's summation
+    order differs)."""
+    from shapemetric.face import warp
+
+    rng = np.random.default_rng(8)
+    p = rng.uniform(0, 600, (210, 2))
+    q = p + rng.normal(0, 4, p.shape)
+    nodes = np.stack(np.meshgrid(_axis_nodes(600, 16), _axis_nodes(560, 16)), -1).reshape(-1, 2)
+    assert nodes.size * len(p) > 4 * warp._CHUNK  # several chunks
+    for kind in ("similarity", "rigid"):
+        chunked = mls_map(nodes, p, q, kind)
+        monkeypatch.setattr(warp, "_CHUNK", 1 << 30)
+        whole = mls_map(nodes, p, q, kind)
+        monkeypatch.undo()
+        assert np.allclose(chunked, whole, rtol=0, atol=1e-9)

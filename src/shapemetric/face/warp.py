@@ -71,8 +71,10 @@ FALLOFF = 0.2
 _MAX_REMAP_SIDE = 32767
 """`cv2.remap` needs both image sides below this (pixels)."""
 
-_CHUNK = 1 << 20
-"""Grid nodes x control points evaluated at once (bounds the temporary memory)."""
+_CHUNK = 1 << 16
+"""Grid nodes x control points evaluated at once: each temporary is then 512 KiB, which stays
+in cache; at 2^20 (8 MiB temporaries) a preview's grid (about 1200 nodes x 210 points) took
+4-8 times as long on a busy 2-core machine (about 12 ms against 1.5 ms)."""
 
 _EPS = 1e-10
 """Floor of squared distances (pixels^2): a node on a control point maps onto its partner."""
@@ -634,8 +636,27 @@ def warp_map(
     return WarpMap(x0, y0, map_x, map_y)
 
 
+_BAND = 32
+"""Rows of the window `apply_map` resamples at a time, each band only between its first and
+last moving pixel (an ellipse's support leaves the window's corners still)."""
+
+
+def still_pixels(warp: WarpMap) -> np.ndarray:
+    """Which pixels of the window a `WarpMap` leaves where they are (its map is the pixel's own
+    position exactly), (h, w) bool."""
+    rows, columns = warp.window
+    return (warp.map_x == np.arange(columns.start, columns.stop, dtype=np.float32)[None, :]) & (
+        warp.map_y == np.arange(rows.start, rows.stop, dtype=np.float32)[:, None]
+    )
+
+
 def apply_map(pixels: np.ndarray, warp: WarpMap, resampling: str = "lanczos") -> np.ndarray:
     """The image warped by a `WarpMap`: a copy, resampled inside the window only.
+
+    The window is resampled in bands of `_BAND` rows, each between its first and last moving
+    pixel, and every pixel the map does not move is copied from the input (bit-exact). Each
+    output pixel of `remap` depends only on its own map entry and the input, so this gives the
+    pixels of resampling the whole window and then restoring the still ones.
 
     Parameters
     ----------
@@ -649,14 +670,24 @@ def apply_map(pixels: np.ndarray, warp: WarpMap, resampling: str = "lanczos") ->
     -------
     (H, W, 3) uint8.
     """
-    out = np.array(pixels, copy=True)
-    region = remap(pixels, warp.map_x, warp.map_y, resampling)
-    rows, columns = warp.window
-    still = (warp.map_x == np.arange(columns.start, columns.stop, dtype=np.float32)[None, :]) & (
-        warp.map_y == np.arange(rows.start, rows.stop, dtype=np.float32)[:, None]
-    )
-    region[still] = pixels[warp.window][still]  # untouched pixels stay bit-exact
-    out[warp.window] = region
+    cv2 = _cv2()
+    _interpolation(cv2, resampling)  # a bad name is refused even when nothing moves
+    image = np.ascontiguousarray(pixels)
+    out = np.array(image, copy=True)
+    still = still_pixels(warp)
+    moving = ~still
+    source, target = image[warp.window], out[warp.window]
+    mask = still.view(np.uint8)
+    for r in range(0, still.shape[0], _BAND):
+        columns = np.flatnonzero(moving[r : r + _BAND].any(axis=0))
+        if columns.size == 0:
+            continue
+        part = (slice(r, r + _BAND), slice(int(columns[0]), int(columns[-1]) + 1))
+        region = remap(image, warp.map_x[part], warp.map_y[part], resampling)
+        region = region.reshape(target[part].shape)
+        # untouched pixels stay bit-exact (cv2.copyTo: a fraction of a boolean index's cost)
+        cv2.copyTo(np.ascontiguousarray(source[part]), np.ascontiguousarray(mask[part]), region)
+        target[part] = region
     return out
 
 
