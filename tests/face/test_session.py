@@ -169,3 +169,56 @@ def test_the_preview_is_the_render_at_a_smaller_size(sessions):
     )
     with pytest.raises(InvalidInputError):
         session.preview(weights, side=10)
+
+
+def _apply_map_obvious(pixels, warp, resampling):
+    """The whole window resampled, then every pixel the map leaves where it is put back."""
+    from shapemetric.face.warp import remap, still_pixels
+
+    out = np.array(pixels, copy=True)
+    region = remap(pixels, warp.map_x, warp.map_y, resampling)
+    still = still_pixels(warp)
+    region[still] = pixels[warp.window][still]
+    out[warp.window] = region
+    return out
+
+
+def test_the_quick_re_render_equals_the_obvious_one(sessions, monkeypatch):
+    """What a slider move runs (`FaceSession.preview`) and the download's render give, pixel
+    for pixel, what the obvious path gives: the grid evaluated in one chunk, the whole window
+    resampled and its still pixels restored by a boolean index."""
+    from shapemetric.face import render, warp
+
+    weights = [{"all": 0.7}, {"eyes": 1.0, "jawline": 0.3}, {"all": 0}]
+    for session, _ in sessions:
+        quick = [session.preview(w, side=512) for w in weights] + [session.render(weights[0])]
+        monkeypatch.setattr(warp, "_CHUNK", 1 << 30)
+        monkeypatch.setattr(render, "apply_map", _apply_map_obvious)
+        obvious = [session.preview(w, side=512) for w in weights] + [session.render(weights[0])]
+        monkeypatch.undo()
+        for a, b in zip(quick, obvious, strict=True):
+            assert np.array_equal(a, b)
+
+
+def test_the_preview_of_a_small_photo_is_cubic_at_its_own_size(sessions):
+    """A photo no larger than the preview's side is previewed at its own size by the quick
+    cubic kernel, without touching the session (the download's render stays the sharp
+    one); the identity edit gives the input's pixels, and where the faces move the preview
+    is on average within a level of the render."""
+    session, _ = sessions[0]
+    side = max(session.photo.pixels.shape[:2])
+    before = session.render({"all": 0.4})
+    faces, timings = session.faces, session.timings
+    weights = {"all": 0.8}
+    small = session.preview(weights, side=side)
+    assert session.faces == faces and session.timings == timings  # the session untouched
+    assert np.array_equal(session.render({"all": 0.4}), before)
+    assert np.array_equal(session.preview({"all": 0}, side=side), session.photo.pixels)
+    full = session.render(weights)
+    assert small.shape == full.shape and not np.array_equal(small, full)
+    moved = np.any(full != session.photo.pixels, axis=2) | np.any(
+        small != session.photo.pixels, axis=2
+    )
+    assert moved.sum() > 1000
+    assert np.abs(small.astype(int) - full)[moved].mean() < 1.0
+    assert np.array_equal(small[~moved], full[~moved])

@@ -242,7 +242,10 @@ class FaceSession:
         ``side`` pixels; the faces' boxes and landmarks are scaled with it, their target
         metrics are kept (a metric does not change when its face is scaled), and the reduced
         photo is rendered with the same grid spacing in its own pixels (so fewer nodes) and
-        resampled by the quick cubic kernel. `faces` and `timings` are not changed.
+        resampled by the quick cubic kernel. A photo no larger than ``side`` is rendered at its
+        own size by the same cubic kernel: where the faces move, its pixels are on average
+        under one level (of 255) from `render`'s sharp resampling, more on sharp edges; where
+        nothing moves they are the input's. `faces` and `timings` are not changed.
 
         Parameters
         ----------
@@ -250,7 +253,7 @@ class FaceSession:
             As `render`.
         side : int
             Longer side of the preview, pixels (>= 64); photos smaller than that are rendered
-            at their own size.
+            at their own size (cubic, as the others).
 
         Returns
         -------
@@ -261,13 +264,15 @@ class FaceSession:
         h, w = self.photo.pixels.shape[:2]
         scale = min(1.0, side / max(h, w))
         if scale == 1.0:
-            return self.render(weights, kind)
-        if self._small is None or self._small[0] != side:
-            import cv2
+            small = self.photo.pixels
+        else:
+            if self._small is None or self._small[0] != side:
+                import cv2
 
-            size = (max(1, round(w * scale)), max(1, round(h * scale)))
-            self._small = (side, cv2.resize(self.photo.pixels, size, interpolation=cv2.INTER_AREA))
-        small = self._small[1]
+                size = (max(1, round(w * scale)), max(1, round(h * scale)))
+                reduced = cv2.resize(self.photo.pixels, size, interpolation=cv2.INTER_AREA)
+                self._small = (side, reduced)
+            small = self._small[1]
         sx, sy = small.shape[1] / w, small.shape[0] / h
         factor = np.array([sx, sy])
         result = render_faces(
