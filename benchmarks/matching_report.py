@@ -135,71 +135,16 @@ def _code_digest() -> str:
 
 
 def markdown(report: dict) -> str:
-    s = report["summary"]
-    lines = [
-        f"{report['platform']}.",
-        "",
-        f"FAUST_r (the BCICP re-meshing of FAUST), every ordered pair of different test shapes "
-        f"80-99: {report['pairs_run']} pairs. Protocol, methods and timing: the module notes of "
-        "`benchmarks/matching_report.py`; the peer is pyFM (`pyfmaps` "
-        f"{report['pyfm_version']}) with its README recipe. Errors: mean geodesic error over "
-        "sqrt(area) of every target vertex, x100 as the field writes it, mean ± standard "
-        "deviation over pairs.",
-        "",
-        "| method | pairs | mean error x100 | median pair | worst pair | pairs > 0.06 | failed "
-        "(> 0.1) | flipped | within 0.05 | median s / pair |",
-        "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
-    ]
-    for name in METHODS:
-        r = s[name]
-        lines.append(
-            f"| {name} | {r['pairs']} | {100 * r['mean_error']:.2f} ± {100 * r['std_error']:.2f} "
-            f"| {100 * r['median_pair_error']:.2f} | {100 * r['worst_pair_error']:.2f} | "
-            f"{r['pairs_above_bar']} | {r['failed_pairs']} | {r['flipped_pairs']} | "
-            f"{r['within_0.05']:.3f} | {r['median_seconds']:.2f} |"
-        )
-    lines += [
-        "",
-        "Published figures in the same protocol (mean error x100; not rerun here):",
-        "",
-        "| method | mean error x100 | kind | source |",
-        "|---|---:|---|---|",
-    ]
-    lines += [f"| {m} | {e:.1f} | {k} | {src} |" for m, e, k, src in PUBLISHED]
-    trust = report["trust"]
-    auroc = "not defined (no failed map)" if trust["auroc"] is None else f"{trust['auroc']:.3f}"
-    lines += [
-        "",
-        f"**Trust.** Over the {trust['maps']} maps of both methods, {trust['failed']} failed "
-        f"(mean error > 0.1); trust tells them from the others with AUROC {auroc}. "
-        f"{trust['warned']} maps have trust below 0.5 (a warning), of which "
-        f"{trust['warned_failed']} failed. By method: "
-        + ", ".join(
-            f"{name} AUROC {s[name]['trust_auroc']:.3f} ({s[name]['failed_pairs']} failed)"
-            for name in METHODS
-            if s[name]["trust_auroc"] is not None
-        )
-        + ". Without its flipped maps ours has a mean error of "
-        f"{100 * s['ours']['mean_error_not_flipped']:.2f} (x100); {s['ours']['flipped_pairs']} "
-        f"of its {s['ours']['failed_pairs']} failed maps are turned around (front to back and "
-        "left to right at once, which keeps the orientation), the others wrong in parts.",
-        "",
-        f"Load average {report['load_start']} at the start, {report['load_end']} at the end.",
-        "",
-        "The ten worst pairs of ours:",
-        "",
-        "| source | target | ours x100 | trust | orientation | pyFM x100 |",
-        "|---|---|---:|---:|---|---:|",
-    ]
+    """The page's body from the report (``templates/matching-protocol.md.j2``)."""
     pairs = list(zip(report["pairs"]["ours"], report["pairs"]["pyFM"], strict=True))
     pairs.sort(key=lambda ab: -ab[0]["mean_error"])
-    for a, b in pairs[:10]:
-        flip = " (flipped)" if a["symmetric"]["flipped"] else ""
-        lines.append(
-            f"| {a['source']} | {a['target']} | {100 * a['mean_error']:.2f}{flip} | "
-            f"{a['trust']:.2f} | {a['orientation']} | {100 * b['mean_error']:.2f} |"
-        )
-    return "\n".join(lines) + "\n"
+    return pages.render_template(
+        "matching-protocol",
+        report=report,
+        methods=list(METHODS),
+        published=PUBLISHED,
+        worst=pairs[:10],
+    )
 
 
 def main(argv=None) -> int:
