@@ -116,33 +116,15 @@ def measure(data: Path, count: int) -> list[dict]:
 
 
 def markdown(report: dict) -> str:
-    """The page's body from the report."""
-    lines = [
-        f"Pairs: the first {report['pairs']} test pairs of two different held-out FAUST people "
-        "(7-9); the source subdivided twice (original vertices first), the target at 5,000 "
-        "vertices, and the same pair at 5,000 for comparison. Each run is `shapemetric match "
-        "SOURCE TARGET -o MAP --json` (with `--model default` for the learned rows) in a fresh "
-        "process, one thread; error: mean geodesic error over sqrt(area) on the original "
-        "source; peak: the process's resident memory. Protocol: the module notes of "
-        "`benchmarks/matching_large.py`.",
-        "",
-        "| source | target | source vertices | method | mean error | within 0.05 | orientation "
-        "| s | peak (MB) |",
-        "|---|---|---:|---|---:|---:|---|---:|---:|",
-    ]
-    for row in report["rows"]:
-        lines.append(
-            f"| {row['source']} | {row['target']} | {row['source_vertices']:,} | {row['method']} "
-            f"| {row['error']:.4f} | {row['within_005']:.3f} | {row['orientation']} | "
-            f"{row['seconds']:.1f} | {row['peak_bytes'] / 1e6:,.0f} |"
-        )
+    """The page's body from the report (``templates/matching-large.md.j2``)."""
     start, end = (load[0] for load in report["load"])
-    lines += ["", f"Load average (1 min): {start:.2f} at the start, {end:.2f} at the end."]
-    notes = sorted({note for row in report["rows"] for note in row["notes"]})
-    if notes:
-        lines += ["", "What the command said: " + "; ".join(notes) + "."]
-    lines.append("")
-    return "\n".join(lines)
+    return pages.render_template(
+        "matching-large",
+        report=report,
+        load_start=start,
+        load_end=end,
+        notes=sorted({note for row in report["rows"] for note in row["notes"]}),
+    )
 
 
 def main(argv=None) -> int:
