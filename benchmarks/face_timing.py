@@ -10,17 +10,22 @@ one ``FaceSession`` (detect, metric, optimise) and one render (reshape, warp), t
 ``--renders`` previews with new weights (``FaceSession.preview``, what the app draws while a
 slider moves) and as many full renders (what a download gets).
 
+dlib's models are loaded once a process, by the first session, and timed as ``load``, apart
+from ``detect``.
+
 Then **as a user runs it**, whole process (Python start, imports, the bundled prior and
-dlib's landmark model loaded, decode, detect, warp, encode): ``shapemetric beautify`` of one
-photo (the bundled astronaut and the first Helen photo, median of ``--repeats`` runs each),
-and of a folder of the first ``--folder`` Helen photos (seconds a photo, the folder's
-default workers).
+dlib's landmark model loaded, decode, detect, warp, encode): ``shapemetric beautify --json``
+of one photo (the bundled astronaut and the first Helen photo, median of ``--repeats`` runs
+each), and of a folder of the first ``--folder`` Helen photos (seconds a photo, the folder's
+default workers); each run's JSON gives its ``load`` and ``detect`` seconds.
 Medians over photos go to ``docs/results/face-timing.json`` and ``.md`` (``_bench.pages``;
 ``--page-only`` re-renders the page from the JSON).
 """
 
 from __future__ import annotations
 
+import json
+import os
 import shutil
 import statistics
 import subprocess
@@ -40,16 +45,18 @@ STEPS = ("detect", "metric", "optimise", "reshape", "warp", "total")
 ASTRONAUT = REPO / "src" / "shapemetric" / "data" / "astronaut.jpg"
 
 
-def _command_seconds(arguments: list[str]) -> float:
-    """Wall seconds of ``shapemetric ARGUMENTS --quiet`` in a new process."""
+def _command(arguments: list[str]) -> tuple[float, dict]:
+    """Wall seconds of ``shapemetric ARGUMENTS --json --quiet`` in a new process, and its JSON."""
     start = time.perf_counter()
     done = subprocess.run(
-        [sys.executable, "-m", "shapemetric", *arguments, "--quiet"], capture_output=True, text=True
+        [sys.executable, "-m", "shapemetric", *arguments, "--json", "--quiet"],
+        capture_output=True,
+        text=True,
     )
     seconds = time.perf_counter() - start
     if done.returncode != 0:
         raise SystemExit(f"shapemetric {' '.join(arguments)} failed: {done.stderr.strip()}")
-    return seconds
+    return seconds, json.loads(done.stdout)
 
 
 def as_a_user(photos: list[Path], repeats: int, folder_size: int) -> dict:
@@ -59,21 +66,30 @@ def as_a_user(photos: list[Path], repeats: int, folder_size: int) -> dict:
         work = Path(work)
         for photo in (ASTRONAUT, photos[0]):
             runs = [
-                _command_seconds(["beautify", str(photo), "-o", str(work / "out.jpg")])
+                _command(["beautify", str(photo), "-o", str(work / "out.jpg")])
                 for _ in range(repeats)
             ]
-            single[photo.name] = {"median": statistics.median(runs), "runs": runs}
+            single[photo.name] = {
+                "median": statistics.median(r[0] for r in runs),
+                "runs": [r[0] for r in runs],
+                "load": [r[1]["timings"]["load"] for r in runs],
+                "detect": [r[1]["timings"]["detect"] for r in runs],
+            }
         folder = work / "photos"
         folder.mkdir()
         for photo in photos[:folder_size]:
             shutil.copy(photo, folder / photo.name)
-        seconds = _command_seconds(["beautify", str(folder), "-o", str(work / "beautified")])
+        seconds, report = _command(["beautify", str(folder), "-o", str(work / "beautified")])
     n = min(folder_size, len(photos))
+    timings = [p["timings"] for p in report["photos"]]
     return {
         "single": single,
         "folder_photos": n,
         "folder_seconds": seconds,
         "folder_seconds_per_photo": seconds / n,
+        # each worker process loads dlib's models once, with its first photo
+        "folder_load_seconds": sum(t["load"] for t in timings),
+        "folder_median_detect": statistics.median(t["detect"] for t in timings),
     }
 
 
@@ -111,43 +127,85 @@ def markdown(result: dict) -> str:
             + f" | {result['median_preview_seconds']:.3f}"
             + f" | {result['median_render_seconds']:.3f} |",
             "",
+            *_load_line(result.get("load_seconds")),
             "Detection is a quick HOG pass at 400 px, and a thorough one at 1000 px when the "
             "quick one finds no face; the warp (Lanczos resampling) includes its fold check. A "
             "slider move in the app redoes only the reshape and the warp, on the photo reduced "
-            f"to {PREVIEW_SIDE} pixels a side (`FaceSession.preview`); the download is a full "
-            "re-render. "
+            f"to {PREVIEW_SIDE} pixels a side (`FaceSession.preview`; a smaller photo at its own "
+            "size), resampled by OpenCV's cubic kernel; the download is a full re-render. "
             "Decoding and encoding are not counted.",
             "",
             f"Landmarks: a face found on {len(rows)} of {len(rows) + len(result['missed'])} "
             f"photos; mean NME (inter-ocular, points 36-45) {result['mean_nme']:.3f} against the "
             "Helen annotations.",
+            *_load_average_lines(result.get("load_average")),
             *_user_lines(result.get("as_a_user")),
         ]
     )
 
 
+def _load_average_lines(load: dict | None) -> list[str]:
+    if not load:
+        return []
+    return [
+        "",
+        "The machine is shared: its load average (1 minute) was "
+        f"{load['start']:.2f} at the start of the run and {load['end']:.2f} at the end, on "
+        f"{load['cores']} cores.",
+    ]
+
+
+def _load_line(seconds: float | None) -> list[str]:
+    if seconds is None:
+        return []
+    return [
+        f"Loading dlib's face detector and 68-point landmark model took {seconds:.2f} s, once a "
+        "process (the first photo's session); it is timed as `load`, apart from `detect`.",
+        "",
+    ]
+
+
 def _user_lines(user: dict | None) -> list[str]:
     if not user:
         return []
+    timed = "load" in next(iter(user["single"].values()))
     lines = [
         "",
         "## As a user runs it",
         "",
         "Whole process: Python's start, the imports, the bundled prior and dlib's landmark "
-        "model loaded, decode, detect, warp and encode.",
+        "model loaded, decode, detect, warp and encode."
+        + (
+            " `load` (dlib's models) and `detect` are the command's own timings (`--json`), "
+            "medians over the runs."
+            if timed
+            else ""
+        ),
         "",
-        "| command | seconds |",
-        "|---|---:|",
+        "| command | seconds | load | detect |" if timed else "| command | seconds |",
+        "|---|---:|---:|---:|" if timed else "|---|---:|",
     ]
     for name, row in user["single"].items():
-        lines.append(
-            f"| `shapemetric beautify {name}` (median of {len(row['runs'])}) | "
-            f"{row['median']:.2f} |"
-        )
-    lines.append(
+        cells = f"| `shapemetric beautify {name}` (median of {len(row['runs'])}) | "
+        cells += f"{row['median']:.2f} |"
+        if timed:
+            cells += (
+                f" {statistics.median(row['load']):.2f} | {statistics.median(row['detect']):.3f} |"
+            )
+        lines.append(cells)
+    cells = (
         f"| `shapemetric beautify` of a folder of {user['folder_photos']} photos, a photo | "
         f"{user['folder_seconds_per_photo']:.2f} |"
     )
+    if timed:
+        cells += f" {user['folder_load_seconds']:.2f} in all | {user['folder_median_detect']:.3f} |"
+    lines.append(cells)
+    if timed:
+        lines += [
+            "",
+            "In the folder run each worker process loads the models once, with its first photo; "
+            "`load` is their sum, `detect` the median over photos.",
+        ]
     return lines
 
 
@@ -167,6 +225,7 @@ def main(argv=None) -> int:
     from shapemetric.face.session import FaceSession
 
     record = pages.provenance(PAGE, argv)
+    load_start = os.getloadavg()[0]
     start = time.perf_counter()
     files = sorted((FACES / "300w_prior").rglob("*.pts"))
     prior = build_prior([read_pts(f) for f in files], source=f"{len(files)} 300-W .pts files")
@@ -203,6 +262,7 @@ def main(argv=None) -> int:
     helen = sorted((FACES / "helen_test").glob("*.jpg"))
     user = as_a_user(helen, args.repeats, args.folder)
     errors = [r["nme"] for r in rows if r["nme"] is not None]
+    load_average = {"start": load_start, "end": os.getloadavg()[0], "cores": os.cpu_count()}
     result = {
         "provenance": record,
         "steps": list(STEPS),
@@ -213,8 +273,10 @@ def main(argv=None) -> int:
         "median_seconds": {step: statistics.median(r[step] for r in rows) for step in STEPS},
         "median_render_seconds": statistics.median(renders),
         "median_preview_seconds": statistics.median(previews),
+        "load_seconds": max(r["load"] for r in rows),
         "mean_nme": float(np.mean(errors)),
         "as_a_user": user,
+        "load_average": load_average,
         "rows": rows,
     }
     pages.write(PAGE, result, markdown(result), args.results)
