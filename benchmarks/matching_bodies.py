@@ -548,122 +548,29 @@ def faust_mirror_aware(folder: Path) -> dict | None:
     return out
 
 
-def _table(block: dict) -> list[str]:
-    lines = [
-        "| method | pairs | mean error | median pair | worst pair | flipped | mirror-aware mean "
-        "| within 0.05 | within 0.05, mirror-aware | area-weighted mean | median s / pair |",
-        "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
-    ]
-    for name in METHODS:
-        r = block[name]
-        weighted = r.get("area_weighted_mean_error")
-        lines.append(
-            f"| {name} | {r['pairs']} | {r['mean_error']:.4f} | {r['median_pair_error']:.4f} | "
-            f"{r['worst_pair_error']:.4f} | {r['flipped_pairs']} | "
-            f"{r['mirror_aware_mean_error']:.4f} | {r['within_0.05']:.3f} | "
-            f"{r['mirror_aware_within_0.05']:.3f} | "
-            f"{'-' if weighted is None else f'{weighted:.4f}'} | {r['median_seconds']:.2f} |"
-        )
-    return lines
-
-
-GROUP_NOTES = {
-    "leg": "The whole-body pairs, the target without its left leg below the hip (every "
-    "vertex whose largest skinning weight is on `upperleg01.L` or below).",
-    "back": "The whole-body pairs, the target without every vertex behind its frontal plane "
-    "(through its rest surface's area-weighted centroid; about half the area).",
-    "children": "The whole-body pairs' adult sources against children (morphological age "
-    "3-10 years, anny's WHO-calibrated sampler), the same poses.",
-    "extremes": "Adults whose muscle, weight and height sit at opposite ends of anny's "
-    "ranges (0 against 1, the eight corners in turn), proportions too; the same poses.",
-}
-
-
 def markdown(report: dict) -> str:
-    lines = [
-        f"{report['platform']}.",
-        "",
-        f"Pairs: {report['pairs_run']} a group, of different anny builds in different poses "
-        f"(seed {report['seed']}), each side re-meshed on its own to about "
-        f"{report['vertices']} vertices; first name the source. Protocol, fixed before the "
-        "results: the module notes of `benchmarks/matching_bodies.py`. Methods and scores as "
-        "[FAUST against pyFM](matching-peers.md): ours with `match_meshes` defaults, pyFM "
-        f"(`pyfmaps` {report['pyfm_version']}) with its README recipe; error = geodesic "
-        "error on the source / sqrt(source area), every target vertex a ground-truth point. "
-        "Seconds: from the meshes to the map, one pair at a time, one thread. The "
-        "decimation leaves about a quarter of the vertices on the hands (about 5 % of the "
-        "area): the area-weighted mean (added after the first run) weights each target "
-        "vertex by a third of its triangles' area. A mirror-aware score keeps, pair by pair, "
-        "the truth with the lower mean error, so its fraction within 0.05 can be lower.",
-    ]
-    titles = {
-        "full": "Whole bodies",
-        "partial": "Partial targets: the left hand cut off",
-        "leg": "Partial targets: the left leg cut off below the hip",
-        "back": "Partial targets: the back half missing",
-        "children": "Children against adults",
-        "extremes": "Extremes of build",
-    }
+    """The page's body from the report (``templates/matching-bodies.md.j2``): a section a
+    variant, the side checks and FAUST's mirror-aware scores where the report has them."""
+    groups = []
     for variant in report["variants"]:
-        block = report["summary"][variant]
         rows = report["pairs"][variant]
-        better = sum(
-            a["mean_error"] < b["mean_error"]
-            for a, b in zip(rows["ours"], rows["pyFM"], strict=True)
+        pairs = list(zip(rows["ours"], rows["pyFM"], strict=True))
+        groups.append(
+            {
+                "variant": variant,
+                "block": report["summary"][variant],
+                "pairs": pairs,
+                "better": sum(a["mean_error"] < b["mean_error"] for a, b in pairs),
+            }
         )
-        lines += ["", f"## {titles[variant]}", ""]
-        if variant in GROUP_NOTES:
-            lines += [GROUP_NOTES[variant], ""]
-        lines += [*_table(block), ""]
-        lines.append(f"Ours is more accurate on {better} of {len(rows['ours'])} pairs.")
-        lines += [
-            "",
-            "| source | target | heights (m) | area ratio | target vertices | ours | "
-            "orientation | s | pyFM | s |",
-            "|---|---|---|---:|---:|---:|---|---:|---:|---:|",
-        ]
-        for a, b in zip(rows["ours"], rows["pyFM"], strict=True):
-            flip = " (flipped)"
-            lines.append(
-                f"| {a['source']} | {a['target']} | {a['source_height']:.2f} / "
-                f"{a['target_height']:.2f} | {a['area_ratio']:.2f} | {a['target_vertices']} | "
-                f"{a['mean_error']:.4f}{flip if a['symmetric']['flipped'] else ''} | "
-                f"{a['orientation']} | {a['seconds']:.2f} | {b['mean_error']:.4f}"
-                f"{flip if b['symmetric']['flipped'] else ''} | {b['seconds']:.2f} |"
-            )
-    checks = report.get("side_checks")
-    if checks:
-        lines += [
-            "",
-            "## Awkward input (ours, the first pair)",
-            "",
-            "| target | vertices | mean error | flipped | same map as plain | s | notes |",
-            "|---|---:|---:|---|---:|---:|---|",
-        ]
-        for label, c in checks.items():
-            lines.append(
-                f"| {label} | {c['target_vertices']} | {c['mean_error']:.4f} | "
-                f"{'yes' if c['flipped'] else 'no'} | {c['same_map_as_plain']:.3f} | "
-                f"{c['seconds']:.2f} | {'; '.join(c['notes']) or '-'} |"
-            )
-    faust = report.get("faust_mirror_aware")
-    if faust:
-        lines += [
-            "",
-            "## FAUST, mirror-aware",
-            "",
-            f"The pairs of [FAUST against pyFM](matching-peers.md), rescored from its JSON "
-            f"(`{faust['from']}`, not rerun here) with the better of the truth and its "
-            "mirror image kept pair by pair.",
-            "",
-            *_table(faust),
-        ]
-    lines += [
-        "",
-        f"Load average {report['load_start']} at the start, {report['load_end']} at the end "
-        "(the run's own work counts in it).",
-    ]
-    return "\n".join(lines) + "\n"
+    return pages.render_template(
+        "matching-bodies",
+        report=report,
+        methods=METHODS,
+        groups=groups,
+        checks=report.get("side_checks"),
+        faust=report.get("faust_mirror_aware"),
+    )
 
 
 def main(argv=None) -> int:
