@@ -35,9 +35,23 @@ def test_a_mesh_matched_to_a_subdivided_copy_recovers_the_identity(sphere):
     copy is also 50 times larger (subdivision keeps the old vertices first)."""
     vertices, faces = sphere
     fine, fine_faces = trimesh.remesh.subdivide(vertices, faces)  # 2,562 vertices
-    found = match_meshes(fine * 50.0, fine_faces, vertices, faces, m=60)
+    found = match_meshes(fine * 50.0, fine_faces, vertices, faces, m=60, descriptors="wks")
     assert (found.map == np.arange(len(vertices))).mean() > 0.99
     assert found.orientation == "kept" and found.agreement > 0.9 and not found.reduced
+
+
+def test_the_descriptor_refinement_keeps_a_subdivided_copy_within_an_edge(sphere):
+    """The learned descriptors of a coarse and a fine copy differ a little (a shape unlike
+    the bodies they were learned on, meshed twice): the refinement they pull may move a
+    vertex to a neighbour of the finer mesh, never further."""
+    vertices, faces = sphere
+    fine, fine_faces = trimesh.remesh.subdivide(vertices, faces)
+    found = match_meshes(fine * 50.0, fine_faces, vertices, faces, m=60)
+    moved = np.linalg.norm(fine[found.map] - fine[: len(vertices)], axis=1)
+    edge = np.linalg.norm(vertices[faces[:, 0]] - vertices[faces[:, 1]], axis=1).mean()
+    assert moved.max() < edge and moved.mean() < 0.15 * edge
+    assert (found.map == np.arange(len(vertices))).mean() > 0.7
+    assert found.orientation == "kept" and found.agreement > 0.9
     back = match_meshes(vertices, faces, fine, fine_faces, m=60).map
     assert (back[: len(vertices)] == np.arange(len(vertices))).mean() > 0.99
 

@@ -326,7 +326,7 @@ def descriptor_check(folder: Path) -> float:
     _, _, points, faces, _, _ = prepare_piece(shape.vertices, shape.faces, "bunny")
     embedding = mesh_embedding(points, faces, m=ZOOMOUT_DIMENSION)
     network = load_descriptor_net(folder / NETWORK_FILE)
-    return float(network_descriptors(network, embedding).sum())
+    return float(network_descriptors(network, embedding)[0].sum())
 
 
 def _descriptor_numbers(folder: Path) -> tuple[dict, dict]:

@@ -40,15 +40,20 @@ farthest-point order and half as many target vertices (``embedding.spread_sample
    and fits the embeddings as well. The intrinsic choice is returned if none qualifies
    (verdict "not found").
 5. **Completion.** ZoomOut of the chosen map to ``k_final`` (all the eigenfunctions given,
-   120 from ``meshes.match_meshes``) on a sample twice as large; the functional map then
-   carries it to every vertex, followed by ``FULL_ROUNDS`` ZoomOut steps on all vertices
-   (none above ``functional_maps.EXACT_PAIRS`` vertex pairs, where one carrying step is
-   already the largest cost).
+   120 from ``meshes.match_meshes``) by ``zoomout.COMPLETION_STEP`` on a sample twice as
+   large; the functional map then carries it to every vertex, followed by ``FULL_ROUNDS``
+   ZoomOut steps on all vertices (none above ``functional_maps.EXACT_PAIRS`` vertex pairs,
+   where one carrying step is already the largest cost; none with refinement descriptors,
+   whose refinement takes their place).
    With both surfaces, a second final map comes from one descriptor map of size 35 refined
    by ZoomOut from its own size (``descriptor_map``: at the small sizes above, a body's front
    and back look alike); it replaces the first when it keeps the orientation and carries the
    descriptors better (``descriptor_map.disagreement``).
-6. **Second embeddings** (when given): the final map is refined in the stacked space of both
+6. **Descriptor refinement** (with ``source_features``, ``target_features``: a descriptor
+   network's unit descriptors): the final map is refined in the spectral embedding beside
+   the descriptors (``descriptor_refine``), which pull each point onto its like where the
+   two shapes are not isometric.
+7. **Second embeddings** (when given): the final map is refined in the stacked space of both
    pairs of embeddings (``joint.joint_refine``), as the thesis adds its saliency-induced
    embeddings to the spectral ones (§4.4.5).
 
@@ -79,6 +84,7 @@ from shapemetric.matching.descriptor_map import (
     disagreement,
     shape_operators,
 )
+from shapemetric.matching.descriptor_refine import descriptor_refine
 from shapemetric.matching.embedding import Embedding, spread_sample
 from shapemetric.matching.functional_maps import (
     DEFAULT_COMMUTATIVITY,
@@ -358,6 +364,10 @@ def match_details(source, target, **options) -> Correspondence:
     samples : int >= 8
         Source vertices (farthest-point order) the stages before the last match onto;
         half as many target vertices are matched. All vertices when fewer.
+    source_features, target_features : (n, d) float, optional
+        Paired unit point descriptors (both or neither; a descriptor network's): the final
+        map is refined in the spectral embedding beside them (``descriptor_refine``) instead
+        of by plain ZoomOut steps on every vertex.
     wks : bool
         Without descriptors, use each shape's ``wave_kernel_signature`` for the descriptor
         hypothesis (when both embeddings have positive, distinct eigenvalues).
@@ -372,7 +382,7 @@ def match_details(source, target, **options) -> Correspondence:
         Both or neither: a second pair of embeddings of the same vertices, orthonormal in the
         same inner product as the first (a learned metric's, beside the spectral ones; plain
         arrays only beside plain arrays), in which the final map is refined jointly with the
-        first ``k_final`` eigenvectors, with weight ``extra_weight`` (module notes, step 6;
+        first ``k_final`` eigenvectors, with weight ``extra_weight`` (module notes, step 7;
         ``joint.joint_refine``).
 
     intrinsic : bool
@@ -394,6 +404,8 @@ def _match_details(
     initial_map=None,
     source_descriptors=None,
     target_descriptors=None,
+    source_features=None,
+    target_features=None,
     sign_search: int = DEFAULT_SIGN_SEARCH,
     k_select: int = DEFAULT_SELECT_SIZE,
     k_orient: int = DEFAULT_ORIENT_SIZE,
@@ -422,6 +434,13 @@ def _match_details(
         raise InvalidInputError("give descriptors for both shapes or for neither")
     if (source_surface is None) != (target_surface is None):
         raise InvalidInputError("give surfaces for both shapes or for neither")
+    if (source_features is None) != (target_features is None):
+        raise InvalidInputError("give refinement descriptors for both shapes or for neither")
+    if source_features is not None:
+        source_features = _check_descriptors(source_features, source.n, "source")
+        target_features = _check_descriptors(target_features, target.n, "target")
+        if source_features.shape[1] != target_features.shape[1]:
+            raise InvalidInputError("the shapes' refinement descriptors should pair")
     if source_surface is not None:
         source_surface = _surface(source_surface, source.n, "source")
         target_surface = _surface(target_surface, target.n, "target")
@@ -437,6 +456,8 @@ def _match_details(
             initial_map=initial_map,
             source_descriptors=source_descriptors,
             target_descriptors=target_descriptors,
+            source_features=source_features,
+            target_features=target_features,
             sign_search=sign_search,
             k_select=k_select,
             k_orient=k_orient,
@@ -496,6 +517,8 @@ def _match_details(
         wide_columns, wide_rows = np.arange(source.n), np.arange(target.n)
     stages = Stages(source, target, rows, columns, k_select, k_orient, k_final, step)
     stages.wide = (wide_rows, wide_columns)  # twice the sample, for the last stage
+    if source_features is not None:  # the descriptor refinement replaces the last rounds
+        stages.full_rounds = 0
     # the source's own reflection, which undoes mirror images at the orientation stage: begun
     # now on the second core when there is one, else found only if a mirror image turns up
     own_reflection = (
@@ -553,6 +576,12 @@ def _match_details(
         )
         candidates += 1
         seconds["descriptor map"] = time.perf_counter() - started
+    if source_features is not None:
+        started = time.perf_counter()
+        final = descriptor_refine(source, target, final, source_features, target_features)
+        if source_surface is not None:
+            agreement = _agreement(final, source_surface, target_surface)
+        seconds["descriptor refinement"] = time.perf_counter() - started
     return Correspondence(final, verdict, agreement, candidates, seconds)
 
 

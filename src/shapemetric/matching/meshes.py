@@ -17,13 +17,14 @@
    inconsistently wound) is one clear error, naming ``--intrinsic``.
 5. **A learned metric.** With ``learned`` (``shapemetric.learned.load_model()``), each
    matched piece's learned embedding (eq. 4.2), rescaled to the piece's unit area, refines
-   the final map beside the spectral one (``correspond.match_details``' step 6), or, with
+   the final map beside the spectral one (``correspond.match_details``' step 7), or, with
    ``learned_only``, replaces it. ``second`` does the same for any other embedding.
 6. **Descriptors.** By default each piece's point descriptors are its wave kernel signature
    beside those of the bundled descriptor network (``descriptor_net``: learned on FAUST's
-   training shapes, it tells a body's front from its back where the signature cannot);
-   ``descriptors="wks"`` uses the signature alone, and a ``DescriptorNet`` of one's own may
-   be given.
+   training shapes, it tells a body's front from its back where the signature cannot), and
+   the network's descriptors refine the final map beside the spectral embedding
+   (``descriptor_refine``); ``descriptors="wks"`` uses the signature alone, and a
+   ``DescriptorNet`` of one's own may be given.
 7. **Trust.** The map's trust in [0, 1] (``trust.map_trust``), from the map and the two
    pieces' embeddings alone, so that a failed map can be told without ground truth.
 """
@@ -286,8 +287,14 @@ def match_meshes(
             embeddings = list(cores.both(lambda: embed(prepared[0]), lambda: embed(prepared[1])))
         bar.update(2)
         if network is not None and not learned_only:
-            options["source_descriptors"], options["target_descriptors"] = (
+            (paired_s, features_s), (paired_t, features_t) = (
                 network_descriptors(network, e) for e in embeddings
+            )
+            options.update(
+                source_descriptors=paired_s,
+                target_descriptors=paired_t,
+                source_features=features_s,
+                target_features=features_t,
             )
         embedded = time.perf_counter()
         if oriented:
@@ -339,14 +346,16 @@ def _descriptor_network(descriptors):
     )
 
 
-def network_descriptors(network, embedding: Embedding) -> np.ndarray:
-    """(n, INPUT_ENERGIES + network.dimension) descriptors of a piece from its embedding (any
-    scale): its wave kernel signature beside the network's descriptors, scaled so that each
-    column of either has about the same norm (``descriptor_net.paired_scale``)."""
+def network_descriptors(network, embedding: Embedding) -> tuple[np.ndarray, np.ndarray]:
+    """A piece's descriptors from its embedding (any scale): its (n, INPUT_ENERGIES +
+    network.dimension) paired descriptors and the network's (n, network.dimension) unit
+    descriptors. The paired ones are the wave kernel signature beside the network's, scaled
+    so that each column of either has about the same norm (``descriptor_net.paired_scale``)."""
     from shapemetric.matching.descriptor_net import descriptor_inputs, paired_scale
 
     unit, signature = descriptor_inputs(embedding)
-    return np.concatenate([signature, paired_scale(network) * network(unit, signature)], axis=1)
+    features = network(unit, signature)
+    return np.concatenate([signature, paired_scale(network) * features], axis=1), features
 
 
 #: shapes whose trust parts (piece, embedding, surface) are kept, by content

@@ -19,8 +19,10 @@ from shapemetric.matching.functional_maps import (
     nearest_rows,
 )
 
-#: ZoomOut steps at the final size on every vertex
+#: ZoomOut steps at the final size on every vertex (``Stages.full_rounds``' default)
 FULL_ROUNDS = 2
+#: ZoomOut's size increment from the orientation stage's size to the final size
+COMPLETION_STEP = 6
 
 
 def sizes(k_start: int, k_end: int, step: int) -> list[int]:
@@ -91,6 +93,7 @@ class Stages:
         self.source, self.target = source, target
         self.rows, self.columns = rows, columns
         self.k_select, self.k_orient, self.k_final, self.step = k_select, k_orient, k_final, step
+        self.full_rounds = FULL_ROUNDS
         self._cells = None
         self._upsampled: dict[bytes, np.ndarray] = {}  # sampled map's bytes -> ``upsampled``
         self.operators = None  # (source, target) orientation operators, with surfaces
@@ -142,14 +145,15 @@ class Stages:
 
     def complete(self, sampled: np.ndarray) -> np.ndarray:
         """(n_target,) map: the sampled map carried to the wider sample at ``k_orient``,
-        ZoomOut from ``k_orient`` to ``k_final`` there, then the functional map carried to
-        every vertex and ``FULL_ROUNDS`` ZoomOut steps on all of them."""
+        ZoomOut from ``k_orient`` to ``k_final`` there (by ``COMPLETION_STEP``), then the
+        functional map carried to every vertex and ``full_rounds`` ZoomOut steps on all of
+        them."""
         source, target = self.source, self.target
         rows, columns = self.wide
         k = self.k_orient
         C = fit_map(source, target, sampled, self.rows, k)
         wide = nearest_rows(source, C, target.basis[rows, :k], columns)[1]
-        return self.completed_wide(wide, k + self.step, self.step)
+        return self.completed_wide(wide, k + COMPLETION_STEP, COMPLETION_STEP)
 
     def completed_wide(self, wide: np.ndarray, k_start: int, step: int) -> np.ndarray:
         """(n_target,) map: a map of the wider sample's rows, ZoomOut from ``k_start`` to
@@ -158,7 +162,7 @@ class Stages:
         rows, columns = self.wide
         wide = zoomout_sampled(source, target, wide, k_start, self.k_final, step, rows, columns)
         p2p = map_from_functional(source, target, fit_map(source, target, wide, rows, self.k_final))
-        rounds = FULL_ROUNDS if source.n * target.n <= EXACT_PAIRS else 0  # large: too costly
+        rounds = self.full_rounds if source.n * target.n <= EXACT_PAIRS else 0  # large: costly
         for _ in range(rounds):
             p2p = zoomout_sampled(source, target, p2p, self.k_final, self.k_final)
         return p2p
