@@ -156,12 +156,21 @@ def train_descriptor_net(
     after each step."""
     import torch
 
+    from shapemetric.learned.training import deterministic_torch
+
     if len(shapes) < 2:
         raise InvalidInputError("training needs at least two shapes")
     if len({len(s.points) for s in shapes}) != 1:
         raise InvalidInputError("every training shape needs the same ground-truth points")
+    with deterministic_torch(torch.get_num_threads()):  # restored afterwards
+        return _train(shapes, settings, step)
+
+
+def _train(shapes, settings: DescriptorSettings, step) -> tuple[DescriptorNet, list[float]]:
+    """``train_descriptor_net``'s loop, under deterministic torch."""
+    import torch
+
     torch.manual_seed(settings.seed)
-    torch.use_deterministic_algorithms(True)
     rng = np.random.default_rng(settings.seed)
     network = _torch_network(settings)
     optimiser = torch.optim.Adam(network.parameters(), lr=settings.learning_rate)

@@ -168,9 +168,12 @@ def _operator_block(faces, spokes, unit, double_area, basis, descriptors) -> np.
     nx, ny, nz = (unit[:, d, None] for d in range(3))
     turned = (ny * gz - nz * gy, nz * gx - nx * gz, nx * gy - ny * gx)  # n x grad f, (F, p)
     weights = (double_area / 2)[:, None] * basis[faces].mean(axis=1)  # (F, k)
-    # rates[F, f, j] = <n x grad f, grad phi_j>_F, then one product over the faces:
-    # operators[f, i, j] = sum_F weights[F, i] rates[F, f, j]
-    rates = sum(a[:, :, None] * g[:, None, :] for a, g in zip(turned, gradient(basis), strict=True))
-    n_faces, p, k = rates.shape
-    summed = weights.T @ rates.reshape(n_faces, p * k)  # (k, p k): [i, f k + j]
-    return summed.reshape(k, p, k).transpose(1, 0, 2).reshape(p, k * k)
+    # operators[f, i, j] = sum_F weights[F, i] <n x grad f, grad phi_j>_F
+    #                    = sum_(F, d) turned_d[F, f] (weights[F, i] grad_d phi_j[F]):
+    # one product over faces and axes together, whose temporary (3 F, k^2) does not grow
+    # with the number of descriptors
+    n_faces, k = weights.shape
+    paired = np.concatenate(
+        [(weights[:, :, None] * g[:, None, :]).reshape(n_faces, k * k) for g in gradient(basis)]
+    )
+    return np.concatenate(turned).T @ paired  # (p, k^2): [f, i k + j]
