@@ -145,6 +145,7 @@ nav:
               - decisions/zoomout-matching.md
               - decisions/oriented-maps.md
               - decisions/learned-descriptors.md
+              - decisions/descriptor-refinement.md
               - decisions/trust.md
               - decisions/second-matching-set.md
               - decisions/matching-loss.md
