@@ -52,7 +52,7 @@ farthest-point order and half as many target vertices (``embedding.spread_sample
 6. **Descriptor refinement** (with ``source_features``, ``target_features``: a descriptor
    network's unit descriptors): the final map is refined in the spectral embedding beside
    the descriptors (``descriptor_refine``), which pull each point onto its like where the
-   two shapes are not isometric.
+   two shapes are not isometric (not above ``functional_maps.EXACT_PAIRS`` vertex pairs).
 7. **Second embeddings** (when given): the final map is refined in the stacked space of both
    pairs of embeddings (``joint.joint_refine``), as the thesis adds its saliency-induced
    embeddings to the spectral ones (§4.4.5).
@@ -88,6 +88,7 @@ from shapemetric.matching.descriptor_refine import descriptor_refine
 from shapemetric.matching.embedding import Embedding, spread_sample
 from shapemetric.matching.functional_maps import (
     DEFAULT_COMMUTATIVITY,
+    EXACT_PAIRS,
     functional_map,
     nearest_rows,
 )
@@ -517,7 +518,10 @@ def _match_details(
         wide_columns, wide_rows = np.arange(source.n), np.arange(target.n)
     stages = Stages(source, target, rows, columns, k_select, k_orient, k_final, step)
     stages.wide = (wide_rows, wide_columns)  # twice the sample, for the last stage
-    if source_features is not None:  # the descriptor refinement replaces the last rounds
+    # the descriptor refinement replaces the last rounds, below the size where every round
+    # on all vertices is skipped (one carrying step is then already the largest cost)
+    refine = source_features is not None and source.n * target.n <= EXACT_PAIRS
+    if refine:
         stages.full_rounds = 0
     # the source's own reflection, which undoes mirror images at the orientation stage: begun
     # now on the second core when there is one, else found only if a mirror image turns up
@@ -576,7 +580,7 @@ def _match_details(
         )
         candidates += 1
         seconds["descriptor map"] = time.perf_counter() - started
-    if source_features is not None:
+    if refine:
         started = time.perf_counter()
         final = descriptor_refine(source, target, final, source_features, target_features)
         if source_surface is not None:
