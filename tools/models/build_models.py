@@ -91,9 +91,11 @@ RECIPES = {
         "job": "matching",
         "summary": "Point descriptors for matching: a diffusion network on the wave kernel "
         "signature (matching.descriptor_net) that tells a body's front from its back; "
-        "`shapemetric match` uses them beside the signature by default.",
+        "`shapemetric match` uses them beside the signature by default, and refines its "
+        "final map beside them.",
         "caveats": "Learned on people only (eight of FAUST's ten); on other shapes the wave "
-        "kernel signature beside them still drives the map, and `match --descriptors wks` "
+        "kernel signature beside them still drives the map's choice, the final refinement "
+        "weighs them by how well the map already carries them, and `match --descriptors wks` "
         "leaves them out",
         "data": "FAUST's training shapes 0-79 (eight people in ten poses, the BCICP re-meshing "
         "to about 5,000 vertices each, with their ground-truth points and mirror points); the "
