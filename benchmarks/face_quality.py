@@ -295,40 +295,36 @@ def _measure(path, prior, models, detector) -> dict | None:
 
 
 def markdown(result: dict) -> str:
-    """The page's body from the results."""
+    """The page's body from the results (``templates/face-quality.md.j2``)."""
     rows = result["rows"]
-    lines = [
-        f"{len(rows)} Helen test photos with a face found (of {result['photos']}), "
-        "beautified with the defaults (the bundled prior, every part at weight 1). Per "
-        "photo the largest face, except *squeezed*, which counts the pixels of every face.",
-        "",
-        "| measure | median | worst | what it is |",
-        "|---|---:|---:|---|",
-    ]
+    measures = []
     for name, (what, worst) in MEASURES.items():
         values = [r[name] for r in rows]
         end = max(values) if worst == "max" else min(values)
-        lines.append(f"| {name} | {statistics.median(values):.4g} | {end:.4g} | {what} |")
-    squeezed = sum(r["squeezed"] > 0 for r in rows)
-    lines += [
-        "",
-        f"Photos with any squeezed or folded face pixel: {squeezed} of {len(rows)}. "
-        f"Identity distance: median {statistics.median(r['identity'] for r in rows):.3f}, "
-        f"{sum(r['identity'] >= 0.6 for r in rows)} photos at 0.6 or more (another person). "
-        f"Jaw roughness: median {statistics.median(r['roughness_before'] for r in rows):.4f} "
-        f"before, {statistics.median(r['roughness_after'] for r in rows):.4f} after. "
-        f"The whole move was made on {sum(r['move_made'] == 1.0 for r in rows)} photos; on "
-        "the others the warp would have squeezed the photo and the move was scaled back. "
-        f"Detail kept below 0.85 on {sum(r['detail'] < 0.85 for r in rows)} photos, below "
-        f"0.92 on {sum(r['detail'] < 0.92 for r in rows)} (on the box's own pixels: "
-        f"{sum(r['detail_fixed_box'] < 0.85 for r in rows)} and "
-        f"{sum(r['detail_fixed_box'] < 0.92 for r in rows)}).",
-        "",
-        "Contact sheets of the 12 worst photos by each measure are written to "
-        "`benchmarks/out/face-quality/` (the photos are research-only, so the sheets are not "
-        "published here).",
-    ]
-    return "\n".join(lines)
+        measures.append(
+            {"name": name, "median": statistics.median(values), "worst": end, "what": what}
+        )
+    medians = {
+        name: statistics.median(r[name] for r in rows)
+        for name in ("identity", "roughness_before", "roughness_after")
+    }
+    counts = {
+        "squeezed": sum(r["squeezed"] > 0 for r in rows),
+        "another_person": sum(r["identity"] >= 0.6 for r in rows),
+        "whole_move": sum(r["move_made"] == 1.0 for r in rows),
+        "detail_85": sum(r["detail"] < 0.85 for r in rows),
+        "detail_92": sum(r["detail"] < 0.92 for r in rows),
+        "fixed_box_85": sum(r["detail_fixed_box"] < 0.85 for r in rows),
+        "fixed_box_92": sum(r["detail_fixed_box"] < 0.92 for r in rows),
+    }
+    return pages.render_template(
+        "face-quality",
+        report=result,
+        found=len(rows),
+        measures=measures,
+        medians=medians,
+        counts=counts,
+    )
 
 
 def main(argv=None) -> int:
