@@ -108,105 +108,34 @@ def _nme(session, truth_path: Path) -> float | None:
 
 
 def markdown(result: dict) -> str:
-    """The page's body from the results."""
+    """The page's body from the results (``templates/face-timing.md.j2``)."""
     from shapemetric.face.session import PREVIEW_SIDE
 
-    rows, steps, medians = result["rows"], result["steps"], result["median_seconds"]
-    return "\n".join(
-        [
-            f"{len(rows)} Helen test photos (median "
-            f"{statistics.median(r['pixels'] for r in rows) / 1e6:.1f} megapixels; no face "
-            f"found in {len(result['missed'])}); prior from {result['prior_faces']} 300-W "
-            f"faces, built in {result['prior_build_seconds']:.1f} s. Medians over photos, "
-            "seconds.",
-            "",
-            "| " + " | ".join(steps) + " | slider move (preview) | full re-render |",
-            "|" + "---:|" * (len(steps) + 2),
-            "| "
-            + " | ".join(f"{medians[s]:.3f}" for s in steps)
-            + f" | {result['median_preview_seconds']:.3f}"
-            + f" | {result['median_render_seconds']:.3f} |",
-            "",
-            *_load_line(result.get("load_seconds")),
-            "Detection is a quick HOG pass at 400 px, and a thorough one at 1000 px when the "
-            "quick one finds no face; the warp (Lanczos resampling) includes its fold check. A "
-            "slider move in the app redoes only the reshape and the warp, on the photo reduced "
-            f"to {PREVIEW_SIDE} pixels a side (`FaceSession.preview`; a smaller photo at its own "
-            "size), resampled by OpenCV's cubic kernel; the download is a full re-render. "
-            "Decoding and encoding are not counted.",
-            "",
-            f"Landmarks: a face found on {len(rows)} of {len(rows) + len(result['missed'])} "
-            f"photos; mean NME (inter-ocular, points 36-45) {result['mean_nme']:.3f} against the "
-            "Helen annotations.",
-            *_load_average_lines(result.get("load_average")),
-            *_user_lines(result.get("as_a_user")),
-        ]
+    rows = result["rows"]
+    user = result.get("as_a_user")
+    timed, single = False, []
+    if user:
+        timed = "load" in next(iter(user["single"].values()))
+        for name, row in user["single"].items():
+            line = {"name": name, "runs": len(row["runs"]), "median": row["median"]}
+            if timed:
+                line["load"] = statistics.median(row["load"])
+                line["detect"] = statistics.median(row["detect"])
+            single.append(line)
+    return pages.render_template(
+        "face-timing",
+        report=result,
+        found=len(rows),
+        megapixels=statistics.median(r["pixels"] for r in rows) / 1e6,
+        steps=result["steps"],
+        medians=result["median_seconds"],
+        load_seconds=result.get("load_seconds"),
+        load_average=result.get("load_average"),
+        preview_side=PREVIEW_SIDE,
+        user=user,
+        timed=timed,
+        single=single,
     )
-
-
-def _load_average_lines(load: dict | None) -> list[str]:
-    if not load:
-        return []
-    return [
-        "",
-        "The machine is shared: its load average (1 minute) was "
-        f"{load['start']:.2f} at the start of the run and {load['end']:.2f} at the end, on "
-        f"{load['cores']} cores.",
-    ]
-
-
-def _load_line(seconds: float | None) -> list[str]:
-    if seconds is None:
-        return []
-    return [
-        f"Loading dlib's face detector and 68-point landmark model took {seconds:.2f} s, once a "
-        "process (the first photo's session); it is timed as `load`, apart from `detect`.",
-        "",
-    ]
-
-
-def _user_lines(user: dict | None) -> list[str]:
-    if not user:
-        return []
-    timed = "load" in next(iter(user["single"].values()))
-    lines = [
-        "",
-        "## As a user runs it",
-        "",
-        "Whole process: Python's start, the imports, the bundled prior and dlib's landmark "
-        "model loaded, decode, detect, warp and encode."
-        + (
-            " `load` (dlib's models) and `detect` are the command's own timings (`--json`), "
-            "medians over the runs."
-            if timed
-            else ""
-        ),
-        "",
-        "| command | seconds | load | detect |" if timed else "| command | seconds |",
-        "|---|---:|---:|---:|" if timed else "|---|---:|",
-    ]
-    for name, row in user["single"].items():
-        cells = f"| `shapemetric beautify {name}` (median of {len(row['runs'])}) | "
-        cells += f"{row['median']:.2f} |"
-        if timed:
-            cells += (
-                f" {statistics.median(row['load']):.2f} | {statistics.median(row['detect']):.3f} |"
-            )
-        lines.append(cells)
-    cells = (
-        f"| `shapemetric beautify` of a folder of {user['folder_photos']} photos, a photo | "
-        f"{user['folder_seconds_per_photo']:.2f} |"
-    )
-    if timed:
-        cells += f" {user['folder_load_seconds']:.2f} in all | {user['folder_median_detect']:.3f} |"
-    lines.append(cells)
-    if timed:
-        lines += [
-            "",
-            "In the folder run each worker process loads the models once, with its first photo; "
-            "`load` is their sum, `detect` the median over photos.",
-        ]
-    return lines
 
 
 def main(argv=None) -> int:
