@@ -30,8 +30,7 @@ beside Jinja's own: ``fmt`` (a format spec, ``{{ x|fmt(".3f") }}``, ``fmt(",.0f"
 ``fmt("+.1f")``), ``plural`` ("1 sweep", "2 sweeps"), ``yesno`` and ``code`` (each value in
 backticks, joined); ``NOT_RECORDED`` is a global. Tables a library function already writes
 (``shapemetric.human.evaluation.markdown_table``, ``shapemetric.evaluate``'s saliency reports)
-are passed in as text. Some scripts still join their page's lines in Python; ``write`` takes
-the body either way.
+are passed in as text.
 """
 
 from __future__ import annotations
