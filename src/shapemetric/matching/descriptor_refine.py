@@ -18,7 +18,7 @@ The weight is set per pair from the start map (``balanced_weight``): each term c
 inverse proportion to how badly the map already fits it, so that a shape against a re-meshed
 copy of itself, which the spectral map already matches, is left nearly alone. The balance
 and the number of steps were chosen on FAUST's training shapes, with a network trained on
-other training shapes only (``docs/decisions/learned-descriptors.md``).
+other training shapes only (``docs/decisions/descriptor-refinement.md``).
 """
 
 from __future__ import annotations
