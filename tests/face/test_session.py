@@ -15,6 +15,7 @@ from shapemetric.face.prior import build_prior
 from shapemetric.face.render import SUPPORT_SCALE, face_extents
 from shapemetric.face.reshape import beautify_landmarks, transfer_shape
 from shapemetric.face.session import FaceSession, beautify_photo
+from tests.face.obvious import apply_map_obvious
 
 pytest.importorskip("dlib")
 pytest.importorskip("face_recognition_models")
@@ -171,18 +172,6 @@ def test_the_preview_is_the_render_at_a_smaller_size(sessions):
         session.preview(weights, side=10)
 
 
-def _apply_map_obvious(pixels, warp, resampling):
-    """The whole window resampled, then every pixel the map leaves where it is put back."""
-    from shapemetric.face.warp import remap, still_pixels
-
-    out = np.array(pixels, copy=True)
-    region = remap(pixels, warp.map_x, warp.map_y, resampling)
-    still = still_pixels(warp)
-    region[still] = pixels[warp.window][still]
-    out[warp.window] = region
-    return out
-
-
 def test_the_quick_re_render_equals_the_obvious_one(sessions, monkeypatch):
     """What a slider move runs (`FaceSession.preview`) and the download's render give, pixel
     for pixel, what the obvious path gives: the grid evaluated in one chunk, the whole window
@@ -193,7 +182,7 @@ def test_the_quick_re_render_equals_the_obvious_one(sessions, monkeypatch):
     for session, _ in sessions:
         quick = [session.preview(w, side=512) for w in weights] + [session.render(weights[0])]
         monkeypatch.setattr(warp, "_CHUNK", 1 << 30)
-        monkeypatch.setattr(render, "apply_map", _apply_map_obvious)
+        monkeypatch.setattr(render, "apply_map", apply_map_obvious)
         obvious = [session.preview(w, side=512) for w in weights] + [session.render(weights[0])]
         monkeypatch.undo()
         for a, b in zip(quick, obvious, strict=True):

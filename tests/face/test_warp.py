@@ -12,6 +12,7 @@ from shapemetric.face.warp import (
     mls_warp,
     remap,
 )
+from tests.face.obvious import apply_map_obvious
 
 cv2 = pytest.importorskip("cv2")
 
@@ -430,19 +431,6 @@ def test_detail_kept_rejects_bad_input():
 # -- the quick paths equal the obvious ones -------------------------------------------------
 
 
-def _apply_map_obvious(pixels, warp, resampling):
-    """`apply_map` the obvious way: resample the whole window, then put back every pixel the
-    map leaves where it is."""
-    from shapemetric.face.warp import still_pixels
-
-    out = np.array(pixels, copy=True)
-    region = remap(pixels, warp.map_x, warp.map_y, resampling)
-    still = still_pixels(warp)
-    region[still] = pixels[warp.window][still]
-    out[warp.window] = region
-    return out
-
-
 @pytest.mark.parametrize("resampling", ["cubic", "lanczos"])
 def test_apply_map_in_bands_equals_resampling_the_whole_window(resampling):
     """`apply_map` resamples each band of rows only between its first and last moving pixel;
@@ -463,7 +451,7 @@ def test_apply_map_in_bands_equals_resampling_the_whole_window(resampling):
     for src, dst, support in cases:
         warp = warp_map(image.shape[:2], src, dst, "rigid", 8, np.array(support, float))
         fast = apply_map(image, warp, resampling)
-        assert np.array_equal(fast, _apply_map_obvious(image, warp, resampling))
+        assert np.array_equal(fast, apply_map_obvious(image, warp, resampling))
     assert np.array_equal(fast, image)  # the last map moves nothing: the input's pixels
     with pytest.raises(InvalidInputError, match="resampling should be one of"):
         apply_map(image, warp, "nearest")
