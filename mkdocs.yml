@@ -146,6 +146,7 @@ nav:
               - decisions/oriented-maps.md
               - decisions/learned-descriptors.md
               - decisions/descriptor-refinement.md
+              - decisions/swapped-parts.md
               - decisions/trust.md
               - decisions/second-matching-set.md
               - decisions/matching-loss.md

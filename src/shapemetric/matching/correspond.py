@@ -49,11 +49,15 @@ farthest-point order and half as many target vertices (``embedding.spread_sample
    by ZoomOut from its own size (``descriptor_map``: at the small sizes above, a body's front
    and back look alike); it replaces the first when it keeps the orientation and carries the
    descriptors better (``descriptor_map.disagreement``).
-6. **Descriptor refinement** (with ``source_features``, ``target_features``: a descriptor
+6. **Swapped parts** (when both surfaces are given): a limb matched onto its mirror twin
+   while the rest of the body is right leaves a seam of target edges whose ends land far
+   apart; each part cut off by seams is sent through the source's own reflection when that
+   leaves fewer seams (``swapped_parts``).
+7. **Descriptor refinement** (with ``source_features``, ``target_features``: a descriptor
    network's unit descriptors): the final map is refined in the spectral embedding beside
    the descriptors (``descriptor_refine``), which pull each point onto its like where the
    two shapes are not isometric (not above ``functional_maps.EXACT_PAIRS`` vertex pairs).
-7. **Second embeddings** (when given): the final map is refined in the stacked space of both
+8. **Second embeddings** (when given): the final map is refined in the stacked space of both
    pairs of embeddings (``joint.joint_refine``), as the thesis adds its saliency-induced
    embeddings to the spectral ones (§4.4.5).
 
@@ -99,6 +103,7 @@ from shapemetric.matching.orientation import (
     orientation_operators,
     surface,
 )
+from shapemetric.matching.swapped_parts import mend_swapped_parts
 from shapemetric.matching.zoomout import (
     Stages,
     even_sample,
@@ -106,6 +111,7 @@ from shapemetric.matching.zoomout import (
     rigid_residual,
     zoomout_sampled,
 )
+from shapemetric.mesh.area import surface_area
 
 #: eigenvectors whose signs are searched (2^k hypotheses)
 DEFAULT_SIGN_SEARCH = 4
@@ -266,6 +272,9 @@ class Correspondence:
         Distinct maps finished and compared at the orientation stage (1 when untested).
     seconds : dict
         Wall seconds of the stages: ``hypotheses``, ``orientation``, ``refinement``.
+    swapped : int
+        Parts (a limb matched onto its mirror twin) sent back through the source's own
+        reflection (``swapped_parts``; module notes, step 6).
     """
 
     map: np.ndarray
@@ -273,6 +282,7 @@ class Correspondence:
     agreement: float | None
     candidates: int
     seconds: dict
+    swapped: int = 0
 
 
 def _unit_area(embedding: Embedding) -> Embedding:
@@ -383,7 +393,7 @@ def match_details(source, target, **options) -> Correspondence:
         Both or neither: a second pair of embeddings of the same vertices, orthonormal in the
         same inner product as the first (a learned metric's, beside the spectral ones; plain
         arrays only beside plain arrays), in which the final map is refined jointly with the
-        first ``k_final`` eigenvectors, with weight ``extra_weight`` (module notes, step 7;
+        first ``k_final`` eigenvectors, with weight ``extra_weight`` (module notes, step 8;
         ``joint.joint_refine``).
 
     intrinsic : bool
@@ -580,13 +590,44 @@ def _match_details(
         )
         candidates += 1
         seconds["descriptor map"] = time.perf_counter() - started
+    swapped = 0
+    if source_surface is not None:
+        started = time.perf_counter()
+        final, swapped = mend_swapped_parts(
+            final,
+            source_surface.vertices,
+            surface_area(source_surface.vertices, source_surface.faces),
+            target_surface.faces,
+            lambda: _reflection_everywhere(stages, reflection),
+        )
+        if swapped and not refine:  # one ZoomOut step at the final size smooths the seams
+            every = np.arange(target.n)
+            final = nearest_rows(
+                source, fit_map(source, target, final, every, k_final), target.basis[:, :k_final]
+            )[1]
+        if swapped:
+            agreement = _agreement(final, source_surface, target_surface)
+        seconds["swapped parts"] = time.perf_counter() - started
     if refine:
         started = time.perf_counter()
         final = descriptor_refine(source, target, final, source_features, target_features)
         if source_surface is not None:
             agreement = _agreement(final, source_surface, target_surface)
         seconds["descriptor refinement"] = time.perf_counter() - started
-    return Correspondence(final, verdict, agreement, candidates, seconds)
+    return Correspondence(final, verdict, agreement, candidates, seconds, swapped)
+
+
+def _reflection_everywhere(stages: Stages, reflection) -> np.ndarray | None:
+    """(n_source,) the source's own reflection (``_self_reflection``'s loose one, found on the
+    sample) carried to every source vertex through its functional map, or None when it has
+    none."""
+    own = reflection.result()[1]
+    if own is None:
+        return None
+    source, columns = stages.source, stages.columns
+    k = stages.k_orient
+    C = fit_map(source, source, own[columns], columns, k)
+    return nearest_rows(source, C, source.basis[:, :k])[1]
 
 
 def _descriptor_route(
@@ -700,7 +741,7 @@ def _oriented(stages, refined, order, oriented, best, source_surface, target_sur
     undone = len(finals)
     mirrored = [p2p for p2p, a in zip(finals, scores, strict=True) if a < -KEEPS_ORIENTATION]
     if mirrored:  # undo mirror images by the source's own reflection
-        own = reflection.result()
+        own = reflection.result()[0]
         if own is not None:
             for p2p in mirrored:
                 k = stages.k_orient
@@ -725,9 +766,12 @@ def _oriented(stages, refined, order, oriented, best, source_surface, target_sur
 
 
 def _self_reflection(stages: Stages, surface: Surface, sign_search: int):
-    """(n_source,) the source's own mirror map on its sample (a self-map that reverses its
-    orientation, closest to an isometry; defined on the sample vertices ``stages.columns``),
-    or None when none of the best sign patterns gives one."""
+    """(reflection, loose): the source's own mirror map on its sample (a self-map that
+    reverses its orientation, of the least area distortion; (n_source,), defined on the
+    sample vertices ``stages.columns``), or None when none of the best sign patterns gives
+    one whose rigid residual is below ``REFLECTION_RESIDUAL``; and the same without the
+    residual test (None when no self-map reverses the orientation), for a use that tests the
+    reflection's effect itself (``swapped_parts``)."""
     source, columns = stages.source, stages.columns
     sign_search = max(sign_search, 1)
     own = Stages(
@@ -754,15 +798,21 @@ def _self_reflection(stages: Stages, surface: Surface, sign_search: int):
         sampled = own.finish(refined[i])
         if orientation_agreement(own.upsampled(sampled), surface, surface) < -KEEPS_ORIENTATION:
             found.append(sampled)
-    found = [
+    if not found:
+        return None, None
+    plausible = [
         p2p
         for p2p in found
         if rigid_residual(source, source, p2p, columns, stages.k_orient, columns)
         < REFLECTION_RESIDUAL
     ]
-    if not found:
-        return None
-    best = min(found, key=own.area_distortion)
-    reflection = np.arange(source.n)
-    reflection[columns] = best
-    return reflection
+
+    def everywhere(sampled: np.ndarray) -> np.ndarray:
+        reflection = np.arange(source.n)
+        reflection[columns] = sampled
+        return reflection
+
+    loose = everywhere(min(found, key=own.area_distortion))
+    if not plausible:
+        return None, loose
+    return everywhere(min(plausible, key=own.area_distortion)), loose

@@ -17,7 +17,7 @@
    inconsistently wound) is one clear error, naming ``--intrinsic``.
 5. **A learned metric.** With ``learned`` (``shapemetric.learned.load_model()``), each
    matched piece's learned embedding (eq. 4.2), rescaled to the piece's unit area, refines
-   the final map beside the spectral one (``correspond.match_details``' step 7), or, with
+   the final map beside the spectral one (``correspond.match_details``' step 8), or, with
    ``learned_only``, replaces it. ``second`` does the same for any other embedding.
 6. **Descriptors.** By default each piece's point descriptors are its wave kernel signature
    beside those of the bundled descriptor network (``descriptor_net``: learned on FAUST's
@@ -310,6 +310,12 @@ def match_meshes(
         found = match_details(*embeddings, intrinsic=not oriented, **options)
         bar.update(2)
     trusted = map_trust(*embeddings, found.map, found.agreement)
+    if found.swapped:
+        notes.append(
+            f"{found.swapped} part{'s' if found.swapped > 1 else ''} matched onto a "
+            "mirror twin (a limb onto the other side's) sent back through the source's "
+            "reflection"
+        )
     (source_all, source_keep, *_), (target_all, target_keep, *_) = prepared
     full = np.empty(len(target_all), dtype=np.int64)
     full[target_keep] = source_keep[found.map]

@@ -1,0 +1,106 @@
+"""Limbs matched onto their mirror twins, found by the seams they leave and swapped back.
+
+A bilaterally symmetric body has two of each limb, and an intrinsic matcher can send one
+forearm (or a whole arm) onto the other side's while the rest of the body is right: the
+map's large-scale orientation is kept, so the orientation test of ``correspond`` (step 4)
+does not see it, and the spectral refinement keeps it (a functional map of 120
+eigenfunctions can express the swap). On FAUST's test shapes such swaps were the whole of
+the matcher's failed maps: both forearms of one person, exchanged.
+
+Such a part leaves a **seam**: target edges whose two ends land far apart on the source (at
+the elbow, one end on the left arm, the other on the right). Cut at those edges, the target
+falls apart into the body and the swapped parts; each part that is not the largest is
+offered its mirror image through the source's own reflection (``correspond``'s self-map
+that reverses the orientation), and the swap is kept when it leaves fewer seam edges (the
+parts offered again after each kept swap, since where both forearms were exchanged, one
+swap may pay only once the other is made). The
+map is then refined as before, which pulls the swapped part onto the source's surface
+detail. A map without seams is returned unchanged.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import scipy.sparse as sp
+from scipy.sparse.csgraph import connected_components
+
+#: a target edge is a seam when its ends land farther apart on the source than this, in
+#: units of the source's sqrt(area) (a FAUST edge is about 0.01 of it)
+SEAM_JUMP = 0.1
+#: parts smaller than this fraction of the target's vertices are left alone (a fingertip)
+SMALLEST_PART = 0.01
+
+
+def edges(faces: np.ndarray) -> np.ndarray:
+    """(E, 2) int64 the unique edges of (F, 3) triangles, each as (lower id, higher id)."""
+    pairs = np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]])
+    return np.unique(np.sort(pairs, axis=1), axis=0)
+
+
+def seams(p2p: np.ndarray, source_vertices: np.ndarray, scale: float, target_edges) -> np.ndarray:
+    """(E,) bool: the target edges whose ends land more than ``SEAM_JUMP * scale`` apart on
+    the source (straight-line distance, a lower bound of the geodesic one)."""
+    ends = source_vertices[p2p[target_edges]]
+    return np.linalg.norm(ends[:, 0] - ends[:, 1], axis=1) > SEAM_JUMP * scale
+
+
+def cut_parts(p2p, source_vertices, scale, target_edges, n_target) -> list[np.ndarray]:
+    """The target's parts when cut at the map's seams, but for the largest, largest first
+    and none below ``SMALLEST_PART`` of the vertices: a list of vertex id arrays."""
+    kept = target_edges[~seams(p2p, source_vertices, scale, target_edges)]
+    graph = sp.csr_matrix(
+        (np.ones(len(kept)), (kept[:, 0], kept[:, 1])), shape=(n_target, n_target)
+    )
+    _, labels = connected_components(graph, directed=False)
+    sizes = np.bincount(labels)
+    order = np.argsort(-sizes, kind="stable")[1:]
+    return [
+        np.flatnonzero(labels == label)
+        for label in order
+        if sizes[label] >= SMALLEST_PART * n_target
+    ]
+
+
+def mend_swapped_parts(
+    p2p: np.ndarray,
+    source_vertices: np.ndarray,
+    source_area: float,
+    target_faces: np.ndarray,
+    reflection,
+) -> tuple[np.ndarray, int]:
+    """(map, parts swapped back): ``p2p`` with each part cut off by seams sent through the
+    source's own reflection where that leaves fewer seam edges (module notes).
+
+    Parameters
+    ----------
+    p2p : (n_target,) int, a source vertex per target vertex.
+    source_vertices : (n_source, 3) float
+    source_area : float, the source's surface area (its units squared).
+    target_faces : (F, 3) int
+    reflection : callable () -> (n_source,) int or None
+        The source's mirror self-map on every vertex, asked for only when there are parts.
+    """
+    p2p = np.asarray(p2p, dtype=np.int64)
+    n_target = len(p2p)
+    target_edges = edges(np.asarray(target_faces))
+    scale = float(np.sqrt(source_area))
+    parts = cut_parts(p2p, source_vertices, scale, target_edges, n_target)
+    if not parts:
+        return p2p, 0
+    own = reflection()
+    if own is None:
+        return p2p, 0
+    count = int(seams(p2p, source_vertices, scale, target_edges).sum())
+    waiting = list(range(len(parts)))  # a swap may pay only once another part is swapped
+    changed = True
+    while changed:
+        changed = False
+        for index in list(waiting):
+            part = parts[index]
+            candidate = p2p.copy()
+            candidate[part] = own[p2p[part]]
+            candidate_count = int(seams(candidate, source_vertices, scale, target_edges).sum())
+            if candidate_count < count:
+                p2p, count, changed = candidate, candidate_count, True
+                waiting.remove(index)
+    return p2p, len(parts) - len(waiting)

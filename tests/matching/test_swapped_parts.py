@@ -1,0 +1,111 @@
+"""Parts matched onto their mirror twins: found by the seams they leave, and sent back
+through the shape's own reflection only when that leaves fewer seams."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import trimesh
+from scipy.spatial import cKDTree
+
+from shapemetric.matching.swapped_parts import (
+    SEAM_JUMP,
+    cut_parts,
+    edges,
+    mend_swapped_parts,
+    seams,
+)
+from shapemetric.mesh.area import surface_area
+
+
+@pytest.fixture(scope="module")
+def sphere():
+    """An icosphere (symmetric under x -> -x, vertex for vertex) and its mirror self-map."""
+    mesh = trimesh.creation.icosphere(subdivisions=4)
+    vertices, faces = np.asarray(mesh.vertices), np.asarray(mesh.faces)
+    distance, mirror = cKDTree(vertices).query(vertices * [-1.0, 1.0, 1.0])
+    assert distance.max() < 1e-9
+    return vertices, faces, mirror
+
+
+def _swapped_cap(vertices, mirror):
+    """The identity, but for the cap x > 0.6 sent onto the other side's cap."""
+    cap = np.flatnonzero(vertices[:, 0] > 0.6)
+    p2p = np.arange(len(vertices))
+    p2p[cap] = mirror[cap]
+    return p2p, cap
+
+
+def test_edges_are_each_unique_edge_once():
+    tetrahedron = np.array([[0, 1, 2], [0, 3, 1], [1, 3, 2], [0, 2, 3]])
+    found = edges(tetrahedron)
+    assert found.tolist() == [[0, 1], [0, 2], [0, 3], [1, 2], [1, 3], [2, 3]]
+
+
+def test_a_map_without_seams_is_one_part_and_left_alone(sphere):
+    vertices, faces, _ = sphere
+    identity = np.arange(len(vertices))
+    scale = np.sqrt(surface_area(vertices, faces))
+    assert not seams(identity, vertices, scale, edges(faces)).any()
+    assert cut_parts(identity, vertices, scale, edges(faces), len(vertices)) == []
+
+    def never():
+        raise AssertionError("the reflection is asked for only when there are parts")
+
+    mended, swapped = mend_swapped_parts(
+        identity, vertices, surface_area(vertices, faces), faces, never
+    )
+    np.testing.assert_array_equal(mended, identity)
+    assert swapped == 0
+
+
+def test_a_cap_on_its_mirror_twin_is_cut_off_and_swapped_back(sphere):
+    vertices, faces, mirror = sphere
+    p2p, cap = _swapped_cap(vertices, mirror)
+    scale = np.sqrt(surface_area(vertices, faces))
+    cut = seams(p2p, vertices, scale, edges(faces))
+    # the seam runs round the cap's rim: every seam edge has one end in the cap
+    in_cap = np.isin(edges(faces)[cut], cap)
+    assert cut.any() and np.all(in_cap.sum(axis=1) == 1)
+    parts = cut_parts(p2p, vertices, scale, edges(faces), len(vertices))
+    assert len(parts) == 1
+    np.testing.assert_array_equal(parts[0], cap)
+    mended, swapped = mend_swapped_parts(
+        p2p, vertices, surface_area(vertices, faces), faces, lambda: mirror
+    )
+    assert swapped == 1
+    np.testing.assert_array_equal(mended, np.arange(len(vertices)))
+
+
+def test_a_swap_that_does_not_remove_seams_is_not_kept(sphere):
+    """Through a 'reflection' that is the identity, the cap stays where it was."""
+    vertices, faces, mirror = sphere
+    p2p, _ = _swapped_cap(vertices, mirror)
+    identity = np.arange(len(vertices))
+    mended, swapped = mend_swapped_parts(
+        p2p, vertices, surface_area(vertices, faces), faces, lambda: identity
+    )
+    assert swapped == 0
+    np.testing.assert_array_equal(mended, p2p)
+
+
+def test_no_reflection_leaves_the_map(sphere):
+    vertices, faces, mirror = sphere
+    p2p, _ = _swapped_cap(vertices, mirror)
+    mended, swapped = mend_swapped_parts(
+        p2p, vertices, surface_area(vertices, faces), faces, lambda: None
+    )
+    assert swapped == 0
+    np.testing.assert_array_equal(mended, p2p)
+
+
+def test_small_jumps_are_not_seams(sphere):
+    """A map that moves every vertex to a neighbour jumps less than ``SEAM_JUMP``."""
+    vertices, faces, _ = sphere
+    e = edges(faces)
+    neighbour = np.arange(len(vertices))
+    neighbour[e[:, 0]] = e[:, 1]
+    scale = np.sqrt(surface_area(vertices, faces))
+    lengths = np.linalg.norm(vertices[e[:, 0]] - vertices[e[:, 1]], axis=1)
+    assert 3 * lengths.max() < SEAM_JUMP * scale
+    assert not seams(neighbour, vertices, scale, e).any()
