@@ -1,5 +1,5 @@
 """Parts matched onto their mirror twins: found by the seams they leave, and sent back
-through the shape's own reflection only when that leaves fewer seams."""
+through the shape's own reflection only when that closes the seam."""
 
 from __future__ import annotations
 
@@ -77,7 +77,7 @@ def test_a_cap_on_its_mirror_twin_is_cut_off_and_swapped_back(sphere):
     np.testing.assert_array_equal(mended, np.arange(len(vertices)))
 
 
-def test_a_swap_that_does_not_remove_seams_is_not_kept(sphere):
+def test_a_swap_that_does_not_close_the_rim_is_not_kept(sphere):
     """Through a 'reflection' that is the identity, the cap stays where it was."""
     vertices, faces, mirror = sphere
     p2p, _ = _swapped_cap(vertices, mirror)
@@ -87,6 +87,19 @@ def test_a_swap_that_does_not_remove_seams_is_not_kept(sphere):
     )
     assert swapped == 0
     np.testing.assert_array_equal(mended, p2p)
+
+
+def test_two_exchanged_caps_both_come_back(sphere):
+    """Caps at +x and -x sent onto each other: both parts are swapped back."""
+    vertices, faces, mirror = sphere
+    caps = np.flatnonzero(np.abs(vertices[:, 0]) > 0.6)
+    p2p = np.arange(len(vertices))
+    p2p[caps] = mirror[caps]
+    mended, swapped = mend_swapped_parts(
+        p2p, vertices, surface_area(vertices, faces), faces, lambda: mirror
+    )
+    assert swapped == 2
+    np.testing.assert_array_equal(mended, np.arange(len(vertices)))
 
 
 def test_no_reflection_leaves_the_map(sphere):

@@ -52,7 +52,7 @@ farthest-point order and half as many target vertices (``embedding.spread_sample
 6. **Swapped parts** (when both surfaces are given): a limb matched onto its mirror twin
    while the rest of the body is right leaves a seam of target edges whose ends land far
    apart; each part cut off by seams is sent through the source's own reflection when that
-   leaves fewer seams (``swapped_parts``).
+   brings the two sides of its rim together (``swapped_parts``).
 7. **Descriptor refinement** (with ``source_features``, ``target_features``: a descriptor
    network's unit descriptors): the final map is refined in the spectral embedding beside
    the descriptors (``descriptor_refine``), which pull each point onto its like where the

@@ -11,9 +11,12 @@ Such a part leaves a **seam**: target edges whose two ends land far apart on the
 the elbow, one end on the left arm, the other on the right). Cut at those edges, the target
 falls apart into the body and the swapped parts; each part that is not the largest is
 offered its mirror image through the source's own reflection (``correspond``'s self-map
-that reverses the orientation), and the swap is kept when it leaves fewer seam edges (the
-parts offered again after each kept swap, since where both forearms were exchanged, one
-swap may pay only once the other is made). The
+that reverses the orientation), and the swap is kept when it brings the two sides of the
+part's rim closer together on the source (the summed landing distance over the rim's
+edges; the parts are offered again after each kept swap, since where two parts were
+exchanged, one swap may pay only once the other is made). Inside the part the reflection,
+found at a coarse size, is rougher than the map was: the refinement that follows smooths
+it. The
 map is then refined as before, which pulls the swapped part onto the source's surface
 detail. A map without seams is returned unchanged.
 """
@@ -44,6 +47,13 @@ def seams(p2p: np.ndarray, source_vertices: np.ndarray, scale: float, target_edg
     return np.linalg.norm(ends[:, 0] - ends[:, 1], axis=1) > SEAM_JUMP * scale
 
 
+def stretch(p2p: np.ndarray, source_vertices: np.ndarray, target_edges: np.ndarray) -> float:
+    """The summed source distance (straight line) between the landing points of the ends of
+    the given target edges: small where the map is continuous, large across a seam."""
+    ends = source_vertices[p2p[target_edges]]
+    return float(np.linalg.norm(ends[:, 0] - ends[:, 1], axis=1).sum())
+
+
 def cut_parts(p2p, source_vertices, scale, target_edges, n_target) -> list[np.ndarray]:
     """The target's parts when cut at the map's seams, but for the largest, largest first
     and none below ``SMALLEST_PART`` of the vertices: a list of vertex id arrays."""
@@ -69,7 +79,7 @@ def mend_swapped_parts(
     reflection,
 ) -> tuple[np.ndarray, int]:
     """(map, parts swapped back): ``p2p`` with each part cut off by seams sent through the
-    source's own reflection where that leaves fewer seam edges (module notes).
+    source's own reflection where that closes its rim (module notes).
 
     Parameters
     ----------
@@ -90,17 +100,16 @@ def mend_swapped_parts(
     own = reflection()
     if own is None:
         return p2p, 0
-    count = int(seams(p2p, source_vertices, scale, target_edges).sum())
     waiting = list(range(len(parts)))  # a swap may pay only once another part is swapped
     changed = True
     while changed:
         changed = False
         for index in list(waiting):
             part = parts[index]
+            rim = target_edges[np.isin(target_edges, part).sum(axis=1) == 1]
             candidate = p2p.copy()
             candidate[part] = own[p2p[part]]
-            candidate_count = int(seams(candidate, source_vertices, scale, target_edges).sum())
-            if candidate_count < count:
-                p2p, count, changed = candidate, candidate_count, True
+            if stretch(candidate, source_vertices, rim) < stretch(p2p, source_vertices, rim):
+                p2p, changed = candidate, True
                 waiting.remove(index)
     return p2p, len(parts) - len(waiting)
