@@ -3,11 +3,16 @@ through the shape's own reflection only when that closes the seam."""
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 import trimesh
 from scipy.spatial import cKDTree
 
+from shapemetric.datasets.faust import ground_truth_points, read_faust_shape
+from shapemetric.evaluate.matching import GeodesicDistances, geodesic_errors
+from shapemetric.matching import match_meshes
 from shapemetric.matching.swapped_parts import (
     SEAM_JUMP,
     cut_parts,
@@ -16,6 +21,8 @@ from shapemetric.matching.swapped_parts import (
     seams,
 )
 from shapemetric.mesh.area import surface_area
+
+FAUST = Path(__file__).resolve().parents[3] / "shared/data/correspondence/bcicp/Dataset/FAUST"
 
 
 @pytest.fixture(scope="module")
@@ -122,3 +129,22 @@ def test_small_jumps_are_not_seams(sphere):
     lengths = np.linalg.norm(vertices[e[:, 0]] - vertices[e[:, 1]], axis=1)
     assert 3 * lengths.max() < SEAM_JUMP * scale
     assert not seams(neighbour, vertices, scale, e).any()
+
+
+@pytest.mark.skipif(not FAUST.is_dir(), reason=f"FAUST_r is not at {FAUST}")
+def test_forearms_on_the_wrong_side_come_back_on_a_faust_training_pair():
+    """FAUST training shapes 51 and 0 (people 5 and 0): without the step, both forearms of
+    the map land on the other side's (mean error 0.17 of sqrt(area)); with it, the map is
+    as good as the others (0.012)."""
+    source, target = read_faust_shape(FAUST, "tr_reg_051"), read_faust_shape(FAUST, "tr_reg_000")
+    found = match_meshes(source.vertices, source.faces, target.vertices, target.faces)
+    assert any("mirror twin" in note for note in found.notes)
+    target_points, source_points = ground_truth_points(source, target)
+    errors = geodesic_errors(
+        found.map,
+        target_points,
+        source_points,
+        GeodesicDistances(source.vertices, source.faces, "heat"),
+        surface_area(source.vertices, source.faces),
+    )
+    assert errors.mean() < 0.03
