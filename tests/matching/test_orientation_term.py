@@ -137,3 +137,32 @@ def test_the_operators_in_blocks_of_faces_equal_the_operators_at_once(shape, mon
     monkeypatch.setattr(orientation, "FACE_BLOCK", 97)
     blocks = orientation_operators(surface(vertices, faces), embedding.basis, functions)
     np.testing.assert_allclose(blocks, whole, rtol=1e-10, atol=1e-14)
+
+
+@pytest.mark.parametrize("limit", [None, 400])
+def test_the_sum_per_vertex_equals_the_sum_over_faces(shape, monkeypatch, limit):
+    """The per-vertex tensor (the fast route) gives the face sums' operators, its leading
+    blocks those of fewer functions, on every face and on a quadrature subset alike."""
+    from shapemetric.matching import quadrature
+    from shapemetric.matching.orientation import face_operators, orientation_tensor
+
+    if limit is not None:
+        monkeypatch.setattr(quadrature, "QUADRATURE_LIMIT", limit)
+    vertices, faces, embedding, functions = shape
+    oriented = surface(vertices, faces)
+    basis = embedding.basis
+    descriptors = np.c_[functions, np.sin(3.0 * vertices)]
+    by_faces = face_operators(oriented, basis, descriptors)
+    tensor = orientation_tensor(oriented, basis)
+    scale = np.abs(by_faces).max()
+    np.testing.assert_allclose(tensor.operators(descriptors), by_faces, atol=1e-12 * scale)
+    np.testing.assert_allclose(
+        tensor.operators(descriptors, 5),
+        face_operators(oriented, basis[:, :5], descriptors),
+        atol=1e-12 * scale,
+    )
+    if limit is not None:
+        assert len(tensor.rows) < len(vertices)  # only the vertices the subset touches
+    np.testing.assert_allclose(
+        orientation_operators(oriented, basis, descriptors), by_faces, atol=1e-12 * scale
+    )

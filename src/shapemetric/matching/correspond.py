@@ -83,6 +83,7 @@ import numpy as np
 from shapemetric import cores
 from shapemetric.errors import InvalidInputError
 from shapemetric.matching.descriptor_map import (
+    DESCRIPTOR_MAP_SIZE,
     DESCRIPTOR_MAP_STEP,
     descriptor_map,
     disagreement,
@@ -98,9 +99,11 @@ from shapemetric.matching.functional_maps import (
 )
 from shapemetric.matching.joint import DEFAULT_WEIGHT, check_second, joint_refine
 from shapemetric.matching.orientation import (
+    TENSOR_ENTRIES,
     Surface,
     orientation_agreement,
     orientation_operators,
+    orientation_tensor,
     surface,
 )
 from shapemetric.matching.swapped_parts import mend_swapped_parts
@@ -661,9 +664,15 @@ def _shape_parts(embedding, unit, shape, descriptors, use_wks, big):
     operators = map_operators = None
     if descriptors is not None and shape is not None:
         chosen = even_sample(descriptors.shape[1], ORIENTED_DESCRIPTORS)  # evenly spaced columns
-        size = max(ORIENTED_SIZES)
-        operators = orientation_operators(shape, unit.basis[:, :size], descriptors[:, chosen])
-        map_operators = shape_operators(unit, shape, descriptors)
+        size = min(max(ORIENTED_SIZES), unit.m)
+        largest = min(max(size, DESCRIPTOR_MAP_SIZE), unit.m)
+        tensor = None  # both sets of operators from one sum per vertex, when it fits
+        if shape.n * largest**2 <= TENSOR_ENTRIES:
+            tensor = orientation_tensor(shape, unit.basis[:, :largest])
+            operators = tensor.operators(descriptors[:, chosen], size)
+        else:
+            operators = orientation_operators(shape, unit.basis[:, :size], descriptors[:, chosen])
+        map_operators = shape_operators(unit, shape, descriptors, tensor)
     return order, descriptors, operators, map_operators
 
 

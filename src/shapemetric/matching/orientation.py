@@ -20,6 +20,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from scipy import sparse
 
 from shapemetric.errors import InvalidInputError
 from shapemetric.matching.quadrature import quadrature_subset
@@ -115,6 +116,11 @@ def orientation_operators(shape: Surface, basis: np.ndarray, descriptors: np.nda
     is taken out). On a mesh of more than ``QUADRATURE_LIMIT`` faces the sum runs over a
     seeded subset of them (``quadrature_subset``).
 
+    The operators are linear in the descriptor's values at the vertices, so they are summed
+    per vertex once (``OrientationTensor``, ``(t, k, k)``) and any number of descriptors
+    then costs one product; above ``TENSOR_ENTRIES`` (vertices times ``k^2``) the faces are
+    summed block by block for each descriptor instead (the same sums, in bounded memory).
+
     Parameters
     ----------
     shape : Surface
@@ -122,23 +128,92 @@ def orientation_operators(shape: Surface, basis: np.ndarray, descriptors: np.nda
         Functions on the vertices (a unit-area embedding's eigenvectors).
     descriptors : (n, p) float
     """
+    if shape.n * basis.shape[1] ** 2 <= TENSOR_ENTRIES:
+        return orientation_tensor(shape, basis).operators(descriptors)
+    return face_operators(shape, basis, descriptors)
+
+
+@dataclass(frozen=True)
+class OrientationTensor:
+    """The orientation operators of one shape summed per vertex: ``operators[f] = sign *
+    sum_v f(v) values[v]`` over the vertices ``rows`` that the quadrature's faces touch.
+
+    Attributes
+    ----------
+    rows : (t,) int64, vertex ids
+    values : (t, k, k) float64
+    sign : float, the sign of the shape's enclosed volume
+    """
+
+    rows: np.ndarray
+    values: np.ndarray
+    sign: float
+
+    def operators(self, descriptors: np.ndarray, k: int | None = None) -> np.ndarray:
+        """(p, k, k) ``orientation_operators`` of ``descriptors`` (n, p) in the first ``k``
+        basis functions (all when None): the leading block of the full operators."""
+        size = self.values.shape[1] if k is None else k
+        block = self.values[:, :size, :size].reshape(len(self.rows), size * size)
+        at = np.asarray(descriptors, dtype=np.float64)[self.rows]
+        return self.sign * (at.T @ block).reshape(-1, size, size)
+
+
+def orientation_tensor(shape: Surface, basis: np.ndarray) -> OrientationTensor:
+    """The ``OrientationTensor`` of ``shape`` in ``basis`` (n, k): for each face corner
+    ``(F, c)``, ``n x grad f`` on ``F`` is ``f(v_c) (n x s_c)``, ``s_c`` the corner's gradient
+    spoke, so ``O_f[i, j] = sum_(F, c) f(v_c) w_F phi_i(F) <n x s_c, grad phi_j>_F``: the
+    products of the last three factors are added up per vertex ``v_c``."""
+    faces, spokes, unit, weight = _quadrature_faces(shape)
+    k = basis.shape[1]
+    rows, corner_rows = _touched(faces)
+    values = np.zeros((len(rows), k * k))
+    size = max(1, BLOCK_ENTRIES // (3 * k * k))
+    for start in range(0, len(faces), size):  # bounded memory on large meshes
+        block = slice(start, start + size)
+        f, s, n = faces[block], spokes[block], unit[block]
+        gradients = np.einsum("fcd,fcj->fdj", s, basis[f])  # grad phi_j on each face, (F, 3, k)
+        weights = (weight[block] / 2)[:, None] * basis[f].mean(axis=1)  # (F, k)
+        turned = np.cross(n[:, None, :], s)  # n x s_c, (F, 3, 3)
+        across = np.einsum("fcd,fdj->fcj", turned, gradients)  # <n x s_c, grad phi_j>, (F, 3, k)
+        products = weights[:, None, :, None] * across[:, :, None, :]  # (F, 3, k, k)
+        corners = corner_rows[block].ravel()
+        gather = sparse.csr_matrix(
+            (np.ones(len(corners)), (corners, np.arange(len(corners)))),
+            shape=(len(rows), len(corners)),
+        )
+        values += gather @ products.reshape(-1, k * k)  # each corner's products to its vertex
+    return OrientationTensor(rows, values.reshape(-1, k, k), float(np.sign(shape.volume)))
+
+
+def _quadrature_faces(shape: Surface):
+    """(faces, spokes, unit normals, weights) of the faces the operators sum over: the
+    non-degenerate faces, or their seeded ``quadrature_subset``; ``spokes[F, c]`` is the
+    gradient of the hat function of corner ``c`` on ``F`` (``grad g = sum_c g_c spokes_c``)
+    and the weight twice the face's area (or its share of the whole, when sampled)."""
     corners = shape.vertices[shape.faces]  # (F, 3, 3)
     normal = np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0])
     double_area = np.linalg.norm(normal, axis=1)
     keep = np.flatnonzero(double_area > 0)
     chosen, weight = quadrature_subset(double_area[keep])
     keep = keep[chosen]
-    faces, corners, normal, double_area = (
-        shape.faces[keep],
-        corners[keep],
-        normal[keep],
-        double_area[keep],
-    )
+    corners, normal, double_area = corners[keep], normal[keep], double_area[keep]
     unit = normal / double_area[:, None]
     # grad g on a face = sum over corners c of g_c (n x e_c) / (2 a), e_c the edge opposite c
     edges = np.stack([corners[:, (c + 2) % 3] - corners[:, (c + 1) % 3] for c in range(3)], 1)
     spokes = np.cross(unit[:, None, :], edges) / double_area[:, None, None]  # (F, 3, 3)
+    return shape.faces[keep], spokes, unit, weight
 
+
+def _touched(faces: np.ndarray):
+    """(vertex ids the faces use, ascending; each corner's row among them, (F, 3))."""
+    rows, corner_rows = np.unique(faces, return_inverse=True)
+    return rows, corner_rows.reshape(faces.shape)
+
+
+def face_operators(shape: Surface, basis: np.ndarray, descriptors: np.ndarray) -> np.ndarray:
+    """``orientation_operators`` summed over the faces block by block, for each descriptor:
+    memory bounded by ``BLOCK_ENTRIES`` whatever the mesh's size."""
+    faces, spokes, unit, weight = _quadrature_faces(shape)
     k = basis.shape[1]
     operators = np.zeros((descriptors.shape[1], k * k))
     size = max(1, min(FACE_BLOCK, BLOCK_ENTRIES // max(1, descriptors.shape[1] * k)))
@@ -150,6 +225,8 @@ def orientation_operators(shape: Surface, basis: np.ndarray, descriptors: np.nda
     return np.sign(shape.volume) * operators.reshape(-1, k, k)
 
 
+#: entries (vertices x functions^2) up to which the operators are summed per vertex
+TENSOR_ENTRIES = 16 * 10**6
 #: faces per block of ``orientation_operators`` at most
 FACE_BLOCK = 32_768
 #: entries of its largest temporary, faces x descriptors x functions (32 MB of float64)
