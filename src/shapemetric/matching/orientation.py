@@ -20,7 +20,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy import sparse
 
 from shapemetric.errors import InvalidInputError
 from shapemetric.matching.quadrature import quadrature_subset
@@ -162,27 +161,28 @@ def orientation_tensor(shape: Surface, basis: np.ndarray) -> OrientationTensor:
     """The ``OrientationTensor`` of ``shape`` in ``basis`` (n, k): for each face corner
     ``(F, c)``, ``n x grad f`` on ``F`` is ``f(v_c) (n x s_c)``, ``s_c`` the corner's gradient
     spoke, so ``O_f[i, j] = sum_(F, c) f(v_c) w_F phi_i(F) <n x s_c, grad phi_j>_F``: the
-    products of the last three factors are added up per vertex ``v_c``."""
+    products of the last three factors are added up per vertex ``v_c``, as one small matrix
+    product per vertex over its corners (memory: vertices x k^2, and twice vertices x
+    valence x k)."""
     faces, spokes, unit, weight = _quadrature_faces(shape)
     k = basis.shape[1]
     rows, corner_rows = _touched(faces)
-    values = np.zeros((len(rows), k * k))
-    size = max(1, BLOCK_ENTRIES // (3 * k * k))
-    for start in range(0, len(faces), size):  # bounded memory on large meshes
-        block = slice(start, start + size)
-        f, s, n = faces[block], spokes[block], unit[block]
-        gradients = np.einsum("fcd,fcj->fdj", s, basis[f])  # grad phi_j on each face, (F, 3, k)
-        weights = (weight[block] / 2)[:, None] * basis[f].mean(axis=1)  # (F, k)
-        turned = np.cross(n[:, None, :], s)  # n x s_c, (F, 3, 3)
-        across = np.einsum("fcd,fdj->fcj", turned, gradients)  # <n x s_c, grad phi_j>, (F, 3, k)
-        products = weights[:, None, :, None] * across[:, :, None, :]  # (F, 3, k, k)
-        corners = corner_rows[block].ravel()
-        gather = sparse.csr_matrix(
-            (np.ones(len(corners)), (corners, np.arange(len(corners)))),
-            shape=(len(rows), len(corners)),
-        )
-        values += gather @ products.reshape(-1, k * k)  # each corner's products to its vertex
-    return OrientationTensor(rows, values.reshape(-1, k, k), float(np.sign(shape.volume)))
+    at = basis[faces]  # (F, 3, k)
+    gradients = np.einsum("fcd,fcj->fdj", spokes, at)  # grad phi_j on each face, (F, 3, k)
+    weights = (weight / 2)[:, None] * at.mean(axis=1)  # w_F phi_i(F), (F, k)
+    turned = np.cross(unit[:, None, :], spokes)  # n x s_c, (F, 3, 3)
+    across = np.einsum("fcd,fdj->fcj", turned, gradients)  # <n x s_c, grad phi_j>, (F, 3, k)
+    # each vertex's corners side by side (padded with zeros to the largest valence)
+    corners = corner_rows.ravel()
+    order = np.argsort(corners, kind="stable")
+    counts = np.bincount(corners, minlength=len(rows))
+    slot = np.arange(len(corners)) - np.repeat(np.cumsum(counts) - counts, counts)
+    left = np.zeros((len(rows), counts.max(), k))
+    right = np.zeros_like(left)
+    left[corners[order], slot] = weights[order // 3]
+    right[corners[order], slot] = across.reshape(-1, k)[order]
+    values = np.matmul(left.transpose(0, 2, 1), right)  # (t, k, k)
+    return OrientationTensor(rows, values, float(np.sign(shape.volume)))
 
 
 def _quadrature_faces(shape: Surface):
