@@ -15,10 +15,8 @@ that reverses the orientation), and the swap is kept when it brings the two side
 part's rim closer together on the source (the summed landing distance over the rim's
 edges; the parts are offered again after each kept swap, since where two parts were
 exchanged, one swap may pay only once the other is made). Inside the part the reflection,
-found at a coarse size, is rougher than the map was: the refinement that follows smooths
-it. The
-map is then refined as before, which pulls the swapped part onto the source's surface
-detail. A map without seams is returned unchanged.
+found at a coarse size, is rougher than the map was; the refinement that follows pulls the
+swapped part onto the source's surface detail. A map without seams is returned unchanged.
 """
 
 from __future__ import annotations
