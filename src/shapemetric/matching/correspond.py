@@ -28,11 +28,11 @@ farthest-point order and half as many target vertices (``embedding.spread_sample
    orientation (``orientation.orientation_agreement`` < 0) and can fit the embeddings as
    well as the truth. So more candidates are finished by ZoomOut to ``k_orient`` (30) on the
    sample: the ``ORIENTATION_TRIES`` best hypotheses, the oriented descriptor maps, the best
-   one with each of its first
-   ``k_select`` source eigenvectors negated in turn, and every clear mirror image composed
-   with the source's own reflection (a self-map found the same way, accepted only when its
-   rigid residual is below ``REFLECTION_RESIDUAL``). Each is carried to every target vertex
-   through its functional map for the test. Of those that keep the orientation (agreement >
+   one with each of its first ``k_select`` source eigenvectors negated in turn, and every
+   clear mirror image composed with the source's own reflection (a self-map found the same
+   way, ``reflection.self_reflection``, accepted only when its rigid residual is below
+   ``reflection.REFLECTION_RESIDUAL``). Each is carried to every target vertex through its
+   functional map for the test. Of those that keep the orientation (agreement >
    ``KEEPS_ORIENTATION``) and whose rigid residual is at most ``RESIDUAL_RATIO`` times the
    smallest, the one chosen has the least product of two failures: to keep the areas of the
    sample's cells, and to commute with the orientation operators (``Stages.commutator``).
@@ -106,7 +106,8 @@ from shapemetric.matching.orientation import (
     orientation_tensor,
     surface,
 )
-from shapemetric.matching.swapped_parts import mend_swapped_parts
+from shapemetric.matching.reflection import self_reflection
+from shapemetric.matching.swapped_parts import send_back_swapped_parts
 from shapemetric.matching.zoomout import (
     Stages,
     even_sample,
@@ -114,7 +115,6 @@ from shapemetric.matching.zoomout import (
     rigid_residual,
     zoomout_sampled,
 )
-from shapemetric.mesh.area import surface_area
 
 #: eigenvectors whose signs are searched (2^k hypotheses)
 DEFAULT_SIGN_SEARCH = 4
@@ -126,10 +126,6 @@ DEFAULT_ORIENT_SIZE = 30
 DEFAULT_STEP = 2
 #: source vertices ZoomOut matches onto before its last step (half as many target vertices)
 SAMPLE = 1000
-#: rigid residual (unit-area embeddings, size ``k_orient``) below which a self-map counts as
-#: the shape's own reflection: 0.40 to 0.46 for three FAUST people, 1.7 for a bumpy
-#: ellipsoid that has no mirror symmetry (``tests/matching/test_meshes.py``)
-REFLECTION_RESIDUAL = 1.0
 #: a candidate that keeps the orientation is chosen only if its rigid residual is at most this
 #: times the smallest of all candidates (on FAUST the truth and its mirror image differ by up
 #: to 2.2 times either way; other candidates of a shape without symmetry, far more)
@@ -539,7 +535,11 @@ def _match_details(
     # the source's own reflection, which undoes mirror images at the orientation stage: begun
     # now on the second core when there is one, else found only if a mirror image turns up
     own_reflection = (
-        cores.started(lambda: _self_reflection(stages, source_surface, sign_search))
+        cores.started(
+            lambda: self_reflection(
+                stages, source_surface, sign_search, ORIENTATION_TRIES, KEEPS_ORIENTATION
+            )
+        )
         if source_surface is not None
         else contextlib.nullcontext()
     )
@@ -594,22 +594,17 @@ def _match_details(
         candidates += 1
         seconds["descriptor map"] = time.perf_counter() - started
     swapped = 0
-    if source_surface is not None:
+    if source_surface is not None:  # limbs on their mirror twins (module notes, step 6)
         started = time.perf_counter()
-        final, swapped = mend_swapped_parts(
-            final,
-            source_surface.vertices,
-            surface_area(source_surface.vertices, source_surface.faces),
-            target_surface.faces,
-            lambda: _reflection_everywhere(stages, reflection),
+
+        def own():
+            return reflection.result()[1], stages.columns, stages.k_orient
+
+        size = None if refine else k_final  # the descriptor refinement smooths seams itself
+        final, swapped = send_back_swapped_parts(
+            source, target, final, source_surface, target_surface, own, size
         )
-        if swapped and not refine:  # one ZoomOut step at the final size smooths the seams
-            every = np.arange(target.n)
-            final = nearest_rows(
-                source, fit_map(source, target, final, every, k_final), target.basis[:, :k_final]
-            )[1]
-        if swapped:
-            agreement = _agreement(final, source_surface, target_surface)
+        agreement = _agreement(final, source_surface, target_surface) if swapped else agreement
         seconds["swapped parts"] = time.perf_counter() - started
     if refine:
         started = time.perf_counter()
@@ -618,19 +613,6 @@ def _match_details(
             agreement = _agreement(final, source_surface, target_surface)
         seconds["descriptor refinement"] = time.perf_counter() - started
     return Correspondence(final, verdict, agreement, candidates, seconds, swapped)
-
-
-def _reflection_everywhere(stages: Stages, reflection) -> np.ndarray | None:
-    """(n_source,) the source's own reflection (``_self_reflection``'s loose one, found on the
-    sample) carried to every source vertex through its functional map, or None when it has
-    none."""
-    own = reflection.result()[1]
-    if own is None:
-        return None
-    source, columns = stages.source, stages.columns
-    k = stages.k_orient
-    C = fit_map(source, source, own[columns], columns, k)
-    return nearest_rows(source, C, source.basis[:, :k])[1]
 
 
 def _descriptor_route(
@@ -713,7 +695,7 @@ def _oriented(stages, refined, order, oriented, best, source_surface, target_sur
     """(sampled map, verdict, candidates): of the finished candidates (module notes, step 4),
     the one that keeps the orientation with the least area distortion times commutator
     (``oriented``: the indices of the oriented descriptor maps in ``refined``, finished
-    whatever their rank). ``reflection`` (a ``cores.Later``) gives ``_self_reflection``'s
+    whatever their rank). ``reflection`` (a ``cores.Later``) gives ``reflection.self_reflection``'s
     map, asked for only when a candidate is a mirror image. The candidates are finished on
     two cores when the caller allows them and the reflection is already found."""
 
@@ -772,56 +754,3 @@ def _oriented(stages, refined, order, oriented, best, source_surface, target_sur
     chosen = min(kept)[1]
     verdict = "kept" if chosen < undone else "kept, mirror image undone"
     return finals[chosen], verdict, len(finals)
-
-
-def _self_reflection(stages: Stages, surface: Surface, sign_search: int):
-    """(reflection, loose): the source's own mirror map on its sample (a self-map that
-    reverses its orientation, of the least area distortion; (n_source,), defined on the
-    sample vertices ``stages.columns``), or None when none of the best sign patterns gives
-    one whose rigid residual is below ``REFLECTION_RESIDUAL``; and the same without the
-    residual test (None when no self-map reverses the orientation), for a use that tests the
-    reflection's effect itself (``swapped_parts``)."""
-    source, columns = stages.source, stages.columns
-    sign_search = max(sign_search, 1)
-    own = Stages(
-        source,
-        source,
-        columns,
-        columns,
-        stages.k_select,
-        stages.k_orient,
-        stages.k_final,
-        stages.step,
-    )
-    starts = [
-        (
-            min(sign_search + stages.step, stages.k_select),
-            nearest_rows(source, np.diag(signs), source.basis[columns, :sign_search], columns)[1],
-        )
-        for signs in itertools.product((1.0, -1.0), repeat=sign_search)
-        if min(signs) < 0  # all + is the identity
-    ]
-    refined, order = own.refine(starts)
-    found = []
-    for i in order[:ORIENTATION_TRIES]:
-        sampled = own.finish(refined[i])
-        if orientation_agreement(own.upsampled(sampled), surface, surface) < -KEEPS_ORIENTATION:
-            found.append(sampled)
-    if not found:
-        return None, None
-    plausible = [
-        p2p
-        for p2p in found
-        if rigid_residual(source, source, p2p, columns, stages.k_orient, columns)
-        < REFLECTION_RESIDUAL
-    ]
-
-    def everywhere(sampled: np.ndarray) -> np.ndarray:
-        reflection = np.arange(source.n)
-        reflection[columns] = sampled
-        return reflection
-
-    loose = everywhere(min(found, key=own.area_distortion))
-    if not plausible:
-        return None, loose
-    return everywhere(min(plausible, key=own.area_distortion)), loose

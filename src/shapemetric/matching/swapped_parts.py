@@ -25,6 +25,10 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components
 
+from shapemetric.matching.functional_maps import nearest_rows
+from shapemetric.matching.zoomout import fit_map
+from shapemetric.mesh.area import surface_area
+
 #: a target edge is a seam when its ends land farther apart on the source than this, in
 #: units of the source's sqrt(area) (a FAUST edge is about 0.01 of it)
 SEAM_JUMP = 0.1
@@ -111,3 +115,37 @@ def mend_swapped_parts(
                 p2p, changed = candidate, True
                 waiting.remove(index)
     return p2p, len(parts) - len(waiting)
+
+
+def send_back_swapped_parts(
+    source, target, p2p, source_surface, target_surface, reflection, smooth: int | None
+) -> tuple[np.ndarray, int]:
+    """(map, parts swapped back): ``mend_swapped_parts`` inside the matcher.
+
+    Parameters
+    ----------
+    source, target : Embedding, at unit area (``correspond``'s).
+    p2p : (n_target,) int
+    source_surface, target_surface : orientation.Surface
+    reflection : callable () -> (sampled reflection or None, sample ids, size k)
+        The source's own reflection on its sample (``reflection.self_reflection``'s loose
+        one), carried here to every vertex through its functional map of size ``k``.
+    smooth : int or None
+        After a swap, one ZoomOut step at this size (when no refinement follows), or none.
+    """
+
+    def everywhere():
+        own, columns, k = reflection()
+        if own is None:
+            return None
+        C = fit_map(source, source, own[columns], columns, k)
+        return nearest_rows(source, C, source.basis[:, :k])[1]
+
+    area = surface_area(source_surface.vertices, source_surface.faces)
+    p2p, swapped = mend_swapped_parts(
+        p2p, source_surface.vertices, area, target_surface.faces, everywhere
+    )
+    if swapped and smooth is not None:
+        C = fit_map(source, target, p2p, np.arange(target.n), smooth)
+        p2p = nearest_rows(source, C, target.basis[:, :smooth])[1]
+    return p2p, swapped
