@@ -35,6 +35,11 @@ def sphere():
     return vertices, faces, mirror
 
 
+def _mend(p2p, vertices, faces, reflection):
+    """``mend_swapped_parts`` of a map of the sphere onto itself."""
+    return mend_swapped_parts(p2p, vertices, surface_area(vertices, faces), faces, reflection)
+
+
 def _swapped_cap(vertices, mirror):
     """The identity, but for the cap x > 0.6 sent onto the other side's cap."""
     cap = np.flatnonzero(vertices[:, 0] > 0.6)
@@ -59,9 +64,7 @@ def test_a_map_without_seams_is_one_part_and_left_alone(sphere):
     def never():
         raise AssertionError("the reflection is asked for only when there are parts")
 
-    mended, swapped = mend_swapped_parts(
-        identity, vertices, surface_area(vertices, faces), faces, never
-    )
+    mended, swapped = _mend(identity, vertices, faces, never)
     np.testing.assert_array_equal(mended, identity)
     assert swapped == 0
 
@@ -77,9 +80,7 @@ def test_a_cap_on_its_mirror_twin_is_cut_off_and_swapped_back(sphere):
     parts = cut_parts(p2p, vertices, scale, edges(faces), len(vertices))
     assert len(parts) == 1
     np.testing.assert_array_equal(parts[0], cap)
-    mended, swapped = mend_swapped_parts(
-        p2p, vertices, surface_area(vertices, faces), faces, lambda: mirror
-    )
+    mended, swapped = _mend(p2p, vertices, faces, lambda: mirror)
     assert swapped == 1
     np.testing.assert_array_equal(mended, np.arange(len(vertices)))
 
@@ -89,9 +90,7 @@ def test_a_swap_that_does_not_close_the_rim_is_not_kept(sphere):
     vertices, faces, mirror = sphere
     p2p, _ = _swapped_cap(vertices, mirror)
     identity = np.arange(len(vertices))
-    mended, swapped = mend_swapped_parts(
-        p2p, vertices, surface_area(vertices, faces), faces, lambda: identity
-    )
+    mended, swapped = _mend(p2p, vertices, faces, lambda: identity)
     assert swapped == 0
     np.testing.assert_array_equal(mended, p2p)
 
@@ -102,9 +101,7 @@ def test_two_exchanged_caps_both_come_back(sphere):
     caps = np.flatnonzero(np.abs(vertices[:, 0]) > 0.6)
     p2p = np.arange(len(vertices))
     p2p[caps] = mirror[caps]
-    mended, swapped = mend_swapped_parts(
-        p2p, vertices, surface_area(vertices, faces), faces, lambda: mirror
-    )
+    mended, swapped = _mend(p2p, vertices, faces, lambda: mirror)
     assert swapped == 2
     np.testing.assert_array_equal(mended, np.arange(len(vertices)))
 
@@ -112,9 +109,7 @@ def test_two_exchanged_caps_both_come_back(sphere):
 def test_no_reflection_leaves_the_map(sphere):
     vertices, faces, mirror = sphere
     p2p, _ = _swapped_cap(vertices, mirror)
-    mended, swapped = mend_swapped_parts(
-        p2p, vertices, surface_area(vertices, faces), faces, lambda: None
-    )
+    mended, swapped = _mend(p2p, vertices, faces, lambda: None)
     assert swapped == 0
     np.testing.assert_array_equal(mended, p2p)
 

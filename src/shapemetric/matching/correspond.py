@@ -99,11 +99,9 @@ from shapemetric.matching.functional_maps import (
 )
 from shapemetric.matching.joint import DEFAULT_WEIGHT, check_second, joint_refine
 from shapemetric.matching.orientation import (
-    TENSOR_ENTRIES,
     Surface,
+    operators_in,
     orientation_agreement,
-    orientation_operators,
-    orientation_tensor,
     surface,
 )
 from shapemetric.matching.reflection import self_reflection
@@ -647,14 +645,10 @@ def _shape_parts(embedding, unit, shape, descriptors, use_wks, big):
     if descriptors is not None and shape is not None:
         chosen = even_sample(descriptors.shape[1], ORIENTED_DESCRIPTORS)  # evenly spaced columns
         size = min(max(ORIENTED_SIZES), unit.m)
-        largest = min(max(size, DESCRIPTOR_MAP_SIZE), unit.m)
-        tensor = None  # both sets of operators from one sum per vertex, when it fits
-        if shape.n * largest**2 <= TENSOR_ENTRIES:
-            tensor = orientation_tensor(shape, unit.basis[:, :largest])
-            operators = tensor.operators(descriptors[:, chosen], size)
-        else:
-            operators = orientation_operators(shape, unit.basis[:, :size], descriptors[:, chosen])
-        map_operators = shape_operators(unit, shape, descriptors, tensor)
+        # both sets of operators from one sum per vertex (when it fits)
+        summed = operators_in(shape, unit.basis[:, : max(size, DESCRIPTOR_MAP_SIZE)])
+        operators = summed(descriptors[:, chosen], size)
+        map_operators = shape_operators(unit, shape, descriptors, summed)
     return order, descriptors, operators, map_operators
 
 

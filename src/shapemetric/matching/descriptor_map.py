@@ -22,7 +22,7 @@ from shapemetric.matching.functional_maps import (
     multiplication_operators,
     nearest_rows,
 )
-from shapemetric.matching.orientation import OrientationTensor, Surface, orientation_operators
+from shapemetric.matching.orientation import Surface, operators_in
 
 #: size of the descriptor map (pyFM's recipe fits 35)
 DESCRIPTOR_MAP_SIZE = 35
@@ -32,23 +32,16 @@ DESCRIPTOR_STRIDE = 2
 DESCRIPTOR_MAP_STEP = 5
 
 
-def shape_operators(
-    unit: Embedding,
-    shape: Surface,
-    descriptors: np.ndarray,
-    tensor: OrientationTensor | None = None,
-):
+def shape_operators(unit: Embedding, shape: Surface, descriptors: np.ndarray, summed=None):
     """One shape's (orientation operators, multiplication operators), each (p, K, K), of
     every ``DESCRIPTOR_STRIDE``-th descriptor column, ``K`` the map's size (or the
-    embedding's, when smaller); ``unit``: the embedding at unit area; ``tensor``: the
-    shape's ``orientation_tensor`` in at least ``K`` of its functions, when already summed."""
+    embedding's, when smaller); ``unit``: the embedding at unit area; ``summed``: the
+    shape's ``orientation.operators_in`` in at least ``K`` of its functions, when known."""
     k = min(DESCRIPTOR_MAP_SIZE, unit.m)
     chosen = descriptors[:, ::DESCRIPTOR_STRIDE]
-    if tensor is not None and tensor.values.shape[1] >= k:
-        orientation = tensor.operators(chosen, k)
-    else:
-        orientation = orientation_operators(shape, unit.basis[:, :k], chosen)
-    return orientation, multiplication_operators(unit, chosen, k)
+    if summed is None:
+        summed = operators_in(shape, unit.basis[:, :k])
+    return summed(chosen, k), multiplication_operators(unit, chosen, k)
 
 
 def descriptor_map(

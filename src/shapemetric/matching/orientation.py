@@ -127,9 +127,21 @@ def orientation_operators(shape: Surface, basis: np.ndarray, descriptors: np.nda
         Functions on the vertices (a unit-area embedding's eigenvectors).
     descriptors : (n, p) float
     """
+    return operators_in(shape, basis)(descriptors)
+
+
+def operators_in(shape: Surface, basis: np.ndarray):
+    """A callable ``(descriptors (n, p), k=None) -> (p, k, k)``: the ``orientation_operators``
+    of any descriptors in the first ``k`` functions of ``basis`` (all when None), from one
+    ``OrientationTensor`` when vertices times ``k^2`` is at most ``TENSOR_ENTRIES``, else from
+    the face sums for each call."""
     if shape.n * basis.shape[1] ** 2 <= TENSOR_ENTRIES:
-        return orientation_tensor(shape, basis).operators(descriptors)
-    return face_operators(shape, basis, descriptors)
+        return orientation_tensor(shape, basis).operators
+
+    def by_faces(descriptors: np.ndarray, k: int | None = None) -> np.ndarray:
+        return face_operators(shape, basis[:, : basis.shape[1] if k is None else k], descriptors)
+
+    return by_faces
 
 
 @dataclass(frozen=True)

@@ -42,18 +42,22 @@ def edges(faces: np.ndarray) -> np.ndarray:
     return np.unique(np.sort(pairs, axis=1), axis=0)
 
 
+def _landing_lengths(p2p, source_vertices, target_edges) -> np.ndarray:
+    """(E,) straight-line source distance between where each target edge's ends land."""
+    ends = source_vertices[p2p[target_edges]]
+    return np.linalg.norm(ends[:, 0] - ends[:, 1], axis=1)
+
+
 def seams(p2p: np.ndarray, source_vertices: np.ndarray, scale: float, target_edges) -> np.ndarray:
     """(E,) bool: the target edges whose ends land more than ``SEAM_JUMP * scale`` apart on
     the source (straight-line distance, a lower bound of the geodesic one)."""
-    ends = source_vertices[p2p[target_edges]]
-    return np.linalg.norm(ends[:, 0] - ends[:, 1], axis=1) > SEAM_JUMP * scale
+    return _landing_lengths(p2p, source_vertices, target_edges) > SEAM_JUMP * scale
 
 
 def stretch(p2p: np.ndarray, source_vertices: np.ndarray, target_edges: np.ndarray) -> float:
     """The summed source distance (straight line) between the landing points of the ends of
     the given target edges: small where the map is continuous, large across a seam."""
-    ends = source_vertices[p2p[target_edges]]
-    return float(np.linalg.norm(ends[:, 0] - ends[:, 1], axis=1).sum())
+    return float(_landing_lengths(p2p, source_vertices, target_edges).sum())
 
 
 def cut_parts(p2p, source_vertices, scale, target_edges, n_target) -> list[np.ndarray]:
