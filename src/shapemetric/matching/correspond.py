@@ -65,7 +65,8 @@ All stages run with one BLAS thread (small products), but for the searches over 
 vertex at the final size, which take the caller's threads (``cores``). When the caller allows
 two cores, a second process takes one shape's own parts (spread sample, descriptors,
 orientation operators), then the source's own reflection while the hypotheses are refined,
-then half the orientation candidates (``benchmarks/matching_peers.py`` for the times); the
+then half the orientation candidates, then the descriptor map's final map while the first is
+completed (``benchmarks/matching_peers.py`` for the times); the
 result is the same on one core. The matcher sees only arrays (``Embedding``: eigenvectors,
 eigenvalues, inner product; and optionally the two triangle meshes, for step 4), so the
 spectral baseline and a learned metric's embeddings go through the same code.
@@ -571,26 +572,33 @@ def _match_details(
             )
     seconds["orientation"] = time.perf_counter() - started
     started = time.perf_counter()
-    final = stages.complete(best)
-    seconds["refinement"] = time.perf_counter() - started
-    agreement = (
-        None if source_surface is None else _agreement(final, source_surface, target_surface)
-    )
-    if map_operators is not None and verdict != "not tested":
-        started = time.perf_counter()
-        final, agreement = _descriptor_route(
-            stages,
-            fs,
-            ft,
-            map_operators,
-            commutativity,
-            final,
-            agreement,
-            source_surface,
-            target_surface,
+    # the descriptor map's own final map does not depend on the first: begun now, on the
+    # second core when there is one, while the first is completed here
+    second_route = map_operators is not None and verdict != "not tested"
+    with (
+        cores.started(lambda: _descriptor_final(stages, fs, ft, map_operators, commutativity))
+        if second_route
+        else contextlib.nullcontext()
+    ) as other:
+        final = stages.complete(best)
+        seconds["refinement"] = time.perf_counter() - started
+        agreement = (
+            None if source_surface is None else _agreement(final, source_surface, target_surface)
         )
-        candidates += 1
-        seconds["descriptor map"] = time.perf_counter() - started
+        if second_route:
+            started = time.perf_counter()
+            final, agreement = _descriptor_choice(
+                other.result(),
+                fs,
+                ft,
+                final,
+                agreement,
+                stages.target,
+                source_surface,
+                target_surface,
+            )
+            candidates += 1
+            seconds["descriptor map"] = time.perf_counter() - started
     swapped = 0
     if source_surface is not None:  # limbs on their mirror twins (module notes, step 6)
         started = time.perf_counter()
@@ -613,15 +621,19 @@ def _match_details(
     return Correspondence(final, verdict, agreement, candidates, seconds, swapped)
 
 
-def _descriptor_route(
-    stages, fs, ft, operators, commutativity, final, agreement, source_surface, target_surface
-):
-    """(map, agreement): the final map, or the descriptor map's (module notes, step 5) when it
-    keeps the orientation and carries the descriptors better."""
-    source, target = stages.source, stages.target
+def _descriptor_final(stages, fs, ft, operators, commutativity) -> np.ndarray:
+    """(n_target,) the descriptor map's final map (module notes, step 5): one descriptor map
+    on the wide sample, completed by ZoomOut from its own size."""
     rows, columns = stages.wide
-    k, sampled = descriptor_map(source, target, fs, ft, operators, commutativity, rows, columns)
-    other = stages.completed_wide(sampled, k, DESCRIPTOR_MAP_STEP)
+    k, sampled = descriptor_map(
+        stages.source, stages.target, fs, ft, operators, commutativity, rows, columns
+    )
+    return stages.completed_wide(sampled, k, DESCRIPTOR_MAP_STEP)
+
+
+def _descriptor_choice(other, fs, ft, final, agreement, target, source_surface, target_surface):
+    """(map, agreement): the final map, or the descriptor map's ``other`` when it keeps the
+    orientation and carries the descriptors better."""
     if np.array_equal(other, final):
         return final, agreement
     other_agreement = _agreement(other, source_surface, target_surface)

@@ -264,11 +264,17 @@ def match_meshes(
             )
         ]
 
-    def embed(piece) -> Embedding:
+    def embed(piece) -> tuple[Embedding, tuple | None]:
+        """A piece's spectral embedding, and its network descriptors when there is a network
+        (computed where the embedding is: on the second core for one of the two)."""
         _, keep, points, faces, _, _ = piece
         if len(keep) > large:
-            return reduced_mesh_embedding(points, faces, m, REDUCED_SAMPLES)
-        return mesh_embedding(points, faces, m=m)
+            found = reduced_mesh_embedding(points, faces, m, REDUCED_SAMPLES)
+        else:
+            found = mesh_embedding(points, faces, m=m)
+        if network is None or learned_only:
+            return found, None
+        return found, network_descriptors(network, found)
 
     options = {}
     if learned_pieces and not learned_only:
@@ -284,11 +290,12 @@ def match_meshes(
         if learned_only:
             embeddings = learned_pieces
         else:  # the two meshes at once, on two cores when the caller allows them
-            embeddings = list(cores.both(lambda: embed(prepared[0]), lambda: embed(prepared[1])))
+            embedded_pieces = cores.both(lambda: embed(prepared[0]), lambda: embed(prepared[1]))
+            embeddings = [found for found, _ in embedded_pieces]
         bar.update(2)
         if network is not None and not learned_only:
             (paired_s, features_s), (paired_t, features_t) = (
-                network_descriptors(network, e) for e in embeddings
+                descriptors for _, descriptors in embedded_pieces
             )
             options.update(
                 source_descriptors=paired_s,
