@@ -5,7 +5,7 @@ PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
 DEMO   ?= demo-output
 
-.PHONY: demo test viewer docs models bench latency batch-bench app-bench face-quality video-jitter report human-report human-posture learned-report learned-pictures learned-cv learned-smoothness learned-bench learned-bounded learned-matching matching-peers matching-report viewpoint-report simplify-report pages browser \
+.PHONY: demo test viewer docs models bench latency batch-bench app-bench face-quality face-detection video-jitter report human-report human-posture learned-report learned-pictures learned-cv learned-smoothness learned-bench learned-bounded learned-matching matching-peers matching-report viewpoint-report simplify-report pages browser \
 	fixtures clean
 
 # the environment takes about 3.5 GB (torch 754 MB, VTK 566 MB, warp 401 MB for anny); pip's
@@ -106,6 +106,11 @@ batch-bench: $(STAMP)
 # damage measures of beautified photos (folds, bending, roughness, identity) and contact sheets
 face-quality: $(STAMP)
 	$(PY) benchmarks/face_quality.py
+
+# is the face found? the shared Helen photos as shot, turned by up to 45 degrees and shrunk to
+# an eighth: the share found (landmarks within the field's failure bound) and the seconds
+face-detection: $(STAMP)
+	$(PY) benchmarks/face_detection.py
 
 # does a beautified video stay steady? synthetic clips of a still through a moving camera that
 # takes the face out of the frame and back (the truth known): the landmarks' jitter against the

@@ -176,6 +176,7 @@ nav:
           - Saliency timing: results/saliency-timing.md
           - Face timing: results/face-timing.md
           - Does a face look right?: results/face-quality.md
+          - Is the face found?: results/face-detection.md
           - Does a video stay steady?: results/video-jitter.md
           - App under load: results/app-load.md
           - Batch throughput: results/batch-throughput.md

@@ -135,6 +135,12 @@ PAGES = {
             "benchmarks/face_timing.py",
         ),
         Page(
+            "face-detection",
+            "Face detection: photos as shot, turned and shrunk",
+            "face-detection",
+            "benchmarks/face_detection.py",
+        ),
+        Page(
             "batch-throughput",
             "Batch runs: meshes a minute on local workers and a Dask cluster",
             "batch-bench",

@@ -233,12 +233,43 @@ def test_a_clear_face_on_a_turned_copy_is_taken_before_the_thorough_pass(monkeyp
     monkeypatch.setattr(L.DlibDetector, "_detect", spy)
     (found,) = L.DlibDetector().detect(turned)
     assert found.score >= L.QUICK_THRESHOLD
-    assert L.DETECT_SIDE not in sides and set(sides) == {L.QUICK_SIDE}
+    # the quick copies, and the face's own upright copy (it is tilted)
+    assert L.DETECT_SIDE not in sides and set(sides) <= {L.QUICK_SIDE, L.REGION_SIDE}
     sides.clear()
     canvas = np.full((2000, 2000, 3), 128, np.uint8)
     canvas[800:1160, 900:1260] = cv2.resize(pixels, (360, 360))
     assert L.DlibDetector().detect(canvas)
     assert sides == [L.QUICK_SIDE] * (1 + len(L.TURNS)) + [L.DETECT_SIDE]  # thorough pass last
+
+
+def test_a_tilted_face_gets_its_landmarks_from_an_upright_copy(monkeypatch):
+    """The astronaut turned by 60 degrees: the predictor, trained on upright faces, misplaces
+    the landmarks of the face a copy turned by 20 degrees finds (an NME of about 0.3); found
+    again on the face turned upright they are where the upright photo's landmarks go under
+    the same turn. An upright face is left as the search found it."""
+    import cv2
+
+    from shapemetric.data import ASTRONAUT
+    from shapemetric.face import landmarks as L
+
+    pixels = read_image(ASTRONAUT).pixels
+    detector = L.DlibDetector()
+    (upright,) = detector.detect(pixels)
+    h, w = pixels.shape[:2]
+    turn = cv2.getRotationMatrix2D((w / 2, h / 2), -60, 1.0)
+    turned = cv2.warpAffine(pixels, turn, (w, h), borderMode=cv2.BORDER_REPLICATE)
+    expected = upright.landmarks @ turn[:, :2].T + turn[:, 2]
+    inter_ocular = np.linalg.norm(expected[36] - expected[45])
+
+    def error(face):
+        return np.linalg.norm(face.landmarks - expected, axis=1).mean() / inter_ocular
+
+    (found,) = detector.detect(turned)
+    monkeypatch.setattr(L, "UPRIGHT_PASSES", 0)
+    (as_searched,) = detector.detect(turned)
+    (untouched,) = detector.detect(pixels)
+    assert error(found) < 0.03 and error(as_searched) > 0.1
+    np.testing.assert_array_equal(untouched.landmarks, upright.landmarks)
 
 
 def _run_python(code: str):

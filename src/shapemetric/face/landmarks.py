@@ -42,6 +42,15 @@ no face."""
 UPSAMPLE = 1
 """Times the thorough pass upsamples the image (finds faces down to about 40 px at 1000 px)."""
 
+UPRIGHT_ROLL = 15.0
+"""Eye-line tilt (degrees) above which a face's landmarks are found again on a copy of the
+face turned upright (`DlibDetector.detect`): the 68-point predictor, trained on faces about
+upright, misplaces the landmarks of a face tilted 30 degrees or more."""
+
+UPRIGHT_PASSES = 2
+"""Times a tilted face is turned upright: a face tilted 45 degrees gets landmarks too poor for
+its eye line on the first search, and a level one after the first turn is left alone."""
+
 REGION_SIDE = 240
 """Longer side (pixels) of the copy `DlibDetector.detect_in` searches a region on."""
 
@@ -185,31 +194,73 @@ class DlibDetector:
         """
         dlib, hog, predictor = self._load()
         image = np.ascontiguousarray(validate_pixels(pixels))
-        quick = self.quick_side is not None
         side, upsample, threshold = (
             (self.quick_side, 0, QUICK_THRESHOLD)
-            if quick
+            if self.quick_side is not None
             else (self.detect_side, self.upsample, 0.0)
         )
         with self._run_lock:
-            small, sx, sy = _copy(image, side)
-            faces = self._detect(
-                dlib, hog, predictor, image, small, sx, sy, upsample, threshold=threshold
-            )
-            if faces:
+            faces = self._search(dlib, hog, predictor, image, side, upsample, threshold)
+            for _ in range(UPRIGHT_PASSES):  # the second from the first's better eye line
+                faces = [self._upright(dlib, hog, predictor, image, face) for face in faces]
+            return faces
+
+    def _search(self, dlib, hog, predictor, image, side, upsample, threshold):
+        """The passes of `detect` (class notes), under its lock: faces, largest first."""
+        small, sx, sy = _copy(image, side)
+        faces = self._detect(
+            dlib, hog, predictor, image, small, sx, sy, upsample, threshold=threshold
+        )
+        if faces:
+            return faces
+        # harder: the photo turned a little either way, on the first pass's copy
+        turned = (self._turned(dlib, hog, predictor, image, side, a) for a in TURNS)
+        if self.quick_side is None:
+            return next((f for f in turned if f), [])
+        kept = []
+        for faces in turned:  # a clear face on a turned copy needs no thorough pass
+            if faces and max(f.score for f in faces) >= QUICK_THRESHOLD:
                 return faces
-            # harder: the photo turned a little either way, on the first pass's copy
-            turned = (self._turned(dlib, hog, predictor, image, side, a) for a in TURNS)
-            if not quick:
-                return next((f for f in turned if f), [])
-            kept = []
-            for faces in turned:  # a clear face on a turned copy needs no thorough pass
-                if faces and max(f.score for f in faces) >= QUICK_THRESHOLD:
-                    return faces
-                kept.append(faces)
-            small, sx, sy = _copy(image, self.detect_side)
-            faces = self._detect(dlib, hog, predictor, image, small, sx, sy, self.upsample)
-            return faces or next((f for f in kept if f), [])
+            kept.append(faces)
+        small, sx, sy = _copy(image, self.detect_side)
+        faces = self._detect(dlib, hog, predictor, image, small, sx, sy, self.upsample)
+        return faces or next((f for f in kept if f), [])
+
+    def _upright(self, dlib, hog, predictor, image, face: DetectedFace) -> DetectedFace:
+        """``face``, its landmarks found again on a copy of it turned upright when its eye
+        line (points 36 to 45) is tilted more than `UPRIGHT_ROLL` degrees: the copy is cut
+        about the face (twice its landmarks' extent), turned so that the eye line is level,
+        searched as `detect_in` searches a region (upsampled once when that finds nothing),
+        and the landmarks of the face found nearest its centre are turned back. The face as
+        found when the copy holds none."""
+        eye = face.landmarks[45] - face.landmarks[36]
+        roll = float(np.degrees(np.arctan2(eye[1], eye[0])))
+        if abs(roll) <= UPRIGHT_ROLL:
+            return face
+        cv2 = _cv2()
+        centre = face.landmarks.mean(axis=0)
+        size = max(16, int(np.ceil(2.0 * np.ptp(face.landmarks, axis=0).max())))
+        turn = cv2.getRotationMatrix2D((float(centre[0]), float(centre[1])), roll, 1.0)
+        turn[:, 2] += (size - 1) / 2 - centre
+        crop = np.ascontiguousarray(
+            cv2.warpAffine(
+                image, turn, (size, size), flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE
+            )
+        )
+        interpolation = cv2.INTER_AREA if size > REGION_SIDE else cv2.INTER_LINEAR
+        small = cv2.resize(crop, (REGION_SIDE, REGION_SIDE), interpolation=interpolation)
+        scale = size / REGION_SIDE
+        for upsample in (0, 1):  # upsampled once for a faint face (sunglasses)
+            found = self._detect(dlib, hog, predictor, crop, small, scale, scale, upsample)
+            if found:
+                break
+        else:
+            return face
+        middle = np.array([(size - 1) / 2, (size - 1) / 2])
+        best = min(found, key=lambda f: np.linalg.norm(f.landmarks.mean(axis=0) - middle))
+        back = cv2.invertAffineTransform(turn)
+        landmarks = best.landmarks @ back[:, :2].T + back[:, 2]
+        return DetectedFace(box=face.box, landmarks=landmarks, score=face.score)
 
     def _turned(self, dlib, hog, predictor, image, side, angle) -> list[DetectedFace]:
         """Faces found on the image turned by ``angle`` degrees about its centre, their boxes
