@@ -13,6 +13,7 @@ from scipy.spatial import cKDTree
 from shapemetric.datasets.faust import ground_truth_points, read_faust_shape
 from shapemetric.evaluate.matching import GeodesicDistances, geodesic_errors
 from shapemetric.matching import match_meshes
+from shapemetric.matching.orientation import surface
 from shapemetric.matching.swapped_parts import (
     SEAM_JUMP,
     cut_parts,
@@ -37,7 +38,8 @@ def sphere():
 
 def _mend(p2p, vertices, faces, reflection):
     """``mend_swapped_parts`` of a map of the sphere onto itself."""
-    return mend_swapped_parts(p2p, vertices, surface_area(vertices, faces), faces, reflection)
+    sphere = surface(vertices, faces)
+    return mend_swapped_parts(p2p, sphere, sphere, reflection)
 
 
 def _swapped_cap(vertices, mirror):
@@ -91,6 +93,19 @@ def test_a_swap_that_does_not_close_the_rim_is_not_kept(sphere):
     p2p, _ = _swapped_cap(vertices, mirror)
     identity = np.arange(len(vertices))
     mended, swapped = _mend(p2p, vertices, faces, lambda: identity)
+    assert swapped == 0
+    np.testing.assert_array_equal(mended, p2p)
+
+
+def test_a_right_part_beside_a_mirrored_rest_is_not_turned_inside_out(sphere):
+    """The sphere mirrored but for one cap, which is right: sending the cap through the
+    reflection would close its rim, but would reverse the only part that keeps the
+    orientation, so it is not kept."""
+    vertices, faces, mirror = sphere
+    p2p, cap = _swapped_cap(vertices, mirror)
+    rest = np.setdiff1d(np.arange(len(vertices)), cap)
+    p2p[rest], p2p[cap] = mirror[rest], cap
+    mended, swapped = _mend(p2p, vertices, faces, lambda: mirror)
     assert swapped == 0
     np.testing.assert_array_equal(mended, p2p)
 

@@ -13,8 +13,11 @@ falls apart into the body and the swapped parts; each part that is not the large
 offered its mirror image through the source's own reflection (``correspond``'s self-map
 that reverses the orientation), and the swap is kept when it brings the two sides of the
 part's rim closer together on the source (the summed landing distance over the rim's
-edges; the parts are offered again after each kept swap, since where two parts were
-exchanged, one swap may pay only once the other is made). Inside the part the reflection,
+edges) without lowering the map's orientation agreement by more than ``AGREEMENT_LOSS``
+(a part that was right, beside a wrong neighbour, would be turned inside out by the swap,
+which lowers the mapped volume: closing its rim that way is refused). The parts are offered
+again after each kept swap, since where two parts were exchanged, one swap may pay only once
+the other is made. Inside the part the reflection,
 found at a coarse size, is rougher than the map was; the refinement that follows pulls the
 swapped part onto the source's surface detail. A map without seams is returned unchanged.
 """
@@ -26,6 +29,7 @@ import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components
 
 from shapemetric.matching.functional_maps import nearest_rows
+from shapemetric.matching.orientation import Surface, orientation_agreement
 from shapemetric.matching.zoomout import fit_map
 from shapemetric.mesh.area import surface_area
 
@@ -34,6 +38,11 @@ from shapemetric.mesh.area import surface_area
 SEAM_JUMP = 0.1
 #: parts smaller than this fraction of the target's vertices are left alone (a fingertip)
 SMALLEST_PART = 0.01
+#: the most a kept swap may lower the map's orientation agreement: sending a part that was
+#: right through the reflection turns it inside out, which lowers the agreement by about
+#: twice the part's share of the enclosed volume, while a right swap moves it by little
+#: (by at most 0.002 down on the FAUST training pairs: the reflection is rough inside the part)
+AGREEMENT_LOSS = 0.1
 
 
 def edges(faces: np.ndarray) -> np.ndarray:
@@ -78,34 +87,30 @@ def cut_parts(p2p, source_vertices, scale, target_edges, n_target) -> list[np.nd
 
 
 def mend_swapped_parts(
-    p2p: np.ndarray,
-    source_vertices: np.ndarray,
-    source_area: float,
-    target_faces: np.ndarray,
-    reflection,
+    p2p: np.ndarray, source: Surface, target: Surface, reflection
 ) -> tuple[np.ndarray, int]:
     """(map, parts swapped back): ``p2p`` with each part cut off by seams sent through the
-    source's own reflection where that closes its rim (module notes).
+    source's own reflection where that closes its rim and does not turn the part inside out
+    (module notes).
 
     Parameters
     ----------
     p2p : (n_target,) int, a source vertex per target vertex.
-    source_vertices : (n_source, 3) float
-    source_area : float, the source's surface area (its units squared).
-    target_faces : (F, 3) int
+    source, target : orientation.Surface
     reflection : callable () -> (n_source,) int or None
         The source's mirror self-map on every vertex, asked for only when there are parts.
     """
     p2p = np.asarray(p2p, dtype=np.int64)
     n_target = len(p2p)
-    target_edges = edges(np.asarray(target_faces))
-    scale = float(np.sqrt(source_area))
-    parts = cut_parts(p2p, source_vertices, scale, target_edges, n_target)
+    target_edges = edges(np.asarray(target.faces))
+    scale = float(np.sqrt(surface_area(source.vertices, source.faces)))
+    parts = cut_parts(p2p, source.vertices, scale, target_edges, n_target)
     if not parts:
         return p2p, 0
     own = reflection()
     if own is None:
         return p2p, 0
+    agreement = orientation_agreement(p2p, source, target)
     waiting = list(range(len(parts)))  # a swap may pay only once another part is swapped
     changed = True
     while changed:
@@ -115,8 +120,12 @@ def mend_swapped_parts(
             rim = target_edges[np.isin(target_edges, part).sum(axis=1) == 1]
             candidate = p2p.copy()
             candidate[part] = own[p2p[part]]
-            if stretch(candidate, source_vertices, rim) < stretch(p2p, source_vertices, rim):
-                p2p, changed = candidate, True
+            closer = stretch(candidate, source.vertices, rim) < stretch(
+                p2p, source.vertices, rim
+            )
+            kept = orientation_agreement(candidate, source, target) if closer else -np.inf
+            if closer and kept >= agreement - AGREEMENT_LOSS:
+                p2p, agreement, changed = candidate, kept, True
                 waiting.remove(index)
     return p2p, len(parts) - len(waiting)
 
@@ -145,10 +154,7 @@ def send_back_swapped_parts(
         C = fit_map(source, source, own[columns], columns, k)
         return nearest_rows(source, C, source.basis[:, :k])[1]
 
-    area = surface_area(source_surface.vertices, source_surface.faces)
-    p2p, swapped = mend_swapped_parts(
-        p2p, source_surface.vertices, area, target_surface.faces, everywhere
-    )
+    p2p, swapped = mend_swapped_parts(p2p, source_surface, target_surface, everywhere)
     if swapped and smooth is not None:
         C = fit_map(source, target, p2p, np.arange(target.n), smooth)
         p2p = nearest_rows(source, C, target.basis[:, :smooth])[1]
