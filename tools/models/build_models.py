@@ -63,7 +63,8 @@ RECIPES = {
         "face-recognition-models ships that predictor); not for commercial use",
         "commands": [f"shapemetric face build-prior --landmarks {LANDMARKS} -o {{out}}/prior.npz"],
         "files": ["prior.npz"],
-        "score_command": "make bench (face timing); the numbers below are read from the prior",
+        "score_command": ["make bench"],
+        "score_notes": "the face timing page; the numbers below are read from the prior",
     },
     "learned-metric": {
         "job": "learned",
@@ -84,8 +85,11 @@ RECIPES = {
             "--out {out}"
         ],
         "files": ["config.json", "model.pt", "losses.csv"],
-        "score_command": "shapemetric models export learned-metric DIR, then python "
-        "tools/models/build_models.py learned-metric --from DIR (the validation gaze shapes)",
+        "score_command": [
+            "shapemetric models export learned-metric DIR",
+            "python tools/models/build_models.py learned-metric --from DIR",
+        ],
+        "score_notes": "on the validation gaze shapes",
     },
     "matching-descriptors": {
         "job": "matching",
@@ -104,8 +108,9 @@ RECIPES = {
         "carry its terms",
         "commands": [f"shapemetric learn descriptors --dataset faust {FAUST} --out {{out}}"],
         "files": ["network.npz", "training.json"],
-        "score_command": "make matching-report (FAUST_r's test protocol, all 380 pairs of "
-        "shapes 80-99); the numbers below are read from the training record",
+        "score_command": ["make matching-report"],
+        "score_notes": "FAUST_r's test protocol, all 380 pairs of shapes 80-99; the numbers "
+        "below are read from the training record",
     },
     "human-priors": {
         "job": "human",
@@ -134,11 +139,12 @@ RECIPES = {
             f"--fps {_TRAINING_FPS:g} --out {{out}} --steps {_TRAINING_STEPS}",
         ],
         "files": None,  # every file of the trained folder
-        "score_command": "python tools/models/build_models.py human-priors (bodies: against "
-        f"{HELDOUT_BODIES:,} held-out anny bodies, seed {HELDOUT_SEED}; poses: {POSE_SAMPLES:,} "
-        "samples against the held-out test/ clips at 4 fps, and the realism measures over "
-        f"{_REALISM_SETS} sets of {_REALISM_SET_SIZE} samples (C2ST on the first 5), as "
-        "shapemetric human evaluate and make human-report measure them; mean ± sd over the sets)",
+        "score_command": ["python tools/models/build_models.py human-priors"],
+        "score_notes": f"bodies: against {HELDOUT_BODIES:,} held-out anny bodies, seed "
+        f"{HELDOUT_SEED}; poses: {POSE_SAMPLES:,} samples against the held-out test/ clips at 4 "
+        f"fps, and the realism measures over {_REALISM_SETS} sets of {_REALISM_SET_SIZE} "
+        "samples (C2ST on the first 5), as shapemetric human evaluate and make human-report "
+        "measure them; mean ± sd over the sets",
     },
 }
 
@@ -437,6 +443,7 @@ def _card(name: str, folder: Path, scores: dict, reproduce: dict) -> dict:
         "commands": [c.format(out="MODEL_DIR", work="WORK") for c in recipe["commands"]],
         "scores": scores,
         "score_command": recipe["score_command"],
+        "score_notes": recipe["score_notes"],
         "reproduce": reproduce,
         "files": files,
     }
@@ -449,7 +456,8 @@ def _model_md(card: dict) -> str:
     lines += ["## Data", "", card["data"] + ".", ""]
     lines += ["## How it was made", "", "From the repository root, with `../shared/data`:", ""]
     lines += ["```", *card["commands"], "```", ""]
-    lines += ["## Scores", "", f"Measured by `{card['score_command']}`.", ""]
+    commands = ", then ".join(f"`{c}`" for c in card["score_command"])
+    lines += ["## Scores", "", f"Measured by {commands} ({card['score_notes']}).", ""]
     lines += ["| measure | value |", "|---|---:|"]
     lines += [f"| {k} | {v} |" for k, v in card["scores"].items()]
     lines += ["", "## Licence", "", card["licence"] + ".", "", "## Files", ""]
