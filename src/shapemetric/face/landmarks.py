@@ -129,9 +129,11 @@ class DlibDetector:
 
     Two passes: the HOG detector first runs on a copy whose longer side is `quick_side`
     pixels, without upsampling; only when that finds no face does it run on a copy of
-    `detect_side` pixels with `upsample` upsamplings (smaller images are never enlarged).
-    Each box is scaled back and the predictor runs on the full-resolution image inside it.
-    The models are loaded once, on the first `detect`, and shared by all instances.
+    `detect_side` pixels with `upsample` upsamplings (smaller images are never enlarged);
+    copies turned by `TURNS` come between the two. Each box is scaled back and the predictor
+    runs on the full-resolution image inside it; a face tilted more than `UPRIGHT_ROLL`
+    degrees gets its landmarks again from a copy of it turned upright. The models are loaded
+    once, on the first `detect`, and shared by all instances.
 
     Parameters
     ----------
