@@ -136,9 +136,10 @@ def test_matching_is_deterministic(sphere):
 
 
 def test_two_cores_and_one_give_the_same_map(sphere, monkeypatch):
-    """The embeddings, each shape's parts, the source's own reflection and half the
-    orientation candidates run in forked processes when two cores are allowed (``cores``);
-    the map, verdict and agreement are those of one core."""
+    """The embeddings (with each shape's network descriptors), each shape's parts, the
+    source's own reflection, half the orientation candidates and the descriptor map's final
+    map run in forked processes when two cores are allowed (``cores``); the map, verdict and
+    agreement are those of one core."""
     vertices, faces = sphere
     mirrored = vertices * [-1.0, 1.0, 1.0]  # a mirror image: the reflection is asked for
     forks = []
@@ -154,8 +155,9 @@ def test_two_cores_and_one_give_the_same_map(sphere, monkeypatch):
     with threadpool_limits(limits=1, user_api="blas"):
         one = match_meshes(vertices, faces, mirrored, faces[:, ::-1], m=40)
     if cores._fork_is_safe() and len(os.sched_getaffinity(0)) >= 2:
-        # embeddings, each shape's parts, the reflection, the candidates; then one core
-        assert forks == [True] * 4 + [False] * 4
+        # embeddings, each shape's parts, the reflection, the candidates, the descriptor
+        # map's final map; then one core
+        assert forks == [True] * 5 + [False] * 5
     np.testing.assert_array_equal(two.map, one.map)
     assert (two.orientation, two.agreement) == (one.orientation, one.agreement)
 
