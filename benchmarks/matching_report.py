@@ -23,6 +23,12 @@ maps of both methods. ``--limit N`` runs the first N pairs into ``benchmarks/out
 page is written from the full protocol alone. Scored pairs are kept under
 ``benchmarks/out/matching-protocol/`` (by a digest of the matcher's code) and a rerun of
 the same code continues from them.
+
+**As a user runs it**: ``shapemetric match`` of the first pair's two ``.off`` files in a new
+process (Python's start, the imports, reading both meshes and the bundled descriptor
+network, the match, writing the map), ``--repeats`` times; the page gives the median wall
+seconds beside the command's own ``seconds``. ``--as-a-user-only`` measures this alone and
+adds it to the page's existing JSON (the protocol's pairs are left as they are).
 """
 
 from __future__ import annotations
@@ -30,6 +36,10 @@ from __future__ import annotations
 import functools
 import json
 import platform
+import statistics
+import subprocess
+import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -147,14 +157,55 @@ def markdown(report: dict) -> str:
     )
 
 
+def as_a_user(data: Path, source_name: str, target_name: str, repeats: int) -> dict:
+    """Whole-process seconds of ``shapemetric match`` on one pair (module notes)."""
+    from shapemetric.datasets.faust import MESH_FOLDER
+
+    folder = data / MESH_FOLDER if (data / MESH_FOLDER).is_dir() else data
+    paths = [str(folder / f"{name}.off") for name in (source_name, target_name)]
+    runs = []
+    with tempfile.TemporaryDirectory() as work:
+        command = [sys.executable, "-m", "shapemetric", "match", *paths, "-o"]
+        for _ in range(repeats):
+            start = time.perf_counter()
+            done = subprocess.run(
+                [*command, str(Path(work) / "map.txt"), "--json", "--quiet"],
+                capture_output=True,
+                text=True,
+            )
+            wall = time.perf_counter() - start
+            if done.returncode != 0:
+                raise SystemExit(f"shapemetric match failed: {done.stderr.strip()}")
+            runs.append({"wall": wall, "inside": json.loads(done.stdout)["seconds"]})
+    return {
+        "pair": [source_name, target_name],
+        "command": f"shapemetric match {source_name}.off {target_name}.off -o map.txt",
+        "median_wall": statistics.median(r["wall"] for r in runs),
+        "median_inside": statistics.median(r["inside"] for r in runs),
+        "runs": runs,
+    }
+
+
 def main(argv=None) -> int:
     parser = pages.parser(__doc__)
     parser.add_argument("--data", type=Path, default=DATA, help="the FAUST folder")
     parser.add_argument(
         "--limit", type=int, default=None, help="only the first N pairs, into benchmarks/out/"
     )
+    parser.add_argument("--repeats", type=int, default=5, help="runs of the command (5)")
+    parser.add_argument(
+        "--as-a-user-only",
+        action="store_true",
+        help="only the command's whole-process time, added to the existing page",
+    )
     args = pages.parse(parser, PAGE, markdown, argv)
     if args is None:  # --page-only: the page re-rendered from its JSON
+        return 0
+    first = protocol_pairs()[0]
+    if args.as_a_user_only:
+        report = pages.read(PAGE, args.results)
+        report["as_a_user"] = as_a_user(args.data.resolve(), *first, args.repeats)
+        pages.write(PAGE, report, markdown(report), args.results)
         return 0
     import importlib.metadata
 
@@ -192,6 +243,7 @@ def main(argv=None) -> int:
             dict(zip(("method", "x100", "kind", "source"), p, strict=True)) for p in PUBLISHED
         ],
         "pairs": results,
+        "as_a_user": as_a_user(data, *first, args.repeats),
     }
     folder = args.results if args.limit is None else pages.OUT / PAGE.name / "partial"
     pages.write(PAGE, report, markdown(report), folder)
