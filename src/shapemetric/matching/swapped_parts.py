@@ -10,16 +10,16 @@ the matcher's failed maps: both forearms of one person, exchanged.
 Such a part leaves a **seam**: target edges whose two ends land far apart on the source (at
 the elbow, one end on the left arm, the other on the right). Cut at those edges, the target
 falls apart into the body and the swapped parts; each part that is not the largest is
-offered its mirror image through the source's own reflection (``correspond``'s self-map
-that reverses the orientation), and the swap is kept when it brings the two sides of the
-part's rim closer together on the source (the summed landing distance over the rim's
-edges) without lowering the map's orientation agreement by more than ``AGREEMENT_LOSS``
-(a part that was right, beside a wrong neighbour, would be turned inside out by the swap,
-which lowers the mapped volume: closing its rim that way is refused). The parts are offered
-again after each kept swap, since where two parts were exchanged, one swap may pay only once
-the other is made. Inside the part the reflection,
-found at a coarse size, is rougher than the map was; the refinement that follows pulls the
-swapped part onto the source's surface detail. A map without seams is returned unchanged.
+offered its mirror image through the source's own reflection (``correspond``'s self-map that
+reverses the orientation), and the swap is kept when it brings the two sides of the part's
+rim closer together on the source (the summed landing distance over the rim's edges) without
+lowering the map's orientation agreement by more than ``AGREEMENT_LOSS`` (a part that was
+right, beside a wrong neighbour, would be turned inside out by the swap, which lowers the
+mapped volume: closing its rim that way is refused). The parts are offered again after each
+kept swap, since where two parts were exchanged, one swap may pay only once the other is
+made. Inside the part the reflection, found at a coarse size, is rougher than the map was;
+the refinement that follows pulls the swapped part onto the source's surface detail. A map
+without seams is returned unchanged.
 """
 
 from __future__ import annotations
@@ -120,9 +120,7 @@ def mend_swapped_parts(
             rim = target_edges[np.isin(target_edges, part).sum(axis=1) == 1]
             candidate = p2p.copy()
             candidate[part] = own[p2p[part]]
-            closer = stretch(candidate, source.vertices, rim) < stretch(
-                p2p, source.vertices, rim
-            )
+            closer = stretch(candidate, source.vertices, rim) < stretch(p2p, source.vertices, rim)
             kept = orientation_agreement(candidate, source, target) if closer else -np.inf
             if closer and kept >= agreement - AGREEMENT_LOSS:
                 p2p, agreement, changed = candidate, kept, True
