@@ -100,8 +100,10 @@ done:
 }
 
 /* closest_point_per_voxel(points, p, origin, spacing, nx, ny, nz, best, who):
- * who[voxel] = the point inside the voxel nearest its centre (the first of equals), -1 where
- * none; best (float32) and who (int64) of nx * ny * nz entries come in as inf and -1. */
+ * who[voxel] = 1 + the point inside the voxel nearest its centre (the first of equals), 0 where
+ * none; best (float32) and who (int64) of nx * ny * nz entries come in as zeros (a fresh
+ * zeroed allocation costs nothing until a page is written; best is read only where who is
+ * set). */
 static PyObject *closest_point_per_voxel(PyObject *self, PyObject *args)
 {
     Py_buffer points, origin, best, who;
@@ -131,9 +133,9 @@ static PyObject *closest_point_per_voxel(PyObject *self, PyObject *args)
                    k = (Py_ssize_t)floor(gz + 0.5);
         double d2 = (gx - i) * (gx - i) + (gy - j) * (gy - j) + (gz - k) * (gz - k);
         Py_ssize_t lin = (i * ny + j) * nz + k;
-        if (d2 < (double)b[lin]) {
+        if (h[lin] == 0 || d2 < (double)b[lin]) {
             b[lin] = (float)d2;
-            h[lin] = p;
+            h[lin] = p + 1;
         }
     }
     Py_END_ALLOW_THREADS

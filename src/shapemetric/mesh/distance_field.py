@@ -157,11 +157,12 @@ def _closest_point_per_voxel(points, origin, spacing, shape, compiled=True):
 
         return _field_numba.closest_point_per_voxel(points, origin, float(spacing), shape)
     size = math.prod(int(n) for n in shape)
-    best = np.full(size, np.inf, dtype=np.float32)
-    who = np.full(size, -1, dtype=np.int64)
+    # zeroed: the pages no point reaches are never written (the kernel stores 1 + the point)
+    best = np.zeros(size, dtype=np.float32)
+    who = np.zeros(size, dtype=np.int64)
     kernels.closest_point_per_voxel(points, len(points), origin, float(spacing), *shape, best, who)
-    voxels = np.flatnonzero(who >= 0)
-    return voxels, who[voxels]
+    voxels = np.flatnonzero(who)
+    return voxels, who[voxels] - 1
 
 
 def _splat_gaussian(
