@@ -21,6 +21,10 @@ field's failure bound for 68-point landmarks (e.g. Sagonas et al. 2016, 300-W); 
 elsewhere counts as missed. Per variant: the share found, the NME's median on the found
 faces, the annotated face's inter-ocular distance (pixels, median), and the detection
 seconds (median and worst) on this machine. dlib's models are loaded once, before the runs.
+
+A contact sheet of the missed photos of each variant (up to 12, the annotated landmarks in
+green, those of the nearest detected face in red) goes to ``benchmarks/out/face-detection/``
+(the photos are research-only, so the sheets are not published).
 """
 
 from __future__ import annotations
@@ -84,6 +88,48 @@ def nme(faces, truth: np.ndarray) -> float | None:
     return float(error / np.linalg.norm(truth[36] - truth[45]))
 
 
+#: side (pixels) of a contact sheet's tile
+TILE = 320
+
+
+def tile(image: np.ndarray, truth: np.ndarray, faces, label: str) -> np.ndarray:
+    """(TILE, TILE, 3) uint8: the region around the annotated face, its landmarks in green,
+    the nearest detected face's in red, and a label."""
+    import cv2
+
+    centre, reach = truth.mean(axis=0), 1.5 * np.ptp(truth, axis=0).max()
+    x0, y0 = (centre - reach).astype(int)
+    x1, y1 = (centre + reach).astype(int)
+    h, w = image.shape[:2]
+    crop = np.zeros((y1 - y0, x1 - x0, 3), np.uint8)
+    ax0, ay0, ax1, ay1 = max(x0, 0), max(y0, 0), min(x1, w), min(y1, h)
+    if ax1 > ax0 and ay1 > ay0:
+        crop[ay0 - y0 : ay1 - y0, ax0 - x0 : ax1 - x0] = image[ay0:ay1, ax0:ax1]
+    scale = TILE / crop.shape[0]
+    out = np.ascontiguousarray(cv2.resize(crop, (TILE, TILE), interpolation=cv2.INTER_AREA))
+    marks = [(truth, (0, 255, 0))]
+    if faces:
+        near = min(faces, key=lambda f: np.linalg.norm(f.landmarks.mean(axis=0) - centre))
+        marks.append((near.landmarks, (255, 0, 0)))
+    for points, colour in marks:
+        for x, y in (points - [x0, y0]) * scale:
+            cv2.circle(out, (int(x), int(y)), 2, colour, -1)
+    cv2.putText(out, label, (6, 18), cv2.FONT_HERSHEY_SIMPLEX, 0.45, (255, 255, 0), 1)
+    return out
+
+
+def contact_sheet(tiles: list[np.ndarray], path: Path) -> None:
+    """Tiles four to a row, written as a JPEG."""
+    import cv2
+
+    tiles = list(tiles)
+    while len(tiles) % 4:
+        tiles.append(np.zeros_like(tiles[0]))
+    sheet = np.vstack([np.hstack(tiles[i : i + 4]) for i in range(0, len(tiles), 4)])
+    path.parent.mkdir(parents=True, exist_ok=True)
+    cv2.imwrite(str(path), sheet[..., ::-1])
+
+
 def summary(rows: list[dict]) -> dict:
     """One variant's figures over its photos."""
     errors = [r["nme"] for r in rows if r["nme"] is not None and r["nme"] <= FOUND_NME]
@@ -131,6 +177,7 @@ def main(argv=None) -> int:
     load_seconds = load_detector()
     photos = sorted((FACES / "helen_test").glob("*.jpg"))[: args.photos]
     rows = {name: [] for name in VARIANTS}
+    missed = {name: [] for name in VARIANTS}  # contact-sheet tiles of the missed photos
     for path in photos:
         pixels = read_image(path).pixels
         truth = read_pts(path.with_suffix(".pts"))
@@ -140,6 +187,9 @@ def main(argv=None) -> int:
             faces = detect_faces(image)
             seconds = time.perf_counter() - start
             error = nme(faces, points)
+            if (error is None or error > FOUND_NME) and len(missed[name]) < 12:
+                label = f"{path.stem} NME {'-' if error is None else f'{error:.2f}'}"
+                missed[name].append(tile(image, points, faces, label))
             rows[name].append(
                 {
                     "photo": path.stem,
@@ -150,6 +200,11 @@ def main(argv=None) -> int:
                 }
             )
         print(path.stem, " ".join(f"{r[-1]['found']:d}" for r in rows.values()), flush=True)
+    for name, tiles in missed.items():
+        if tiles:
+            slug = name.replace("+", "plus ").replace("-", "minus ").replace("/", " of ")
+            slug = "-".join(slug.split())
+            contact_sheet(tiles, PAGE.out_for(args.results) / f"missed-{slug}.jpg")
     result = {
         "provenance": record,
         "found_nme": FOUND_NME,
