@@ -48,8 +48,9 @@ face turned upright (`DlibDetector.detect`): the 68-point predictor, trained on 
 upright, misplaces the landmarks of a face tilted 30 degrees or more."""
 
 UPRIGHT_PASSES = 2
-"""Times a tilted face is turned upright: a face tilted 45 degrees gets landmarks too poor for
-its eye line on the first search, and a level one after the first turn is left alone."""
+"""Times a tilted face is turned upright, the second from the first's better eye line (a face
+level after the first is left alone): of the 400 Helen faces turned by 30 or 45 degrees
+either way, it found one more than a single pass (365 against 364)."""
 
 REGION_SIDE = 240
 """Longer side (pixels) of the copy `DlibDetector.detect_in` searches a region on."""
