@@ -36,7 +36,7 @@ from pathlib import Path
 
 import numpy as np
 
-from _bench import pages
+from _bench import pages, runs
 
 REPO = Path(__file__).resolve().parent.parent
 PAGE = pages.PAGES["face-detection"]
@@ -118,18 +118,6 @@ def tile(image: np.ndarray, truth: np.ndarray, faces, label: str) -> np.ndarray:
     return out
 
 
-def contact_sheet(tiles: list[np.ndarray], path: Path) -> None:
-    """Tiles four to a row, written as a JPEG."""
-    import cv2
-
-    tiles = list(tiles)
-    while len(tiles) % 4:
-        tiles.append(np.zeros_like(tiles[0]))
-    sheet = np.vstack([np.hstack(tiles[i : i + 4]) for i in range(0, len(tiles), 4)])
-    path.parent.mkdir(parents=True, exist_ok=True)
-    cv2.imwrite(str(path), sheet[..., ::-1])
-
-
 def summary(rows: list[dict]) -> dict:
     """One variant's figures over its photos."""
     errors = [r["nme"] for r in rows if r["nme"] is not None and r["nme"] <= FOUND_NME]
@@ -204,7 +192,7 @@ def main(argv=None) -> int:
         if tiles:
             slug = name.replace("+", "plus ").replace("-", "minus ").replace("/", " of ")
             slug = "-".join(slug.split())
-            contact_sheet(tiles, PAGE.out_for(args.results) / f"missed-{slug}.jpg")
+            runs.write_sheet(tiles, 4, PAGE.out_for(args.results) / f"missed-{slug}.jpg")
     result = {
         "provenance": record,
         "found_nme": FOUND_NME,

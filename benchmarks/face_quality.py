@@ -47,7 +47,7 @@ from pathlib import Path
 
 import numpy as np
 
-from _bench import pages
+from _bench import pages, runs
 
 REPO = Path(__file__).resolve().parent.parent
 PAGE = pages.PAGES["face-quality"]
@@ -215,11 +215,7 @@ def _contact_sheet(rows, measure, worst, out: Path) -> None:
         label = f"{r['photo']} {measure}={r[measure]:.3g}"
         cv2.putText(pair, label, (6, 18), cv2.FONT_HERSHEY_SIMPLEX, 0.45, (255, 255, 0), 1)
         tiles.append(pair)
-    while len(tiles) % 3:
-        tiles.append(np.zeros_like(tiles[0]))
-    sheet = np.vstack([np.hstack(tiles[i : i + 3]) for i in range(0, len(tiles), 3)])
-    out.mkdir(parents=True, exist_ok=True)
-    cv2.imwrite(str(out / f"worst-{measure}.jpg"), sheet[..., ::-1])
+    runs.write_sheet(tiles, 3, out / f"worst-{measure}.jpg")
 
 
 def _measure(path, prior, models, detector) -> dict | None:

@@ -28,7 +28,6 @@ import json
 import os
 import shutil
 import statistics
-import subprocess
 import sys
 import tempfile
 import time
@@ -36,7 +35,7 @@ from pathlib import Path
 
 import numpy as np
 
-from _bench import pages
+from _bench import pages, runs
 
 REPO = Path(__file__).resolve().parent.parent
 PAGE = pages.PAGES["face-timing"]
@@ -47,16 +46,10 @@ ASTRONAUT = REPO / "src" / "shapemetric" / "data" / "astronaut.jpg"
 
 def _command(arguments: list[str]) -> tuple[float, dict]:
     """Wall seconds of ``shapemetric ARGUMENTS --json --quiet`` in a new process, and its JSON."""
-    start = time.perf_counter()
-    done = subprocess.run(
-        [sys.executable, "-m", "shapemetric", *arguments, "--json", "--quiet"],
-        capture_output=True,
-        text=True,
+    seconds, out = runs.timed(
+        [sys.executable, "-m", "shapemetric", *arguments, "--json", "--quiet"]
     )
-    seconds = time.perf_counter() - start
-    if done.returncode != 0:
-        raise SystemExit(f"shapemetric {' '.join(arguments)} failed: {done.stderr.strip()}")
-    return seconds, json.loads(done.stdout)
+    return seconds, json.loads(out)
 
 
 def as_a_user(photos: list[Path], repeats: int, folder_size: int) -> dict:

@@ -34,13 +34,12 @@ import subprocess
 import sys
 import sysconfig
 import tempfile
-import time
 import zipfile
 from pathlib import Path
 
 import numpy as np
 
-from _bench import machine, pages
+from _bench import machine, pages, runs
 
 REPO = Path(__file__).resolve().parent.parent
 PAGE = pages.PAGES["latency"]
@@ -97,12 +96,7 @@ def _bent_copy(path: Path) -> None:
 
 
 def _seconds(argv: list[str], env: dict | None = None) -> float:
-    start = time.perf_counter()
-    done = subprocess.run(argv, capture_output=True, text=True, env=env)
-    seconds = time.perf_counter() - start
-    if done.returncode != 0:
-        raise SystemExit(f"{' '.join(argv)} failed: {done.stderr.strip().splitlines()[-1:]}")
-    return seconds
+    return runs.timed(argv, env)[0]
 
 
 def _breakdown(arguments: list[str], folder: Path) -> dict:

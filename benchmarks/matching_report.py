@@ -37,7 +37,6 @@ import functools
 import json
 import platform
 import statistics
-import subprocess
 import sys
 import tempfile
 import time
@@ -45,7 +44,7 @@ from pathlib import Path
 
 import numpy as np
 
-from _bench import machine, pages, peers
+from _bench import machine, pages, peers, runs
 from shapemetric.datasets.faust import ground_truth_points, read_faust_shape
 from shapemetric.evaluate.matching import (
     GeodesicDistances,
@@ -163,26 +162,18 @@ def as_a_user(data: Path, source_name: str, target_name: str, repeats: int) -> d
 
     folder = data / MESH_FOLDER if (data / MESH_FOLDER).is_dir() else data
     paths = [str(folder / f"{name}.off") for name in (source_name, target_name)]
-    runs = []
+    timings = []
     with tempfile.TemporaryDirectory() as work:
         command = [sys.executable, "-m", "shapemetric", "match", *paths, "-o"]
         for _ in range(repeats):
-            start = time.perf_counter()
-            done = subprocess.run(
-                [*command, str(Path(work) / "map.txt"), "--json", "--quiet"],
-                capture_output=True,
-                text=True,
-            )
-            wall = time.perf_counter() - start
-            if done.returncode != 0:
-                raise SystemExit(f"shapemetric match failed: {done.stderr.strip()}")
-            runs.append({"wall": wall, "inside": json.loads(done.stdout)["seconds"]})
+            wall, out = runs.timed([*command, str(Path(work) / "map.txt"), "--json", "--quiet"])
+            timings.append({"wall": wall, "inside": json.loads(out)["seconds"]})
     return {
         "pair": [source_name, target_name],
         "command": f"shapemetric match {source_name}.off {target_name}.off -o map.txt",
-        "median_wall": statistics.median(r["wall"] for r in runs),
-        "median_inside": statistics.median(r["inside"] for r in runs),
-        "runs": runs,
+        "median_wall": statistics.median(r["wall"] for r in timings),
+        "median_inside": statistics.median(r["inside"] for r in timings),
+        "runs": timings,
     }
 
 

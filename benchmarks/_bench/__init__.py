@@ -9,7 +9,8 @@ script (``tests/test_results_pages.py`` checks it):
 - ``peers``: the matchers the matching benchmarks compare and how their pairs are summed up;
 - ``learned``: the learned metric's shared steps (its data, model digest, saliency report,
   the choice of theta and weight on training people, the inference settings' scores);
-- ``per_point``: the per-point gradient-boosting baseline on the learned metric's inputs.
+- ``per_point``: the per-point gradient-boosting baseline on the learned metric's inputs;
+- ``runs``: a command timed as a user runs it, and contact sheets of equal tiles.
 
 The scripts run as ``python benchmarks/NAME.py``, so ``benchmarks/`` is on their path and
 they import ``from _bench import pages``.

@@ -272,7 +272,7 @@ def match_meshes(
             found = reduced_mesh_embedding(points, faces, m, REDUCED_SAMPLES)
         else:
             found = mesh_embedding(points, faces, m=m)
-        if network is None or learned_only:
+        if network is None:
             return found, None
         return found, network_descriptors(network, found)
 
