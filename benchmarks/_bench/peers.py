@@ -111,6 +111,8 @@ def summary(rows: list[dict]) -> dict:
         "within_0.05": float(np.mean([r["curve"][20] for r in rows])),
         "median_seconds": float(np.median(seconds)),
         "mean_seconds": float(seconds.mean()),
+        "seconds_quartiles": [float(q) for q in np.percentile(seconds, [25, 75])],
+        "seconds_range": [float(seconds.min()), float(seconds.max())],
         "trust_auroc": trust["auroc"],
         "trusted_below_0.5": trust.get("warned"),
     }
