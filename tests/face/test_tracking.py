@@ -87,12 +87,12 @@ class FakeDetector:
         face = self._face(pixels)
         return [] if face is None else [face]
 
-    def detect_in(self, pixels, region):
+    def detect_in(self, pixels, region, **roll):
         self.calls["detect_in"] += 1
         face = self._face(pixels)
         return [] if face is None or iou(face.box, region) == 0 else [face]
 
-    def landmarks_in(self, pixels, box):
+    def landmarks_in(self, pixels, box, **roll):
         self.calls["landmarks_in"] += 1
         face = self._face(pixels)
         if face is None:  # the predictor answers anyway: points scattered in the box
@@ -182,10 +182,10 @@ class RecordingDetector(FakeDetector):
         self.boxes, self.noise, self.blind = [], noise, False
         self.rng = np.random.default_rng(3)
 
-    def detect_in(self, pixels, region):
+    def detect_in(self, pixels, region, **roll):
         return [] if self.blind else super().detect_in(pixels, region)
 
-    def landmarks_in(self, pixels, box):
+    def landmarks_in(self, pixels, box, **roll):
         self.boxes.append(np.array(box, dtype=np.float64))
         points = super().landmarks_in(pixels, box)
         return points + self.rng.normal(0.0, self.noise, points.shape)

@@ -236,20 +236,13 @@ class DlibDetector:
         searched as `detect_in` searches a region (upsampled once when that finds nothing),
         and the landmarks of the face found nearest its centre are turned back. The face as
         found when the copy holds none."""
-        eye = face.landmarks[45] - face.landmarks[36]
-        roll = float(np.degrees(np.arctan2(eye[1], eye[0])))
+        roll = eye_roll(face.landmarks)
         if abs(roll) <= UPRIGHT_ROLL:
             return face
         cv2 = _cv2()
         centre = face.landmarks.mean(axis=0)
         size = max(16, int(np.ceil(2.0 * np.ptp(face.landmarks, axis=0).max())))
-        turn = cv2.getRotationMatrix2D((float(centre[0]), float(centre[1])), roll, 1.0)
-        turn[:, 2] += (size - 1) / 2 - centre
-        crop = np.ascontiguousarray(
-            cv2.warpAffine(
-                image, turn, (size, size), flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE
-            )
-        )
+        crop, turn = _turned_crop(image, centre, roll, size)
         interpolation = cv2.INTER_AREA if size > REGION_SIDE else cv2.INTER_LINEAR
         small = cv2.resize(crop, (REGION_SIDE, REGION_SIDE), interpolation=interpolation)
         scale = size / REGION_SIDE
@@ -327,7 +320,7 @@ class DlibDetector:
         faces.sort(key=lambda f: -(f.box[2] - f.box[0]) * (f.box[3] - f.box[1]))
         return faces
 
-    def landmarks_in(self, pixels: np.ndarray, box: np.ndarray) -> np.ndarray:
+    def landmarks_in(self, pixels: np.ndarray, box: np.ndarray, roll: float = 0.0) -> np.ndarray:
         """The 68 landmarks of the face inside a given box, without detection (about 1.5 ms).
 
         This is the fast half of `detect`, for tracking a face from frame to frame: the box
@@ -340,6 +333,11 @@ class DlibDetector:
         pixels : (H, W, 3) uint8, RGB
         box : (4,) float
             (x0, y0, x1, y1), pixels of the image, x1/y1 exclusive; it may reach outside it.
+        roll : float
+            The face's tilt, degrees (`eye_roll` of its last landmarks). Above `UPRIGHT_ROLL`
+            either way, ``box`` is the face's box once turned upright about the box's centre:
+            the predictor, trained on upright faces, runs on a copy of the face turned so, and
+            the points are turned back.
 
         Returns
         -------
@@ -350,13 +348,21 @@ class DlibDetector:
         b = np.asarray(box, dtype=np.float64)
         if b.shape != (4,) or not np.all(np.isfinite(b)) or b[2] <= b[0] or b[3] <= b[1]:
             raise InvalidInputError(f"box should be (x0, y0, x1, y1) with x1 > x0, y1 > y0, is {b}")
+        back = None
+        if abs(roll) > UPRIGHT_ROLL:  # the box's content turned upright, the box centred in it
+            centre = (b[:2] + b[2:]) / 2
+            size = max(16, int(np.ceil(2.0 * float(np.max(b[2:] - b[:2])))))
+            image, turn = _turned_crop(image, centre, roll, size)
+            b = b - np.r_[centre, centre] + (size - 1) / 2
+            back = _cv2().invertAffineTransform(turn)
         rect = dlib.rectangle(round(b[0]), round(b[1]), round(b[2]) - 1, round(b[3]) - 1)
         with self._run_lock:
             shape = predictor(image, rect)
-        return np.array([[p.x, p.y] for p in shape.parts()], dtype=np.float64)
+        points = np.array([[p.x, p.y] for p in shape.parts()], dtype=np.float64)
+        return points if back is None else points @ back[:, :2].T + back[:, 2]
 
     def detect_in(
-        self, pixels: np.ndarray, region: np.ndarray, side: int = REGION_SIDE
+        self, pixels: np.ndarray, region: np.ndarray, side: int = REGION_SIDE, roll: float = 0.0
     ) -> list[DetectedFace]:
         """Faces inside a region of the image, found on a small copy of the region only.
 
@@ -372,6 +378,11 @@ class DlibDetector:
             (x0, y0, x1, y1), pixels of the image; clipped to it.
         side : int
             Longer side (pixels) of the copy searched.
+        roll : float
+            The tilt (degrees) of the face looked for. Above `UPRIGHT_ROLL` either way, the
+            region is searched on a copy turned upright about its centre; a face found there
+            has its landmarks turned back and its box centred on the turned-back centre,
+            square in the face's own upright frame (as `landmarks_in` takes it with ``roll``).
 
         Returns
         -------
@@ -385,6 +396,8 @@ class DlibDetector:
         r = np.asarray(region, dtype=np.float64)
         if r.shape != (4,) or not np.all(np.isfinite(r)):
             raise InvalidInputError(f"region should be a finite (x0, y0, x1, y1), is {r}")
+        if abs(roll) > UPRIGHT_ROLL:
+            return self._detect_turned_region(dlib, hog, predictor, image, r, side, roll)
         x0, y0 = max(0, int(np.floor(r[0]))), max(0, int(np.floor(r[1])))
         x1, y1 = min(w, int(np.ceil(r[2]))), min(h, int(np.ceil(r[3])))
         if x1 - x0 < 16 or y1 - y0 < 16:
@@ -399,6 +412,52 @@ class DlibDetector:
             return self._detect(
                 dlib, hog, predictor, image, small, sx, sy, upsample=0, offset=(x0, y0)
             )
+
+    def _detect_turned_region(self, dlib, hog, predictor, image, region, side, roll):
+        """`detect_in` of a tilted face: the region (at most its longer side, about its
+        centre) turned upright by ``roll`` degrees and searched; landmarks turned back, boxes
+        moved to the turned-back centre (their side kept)."""
+        cv2 = _cv2()
+        if min(region[2] - region[0], region[3] - region[1]) < 16:
+            return []
+        centre = (region[:2] + region[2:]) / 2
+        size = max(16, int(np.ceil(float(np.max(region[2:] - region[:2])))))
+        crop, turn = _turned_crop(image, centre, roll, size)
+        scale = side / size
+        interpolation = cv2.INTER_AREA if scale < 1 else cv2.INTER_LINEAR
+        small = np.ascontiguousarray(cv2.resize(crop, (side, side), interpolation=interpolation))
+        with self._run_lock:
+            found = self._detect(dlib, hog, predictor, crop, small, 1 / scale, 1 / scale, 0)
+        back = cv2.invertAffineTransform(turn)
+        faces = []
+        for face in found:
+            middle = (face.box[:2] + face.box[2:]) / 2 @ back[:, :2].T + back[:, 2]
+            half = (face.box[2:] - face.box[:2]) / 2
+            landmarks = face.landmarks @ back[:, :2].T + back[:, 2]
+            box = np.r_[middle - half, middle + half]
+            faces.append(DetectedFace(box=box, landmarks=landmarks, score=face.score))
+        return faces
+
+
+def eye_roll(landmarks: np.ndarray) -> float:
+    """A face's tilt, degrees: the angle of its eye line (points 36 to 45) from the image's
+    x axis, positive when the eye on the viewer's right (point 45) is the lower (y down)."""
+    eye = np.asarray(landmarks, dtype=np.float64)[45] - np.asarray(landmarks)[36]
+    return float(np.degrees(np.arctan2(eye[1], eye[0])))
+
+
+def _turned_crop(image: np.ndarray, centre, roll: float, size: int):
+    """(crop (size, size, 3), turn (2, 3)): the image about ``centre`` turned by ``roll``
+    degrees (a face tilted by ``roll`` comes out upright), ``centre`` at the crop's middle;
+    ``turn`` maps image pixels to crop pixels."""
+    cv2 = _cv2()
+    centre = np.asarray(centre, dtype=np.float64)
+    turn = cv2.getRotationMatrix2D((float(centre[0]), float(centre[1])), roll, 1.0)
+    turn[:, 2] += (size - 1) / 2 - centre
+    crop = cv2.warpAffine(
+        image, turn, (size, size), flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE
+    )
+    return np.ascontiguousarray(crop), turn
 
 
 PREDICTOR_FILE = "shape_predictor_68_face_landmarks.dat"

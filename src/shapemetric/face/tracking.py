@@ -24,6 +24,10 @@ between, runs the predictor inside a box derived from the face's previous landma
   cross-correlation); below `MIN_CORRELATION` the track ends and the frame is searched, so a
   new scene gets new tracks. (`shapemetric.face.video` gives a new track of a face seen
   before its old target.)
+- **tilted faces.** A face whose eye line is tilted more than `UPRIGHT_ROLL` is asked of the
+  detector upright: the predictor and the checks run on a copy turned upright about the box
+  (``roll=`` of `TrackingDetector`), and the box is written in the face's own frame, so that
+  it turns with the face. The turn is kept until the tilt changes by `TURN_STEP`.
 - **new faces.** The whole frame is searched every `redetect_every` frames (every
   `search_every` frames while no face is tracked); a face not overlapping a track starts one.
 - **smoothing.** Each track's landmarks pass through a `OneEuroFilter` (Casiez et al., CHI
@@ -39,7 +43,7 @@ from typing import Protocol, runtime_checkable
 import numpy as np
 
 from shapemetric.errors import InvalidInputError
-from shapemetric.face.landmarks import DetectedFace, DlibDetector
+from shapemetric.face.landmarks import UPRIGHT_ROLL, DetectedFace, DlibDetector, eye_roll
 from shapemetric.face.parts import N_LANDMARKS
 
 MIN_CUTOFF = 1.0
@@ -57,6 +61,11 @@ next (24 x 24 grey patches) taken for the same face; below it, a cut."""
 
 _PATCH = 24
 """Side (pixels) of the patch a box's content is compared by."""
+
+TURN_STEP = 5.0
+"""Degrees a tracked face's tilt must change by before the copy the detector turns upright
+is turned anew (`UPRIGHT_ROLL`): within it the face is upright enough for the predictor,
+and the boxes keep one frame."""
 
 MOTION_GAIN = 0.5
 """How much of the last frame-to-frame motion of a track's landmarks (their mean) its running
@@ -158,12 +167,14 @@ class TrackingDetector(Protocol):
         """All faces of an image."""
         ...
 
-    def detect_in(self, pixels: np.ndarray, region: np.ndarray) -> list[DetectedFace]:
-        """The faces inside a region (x0, y0, x1, y1) of an image, cheaply."""
+    def detect_in(self, pixels: np.ndarray, region: np.ndarray, **roll) -> list[DetectedFace]:
+        """The faces inside a region (x0, y0, x1, y1) of an image, cheaply; ``roll=degrees``
+        is given only for a face tilted more than `UPRIGHT_ROLL` (as `DlibDetector` takes it)."""
         ...
 
-    def landmarks_in(self, pixels: np.ndarray, box: np.ndarray) -> np.ndarray:
-        """The (68, 2) landmarks of the face inside a box, without detection."""
+    def landmarks_in(self, pixels: np.ndarray, box: np.ndarray, **roll) -> np.ndarray:
+        """The (68, 2) landmarks of the face inside a box, without detection; ``roll`` as for
+        `detect_in`."""
         ...
 
 
@@ -193,6 +204,31 @@ def _spread(points: np.ndarray) -> tuple[np.ndarray, float]:
     """(mean (2,), root-mean-square distance from it) of (N, 2) points, pixels."""
     centre = points.mean(axis=0)
     return centre, float(np.sqrt(np.mean(np.sum((points - centre) ** 2, axis=1))))
+
+
+def _turn(landmarks: np.ndarray) -> float:
+    """The tilt (degrees) a face is turned upright by: its `eye_roll` when above
+    `UPRIGHT_ROLL` either way, else 0 (an upright face is tracked in the image's frame)."""
+    roll = eye_roll(landmarks)
+    return roll if abs(roll) > UPRIGHT_ROLL else 0.0
+
+
+def _roll(turn: float) -> dict:
+    """The detector's keyword for a tilted face; none for an upright one (so that a detector
+    without it tracks upright faces as before)."""
+    return {"roll": turn} if turn else {}
+
+
+def _rotate(vector: np.ndarray, degrees: float) -> np.ndarray:
+    """(2,) ``vector`` turned as `cv2.getRotationMatrix2D` turns the image by ``degrees`` (x
+    right, y down): by a face's tilt, from the image's frame into the face's upright one;
+    by minus it, back."""
+    if not degrees:
+        return np.asarray(vector, dtype=np.float64)
+    a = np.radians(degrees)
+    c, s = np.cos(a), np.sin(a)
+    x, y = vector
+    return np.array([c * x + s * y, -s * x + c * y])
 
 
 def _patch(pixels: np.ndarray, box: np.ndarray) -> np.ndarray | None:
@@ -263,7 +299,9 @@ class _Track:
         centre, spread = _spread(face.landmarks)
         spread = max(spread, 1.0)
         box = np.asarray(face.box, dtype=np.float64)
-        offset = ((box[:2] + box[2:]) / 2 - centre) / spread
+        # the offset in the face's own frame (turned upright), so that it turns with the face
+        self.turn = _turn(face.landmarks)  # the tilt the detector turns the face upright by
+        offset = _rotate(((box[:2] + box[2:]) / 2 - centre) / spread, self.turn)
         self.calibration = (offset, float(np.mean(box[2:] - box[:2])) / spread)
         self.move_to(face.landmarks, frame)
         self.verified = frame
@@ -277,6 +315,9 @@ class _Track:
             moved = (landmarks.mean(axis=0) - self.raw.mean(axis=0)) / (frame - self.seen)
             self.step = self.step + MOTION_GAIN * (moved - self.step)
         self.raw, self.seen = landmarks, frame
+        turn = _turn(landmarks)
+        if abs(turn - self.turn) > TURN_STEP:  # kept until the face turns: boxes do not
+            self.turn = turn  # follow the eye line's noise
 
     def predicted(self) -> np.ndarray:
         """Where the landmarks should be in the next frame: the last ones moved by `step`,
@@ -289,11 +330,12 @@ class _Track:
 
     def box_of(self, landmarks: np.ndarray, calibration=None) -> np.ndarray:
         """The detector-like box of landmarks, (4,) pixels (by the last anchor's calibration,
-        or by the one given)."""
+        or by the one given); of a tilted face (`turn`), the box of the face turned upright
+        about the box's centre."""
         offset, side = calibration or self.calibration
         centre, spread = _spread(landmarks)
         spread = max(spread, 1.0)
-        middle = centre + offset * spread
+        middle = centre + _rotate(offset, -self.turn) * spread
         half = side * spread / 2
         return np.array([middle[0] - half, middle[1] - half, middle[0] + half, middle[1] + half])
 
@@ -375,7 +417,7 @@ class FaceTracker:
     def _check(self, pixels: np.ndarray, track: _Track, box: np.ndarray) -> bool:
         """Look for the track's face near its box; re-anchor it there. False when absent."""
         self.counts["checks"] += 1
-        found = self.detector.detect_in(pixels, self._region(box))
+        found = self.detector.detect_in(pixels, self._region(box), **_roll(track.turn))
         best = max(found, key=lambda f: iou(f.box, box), default=None)
         if best is None or iou(best.box, box) < 0.3:
             return False
@@ -400,7 +442,7 @@ class FaceTracker:
         kept = []
         for track in self._tracks:
             box = track.box_of(track.predicted())
-            raw = self.detector.landmarks_in(pixels, box)
+            raw = self.detector.landmarks_in(pixels, box, **_roll(track.turn))
             same, patch = _same_content(track.patch, pixels, [track.box_of(raw), box])
             if not same:
                 self.counts["lost"] += 1  # a cut: search this frame, start afresh
