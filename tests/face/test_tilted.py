@@ -117,7 +117,8 @@ def test_landmarks_in_and_detect_in_turn_a_tilted_face_upright():
     # the predictor in that box, turned upright: the same landmarks
     again = detector.landmarks_in(frame, box, roll=roll)
     assert _error(again, truth) < 0.05
-    # an upright roll changes nothing: the plain predictor
+    # no roll: the plain predictor in the box as given
     np.testing.assert_array_equal(
-        detector.landmarks_in(frame, box, roll=5.0), detector.landmarks_in(frame, box)
+        detector.landmarks_in(frame, box, roll=0.0), detector.landmarks_in(frame, box)
     )
+    assert _error(detector.landmarks_in(frame, box), truth) > 2 * _error(again, truth)

@@ -334,10 +334,10 @@ class DlibDetector:
         box : (4,) float
             (x0, y0, x1, y1), pixels of the image, x1/y1 exclusive; it may reach outside it.
         roll : float
-            The face's tilt, degrees (`eye_roll` of its last landmarks). Above `UPRIGHT_ROLL`
-            either way, ``box`` is the face's box once turned upright about the box's centre:
-            the predictor, trained on upright faces, runs on a copy of the face turned so, and
-            the points are turned back.
+            Degrees to turn the face by first (its tilt, `eye_roll`; 0: as it is): ``box`` is
+            then the face's box once turned so about the box's centre, the predictor, trained
+            on upright faces, runs on a copy of the face turned upright, and the points are
+            turned back.
 
         Returns
         -------
@@ -349,7 +349,7 @@ class DlibDetector:
         if b.shape != (4,) or not np.all(np.isfinite(b)) or b[2] <= b[0] or b[3] <= b[1]:
             raise InvalidInputError(f"box should be (x0, y0, x1, y1) with x1 > x0, y1 > y0, is {b}")
         back = None
-        if abs(roll) > UPRIGHT_ROLL:  # the box's content turned upright, the box centred in it
+        if roll:  # the box's content turned upright, the box centred in it
             centre = (b[:2] + b[2:]) / 2
             size = max(16, int(np.ceil(2.0 * float(np.max(b[2:] - b[:2])))))
             image, turn = _turned_crop(image, centre, roll, size)
@@ -379,10 +379,10 @@ class DlibDetector:
         side : int
             Longer side (pixels) of the copy searched.
         roll : float
-            The tilt (degrees) of the face looked for. Above `UPRIGHT_ROLL` either way, the
-            region is searched on a copy turned upright about its centre; a face found there
-            has its landmarks turned back and its box centred on the turned-back centre,
-            square in the face's own upright frame (as `landmarks_in` takes it with ``roll``).
+            Degrees to turn the region by first, about its centre (the tilt of the face looked
+            for; 0: as it is): a face found on the turned copy has its landmarks turned back
+            and its box centred on the turned-back centre, square in the face's own upright
+            frame (as `landmarks_in` takes it with ``roll``).
 
         Returns
         -------
@@ -396,7 +396,7 @@ class DlibDetector:
         r = np.asarray(region, dtype=np.float64)
         if r.shape != (4,) or not np.all(np.isfinite(r)):
             raise InvalidInputError(f"region should be a finite (x0, y0, x1, y1), is {r}")
-        if abs(roll) > UPRIGHT_ROLL:
+        if roll:
             return self._detect_turned_region(dlib, hog, predictor, image, r, side, roll)
         x0, y0 = max(0, int(np.floor(r[0]))), max(0, int(np.floor(r[1])))
         x1, y1 = min(w, int(np.ceil(r[2]))), min(h, int(np.ceil(r[3])))

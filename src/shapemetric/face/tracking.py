@@ -27,7 +27,7 @@ between, runs the predictor inside a box derived from the face's previous landma
 - **tilted faces.** A face whose eye line is tilted more than `UPRIGHT_ROLL` is asked of the
   detector upright: the predictor and the checks run on a copy turned upright about the box
   (``roll=`` of `TrackingDetector`), and the box is written in the face's own frame, so that
-  it turns with the face. The turn is kept until the tilt changes by `TURN_STEP`.
+  it turns with the face. The turn is kept until the face is `UPRIGHT_ROLL` away from it.
 - **new faces.** The whole frame is searched every `redetect_every` frames (every
   `search_every` frames while no face is tracked); a face not overlapping a track starts one.
 - **smoothing.** Each track's landmarks pass through a `OneEuroFilter` (Casiez et al., CHI
@@ -62,10 +62,9 @@ next (24 x 24 grey patches) taken for the same face; below it, a cut."""
 _PATCH = 24
 """Side (pixels) of the patch a box's content is compared by."""
 
-TURN_STEP = 5.0
-"""Degrees a tracked face's tilt must change by before the copy the detector turns upright
-is turned anew (`UPRIGHT_ROLL`): within it the face is upright enough for the predictor,
-and the boxes keep one frame."""
+TRACK_ROLL = UPRIGHT_ROLL
+"""Degrees a tracked face may turn from the copy the detector sees before that copy is turned
+anew (`_turn`)."""
 
 MOTION_GAIN = 0.5
 """How much of the last frame-to-frame motion of a track's landmarks (their mean) its running
@@ -168,8 +167,8 @@ class TrackingDetector(Protocol):
         ...
 
     def detect_in(self, pixels: np.ndarray, region: np.ndarray, **roll) -> list[DetectedFace]:
-        """The faces inside a region (x0, y0, x1, y1) of an image, cheaply; ``roll=degrees``
-        is given only for a face tilted more than `UPRIGHT_ROLL` (as `DlibDetector` takes it)."""
+        """The faces inside a region (x0, y0, x1, y1) of an image, cheaply; ``roll=degrees``,
+        given only for a tilted face, turns the region upright first (as `DlibDetector`)."""
         ...
 
     def landmarks_in(self, pixels: np.ndarray, box: np.ndarray, **roll) -> np.ndarray:
@@ -206,11 +205,13 @@ def _spread(points: np.ndarray) -> tuple[np.ndarray, float]:
     return centre, float(np.sqrt(np.mean(np.sum((points - centre) ** 2, axis=1))))
 
 
-def _turn(landmarks: np.ndarray) -> float:
-    """The tilt (degrees) a face is turned upright by: its `eye_roll` when above
-    `UPRIGHT_ROLL` either way, else 0 (an upright face is tracked in the image's frame)."""
+def _turn(landmarks: np.ndarray, turn: float = 0.0) -> float:
+    """The degrees the detector turns a face by, from its landmarks and the last turn: the
+    last turn while the face is within `TRACK_ROLL` of it (upright enough for the
+    predictor; 0 to begin with, so that an upright face is tracked in the image's frame),
+    else the face's tilt (`eye_roll`)."""
     roll = eye_roll(landmarks)
-    return roll if abs(roll) > UPRIGHT_ROLL else 0.0
+    return roll if abs(roll - turn) > TRACK_ROLL else turn
 
 
 def _roll(turn: float) -> dict:
@@ -290,6 +291,7 @@ class _Track:
         self.step = np.zeros(2)  # the landmarks' motion, pixels a frame (smoothed)
         self.raw = np.array(face.landmarks, dtype=np.float64)
         self.seen = frame  # the frame of `raw`
+        self.turn = 0.0  # upright, until the face tilts (`_turn`)
         self.misses = 0  # routine checks failed in a row
         self.anchor(face, frame)
         self.shown = self.calibration  # the output box's: fixed, so that it moves smoothly
@@ -300,7 +302,7 @@ class _Track:
         spread = max(spread, 1.0)
         box = np.asarray(face.box, dtype=np.float64)
         # the offset in the face's own frame (turned upright), so that it turns with the face
-        self.turn = _turn(face.landmarks)  # the tilt the detector turns the face upright by
+        self.turn = _turn(face.landmarks, self.turn)  # the degrees the detector turns it by
         offset = _rotate(((box[:2] + box[2:]) / 2 - centre) / spread, self.turn)
         self.calibration = (offset, float(np.mean(box[2:] - box[:2])) / spread)
         self.move_to(face.landmarks, frame)
@@ -315,9 +317,8 @@ class _Track:
             moved = (landmarks.mean(axis=0) - self.raw.mean(axis=0)) / (frame - self.seen)
             self.step = self.step + MOTION_GAIN * (moved - self.step)
         self.raw, self.seen = landmarks, frame
-        turn = _turn(landmarks)
-        if abs(turn - self.turn) > TURN_STEP:  # kept until the face turns: boxes do not
-            self.turn = turn  # follow the eye line's noise
+        self.turn = _turn(landmarks, self.turn)  # kept until the face turns far: the boxes
+        # do not follow the eye line's noise, nor switch frames back and forth
 
     def predicted(self) -> np.ndarray:
         """Where the landmarks should be in the next frame: the last ones moved by `step`,
