@@ -24,10 +24,11 @@ between, runs the predictor inside a box derived from the face's previous landma
   cross-correlation); below `MIN_CORRELATION` the track ends and the frame is searched, so a
   new scene gets new tracks. (`shapemetric.face.video` gives a new track of a face seen
   before its old target.)
-- **tilted faces.** A face whose eye line is tilted more than `UPRIGHT_ROLL` is asked of the
-  detector upright: the predictor and the checks run on a copy turned upright about the box
-  (``roll=`` of `TrackingDetector`), and the box is written in the face's own frame, so that
-  it turns with the face. The turn is kept until the face is `UPRIGHT_ROLL` away from it.
+- **tilted faces.** A face whose eye line turns more than `TRACK_ROLL` from upright is asked
+  of the detector upright: the predictor and the checks run on a copy turned upright about
+  the box (``roll=`` of `TrackingDetector`), and the box is written in the face's own frame,
+  so that it turns with the face. The turn is kept until the face is `TRACK_ROLL` away from
+  it again, so that the boxes do not switch frames back and forth.
 - **new faces.** The whole frame is searched every `redetect_every` frames (every
   `search_every` frames while no face is tracked); a face not overlapping a track starts one.
 - **smoothing.** Each track's landmarks pass through a `OneEuroFilter` (Casiez et al., CHI
@@ -64,7 +65,8 @@ _PATCH = 24
 
 TRACK_ROLL = UPRIGHT_ROLL
 """Degrees a tracked face may turn from the copy the detector sees before that copy is turned
-anew (`_turn`)."""
+anew (`_turn`): on 24 Helen photos turned by 16-30 degrees, 15 tracks their landmarks closer
+than 25 (`docs/decisions/face-detection.md`)."""
 
 MOTION_GAIN = 0.5
 """How much of the last frame-to-frame motion of a track's landmarks (their mean) its running
@@ -301,8 +303,8 @@ class _Track:
         centre, spread = _spread(face.landmarks)
         spread = max(spread, 1.0)
         box = np.asarray(face.box, dtype=np.float64)
-        # the offset in the face's own frame (turned upright), so that it turns with the face
         self.turn = _turn(face.landmarks, self.turn)  # the degrees the detector turns it by
+        # the offset in the face's own frame (turned upright), so that it turns with the face
         offset = _rotate(((box[:2] + box[2:]) / 2 - centre) / spread, self.turn)
         self.calibration = (offset, float(np.mean(box[2:] - box[:2])) / spread)
         self.move_to(face.landmarks, frame)
