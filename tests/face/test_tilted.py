@@ -75,11 +75,15 @@ def _track(detector, frames, points):
     return np.array(errors), tracker.counts
 
 
-def test_a_face_tilted_45_degrees_keeps_its_track_and_its_landmarks():
+def _needs_dlib_and_helen() -> None:
     pytest.importorskip("dlib")
     pytest.importorskip("face_recognition_models")
     if not HELEN.is_dir():
         pytest.skip(f"Helen test photos not found at {HELEN}")
+
+
+def test_a_face_tilted_45_degrees_keeps_its_track_and_its_landmarks():
+    _needs_dlib_and_helen()
     from shapemetric.face.landmarks import DlibDetector
 
     frames, points = _tilted_frames(16)
@@ -93,10 +97,7 @@ def test_a_face_tilted_45_degrees_keeps_its_track_and_its_landmarks():
 
 
 def test_landmarks_in_and_detect_in_turn_a_tilted_face_upright():
-    pytest.importorskip("dlib")
-    pytest.importorskip("face_recognition_models")
-    if not HELEN.is_dir():
-        pytest.skip(f"Helen test photos not found at {HELEN}")
+    _needs_dlib_and_helen()
     from shapemetric.face.landmarks import DlibDetector, eye_roll
 
     frames, points = _tilted_frames(1)

@@ -239,24 +239,16 @@ class DlibDetector:
         roll = eye_roll(face.landmarks)
         if abs(roll) <= UPRIGHT_ROLL:
             return face
-        cv2 = _cv2()
         centre = face.landmarks.mean(axis=0)
         size = max(16, int(np.ceil(2.0 * np.ptp(face.landmarks, axis=0).max())))
-        crop, turn = _turned_crop(image, centre, roll, size)
-        interpolation = cv2.INTER_AREA if size > REGION_SIDE else cv2.INTER_LINEAR
-        small = cv2.resize(crop, (REGION_SIDE, REGION_SIDE), interpolation=interpolation)
-        scale = size / REGION_SIDE
-        for upsample in (0, 1):  # upsampled once for a faint face (sunglasses)
-            found = self._detect(dlib, hog, predictor, crop, small, scale, scale, upsample)
-            if found:
-                break
-        else:
+        # upsampled once when the copy shows nothing: a faint face (sunglasses)
+        found = self._turned_search(
+            dlib, hog, predictor, image, centre, size, roll, REGION_SIDE, upsamples=(0, 1)
+        )
+        if not found:
             return face
-        middle = np.array([(size - 1) / 2, (size - 1) / 2])
-        best = min(found, key=lambda f: np.linalg.norm(f.landmarks.mean(axis=0) - middle))
-        back = cv2.invertAffineTransform(turn)
-        landmarks = best.landmarks @ back[:, :2].T + back[:, 2]
-        return DetectedFace(box=face.box, landmarks=landmarks, score=face.score)
+        best = min(found, key=lambda f: np.linalg.norm(f.landmarks.mean(axis=0) - centre))
+        return DetectedFace(box=face.box, landmarks=best.landmarks, score=face.score)
 
     def _turned(self, dlib, hog, predictor, image, side, angle) -> list[DetectedFace]:
         """Faces found on the image turned by ``angle`` degrees about its centre, their boxes
@@ -397,7 +389,13 @@ class DlibDetector:
         if r.shape != (4,) or not np.all(np.isfinite(r)):
             raise InvalidInputError(f"region should be a finite (x0, y0, x1, y1), is {r}")
         if roll:
-            return self._detect_turned_region(dlib, hog, predictor, image, r, side, roll)
+            if min(r[2] - r[0], r[3] - r[1]) < 16:
+                return []
+            size = max(16, int(np.ceil(float(np.max(r[2:] - r[:2])))))
+            with self._run_lock:
+                return self._turned_search(
+                    dlib, hog, predictor, image, (r[:2] + r[2:]) / 2, size, roll, side
+                )
         x0, y0 = max(0, int(np.floor(r[0]))), max(0, int(np.floor(r[1])))
         x1, y1 = min(w, int(np.ceil(r[2]))), min(h, int(np.ceil(r[3])))
         if x1 - x0 < 16 or y1 - y0 < 16:
@@ -413,21 +411,23 @@ class DlibDetector:
                 dlib, hog, predictor, image, small, sx, sy, upsample=0, offset=(x0, y0)
             )
 
-    def _detect_turned_region(self, dlib, hog, predictor, image, region, side, roll):
-        """`detect_in` of a tilted face: the region (at most its longer side, about its
-        centre) turned upright by ``roll`` degrees and searched; landmarks turned back, boxes
-        moved to the turned-back centre (their side kept)."""
+    def _turned_search(
+        self, dlib, hog, predictor, image, centre, size, roll, side, upsamples=(0,)
+    ) -> list[DetectedFace]:
+        """Faces on the ``size``-pixel square about ``centre`` turned by ``roll`` degrees
+        (a face tilted so comes out upright), searched on a copy of ``side`` pixels (upsampled
+        by each of ``upsamples`` in turn until one finds a face); landmarks turned back into
+        the image, each box moved to its turned-back centre (its side kept). The caller holds
+        the run lock."""
         cv2 = _cv2()
-        if min(region[2] - region[0], region[3] - region[1]) < 16:
-            return []
-        centre = (region[:2] + region[2:]) / 2
-        size = max(16, int(np.ceil(float(np.max(region[2:] - region[:2])))))
         crop, turn = _turned_crop(image, centre, roll, size)
-        scale = side / size
-        interpolation = cv2.INTER_AREA if scale < 1 else cv2.INTER_LINEAR
+        interpolation = cv2.INTER_AREA if size > side else cv2.INTER_LINEAR
         small = np.ascontiguousarray(cv2.resize(crop, (side, side), interpolation=interpolation))
-        with self._run_lock:
-            found = self._detect(dlib, hog, predictor, crop, small, 1 / scale, 1 / scale, 0)
+        scale = size / side
+        for upsample in upsamples:
+            found = self._detect(dlib, hog, predictor, crop, small, scale, scale, upsample)
+            if found:
+                break
         back = cv2.invertAffineTransform(turn)
         faces = []
         for face in found:
