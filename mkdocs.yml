@@ -108,6 +108,7 @@ nav:
               - decisions/normalisation.md
               - decisions/distance-field.md
               - decisions/sphere-sampling.md
+              - decisions/field-grid.md
               - decisions/truncated-power-method.md
               - decisions/blas-threads.md
               - decisions/saliency-output.md

@@ -223,7 +223,7 @@ def test_samples_left_unset_keep_each_methods_default():
         seed=0,
         sparsity=0.2,
         sigma=0.02,
-        grid=256,
+        grid=None,
         continuation=0.0,
     )
     unset = saliency_parameters(argparse.Namespace(samples=None, **options))

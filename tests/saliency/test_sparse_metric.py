@@ -114,3 +114,35 @@ def test_result_summary_is_json_ready(reference):
     for key in ("n_vertices", "n_samples", "gini", "iterations", "timings"):
         assert key in summary
     assert 0.0 < summary["gini"] < 1.0
+
+
+def test_the_field_grid_is_coarsened_only_on_a_coarse_mesh():
+    from shapemetric.saliency.parameters import EDGE_VOXELS, GRID
+    from shapemetric.saliency.sparse_metric import field_grid
+
+    # a unit square of n x n cells: median edge 1 / n (the diagonals are longer)
+    def square(n):
+        x, y = np.meshgrid(np.linspace(0, 1, n + 1), np.linspace(0, 1, n + 1), indexing="ij")
+        points = np.stack([x.ravel(), y.ravel(), np.zeros(x.size)], axis=1)
+        i, j = np.meshgrid(np.arange(n), np.arange(n), indexing="ij")
+        a = (i * (n + 1) + j).ravel()
+        faces = np.concatenate(
+            [np.stack([a, a + n + 1, a + 1], 1), np.stack([a + 1, a + n + 1, a + n + 2], 1)]
+        )
+        return points, faces
+
+    assert field_grid(*square(100)) == GRID  # an edge spans 2.6 voxels at 256
+    assert field_grid(*square(20)) == int(np.ceil(EDGE_VOXELS * 20))  # 120 voxels, 6 an edge
+    assert field_grid(*square(2)) == 64  # never below LEAST_GRID
+    assert field_grid(square(2)[0], None) == GRID  # a point cloud keeps the thesis' grid
+
+
+def test_a_coarse_mesh_records_its_grid_and_keeps_its_map():
+    """The bundled 1,839-vertex bunny gets a coarser field; its map stays that of the 256 grid
+    (same seed) far closer than two seeds' maps are to each other (0.93)."""
+    shape = load_shape(BUNNY)
+    chosen = compute_saliency(shape)
+    thesis = compute_saliency(shape, grid=256)
+    assert 150 < chosen.parameters.grid < 256 and chosen.summary()["grid"] == chosen.parameters.grid
+    assert thesis.summary()["grid"] == 256
+    assert lcc(chosen.vertex_saliency, thesis.vertex_saliency) > 0.96

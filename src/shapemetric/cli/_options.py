@@ -205,7 +205,13 @@ def add_method_options(p) -> None:
         help="region radii, normalised units, comma-separated",
     )
     p.add_argument("--sigma", type=float, default=d.sigma, help="vertex interpolation width")
-    p.add_argument("--grid", type=int, default=d.grid, help="distance-field resolution")
+    p.add_argument(
+        "--grid",
+        type=int,
+        default=d.grid,
+        help="distance-field voxels along the longest side (default: chosen from the mesh, "
+        "at most 256)",
+    )
     add_up(p)
     add_memory_limit(p, "method 'learned' on draws of --samples points")
     p.add_argument(

@@ -19,6 +19,17 @@ METHODS = {
 }
 
 
+#: distance-field voxels along the longest side of the box (thesis §3.2.3), the most a
+#: mesh is given
+GRID = 256
+#: the most voxels a mesh's median edge spans in the field: a mesh fine enough keeps
+#: ``GRID``; a coarser one gets a coarser grid, on which its median edge spans this many
+#: (the 1,839-vertex bunny at 192 voxels agrees with the 38k-vertex bunny's map as well as
+#: at 256, in 0.6 of the time; docs/decisions/field-grid.md)
+EDGE_VOXELS = 6.0
+#: the fewest voxels along the longest side the chosen grid may have
+LEAST_GRID = 64
+
 #: least geodesic spacing of feature points, normalised units
 SEPARATION = 0.15
 
@@ -60,8 +71,10 @@ class SaliencyParameters:
         Concentric shells per region and SH bands per shell (thesis: 8 and 8).
     sigma : float
         Width of the Gaussian that carries sample saliency to vertices, normalised units.
-    grid : int
-        Distance-field voxels along the longest side (thesis: 256).
+    grid : int or None
+        Distance-field voxels along the longest side. None (default) chooses it from the
+        mesh (``field_grid``): the thesis' 256, or fewer on a coarse mesh, so that its median
+        edge spans no more than ``EDGE_VOXELS`` voxels.
     sphere_density : float
         Sphere points per voxel^2 of shell area for the SH projections (see
         ``shell_descriptors``); 0 uses 86 points on every shell.
@@ -80,7 +93,7 @@ class SaliencyParameters:
     shells: int = 8
     bands: int = 8
     sigma: float = 0.02
-    grid: int = 256
+    grid: int | None = None
     sphere_density: float = 0.25
     continuation: float | None = None
 
@@ -101,7 +114,10 @@ class SaliencyParameters:
                 0.0 < self.sigma < float("inf"),
                 f"sigma should be finite and > 0, is {self.sigma}",
             ),
-            (32 <= self.grid <= 1024, f"grid should be in [32, 1024], is {self.grid}"),
+            (
+                self.grid is None or 32 <= self.grid <= 1024,
+                f"grid should be in [32, 1024], is {self.grid}",
+            ),
             (
                 0.0 <= self.sphere_density <= 16.0,
                 f"sphere_density should be in [0, 16], is {self.sphere_density}",

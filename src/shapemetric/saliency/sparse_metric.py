@@ -8,7 +8,7 @@ eigenvector by the truncated power method -> Gaussian interpolation to the verti
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 from threadpoolctl import threadpool_limits
@@ -22,7 +22,12 @@ from shapemetric.mesh.sampling import sample_surface
 from shapemetric.mesh.validate import Shape, validate_shape
 from shapemetric.metric import SquaredDistanceMetric, truncated_power_method
 from shapemetric.progress import progress_bar
-from shapemetric.saliency.parameters import SaliencyParameters
+from shapemetric.saliency.parameters import (
+    EDGE_VOXELS,
+    GRID,
+    LEAST_GRID,
+    SaliencyParameters,
+)
 
 
 @dataclass(frozen=True)
@@ -51,6 +56,7 @@ class SaliencyResult:
         Vertices used by no face: left out of sampling, given the interpolated value at
         their position.
     parameters : SaliencyParameters
+        The settings used, ``grid`` as chosen for this shape.
     """
 
     vertex_saliency: np.ndarray
@@ -74,6 +80,7 @@ class SaliencyResult:
         return {
             "n_vertices": int(self.vertex_saliency.size),
             "n_samples": int(self.sample_saliency.size),
+            "grid": self.parameters.grid,
             "gini": self.gini,
             "iterations": self.iterations,
             "converged": self.converged,
@@ -128,10 +135,34 @@ def compute_saliency(
         return _compute(shape, parameters, progress)
 
 
+def field_grid(points: np.ndarray, faces: np.ndarray | None) -> int:
+    """Distance-field voxels along the longest side for a shape (``SaliencyParameters.grid``
+    None): ``GRID``, or fewer (not below ``LEAST_GRID``) where the mesh's median edge would
+    span more than ``EDGE_VOXELS`` voxels of the box's longest side over the grid; a point
+    cloud keeps ``GRID``.
+
+    Parameters
+    ----------
+    points : (V, 3) float
+    faces : (F, 3) int or None
+    """
+    if faces is None or len(faces) == 0:
+        return GRID
+    used = points[np.unique(faces)]
+    side = float(np.max(used.max(axis=0) - used.min(axis=0)))
+    edges = np.linalg.norm(points[faces] - points[np.roll(faces, 1, axis=1)], axis=2)
+    edge = float(np.median(edges))
+    if not edge > 0:
+        return GRID
+    return int(np.clip(np.ceil(EDGE_VOXELS * side / edge), LEAST_GRID, GRID))
+
+
 def _compute(shape: Shape, p: SaliencyParameters, progress: bool) -> SaliencyResult:
     start = time.perf_counter()
     frame = normalising_frame(shape)
     normalised = frame.apply(shape.vertices)
+    if p.grid is None:
+        p = replace(p, grid=field_grid(normalised, shape.faces))
     samples = sample_surface(normalised, shape.faces, p.n_samples, p.seed)
     field_ = gaussian_distance_field(normalised, shape.faces, p.grid, margin=max(p.scales))
     with progress_bar(len(samples), "descriptors", progress) as bar:
