@@ -197,3 +197,39 @@ def test_a_second_embedding_of_the_wrong_size_is_one_clear_line(sphere):
     with pytest.raises(InvalidInputError, match="second source embedding") as info:
         match_meshes(vertices, faces, vertices, faces, m=40, second=finer)
     assert "\n" not in str(info.value)
+
+
+def test_a_map_of_low_trust_gets_the_signature_alone_as_a_second_route(sphere, monkeypatch):
+    """The network's route forced to a scrambled map: the pair is matched again with the wave
+    kernel signature alone, and that map, of higher trust, is the one returned (exactly the
+    map of ``descriptors="wks"``), with a note saying so."""
+    import shapemetric.matching.meshes as meshes
+
+    vertices, faces = sphere
+    fine, fine_faces = trimesh.remesh.subdivide(vertices, faces)
+    plain = match_meshes(fine, fine_faces, vertices, faces, m=60, descriptors="wks")
+    real = meshes.match_details
+    calls = []
+
+    def scrambled_first(*embeddings, **options):
+        found = real(*embeddings, **options)
+        calls.append("source_descriptors" in options)
+        if len(calls) == 1:  # the network's route: a scrambled map
+            scrambled = np.random.default_rng(0).permutation(found.map)
+            return meshes.replace(found, map=scrambled)
+        return found
+
+    monkeypatch.setattr(meshes, "match_details", scrambled_first)
+    found = match_meshes(fine, fine_faces, vertices, faces, m=60)
+    assert calls == [True, False]  # the network's route, then the signature's alone
+    assert np.array_equal(found.map, plain.map)
+    assert found.trust.score == pytest.approx(plain.trust.score) and found.trust.score > 0.5
+    assert "second route" in found.seconds
+    assert any("signature's" in note and "was kept" in note for note in found.notes)
+
+
+def test_a_map_of_good_trust_takes_one_route(sphere):
+    vertices, faces = sphere
+    fine, fine_faces = trimesh.remesh.subdivide(vertices, faces)
+    found = match_meshes(fine, fine_faces, vertices, faces, m=60)
+    assert found.trust.score >= 0.5 and "second route" not in found.seconds

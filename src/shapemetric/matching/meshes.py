@@ -27,12 +27,16 @@
    ``DescriptorNet`` of one's own may be given.
 7. **Trust.** The map's trust in [0, 1] (``trust.map_trust``), from the map and the two
    pieces' embeddings alone, so that a failed map can be told without ground truth.
+8. **A second route.** When the network's map has a trust below ``trust.WARN_BELOW`` (a map
+   the user would be warned about), the same embeddings are matched again with the wave
+   kernel signature alone, and the map of higher trust is kept (the result's notes say
+   which); a map of good trust costs nothing more.
 """
 
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 import scipy.sparse as sp
@@ -51,7 +55,7 @@ from shapemetric.matching.embedding import (
     reduced_mesh_embedding,
 )
 from shapemetric.matching.joint import DEFAULT_WEIGHT
-from shapemetric.matching.trust import Trust, map_trust
+from shapemetric.matching.trust import WARN_BELOW, Trust, map_trust
 
 
 @dataclass(frozen=True)
@@ -315,8 +319,11 @@ def match_meshes(
                         f"the {name} mesh: {error} (match with --intrinsic)"
                     ) from None
         found = match_details(*embeddings, intrinsic=not oriented, **options)
+        trusted = map_trust(*embeddings, found.map, found.agreement)
+        if network is not None and not learned_pieces and trusted.score < WARN_BELOW:
+            found, trusted, note = _second_route(embeddings, oriented, options, found, trusted)
+            notes.append(note)
         bar.update(2)
-    trusted = map_trust(*embeddings, found.map, found.agreement)
     if found.swapped:
         notes.append(
             f"{found.swapped} part{'s' if found.swapped > 1 else ''} matched onto a "
@@ -341,6 +348,31 @@ def match_meshes(
     return MeshMatch(
         full, found.orientation, found.agreement, size, reduced, tuple(notes), seconds, trusted
     )
+
+
+#: the options that carry the descriptor network's descriptors to ``match_details``
+NETWORK_OPTIONS = ("source_descriptors", "target_descriptors", "source_features", "target_features")
+
+
+def _second_route(embeddings, oriented: bool, options: dict, found, trusted: Trust):
+    """(found, trust, note): the pair matched again with the wave kernel signature alone
+    (``options`` without the network's descriptors), and the map of the higher trust."""
+    start = time.perf_counter()
+    plain = {key: value for key, value in options.items() if key not in NETWORK_OPTIONS}
+    other = match_details(*embeddings, intrinsic=not oriented, **plain)
+    other_trust = map_trust(*embeddings, other.map, other.agreement)
+    seconds = {"second route": time.perf_counter() - start}
+    if other_trust.score > trusted.score:
+        note = (
+            f"the descriptor network's map had trust {trusted.score:.2f}; the wave kernel "
+            f"signature's (trust {other_trust.score:.2f}) was kept"
+        )
+        return replace(other, seconds={**found.seconds, **seconds}), other_trust, note
+    note = (
+        f"the map has trust {trusted.score:.2f}; matching with the wave kernel signature alone "
+        f"gave no better (trust {other_trust.score:.2f})"
+    )
+    return replace(found, seconds={**found.seconds, **seconds}), trusted, note
 
 
 def _descriptor_network(descriptors):
