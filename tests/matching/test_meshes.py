@@ -156,8 +156,10 @@ def test_two_cores_and_one_give_the_same_map(sphere, monkeypatch):
         one = match_meshes(vertices, faces, mirrored, faces[:, ::-1], m=40)
     if cores._fork_is_safe() and len(os.sched_getaffinity(0)) >= 2:
         # embeddings, each shape's parts, the reflection, the candidates, the descriptor
-        # map's final map; then one core
-        assert forks == [True] * 5 + [False] * 5
+        # map's final map; the map of a mirror image has trust 0, so the second route runs
+        # the four after the embeddings again; then the same on one core
+        assert one.trust.score < 0.5 and "second route" in one.seconds
+        assert forks == [True] * 9 + [False] * 9
     np.testing.assert_array_equal(two.map, one.map)
     assert (two.orientation, two.agreement) == (one.orientation, one.agreement)
 
@@ -199,32 +201,31 @@ def test_a_second_embedding_of_the_wrong_size_is_one_clear_line(sphere):
     assert "\n" not in str(info.value)
 
 
-def test_a_map_of_low_trust_gets_the_signature_alone_as_a_second_route(sphere, monkeypatch):
-    """The network's route forced to a scrambled map: the pair is matched again with the wave
-    kernel signature alone, and that map, of higher trust, is the one returned (exactly the
-    map of ``descriptors="wks"``), with a note saying so."""
+def test_a_map_of_low_trust_gets_a_second_route_from_the_signature(sphere, monkeypatch):
+    """The network's route forced to a scrambled map: the pair is matched again with
+    hypotheses from the wave kernel signature alone (the network's refinement kept), and
+    that map, of higher trust, is the one returned, with a note saying so."""
     import shapemetric.matching.meshes as meshes
 
     vertices, faces = sphere
     fine, fine_faces = trimesh.remesh.subdivide(vertices, faces)
-    plain = match_meshes(fine, fine_faces, vertices, faces, m=60, descriptors="wks")
     real = meshes.match_details
-    calls = []
+    calls, maps = [], []
 
     def scrambled_first(*embeddings, **options):
         found = real(*embeddings, **options)
-        calls.append("source_descriptors" in options)
+        calls.append(("source_descriptors" in options, "source_features" in options))
         if len(calls) == 1:  # the network's route: a scrambled map
-            scrambled = np.random.default_rng(0).permutation(found.map)
-            return meshes.replace(found, map=scrambled)
+            found = meshes.replace(found, map=np.random.default_rng(0).permutation(found.map))
+        maps.append(found.map)
         return found
 
     monkeypatch.setattr(meshes, "match_details", scrambled_first)
     found = match_meshes(fine, fine_faces, vertices, faces, m=60)
-    assert calls == [True, False]  # the network's route, then the signature's alone
-    assert np.array_equal(found.map, plain.map)
-    assert found.trust.score == pytest.approx(plain.trust.score) and found.trust.score > 0.5
-    assert "second route" in found.seconds
+    assert calls == [(True, True), (False, True)]  # hypotheses from the signature, refined
+    assert np.array_equal(found.map, maps[1]) and not np.array_equal(found.map, maps[0])
+    assert found.trust.score > 0.5 and "second route" in found.seconds
+    assert (found.map == np.arange(len(vertices))).mean() > 0.7  # the subdivided copy
     assert any("signature's" in note and "was kept" in note for note in found.notes)
 
 

@@ -28,8 +28,9 @@
 7. **Trust.** The map's trust in [0, 1] (``trust.map_trust``), from the map and the two
    pieces' embeddings alone, so that a failed map can be told without ground truth.
 8. **A second route.** When the network's map has a trust below ``trust.WARN_BELOW`` (a map
-   the user would be warned about), the same embeddings are matched again with the wave
-   kernel signature alone, and the map of higher trust is kept (the result's notes say
+   the user would be warned about), the same embeddings are matched again with the
+   hypotheses drawn from the wave kernel signature alone (the network's descriptors still
+   refine the final map), and the map of higher trust is kept (the result's notes say
    which); a map of good trust costs nothing more.
 """
 
@@ -350,27 +351,29 @@ def match_meshes(
     )
 
 
-#: the options that carry the descriptor network's descriptors to ``match_details``
-NETWORK_OPTIONS = ("source_descriptors", "target_descriptors", "source_features", "target_features")
+#: the options that give ``match_details`` the network's descriptors for its hypotheses (its
+#: ``source_features``, ``target_features`` refine the final map)
+HYPOTHESIS_OPTIONS = ("source_descriptors", "target_descriptors")
 
 
 def _second_route(embeddings, oriented: bool, options: dict, found, trusted: Trust):
-    """(found, trust, note): the pair matched again with the wave kernel signature alone
-    (``options`` without the network's descriptors), and the map of the higher trust."""
+    """(found, trust, note): the pair matched again with hypotheses from the wave kernel
+    signature alone (``options`` without ``HYPOTHESIS_OPTIONS``; the refinement kept), and the
+    map of the higher trust."""
     start = time.perf_counter()
-    plain = {key: value for key, value in options.items() if key not in NETWORK_OPTIONS}
+    plain = {key: value for key, value in options.items() if key not in HYPOTHESIS_OPTIONS}
     other = match_details(*embeddings, intrinsic=not oriented, **plain)
     other_trust = map_trust(*embeddings, other.map, other.agreement)
     seconds = {"second route": time.perf_counter() - start}
     if other_trust.score > trusted.score:
         note = (
-            f"the descriptor network's map had trust {trusted.score:.2f}; the wave kernel "
-            f"signature's (trust {other_trust.score:.2f}) was kept"
+            f"the map from the descriptor network's hypotheses had trust {trusted.score:.2f}; "
+            f"the one from the wave kernel signature's (trust {other_trust.score:.2f}) was kept"
         )
         return replace(other, seconds={**found.seconds, **seconds}), other_trust, note
     note = (
-        f"the map has trust {trusted.score:.2f}; matching with the wave kernel signature alone "
-        f"gave no better (trust {other_trust.score:.2f})"
+        f"the map has trust {trusted.score:.2f}; hypotheses from the wave kernel signature "
+        f"alone gave no better (trust {other_trust.score:.2f})"
     )
     return replace(found, seconds={**found.seconds, **seconds}), trusted, note
 
