@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import sys
 
 import numpy as np
 import pytest
@@ -135,13 +136,10 @@ def test_matching_is_deterministic(sphere):
     np.testing.assert_array_equal(match(e, e), np.arange(len(vertices)))
 
 
-def test_two_cores_and_one_give_the_same_map(sphere, monkeypatch):
-    """The embeddings (with each shape's network descriptors), each shape's parts, the
-    source's own reflection, half the orientation candidates and the descriptor map's final
-    map run in forked processes when two cores are allowed (``cores``); the map, verdict and
-    agreement are those of one core."""
-    vertices, faces = sphere
-    mirrored = vertices * [-1.0, 1.0, 1.0]  # a mirror image: the reflection is asked for
+def _two_cores_and_one(vertices, faces):
+    """(forks asked for, in order, the map on two cores, the map on one) of the sphere
+    matched onto its mirror image (the reflection is asked for), two cores first."""
+    mirrored = vertices * [-1.0, 1.0, 1.0]
     forks = []
     real = cores.Later.__init__
 
@@ -149,19 +147,72 @@ def test_two_cores_and_one_give_the_same_map(sphere, monkeypatch):
         forks.append(fork)
         real(self, function, fork)
 
-    monkeypatch.setattr(cores.Later, "__init__", counting)
-    with threadpool_limits(limits=2, user_api="blas"):
-        two = match_meshes(vertices, faces, mirrored, faces[:, ::-1], m=40)
-    with threadpool_limits(limits=1, user_api="blas"):
-        one = match_meshes(vertices, faces, mirrored, faces[:, ::-1], m=40)
-    if cores._fork_is_safe() and len(os.sched_getaffinity(0)) >= 2:
-        # embeddings, each shape's parts, the reflection, the candidates, the descriptor
-        # map's final map; the map of a mirror image has trust 0, so the second route runs
-        # the four after the embeddings again; then the same on one core
-        assert one.trust.score < 0.5 and "second route" in one.seconds
-        assert forks == [True] * 9 + [False] * 9
+    cores.Later.__init__ = counting
+    try:
+        with threadpool_limits(limits=2, user_api="blas"):
+            two = match_meshes(vertices, faces, mirrored, faces[:, ::-1], m=40)
+        with threadpool_limits(limits=1, user_api="blas"):
+            one = match_meshes(vertices, faces, mirrored, faces[:, ::-1], m=40)
+    finally:
+        cores.Later.__init__ = real
+    return forks, two, one
+
+
+def fork_record() -> str:
+    """``_two_cores_and_one`` on the sphere, as JSON (for a fresh interpreter)."""
+    import json
+
+    vertices, faces, _ = make_bumpy_sphere(subdivisions=3)
+    forks, two, one = _two_cores_and_one(vertices * [1.3, 1.0, 0.8], faces)
+    return json.dumps(
+        {
+            "fork_is_safe": cores._fork_is_safe(),
+            "forks": forks,
+            "same_map": bool(np.array_equal(two.map, one.map)),
+            "second_route": "second route" in one.seconds,
+            "trust": one.trust.score,
+        }
+    )
+
+
+def test_two_cores_and_one_give_the_same_map(sphere):
+    """The embeddings (with each shape's network descriptors), each shape's parts, the
+    source's own reflection, half the orientation candidates and the descriptor map's final
+    map run in forked processes when two cores are allowed (``cores``); the map, verdict and
+    agreement are those of one core."""
+    _, two, one = _two_cores_and_one(*sphere)
     np.testing.assert_array_equal(two.map, one.map)
     assert (two.orientation, two.agreement) == (one.orientation, one.agreement)
+
+
+@pytest.mark.skipif(
+    not sys.platform.startswith("linux") or len(os.sched_getaffinity(0)) < 2,
+    reason="the matcher forks only on Linux with two cores allowed",
+)
+def test_the_matcher_forks_each_stage_it_shares_on_two_cores():
+    """In a fresh interpreter, where no other thread makes a fork unsafe (in the whole suite
+    other tests leave threads behind and everything runs in this process): embeddings, each
+    shape's parts, the reflection, the candidates and the descriptor map's final map; the
+    map of a mirror image has trust 0, so the second route runs the four after the
+    embeddings again; then the same on one core, forking nothing."""
+    import json
+    import subprocess
+    from pathlib import Path
+
+    script = "from tests.matching.test_meshes import fork_record; print(fork_record())"
+    done = subprocess.run(
+        [sys.executable, "-c", script],
+        cwd=Path(__file__).resolve().parents[2],
+        capture_output=True,
+        text=True,
+        check=True,
+        timeout=300,
+    )
+    record = json.loads(done.stdout.strip().splitlines()[-1])
+    assert record["fork_is_safe"]
+    assert record["trust"] < 0.5 and record["second_route"]
+    assert record["forks"] == [True] * 9 + [False] * 9
+    assert record["same_map"]
 
 
 def test_a_second_embedding_is_taken_on_the_matched_piece_in_the_units_given(sphere):
