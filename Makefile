@@ -189,11 +189,13 @@ matching-report: $(STAMP)
 
 # our matcher against pyFM (pyfmaps, in the bench extra) on 12 pairs of held-out FAUST people,
 # then on 12 pairs of re-meshed anny bodies of different builds (whole, and a hand cut off),
-# then with the source subdivided to about 80,000 vertices
+# then on 16 pairs of warped CGAL animals and figures, then with the source subdivided to about
+# 80,000 vertices
 matching-peers: $(STAMP)
 	$(PY) -m pip install --quiet --disable-pip-version-check --no-cache-dir -e '.[bench]'
 	$(PY) benchmarks/matching_peers.py
 	OMP_NUM_THREADS=1 MKL_NUM_THREADS=1 OPENBLAS_NUM_THREADS=1 $(PY) benchmarks/matching_bodies.py
+	OMP_NUM_THREADS=1 MKL_NUM_THREADS=1 OPENBLAS_NUM_THREADS=1 $(PY) benchmarks/matching_warps.py
 	$(PY) benchmarks/matching_large.py
 
 # the bundled learned metric fine-tuned with the matching term, against the untrained control

@@ -197,5 +197,6 @@ nav:
           - Matching on FAUST: results/matching-faust.md
           - Matching against pyFM: results/matching-peers.md
           - Matching anny bodies against pyFM: results/matching-bodies.md
+          - Matching warped shapes against pyFM: results/matching-warps.md
           - Matching a large mesh: results/matching-large.md
           - A metric trained to match: results/learned-matching.md

@@ -94,12 +94,12 @@ from __future__ import annotations
 import json
 import platform
 import time
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from _bench import machine, pages, peers
+from _bench.remeshing import Mesh, decimate
 from shapemetric.datasets.remeshed import corresponding_vertices, locate, mirror_map
 from shapemetric.evaluate.matching import (
     GeodesicDistances,
@@ -134,12 +134,6 @@ VARIANTS = ("full", "partial", "leg", "back", "children", "extremes")
 CACHE_TAG = "groups1"
 
 
-@dataclass(frozen=True)
-class Mesh:
-    vertices: np.ndarray
-    faces: np.ndarray
-
-
 def _pieces(faces: np.ndarray, n: int) -> np.ndarray:
     """(n,) connected-piece label of every vertex (by shared vertices)."""
     import scipy.sparse as sp
@@ -156,19 +150,6 @@ def _subset(faces: np.ndarray, keep: np.ndarray, n: int) -> np.ndarray:
     index[keep] = np.arange(len(keep))
     inside = np.all(index[faces] >= 0, axis=1)
     return index[faces[inside]]
-
-
-def _decimate(vertices: np.ndarray, faces: np.ndarray, count: int) -> Mesh:
-    import fast_simplification
-
-    reduction = 1.0 - count / len(vertices)
-    points, triangles = fast_simplification.simplify(
-        np.asarray(vertices, dtype=np.float64), faces.astype(np.int64), reduction, agg=7
-    )
-    used = np.unique(triangles)
-    index = np.full(len(points), -1)
-    index[used] = np.arange(len(used))
-    return Mesh(np.asarray(points, dtype=np.float64)[used], index[triangles].astype(np.int64))
 
 
 def _limb_vertices(model, bone: str) -> np.ndarray:
@@ -242,7 +223,7 @@ def _cut(
     piece = kept[_largest_piece(faces, len(kept))]
     cut = original[piece]
     cut_faces = _subset(body_faces, piece, nv)
-    mesh = _decimate(cut, cut_faces, int(round(count * len(cut) / nv)))
+    mesh = decimate(cut, cut_faces, int(round(count * len(cut) / nv)))
     where = locate(mesh.vertices, original, body_faces)
     arrays.update(
         {
@@ -265,7 +246,7 @@ def _sides(
     for i, rest_i, posed_i in zip(indices, rest_bodies, posed_bodies, strict=True):
         original = posed_i[keep].astype(np.float64)
         rest = rest_i[keep].astype(np.float64)
-        mesh = _decimate(original, body_faces, count)
+        mesh = decimate(original, body_faces, count)
         found = locate(mesh.vertices, original, body_faces)
         arrays.update(
             {

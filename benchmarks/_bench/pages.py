@@ -240,6 +240,12 @@ PAGES = {
             "benchmarks/matching_bodies.py",
         ),
         Page(
+            "matching-warps",
+            "Matching against pyFM on warped shapes that are not people",
+            "matching-peers",
+            "benchmarks/matching_warps.py",
+        ),
+        Page(
             "human-posture",
             "How posed bodies look and stand: head tilt and torso lean on the written meshes",
             "human-posture",
