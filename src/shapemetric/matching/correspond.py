@@ -574,10 +574,10 @@ def _match_details(
     started = time.perf_counter()
     # the descriptor map's own final map does not depend on the first: begun now, on the
     # second core when there is one, while the first is completed here
-    second_route = map_operators is not None and verdict != "not tested"
+    with_descriptor_map = map_operators is not None and verdict != "not tested"
     with (
         cores.started(lambda: _descriptor_final(stages, fs, ft, map_operators, commutativity))
-        if second_route
+        if with_descriptor_map
         else contextlib.nullcontext()
     ) as other:
         final = stages.complete(best)
@@ -585,7 +585,7 @@ def _match_details(
         agreement = (
             None if source_surface is None else _agreement(final, source_surface, target_surface)
         )
-        if second_route:
+        if with_descriptor_map:
             started = time.perf_counter()
             final, agreement = _descriptor_choice(
                 other.result(),

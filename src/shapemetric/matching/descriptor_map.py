@@ -1,4 +1,4 @@
-"""A second route to the final map: one descriptor map of size 35, refined from its own size.
+"""An alternative final map: one descriptor map of size 35, refined from its own size.
 
 The matcher's candidates are compared at small sizes (12, then 30), where the eigenfunctions
 do not tell a body's front from its back: a candidate reflected front to back fails the
