@@ -66,6 +66,78 @@ def test_load_keeps_vertex_order_and_reads_point_clouds(tmp_path):
     assert loaded.is_point_cloud and len(loaded.vertices) == len(shape.vertices)
 
 
+def _same_arrays(read, reference):
+    assert read is not None
+    for ours, theirs in zip(read, reference, strict=True):
+        assert type(ours) is np.ndarray and ours.dtype == theirs.dtype
+        np.testing.assert_array_equal(ours, theirs)
+
+
+def test_binary_ply_is_read_by_plyfile_as_trimesh_reads_it(tmp_path):
+    """The plyfile path (``mesh.io._read_ply``) gives trimesh's arrays exactly: the bundled
+    bunny, a mesh with normals and colours beside its positions, big-endian, and points alone."""
+    from shapemetric.mesh import io
+
+    _same_arrays(io._read_ply(BUNNY), io._read_with_trimesh(BUNNY))
+    vertices, faces, _ = make_bumpy_sphere(subdivisions=2)
+    mesh = trimesh.Trimesh(vertices, faces, process=False)
+    mesh.visual.vertex_colors = np.tile([200, 10, 10, 255], (len(vertices), 1))
+    extra = tmp_path / "coloured.ply"
+    extra.write_bytes(trimesh.exchange.ply.export_ply(mesh, vertex_normal=True))
+    _same_arrays(io._read_ply(extra), io._read_with_trimesh(extra))
+    import plyfile
+
+    big = tmp_path / "big_endian.ply"
+    plyfile.PlyData(plyfile.PlyData.read(str(extra)).elements, byte_order=">").write(str(big))
+    _same_arrays(io._read_ply(big), io._read_with_trimesh(extra))
+    cloud = tmp_path / "cloud.ply"
+    trimesh.PointCloud(vertices).export(cloud)
+    read = io._read_ply(cloud)
+    assert read[1].shape == (0, 3)
+    _same_arrays(read, io._read_with_trimesh(cloud))
+    assert load_shape(cloud).is_point_cloud
+
+
+def test_other_ply_content_goes_to_trimesh(tmp_path):
+    """Text PLY, polygons other than triangles and files plyfile cannot read are trimesh's:
+    ``_read_ply`` declines them and ``load_shape`` reads them as trimesh does."""
+    from shapemetric.mesh import io
+
+    vertices, faces, _ = make_bumpy_sphere(subdivisions=1)
+    text = tmp_path / "text.ply"
+    text.write_bytes(trimesh.exchange.ply.export_ply(trimesh.Trimesh(vertices, faces), "ascii"))
+    quads = tmp_path / "quads.ply"
+    quads.write_text(
+        "ply\nformat binary_little_endian 1.0\nelement vertex 4\nproperty float x\n"
+        "property float y\nproperty float z\nelement face 1\n"
+        "property list uchar int vertex_indices\nend_header\n"
+    )
+    with open(quads, "ab") as file:
+        file.write(np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0]], "<f4").tobytes())
+        file.write(bytes([4]) + np.arange(4, dtype="<i4").tobytes())
+    for path in (text, quads):
+        assert io._read_ply(path) is None
+        shape = load_shape(path)
+        reference = trimesh.load(path, process=False)
+        np.testing.assert_array_equal(shape.faces, np.asarray(reference.faces))
+    assert load_shape(quads).faces.shape == (2, 3)  # trimesh splits the quad in two
+
+
+def test_reading_a_binary_ply_does_not_import_trimesh():
+    """The point of the plyfile path: a fresh interpreter reading the bundled bunny leaves
+    trimesh (a quarter of a second to import) out."""
+    import subprocess
+    import sys
+
+    script = (
+        "import sys; from shapemetric import load_shape; from shapemetric.data import BUNNY; "
+        "load_shape(BUNNY); print('trimesh' in sys.modules)"
+    )
+    done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.strip() == "False"
+
+
 @pytest.mark.parametrize(
     "content, message",
     [

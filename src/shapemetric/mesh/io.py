@@ -1,4 +1,10 @@
-"""Read meshes and point clouds from files (trimesh does the parsing)."""
+"""Read meshes and point clouds from files.
+
+trimesh parses every format; a binary PLY file of triangles (or of points alone), the common
+case, is read by plyfile instead, which gives the same arrays without trimesh's import (a
+quarter of a second, most of what a small input costs to read). Anything else, a text PLY
+and any file plyfile cannot read included, goes to trimesh, whose reading and error messages
+stay the reference."""
 
 from __future__ import annotations
 
@@ -32,11 +38,51 @@ def _read_with_trimesh(path: Path):
     return vertices, faces
 
 
+#: the PLY elements the plyfile path reads; a file with any other goes to trimesh
+PLY_ELEMENTS = ("vertex", "face")
+#: the names a PLY face element gives its list of corners (read as lists of exactly 3)
+PLY_CORNERS = ("vertex_indices", "vertex_index")
+#: bytes read to find a PLY header's format line
+PLY_HEADER = 4096
+
+
+def _read_ply(path: Path):
+    """(vertices (V, 3) float64, faces (F, 3) int64) of a binary PLY file of triangles or of
+    points alone, as ``_read_with_trimesh`` gives them; None for a text PLY (trimesh parses
+    those faster), other content (polygons, other elements) or a file plyfile cannot read,
+    which trimesh then reads."""
+    import plyfile
+
+    try:
+        with open(path, "rb") as file:
+            header = file.read(PLY_HEADER).split(b"end_header")[0]
+        if b"\nformat binary_" not in header:
+            return None
+        triangles = {name: 3 for name in PLY_CORNERS}  # plyfile refuses any other length
+        data = plyfile.PlyData.read(str(path), known_list_len={"face": triangles})
+        names = [element.name for element in data.elements]
+        if names not in (["vertex"], list(PLY_ELEMENTS)):
+            return None
+        vertex = data["vertex"].data
+        vertices = np.stack([np.asarray(vertex[axis], dtype=np.float64) for axis in "xyz"], 1)
+        if names == ["vertex"]:
+            return vertices, np.empty((0, 3), dtype=np.int64)
+        face = data["face"].data
+        corners = next((name for name in PLY_CORNERS if name in face.dtype.names), None)
+        if corners is None or len(face) == 0:
+            return None
+        faces = np.array(face[corners], dtype=np.int64)  # a copy: plyfile maps the file
+        return (vertices, faces) if faces.shape == (len(face), 3) else None
+    except Exception:  # noqa: BLE001 - trimesh reads it, or words what is wrong with it
+        return None
+
+
 def load_shape(path: str | os.PathLike) -> Shape:
     """Load and validate a triangle mesh or a point cloud.
 
     Any format trimesh reads (PLY, OFF, OBJ, STL, GLB, ...) is accepted, vertex order
-    kept exactly as in the file; a file without faces is a point cloud. A ``.npy``
+    kept exactly as in the file (a binary PLY of triangles through plyfile: module notes); a file
+    without faces is a point cloud. A ``.npy``
     file holding a (V, 3) array is read as a point cloud.
 
     Parameters
@@ -62,7 +108,8 @@ def load_shape(path: str | os.PathLike) -> Shape:
             raise InvalidInputError(f"{path}: not a readable .npy array ({exc})") from None
         faces = None
     else:
-        vertices, faces = _read_with_trimesh(path)
+        read = _read_ply(path) if path.suffix.lower() == ".ply" else None
+        vertices, faces = read if read is not None else _read_with_trimesh(path)
     if vertices.size == 0:
         raise InvalidInputError(f"{path}: the file holds no vertices")
     try:
