@@ -54,36 +54,41 @@ def _read_ply(path: Path):
     import plyfile
 
     try:
-        with open(path, "rb") as file:
-            header = file.read(PLY_HEADER).split(b"end_header")[0]
-        if b"\nformat binary_" not in header:
-            return None
-        triangles = {name: 3 for name in PLY_CORNERS}  # plyfile refuses any other length
-        data = plyfile.PlyData.read(str(path), known_list_len={"face": triangles})
-        names = [element.name for element in data.elements]
-        if names not in (["vertex"], list(PLY_ELEMENTS)):
-            return None
-        vertex = data["vertex"].data
-        vertices = np.stack([np.asarray(vertex[axis], dtype=np.float64) for axis in "xyz"], 1)
-        if names == ["vertex"]:
-            return vertices, np.empty((0, 3), dtype=np.int64)
-        face = data["face"].data
-        corners = next((name for name in PLY_CORNERS if name in face.dtype.names), None)
-        if corners is None or len(face) == 0:
-            return None
-        faces = np.array(face[corners], dtype=np.int64)  # a copy: plyfile maps the file
-        return (vertices, faces) if faces.shape == (len(face), 3) else None
+        with open(path, "rb") as stream:
+            if b"\nformat binary_" not in stream.read(PLY_HEADER).split(b"end_header")[0]:
+                return None
+            stream.seek(0)
+            triangles = {name: 3 for name in PLY_CORNERS}  # plyfile refuses any other length
+            data = plyfile.PlyData.read(stream, known_list_len={"face": triangles})
+            return _ply_arrays(data)
     except Exception:  # noqa: BLE001 - trimesh reads it, or words what is wrong with it
         return None
+
+
+def _ply_arrays(data):
+    """``_read_ply``'s arrays (copies: plyfile maps the file) of a read ``PlyData``, or None."""
+    names = [element.name for element in data.elements]
+    if names not in (["vertex"], list(PLY_ELEMENTS)):
+        return None
+    vertex = data["vertex"].data
+    vertices = np.stack([np.array(vertex[axis], dtype=np.float64) for axis in "xyz"], axis=1)
+    if names == ["vertex"]:
+        return vertices, np.empty((0, 3), dtype=np.int64)
+    face = data["face"].data
+    corners = next((name for name in PLY_CORNERS if name in face.dtype.names), None)
+    if corners is None or len(face) == 0:
+        return None
+    faces = np.array(face[corners], dtype=np.int64)
+    return (vertices, faces) if faces.shape == (len(face), 3) else None
 
 
 def load_shape(path: str | os.PathLike) -> Shape:
     """Load and validate a triangle mesh or a point cloud.
 
-    Any format trimesh reads (PLY, OFF, OBJ, STL, GLB, ...) is accepted, vertex order
-    kept exactly as in the file (a binary PLY of triangles through plyfile: module notes); a file
-    without faces is a point cloud. A ``.npy``
-    file holding a (V, 3) array is read as a point cloud.
+    Any format trimesh reads (PLY, OFF, OBJ, STL, GLB, ...) is accepted, vertex order kept
+    exactly as in the file (a binary PLY of triangles is read by plyfile: module notes); a
+    file without faces is a point cloud. A ``.npy`` file holding a (V, 3) array is read as a
+    point cloud.
 
     Parameters
     ----------
