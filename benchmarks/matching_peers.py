@@ -34,7 +34,7 @@ from pathlib import Path
 import numpy as np
 
 from _bench import machine, pages
-from _bench.peers import DATA, held_out_pairs, ours, pyfm
+from _bench.peers import DATA, held_out_pairs, ours, pyfm, summary_line
 from _bench.peers import summary as _summary
 from shapemetric.datasets.faust import ground_truth_points, read_faust_shape
 from shapemetric.evaluate.matching import (
@@ -109,11 +109,7 @@ def main(argv=None) -> int:
     }
     pages.write(PAGE, report, markdown(report), args.results)
     for name in METHODS:
-        r = report["summary"][name]
-        print(
-            f"{name}: mean {r['mean_error']:.4f}, {r['flipped_pairs']} flipped, "
-            f"median {r['median_seconds']:.2f} s"
-        )
+        print(summary_line(name, report["summary"][name]))
     return 0
 
 

@@ -248,11 +248,7 @@ def main(argv=None) -> int:
     }
     pages.write(PAGE, report, markdown(report), args.results)
     for method in METHODS:
-        s = report["summary"][method]
-        print(
-            f"{method}: mean {s['mean_error']:.4f}, failed {s['failed_pairs']}, "
-            f"flipped {s['flipped_pairs']}, median {s['median_seconds']:.2f} s"
-        )
+        print(peers.summary_line(method, report["summary"][method]))
     return 0
 
 

@@ -90,6 +90,14 @@ def trust_check(rows: list[dict]) -> dict:
     }
 
 
+def summary_line(name: str, block: dict) -> str:
+    """One method's ``summary`` in a line, as the scripts print it when done."""
+    return (
+        f"{name}: mean {block['mean_error']:.4f}, {block['failed_pairs']} failed, "
+        f"{block['flipped_pairs']} flipped, median {block['median_seconds']:.2f} s"
+    )
+
+
 def summary(rows: list[dict]) -> dict:
     """Means with their spread over pairs, the worst pairs, flips, time, and the trust AUROC
     (trust telling maps with mean error > ``FAILED`` from the others)."""
