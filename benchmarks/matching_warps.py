@@ -7,9 +7,10 @@ Run from the repository root (part of ``make matching-peers``; needs the ``bench
 
 The bodies page measures non-isometry on people alone, where the bundled descriptor network
 was trained. Here each pair is one closed CGAL shape of an animal or a figure (``SHAPES``)
-warped twice, on purpose far from an isometry and in the way two species of one body plan
-differ: parts thicker, thinner, longer or shorter by up to a third, and the whole stretched
-by ``SCALE_RANGE`` along each axis.
+warped twice, on purpose far from an isometry and somewhat as two species of one body plan
+differ: parts pushed by smooth bumps (sd ``AMPLITUDE`` of the shape's size), so that they
+come out thicker, thinner, longer or shorter, and the whole stretched by ``SCALE_RANGE``
+along each axis.
 
 * **Warps.** The shape is subdivided to at least ``DENSE`` vertices (the topology both sides
   share), then moved by a smooth displacement (``CENTRES`` Gaussian bumps of width
