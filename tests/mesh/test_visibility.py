@@ -83,3 +83,41 @@ def test_bad_threshold_and_shapes_are_refused():
         ray_visibility(field, np.full((1, 3), np.nan), view_directions())
     with pytest.raises(InvalidInputError, match="start"):
         ray_visibility(field, sphere.vertices, view_directions(), start=1e6)
+
+
+def test_the_early_march_gives_the_full_march_bit_for_bit():
+    """Rays dropped once blocked or a voxel past the grid (``_early_march``) see exactly what
+    marching every step does, on the bundled bunny's field (points on its surface, in front
+    of it and near the grid's faces) and on a field whose rim blocks, which marches it all."""
+    from shapemetric.data import BUNNY
+    from shapemetric.mesh import visibility
+    from shapemetric.mesh.distance_field import DistanceField
+    from shapemetric.mesh.io import load_shape
+    from shapemetric.mesh.normalise import normalising_frame
+
+    shape = load_shape(BUNNY)
+    points = normalising_frame(shape).apply(shape.vertices)
+    field = _field(points, shape.faces)
+    rng = np.random.default_rng(0)
+    near_faces = field.origin + field.spacing * (
+        rng.random((50, 3)) * (np.asarray(field.values.shape) - 1)
+    )
+    near_faces[:, 0] = field.origin[0] + 0.5 * field.spacing  # by the grid's first face
+    marched = np.vstack([points[::7], points[:20] * 0.3, near_faces])
+    directions = np.vstack([view_directions(), sphere_directions(40)])
+    steps = field.spacing * np.arange(3.0, np.linalg.norm(field.values.shape) + 1.0)
+    full = visibility._full_march(field, marched, directions, steps, 0.3)
+    assert 0.05 < full.mean() < 0.95  # both answers occur
+    np.testing.assert_array_equal(ray_visibility(field, marched, directions), full)
+    for chunk in (1, 5, 1000):  # however many steps a round takes
+        visibility_chunk = visibility.RAY_CHUNK
+        try:
+            visibility.RAY_CHUNK = chunk
+            early = visibility._early_march(field, marched, directions, steps, 0.3)
+        finally:
+            visibility.RAY_CHUNK = visibility_chunk
+        np.testing.assert_array_equal(early, full)
+    rim = DistanceField(np.ones((8, 8, 8), np.float32), np.zeros(3), 0.25, 1.0)
+    inside = np.full((3, 3), 1.0)
+    assert visibility._boundary_peak(rim.values) >= 0.3
+    assert not ray_visibility(rim, inside, view_directions()).any()

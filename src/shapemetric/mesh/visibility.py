@@ -81,10 +81,58 @@ def ray_visibility(
         raise InvalidInputError(f"start should be in [0, {reach:.0f}) voxels, is {start}")
     d = d / length
     t = field.spacing * np.arange(start, reach + 1.0)
-    offsets = (d[:, None, :] * t[None, :, None]).reshape(-1, 3)
+    if _boundary_peak(field.values) >= threshold:  # the grid's rim itself blocks: march it all
+        return _full_march(field, p, d, t, threshold)
+    return _early_march(field, p, d, t, threshold)
+
+
+#: steps of a ray sampled at once before the blocked and the departed rays are dropped (the
+#: answer does not depend on it; 32 was the quicker of 8-64 on the bunny and the armadillo)
+RAY_CHUNK = 32
+
+
+def _boundary_peak(values: np.ndarray) -> float:
+    """The largest field value on the grid's six faces: what a sample outside the grid (the
+    nearest face cells, interpolated) can be at most."""
+    faces = [values[0], values[-1], values[:, 0], values[:, -1], values[:, :, 0], values[:, :, -1]]
+    return float(max(face.max() for face in faces))
+
+
+def _full_march(field, points, directions, steps, threshold) -> np.ndarray:
+    """``ray_visibility`` sampling every step of every ray (the reference)."""
+    offsets = (directions[:, None, :] * steps[None, :, None]).reshape(-1, 3)
     block = max(1, BLOCK_SAMPLES // len(offsets))
-    out = np.empty((len(p), len(d)), dtype=bool)
-    for lo in range(0, len(p), block):
-        samples = field.sample_around(p[lo : lo + block], offsets)
-        out[lo : lo + block] = samples.reshape(-1, len(d), len(t)).max(axis=2) < threshold
+    out = np.empty((len(points), len(directions)), dtype=bool)
+    for lo in range(0, len(points), block):
+        samples = field.sample_around(points[lo : lo + block], offsets)
+        out[lo : lo + block] = (
+            samples.reshape(-1, len(directions), len(steps)).max(axis=2) < threshold
+        )
+    return out
+
+
+def _early_march(field, points, directions, steps, threshold) -> np.ndarray:
+    """``_full_march``'s answer, each ray dropped once blocked or once its next step lies a
+    voxel beyond the grid: a straight ray does not come back into the box, and outside it the
+    field takes face values, below ``threshold`` here (``_boundary_peak``). The samples taken
+    are the same numbers, so the answer is the same bit for bit."""
+    out = np.ones((len(points), len(directions)), dtype=bool)
+    low = -1.0
+    high = np.asarray(field.values.shape, dtype=np.float64)  # one voxel past the last cell
+    for j, direction in enumerate(directions):
+        alive = np.arange(len(points))
+        for lo in range(0, len(steps), RAY_CHUNK):
+            chunk = steps[lo : lo + RAY_CHUNK]
+            samples = field.sample_around(points[alive], direction[None, :] * chunk[:, None])
+            blocked = samples.max(axis=1) >= threshold
+            out[alive[blocked], j] = False
+            alive = alive[~blocked]
+            if lo + RAY_CHUNK >= len(steps) or not alive.size:
+                break
+            ahead = (
+                points[alive] + direction * steps[lo + RAY_CHUNK] - field.origin
+            ) / field.spacing
+            alive = alive[np.all((ahead >= low) & (ahead <= high), axis=1)]
+            if not alive.size:
+                break
     return out
